@@ -1,0 +1,146 @@
+"""The one-process harness: the four nodes of the stack on one executor, running a scenario.
+
+`run_stack` builds the plant simulator, the sensor-noise injection, the reference generator and the RISE
+controller from a scenario (heli_bringup.stack_parameters), spins them on a single executor in their own
+rclpy context and DDS domain, and returns the run as a Trajectory: the same form the offline simulation
+gives, so that metrics, figures and comparisons are computed by one code path.
+"""
+
+import os
+import time
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+
+from heli_control.reference_node import ReferenceGeneratorNode
+from heli_control.rise_controller_node import RiseControllerNode
+from heli_sim.noise_node import SensorNoiseNode
+from heli_sim.plant_node import PlantSimulatorNode
+
+from heli_bringup.stack_parameters import stack_parameters
+from heli_bringup.trajectory import Trajectory
+
+EXECUTORS = ('single', 'events')
+
+
+def make_executor(kind, context):
+    if kind == 'single':
+        return SingleThreadedExecutor(context=context)
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    raise ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {kind!r}")
+
+
+def _overrides(values):
+    return [Parameter(name, value=value) for name, value in values.items()]
+
+
+class Stack:
+    """The four nodes in one context; `nodes` in start order. Use as a context manager."""
+
+    def __init__(self, scenario, timing='lockstep', executor='events', domain_id=None, duration=None,
+                 extra_nodes=()):
+        self.scenario = scenario
+        self.timing = timing
+        self.context = Context()
+        if domain_id is None:
+            domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+        rclpy.init(context=self.context, domain_id=domain_id)
+        params = stack_parameters(scenario, timing, duration)
+        kw = {'context': self.context}
+        try:
+            self.plant = PlantSimulatorNode(parameter_overrides=_overrides(params['plant_simulator']), **kw)
+            self.noise = SensorNoiseNode(parameter_overrides=_overrides(params['sensor_noise']), **kw)
+            self.reference = ReferenceGeneratorNode(
+                parameter_overrides=_overrides(params['reference_generator']), **kw)
+            self.controller = RiseControllerNode(parameter_overrides=_overrides(params['rise_controller']), **kw)
+        except Exception:
+            rclpy.try_shutdown(context=self.context)
+            raise
+        self.nodes = [self.plant, self.noise, self.reference, self.controller]
+        self.executor = make_executor(executor, self.context)
+        for node in self.nodes + [factory(self.context) for factory in extra_nodes]:
+            self.executor.add_node(node)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        self.executor.shutdown()
+        for node in list(self.executor.get_nodes()):
+            node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def spin_until_done(self, wall_timeout):
+        done = Future()
+        self.plant.done_listeners.append(lambda: done.set_result(True))
+        self.plant.start()
+        self.executor.spin_until_future_complete(done, timeout_sec=wall_timeout)
+        return done.done()
+
+
+class TrajectoryCollector:
+    """Samples the loop at each control tick, in process: true state (from the plant node), the
+    measurement and reference the controller used, and the command it computed."""
+
+    def __init__(self, stack, capacity):
+        self.plant = stack.plant
+        self.rows = []
+        stack.controller.step_listeners.append(self._on_step)
+
+    def _on_step(self, command, state, meas, ref):
+        x = self.plant.plant.x
+        stamp = command.header.stamp
+        self.rows.append((stamp.sec + stamp.nanosec * 1e-9, x, tuple(meas.eta), tuple(meas.eta_dot),
+                          tuple(ref.eta_r), (command.delta_lon, command.delta_lat, command.delta_ped)))
+
+    def trajectory(self, meta):
+        if not self.rows:
+            z = np.zeros((0, 3))
+            return Trajectory(t=np.zeros(0), eta=z, eta_dot=z, eta_r=z, delta=z, meta=meta)
+        t = np.array([r[0] for r in self.rows])
+        x = np.array([r[1] for r in self.rows])
+        return Trajectory(t=t, eta=x[:, :3], eta_dot=x[:, 3:], eta_r=np.array([r[4] for r in self.rows]),
+                          delta=np.array([r[5] for r in self.rows]),
+                          eta_measured=np.array([r[2] for r in self.rows]),
+                          eta_dot_measured=np.array([r[3] for r in self.rows]),
+                          divergence_time=self.plant.crash_time, meta=meta)
+
+
+def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wall_timeout=None,
+              duration=None, extra_nodes=()):
+    """Run `scenario` through the ROS 2 stack in this process; returns a Trajectory.
+
+    lockstep runs until the plant has simulated the scenario's duration (or crashed); realtime runs for
+    the duration in wall-clock seconds. `wall_timeout` bounds the wall time either way.
+    """
+    sim_duration = scenario.duration if duration is None else duration
+    if wall_timeout is None:
+        wall_timeout = max(60.0, 3.0 * sim_duration) if timing == 'lockstep' else sim_duration + 10.0
+    with Stack(scenario, timing, executor, domain_id, sim_duration, extra_nodes) as stack:
+        collector = TrajectoryCollector(stack, int(sim_duration * scenario.control_rate) + 1)
+        started = time.perf_counter()
+        completed = stack.spin_until_done(wall_timeout)
+        wall = time.perf_counter() - started
+        meta = {'source': f'ros2-{timing}', 'executor': executor, 'wall_time_s': wall, 'completed': completed,
+                'plant_ticks': stack.plant.control_tick,
+                'refused_inputs': dict(stack.controller.refused_inputs),
+                'refused_commands': stack.plant.refused_commands}
+        traj = collector.trajectory(meta)
+    if timing == 'realtime' and len(traj.t):
+        traj.meta['clock_start_s'] = float(traj.t[0])
+        traj.t = traj.t - traj.t[0]   # stamps are clock times; figures and windows want time since start
+    if timing == 'lockstep' and len(traj.t) > stack.plant.control_tick:
+        # The controller also answers the final published state; the run ends before it is applied.
+        traj = traj.window(end=traj.t[stack.plant.control_tick - 1]) if stack.plant.control_tick else traj
+    simulated = len(traj.t) / scenario.control_rate
+    traj.meta['real_time_factor'] = simulated / wall if wall > 0 else None
+    return traj

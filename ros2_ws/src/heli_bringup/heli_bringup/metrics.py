@@ -1,0 +1,85 @@
+"""Figures of merit of a closed-loop run, from a Trajectory. No ROS import.
+
+Per axis: RMS and max |e1| over the last `window` seconds (deg), peak |delta| over the whole run (servo
+units), and the time of divergence if any. The same function serves the offline simulation, the ROS
+harness and the bag report.
+"""
+
+import json
+import math
+
+import numpy as np
+
+AXES = ('roll', 'pitch', 'yaw')
+SERVOS = ('delta_lon', 'delta_lat', 'delta_ped')
+
+
+def _finite_or_none(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def compute_metrics(traj, window=20.0):
+    """The metrics dict (JSON-ready: non-finite values become null)."""
+    if len(traj.t) == 0:
+        raise ValueError('compute_metrics: the trajectory holds no samples')
+    t_end = float(traj.t[-1])
+    steady = traj.t >= t_end - window
+    e1_deg = np.degrees(traj.e1[steady])
+    out = {
+        'window_s': float(window),
+        'window_start_s': float(t_end - window),
+        'samples': int(len(traj.t)),
+        'simulated_s': t_end,
+        'diverged': traj.divergence_time is not None,
+        'divergence_time_s': traj.divergence_time,
+        'axes': {},
+        'servos': {},
+    }
+    for i, axis in enumerate(AXES):
+        out['axes'][axis] = {
+            'rms_e1_deg': _finite_or_none(np.sqrt(np.mean(e1_deg[:, i] ** 2))),
+            'max_abs_e1_deg': _finite_or_none(np.max(np.abs(e1_deg[:, i]))),
+        }
+    for i, servo in enumerate(SERVOS):
+        out['servos'][servo] = {'peak_abs': _finite_or_none(np.max(np.abs(traj.delta[:, i])))}
+    return out
+
+
+def write_metrics(path, metrics, scenario_description=None, extra=None):
+    doc = {'metrics': metrics}
+    if scenario_description is not None:
+        doc['scenario'] = scenario_description
+    if extra:
+        doc.update(extra)
+    with open(path, 'w', encoding='utf-8') as fh:
+        json.dump(doc, fh, indent=2, sort_keys=False, default=_json_default, allow_nan=False)
+        fh.write('\n')
+    return doc
+
+
+def _json_default(obj):
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    raise TypeError(f'not JSON serialisable: {obj!r}')
+
+
+def summary_lines(metrics):
+    """A short human-readable table of the metrics."""
+    lines = []
+    if metrics['diverged']:
+        lines.append(f"DIVERGED at t = {metrics['divergence_time_s']:.3f} s")
+    lines.append(f"steady state over the last {metrics['window_s']:g} s of {metrics['simulated_s']:.3f} s:")
+    for axis in AXES:
+        a = metrics['axes'][axis]
+        rms = 'n/a' if a['rms_e1_deg'] is None else f"{a['rms_e1_deg']:.5f}"
+        mx = 'n/a' if a['max_abs_e1_deg'] is None else f"{a['max_abs_e1_deg']:.5f}"
+        lines.append(f'  {axis:5s}  RMS |e1| = {rms} deg   max |e1| = {mx} deg')
+    peaks = ', '.join(f"{s} {metrics['servos'][s]['peak_abs']:.4g}"
+                      if metrics['servos'][s]['peak_abs'] is not None else f'{s} n/a' for s in SERVOS)
+    lines.append(f'  peak |delta|: {peaks}')
+    return lines

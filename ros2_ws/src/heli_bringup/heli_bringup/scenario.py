@@ -1,0 +1,229 @@
+"""Scenario files: everything that defines one closed-loop run, read strictly. No ROS import.
+
+A scenario names the model, the rates, the reference, the noise, the disturbance and the controller
+gains; the offline simulation, the ROS harness and the bag tools all take their configuration from it,
+so the three agree by construction.
+"""
+
+import copy
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from heli_control.reference import DEG, ConstantReference, SineReference, SmoothStepReference
+from heli_control.rise import GainError, RiseGains
+from heli_control.sdu import SDUError, sdu
+from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping
+from heli_sim.disturbance import Disturbance
+from heli_sim.model import load_model, resolve_model_path
+from heli_sim.noise import SensorNoise
+
+SCENARIOS_DIR = Path(__file__).resolve().parent.parent / 'config' / 'scenarios'
+VARIANTS = ('rise', 'd_identity', 'pid')
+
+
+@dataclass
+class Scenario:
+    name: str
+    duration: float
+    physics_rate: float
+    control_rate: float
+    model: object
+    model_path: str
+    initial_state: np.ndarray
+    variant: str
+    gains: RiseGains
+    d_source: str
+    reference: object
+    noise: SensorNoise
+    noise_config: dict
+    disturbance: Disturbance
+    metrics_window: float
+    divergence_limit_deg: float
+    source: dict = field(default_factory=dict)
+
+    @property
+    def substeps(self):
+        return int(round(self.physics_rate / self.control_rate))
+
+    @property
+    def control_period(self):
+        return 1.0 / self.control_rate
+
+    @property
+    def control_ticks(self):
+        return int(round(self.duration * self.control_rate))
+
+    def describe(self):
+        """Every parameter and seed of the run, for the metrics JSON and the bag metadata."""
+        return {
+            'name': self.name, 'duration': self.duration, 'physics_rate': self.physics_rate,
+            'control_rate': self.control_rate, 'model': self.model.name, 'model_path': self.model_path,
+            'model_parameters': {k: v for k, v in vars(self.model.p).items()},
+            'initial_state': self.initial_state.tolist(), 'variant': self.variant,
+            'gains': self.gains.describe(), 'd_source': self.d_source,
+            'reference': self.reference.describe(), 'noise': {**self.noise_config, **self.noise.describe()},
+            'disturbance': self.disturbance.describe(), 'metrics_window': self.metrics_window,
+            'divergence_limit_deg': self.divergence_limit_deg,
+        }
+
+
+def resolve_scenario_path(name_or_path):
+    candidate = Path(name_or_path)
+    if candidate.suffix in ('.yaml', '.yml') or candidate.exists():
+        return candidate
+    named = SCENARIOS_DIR / f'{name_or_path}.yaml'
+    if not named.exists():
+        known = ', '.join(sorted(p.stem for p in SCENARIOS_DIR.glob('*.yaml')))
+        raise ConfigError(f'scenario {name_or_path!r}: no such scenario file (known scenarios: {known})')
+    return named
+
+
+def load_scenario(name_or_path='paper', overrides=None):
+    """Read a scenario file and apply `overrides` ({'controller.variant': 'pid', ...}) before checking."""
+    path = resolve_scenario_path(name_or_path)
+    data = load_yaml_mapping(path)
+    data = apply_overrides(data, overrides or {})
+    try:
+        return scenario_from_mapping(data, default_name=path.stem)
+    except ConfigError as exc:
+        raise ConfigError(f'{path}: {exc}') from None
+
+
+def apply_overrides(data, overrides):
+    data = copy.deepcopy(data)
+    for dotted, value in overrides.items():
+        node = data
+        *parents, leaf = dotted.split('.')
+        for key in parents:
+            node = node.setdefault(key, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {dotted!r}: '{key}' is not a section")
+        node[leaf] = value
+    return data
+
+
+def scenario_from_mapping(data, default_name='scenario'):
+    top = Section(data, '')
+    name = top.string('name', default_name)
+    duration = top.number('duration', 100.0, minimum=0.0, strict_minimum=True)
+    physics_rate = top.number('physics_rate', 1000.0, minimum=0.0, strict_minimum=True)
+    control_rate = top.number('control_rate', 500.0, minimum=0.0, strict_minimum=True)
+    ratio = physics_rate / control_rate
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+        raise ConfigError(f"key 'physics_rate' ({physics_rate:g}) must be an integer multiple of key "
+                          f"'control_rate' ({control_rate:g}): the plant takes whole steps between ticks")
+    model_name = top.string('model', 'default')
+    model = load_model(model_name)
+    model_path = str(resolve_model_path(model_name).resolve())
+    initial_state = np.array(top.vector('initial_state', [0.0] * 6, length=6))
+
+    ctrl = top.section('controller', {})
+    variant = ctrl.choice('variant', VARIANTS, 'rise')
+    k = ctrl.vector('k', [2.8, 1.3, 4.75])
+    beta = ctrl.vector('beta', [3.6, 1.5, 4.2])
+    alpha = ctrl.vector('alpha', [1.0, 1.0, 1.0])
+    d_value = ctrl.raw('d', 'auto')
+
+    reference = _reference(top.section('reference', {}))
+    if d_value == 'auto':
+        d, d_source = d_from_model(model, reference), 'sdu of the model input gain at eta_r(0)'
+    else:
+        d, d_source = Section({'d': d_value}, 'controller').vector('d'), 'scenario file'
+    if variant == 'd_identity':
+        d, d_source = (1.0, 1.0, 1.0), 'variant d_identity'
+    if variant == 'pid':
+        beta = (0.0, 0.0, 0.0)
+    try:
+        gains = RiseGains.create(k=k, beta=beta, alpha=alpha, d=d)
+    except GainError as exc:
+        raise ConfigError(f'controller: {exc}') from None
+    ctrl.finish()
+
+    noise, noise_config = _noise(top.section('noise', {}), reference, duration)
+    disturbance = _disturbance(top.section('disturbance', {}))
+    met = top.section('metrics', {})
+    window = met.number('window', 20.0, minimum=0.0, strict_minimum=True)
+    limit = met.number('divergence_limit_deg', 80.0, minimum=0.0, maximum=89.0, strict_minimum=True)
+    met.finish()
+    top.finish()
+    return Scenario(name=name, duration=duration, physics_rate=physics_rate, control_rate=control_rate,
+                    model=model, model_path=model_path, initial_state=initial_state, variant=variant, gains=gains,
+                    d_source=d_source, reference=reference, noise=noise, noise_config=noise_config,
+                    disturbance=disturbance, metrics_window=window, divergence_limit_deg=limit,
+                    source=data)
+
+
+def d_from_model(model, reference):
+    """D of the SDU decomposition of g at the reference's starting point (MODEL.md: diag(1, -1, -1))."""
+    eta_r, eta_r_dot = reference.evaluate(0.0)[:2]
+    try:
+        return tuple(sdu(model.input_gain(eta_r, eta_r_dot)).d_diagonal)
+    except SDUError as exc:
+        raise ConfigError(f"controller.d 'auto': the model's input gain g at eta_r(0) has no SDU "
+                          f'decomposition: {exc}') from None
+
+
+def _reference(sec):
+    shape = sec.choice('shape', ('sine', 'smooth_step', 'constant'), 'sine')
+    if shape == 'sine':
+        ref = SineReference(amplitude=np.array(sec.vector('amplitude_deg', [10.0, 15.0, 20.0])) * DEG,
+                            frequency=sec.number('frequency', 0.1, minimum=0.0, strict_minimum=True),
+                            phase=sec.number('phase', 0.0),
+                            offset=np.array(sec.vector('offset_deg', [0.0, 0.0, 0.0])) * DEG)
+    elif shape == 'smooth_step':
+        ref = SmoothStepReference(final=np.array(sec.vector('final_deg', [5.0, 5.0, 10.0])) * DEG,
+                                  start=sec.number('start', 1.0),
+                                  duration=sec.number('duration', 4.0, minimum=0.0, strict_minimum=True),
+                                  initial=np.array(sec.vector('initial_deg', [0.0, 0.0, 0.0])) * DEG)
+    else:
+        ref = ConstantReference(value=np.array(sec.vector('value_deg', [0.0, 0.0, 0.0])) * DEG)
+    sec.finish()
+    return ref
+
+
+def _noise(sec, reference, duration):
+    seed = sec.integer('seed', 1, minimum=0)
+    enabled = sec.raw('enabled', True)
+    if not isinstance(enabled, bool):
+        raise ConfigError(f"key 'noise.enabled': expected true or false, got {enabled!r}")
+    if not enabled:
+        sec.finish()
+        return SensorNoise(np.zeros(3), np.zeros(3), seed), {'enabled': False}
+    if sec.has('sigma_eta_deg') or sec.has('sigma_eta_dot_deg'):
+        if sec.has('snr_db'):
+            raise ConfigError("keys 'noise.snr_db' and 'noise.sigma_*_deg' exclude each other: give one")
+        s_eta = np.array(sec.vector('sigma_eta_deg', minimum=0.0)) * DEG
+        s_rate = np.array(sec.vector('sigma_eta_dot_deg', minimum=0.0)) * DEG
+        sec.finish()
+        return SensorNoise(s_eta, s_rate, seed), {'enabled': True, 'mode': 'sigma'}
+    snr = sec.number('snr_db', 50.0)
+    sec.finish()
+    rms_eta, rms_rate = reference.rms(duration)
+    return SensorNoise.from_snr(snr, rms_eta, rms_rate, seed), {'enabled': True, 'mode': 'snr', 'snr_db': snr}
+
+
+def _disturbance(sec):
+    frequency = sec.number('frequency', 10.0)
+    if sec.has('coefficients'):
+        if sec.has('seed'):
+            raise ConfigError("keys 'disturbance.seed' and 'disturbance.coefficients' exclude each other")
+        raw = sec.raw('coefficients')
+        if not isinstance(raw, list) or len(raw) != 3:
+            raise ConfigError(f"key 'disturbance.coefficients': expected 3 rows of 2 numbers, got {raw!r}")
+        rows = [Section({'row': r}, 'disturbance.coefficients').vector('row', length=2) for r in raw]
+        sec.finish()
+        return Disturbance(rows, frequency=frequency)
+    enabled = sec.raw('enabled', True)
+    if not isinstance(enabled, bool):
+        raise ConfigError(f"key 'disturbance.enabled': expected true or false, got {enabled!r}")
+    if not enabled:
+        sec.finish()
+        return Disturbance.none()
+    seed = sec.integer('seed', 7, minimum=0)
+    sec.finish()
+    if not math.isfinite(frequency):
+        raise ConfigError(f"key 'disturbance.frequency': expected a finite number, got {frequency!r}")
+    return Disturbance.from_seed(seed, frequency=frequency)

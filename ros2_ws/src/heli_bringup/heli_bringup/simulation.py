@@ -1,0 +1,58 @@
+"""The offline closed loop: the plant, the noise, the reference and the RISE law, without ROS.
+
+Per control tick k (time t_k = k Tc): measure the true state with noise, evaluate the reference, compute
+delta_k, hold it over `substeps` RK4 steps of the plant. The ROS lockstep mode performs exactly these
+operations in the same order across four nodes, so the two agree to rounding.
+"""
+
+import math
+import time
+
+import numpy as np
+
+from heli_control.rise import RiseController
+from heli_sim.plant import Plant
+
+from heli_bringup.trajectory import Trajectory
+
+
+def run_offline(scenario, progress=None):
+    """Simulate `scenario`; stops early at a divergence. Returns a Trajectory (meta: timing)."""
+    plant = Plant(scenario.model, scenario.disturbance, scenario.physics_rate, scenario.initial_state)
+    controller = RiseController(scenario.gains, scenario.control_period)
+    noise = scenario.noise
+    noise.reset()
+    n = scenario.control_ticks
+    substeps = scenario.substeps
+    limit = math.radians(scenario.divergence_limit_deg)
+    log = {name: np.full((n, 3), np.nan) for name in ('eta', 'eta_dot', 'eta_r', 'delta', 'eta_m', 'eta_dot_m')}
+    t_log = np.arange(n) / scenario.control_rate
+    divergence_time = None
+    started = time.perf_counter()
+    count = n
+    for k in range(n):
+        t = plant.t
+        eta, eta_dot = plant.eta, plant.eta_dot
+        eta_m, eta_dot_m = noise.apply(eta, eta_dot)
+        eta_r, eta_r_dot = scenario.reference.evaluate(t)[:2]
+        delta = controller.step(t, eta_m, eta_dot_m, eta_r, eta_r_dot).delta
+        log['eta'][k], log['eta_dot'][k], log['eta_r'][k] = eta, eta_dot, eta_r
+        log['delta'][k], log['eta_m'][k], log['eta_dot_m'][k] = delta, eta_m, eta_dot_m
+        for _ in range(substeps):
+            x = plant.step(delta)
+            if not (plant.is_finite() and abs(x[0]) < limit and abs(x[1]) < limit and abs(x[2]) < limit):
+                divergence_time = plant.t
+                break
+        if divergence_time is not None:
+            count = k + 1
+            break
+        if progress is not None and k % 5000 == 0:
+            progress(k / n)
+    wall = time.perf_counter() - started
+    simulated = count / scenario.control_rate
+    return Trajectory(t=t_log[:count], eta=log['eta'][:count], eta_dot=log['eta_dot'][:count],
+                      eta_r=log['eta_r'][:count], delta=log['delta'][:count],
+                      eta_measured=log['eta_m'][:count], eta_dot_measured=log['eta_dot_m'][:count],
+                      divergence_time=divergence_time,
+                      meta={'source': 'offline', 'wall_time_s': wall,
+                            'real_time_factor': simulated / wall if wall > 0 else None})

@@ -1,0 +1,100 @@
+"""reference_generator: publishes eta_r, eta_r_dot, eta_r_ddot at a fixed rate (thin shell over
+heli_control.reference).
+
+realtime: a timer at `rate`; t counts from the first tick (so the sine starts at zero whatever the
+clock's epoch). lockstep: acts on every /clock tick that is a multiple of its period, with t = the clock
+time, stamped exactly with that tick: the controller matches reference and measurement by stamp.
+"""
+
+import math
+import sys
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from heli_common import timeutil
+from heli_common.node_main import run_node
+from heli_common.params import ParameterSpec, declare_all, values
+from heli_common.topics import CLOCK, CLOCK_QOS, REFERENCE, STREAM_QOS, TIMING_MODES
+from heli_control.reference import ConstantReference, SineReference, SmoothStepReference
+from heli_msgs.msg import AttitudeReference
+
+_DEG = math.pi / 180.0
+
+PARAMETERS = [
+    ParameterSpec('timing_mode', 'lockstep', 'lockstep: one reference per /clock tick of the rate; '
+                  'realtime: a timer', choices=TIMING_MODES, read_only=True),
+    ParameterSpec('rate', 500.0, 'publication rate, Hz (lockstep: the control rate or a multiple of it)',
+                  0.1, 100000.0, read_only=True),
+    ParameterSpec('shape', 'sine', 'sine: offset + amplitude sin(frequency t + phase); smooth_step: C^3 '
+                  'step from initial to final over [start, start + step_duration]; constant: value',
+                  choices=('sine', 'smooth_step', 'constant'), read_only=True),
+    ParameterSpec('amplitude', [10 * _DEG, 15 * _DEG, 20 * _DEG], 'sine amplitude per axis, rad',
+                  -3.2, 3.2, length=3, read_only=True),
+    ParameterSpec('frequency', 0.1, 'sine angular frequency, rad/s', 1.0e-6, 1000.0, read_only=True),
+    ParameterSpec('phase', 0.0, 'sine phase, rad', -100.0, 100.0, read_only=True),
+    ParameterSpec('offset', [0.0, 0.0, 0.0], 'sine offset per axis, rad', -3.2, 3.2, length=3, read_only=True),
+    ParameterSpec('initial', [0.0, 0.0, 0.0], 'smooth_step start value, rad', -3.2, 3.2, length=3,
+                  read_only=True),
+    ParameterSpec('final', [5 * _DEG, 5 * _DEG, 10 * _DEG], 'smooth_step end value, rad', -3.2, 3.2,
+                  length=3, read_only=True),
+    ParameterSpec('start', 1.0, 'smooth_step start time, s', -1.0e6, 1.0e6, read_only=True),
+    ParameterSpec('step_duration', 4.0, 'smooth_step blend duration, s', 1.0e-3, 1.0e6, read_only=True),
+    ParameterSpec('value', [0.0, 0.0, 0.0], 'constant reference, rad', -3.2, 3.2, length=3, read_only=True),
+]
+
+
+def reference_from_parameters(p):
+    if p['shape'] == 'sine':
+        return SineReference(p['amplitude'], p['frequency'], p['phase'], p['offset'])
+    if p['shape'] == 'smooth_step':
+        return SmoothStepReference(p['final'], p['start'], p['step_duration'], p['initial'])
+    return ConstantReference(p['value'])
+
+
+class ReferenceGeneratorNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('reference_generator', **kwargs)
+        self._specs = declare_all(self, PARAMETERS)
+        p = values(self, self._specs)
+        self.reference = reference_from_parameters(p)
+        self.period_ns = timeutil.period_ns(p['rate'])
+        self.pub = self.create_publisher(AttitudeReference, REFERENCE, STREAM_QOS)
+        self.published = 0
+        self._origin_ns = None
+        self._last_ns = None
+        if p['timing_mode'] == 'lockstep':
+            self.create_subscription(ClockMsg, CLOCK, self._on_clock, CLOCK_QOS)
+        else:
+            self.create_timer(1.0 / p['rate'], self._on_timer)
+        self.get_logger().info(f"{p['timing_mode']}: {self.reference.describe()} at {p['rate']:g} Hz")
+
+    def _publish(self, stamp_ns, t):
+        eta_r, eta_r_dot, eta_r_ddot, _ = self.reference.evaluate(t)
+        msg = AttitudeReference()
+        msg.header.stamp = timeutil.to_msg(stamp_ns)
+        msg.eta_r = eta_r.tolist()
+        msg.eta_r_dot = eta_r_dot.tolist()
+        msg.eta_r_ddot = eta_r_ddot.tolist()
+        self.pub.publish(msg)
+        self.published += 1
+
+    def _on_clock(self, msg):
+        ns = timeutil.from_msg(msg.clock)
+        # A repeated tick (the plant's retransmit) is answered again: the controller may have missed it.
+        if ns % self.period_ns == 0:
+            self._publish(ns, timeutil.to_seconds(ns))
+
+    def _on_timer(self):
+        now = self.get_clock().now().nanoseconds
+        if self._origin_ns is None:
+            self._origin_ns = now
+        self._publish(now, timeutil.to_seconds(now - self._origin_ns))
+
+
+def main(args=None):
+    return run_node(ReferenceGeneratorNode, 'reference_generator', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

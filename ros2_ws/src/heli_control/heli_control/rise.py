@@ -1,0 +1,151 @@
+"""The RISE-type attitude law on the actual servo inputs (paper eqs. 14-17, 24, 25; MODEL.md section 4).
+
+    e1 = eta_r - eta,   e2 = e1_dot + e1
+    delta = D K [ e2(t) - e2(t0) + alpha int_t0^t e2 ] + D Pi,   Pi_dot = beta Sgn(e2),  Pi(t0) = 0
+
+Discrete form at control period Tc (forward Euler), evaluated once per control tick k:
+
+    delta_k = D K (e2_k - e2_0 + alpha I_k) + D Pi_k;   I_(k+1) = I_k + e2_k Tc;   Pi_(k+1) = Pi_k + beta sgn(e2_k) Tc
+
+The law needs the measured eta, eta_dot and the reference eta_r, eta_r_dot only; D (the sign matrix of the
+SDU decomposition of the input gain) is its only model knowledge. No ROS import: nodes and the offline
+simulation feed this class.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+AXES = ('roll', 'pitch', 'yaw')
+# Condition (44) of the paper: lambda_min(alpha) >= 1/2.
+ALPHA_MIN = 0.5
+
+
+class GainError(ValueError):
+    """A controller gain breaks its rule; the message names the gain, the axis and the value."""
+
+
+def _as_vec3(value, name):
+    try:
+        arr = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise GainError(f'{name}: expected 3 numbers, got {value!r}') from None
+    if arr.shape != (3,):
+        raise GainError(f'{name}: expected 3 numbers (roll, pitch, yaw), got {value!r}')
+    for i, v in enumerate(arr):
+        if not math.isfinite(v):
+            raise GainError(f'{name}[{i}] ({AXES[i]}): expected a finite number, got {v!r}')
+    return arr
+
+
+@dataclass(frozen=True)
+class RiseGains:
+    """Diagonal gains K, beta, alpha and the sign matrix D (diagonal entries).
+
+    Rules: K_i > 0; beta_i >= 0 (beta = 0 switches the RISE term off: the PID of the same linear gains,
+    kept for comparison); alpha_i >= 1/2 (condition (44)); D_i in {+1, -1}.
+    """
+
+    k: np.ndarray
+    beta: np.ndarray
+    alpha: np.ndarray
+    d: np.ndarray
+
+    @classmethod
+    def create(cls, k, beta, alpha, d):
+        k = _as_vec3(k, 'K')
+        beta = _as_vec3(beta, 'beta')
+        alpha = _as_vec3(alpha, 'alpha')
+        d = _as_vec3(d, 'D')
+        for i in range(3):
+            if not k[i] > 0:
+                raise GainError(f'K[{i}] ({AXES[i]}): must be > 0, got {k[i]!r}')
+            if not beta[i] >= 0:
+                raise GainError(f'beta[{i}] ({AXES[i]}): must be >= 0, got {beta[i]!r}')
+            if not alpha[i] >= ALPHA_MIN:
+                raise GainError(f'alpha[{i}] ({AXES[i]}): must be >= 0.5 (condition (44) of the paper), '
+                                f'got {alpha[i]!r}')
+            if d[i] not in (1.0, -1.0):
+                raise GainError(f'D[{i}] ({AXES[i]}): must be +1 or -1, got {d[i]!r}')
+        for arr in (k, beta, alpha, d):
+            arr.setflags(write=False)
+        return cls(k=k, beta=beta, alpha=alpha, d=d)
+
+    @classmethod
+    def published(cls, d=(1.0, -1.0, -1.0)):
+        """The paper's gains, alpha = I, K = diag(2.8, 1.3, 4.75), beta = diag(3.6, 1.5, 4.2)."""
+        return cls.create(k=(2.8, 1.3, 4.75), beta=(3.6, 1.5, 4.2), alpha=(1.0, 1.0, 1.0), d=d)
+
+    def replace(self, **changes):
+        values = {'k': self.k, 'beta': self.beta, 'alpha': self.alpha, 'd': self.d}
+        values.update(changes)
+        return RiseGains.create(**values)
+
+    def describe(self):
+        return {'k': self.k.tolist(), 'beta': self.beta.tolist(), 'alpha': self.alpha.tolist(),
+                'd': self.d.tolist()}
+
+
+@dataclass
+class RiseStep:
+    """What one control tick computed (the controller's internal state after that tick's output)."""
+
+    tick: int
+    t: float
+    t0: float
+    e1: np.ndarray
+    e2: np.ndarray
+    e2_initial: np.ndarray
+    integral_e2: np.ndarray   # I_k, the integral used in this tick's output
+    pi: np.ndarray            # Pi_k, used in this tick's output
+    delta: np.ndarray
+    gains: RiseGains
+
+
+class RiseController:
+    """Discrete RISE/SDU law. `step` is called once per control tick with fresh measurements.
+
+    Gains set with `set_gains` take effect together at the next tick and keep the integrators (a gain
+    change is not a reset). `reset()` makes the next tick the new t0: e2(t0), the integral of e2 and Pi
+    restart from there.
+    """
+
+    def __init__(self, gains: RiseGains, period: float):
+        if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
+            raise GainError(f'control period: must be a positive finite number of seconds, got {period!r}')
+        self.period = float(period)
+        self.gains = gains
+        self.reset()
+
+    def set_gains(self, gains: RiseGains):
+        self.gains = gains
+
+    def reset(self):
+        self.tick = 0
+        self.t0 = None
+        self._e2_initial = np.zeros(3)
+        self._integral = np.zeros(3)
+        self._pi = np.zeros(3)
+
+    @property
+    def active_since(self):
+        return self.t0
+
+    def step(self, t, eta, eta_dot, eta_r, eta_r_dot) -> RiseStep:
+        g = self.gains
+        e1 = np.asarray(eta_r, float) - np.asarray(eta, float)
+        e2 = (np.asarray(eta_r_dot, float) - np.asarray(eta_dot, float)) + e1
+        if self.t0 is None:
+            self.t0 = float(t)
+            self._e2_initial = e2.copy()
+        integral = self._integral
+        pi = self._pi
+        delta = g.d * (g.k * (e2 - self._e2_initial + g.alpha * integral)) + g.d * pi
+        out = RiseStep(tick=self.tick, t=float(t), t0=self.t0, e1=e1, e2=e2, e2_initial=self._e2_initial,
+                       integral_e2=integral, pi=pi, delta=delta, gains=g)
+        # Forward Euler updates for the next tick (new arrays: `out` keeps this tick's values).
+        self._integral = integral + e2 * self.period
+        self._pi = pi + g.beta * np.sign(e2) * self.period
+        self.tick += 1
+        return out

@@ -1,0 +1,28 @@
+"""Topic and service names (relative, so that a namespace or a remap places the whole stack) and QoS.
+
+QoS choices, one per stream:
+- state, reference, servo command, controller state: RELIABLE, KEEP_LAST 10, VOLATILE. Reliable because
+  the lockstep mode must not lose a sample (a lost one stalls the loop until the retransmit) and the
+  regression replay compares every command; depth 10 absorbs scheduling jitter at 500 Hz-1 kHz in real
+  time without queueing stale data for long; volatile because a late joiner wants the current sample,
+  not history.
+- /clock: RELIABLE, KEEP_LAST 10 from the plant; rclpy's time source subscribes BEST_EFFORT depth 1,
+  which is compatible, and lockstep peers that act on every tick subscribe RELIABLE.
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+TRUE_STATE = 'true_state'            # heli_msgs/AttitudeState, plant -> noise injection (and recorders)
+MEASURED_STATE = 'measured_state'    # heli_msgs/AttitudeState, noise injection -> controller
+REFERENCE = 'reference'              # heli_msgs/AttitudeReference, reference generator -> controller
+SERVO_COMMAND = 'servo_command'      # heli_msgs/ServoCommand, controller -> plant
+CONTROLLER_STATE = 'rise_state'      # heli_msgs/RiseControllerState, controller -> recorders
+CLOCK = '/clock'                     # rosgraph_msgs/Clock, plant -> everyone in lockstep
+RESET_SERVICE = '~/reset'            # std_srvs/Trigger on the controller: restart t0
+
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+TIMING_MODES = ('lockstep', 'realtime')

@@ -1,0 +1,219 @@
+"""Attitude dynamics of the small-scale helicopter (paper eqs. 1, 3, 6, 8; ../shared/MODEL.md section 2).
+
+    eta_ddot = M(eta)^-1 [ S_h(eta)^-T (A C_delta delta + B) - C(eta, eta_dot) eta_dot - G(eta) - f_d(t) ]
+
+`HelicopterModel` holds the constants and the modelling choices of a model YAML file. It offers the
+matrices as numpy arrays (for analysis and tests) and a scalar fast path `acceleration()` used by the
+integrator, which runs 4000 times per simulated second and so avoids numpy's per-call overhead.
+No ROS import.
+"""
+
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping
+
+MODELS_DIR = Path(__file__).resolve().parent.parent / 'config' / 'models'
+
+# Modelling choices (MODEL.md, "Where this page departs from the print"); the first value is the spec's.
+ROTOR_SPEED_SOURCES = ('constant', 'yaw_rate')
+A33_FORMS = ('c15', 'c15_rotor_speed_squared')
+M22_FORMS = ('cos_squared', 'cos')
+C_DELTA_FORMS = ('derived', 'printed')
+
+
+@dataclass(frozen=True)
+class ModelParameters:
+    c0: float
+    c1: float
+    c2: float
+    c3: float
+    c4: float
+    c5: float
+    c6: float
+    c7: float
+    c8: float
+    c9: float
+    c10: float
+    c11: float
+    c12: float
+    c13: float
+    c14: float
+    c15: float
+    A_lon: float
+    A_b: float
+    B_a: float
+    B_lat: float
+    K_ped: float
+    # Printed by the paper but entering no equation; kept so that a model file can carry them.
+    A_lat: float
+    B_lon: float
+    # Main-rotor speed W, rad/s (the symbol the paper prints as psi_dot inside A and B).
+    rotor_speed: float
+    rotor_speed_source: str
+    a33: str
+    m22: str
+    c_delta: str
+    name: str = 'unnamed'
+
+
+_NUMERIC = [f.name for f in fields(ModelParameters)
+            if f.name not in ('rotor_speed_source', 'a33', 'm22', 'c_delta', 'name')]
+
+
+def parameters_from_mapping(data, where='model'):
+    """Validate a model mapping (as read from YAML); every key is required, unknown keys refused."""
+    section = Section(data, '')
+    values = {}
+    for key in _NUMERIC:
+        values[key] = section.number(key)
+    if values['rotor_speed'] < 0.0:
+        raise ConfigError(f"{where}: key 'rotor_speed': must be >= 0, got {values['rotor_speed']!r}")
+    values['rotor_speed_source'] = section.choice('rotor_speed_source', ROTOR_SPEED_SOURCES)
+    values['a33'] = section.choice('a33', A33_FORMS)
+    values['m22'] = section.choice('m22', M22_FORMS)
+    values['c_delta'] = section.choice('c_delta', C_DELTA_FORMS)
+    values['name'] = section.string('name', where)
+    try:
+        section.finish()
+    except ConfigError as exc:
+        raise ConfigError(f'{where}: {exc}') from None
+    return ModelParameters(**values)
+
+
+def resolve_model_path(name_or_path):
+    """A model given by name ('default', 'paper_literal') or by the path of a YAML file."""
+    candidate = Path(name_or_path)
+    if candidate.suffix in ('.yaml', '.yml') or candidate.exists():
+        return candidate
+    named = MODELS_DIR / f'{name_or_path}.yaml'
+    if not named.exists():
+        known = ', '.join(sorted(p.stem for p in MODELS_DIR.glob('*.yaml')))
+        raise ConfigError(f"model {name_or_path!r}: no such model file (known models: {known})")
+    return named
+
+
+def load_model(name_or_path='default'):
+    path = resolve_model_path(name_or_path)
+    data = load_yaml_mapping(path)
+    data.setdefault('name', path.stem)
+    return HelicopterModel(parameters_from_mapping(data, where=str(path)))
+
+
+class HelicopterModel:
+    """The plant of MODEL.md section 2 for one set of parameters."""
+
+    def __init__(self, params: ModelParameters):
+        self.p = params
+        p = params
+        den = 1.0 + p.A_b * p.B_a
+        if p.c_delta == 'derived':
+            # Solving eq. (5) for (a, b): the spec's reading of eq. (7).
+            rows = [[-p.A_lon, p.A_b * p.B_lat, 0.0],
+                    [p.B_a * p.A_lon, p.B_lat, 0.0],
+                    [0.0, 0.0, p.K_ped * den]]
+        else:
+            # Eq. (7) as printed: row 2 swapped; the dropped entry of row 3 read as the zero it must be.
+            rows = [[-p.A_lon, p.A_b * p.B_lat, 0.0],
+                    [p.B_lat, p.B_a * p.A_lon, 0.0],
+                    [0.0, 0.0, p.K_ped * den]]
+        self.c_delta = np.array(rows) / den
+        self._cd = [list(map(float, r)) for r in self.c_delta]
+
+    @property
+    def name(self):
+        return self.p.name
+
+    # ----- matrices (numpy), for analysis and tests -----
+
+    def rotor_speed(self, eta_dot):
+        return float(eta_dot[2]) if self.p.rotor_speed_source == 'yaw_rate' else self.p.rotor_speed
+
+    def inertia(self, eta):
+        p = self.p
+        c = math.cos(p.c3 * eta[2])
+        m22 = p.c1 + p.c2 * (c * c if p.m22 == 'cos_squared' else c)
+        return np.array([[p.c0, 0.0, 0.0], [0.0, m22, p.c4], [0.0, p.c4, p.c5]])
+
+    def coriolis(self, eta, eta_dot):
+        p = self.p
+        s = p.c6 * math.sin(2.0 * p.c3 * eta[2])
+        return np.array([[0.0, 0.0, 0.0],
+                         [0.0, s * eta_dot[2], s * eta_dot[1]],
+                         [0.0, -s * eta_dot[1], 0.0]])
+
+    def gravity(self, eta):
+        return np.array([self.p.c7 * math.cos(eta[0]), 0.0, 0.0])
+
+    @staticmethod
+    def s_h_inverse(eta):
+        """Inverse of the rate transformation of eq. (4)."""
+        sp, cp = math.sin(eta[0]), math.cos(eta[0])
+        st, ct = math.sin(eta[1]), math.cos(eta[1])
+        return np.array([[1.0, 0.0, -st], [0.0, cp, sp * ct], [0.0, -sp, cp * ct]])
+
+    def rotor_matrices(self, eta_dot):
+        """A and B of eq. (3)/(6) at the rotor speed in use."""
+        p = self.p
+        w = self.rotor_speed(eta_dot)
+        a33 = p.c15 if p.a33 == 'c15' else p.c15 * w * w
+        a = np.array([[p.c8 * w * w, 0.0, 0.0],
+                      [0.0, p.c11 * w * w, 0.0],
+                      [p.c12 * w + p.c13, 0.0, a33]])
+        b = np.array([p.c9 * w + p.c10, 0.0, p.c14 * w * w + p.c15])
+        return a, b
+
+    def input_gain(self, eta, eta_dot=(0.0, 0.0, 0.0)):
+        """g = M^-1 S_h^-T A C_delta (eq. 10)."""
+        a, _ = self.rotor_matrices(eta_dot)
+        return np.linalg.solve(self.inertia(eta), self.s_h_inverse(eta).T @ a @ self.c_delta)
+
+    def drift(self, eta, eta_dot, f_d):
+        """h = M^-1 (S_h^-T B - C eta_dot - G - f_d) (eq. 9)."""
+        _, b = self.rotor_matrices(eta_dot)
+        eta_dot = np.asarray(eta_dot, dtype=float)
+        rhs = self.s_h_inverse(eta).T @ b - self.coriolis(eta, eta_dot) @ eta_dot \
+            - self.gravity(eta) - np.asarray(f_d, dtype=float)
+        return np.linalg.solve(self.inertia(eta), rhs)
+
+    def acceleration_np(self, eta, eta_dot, delta, f_d):
+        """eta_ddot = h + g delta (eq. 8), with numpy; the reference for the scalar fast path."""
+        return self.drift(eta, eta_dot, f_d) + self.input_gain(eta, eta_dot) @ np.asarray(delta, float)
+
+    # ----- scalar fast path -----
+
+    def acceleration(self, phi, theta, psi, dphi, dtheta, dpsi, d_lon, d_lat, d_ped, f1, f2, f3):
+        """eta_ddot as three floats; identical in value to `acceleration_np`."""
+        p = self.p
+        cd = self._cd
+        w = dpsi if p.rotor_speed_source == 'yaw_rate' else p.rotor_speed
+        w2 = w * w
+        # Flapping angles and tail thrust, v_c = C_delta delta.
+        v1 = cd[0][0] * d_lon + cd[0][1] * d_lat
+        v2 = cd[1][0] * d_lon + cd[1][1] * d_lat
+        v3 = cd[2][2] * d_ped
+        a33 = p.c15 if p.a33 == 'c15' else p.c15 * w2
+        # Body torques A v_c + B.
+        u1 = p.c8 * w2 * v1 + p.c9 * w + p.c10
+        u2 = p.c11 * w2 * v2
+        u3 = (p.c12 * w + p.c13) * v1 + a33 * v3 + p.c14 * w2 + p.c15
+        sp, cp = math.sin(phi), math.cos(phi)
+        st, ct = math.sin(theta), math.cos(theta)
+        # S_h^-T u: the transpose of [[1, 0, -st], [0, cp, sp ct], [0, -sp, cp ct]].
+        t1 = u1
+        t2 = cp * u2 - sp * u3
+        t3 = -st * u1 + sp * ct * u2 + cp * ct * u3
+        c3psi = math.cos(p.c3 * psi)
+        s = p.c6 * math.sin(2.0 * p.c3 * psi)
+        m22 = p.c1 + p.c2 * (c3psi * c3psi if p.m22 == 'cos_squared' else c3psi)
+        r1 = t1 - p.c7 * cp - f1
+        r2 = t2 - (s * dpsi * dtheta + s * dtheta * dpsi) - f2
+        r3 = t3 + s * dtheta * dtheta - f3
+        # M = [[c0, 0, 0], [0, m22, c4], [0, c4, c5]]: the roll axis decouples; invert the 2x2 block.
+        det = m22 * p.c5 - p.c4 * p.c4
+        return (r1 / p.c0,
+                (p.c5 * r2 - p.c4 * r3) / det,
+                (m22 * r3 - p.c4 * r2) / det)

@@ -1,0 +1,57 @@
+"""Additive sensor noise on the measured attitude and rates (MODEL.md section 6). No ROS import.
+
+Zero-mean white Gaussian, independent per channel, seeded. With a signal-to-noise ratio SNR (dB) the
+standard deviation of each channel is `sigma_i = rms_i * 10^(-SNR/20)`, `rms_i` the RMS of the reference
+on that channel (for the paper's sine, A_i/sqrt(2) on angles and 0.1 A_i/sqrt(2) on rates).
+"""
+
+import numpy as np
+
+
+def sigma_from_snr(rms, snr_db):
+    """Noise standard deviation giving `snr_db` against a signal of RMS `rms` (array-like)."""
+    rms = np.asarray(rms, dtype=float)
+    if not np.isfinite(snr_db):
+        raise ValueError(f'snr_db: expected a finite number, got {snr_db!r}')
+    if np.any(rms < 0) or not np.all(np.isfinite(rms)):
+        raise ValueError(f'rms: expected finite non-negative values, got {rms.tolist()}')
+    return rms * 10.0 ** (-snr_db / 20.0)
+
+
+class SensorNoise:
+    """Draws one noise sample per measurement: 3 angle channels then 3 rate channels, in that order.
+
+    The draw order is part of the contract: the offline simulation and the ROS noise node use the same
+    seed and order, so that a lockstep run reproduces an offline run exactly.
+    """
+
+    def __init__(self, sigma_eta, sigma_eta_dot, seed=0):
+        self.sigma = np.concatenate([np.asarray(sigma_eta, float), np.asarray(sigma_eta_dot, float)])
+        if self.sigma.shape != (6,):
+            raise ValueError(f'noise sigma: expected 3 angle and 3 rate values, got {self.sigma.tolist()}')
+        if not np.all(np.isfinite(self.sigma)) or np.any(self.sigma < 0):
+            raise ValueError(f'noise sigma: expected finite non-negative values, got {self.sigma.tolist()}')
+        self.seed = seed
+        self.reset()
+
+    @classmethod
+    def from_snr(cls, snr_db, rms_eta, rms_eta_dot, seed=0):
+        return cls(sigma_from_snr(rms_eta, snr_db), sigma_from_snr(rms_eta_dot, snr_db), seed)
+
+    @classmethod
+    def off(cls):
+        return cls(np.zeros(3), np.zeros(3))
+
+    def reset(self):
+        self._rng = np.random.default_rng(self.seed)
+
+    def sample(self):
+        """One noise vector (6,): [eta noise (rad), eta_dot noise (rad/s)]."""
+        return self._rng.standard_normal(6) * self.sigma
+
+    def apply(self, eta, eta_dot):
+        n = self.sample()
+        return np.asarray(eta, float) + n[:3], np.asarray(eta_dot, float) + n[3:]
+
+    def describe(self):
+        return {'seed': self.seed, 'sigma_eta': self.sigma[:3].tolist(), 'sigma_eta_dot': self.sigma[3:].tolist()}

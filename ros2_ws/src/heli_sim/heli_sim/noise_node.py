@@ -1,0 +1,89 @@
+"""sensor_noise: turns the plant's true state into the measured state (MODEL.md section 6).
+
+Adds zero-mean white Gaussian noise to eta and eta_dot, independent per channel, seeded, and keeps the
+stamp and tick of the true state. The noise level is given as an SNR against the reference's RMS per
+channel, or as explicit standard deviations. One draw of 6 numbers per new tick, in the order of
+heli_sim.noise.SensorNoise: a retransmitted tick gets the same measurement again, not a new draw, which
+keeps lockstep runs identical to the offline simulation.
+"""
+
+import math
+import sys
+
+import numpy as np
+import rclpy
+from rclpy.node import Node
+
+from heli_common.node_main import run_node
+from heli_common.params import ParameterSpec, declare_all, values
+from heli_common.topics import MEASURED_STATE, STREAM_QOS, TRUE_STATE
+from heli_msgs.msg import AttitudeState
+from heli_sim.noise import SensorNoise
+
+_SINE_RMS = [math.radians(a) / math.sqrt(2.0) for a in (10.0, 15.0, 20.0)]
+
+PARAMETERS = [
+    ParameterSpec('noise_mode', 'snr', "snr: sigma from snr_db and the signal RMS; sigma: sigma_eta and "
+                  "sigma_eta_dot as given; off: pass the true state through", choices=('snr', 'sigma', 'off'),
+                  read_only=True),
+    ParameterSpec('snr_db', 50.0, 'signal-to-noise ratio per channel, dB', -40.0, 200.0, read_only=True),
+    ParameterSpec('signal_rms_eta', _SINE_RMS, 'RMS of the reference angle per channel, rad (default: the '
+                  "paper's sine, A/sqrt(2))", 0.0, 10.0, length=3, read_only=True),
+    ParameterSpec('signal_rms_eta_dot', [0.1 * v for v in _SINE_RMS], 'RMS of the reference rate per '
+                  'channel, rad/s', 0.0, 100.0, length=3, read_only=True),
+    ParameterSpec('sigma_eta', [0.0, 0.0, 0.0], 'noise_mode sigma: angle noise standard deviation, rad',
+                  0.0, 10.0, length=3, read_only=True),
+    ParameterSpec('sigma_eta_dot', [0.0, 0.0, 0.0], 'noise_mode sigma: rate noise standard deviation, rad/s',
+                  0.0, 100.0, length=3, read_only=True),
+    ParameterSpec('seed', 1, 'seed of the noise generator', 0, 2 ** 31 - 1, read_only=True),
+    ParameterSpec('drop_fraction', 0.0, 'fraction of measurements deliberately not forwarded (fault '
+                  'injection: message loss)', 0.0, 1.0, read_only=True),
+    ParameterSpec('drop_seed', 0, 'seed of the message-loss draw', 0, 2 ** 31 - 1, read_only=True),
+]
+
+
+class SensorNoiseNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('sensor_noise', **kwargs)
+        self._specs = declare_all(self, PARAMETERS)
+        p = values(self, self._specs)
+        if p['noise_mode'] == 'snr':
+            self.noise = SensorNoise.from_snr(p['snr_db'], p['signal_rms_eta'], p['signal_rms_eta_dot'], p['seed'])
+        elif p['noise_mode'] == 'sigma':
+            self.noise = SensorNoise(p['sigma_eta'], p['sigma_eta_dot'], p['seed'])
+        else:
+            self.noise = SensorNoise(np.zeros(3), np.zeros(3), p['seed'])
+        self.drop_fraction = p['drop_fraction']
+        self._drop_rng = np.random.default_rng(p['drop_seed'])
+        self._last = None            # (tick, stamp, measured message) of the newest tick
+        self.forwarded = 0
+        self.dropped = 0
+        self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, STREAM_QOS)
+        self.create_subscription(AttitudeState, TRUE_STATE, self._on_true_state, STREAM_QOS)
+        self.get_logger().info(f"noise {p['noise_mode']}: {self.noise.describe()}")
+
+    def _on_true_state(self, msg):
+        key = (msg.tick, msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if self._last is not None and self._last[0] == key:
+            if self._last[1] is not None:
+                self.pub.publish(self._last[1])   # retransmitted tick: same measurement, no new draw
+            return
+        out = AttitudeState(header=msg.header, tick=msg.tick, status=msg.status)
+        eta, eta_dot = self.noise.apply(msg.eta, msg.eta_dot)
+        out.eta = eta.tolist()
+        out.eta_dot = eta_dot.tolist()
+        if self.drop_fraction > 0.0 and self._drop_rng.random() < self.drop_fraction:
+            self.dropped += 1
+            self._last = (key, None)
+            return
+        self._last = (key, out)
+        self.forwarded += 1
+        self.pub.publish(out)
+
+
+def main(args=None):
+    return run_node(SensorNoiseNode, 'sensor_noise', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

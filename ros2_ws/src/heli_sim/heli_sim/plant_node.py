@@ -1,0 +1,220 @@
+"""plant_simulator: the helicopter model as a ROS 2 node (a thin shell over heli_sim.plant.Plant).
+
+Integrates the model with RK4 at `physics_rate`, holding the latest servo command between updates
+(zero-order hold), and publishes the true attitude/rate state at `state_rate`.
+
+timing_mode 'realtime': a wall-clock (or sim-clock, with use_sim_time) timer runs the physics steps.
+timing_mode 'lockstep': the plant owns /clock. It publishes /clock and the state of tick k, then waits
+for the servo command computed from that tick's measurement (ServoCommand.measurement_tick == k) before
+integrating to tick k+1. Nothing else paces the loop, so a lockstep run is deterministic and as fast as
+the stack can compute. A steady-clock timer republishes tick k if nothing answers it (start-up, before
+DDS discovery has matched every peer).
+"""
+
+import math
+import sys
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from heli_common import timeutil
+from heli_common.node_main import run_node
+from heli_common.params import ParameterSpec, declare_all, values
+from heli_common.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, STREAM_QOS, TIMING_MODES, TRUE_STATE
+from heli_msgs.msg import AttitudeState, ServoCommand
+from heli_sim.disturbance import Disturbance
+from heli_sim.model import load_model
+from heli_sim.plant import Plant
+
+PARAMETERS = [
+    ParameterSpec('timing_mode', 'lockstep', 'lockstep: the plant owns /clock and waits for each command; '
+                  'realtime: wall-clock timers', choices=TIMING_MODES, read_only=True),
+    ParameterSpec('physics_rate', 1000.0, 'RK4 integration rate, Hz', 1.0, 100000.0, read_only=True),
+    ParameterSpec('state_rate', 500.0, 'rate of the published true state, Hz; physics_rate must be an '
+                  'integer multiple of it. In lockstep this is the control tick rate.', 1.0, 100000.0,
+                  read_only=True),
+    ParameterSpec('model', 'default', "model name in heli_sim/config/models or the path of a model YAML",
+                  read_only=True),
+    ParameterSpec('disturbance_seed', 7, 'seed of the f_d coefficients drawn from (0, 1]; -1: no '
+                  'disturbance; ignored when disturbance_coefficients is given', -1, 2 ** 31 - 1, read_only=True),
+    ParameterSpec('disturbance_coefficients', [0.0], 'explicit f_d coefficients [d11, d12, d21, d22, d31, '
+                  'd32], N m; [0.0] (one value): use disturbance_seed', read_only=True),
+    ParameterSpec('disturbance_frequency', 10.0, 'f_d sine frequency, rad/s', 0.0, 1.0e4, read_only=True),
+    ParameterSpec('initial_state', [0.0] * 6, 'initial [phi, theta, psi] rad and rates rad/s', length=6,
+                  read_only=True),
+    ParameterSpec('duration', 0.0, 'simulated seconds after which the plant stops advancing; 0: forever',
+                  0.0, 1.0e7, read_only=True),
+    ParameterSpec('attitude_limit', math.radians(80.0), '|phi|, |theta| or |psi| beyond this (rad), or a '
+                  'non-finite state, is a crash: the plant stops integrating', 0.01, 1.56),
+    ParameterSpec('lockstep_retransmit_period', 0.2, 'lockstep: wall seconds without an answer before '
+                  'tick k is published again', 0.001, 60.0),
+    ParameterSpec('frame_id', 'world', 'frame_id of the published states', read_only=True),
+]
+
+
+class PlantSimulatorNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__('plant_simulator', **kwargs)
+        self._specs = declare_all(self, PARAMETERS)
+        p = values(self, self._specs)
+        ratio = p['physics_rate'] / p['state_rate']
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(f"parameter physics_rate ({p['physics_rate']:g}) must be an integer multiple of "
+                             f"state_rate ({p['state_rate']:g})")
+        self.substeps = int(round(ratio))
+        self.lockstep = p['timing_mode'] == 'lockstep'
+        self.attitude_limit = p['attitude_limit']
+        self.frame_id = p['frame_id']
+        coeffs = p['disturbance_coefficients']
+        if len(coeffs) == 6:
+            disturbance = Disturbance([coeffs[0:2], coeffs[2:4], coeffs[4:6]], p['disturbance_frequency'])
+        elif len(coeffs) == 1 and p['disturbance_seed'] >= 0:
+            disturbance = Disturbance.from_seed(p['disturbance_seed'], p['disturbance_frequency'])
+        elif len(coeffs) == 1:
+            disturbance = Disturbance.none()
+        else:
+            raise ValueError(f'parameter disturbance_coefficients: expected 6 values (or [0.0]), got {coeffs!r}')
+        self.plant = Plant(load_model(p['model']), disturbance, p['physics_rate'], p['initial_state'])
+        self.state_period_ns = timeutil.period_ns(p['state_rate'])
+        self.end_tick = int(round(p['duration'] * p['state_rate'])) if p['duration'] > 0 else None
+
+        self.command = (0.0, 0.0, 0.0)   # neutral until the first command arrives
+        self.command_stamp_ns = None
+        self.control_tick = 0            # index of the published state, in state periods
+        self.crashed = False
+        self.crash_time = None
+        self.done = False
+        self.refused_commands = 0
+        self.stale_commands = 0
+        self.state_listeners = []        # in-process observers (the one-process harness)
+        self.done_listeners = []         # called once when the run completes or crashes
+
+        self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, STREAM_QOS)
+        self.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command, STREAM_QOS)
+        if self.lockstep:
+            self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
+            self._answered_tick = -1
+            self._last_seen_tick = None
+            self.create_timer(p['lockstep_retransmit_period'], self._retransmit,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        else:
+            self.create_timer(1.0 / p['physics_rate'], self._physics_tick)
+        self.get_logger().info(
+            f"{p['timing_mode']}: model '{self.plant.model.name}', RK4 at {p['physics_rate']:g} Hz, "
+            f"state at {p['state_rate']:g} Hz, disturbance {disturbance.describe()}")
+
+    # ----- common -----
+
+    def _state_msg(self, stamp_ns):
+        msg = AttitudeState()
+        msg.header.stamp = timeutil.to_msg(stamp_ns)
+        msg.header.frame_id = self.frame_id
+        x = self.plant.x
+        msg.eta = [x[0], x[1], x[2]]
+        msg.eta_dot = [x[3], x[4], x[5]]
+        msg.tick = self.control_tick
+        msg.status = AttitudeState.STATUS_CRASHED if self.crashed else AttitudeState.STATUS_OK
+        return msg
+
+    def _publish_state(self, stamp_ns):
+        msg = self._state_msg(stamp_ns)
+        if self.lockstep:
+            self.clock_pub.publish(ClockMsg(clock=msg.header.stamp))
+        self.state_pub.publish(msg)
+        for listener in self.state_listeners:
+            listener(msg)
+
+    def _valid_command(self, msg):
+        values_ = (msg.delta_lon, msg.delta_lat, msg.delta_ped)
+        if not all(math.isfinite(v) for v in values_):
+            self.refused_commands += 1
+            self.get_logger().warn(f'refused a non-finite servo command {values_}', throttle_duration_sec=1.0)
+            return None
+        return values_
+
+    def _integrate(self, substeps):
+        """Advance `substeps` physics steps with the held command; False once crashed."""
+        limit = self.attitude_limit
+        for _ in range(substeps):
+            x = self.plant.step(self.command)
+            if not (self.plant.is_finite() and abs(x[0]) < limit and abs(x[1]) < limit and abs(x[2]) < limit):
+                self.crashed = True
+                self.crash_time = self.plant.t
+                self.get_logger().error(
+                    f'crash at t = {self.plant.t:.4f} s: state {tuple(round(v, 4) for v in x)} beyond the '
+                    f'attitude limit {self.attitude_limit:.4f} rad or not finite; integration stopped')
+                return False
+        return True
+
+    # ----- lockstep -----
+
+    def start(self):
+        """Publish the initial state (tick 0); the retransmit timer would do it too, later."""
+        if self.lockstep and self.control_tick == 0 and self._last_seen_tick is None:
+            self._publish_tick()
+
+    def _publish_tick(self):
+        self._last_seen_tick = self.control_tick
+        if self.crashed:
+            self._publish_state(int(round(self.crash_time * timeutil.NS_PER_S)))
+        else:
+            self._publish_state(self.control_tick * self.state_period_ns)
+
+    def _retransmit(self):
+        if self.done or self.crashed and self._last_seen_tick is not None:
+            return
+        if self._last_seen_tick == self.control_tick:
+            self.get_logger().debug(f'lockstep: no answer for tick {self.control_tick}; publishing it again')
+        self._publish_tick()
+
+    def _on_command(self, msg):
+        command = self._valid_command(msg)
+        if command is None:
+            return
+        if not self.lockstep:
+            self.command = command
+            self.command_stamp_ns = timeutil.from_msg(msg.header.stamp)
+            return
+        if self.done or self.crashed or msg.measurement_tick != self.control_tick:
+            self.stale_commands += 1   # a retransmitted answer for a tick already advanced
+            return
+        self.command = command
+        self.command_stamp_ns = timeutil.from_msg(msg.header.stamp)
+        ok = self._integrate(self.substeps)
+        if ok:
+            self.control_tick += 1
+        self._publish_tick()
+        if not ok or (self.end_tick is not None and self.control_tick >= self.end_tick):
+            self._finish()
+
+    def _finish(self):
+        self.done = True
+        self.get_logger().info(f'run complete at tick {self.control_tick} '
+                               f'(t = {self.plant.t:.3f} s{", crashed" if self.crashed else ""})')
+        for listener in self.done_listeners:
+            listener()
+
+    # ----- real time -----
+
+    def _physics_tick(self):
+        if self.crashed or self.done:
+            return
+        if not self._integrate(1):
+            self._publish_state(self.get_clock().now().nanoseconds)
+            self._finish()
+            return
+        if self.plant.tick % self.substeps == 0:
+            self.control_tick += 1
+            self._publish_state(self.get_clock().now().nanoseconds)
+            if self.end_tick is not None and self.control_tick >= self.end_tick:
+                self._finish()
+
+
+def main(args=None):
+    return run_node(PlantSimulatorNode, 'plant_simulator', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
