@@ -39,6 +39,9 @@ setup(
         'console_scripts': [
             # ---- executables of heli_bringup: add 'name = heli_bringup.module:main' lines here ----
             'heli_check_install = heli_bringup.check_install:main',
+            'heli_offline = heli_bringup.offline:main',
+            'heli_run = heli_bringup.run:main',
+            'heli_launch = heli_bringup.launcher:main',
             # ---- end of executables ----
         ],
     },

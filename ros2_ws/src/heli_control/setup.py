@@ -38,6 +38,8 @@ setup(
     entry_points={
         'console_scripts': [
             # ---- executables of heli_control: add 'name = heli_control.module:main' lines here ----
+            'reference_generator = heli_control.reference_node:main',
+            'rise_controller = heli_control.rise_controller_node:main',
             # ---- end of executables ----
         ],
     },

@@ -38,6 +38,8 @@ setup(
     entry_points={
         'console_scripts': [
             # ---- executables of heli_sim: add 'name = heli_sim.module:main' lines here ----
+            'plant_simulator = heli_sim.plant_node:main',
+            'sensor_noise = heli_sim.noise_node:main',
             # ---- end of executables ----
         ],
     },

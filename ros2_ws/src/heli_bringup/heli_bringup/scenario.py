@@ -117,7 +117,10 @@ def scenario_from_mapping(data, default_name='scenario'):
                           f"'control_rate' ({control_rate:g}): the plant takes whole steps between ticks")
     model_name = top.string('model', 'default')
     model = load_model(model_name)
-    model_path = str(resolve_model_path(model_name).resolve())
+    # A shipped model stays a name (portable parameter files); a user's file becomes an absolute path,
+    # so that nodes started from another directory find it.
+    model_path = model_name if model_name == model.name and '/' not in model_name and not model_name.endswith(
+        ('.yaml', '.yml')) else str(resolve_model_path(model_name).resolve())
     initial_state = np.array(top.vector('initial_state', [0.0] * 6, length=6))
 
     ctrl = top.section('controller', {})

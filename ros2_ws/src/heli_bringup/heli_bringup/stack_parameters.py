@@ -59,3 +59,21 @@ def stack_parameters(scenario, timing='lockstep', duration=None):
 def as_ros_parameter_file(parameters):
     """The mapping as a ROS 2 parameter YAML document ({node: {ros__parameters: {...}}})."""
     return {node: {'ros__parameters': values} for node, values in parameters.items()}
+
+
+def main(argv=None):
+    """Print the ROS parameter file of a scenario: python -m heli_bringup.stack_parameters [scenario] [timing]."""
+    import sys
+
+    import yaml
+
+    from heli_bringup.scenario import load_scenario
+    argv = sys.argv[1:] if argv is None else argv
+    scenario = load_scenario(argv[0] if argv else 'paper')
+    timing = argv[1] if len(argv) > 1 else 'realtime'
+    doc = as_ros_parameter_file(stack_parameters(scenario, timing, 0.0 if timing == 'realtime' else None))
+    sys.stdout.write(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=110))
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,130 @@
+"""heli_launch: start the four nodes of the stack as separate processes (what `ros2 launch heli_bringup
+heli_stack.launch.py` does on a full ROS 2 install; `launch` is not installable from PyPI).
+
+Each node runs its installed executable lib/<package>/<executable> with `--ros-args --params-file`, the
+parameters generated from a scenario (the same mapping as the one-process harness) or given as a file.
+Ctrl-C or SIGTERM stops every child with SIGINT, then SIGTERM, then SIGKILL after a grace period.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+from heli_bringup.run_outputs import CliParser, guarded
+from heli_bringup.scenario import load_scenario
+from heli_bringup.stack_parameters import as_ros_parameter_file, stack_parameters
+
+# (package, executable, node name), in start order: the plant last, so that its first lockstep tick
+# finds its peers already subscribed.
+EXECUTABLES = (
+    ('heli_sim', 'sensor_noise', 'sensor_noise'),
+    ('heli_control', 'reference_generator', 'reference_generator'),
+    ('heli_control', 'rise_controller', 'rise_controller'),
+    ('heli_sim', 'plant_simulator', 'plant_simulator'),
+)
+
+
+def executable_path(package, executable):
+    from ament_index_python.packages import get_package_prefix
+    path = Path(get_package_prefix(package)) / 'lib' / package / executable
+    if not path.exists():
+        raise ValueError(f'executable {package}/{executable} not found at {path}: build the workspace '
+                         f'(scripts/setup.sh)')
+    return path
+
+
+def write_parameter_file(parameters, directory):
+    path = Path(directory) / 'heli_stack_parameters.yaml'
+    path.write_text(yaml.safe_dump(as_ros_parameter_file(parameters), sort_keys=False))
+    return path
+
+
+class ProcessGroup:
+    """Child processes started together and stopped together."""
+
+    def __init__(self):
+        self.children = []
+
+    def start(self, name, argv, env=None, log_dir=None):
+        out = open(Path(log_dir) / f'{name}.log', 'w') if log_dir else None
+        proc = subprocess.Popen(argv, env=env, stdout=out or None, stderr=subprocess.STDOUT if out else None)
+        self.children.append((name, proc, out))
+        return proc
+
+    def poll_failed(self):
+        return [(name, proc.returncode) for name, proc, _ in self.children if proc.poll() not in (None, 0)]
+
+    def stop(self, grace=5.0):
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+            alive = [(n, p) for n, p, _ in self.children if p.poll() is None]
+            if not alive:
+                break
+            for _, proc in alive:
+                proc.send_signal(sig)
+            deadline = time.monotonic() + grace
+            while time.monotonic() < deadline and any(p.poll() is None for _, p in alive):
+                time.sleep(0.05)
+        for _, _, out in self.children:
+            if out:
+                out.close()
+        return {name: proc.returncode for name, proc, _ in self.children}
+
+
+def launch(parameter_file, env=None, log_dir=None, executables=EXECUTABLES):
+    group = ProcessGroup()
+    for package, executable, name in executables:
+        argv = [str(executable_path(package, executable)), '--ros-args', '--params-file', str(parameter_file)]
+        group.start(name, argv, env=env, log_dir=log_dir)
+    return group
+
+
+@guarded
+def main(argv=None):
+    parser = CliParser(prog='heli_launch', description=__doc__)
+    parser.add_argument('scenario', nargs='?', default='paper', help='scenario name or YAML path')
+    parser.add_argument('--timing', choices=('lockstep', 'realtime'), default='realtime')
+    parser.add_argument('--params-file', help='use this ROS parameter file instead of one made from the scenario')
+    parser.add_argument('--duration', type=float, help='stop after this many seconds (wall clock); '
+                        'default: run until Ctrl-C')
+    parser.add_argument('--log-dir', help='write each node\'s output to <log-dir>/<node>.log')
+    args = parser.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix='heli_launch_') as tmp:
+        if args.params_file:
+            parameter_file = Path(args.params_file)
+            if not parameter_file.exists():
+                raise ValueError(f'--params-file {parameter_file}: no such file')
+        else:
+            scenario = load_scenario(args.scenario)
+            sim_duration = 0.0 if args.timing == 'realtime' else scenario.duration
+            parameter_file = write_parameter_file(stack_parameters(scenario, args.timing, sim_duration), tmp)
+        if args.log_dir:
+            os.makedirs(args.log_dir, exist_ok=True)
+        stopping = []
+        signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
+        group = launch(parameter_file, log_dir=args.log_dir)
+        print(f'heli_launch: started {", ".join(n for _, _, n in EXECUTABLES)} ({args.timing}); Ctrl-C stops',
+              file=sys.stderr)
+        deadline = None if args.duration is None else time.monotonic() + args.duration
+        try:
+            while not stopping and (deadline is None or time.monotonic() < deadline):
+                failed = group.poll_failed()
+                if failed:
+                    print(f'heli_launch: {failed[0][0]} exited with status {failed[0][1]}; stopping the stack',
+                          file=sys.stderr)
+                    break
+                time.sleep(0.1)
+        except KeyboardInterrupt:
+            pass
+        codes = group.stop()
+    print('heli_launch: stopped; exit status ' + ', '.join(f'{n} {c}' for n, c in codes.items()), file=sys.stderr)
+    return 0 if all(c in (0, -signal.SIGINT) for c in codes.values()) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,276 @@
+"""The discrete RISE/SDU law (MODEL.md section 4): hand-computed ticks, reset, gain changes, gain rules."""
+
+import math
+
+import numpy as np
+import pytest
+
+from heli_control.rise import GainError, RiseController, RiseGains
+
+TC = 0.01
+# Constant errors: eta = eta_dot = 0, so e1 = eta_r and e2 = eta_r_dot + eta_r.
+ETA_R = np.array([0.1, 0.2, -0.3])
+ETA_R_DOT = np.array([0.01, -0.5, 0.02])
+E2 = np.array([0.11, -0.3, -0.28])          # signs (+, -, -)
+ZERO = np.zeros(3)
+
+
+def simple_gains():
+    return RiseGains.create(k=(2.0, 3.0, 4.0), beta=(1.0, 1.0, 1.0), alpha=(1.0, 1.0, 1.0), d=(1.0, -1.0, -1.0))
+
+
+def test_first_three_ticks_by_hand():
+    ctrl = RiseController(simple_gains(), TC)
+    steps = [ctrl.step(k * TC, ZERO, ZERO, ETA_R, ETA_R_DOT) for k in range(3)]
+
+    # Tick 0: delta_0 = D K (e2_0 - e2_0 + alpha * 0) + D * 0 = 0 exactly.
+    assert steps[0].delta.tolist() == [0.0, 0.0, 0.0]
+    # Tick 1: I_1 = e2 Tc, Pi_1 = beta sgn(e2) Tc:
+    #   roll   +1 * 2 * 0.11 * 0.01 + 1 * (+1) * 0.01 = 0.0122
+    #   pitch  -1 * 3 * -0.3 * 0.01 - 1 * (-1) * 0.01 = 0.019
+    #   yaw    -1 * 4 * -0.28 * 0.01 - 1 * (-1) * 0.01 = 0.0212
+    assert steps[1].delta.tolist() == pytest.approx([0.0122, 0.019, 0.0212], rel=1e-15)
+    # Tick 2: twice the integrals.
+    assert steps[2].delta.tolist() == pytest.approx([0.0244, 0.038, 0.0424], rel=1e-15)
+
+    for k, st in enumerate(steps):
+        assert st.tick == k
+        assert st.t == k * TC
+        assert st.t0 == 0.0
+        assert st.e1.tolist() == pytest.approx(ETA_R.tolist(), rel=1e-15)
+        assert st.e2.tolist() == pytest.approx(E2.tolist(), rel=1e-15)
+        assert st.e2_initial.tolist() == pytest.approx(E2.tolist(), rel=1e-15)
+        assert st.integral_e2.tolist() == pytest.approx((k * TC * E2).tolist(), rel=1e-15, abs=0)
+        assert st.pi.tolist() == pytest.approx((k * TC * np.array([1.0, -1.0, -1.0])).tolist(), rel=1e-15,
+                                               abs=0)
+
+
+def _law_from_the_spec(gains, period, e2_sequence):
+    """delta_k = D K (e2_k - e2_0 + alpha I_k) + D Pi_k; I_(k+1) = I_k + e2_k Tc; Pi_(k+1) = Pi_k + beta sgn(e2_k) Tc."""
+    out = []
+    integral = [0.0, 0.0, 0.0]
+    pi = [0.0, 0.0, 0.0]
+    e2_0 = e2_sequence[0]
+    for e2 in e2_sequence:
+        delta = []
+        for i in range(3):
+            delta.append(gains.d[i] * gains.k[i] * (e2[i] - e2_0[i] + gains.alpha[i] * integral[i])
+                         + gains.d[i] * pi[i])
+        out.append(delta)
+        for i in range(3):
+            integral[i] += e2[i] * period
+            value = float(e2[i])
+            sgn = (value > 0) - (value < 0)
+            pi[i] += gains.beta[i] * sgn * period
+    return np.array(out)
+
+
+def test_varying_errors_and_distinct_gains_follow_the_discrete_law():
+    gains = RiseGains.create(k=(2.0, 3.0, 4.0), beta=(0.5, 2.0, 3.0), alpha=(1.5, 0.5, 2.0), d=(-1.0, 1.0, -1.0))
+    period = 0.004
+    rng = np.random.default_rng(3)
+    n = 40
+    eta = rng.normal(0.0, 0.2, (n, 3))
+    eta_dot = rng.normal(0.0, 0.5, (n, 3))
+    eta_r = rng.normal(0.0, 0.2, (n, 3))
+    eta_r_dot = rng.normal(0.0, 0.5, (n, 3))
+    e2 = (eta_r_dot - eta_dot) + (eta_r - eta)
+    ctrl = RiseController(gains, period)
+    got = np.array([ctrl.step(k * period, eta[k], eta_dot[k], eta_r[k], eta_r_dot[k]).delta for k in range(n)])
+    expected = _law_from_the_spec(gains, period, e2)
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-15)
+    # The law must actually depend on each term: the sequence is far from trivial.
+    assert np.min(np.abs(got[1:])) > 0.0
+
+
+def test_sign_of_zero_error_leaves_pi_unchanged():
+    gains = RiseGains.create(k=(1.0, 1.0, 1.0), beta=(5.0, 5.0, 5.0), alpha=(1.0, 1.0, 1.0), d=(1.0, 1.0, 1.0))
+    ctrl = RiseController(gains, TC)
+    eta_r = np.array([0.0, 0.1, -0.1])
+    for k in range(3):
+        st = ctrl.step(k * TC, ZERO, ZERO, eta_r, ZERO)
+    assert st.pi.tolist() == pytest.approx([0.0, 2 * 5.0 * TC, -2 * 5.0 * TC], rel=1e-15)
+
+
+def test_t0_is_the_first_tick_time():
+    ctrl = RiseController(simple_gains(), TC)
+    assert ctrl.active_since is None
+    ctrl.step(3.5, ZERO, ZERO, ETA_R, ETA_R_DOT)
+    st = ctrl.step(3.51, ZERO, ZERO, ETA_R, ETA_R_DOT)
+    assert ctrl.active_since == 3.5
+    assert st.t0 == 3.5
+    assert st.t == 3.51
+
+
+def test_reset_restarts_t0_and_the_integrators():
+    ctrl = RiseController(simple_gains(), TC)
+    for k in range(5):
+        ctrl.step(k * TC, ZERO, ZERO, ETA_R, ETA_R_DOT)
+    ctrl.reset()
+    assert ctrl.active_since is None
+    # A different constant error after the reset: e2(t0) is taken again, integrals restart from zero.
+    eta_r = np.array([-0.2, 0.05, 0.1])
+    e2 = eta_r  # eta_r_dot = 0
+    st0 = ctrl.step(7.0, ZERO, ZERO, eta_r, ZERO)
+    assert st0.tick == 0
+    assert st0.t0 == 7.0
+    assert st0.delta.tolist() == [0.0, 0.0, 0.0]
+    assert st0.integral_e2.tolist() == [0.0, 0.0, 0.0]
+    assert st0.pi.tolist() == [0.0, 0.0, 0.0]
+    assert st0.e2_initial.tolist() == pytest.approx(e2.tolist(), rel=1e-15)
+    st1 = ctrl.step(7.01, ZERO, ZERO, eta_r, ZERO)
+    # delta_1 = D K alpha e2 Tc + D beta sgn(e2) Tc with the new e2:
+    #   roll   2 * -0.2 * 0.01 + (-1) * 0.01 = -0.014
+    #   pitch  -(3 * 0.05 * 0.01) - (+1) * 0.01 = -0.0115
+    #   yaw    -(4 * 0.1 * 0.01) - (+1) * 0.01 = -0.014
+    assert st1.delta.tolist() == pytest.approx([-0.014, -0.0115, -0.014], rel=1e-14)
+    assert st1.t0 == 7.0
+
+
+def test_set_gains_keeps_integrators_and_takes_effect_at_the_next_step():
+    first = simple_gains()
+    second = RiseGains.create(k=(1.0, 5.0, 0.5), beta=(2.0, 0.0, 3.0), alpha=(2.0, 1.0, 0.5), d=(-1.0, -1.0, 1.0))
+    ctrl = RiseController(first, TC)
+    for k in range(2):
+        ctrl.step(k * TC, ZERO, ZERO, ETA_R, ETA_R_DOT)
+    ctrl.set_gains(second)
+    st = ctrl.step(2 * TC, ZERO, ZERO, ETA_R, ETA_R_DOT)
+    sgn = np.sign(E2)
+    # Integrators carried over from the first gains: I_2 = 2 e2 Tc, Pi_2 = 2 beta_first sgn Tc.
+    integral = 2 * TC * E2
+    pi = 2 * TC * first.beta * sgn
+    np.testing.assert_allclose(st.integral_e2, integral, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(st.pi, pi, rtol=1e-15, atol=0)
+    assert st.t0 == 0.0
+    assert st.gains is second
+    expected = second.d * second.k * second.alpha * integral + second.d * pi
+    np.testing.assert_allclose(st.delta, expected, rtol=1e-14)
+    # The next Pi update uses the new beta (beta_pitch = 0: Pi_pitch stops growing).
+    st3 = ctrl.step(3 * TC, ZERO, ZERO, ETA_R, ETA_R_DOT)
+    np.testing.assert_allclose(st3.pi, pi + second.beta * sgn * TC, rtol=1e-15, atol=0)
+    assert st3.pi[1] == st.pi[1]
+
+
+def test_step_outputs_are_not_mutated_by_later_ticks():
+    ctrl = RiseController(simple_gains(), TC)
+    st1 = None
+    for k in range(3):
+        st = ctrl.step(k * TC, ZERO, ZERO, ETA_R, ETA_R_DOT)
+        if k == 1:
+            st1 = st
+            saved = (st.integral_e2.copy(), st.pi.copy(), st.delta.copy())
+    np.testing.assert_array_equal(st1.integral_e2, saved[0])
+    np.testing.assert_array_equal(st1.pi, saved[1])
+    np.testing.assert_array_equal(st1.delta, saved[2])
+
+
+# ----- gains -----
+
+def _message(**kwargs):
+    values = dict(k=(2.8, 1.3, 4.75), beta=(3.6, 1.5, 4.2), alpha=(1.0, 1.0, 1.0), d=(1.0, -1.0, -1.0))
+    values.update(kwargs)
+    with pytest.raises(GainError) as info:
+        RiseGains.create(**values)
+    return str(info.value)
+
+
+def test_gain_error_k_zero():
+    msg = _message(k=(2.8, 0.0, 4.75))
+    assert 'K[1]' in msg and 'pitch' in msg and '0' in msg.split('got')[-1] and '> 0' in msg
+
+
+@pytest.mark.parametrize('kwargs', [
+    {'k': (2.8, 0.0, 4.75)}, {'beta': (-0.1, 1.5, 4.2)}, {'alpha': (1.0, 1.0, 0.4)},
+    {'d': (0.5, -1.0, -1.0)}, {'k': (math.nan, 1.3, 4.75)}])
+def test_gain_error_messages_show_plain_numbers(kwargs):
+    # The message is for a user (it reaches the command line through the scenario loader): the value
+    # must read as a number, not as a numpy repr such as 'np.float64(0.0)'.
+    msg = _message(**kwargs)
+    assert 'np.' not in msg, msg
+
+
+def test_gain_error_k_negative():
+    msg = _message(k=(-1.0, 1.3, 4.75))
+    assert 'K[0]' in msg and 'roll' in msg and '-1' in msg and '> 0' in msg
+
+
+def test_gain_error_alpha_below_condition_44():
+    msg = _message(alpha=(1.0, 1.0, 0.4))
+    assert 'alpha[2]' in msg and 'yaw' in msg and '0.5' in msg and '(44)' in msg and '0.4' in msg
+
+
+def test_alpha_exactly_one_half_is_allowed():
+    gains = RiseGains.create(k=(1, 1, 1), beta=(1, 1, 1), alpha=(0.5, 0.5, 0.5), d=(1, 1, 1))
+    assert gains.alpha.tolist() == [0.5, 0.5, 0.5]
+
+
+def test_gain_error_beta_negative():
+    msg = _message(beta=(-0.1, 1.5, 4.2))
+    assert 'beta[0]' in msg and 'roll' in msg and '-0.1' in msg
+
+
+@pytest.mark.parametrize('d', [(0.5, -1.0, -1.0), (1.0, 0.0, -1.0), (1.0, -1.0, 2.0)])
+def test_gain_error_d_not_a_sign(d):
+    msg = _message(d=d)
+    assert 'D[' in msg and '+1 or -1' in msg
+
+
+@pytest.mark.parametrize('name, index', [('k', 0), ('beta', 1), ('alpha', 2), ('d', 1)])
+@pytest.mark.parametrize('bad', [math.nan, math.inf])
+def test_gain_error_non_finite(name, index, bad):
+    vec = {'k': [2.8, 1.3, 4.75], 'beta': [3.6, 1.5, 4.2], 'alpha': [1.0, 1.0, 1.0], 'd': [1.0, -1.0, -1.0]}[name]
+    vec[index] = bad
+    msg = _message(**{name: vec})
+    assert 'finite' in msg
+    assert f'[{index}]' in msg
+
+
+@pytest.mark.parametrize('value', [(1.0, 2.0), (1.0, 2.0, 3.0, 4.0), 'abc', None, [[1.0, 2.0], [3.0]]])
+def test_gain_error_wrong_length(value):
+    msg = _message(k=value)
+    assert '3 numbers' in msg and msg.startswith('K')
+
+
+def test_beta_zero_is_allowed_pid():
+    gains = RiseGains.published().replace(beta=(0.0, 0.0, 0.0))
+    assert gains.beta.tolist() == [0.0, 0.0, 0.0]
+    # With beta = 0 the law is a PID on e2: Pi stays zero.
+    ctrl = RiseController(gains, TC)
+    for k in range(4):
+        st = ctrl.step(k * TC, ZERO, ZERO, ETA_R, ETA_R_DOT)
+    assert st.pi.tolist() == [0.0, 0.0, 0.0]
+    expected = gains.d * gains.k * gains.alpha * (3 * TC * E2)
+    np.testing.assert_allclose(st.delta, expected, rtol=1e-14)
+
+
+def test_published_gains():
+    g = RiseGains.published()
+    assert g.k.tolist() == [2.8, 1.3, 4.75]
+    assert g.beta.tolist() == [3.6, 1.5, 4.2]
+    assert g.alpha.tolist() == [1.0, 1.0, 1.0]
+    assert g.d.tolist() == [1.0, -1.0, -1.0]
+    assert RiseGains.published(d=(1, 1, 1)).d.tolist() == [1.0, 1.0, 1.0]
+    assert g.describe() == {'k': [2.8, 1.3, 4.75], 'beta': [3.6, 1.5, 4.2], 'alpha': [1.0, 1.0, 1.0],
+                            'd': [1.0, -1.0, -1.0]}
+
+
+def test_gains_are_read_only_and_replace_validates():
+    g = RiseGains.published()
+    with pytest.raises(ValueError):
+        g.k[0] = 100.0
+    assert g.k[0] == 2.8
+    h = g.replace(k=(1.0, 2.0, 3.0))
+    assert h.k.tolist() == [1.0, 2.0, 3.0] and h.beta.tolist() == g.beta.tolist()
+    assert g.k.tolist() == [2.8, 1.3, 4.75]
+    with pytest.raises(GainError, match=r'alpha\[0\]'):
+        g.replace(alpha=(0.1, 1.0, 1.0))
+
+
+def test_gain_error_is_a_value_error():
+    assert issubclass(GainError, ValueError)
+
+
+@pytest.mark.parametrize('period', [0.0, -0.01, math.nan, math.inf, '0.01', None])
+def test_bad_control_period(period):
+    with pytest.raises(GainError, match='control period'):
+        RiseController(simple_gains(), period)
