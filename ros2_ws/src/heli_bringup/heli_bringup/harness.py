@@ -138,9 +138,11 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
     if timing == 'realtime' and len(traj.t):
         traj.meta['clock_start_s'] = float(traj.t[0])
         traj.t = traj.t - traj.t[0]   # stamps are clock times; figures and windows want time since start
-    if timing == 'lockstep' and len(traj.t) > stack.plant.control_tick:
+    # Ticks whose command the plant applied: every completed tick, plus the one it crashed in (as offline).
+    applied = stack.plant.control_tick + (1 if stack.plant.crashed else 0)
+    if timing == 'lockstep' and len(traj.t) > applied:
         # The controller also answers the final published state; the run ends before it is applied.
-        traj = traj.window(end=traj.t[stack.plant.control_tick - 1]) if stack.plant.control_tick else traj
+        traj = traj.window(end=traj.t[applied - 1]) if applied else traj
     simulated = len(traj.t) / scenario.control_rate
     traj.meta['real_time_factor'] = simulated / wall if wall > 0 else None
     return traj

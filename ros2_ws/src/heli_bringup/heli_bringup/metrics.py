@@ -73,7 +73,11 @@ def summary_lines(metrics):
     lines = []
     if metrics['diverged']:
         lines.append(f"DIVERGED at t = {metrics['divergence_time_s']:.3f} s")
-    lines.append(f"steady state over the last {metrics['window_s']:g} s of {metrics['simulated_s']:.3f} s:")
+    if metrics['window_start_s'] > 0:
+        lines.append(f"steady state over the last {metrics['window_s']:g} s of {metrics['simulated_s']:.3f} s:")
+    else:
+        lines.append(f"over the whole run of {metrics['simulated_s']:.3f} s (shorter than the "
+                     f"{metrics['window_s']:g} s steady-state window):")
     for axis in AXES:
         a = metrics['axes'][axis]
         rms = 'n/a' if a['rms_e1_deg'] is None else f"{a['rms_e1_deg']:.5f}"

@@ -34,7 +34,7 @@ def main(argv=None):
     doc = write_run_outputs(traj, scenario, out_dir, units=args.units, figures=not args.no_figures)
     print(f"ROS 2 {args.timing} run ({args.executor} executor): {traj.meta['wall_time_s']:.2f} s wall, "
           f"{traj.meta['real_time_factor']:.2f}x real time")
-    report(doc, out_dir)
+    report(doc, out_dir, figures=not args.no_figures)
     return 0
 
 

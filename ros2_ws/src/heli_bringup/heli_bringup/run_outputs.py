@@ -79,10 +79,12 @@ def git_revision():
         return 'unknown'
 
 
-def report(doc, out_dir, stream=sys.stdout):
+def report(doc, out_dir, figures=True, stream=None):
+    stream = sys.stdout if stream is None else stream
     for line in summary_lines(doc['metrics']):
         print(line, file=stream)
-    print(f'outputs in {out_dir}/ (metrics.json, trajectory.npz, fig1-3 PNG)', file=stream)
+    what = 'metrics.json, trajectory.npz' + (', fig1-3 PNG' if figures else '')
+    print(f'outputs in {out_dir}/ ({what})', file=stream)
 
 
 def fail(message, code=2):

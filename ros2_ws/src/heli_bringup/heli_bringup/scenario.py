@@ -131,12 +131,12 @@ def scenario_from_mapping(data, default_name='scenario'):
     d_value = ctrl.raw('d', 'auto')
 
     reference = _reference(top.section('reference', {}))
-    if d_value == 'auto':
+    if variant == 'd_identity':
+        d, d_source = (1.0, 1.0, 1.0), 'variant d_identity'
+    elif d_value == 'auto':
         d, d_source = d_from_model(model, reference), 'sdu of the model input gain at eta_r(0)'
     else:
         d, d_source = Section({'d': d_value}, 'controller').vector('d'), 'scenario file'
-    if variant == 'd_identity':
-        d, d_source = (1.0, 1.0, 1.0), 'variant d_identity'
     if variant == 'pid':
         beta = (0.0, 0.0, 0.0)
     try:
@@ -193,7 +193,7 @@ def _noise(sec, reference, duration):
     if not isinstance(enabled, bool):
         raise ConfigError(f"key 'noise.enabled': expected true or false, got {enabled!r}")
     if not enabled:
-        sec.finish()
+        sec.ignore_rest()   # the other keys keep their values for when noise is switched on again
         return SensorNoise(np.zeros(3), np.zeros(3), seed), {'enabled': False}
     if sec.has('sigma_eta_deg') or sec.has('sigma_eta_dot_deg'):
         if sec.has('snr_db'):
@@ -223,7 +223,7 @@ def _disturbance(sec):
     if not isinstance(enabled, bool):
         raise ConfigError(f"key 'disturbance.enabled': expected true or false, got {enabled!r}")
     if not enabled:
-        sec.finish()
+        sec.ignore_rest()
         return Disturbance.none()
     seed = sec.integer('seed', 7, minimum=0)
     sec.finish()

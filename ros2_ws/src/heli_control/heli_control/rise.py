@@ -35,7 +35,7 @@ def _as_vec3(value, name):
         raise GainError(f'{name}: expected 3 numbers (roll, pitch, yaw), got {value!r}')
     for i, v in enumerate(arr):
         if not math.isfinite(v):
-            raise GainError(f'{name}[{i}] ({AXES[i]}): expected a finite number, got {v!r}')
+            raise GainError(f'{name}[{i}] ({AXES[i]}): expected a finite number, got {float(v)!r}')
     return arr
 
 
@@ -60,14 +60,14 @@ class RiseGains:
         d = _as_vec3(d, 'D')
         for i in range(3):
             if not k[i] > 0:
-                raise GainError(f'K[{i}] ({AXES[i]}): must be > 0, got {k[i]!r}')
+                raise GainError(f'K[{i}] ({AXES[i]}): must be > 0, got {float(k[i])!r}')
             if not beta[i] >= 0:
-                raise GainError(f'beta[{i}] ({AXES[i]}): must be >= 0, got {beta[i]!r}')
+                raise GainError(f'beta[{i}] ({AXES[i]}): must be >= 0, got {float(beta[i])!r}')
             if not alpha[i] >= ALPHA_MIN:
                 raise GainError(f'alpha[{i}] ({AXES[i]}): must be >= 0.5 (condition (44) of the paper), '
-                                f'got {alpha[i]!r}')
+                                f'got {float(alpha[i])!r}')
             if d[i] not in (1.0, -1.0):
-                raise GainError(f'D[{i}] ({AXES[i]}): must be +1 or -1, got {d[i]!r}')
+                raise GainError(f'D[{i}] ({AXES[i]}): must be +1 or -1, got {float(d[i])!r}')
         for arr in (k, beta, alpha, d):
             arr.setflags(write=False)
         return cls(k=k, beta=beta, alpha=alpha, d=d)

@@ -12,6 +12,7 @@ S D U = L |Lambda| L^T D D L^-T D U0 = L |Lambda| D U0 = L Lambda U0 = g.
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solve_triangular
 
 
 class SDUError(ValueError):
@@ -68,7 +69,8 @@ def sdu(g, rtol=1e-10):
     d = np.diag(np.sign(pivots))
     s = lower @ np.diag(np.abs(pivots)) @ lower.T
     s = 0.5 * (s + s.T)  # exact symmetry despite rounding
-    u = d @ np.linalg.inv(lower).T @ d @ upper0
+    # L^-T U0 by back substitution (L^T is unit upper triangular): more accurate than forming inv(L).
+    u = d @ solve_triangular(lower.T, d @ upper0, lower=False, unit_diagonal=True)
     return SDU(s=s, d=d, u=u, pivots=pivots)
 
 

@@ -46,7 +46,10 @@ def test_first_three_ticks_by_hand():
 
 
 def _law_from_the_spec(gains, period, e2_sequence):
-    """delta_k = D K (e2_k - e2_0 + alpha I_k) + D Pi_k; I_(k+1) = I_k + e2_k Tc; Pi_(k+1) = Pi_k + beta sgn(e2_k) Tc."""
+    """MODEL.md section 4, written out per axis:
+
+    delta_k = D K (e2_k - e2_0 + alpha I_k) + D Pi_k;  I_(k+1) = I_k + e2_k Tc;  Pi_(k+1) = Pi_k + beta sgn(e2_k) Tc
+    """
     out = []
     integral = [0.0, 0.0, 0.0]
     pi = [0.0, 0.0, 0.0]
@@ -179,14 +182,13 @@ def test_gain_error_k_zero():
     assert 'K[1]' in msg and 'pitch' in msg and '0' in msg.split('got')[-1] and '> 0' in msg
 
 
-@pytest.mark.parametrize('kwargs', [
-    {'k': (2.8, 0.0, 4.75)}, {'beta': (-0.1, 1.5, 4.2)}, {'alpha': (1.0, 1.0, 0.4)},
-    {'d': (0.5, -1.0, -1.0)}, {'k': (math.nan, 1.3, 4.75)}])
-def test_gain_error_messages_show_plain_numbers(kwargs):
+def test_gain_error_messages_show_plain_numbers():
     # The message is for a user (it reaches the command line through the scenario loader): the value
     # must read as a number, not as a numpy repr such as 'np.float64(0.0)'.
-    msg = _message(**kwargs)
-    assert 'np.' not in msg, msg
+    cases = [{'k': (2.8, 0.0, 4.75)}, {'beta': (-0.1, 1.5, 4.2)}, {'alpha': (1.0, 1.0, 0.4)},
+             {'d': (0.5, -1.0, -1.0)}, {'k': (math.nan, 1.3, 4.75)}]
+    messages = [_message(**kwargs) for kwargs in cases]
+    assert [m for m in messages if 'np.' in m] == []
 
 
 def test_gain_error_k_negative():

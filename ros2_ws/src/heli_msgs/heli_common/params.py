@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass, field
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 
 
 @dataclass
@@ -70,11 +71,26 @@ def declare_all(node, specs):
     """Declare every spec on the node; values given at start-up are checked too (a bad start-up value
     is refused by raising, before the node does anything)."""
     for spec in specs:
-        node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        try:
+            node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        except ParameterException as exc:
+            # rclpy refuses an out-of-range or wrongly typed start-up value itself (descriptor range,
+            # static typing): the same one-line reason as our own rule, not a traceback.
+            raise ValueError(f'node {node.get_name()}: parameter {_startup_refusal(node, spec, exc)}') from None
         reason = spec.check(node.get_parameter(spec.name).value)
         if reason is not None:
             raise ValueError(f'node {node.get_name()}: parameter {reason}')
     return {spec.name: spec for spec in specs}
+
+
+def _startup_refusal(node, spec, exc):
+    override = getattr(node, '_parameter_overrides', {}).get(spec.name)
+    if override is None:
+        return f'{spec.name}: {exc}'
+    value = override.value
+    if isinstance(exc, InvalidParameterTypeException):
+        return f'{spec.name}: expected a value of type {type(spec.default).__name__}, got {value!r}'
+    return spec.check(value) or f'{spec.name}: {exc}'
 
 
 def values(node, specs):

@@ -90,6 +90,10 @@ class Section:
         value = self.raw(key, default)
         return Section({} if value is None else value, self._name(key))
 
+    def ignore_rest(self):
+        """Accept the keys not read (a disabled section keeps its settings for later)."""
+        self._used.update(self._data)
+
     def finish(self):
         unknown = sorted(set(self._data) - self._used, key=str)
         if unknown:

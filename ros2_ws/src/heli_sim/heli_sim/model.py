@@ -65,22 +65,27 @@ _NUMERIC = [f.name for f in fields(ModelParameters)
 
 
 def parameters_from_mapping(data, where='model'):
-    """Validate a model mapping (as read from YAML); every key is required, unknown keys refused."""
-    section = Section(data, '')
-    values = {}
-    for key in _NUMERIC:
-        values[key] = section.number(key)
+    """Validate a model mapping (as read from YAML); every key is required, unknown keys refused.
+
+    Errors are prefixed with `where` (the model file), so that a bad model named by a scenario sends the
+    user to the model file, not to the scenario.
+    """
+    try:
+        return _parameters(Section(data, ''))
+    except ConfigError as exc:
+        raise ConfigError(f'{where}: {exc}') from None
+
+
+def _parameters(section):
+    values = {key: section.number(key) for key in _NUMERIC}
     if values['rotor_speed'] < 0.0:
-        raise ConfigError(f"{where}: key 'rotor_speed': must be >= 0, got {values['rotor_speed']!r}")
+        raise ConfigError(f"key 'rotor_speed': must be >= 0, got {values['rotor_speed']!r}")
     values['rotor_speed_source'] = section.choice('rotor_speed_source', ROTOR_SPEED_SOURCES)
     values['a33'] = section.choice('a33', A33_FORMS)
     values['m22'] = section.choice('m22', M22_FORMS)
     values['c_delta'] = section.choice('c_delta', C_DELTA_FORMS)
-    values['name'] = section.string('name', where)
-    try:
-        section.finish()
-    except ConfigError as exc:
-        raise ConfigError(f'{where}: {exc}') from None
+    values['name'] = section.string('name', 'unnamed')
+    section.finish()
     return ModelParameters(**values)
 
 

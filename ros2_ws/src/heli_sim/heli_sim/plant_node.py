@@ -40,10 +40,10 @@ PARAMETERS = [
     ParameterSpec('disturbance_seed', 7, 'seed of the f_d coefficients drawn from (0, 1]; -1: no '
                   'disturbance; ignored when disturbance_coefficients is given', -1, 2 ** 31 - 1, read_only=True),
     ParameterSpec('disturbance_coefficients', [0.0], 'explicit f_d coefficients [d11, d12, d21, d22, d31, '
-                  'd32], N m; [0.0] (one value): use disturbance_seed', read_only=True),
+                  'd32], N m; [0.0] (one value): use disturbance_seed', -1.0e3, 1.0e3, read_only=True),
     ParameterSpec('disturbance_frequency', 10.0, 'f_d sine frequency, rad/s', 0.0, 1.0e4, read_only=True),
-    ParameterSpec('initial_state', [0.0] * 6, 'initial [phi, theta, psi] rad and rates rad/s', length=6,
-                  read_only=True),
+    ParameterSpec('initial_state', [0.0] * 6, 'initial [phi, theta, psi] rad and rates rad/s', -100.0, 100.0,
+                  length=6, read_only=True),
     ParameterSpec('duration', 0.0, 'simulated seconds after which the plant stops advancing; 0: forever',
                   0.0, 1.0e7, read_only=True),
     ParameterSpec('attitude_limit', math.radians(80.0), '|phi|, |theta| or |psi| beyond this (rad), or a '

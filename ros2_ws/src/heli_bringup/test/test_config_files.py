@@ -1,0 +1,175 @@
+"""The shipped configuration files, the launch file, the installed executables and the package manifests.
+
+- config/stack_<timing>.yaml equal stack_parameters(load_scenario('paper'), timing, ...) exactly;
+- the launch file parses and names only installed executables;
+- every console_script of every setup.py is installed as ros2_ws/install/<pkg>/lib/<pkg>/<exe>;
+- package.xml files are format 3 with a description, a maintainer and a license;
+- a node started with a bad parameter fails with one clear line, a non-zero status and no traceback.
+"""
+
+import ast
+import os
+import subprocess
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+import yaml
+
+from heli_bringup.launcher import EXECUTABLES
+from heli_bringup.scenario import load_scenario
+from heli_bringup.stack_parameters import NODE_NAMES, as_ros_parameter_file, stack_parameters
+
+WS = Path(__file__).resolve().parents[3]          # ros2_ws
+SRC = WS / 'src'
+INSTALL = WS / 'install'
+BRINGUP = SRC / 'heli_bringup'
+PACKAGES = sorted(p.parent.name for p in SRC.glob('*/package.xml'))
+
+
+def _installed(package, executable):
+    return INSTALL / package / 'lib' / package / executable
+
+
+# ----- stack parameter files -----
+
+@pytest.mark.parametrize('timing,duration', [('realtime', 0.0), ('lockstep', None)])
+def test_stack_parameter_file_equals_the_paper_scenario(timing, duration):
+    path = BRINGUP / 'config' / f'stack_{timing}.yaml'
+    on_disk = yaml.safe_load(path.read_text())
+    expected = as_ros_parameter_file(stack_parameters(load_scenario('paper'), timing, duration))
+    assert on_disk == expected, f'{path.name} differs from stack_parameters(paper, {timing!r}): regenerate it ' \
+                                f'with python -m heli_bringup.stack_parameters paper {timing}'
+    assert list(on_disk) == list(NODE_NAMES)
+    # Every value's type is what the node declares (a YAML 1 where 1.0 is meant would be refused).
+    plant = on_disk['plant_simulator']['ros__parameters']
+    assert isinstance(plant['physics_rate'], float) and isinstance(plant['duration'], float)
+    assert all(isinstance(v, float) for v in plant['disturbance_coefficients'])
+
+
+def test_stack_parameter_files_are_what_the_module_prints(capsys):
+    from heli_bringup.stack_parameters import main
+    for timing in ('realtime', 'lockstep'):
+        main(['paper', timing])
+        printed = yaml.safe_load(capsys.readouterr().out)
+        assert printed == yaml.safe_load((BRINGUP / 'config' / f'stack_{timing}.yaml').read_text())
+
+
+def test_installed_parameter_files_are_the_sources():
+    share = INSTALL / 'heli_bringup' / 'share' / 'heli_bringup' / 'config'
+    for timing in ('realtime', 'lockstep'):
+        installed = share / f'stack_{timing}.yaml'
+        assert installed.exists(), f'{installed} not installed'
+        assert installed.read_text() == (BRINGUP / 'config' / f'stack_{timing}.yaml').read_text()
+
+
+# ----- launch file -----
+
+def _launch_nodes(tree):
+    """(package, executable) pairs the launch file names: the literal tuples it iterates over for Node()."""
+    pairs = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Tuple) and len(node.elts) == 2 and all(
+                isinstance(e, ast.Constant) and isinstance(e.value, str) for e in node.elts):
+            pkg, exe = (e.value for e in node.elts)
+            if pkg in PACKAGES:
+                pairs.append((pkg, exe))
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == 'Node':
+            kw = {k.arg: k.value for k in node.keywords}
+            if isinstance(kw.get('package'), ast.Constant) and isinstance(kw.get('executable'), ast.Constant):
+                pairs.append((kw['package'].value, kw['executable'].value))
+    return pairs
+
+
+def test_launch_file_parses_and_names_installed_executables():
+    path = BRINGUP / 'launch' / 'heli_stack.launch.py'
+    tree = ast.parse(path.read_text(), filename=str(path))
+    functions = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+    assert 'generate_launch_description' in functions
+    pairs = _launch_nodes(tree)
+    assert sorted(pairs) == sorted((pkg, exe) for pkg, exe, _ in EXECUTABLES), pairs
+    for pkg, exe in pairs:
+        assert os.access(_installed(pkg, exe), os.X_OK), f'launch file names {pkg}/{exe}: not installed'
+    assert (INSTALL / 'heli_bringup' / 'share' / 'heli_bringup' / 'launch' / path.name).exists()
+
+
+def test_launch_file_defaults_name_existing_parameter_files():
+    text = (BRINGUP / 'launch' / 'heli_stack.launch.py').read_text()
+    tree = ast.parse(text)
+    choices = None
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == 'DeclareLaunchArgument':
+            kw = {k.arg: k.value for k in node.keywords}
+            if node.args and getattr(node.args[0], 'value', None) == 'timing':
+                choices = ast.literal_eval(kw['choices'])
+    assert choices == ['realtime', 'lockstep']
+    for timing in choices:     # the default params_file is config/stack_<timing>.yaml
+        assert (BRINGUP / 'config' / f'stack_{timing}.yaml').exists()
+
+
+# ----- executables -----
+
+def _console_scripts(setup_py):
+    tree = ast.parse(setup_py.read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.keyword) and node.arg == 'entry_points':
+            entry_points = ast.literal_eval(node.value)
+            return [line.split('=')[0].strip() for line in entry_points.get('console_scripts', [])]
+    return []
+
+
+def test_every_console_script_is_installed():
+    found = {}
+    for setup_py in sorted(SRC.glob('*/setup.py')):
+        package = setup_py.parent.name
+        scripts = _console_scripts(setup_py)
+        assert scripts, f'{setup_py}: no console_scripts'
+        for exe in scripts:
+            path = _installed(package, exe)
+            assert path.exists() and os.access(path, os.X_OK), f'{package}/{exe} not installed at {path}'
+        found[package] = scripts
+    assert {'plant_simulator', 'sensor_noise'} <= set(found['heli_sim'])
+    assert {'reference_generator', 'rise_controller'} <= set(found['heli_control'])
+    assert {'heli_run', 'heli_offline', 'heli_launch'} <= set(found['heli_bringup'])
+
+
+# ----- package manifests -----
+
+@pytest.mark.parametrize('package', PACKAGES)
+def test_package_xml_is_format_3_and_complete(package):
+    root = ET.parse(SRC / package / 'package.xml').getroot()
+    assert root.tag == 'package' and root.get('format') == '3'
+    assert root.findtext('name') == package
+    assert (root.findtext('version') or '').count('.') == 2
+    assert len((root.findtext('description') or '').strip()) > 10
+    maintainer = root.find('maintainer')
+    assert maintainer is not None and maintainer.text.strip() and '@' in maintainer.get('email', '')
+    assert (root.findtext('license') or '').strip()
+    assert root.find('export/build_type') is not None
+
+
+# ----- a bad parameter at start-up -----
+
+BAD_STARTS = [
+    ('heli_control', 'rise_controller', 'rate:=-5.0', 'rate'),
+    ('heli_control', 'rise_controller', 'alpha:=[0.4, 1.0, 1.0]', 'alpha[0]'),
+    ('heli_control', 'reference_generator', 'rate:=-5.0', 'rate'),
+    ('heli_sim', 'plant_simulator', 'physics_rate:=-5.0', 'physics_rate'),
+    ('heli_sim', 'plant_simulator', 'physics_rate:=abc', 'physics_rate'),
+    ('heli_sim', 'sensor_noise', 'seed:=-1', 'seed'),
+]
+
+
+@pytest.mark.parametrize('package,executable,assignment,named', BAD_STARTS,
+                         ids=[f'{e}-{a.split(":=")[0]}-{a.split(":=")[1]}' for _, e, a, _ in BAD_STARTS])
+def test_bad_start_up_parameter_fails_cleanly(ros_domain_id, package, executable, assignment, named):
+    proc = subprocess.run([str(_installed(package, executable)), '--ros-args', '-p', assignment],
+                          capture_output=True, text=True, timeout=30, env=dict(os.environ))
+    output = proc.stdout + proc.stderr
+    assert proc.returncode != 0, f'{executable} accepted {assignment}: {output}'
+    assert 'Traceback' not in output, output
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert lines, 'no message'
+    assert lines[-1].startswith(f'{executable}: ') and named in lines[-1], lines[-1]
+    value = assignment.split(':=')[1]
+    assert value.strip('[]').split(',')[0] in lines[-1], lines[-1]

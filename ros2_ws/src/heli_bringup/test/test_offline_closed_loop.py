@@ -1,0 +1,207 @@
+"""The offline closed loop (MODEL.md section 7): the figures the default configuration must show, the
+comparisons (D = I, PID, 1 kHz), generality over seeds, determinism, the wiring of one tick, and the
+heli_offline command line. Each 100 s scenario is simulated once (module-scoped fixtures)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from heli_bringup import offline
+from heli_bringup.metrics import compute_metrics
+from heli_bringup.scenario import load_scenario
+from heli_bringup.simulation import run_offline
+from heli_control.rise import RiseController
+from heli_sim.noise import SensorNoise
+from heli_sim.plant import Plant
+
+# MODEL.md section 7 reports about 0.003 / 0.009 / 0.04 deg at 500 Hz; these are the acceptance bounds.
+BOUNDS_500HZ = {'roll': 0.005, 'pitch': 0.015, 'yaw': 0.06}
+PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
+
+
+def _run(overrides=None):
+    scenario = load_scenario('paper', overrides)
+    traj = run_offline(scenario)
+    return scenario, traj, compute_metrics(traj, scenario.metrics_window)
+
+
+@pytest.fixture(scope='module')
+def paper_500():
+    return _run()
+
+
+@pytest.fixture(scope='module')
+def paper_1k():
+    return _run({'control_rate': 1000.0})
+
+
+@pytest.fixture(scope='module')
+def pid():
+    return _run({'controller.variant': 'pid'})
+
+
+def _rms(metrics):
+    return {axis: metrics['axes'][axis]['rms_e1_deg'] for axis in ('roll', 'pitch', 'yaw')}
+
+
+def _check_500hz_figures(metrics, duration=100.0):
+    assert metrics['diverged'] is False
+    assert metrics['simulated_s'] == pytest.approx(duration - 0.002, abs=1e-9)
+    for axis, bound in BOUNDS_500HZ.items():
+        assert metrics['axes'][axis]['rms_e1_deg'] <= bound, (axis, metrics['axes'][axis])
+    assert 4.0 <= metrics['servos']['delta_ped']['peak_abs'] <= 8.0
+
+
+def test_paper_scenario_at_500_hz(paper_500):
+    scenario, traj, metrics = paper_500
+    assert len(traj.t) == 50_000
+    assert traj.divergence_time is None
+    _check_500hz_figures(metrics)
+    # Tracking, not just small errors: the reference moves by tens of degrees.
+    assert np.degrees(np.max(np.abs(traj.eta[:, 2]))) > 19.0
+
+
+def test_one_khz_is_better_than_500_hz(paper_500, paper_1k):
+    rms_500 = _rms(paper_500[2])
+    rms_1k = _rms(paper_1k[2])
+    assert paper_1k[2]['diverged'] is False
+    for axis in rms_500:
+        assert rms_1k[axis] < rms_500[axis], axis
+        # MODEL.md: "about half that at 1 kHz".
+        assert rms_1k[axis] < 0.7 * rms_500[axis], axis
+
+
+def test_d_identity_diverges_within_a_second():
+    scenario, traj, metrics = _run({'controller.variant': 'd_identity'})
+    assert traj.divergence_time is not None
+    assert 0.0 < traj.divergence_time < 1.0
+    assert metrics['diverged'] is True and metrics['divergence_time_s'] == traj.divergence_time
+    # The run stops at the divergence.
+    assert len(traj.t) < scenario.control_ticks
+    assert traj.t[-1] <= traj.divergence_time
+
+
+def test_pid_leaves_degrees_on_yaw(paper_500, pid):
+    rise_yaw = _rms(paper_500[2])['yaw']
+    pid_yaw = _rms(pid[2])['yaw']
+    assert pid[2]['diverged'] is False
+    assert pid_yaw >= 10.0 * rise_yaw
+    assert pid_yaw >= 1.0
+
+
+def test_other_noise_and_disturbance_seeds_meet_the_bounds():
+    scenario, traj, metrics = _run({'noise.seed': 5, 'disturbance.seed': 11})
+    assert scenario.noise.seed == 5 and scenario.disturbance.seed == 11
+    _check_500hz_figures(metrics)
+
+
+def test_smooth_step_is_tracked():
+    scenario, traj, metrics = _run({'reference': {'shape': 'smooth_step'}})
+    assert metrics['diverged'] is False
+    # Measured (seed 1 / 7): RMS 0.0027 / 0.0057 / 0.0039 deg and max 0.008 / 0.013 / 0.014 deg over
+    # the last 20 s; bounds with a margin of about 3.
+    rms = _rms(metrics)
+    assert rms['roll'] <= 0.01 and rms['pitch'] <= 0.02 and rms['yaw'] <= 0.015
+    assert metrics['axes']['roll']['max_abs_e1_deg'] <= 0.025
+    assert metrics['axes']['pitch']['max_abs_e1_deg'] <= 0.04
+    assert metrics['axes']['yaw']['max_abs_e1_deg'] <= 0.045
+    # The step (5, 5, 10 deg) was actually made.
+    np.testing.assert_allclose(np.degrees(traj.eta[-1]), [5.0, 5.0, 10.0], atol=0.05)
+
+
+def test_offline_run_is_deterministic(paper_500):
+    _, first, _ = paper_500
+    _, second, _ = _run()
+    for name in ('t', 'eta', 'eta_dot', 'eta_r', 'delta', 'eta_measured', 'eta_dot_measured'):
+        np.testing.assert_array_equal(getattr(second, name), getattr(first, name), err_msg=name)
+    assert second.divergence_time == first.divergence_time
+
+
+def test_one_tick_wiring(paper_500):
+    """Replay the logged run: the controller saw the noisy measurement and the reference at t_k, and the
+    plant held delta_k for its substeps."""
+    scenario, traj, _ = paper_500
+    n = 500
+    np.testing.assert_array_equal(traj.t[:5], np.arange(5) / 500.0)
+    np.testing.assert_array_equal(traj.eta[0], np.zeros(3))
+    np.testing.assert_array_equal(traj.delta[0], np.zeros(3))  # delta_0 = D K (e2_0 - e2_0) + D Pi_0 = 0
+    # Noise: the same seed and draw order as SensorNoise.
+    noise = SensorNoise(scenario.noise.sigma[:3], scenario.noise.sigma[3:], scenario.noise.seed)
+    controller = RiseController(scenario.gains, scenario.control_period)
+    plant = Plant(scenario.model, scenario.disturbance, scenario.physics_rate, scenario.initial_state)
+    for k in range(n):
+        np.testing.assert_array_equal(plant.eta, traj.eta[k])
+        np.testing.assert_array_equal(plant.eta_dot, traj.eta_dot[k])
+        eta_m, eta_dot_m = noise.apply(plant.eta, plant.eta_dot)
+        np.testing.assert_array_equal(eta_m, traj.eta_measured[k])
+        np.testing.assert_array_equal(eta_dot_m, traj.eta_dot_measured[k])
+        # The loop's clock is the plant's (tick * h); the logged t_k = k / control_rate equals it to rounding.
+        t = plant.t
+        assert t == pytest.approx(traj.t[k], rel=1e-14, abs=1e-15)
+        eta_r, eta_r_dot = scenario.reference.evaluate(t)[:2]
+        np.testing.assert_array_equal(eta_r, traj.eta_r[k])
+        delta = controller.step(t, eta_m, eta_dot_m, eta_r, eta_r_dot).delta
+        np.testing.assert_array_equal(delta, traj.delta[k])
+        for _ in range(scenario.substeps):
+            plant.step(delta)
+
+
+# ----- heli_offline -----
+
+def test_offline_main_writes_metrics(tmp_path, capsys):
+    code = offline.main(['--out', str(tmp_path), '--duration', '5', '--no-figures'])
+    assert code == 0
+    doc = json.loads((tmp_path / 'metrics.json').read_text(encoding='utf-8'))
+    assert set(doc) == {'metrics', 'scenario', 'run'}
+    m = doc['metrics']
+    assert set(m) == {'window_s', 'window_start_s', 'samples', 'simulated_s', 'diverged', 'divergence_time_s',
+                      'axes', 'servos'}
+    assert set(m['axes']) == {'roll', 'pitch', 'yaw'}
+    assert set(m['axes']['roll']) == {'rms_e1_deg', 'max_abs_e1_deg'}
+    assert set(m['servos']) == {'delta_lon', 'delta_lat', 'delta_ped'}
+    assert m['samples'] == 2500 and m['diverged'] is False
+    assert doc['scenario']['duration'] == 5.0 and doc['scenario']['noise']['seed'] == 1
+    assert doc['run']['source'] == 'offline'
+    assert (tmp_path / 'trajectory.npz').exists()
+    assert not list(tmp_path.glob('*.png'))
+    assert 'offline run:' in capsys.readouterr().out
+
+
+def test_offline_main_prints_its_report_to_sys_stdout(tmp_path, capsys):
+    # Everything the command prints should follow sys.stdout (capsys, contextlib.redirect_stdout). The
+    # summary is written by run_outputs.report, whose `stream=sys.stdout` default is bound at import.
+    assert offline.main(['--out', str(tmp_path), '--duration', '1', '--no-figures']) == 0
+    out = capsys.readouterr().out
+    assert 'offline run:' in out
+    assert 'RMS |e1|' in out and 'peak |delta|' in out
+
+
+def test_offline_main_bad_override_exits_2_with_one_line(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        offline.main(['--out', str(tmp_path), '--control-rate', '-5', '--no-figures'])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith('error: ')
+    assert 'control_rate' in lines[0] and '-5' in lines[0]
+    assert 'Traceback' not in err
+    assert not (tmp_path / 'metrics.json').exists()
+
+
+def test_offline_main_bad_argument_exits_2(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        offline.main(['--out', str(tmp_path), '--variant', 'lqr'])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1].startswith('error: ')
+    assert 'lqr' in err
+
+
+def test_offline_main_writes_the_three_figures(tmp_path):
+    assert offline.main(['--out', str(tmp_path), '--duration', '5']) == 0
+    for name in ('fig1_tracking.png', 'fig2_error.png', 'fig3_servo.png'):
+        data = (tmp_path / name).read_bytes()
+        assert data[:8] == PNG_MAGIC, name
+        assert len(data) > 10_000, name

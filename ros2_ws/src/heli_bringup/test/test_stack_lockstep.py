@@ -1,0 +1,157 @@
+"""The ROS 2 stack in lockstep, in one process: the paper's figures, equality with the offline simulation,
+determinism.
+
+Lockstep (the plant owns /clock and advances a tick only when the command computed from that tick's
+measurement has arrived) performs the offline simulation's operations in the same order, so a lockstep
+run must agree with `run_offline` of the same scenario to 1e-9 rad, and two lockstep runs must be
+identical whatever the executor.
+
+The 100 s paper run (about 20-35 s of wall time with the events executor) is made once per module, in the
+DDS domain of the first test that asks for it (every test here takes its own domain from the
+`ros_domain_id` fixture).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from heli_bringup.harness import run_stack
+from heli_bringup.metrics import compute_metrics
+from heli_bringup.scenario import load_scenario
+from heli_bringup.simulation import run_offline
+
+TOL_RAD = 1e-9            # lockstep vs offline, attitude and rates (the issue's figure)
+TOL_DELTA = 1e-9          # lockstep vs offline, servo command (servo units)
+# The foundation issue's figures for the paper's scenario (500 Hz, 50 dB): RMS |e1| over the last 20 s.
+PAPER_RMS_LIMIT_DEG = {'roll': 0.005, 'pitch': 0.015, 'yaw': 0.06}
+
+_cache = {}
+
+
+def _paper_runs(domain_id):
+    if 'paper' not in _cache:
+        scenario = load_scenario('paper')
+        offline = run_offline(scenario)
+        stack = run_stack(scenario, timing='lockstep', executor='events', domain_id=domain_id,
+                          wall_timeout=240.0)
+        _cache['paper'] = (scenario, stack, offline)
+    return _cache['paper']
+
+
+@pytest.fixture
+def paper(ros_domain_id):
+    """(scenario, lockstep trajectory, offline trajectory) of the 100 s paper scenario, made once."""
+    return _paper_runs(ros_domain_id)
+
+
+def assert_equals_offline(stack, offline, tol_rad=TOL_RAD, tol_delta=TOL_DELTA):
+    assert stack.meta['completed'], f'the lockstep run did not complete: {stack.meta}'
+    assert len(stack.t) == len(offline.t), (len(stack.t), len(offline.t))
+    np.testing.assert_allclose(stack.t, offline.t, rtol=0, atol=1e-12)
+    for name in ('eta', 'eta_dot', 'eta_r', 'eta_measured', 'eta_dot_measured'):
+        diff = np.max(np.abs(getattr(stack, name) - getattr(offline, name)))
+        assert diff <= tol_rad, f'{name}: max |lockstep - offline| = {diff:.3e} > {tol_rad:g}'
+    diff = np.max(np.abs(stack.delta - offline.delta))
+    assert diff <= tol_delta, f'delta: max |lockstep - offline| = {diff:.3e} > {tol_delta:g}'
+
+
+def assert_identical(a, b):
+    assert len(a.t) == len(b.t)
+    for name in ('t', 'eta', 'eta_dot', 'eta_r', 'delta', 'eta_measured', 'eta_dot_measured'):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), f'{name} differs between the two runs'
+    assert a.divergence_time == b.divergence_time
+
+
+# ----- the paper's scenario, 100 s -----
+
+def test_paper_run_completes_every_tick(paper):
+    scenario, stack, _ = paper
+    assert stack.meta['completed']
+    assert stack.meta['plant_ticks'] == scenario.control_ticks == 50000
+    assert len(stack.t) == scenario.control_ticks
+    assert stack.divergence_time is None
+    assert stack.meta['refused_inputs'] == {'non_finite': 0, 'out_of_order': 0}
+    assert stack.meta['refused_commands'] == 0
+    # Ticks are consecutive control periods from t = 0.
+    np.testing.assert_allclose(np.diff(stack.t), scenario.control_period, rtol=0, atol=1e-12)
+    assert stack.t[0] == 0.0
+
+
+def test_paper_run_meets_the_figures(paper):
+    scenario, stack, _ = paper
+    metrics = compute_metrics(stack, scenario.metrics_window)
+    assert metrics['window_s'] == 20.0
+    assert not metrics['diverged']
+    rms = {axis: metrics['axes'][axis]['rms_e1_deg'] for axis in PAPER_RMS_LIMIT_DEG}
+    print(f'lockstep paper run: RMS |e1| over the last 20 s, deg: {rms}; '
+          f"{stack.meta['real_time_factor']:.2f}x real time ({stack.meta['wall_time_s']:.1f} s wall)")
+    for axis, limit in PAPER_RMS_LIMIT_DEG.items():
+        assert rms[axis] <= limit, f'{axis}: RMS |e1| = {rms[axis]:.5f} deg > {limit} deg'
+
+
+def test_paper_run_equals_offline(paper):
+    _, stack, offline = paper
+    assert_equals_offline(stack, offline)
+    assert offline.divergence_time is None
+
+
+# ----- determinism -----
+
+@pytest.fixture
+def short_paper():
+    return load_scenario('paper', {'duration': 2.0})
+
+
+def test_two_lockstep_runs_are_identical(short_paper, ros_domain_id):
+    first = run_stack(short_paper, executor='events', domain_id=ros_domain_id)
+    second = run_stack(short_paper, executor='events', domain_id=ros_domain_id)
+    assert first.meta['completed'] and second.meta['completed']
+    assert len(first.t) == 1000
+    assert_identical(first, second)
+
+
+def test_single_executor_equals_events_executor(short_paper, ros_domain_id):
+    events = run_stack(short_paper, executor='events', domain_id=ros_domain_id)
+    single = run_stack(short_paper, executor='single', domain_id=ros_domain_id)
+    assert events.meta['completed'] and single.meta['completed']
+    assert_identical(events, single)
+    assert_equals_offline(single, run_offline(short_paper))
+
+
+# ----- other configurations equal offline -----
+
+@pytest.mark.parametrize('overrides', [
+    pytest.param({'reference': {'shape': 'smooth_step', 'final_deg': [5.0, -5.0, 10.0], 'start': 0.5,
+                                'duration': 2.0}}, id='smooth_step'),
+    pytest.param({'noise.seed': 12345, 'disturbance.seed': 99}, id='other_seeds'),
+])
+def test_configuration_equals_offline(overrides, ros_domain_id):
+    scenario = load_scenario('paper', {'duration': 3.0, **overrides})
+    offline = run_offline(scenario)
+    stack = run_stack(scenario, executor='events', domain_id=ros_domain_id)
+    assert_equals_offline(stack, offline)
+
+
+def test_other_seeds_change_the_run(ros_domain_id):
+    """The seeds reach the nodes: another noise seed gives another measurement (a guard against the
+    equality test above passing because a seed is ignored on both sides)."""
+    base = run_stack(load_scenario('paper', {'duration': 0.2}), domain_id=ros_domain_id)
+    other = run_stack(load_scenario('paper', {'duration': 0.2, 'noise.seed': 12345, 'disturbance.seed': 99}),
+                      domain_id=ros_domain_id)
+    assert not np.array_equal(base.eta_measured, other.eta_measured)
+    assert not np.array_equal(base.eta, other.eta)
+
+
+def test_d_identity_crashes_like_offline(ros_domain_id):
+    scenario = load_scenario('paper', {'duration': 3.0, 'controller.variant': 'd_identity'})
+    offline = run_offline(scenario)
+    assert offline.divergence_time is not None and offline.divergence_time < 1.0
+    stack = run_stack(scenario, executor='events', domain_id=ros_domain_id)
+    assert stack.meta['completed'], 'a crash ends the lockstep run'
+    assert stack.divergence_time is not None
+    assert math.isclose(stack.divergence_time, offline.divergence_time, rel_tol=0, abs_tol=1e-12), \
+        (stack.divergence_time, offline.divergence_time)
+    assert stack.meta['plant_ticks'] < scenario.control_ticks
+    # Up to the crash, the same trajectory.
+    assert_equals_offline(stack, offline)

@@ -1,0 +1,162 @@
+"""Sensor noise (MODEL.md section 6) and the disturbance torque f_d(t) of eq. (51)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from heli_control.reference import DEG, SineReference
+from heli_sim.disturbance import Disturbance
+from heli_sim.noise import SensorNoise, sigma_from_snr
+
+
+# ----- noise -----
+
+def test_sigma_from_snr():
+    rms = np.array([1.0, 2.0, 0.5])
+    np.testing.assert_allclose(sigma_from_snr(rms, 50.0), rms * 10 ** -2.5, rtol=1e-15)
+    np.testing.assert_allclose(sigma_from_snr(rms, 20.0), rms * 0.1, rtol=1e-15)
+    np.testing.assert_allclose(sigma_from_snr(rms, 0.0), rms, rtol=0)
+    noise = SensorNoise.from_snr(50.0, rms, 0.1 * rms)
+    np.testing.assert_allclose(noise.sigma, np.concatenate([rms, 0.1 * rms]) * 10 ** -2.5, rtol=1e-15)
+
+
+def test_paper_sine_sigmas():
+    rms_eta, rms_rate = SineReference().rms()
+    noise = SensorNoise.from_snr(50.0, rms_eta, rms_rate)
+    sigma_deg = noise.sigma / DEG
+    assert np.all(np.abs(sigma_deg[:3] - [0.022, 0.033, 0.044]) <= 1e-3)
+    # Exactly: A_i / sqrt(2) * 10^-2.5 on angles, 0.1 A_i / sqrt(2) * 10^-2.5 on rates.
+    amp = np.array([10.0, 15.0, 20.0])
+    np.testing.assert_allclose(sigma_deg[:3], amp / math.sqrt(2) * 10 ** -2.5, rtol=1e-12)
+    np.testing.assert_allclose(sigma_deg[3:], 0.1 * amp / math.sqrt(2) * 10 ** -2.5, rtol=1e-12)
+
+
+def test_sample_statistics():
+    sigma_eta = np.array([0.01, 0.02, 0.03])
+    sigma_rate = np.array([0.5, 1.0, 2.0])
+    noise = SensorNoise(sigma_eta, sigma_rate, seed=42)
+    samples = np.array([noise.sample() for _ in range(100_000)])
+    sigma = np.concatenate([sigma_eta, sigma_rate])
+    std = samples.std(axis=0)
+    assert np.all(np.abs(std / sigma - 1.0) <= 0.05), std / sigma
+    # Mean within 5 standard errors of zero.
+    assert np.all(np.abs(samples.mean(axis=0)) <= 5 * sigma / math.sqrt(len(samples)))
+    # Independent channels.
+    corr = np.corrcoef(samples.T)
+    assert np.max(np.abs(corr - np.eye(6))) < 0.02
+
+
+def test_draw_order_is_angles_then_rates():
+    # The contract shared with the ROS noise node: one standard normal vector of 6 per measurement.
+    sigma = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    noise = SensorNoise(sigma[:3], sigma[3:], seed=9)
+    rng = np.random.default_rng(9)
+    for _ in range(5):
+        np.testing.assert_array_equal(noise.sample(), rng.standard_normal(6) * sigma)
+
+
+def test_apply_adds_the_sample():
+    a = SensorNoise((0.1, 0.2, 0.3), (0.4, 0.5, 0.6), seed=3)
+    b = SensorNoise((0.1, 0.2, 0.3), (0.4, 0.5, 0.6), seed=3)
+    eta = np.array([1.0, 2.0, 3.0])
+    eta_dot = np.array([-1.0, 0.0, 1.0])
+    for _ in range(3):
+        m_eta, m_rate = a.apply(eta, eta_dot)
+        n = b.sample()
+        np.testing.assert_array_equal(m_eta, eta + n[:3])
+        np.testing.assert_array_equal(m_rate, eta_dot + n[3:])
+
+
+def test_same_seed_same_sequence_and_reset():
+    a = SensorNoise((1, 1, 1), (1, 1, 1), seed=5)
+    b = SensorNoise((1, 1, 1), (1, 1, 1), seed=5)
+    first = np.array([a.sample() for _ in range(100)])
+    np.testing.assert_array_equal(first, np.array([b.sample() for _ in range(100)]))
+    a.reset()
+    np.testing.assert_array_equal(first, np.array([a.sample() for _ in range(100)]))
+    # Not a constant: consecutive samples differ.
+    assert not np.array_equal(first[0], first[1])
+
+
+def test_different_seeds_differ():
+    a = SensorNoise((1, 1, 1), (1, 1, 1), seed=1)
+    b = SensorNoise((1, 1, 1), (1, 1, 1), seed=2)
+    sa = np.array([a.sample() for _ in range(10)])
+    sb = np.array([b.sample() for _ in range(10)])
+    assert np.all(sa != sb)
+
+
+def test_off_and_describe():
+    noise = SensorNoise.off()
+    for _ in range(3):
+        assert noise.sample().tolist() == [0.0] * 6
+    d = SensorNoise((0.1, 0.2, 0.3), (0.4, 0.5, 0.6), seed=8).describe()
+    assert d == {'seed': 8, 'sigma_eta': [0.1, 0.2, 0.3], 'sigma_eta_dot': [0.4, 0.5, 0.6]}
+
+
+@pytest.mark.parametrize('sigma_eta, sigma_rate', [
+    ((0.1, 0.2), (0.1, 0.2, 0.3)),
+    ((0.1, -0.2, 0.3), (0.1, 0.2, 0.3)),
+    ((0.1, 0.2, 0.3), (0.1, math.nan, 0.3)),
+    ((0.1, 0.2, 0.3), (0.1, math.inf, 0.3)),
+])
+def test_bad_sigma(sigma_eta, sigma_rate):
+    with pytest.raises(ValueError, match='noise sigma'):
+        SensorNoise(sigma_eta, sigma_rate)
+
+
+def test_bad_snr_or_rms():
+    with pytest.raises(ValueError, match='snr_db'):
+        sigma_from_snr([1.0, 1.0, 1.0], math.nan)
+    with pytest.raises(ValueError, match='rms'):
+        sigma_from_snr([1.0, -1.0, 1.0], 50.0)
+    with pytest.raises(ValueError, match='rms'):
+        sigma_from_snr([1.0, math.inf, 1.0], 50.0)
+
+
+# ----- disturbance -----
+
+def test_from_seed_coefficients_in_half_open_unit_interval():
+    values = np.array([Disturbance.from_seed(seed).coefficients for seed in range(300)])
+    assert values.shape == (300, 3, 2)
+    assert np.all(values > 0.0) and np.all(values <= 1.0)
+    # Uniform over the interval: both ends are reached.
+    assert values.min() < 0.01 and values.max() > 0.99
+    assert abs(values.mean() - 0.5) < 0.02
+
+
+def test_from_seed_is_reproducible():
+    a = Disturbance.from_seed(7)
+    b = Disturbance.from_seed(7)
+    np.testing.assert_array_equal(a.coefficients, b.coefficients)
+    assert a.seed == 7
+    assert not np.array_equal(a.coefficients, Disturbance.from_seed(8).coefficients)
+    assert a.describe() == {'seed': 7, 'frequency': 10.0, 'coefficients': a.coefficients.tolist()}
+
+
+def test_value_matches_formula():
+    c = np.array([[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]])
+    dist = Disturbance(c)
+    for t in (0.0, 0.1, 0.157, 1.0, 33.3):
+        s = math.sin(10.0 * t)
+        assert dist(t) == pytest.approx((0.1 + 0.2 * s, 0.3 + 0.4 * s, 0.5 + 0.6 * s), rel=1e-15, abs=1e-16)
+    seeded = Disturbance.from_seed(3)
+    k = seeded.coefficients
+    t = 2.5
+    expected = k[:, 0] + k[:, 1] * math.sin(10.0 * t)
+    assert seeded(t) == pytest.approx(tuple(expected), rel=1e-15)
+    other = Disturbance(c, frequency=2.0)
+    assert other(0.25)[0] == pytest.approx(0.1 + 0.2 * math.sin(0.5), rel=1e-15)
+
+
+def test_none_is_zero():
+    dist = Disturbance.none()
+    assert dist(1.234) == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize('coefficients, word', [
+    (np.zeros((2, 2)), 'shape'), (np.zeros(6), 'shape'), ([[0, 0], [0, math.nan], [0, 0]], 'non-finite')])
+def test_bad_coefficients(coefficients, word):
+    with pytest.raises(ValueError, match=word):
+        Disturbance(coefficients)
