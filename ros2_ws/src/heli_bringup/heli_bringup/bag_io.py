@@ -317,7 +317,8 @@ class Bag:
     Use as a context manager, or call close()."""
 
     def __init__(self, path, mcap_path, topics, custom_data, recovered=False, note=None, reader=None,
-                 recovered_messages=None):
+                 recovered_messages=None, start_ns=0, end_ns=0):
+        self.start_ns, self.end_ns = start_ns, end_ns    # log times of the first and last message
         self.path = Path(path)
         self.mcap_path = Path(mcap_path)
         self.topics = topics
@@ -491,7 +492,9 @@ def open_bag(path, recover=False):
             custom = dict(meta_info.get('custom_data') or {})
         else:
             custom = _custom_data_from_mcap(mcap_path)
-        return Bag(path, mcap_path, topics, custom, reader=reader)
+        count = reader.message_count
+        return Bag(path, mcap_path, topics, custom, reader=reader,
+                   start_ns=reader.start_time if count else 0, end_ns=reader.end_time - 1 if count else 0)
     except BaseException:
         reader.close()
         raise
@@ -566,7 +569,8 @@ def _recover(path, mcap_path, meta_info):
         topics[ch.topic] = TopicInfo(ch.topic, msgtype, counts.get(ch.topic, 0), hashes.get(ch.topic, ''), qos)
     note = (f'{mcap_path}: not closed cleanly; recovered {len(messages)} messages from {complete_chunks} '
             f'complete chunk(s) ({stop_reason}, {end_offset} bytes read)')
-    return Bag(path, mcap_path, topics, custom, recovered=True, note=note, recovered_messages=messages)
+    return Bag(path, mcap_path, topics, custom, recovered=True, note=note, recovered_messages=messages,
+               start_ns=messages[0][1] if messages else 0, end_ns=messages[-1][1] if messages else 0)
 
 
 # ----- a bag as a Trajectory -----------------------------------------------------------------------
@@ -631,15 +635,16 @@ def control_ticks(msgs, timing):
     duplicates dropped), in order, each with the true state, measurement and reference of its tick.
 
     Returns (ticks, info): ticks is a list of (command, true_state, measured, reference) tuples.
-    lockstep: only the commands the plant applied (a later tick's state exists), as the harness keeps
-    them; the reference is the one stamped with the measurement's time.
+    lockstep: only the commands the plant applied (the next tick's state exists, or the plant crashed
+    integrating it), as the harness keeps them; the reference is the one stamped with the measurement's
+    time. realtime: every command; the reference is the newest one stamped at or before the command.
     """
-    true_by_tick, crash_ns = {}, None
+    true_by_tick, crash_ns, crash_tick = {}, None, None
     for m in msgs[TRUE_STATE]:
         if m.tick not in true_by_tick and m.status == 0:
             true_by_tick[m.tick] = m
         if m.status != 0 and crash_ns is None:
-            crash_ns = _ns(m.header.stamp)
+            crash_ns, crash_tick = _ns(m.header.stamp), m.tick
     meas = {}
     for m in msgs[MEASURED_STATE]:
         meas.setdefault((m.tick, _ns(m.header.stamp)), m)
@@ -658,8 +663,8 @@ def control_ticks(msgs, timing):
     ticks, missing, unapplied = [], 0, 0
     for c in commands:
         tick, m_ns = c.measurement_tick, _ns(c.measurement_stamp)
-        if timing == 'lockstep' and tick + 1 not in true_by_tick:
-            unapplied += 1      # computed for the final (or crashed) tick: never applied by the plant
+        if timing == 'lockstep' and tick + 1 not in true_by_tick and tick != crash_tick:
+            unapplied += 1      # computed for the final published state: never applied by the plant
             continue
         state = true_by_tick.get(tick)
         measured = meas.get((tick, m_ns))

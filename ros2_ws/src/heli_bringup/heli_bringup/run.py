@@ -1,12 +1,15 @@
 """heli_run: the closed loop through the ROS 2 stack, all four nodes in this process.
 
 Runs a scenario (default: the paper's 100 s, lockstep) and writes the same metrics.json, trajectory.npz
-and figures as heli_offline, so the two can be compared file for file.
+and figures as heli_offline, so the two can be compared file for file, and records the run as a rosbag2
+bag in <out>/bag/ (heli_record in the same process; --no-bag skips it).
 """
 
 import sys
+from pathlib import Path
 
 from heli_bringup.harness import EXECUTORS, run_stack
+from heli_bringup.recorder_node import BagRecording
 from heli_bringup.run_outputs import (CliParser, add_scenario_arguments, default_out_dir, guarded, report,
                                       scenario_from_args, write_run_outputs)
 
@@ -20,10 +23,16 @@ def main(argv=None):
     parser.add_argument('--executor', choices=EXECUTORS, default='events',
                         help="rclpy executor: 'events' (rclpy.experimental.EventsExecutor) or 'single'")
     parser.add_argument('--domain-id', type=int, help='ROS_DOMAIN_ID for this run (default: the environment)')
+    parser.add_argument('--no-bag', action='store_true', help='do not record the run into <out>/bag/')
     args = parser.parse_args(argv)
     scenario = scenario_from_args(args)
     out_dir = args.out or default_out_dir(f'ros2-{args.timing}', scenario)
-    traj = run_stack(scenario, timing=args.timing, executor=args.executor, domain_id=args.domain_id)
+    recording = None if args.no_bag else BagRecording(Path(out_dir) / 'bag', scenario, args.timing)
+    traj = run_stack(scenario, timing=args.timing, executor=args.executor, domain_id=args.domain_id,
+                     extra_nodes=recording.extra_nodes() if recording else ())
+    if recording:
+        recording.close()
+        print(recording.summary())
     if not traj.meta['completed']:
         print(f'warning: the run did not complete within its wall-time bound '
               f"({traj.meta['plant_ticks']} plant ticks)", file=sys.stderr)

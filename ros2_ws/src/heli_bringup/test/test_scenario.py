@@ -220,9 +220,9 @@ def test_literal_model_with_explicit_d_loads():
 
 
 @pytest.mark.parametrize('overrides, words', [
-    ({'controller.d': [1, 0.5, 1]}, ['controller', 'D[1]', '+1 or -1']),
+    ({'controller.d': [1, 0.5, 1]}, ['controller', 'd[1]', '+1 or -1']),
     ({'controller.d': 'automatic'}, ["'controller.d'", "'automatic'"]),
-    ({'controller.k': [1, 0, 1]}, ['K[1]', 'pitch']),
+    ({'controller.k': [1, 0, 1]}, ['k[1]', 'pitch']),
     ({'controller.k': [1, 2]}, ["'controller.k'", 'list of 3']),
     ({'controller.alpha': [1, 1, 0.2]}, ['alpha[2]', '(44)']),
     ({'controller.variant': 'lqr'}, ["'controller.variant'", "'lqr'", "'rise'", "'d_identity'", "'pid'"]),

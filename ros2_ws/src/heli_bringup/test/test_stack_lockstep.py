@@ -71,7 +71,8 @@ def test_paper_run_completes_every_tick(paper):
     assert stack.meta['plant_ticks'] == scenario.control_ticks == 50000
     assert len(stack.t) == scenario.control_ticks
     assert stack.divergence_time is None
-    assert stack.meta['refused_inputs'] == {'non_finite': 0, 'out_of_order': 0}
+    refused = stack.meta['refused_inputs']
+    assert refused and not any(refused.values()), refused
     assert stack.meta['refused_commands'] == 0
     # Ticks are consecutive control periods from t = 0.
     np.testing.assert_allclose(np.diff(stack.t), scenario.control_period, rtol=0, atol=1e-12)

@@ -394,7 +394,7 @@ def test_every_node_honours_use_sim_time(ros_domain_id):
 def test_bad_measurements_are_dropped_and_counted(rig):
     rig.run(range(4))
     n_states, n_commands = len(rig.states), len(rig.commands)
-    assert rig.controller.refused_inputs == {'non_finite': 0, 'out_of_order': 0}
+    assert not any(rig.controller.refused_inputs.values()), rig.controller.refused_inputs
 
     # A non-finite field, at a new tick with its reference.
     rig.ref_pub.publish(rig.reference(4))
@@ -414,7 +414,9 @@ def test_bad_measurements_are_dropped_and_counted(rig):
     # The loop goes on with the next good measurement.
     s4 = rig.tick(4)
     assert s4.tick == 4 and all(math.isfinite(v) for v in s4.delta)
-    assert rig.controller.refused_inputs == {'non_finite': 2, 'out_of_order': 1}
+    refused = rig.controller.refused_inputs
+    assert (refused['non_finite'], refused['out_of_order']) == (2, 1), refused
+    assert sum(refused.values()) == 3, refused
 
 
 def test_bad_references_are_dropped_and_counted(rig):

@@ -14,7 +14,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from heli_common import timeutil
 from heli_common.node_main import run_node
-from heli_common.params import ParameterSpec, declare_all, values
+from heli_common.diagnostics import OK, CycleMonitor, DiagnosticsPublisher
+from heli_common.params import NodeParameters, ParameterSpec
 from heli_common.topics import CLOCK, CLOCK_QOS, REFERENCE, STREAM_QOS, TIMING_MODES
 from heli_control.reference import ConstantReference, SineReference, SmoothStepReference
 from heli_msgs.msg import AttitudeReference
@@ -55,12 +56,14 @@ def reference_from_parameters(p):
 class ReferenceGeneratorNode(Node):
     def __init__(self, **kwargs):
         super().__init__('reference_generator', **kwargs)
-        self._specs = declare_all(self, PARAMETERS)
-        p = values(self, self._specs)
+        self.params = NodeParameters(self, PARAMETERS)
+        p = self.params.values()
         self.reference = reference_from_parameters(p)
         self.period_ns = timeutil.period_ns(p['rate'])
         self.pub = self.create_publisher(AttitudeReference, REFERENCE, STREAM_QOS)
         self.published = 0
+        self.monitor = CycleMonitor(p['rate'])
+        self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         self._origin_ns = None
         self._last_ns = None
         if p['timing_mode'] == 'lockstep':
@@ -70,6 +73,7 @@ class ReferenceGeneratorNode(Node):
         self.get_logger().info(f"{p['timing_mode']}: {self.reference.describe()} at {p['rate']:g} Hz")
 
     def _publish(self, stamp_ns, t):
+        started = self.monitor.begin()
         eta_r, eta_r_dot, eta_r_ddot, _ = self.reference.evaluate(t)
         msg = AttitudeReference()
         msg.header.stamp = timeutil.to_msg(stamp_ns)
@@ -78,6 +82,12 @@ class ReferenceGeneratorNode(Node):
         msg.eta_r_ddot = eta_r_ddot.tolist()
         self.pub.publish(msg)
         self.published += 1
+        self.monitor.end(started)
+
+    def _diagnostics(self, elapsed):
+        values = self.monitor.report(elapsed)
+        values['published (total)'] = self.published
+        return OK, 'publishing' if self.published else 'waiting for the first tick', values
 
     def _on_clock(self, msg):
         ns = timeutil.from_msg(msg.clock)

@@ -54,20 +54,20 @@ class RiseGains:
 
     @classmethod
     def create(cls, k, beta, alpha, d):
-        k = _as_vec3(k, 'K')
+        k = _as_vec3(k, 'k')
         beta = _as_vec3(beta, 'beta')
         alpha = _as_vec3(alpha, 'alpha')
-        d = _as_vec3(d, 'D')
+        d = _as_vec3(d, 'd')
         for i in range(3):
             if not k[i] > 0:
-                raise GainError(f'K[{i}] ({AXES[i]}): must be > 0, got {float(k[i])!r}')
+                raise GainError(f'k[{i}] ({AXES[i]}): must be > 0, got {float(k[i])!r}')
             if not beta[i] >= 0:
                 raise GainError(f'beta[{i}] ({AXES[i]}): must be >= 0, got {float(beta[i])!r}')
             if not alpha[i] >= ALPHA_MIN:
                 raise GainError(f'alpha[{i}] ({AXES[i]}): must be >= 0.5 (condition (44) of the paper), '
                                 f'got {float(alpha[i])!r}')
             if d[i] not in (1.0, -1.0):
-                raise GainError(f'D[{i}] ({AXES[i]}): must be +1 or -1, got {float(d[i])!r}')
+                raise GainError(f'd[{i}] ({AXES[i]}): must be +1 or -1, got {float(d[i])!r}')
         for arr in (k, beta, alpha, d):
             arr.setflags(write=False)
         return cls(k=k, beta=beta, alpha=alpha, d=d)

@@ -1,35 +1,47 @@
-"""rise_controller: the RISE/SDU attitude law as a ROS 2 node (thin shell over heli_control.rise).
+"""rise_controller: the RISE/SDU attitude law as a managed (lifecycle) ROS 2 node, a thin shell over
+heli_control.rise.
 
 Subscribes the measured state and the reference, publishes the servo command and the controller's
-internal state once per control tick.
+internal state once per control tick, and /diagnostics once a second.
 
-realtime: a timer at `rate` computes from the newest measurement and reference (both held between
-their arrivals). lockstep: the tick is the measurement's: the command for plant tick k is computed as
-soon as the measurement of tick k and the reference stamped with the same time are both in.
+Lifecycle: configure reads and validates the gains; activate starts commanding (t0 is the first tick
+after it); deactivate sends the neutral command once and stops. With `autostart` (default) the node
+configures and activates itself at start-up, as a plain node would.
+
+Timing: realtime, a timer at `rate` computes from the newest measurement and reference (both held
+between their arrivals); lockstep, the tick is the measurement's: the command for plant tick k is
+computed as soon as the measurement of tick k and the reference stamped with the same time are in.
 
 Gains K, beta, alpha and the sign matrix D are parameters; a change is validated as a whole (refused
-with the reason otherwise) and takes effect at the next tick. `~/reset` (std_srvs/Trigger) restarts t0.
-Inputs with a non-finite field or a stamp older than the newest accepted one are dropped and counted,
-never turned into a command.
+with the reason otherwise) and takes effect together at the next tick. `~/reset` (std_srvs/Trigger)
+restarts t0 at the next tick.
+
+Bad input is never turned into a command: a measurement or reference with a non-finite field, an
+out-of-order or (in realtime) duplicate stamp, or a reference that jumps further than any C^3 reference
+can between two samples (`reference_jump_limit`) is dropped and counted. Failsafe (realtime): with no
+accepted measurement or reference for `input_timeout` seconds the controller commands neutral servos
+(mode NEUTRAL) every tick and reports ERROR; when both inputs are fresh again it recovers with a reset:
+integrators cleared and t0 restarted at the first tick of recovery, as after `~/reset`.
 """
 
 import math
 import sys
 from collections import OrderedDict
 
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
 from heli_common import timeutil
+from heli_common.diagnostics import ERROR, OK, CycleMonitor, DiagnosticsPublisher
 from heli_common.node_main import run_node
-from heli_common.params import ParameterSpec, declare_all, values
+from heli_common.params import NodeParameters, ParameterSpec
 from heli_common.topics import (CONTROLLER_STATE, MEASURED_STATE, REFERENCE, RESET_SERVICE, SERVO_COMMAND,
                                 STREAM_QOS, TIMING_MODES)
 from heli_control.rise import GainError, RiseController, RiseGains
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 GAIN_PARAMETERS = ('k', 'beta', 'alpha', 'd')
+REFUSAL_KINDS = ('non_finite', 'out_of_order', 'duplicate', 'reference_jump')
 
 PARAMETERS = [
     ParameterSpec('timing_mode', 'lockstep', 'lockstep: compute when the measurement of a plant tick and '
@@ -44,33 +56,43 @@ PARAMETERS = [
                   '(condition (44) of the paper)', 0.5, 1.0e6, length=3),
     ParameterSpec('d', [1.0, -1.0, -1.0], 'D: diagonal of the SDU sign matrix of the input gain g, '
                   'each +1 or -1 (default: diag(1, -1, -1), MODEL.md)', -1.0, 1.0, length=3),
+    ParameterSpec('input_timeout', 0.1, 'realtime: seconds without an accepted measurement or reference '
+                  'before the failsafe (neutral servos, ERROR)', 0.001, 60.0),
+    ParameterSpec('reference_jump_limit', 0.02, 'largest accepted difference, rad (and rad/s for the '
+                  'rate), between a reference sample and its second-order prediction from the previous '
+                  'one; a C^3 reference stays orders of magnitude below it', 1.0e-9, 10.0),
+    ParameterSpec('autostart', True, 'configure and activate at start-up (false: wait for a lifecycle '
+                  'manager)', read_only=True),
     ParameterSpec('frame_id', 'world', 'frame_id of the published messages', read_only=True),
 ]
 
 
-class RiseControllerNode(Node):
+class RiseControllerNode(LifecycleNode):
     def __init__(self, **kwargs):
         super().__init__('rise_controller', **kwargs)
-        self._specs = declare_all(self, PARAMETERS)
-        p = values(self, self._specs)
-        try:
-            gains = RiseGains.create(p['k'], p['beta'], p['alpha'], p['d'])
-        except GainError as exc:
-            raise ValueError(f'parameter {exc}') from None
-        self.lockstep = p['timing_mode'] == 'lockstep'
-        self.frame_id = p['frame_id']
-        self.controller = RiseController(gains, 1.0 / p['rate'])
+        self.params = NodeParameters(self, PARAMETERS, on_change=self._on_parameter_change)
+        self.lockstep = self.params['timing_mode'] == 'lockstep'
+        self.rate = self.params['rate']
+        self.frame_id = self.params['frame_id']
+        self.controller = None
+        self.active = False
+        self.failsafe = False
         self._pending_gains = None
         self._pending_reset = False
 
         self.measurement = None
         self.measurement_ns = None
+        self.measurement_received_ns = None
         self.reference = None
         self.reference_ns = None
+        self.reference_received_ns = None
         self._references = OrderedDict()    # lockstep: stamp -> reference, the few newest
-        self._answered = None               # lockstep: (tick, command, state) of the newest tick
-        self.refused_inputs = {'non_finite': 0, 'out_of_order': 0}
+        self._answered = None               # lockstep: (tick key, command) of the newest tick
+        self._activated_ns = None
+        self.refused_inputs = {kind: 0 for kind in REFUSAL_KINDS}
         self.ticks = 0
+        self.neutral_commands = 0
+        self.monitor = CycleMonitor(self.rate)
         self.step_listeners = []            # in-process observers (the one-process harness)
 
         self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, STREAM_QOS)
@@ -78,32 +100,66 @@ class RiseControllerNode(Node):
         self.create_subscription(AttitudeState, MEASURED_STATE, self._on_measurement, STREAM_QOS)
         self.create_subscription(AttitudeReference, REFERENCE, self._on_reference, STREAM_QOS)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         if not self.lockstep:
-            self.create_timer(1.0 / p['rate'], self._on_timer)
-        self.get_logger().info(f"{p['timing_mode']} at {p['rate']:g} Hz, gains {gains.describe()}")
+            self.create_timer(1.0 / self.rate, self._on_timer)
+        if self.params['autostart']:
+            self.trigger_configure()
+            if self.controller is None:
+                raise ValueError('configuration failed: see the log above')
+            self.trigger_activate()
+
+    # ----- lifecycle -----
+
+    def on_configure(self, state):
+        try:
+            gains = RiseGains.create(*(self.params[name] for name in GAIN_PARAMETERS))
+        except GainError as exc:
+            self.get_logger().error(f'configure refused: parameter {exc}')
+            return TransitionCallbackReturn.FAILURE
+        self.controller = RiseController(gains, 1.0 / self.rate)
+        self.get_logger().info(f"configured: {'lockstep' if self.lockstep else 'realtime'} at "
+                               f'{self.rate:g} Hz, gains {gains.describe()}')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        self.controller.reset()
+        self._answered = None
+        self.failsafe = False
+        self._activated_ns = self.get_clock().now().nanoseconds
+        self.active = True
+        self.get_logger().info('active: commanding the servos; t0 is the next tick')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state):
+        self.active = False
+        self._publish_neutral()
+        self.get_logger().info('inactive: neutral servo command sent once; no further commands')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state):
+        self.controller = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        if self.active:
+            self.active = False
+            self._publish_neutral()
+        return TransitionCallbackReturn.SUCCESS
 
     # ----- parameters and reset -----
 
-    def _on_set_parameters(self, params):
-        changed = {}
-        for param in params:
-            spec = self._specs.get(param.name)
-            if spec is None:
-                continue
-            reason = spec.check(param.value)
-            if reason is not None:
-                return SetParametersResult(successful=False, reason=reason)
-            if param.name in GAIN_PARAMETERS:
-                changed[param.name] = list(param.value)
-        if changed:
-            base = self._pending_gains or self.controller.gains
-            try:
-                self._pending_gains = base.replace(**changed)
-            except GainError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
-            self.get_logger().info(f'gains accepted, in effect from the next tick: {self._pending_gains.describe()}')
-        return SetParametersResult(successful=True)
+    def _on_parameter_change(self, changes):
+        gains = {name: list(changes[name]) for name in GAIN_PARAMETERS if name in changes}
+        if not gains or self.controller is None:
+            return None   # unconfigured: configure will read (and check) them
+        base = self._pending_gains or self.controller.gains
+        try:
+            self._pending_gains = base.replace(**gains)
+        except GainError as exc:
+            return str(exc)
+        self.get_logger().info(f'gains accepted, in effect from the next tick: {self._pending_gains.describe()}')
+        return None
 
     def _on_reset(self, request, response):
         self._pending_reset = True
@@ -114,68 +170,128 @@ class RiseControllerNode(Node):
     # ----- inputs -----
 
     def _accept(self, stamp, arrays, last_ns, what):
+        """The stamp in ns if the input is acceptable, 'repeat' for a lockstep retransmit, else None."""
         ns = timeutil.from_msg(stamp)
         if not all(math.isfinite(v) for arr in arrays for v in arr):
-            self.refused_inputs['non_finite'] += 1
-            self.get_logger().warn(f'dropped a {what} with a non-finite field', throttle_duration_sec=1.0)
-            return None
+            return self._refuse('non_finite', f'dropped a {what} with a non-finite field')
         if last_ns is not None and ns < last_ns:
-            self.refused_inputs['out_of_order'] += 1
-            self.get_logger().warn(f'dropped a {what} stamped {ns} ns, older than the newest {last_ns} ns',
-                                   throttle_duration_sec=1.0)
-            return None
+            return self._refuse('out_of_order', f'dropped a {what} stamped {ns} ns, older than the newest '
+                                f'accepted {last_ns} ns')
+        if last_ns is not None and ns == last_ns:
+            if self.lockstep:
+                return 'repeat'
+            return self._refuse('duplicate', f'dropped a {what} with the same stamp as the previous one ({ns} ns)')
         return ns
+
+    def _refuse(self, kind, text):
+        self.refused_inputs[kind] += 1
+        self.get_logger().warn(f'{text} ({self.refused_inputs[kind]} {kind} so far)', throttle_duration_sec=1.0)
+        return None
 
     def _on_measurement(self, msg):
         ns = self._accept(msg.header.stamp, (msg.eta, msg.eta_dot), self.measurement_ns, 'measurement')
         if ns is None:
             return
-        self.measurement, self.measurement_ns = msg, ns
+        if ns != 'repeat':
+            self.measurement, self.measurement_ns = msg, ns
+            self.measurement_received_ns = self.get_clock().now().nanoseconds
         if self.lockstep:
             self._lockstep_try()
 
     def _on_reference(self, msg):
         ns = self._accept(msg.header.stamp, (msg.eta_r, msg.eta_r_dot, msg.eta_r_ddot), self.reference_ns,
                           'reference')
-        if ns is None:
+        if ns is None or ns == 'repeat':
+            return
+        if self.reference is not None and not self.failsafe and self._jumps(self.reference, msg,
+                                                                           (ns - self.reference_ns) * 1e-9):
             return
         self.reference, self.reference_ns = msg, ns
+        self.reference_received_ns = self.get_clock().now().nanoseconds
         if self.lockstep:
             self._references[ns] = msg
             while len(self._references) > 16:
                 self._references.popitem(last=False)
             self._lockstep_try()
 
+    def _jumps(self, prev, new, dt):
+        """True (and counted) if `new` is further from the Taylor prediction from `prev` than a C^3
+        reference can be. Over a gap longer than the input timeout the check is skipped: the failsafe
+        and its reset handle that."""
+        if dt > self.params['input_timeout']:
+            return False
+        limit = self.params['reference_jump_limit']
+        for i in range(3):
+            angle = prev.eta_r[i] + dt * prev.eta_r_dot[i] + 0.5 * dt * dt * prev.eta_r_ddot[i]
+            rate = prev.eta_r_dot[i] + dt * prev.eta_r_ddot[i]
+            if abs(new.eta_r[i] - angle) > limit or abs(new.eta_r_dot[i] - rate) > limit:
+                self._refuse('reference_jump', f'dropped a reference that jumps on axis {i}: '
+                             f'{new.eta_r[i]:.6g} rad against {angle:.6g} predicted, rate {new.eta_r_dot[i]:.6g} '
+                             f'against {rate:.6g} rad/s (limit {limit:g})')
+                return True
+        return False
+
     # ----- ticks -----
 
     def _lockstep_try(self):
         meas = self.measurement
-        if meas is None:
+        if meas is None or not self.active:
             return
-        if self._answered is not None and self._answered[0] == (meas.tick, self.measurement_ns):
+        key = (meas.tick, self.measurement_ns)
+        if self._answered is not None and self._answered[0] == key:
             # The plant published this tick again (retransmit): answer again with the same command.
             self.command_pub.publish(self._answered[1])
             return
         ref = self._references.get(self.measurement_ns)
         if ref is None:
             return
-        command, state = self._compute(self.measurement_ns, meas, ref)
-        self._answered = ((meas.tick, self.measurement_ns), command, state)
+        command = self._compute(self.measurement_ns, meas, ref)
+        self._answered = (key, command)
 
     def _on_timer(self):
-        if self.measurement is None or self.reference is None:
-            return   # nothing to act on yet: no command rather than one from made-up data
-        self._compute(self.get_clock().now().nanoseconds, self.measurement, self.reference)
+        if not self.active:
+            return
+        now = self.get_clock().now().nanoseconds
+        timeout_ns = self.params['input_timeout'] * timeutil.NS_PER_S
+        fresh = all(received is not None and now - received <= timeout_ns
+                    for received in (self.measurement_received_ns, self.reference_received_ns))
+        if not fresh:
+            if not self.failsafe and now - self._activated_ns > timeout_ns:
+                self.failsafe = True
+                self.get_logger().error(
+                    f"failsafe: no accepted measurement/reference for {self.params['input_timeout']:g} s; "
+                    f'commanding neutral servos')
+            if self.failsafe:
+                started = self.monitor.begin()
+                self._publish_neutral(now)
+                self.monitor.end(started)
+            return
+        if self.failsafe:
+            self.failsafe = False
+            self._pending_reset = True
+            self.get_logger().warn('recovered from failsafe: fresh inputs; integrators reset, t0 restarts now')
+        self._compute(now, self.measurement, self.reference)
+
+    def _publish_neutral(self, stamp_ns=None):
+        command = ServoCommand()
+        command.header.stamp = timeutil.to_msg(self.get_clock().now().nanoseconds if stamp_ns is None else stamp_ns)
+        command.header.frame_id = self.frame_id
+        command.mode = ServoCommand.MODE_NEUTRAL
+        if self.measurement is not None:
+            command.measurement_stamp = self.measurement.header.stamp
+            command.measurement_tick = self.measurement.tick
+        self.command_pub.publish(command)
+        self.neutral_commands += 1
 
     def _compute(self, stamp_ns, meas, ref):
+        started = self.monitor.begin()
         if self._pending_gains is not None:
             self.controller.set_gains(self._pending_gains)
             self._pending_gains = None
         if self._pending_reset:
             self.controller.reset()
             self._pending_reset = False
-        t = timeutil.to_seconds(stamp_ns)
-        step = self.controller.step(t, meas.eta, meas.eta_dot, ref.eta_r, ref.eta_r_dot)
+        step = self.controller.step(timeutil.to_seconds(stamp_ns), meas.eta, meas.eta_dot, ref.eta_r, ref.eta_r_dot)
         stamp = timeutil.to_msg(stamp_ns)
         command = ServoCommand()
         command.header.stamp = stamp
@@ -197,9 +313,26 @@ class RiseControllerNode(Node):
         state.delta = step.delta.tolist()
         self.state_pub.publish(state)
         self.ticks += 1
+        self.monitor.end(started)
         for listener in self.step_listeners:
             listener(command, state, meas, ref)
-        return command, state
+        return command
+
+    # ----- diagnostics -----
+
+    def _diagnostics(self, elapsed):
+        now = self.get_clock().now().nanoseconds
+        values = self.monitor.report(elapsed)
+        for name, received in (('measurement', self.measurement_received_ns), ('reference', self.reference_received_ns)):
+            values[f'age of newest {name} (s)'] = (now - received) * 1e-9 if received is not None else 'never'
+        values.update({f'refused inputs: {kind}': n for kind, n in self.refused_inputs.items()})
+        values['neutral commands (total)'] = self.neutral_commands
+        values['lifecycle'] = 'active' if self.active else ('inactive' if self.controller else 'unconfigured')
+        if self.failsafe:
+            return ERROR, 'failsafe: inputs stale, neutral servos', values
+        if not self.active:
+            return OK, values['lifecycle'], values
+        return OK, 'tracking', values
 
 
 def main(args=None):

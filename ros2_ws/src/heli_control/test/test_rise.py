@@ -179,7 +179,7 @@ def _message(**kwargs):
 
 def test_gain_error_k_zero():
     msg = _message(k=(2.8, 0.0, 4.75))
-    assert 'K[1]' in msg and 'pitch' in msg and '0' in msg.split('got')[-1] and '> 0' in msg
+    assert 'k[1]' in msg and 'pitch' in msg and '0' in msg.split('got')[-1] and '> 0' in msg
 
 
 def test_gain_error_messages_show_plain_numbers():
@@ -193,7 +193,7 @@ def test_gain_error_messages_show_plain_numbers():
 
 def test_gain_error_k_negative():
     msg = _message(k=(-1.0, 1.3, 4.75))
-    assert 'K[0]' in msg and 'roll' in msg and '-1' in msg and '> 0' in msg
+    assert 'k[0]' in msg and 'roll' in msg and '-1' in msg and '> 0' in msg
 
 
 def test_gain_error_alpha_below_condition_44():
@@ -214,7 +214,7 @@ def test_gain_error_beta_negative():
 @pytest.mark.parametrize('d', [(0.5, -1.0, -1.0), (1.0, 0.0, -1.0), (1.0, -1.0, 2.0)])
 def test_gain_error_d_not_a_sign(d):
     msg = _message(d=d)
-    assert 'D[' in msg and '+1 or -1' in msg
+    assert 'd[' in msg and '+1 or -1' in msg
 
 
 @pytest.mark.parametrize('name, index', [('k', 0), ('beta', 1), ('alpha', 2), ('d', 1)])
@@ -230,7 +230,7 @@ def test_gain_error_non_finite(name, index, bad):
 @pytest.mark.parametrize('value', [(1.0, 2.0), (1.0, 2.0, 3.0, 4.0), 'abc', None, [[1.0, 2.0], [3.0]]])
 def test_gain_error_wrong_length(value):
     msg = _message(k=value)
-    assert '3 numbers' in msg and msg.startswith('K')
+    assert '3 numbers' in msg and msg.startswith('k')
 
 
 def test_beta_zero_is_allowed_pid():

@@ -11,11 +11,11 @@ import math
 import sys
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 
 from heli_common.node_main import run_node
-from heli_common.params import ParameterSpec, declare_all, values
+from heli_common.diagnostics import OK, WARN, CycleMonitor, DiagnosticsPublisher
+from heli_common.params import NodeParameters, ParameterSpec
 from heli_common.topics import MEASURED_STATE, STREAM_QOS, TRUE_STATE
 from heli_msgs.msg import AttitudeState
 from heli_sim.noise import SensorNoise
@@ -45,8 +45,8 @@ PARAMETERS = [
 class SensorNoiseNode(Node):
     def __init__(self, **kwargs):
         super().__init__('sensor_noise', **kwargs)
-        self._specs = declare_all(self, PARAMETERS)
-        p = values(self, self._specs)
+        self.params = NodeParameters(self, PARAMETERS)
+        p = self.params.values()
         if p['noise_mode'] == 'snr':
             self.noise = SensorNoise.from_snr(p['snr_db'], p['signal_rms_eta'], p['signal_rms_eta_dot'], p['seed'])
         elif p['noise_mode'] == 'sigma':
@@ -58,8 +58,11 @@ class SensorNoiseNode(Node):
         self._last = None            # (tick, stamp, measured message) of the newest tick
         self.forwarded = 0
         self.dropped = 0
+        self.received_ns = None
+        self.monitor = CycleMonitor(None)
         self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, STREAM_QOS)
         self.create_subscription(AttitudeState, TRUE_STATE, self._on_true_state, STREAM_QOS)
+        self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         self.get_logger().info(f"noise {p['noise_mode']}: {self.noise.describe()}")
 
     def _on_true_state(self, msg):
@@ -68,6 +71,8 @@ class SensorNoiseNode(Node):
             if self._last[1] is not None:
                 self.pub.publish(self._last[1])   # retransmitted tick: same measurement, no new draw
             return
+        started = self.monitor.begin()
+        self.received_ns = self.get_clock().now().nanoseconds
         out = AttitudeState(header=msg.header, tick=msg.tick, status=msg.status)
         eta, eta_dot = self.noise.apply(msg.eta, msg.eta_dot)
         out.eta = eta.tolist()
@@ -75,10 +80,25 @@ class SensorNoiseNode(Node):
         if self.drop_fraction > 0.0 and self._drop_rng.random() < self.drop_fraction:
             self.dropped += 1
             self._last = (key, None)
+            self.monitor.end(started)
             return
         self._last = (key, out)
         self.forwarded += 1
         self.pub.publish(out)
+        self.monitor.end(started)
+
+    def _diagnostics(self, elapsed):
+        values = self.monitor.report(elapsed)
+        values.pop('nominal rate (Hz)')
+        values.pop('deadline misses (total)')
+        values['forwarded (total)'] = self.forwarded
+        values['dropped on purpose (drop_fraction)'] = self.dropped
+        if self.received_ns is None:
+            values['age of newest true state (s)'] = 'never'
+            return WARN, 'no true state received yet', values
+        age = (self.get_clock().now().nanoseconds - self.received_ns) * 1e-9
+        values['age of newest true state (s)'] = age
+        return (OK, 'forwarding', values) if age < 1.0 else (WARN, 'true state stale', values)
 
 
 def main(args=None):

@@ -14,14 +14,14 @@ DDS discovery has matched every peer).
 import math
 import sys
 
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from heli_common import timeutil
 from heli_common.node_main import run_node
-from heli_common.params import ParameterSpec, declare_all, values
+from heli_common.diagnostics import ERROR, OK, WARN, CycleMonitor, DiagnosticsPublisher
+from heli_common.params import NodeParameters, ParameterSpec
 from heli_common.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, STREAM_QOS, TIMING_MODES, TRUE_STATE
 from heli_msgs.msg import AttitudeState, ServoCommand
 from heli_sim.disturbance import Disturbance
@@ -57,8 +57,8 @@ PARAMETERS = [
 class PlantSimulatorNode(Node):
     def __init__(self, **kwargs):
         super().__init__('plant_simulator', **kwargs)
-        self._specs = declare_all(self, PARAMETERS)
-        p = values(self, self._specs)
+        self.params = NodeParameters(self, PARAMETERS, on_change=self._on_parameter_change)
+        p = self.params.values()
         ratio = p['physics_rate'] / p['state_rate']
         if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
             raise ValueError(f"parameter physics_rate ({p['physics_rate']:g}) must be an integer multiple of "
@@ -88,6 +88,8 @@ class PlantSimulatorNode(Node):
         self.done = False
         self.refused_commands = 0
         self.stale_commands = 0
+        self.command_received_ns = None  # node-clock time of the newest accepted command
+        self.monitor = CycleMonitor(p['state_rate'])
         self.state_listeners = []        # in-process observers (the one-process harness)
         self.done_listeners = []         # called once when the run completes or crashes
 
@@ -101,9 +103,15 @@ class PlantSimulatorNode(Node):
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
             self.create_timer(1.0 / p['physics_rate'], self._physics_tick)
+        self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         self.get_logger().info(
             f"{p['timing_mode']}: model '{self.plant.model.name}', RK4 at {p['physics_rate']:g} Hz, "
             f"state at {p['state_rate']:g} Hz, disturbance {disturbance.describe()}")
+
+    def _on_parameter_change(self, changes):
+        if 'attitude_limit' in changes:
+            self.attitude_limit = changes['attitude_limit']
+        return None
 
     # ----- common -----
 
@@ -176,13 +184,17 @@ class PlantSimulatorNode(Node):
         if not self.lockstep:
             self.command = command
             self.command_stamp_ns = timeutil.from_msg(msg.header.stamp)
+            self.command_received_ns = self.get_clock().now().nanoseconds
             return
         if self.done or self.crashed or msg.measurement_tick != self.control_tick:
             self.stale_commands += 1   # a retransmitted answer for a tick already advanced
             return
         self.command = command
         self.command_stamp_ns = timeutil.from_msg(msg.header.stamp)
+        self.command_received_ns = self.get_clock().now().nanoseconds
+        started = self.monitor.begin()
         ok = self._integrate(self.substeps)
+        self.monitor.end(started)
         if ok:
             self.control_tick += 1
         self._publish_tick()
@@ -201,6 +213,7 @@ class PlantSimulatorNode(Node):
     def _physics_tick(self):
         if self.crashed or self.done:
             return
+        started = self.monitor.begin()
         if not self._integrate(1):
             self._publish_state(self.get_clock().now().nanoseconds)
             self._finish()
@@ -208,8 +221,31 @@ class PlantSimulatorNode(Node):
         if self.plant.tick % self.substeps == 0:
             self.control_tick += 1
             self._publish_state(self.get_clock().now().nanoseconds)
+            self.monitor.end(started)
             if self.end_tick is not None and self.control_tick >= self.end_tick:
                 self._finish()
+
+    # ----- diagnostics -----
+
+    def _diagnostics(self, elapsed):
+        # In lockstep the node's own clock does not follow the /clock it publishes: rate per wall second.
+        values = self.monitor.report(None if self.lockstep else elapsed)
+        values['simulated time (s)'] = self.plant.t
+        values['command (delta_lon, delta_lat, delta_ped)'] = ', '.join(f'{v:.6g}' for v in self.command)
+        if self.command_received_ns is None:
+            values['age of held command (s)'] = 'never received: neutral'
+        else:
+            values['age of held command (s)'] = (self.get_clock().now().nanoseconds - self.command_received_ns) * 1e-9
+        values['refused commands (non-finite)'] = self.refused_commands
+        values['stale commands (lockstep)'] = self.stale_commands
+        if self.crashed:
+            return ERROR, f'crashed at t = {self.crash_time:.4f} s: integration stopped', values
+        if self.done:
+            return OK, 'run complete', values
+        if not self.lockstep and self.command_received_ns is not None and \
+                self.get_clock().now().nanoseconds - self.command_received_ns > 0.1 * timeutil.NS_PER_S:
+            return WARN, 'holding a stale servo command', values
+        return OK, 'integrating', values
 
 
 def main(args=None):

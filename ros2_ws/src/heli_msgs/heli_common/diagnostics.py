@@ -1,0 +1,92 @@
+"""`/diagnostics` (diagnostic_msgs/DiagnosticArray) from every heli node, once a second.
+
+Each node keeps a `CycleMonitor` for its periodic work (achieved rate, compute time per cycle, deadline
+misses) and reports, besides, the age of its newest input and its counts of refused inputs. The
+publication period runs on the node's clock, so under sim time it is once per simulated second.
+"""
+
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+OK, WARN, ERROR, STALE = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR,
+                          DiagnosticStatus.STALE)
+TOPIC = '/diagnostics'
+
+
+class CycleMonitor:
+    """Statistics of one periodic activity between two diagnostics reports."""
+
+    def __init__(self, nominal_rate):
+        self.nominal_period = 1.0 / nominal_rate if nominal_rate else None
+        self.total_cycles = 0
+        self.total_deadline_misses = 0
+        self._reset_window()
+
+    def _reset_window(self):
+        self.cycles = 0
+        self.compute_sum = 0.0
+        self.compute_max = 0.0
+        self.window_start = time.monotonic()
+
+    def begin(self):
+        return time.perf_counter()
+
+    def end(self, started):
+        """Close one cycle that began at `started` (perf_counter); a cycle longer than the nominal
+        period is a deadline miss: the next one cannot start on time."""
+        dt = time.perf_counter() - started
+        self.cycles += 1
+        self.total_cycles += 1
+        self.compute_sum += dt
+        self.compute_max = max(self.compute_max, dt)
+        if self.nominal_period is not None and dt > self.nominal_period:
+            self.total_deadline_misses += 1
+
+    def report(self, elapsed=None):
+        """Key/values for this window (achieved rate over `elapsed` seconds, by default wall time)."""
+        elapsed = time.monotonic() - self.window_start if elapsed is None else elapsed
+        values = {
+            'achieved rate (Hz)': self.cycles / elapsed if elapsed > 0 else 0.0,
+            'nominal rate (Hz)': 1.0 / self.nominal_period if self.nominal_period else 0.0,
+            'compute time mean (ms)': 1e3 * self.compute_sum / self.cycles if self.cycles else 0.0,
+            'compute time max (ms)': 1e3 * self.compute_max,
+            'deadline misses (total)': self.total_deadline_misses,
+            'cycles (total)': self.total_cycles,
+        }
+        self._reset_window()
+        return values
+
+
+class DiagnosticsPublisher:
+    """Publishes one DiagnosticStatus per call of `status_fn(elapsed)` -> (level, message, {key: value}),
+    `elapsed` being the node-clock seconds since the previous report (sim seconds under sim time)."""
+
+    def __init__(self, node, status_fn, period=1.0, hardware_id='heli'):
+        self.node = node
+        self.status_fn = status_fn
+        self.hardware_id = hardware_id
+        self.publisher = node.create_publisher(DiagnosticArray, TOPIC, 10)
+        self.timer = node.create_timer(period, self.publish)
+        self.last = None
+        self._last_ns = node.get_clock().now().nanoseconds
+
+    def publish(self):
+        now_ns = self.node.get_clock().now().nanoseconds
+        elapsed = (now_ns - self._last_ns) * 1e-9
+        self._last_ns = now_ns
+        level, message, values = self.status_fn(elapsed if elapsed > 0 else None)
+        status = DiagnosticStatus(level=level, name=f'{self.node.get_name()}', message=message,
+                                  hardware_id=self.hardware_id,
+                                  values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.node.get_clock().now().to_msg()
+        self.publisher.publish(array)
+        self.last = (level, message, values)
+        return status
+
+
+def _text(v):
+    if isinstance(v, float):
+        return f'{v:.6g}'
+    return str(v)
