@@ -218,7 +218,7 @@ def main(argv=None):
         print(f"   {'':<10}plant state published at {r['plant_state_rate']:.1f} Hz (declared 500)")
     print('-' * w)
     print(f'3. Measured state -> servo command latency, in process, us (goal p99 < {LATENCY_GOAL_US:g} us)')
-    print(f"   {'executor':<10}{'path':<44}{'p50':>8}{'p99':>8}   goal met")
+    print(f"   {'executor':<10}{'path':<54}{'p50':>8}{'p99':>8}   goal met")
     for kind in executors:
         r = rt[kind]
         rows = [('realtime: noise publish -> receipt', r['transport'], False),
@@ -226,7 +226,7 @@ def main(argv=None):
                 ('lockstep: noise publish -> command', lock_latency[kind], True)]
         for i, (label, s, judged) in enumerate(rows):
             met = ('yes' if s['p99'] < LATENCY_GOAL_US else 'NO') if judged else ''
-            print(f"   {kind if i == 0 else '':<10}{label:<44}{s['p50']:>8.0f}{s['p99']:>8.0f}   {met}")
+            print(f"   {kind if i == 0 else '':<10}{label:<54}{s['p50']:>8.0f}{s['p99']:>8.0f}   {met}")
     print('=' * w)
 
     if args.profile:

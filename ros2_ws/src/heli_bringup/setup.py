@@ -42,6 +42,10 @@ setup(
             'heli_offline = heli_bringup.offline:main',
             'heli_run = heli_bringup.run:main',
             'heli_launch = heli_bringup.launcher:main',
+            'heli_record = heli_bringup.recorder_node:main',
+            'heli_replay = heli_bringup.replay_node:main',
+            'heli_regression = heli_bringup.regression:main',
+            'heli_report = heli_bringup.bag_report:main',
             # ---- end of executables ----
         ],
     },

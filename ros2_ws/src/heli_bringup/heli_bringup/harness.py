@@ -16,6 +16,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 
+from heli_common.node_main import localhost_discovery_by_default
 from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_sim.noise_node import SensorNoiseNode
@@ -47,6 +48,7 @@ class Stack:
                  extra_nodes=()):
         self.scenario = scenario
         self.timing = timing
+        localhost_discovery_by_default()
         self.context = Context()
         if domain_id is None:
             domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))

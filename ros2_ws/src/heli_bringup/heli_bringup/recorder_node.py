@@ -315,23 +315,28 @@ def _parse_cli(argv):
 
 
 def main(args=None):
+    """Spin the recorder on an EventsExecutor (five times the SingleThreadedExecutor's throughput here)
+    until SIGINT or SIGTERM. rclpy's own signal handlers are off: with them, an EventsExecutor's spin()
+    does not return after Ctrl-C (it busy-loops on the shut-down context); ours set a flag that a
+    spin_once loop checks at least every 0.1 s."""
     import signal
 
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
     from heli_bringup.harness import make_executor
 
     argv = sys.argv if args is None else args
-    cli = rclpy.utilities.remove_ros_args(argv)[1:]
-    parser, opts = _parse_cli(cli)
+    _, opts = _parse_cli(rclpy.utilities.remove_ros_args(argv)[1:])
     overrides = []
     for name, value in (('output', opts.output), ('topics', opts.topics), ('scenario', opts.scenario),
                         ('timing', opts.timing), ('stamp_source', opts.stamp_source),
                         ('chunk_size', opts.chunk_size)):
         if value is not None:
             overrides.append(Parameter(name, value=value))
-    rclpy.init(args=argv)
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.append(True))
     try:
         node = RecorderNode(parameter_overrides=overrides)
     except (ValueError, bag_io.BagError) as exc:
@@ -341,17 +346,15 @@ def main(args=None):
     executor = make_executor('events', node.context)
     executor.add_node(node)
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        while not stop and node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
     finally:
         node.close()
         counts = node.counts()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    total = sum(counts.values())
-    print(f'heli_record: {node.path}: {total} messages ('
+    print(f'heli_record: {node.path}: {sum(counts.values())} messages ('
           + ', '.join(f'{t} {n}' for t, n in sorted(counts.items())) + ')', file=sys.stderr)
     return 0
 

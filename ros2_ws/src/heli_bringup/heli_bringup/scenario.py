@@ -189,23 +189,28 @@ def _reference(sec):
 
 def _noise(sec, reference, duration):
     seed = sec.integer('seed', 1, minimum=0)
+    # Message loss (fault injection) is a property of the ROS noise node; the offline loop has no
+    # messages to lose and ignores it.
+    loss = {'drop_fraction': sec.number('drop_fraction', 0.0, minimum=0.0, maximum=1.0),
+            'drop_seed': sec.integer('drop_seed', 0, minimum=0)}
     enabled = sec.raw('enabled', True)
     if not isinstance(enabled, bool):
         raise ConfigError(f"key 'noise.enabled': expected true or false, got {enabled!r}")
     if not enabled:
         sec.ignore_rest()   # the other keys keep their values for when noise is switched on again
-        return SensorNoise(np.zeros(3), np.zeros(3), seed), {'enabled': False}
+        return SensorNoise(np.zeros(3), np.zeros(3), seed), {'enabled': False, **loss}
     if sec.has('sigma_eta_deg') or sec.has('sigma_eta_dot_deg'):
         if sec.has('snr_db'):
             raise ConfigError("keys 'noise.snr_db' and 'noise.sigma_*_deg' exclude each other: give one")
         s_eta = np.array(sec.vector('sigma_eta_deg', minimum=0.0)) * DEG
         s_rate = np.array(sec.vector('sigma_eta_dot_deg', minimum=0.0)) * DEG
         sec.finish()
-        return SensorNoise(s_eta, s_rate, seed), {'enabled': True, 'mode': 'sigma'}
+        return SensorNoise(s_eta, s_rate, seed), {'enabled': True, 'mode': 'sigma', **loss}
     snr = sec.number('snr_db', 50.0)
     sec.finish()
     rms_eta, rms_rate = reference.rms(duration)
-    return SensorNoise.from_snr(snr, rms_eta, rms_rate, seed), {'enabled': True, 'mode': 'snr', 'snr_db': snr}
+    return (SensorNoise.from_snr(snr, rms_eta, rms_rate, seed),
+            {'enabled': True, 'mode': 'snr', 'snr_db': snr, **loss})
 
 
 def _disturbance(sec):

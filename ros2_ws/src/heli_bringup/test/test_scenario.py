@@ -47,7 +47,7 @@ def test_paper_scenario_values(paper):
     assert s.noise.seed == 1
     np.testing.assert_allclose(s.noise.sigma[:3] / DEG, np.array([10.0, 15.0, 20.0]) / math.sqrt(2) * 10 ** -2.5,
                                rtol=1e-12)
-    assert s.noise_config == {'enabled': True, 'mode': 'snr', 'snr_db': 50.0}
+    assert s.noise_config == {'enabled': True, 'mode': 'snr', 'snr_db': 50.0, 'drop_fraction': 0.0, 'drop_seed': 0}
     assert s.disturbance.seed == 7
     np.testing.assert_array_equal(s.disturbance.coefficients, Disturbance.from_seed(7).coefficients)
     assert s.metrics_window == 20.0 and s.divergence_limit_deg == 80.0
@@ -123,7 +123,7 @@ def test_constant_reference_and_sigma_noise(tmp_path):
     assert s.duration == 2.0 and s.control_rate == 500.0 and s.physics_rate == 1000.0  # defaults
     np.testing.assert_allclose(s.reference.value / DEG, [1.0, 2.0, 3.0], rtol=1e-15)
     np.testing.assert_allclose(s.noise.sigma / DEG, [0.1, 0.2, 0.3, 1.0, 1.0, 1.0], rtol=1e-15)
-    assert s.noise.seed == 4 and s.noise_config == {'enabled': True, 'mode': 'sigma'}
+    assert s.noise.seed == 4 and s.noise_config == {'enabled': True, 'mode': 'sigma', 'drop_fraction': 0.0, 'drop_seed': 0}
     np.testing.assert_array_equal(s.disturbance.coefficients, [[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]])
     assert s.disturbance(0.0) == (0.1, 0.3, 0.5)
 
@@ -140,7 +140,7 @@ def test_noise_can_be_disabled():
     # The paper file gives snr_db; `heli_offline --no-noise` adds noise.enabled: false on top of it.
     s = load_scenario('paper', {'noise.enabled': False})
     assert s.noise.sigma.tolist() == [0.0] * 6
-    assert s.noise_config == {'enabled': False}
+    assert s.noise_config == {'enabled': False, 'drop_fraction': 0.0, 'drop_seed': 0}
 
 
 def test_disturbance_can_be_disabled():

@@ -61,6 +61,10 @@ PARAMETERS = [
     ParameterSpec('reference_jump_limit', 0.02, 'largest accepted difference, rad (and rad/s for the '
                   'rate), between a reference sample and its second-order prediction from the previous '
                   'one; a C^3 reference stays orders of magnitude below it', 1.0e-9, 10.0),
+    ParameterSpec('neutral_command', [0.0, 0.0, 0.0], 'servo command [delta_lon, delta_lat, delta_ped] of the '
+                  'failsafe and of deactivation, servo units; default: servo centre. For the default model '
+                  'centre is not hover trim (heli_sim.model.HelicopterModel.trim_command gives the trim)',
+                  -100.0, 100.0, length=3),
     ParameterSpec('autostart', True, 'configure and activate at start-up (false: wait for a lifecycle '
                   'manager)', read_only=True),
     ParameterSpec('frame_id', 'world', 'frame_id of the published messages', read_only=True),
@@ -277,6 +281,7 @@ class RiseControllerNode(LifecycleNode):
         command.header.stamp = timeutil.to_msg(self.get_clock().now().nanoseconds if stamp_ns is None else stamp_ns)
         command.header.frame_id = self.frame_id
         command.mode = ServoCommand.MODE_NEUTRAL
+        command.delta_lon, command.delta_lat, command.delta_ped = (float(v) for v in self.params['neutral_command'])
         if self.measurement is not None:
             command.measurement_stamp = self.measurement.header.stamp
             command.measurement_tick = self.measurement.tick

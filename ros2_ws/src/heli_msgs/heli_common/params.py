@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.parameter import Parameter
 
 
@@ -127,7 +128,13 @@ class NodeParameters:
         self.specs = {spec.name: spec for spec in specs}
         self.on_change = on_change
         for spec in specs:
-            node.declare_parameter(spec.name, spec.default, spec.descriptor())
+            try:
+                node.declare_parameter(spec.name, spec.default, spec.descriptor())
+            except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+                # rclpy's own range check refused a start-up value: one line, naming parameter and value.
+                override = getattr(node, '_parameter_overrides', {}).get(spec.name)
+                reason = spec.check(override.value) if override is not None else None
+                raise ValueError(f'parameter {reason or spec.name + ": " + str(exc).split("Reason: ")[-1]}') from None
             value = node.get_parameter(spec.name).value
             reason = spec.check(value)
             if reason is not None:

@@ -188,6 +188,18 @@ class HelicopterModel:
         """eta_ddot = h + g delta (eq. 8), with numpy; the reference for the scalar fast path."""
         return self.drift(eta, eta_dot, f_d) + self.input_gain(eta, eta_dot) @ np.asarray(delta, float)
 
+    def trim_command(self, eta=(0.0, 0.0, 0.0), f_d=(0.0, 0.0, 0.0)):
+        """The servo command that holds the attitude `eta` at rest against the constant torque `f_d`:
+        S_h^-T (A C_delta delta + B) = G + f_d, so delta = (A C_delta)^-1 (S_h^T (G + f_d) - B).
+
+        A failsafe that commands servo centre (zero) lets this model's constant torques (G, B) turn the
+        helicopter over within a second; the trim is the servo position a user may give instead."""
+        zero = (0.0, 0.0, 0.0)
+        a, b = self.rotor_matrices(zero)
+        s_h_inverse_t = self.s_h_inverse(eta).T
+        torque = self.gravity(eta) + np.asarray(f_d, dtype=float)
+        return np.linalg.solve(a @ self.c_delta, np.linalg.solve(s_h_inverse_t, torque) - b)
+
     # ----- scalar fast path -----
 
     def acceleration(self, phi, theta, psi, dphi, dtheta, dpsi, d_lon, d_lat, d_ped, f1, f2, f3):

@@ -37,7 +37,8 @@ PARAMETERS = [
                   0.0, 100.0, length=3, read_only=True),
     ParameterSpec('seed', 1, 'seed of the noise generator', 0, 2 ** 31 - 1, read_only=True),
     ParameterSpec('drop_fraction', 0.0, 'fraction of measurements deliberately not forwarded (fault '
-                  'injection: message loss)', 0.0, 1.0, read_only=True),
+                  'injection: message loss; in lockstep a dropped tick goes out on the plant\'s retransmit)',
+                  0.0, 1.0, read_only=True),
     ParameterSpec('drop_seed', 0, 'seed of the message-loss draw', 0, 2 ** 31 - 1, read_only=True),
 ]
 
@@ -68,8 +69,9 @@ class SensorNoiseNode(Node):
     def _on_true_state(self, msg):
         key = (msg.tick, msg.header.stamp.sec, msg.header.stamp.nanosec)
         if self._last is not None and self._last[0] == key:
-            if self._last[1] is not None:
-                self.pub.publish(self._last[1])   # retransmitted tick: same measurement, no new draw
+            # A retransmitted tick (lockstep): the same measurement again, no new draw. A measurement
+            # dropped on purpose goes out now, as a lost DDS sample would on retransmission.
+            self.pub.publish(self._last[1])
             return
         started = self.monitor.begin()
         self.received_ns = self.get_clock().now().nanoseconds
@@ -77,14 +79,12 @@ class SensorNoiseNode(Node):
         eta, eta_dot = self.noise.apply(msg.eta, msg.eta_dot)
         out.eta = eta.tolist()
         out.eta_dot = eta_dot.tolist()
+        self._last = (key, out)
         if self.drop_fraction > 0.0 and self._drop_rng.random() < self.drop_fraction:
             self.dropped += 1
-            self._last = (key, None)
-            self.monitor.end(started)
-            return
-        self._last = (key, out)
-        self.forwarded += 1
-        self.pub.publish(out)
+        else:
+            self.forwarded += 1
+            self.pub.publish(out)
         self.monitor.end(started)
 
     def _diagnostics(self, elapsed):

@@ -88,6 +88,8 @@ class PlantSimulatorNode(Node):
         self.done = False
         self.refused_commands = 0
         self.stale_commands = 0
+        self.commanded = False           # realtime: an active command has arrived (integration started)
+        self._held_ticks = 0             # realtime: physics ticks spent holding the initial state
         self.command_received_ns = None  # node-clock time of the newest accepted command
         self.monitor = CycleMonitor(p['state_rate'])
         self.state_listeners = []        # in-process observers (the one-process harness)
@@ -185,6 +187,7 @@ class PlantSimulatorNode(Node):
             self.command = command
             self.command_stamp_ns = timeutil.from_msg(msg.header.stamp)
             self.command_received_ns = self.get_clock().now().nanoseconds
+            self.commanded = self.commanded or msg.mode == ServoCommand.MODE_ACTIVE
             return
         if self.done or self.crashed or msg.measurement_tick != self.control_tick:
             self.stale_commands += 1   # a retransmitted answer for a tick already advanced
@@ -212,6 +215,14 @@ class PlantSimulatorNode(Node):
 
     def _physics_tick(self):
         if self.crashed or self.done:
+            return
+        if not self.commanded:
+            # Until the controller's first active command (peers still starting, DDS discovery), hold
+            # the initial state and keep publishing it: integrated with neutral servos, the model's
+            # bias G would diverge within about 0.5 s, before a separate-process stack has connected.
+            self._held_ticks += 1
+            if self._held_ticks % self.substeps == 0:
+                self._publish_state(self.get_clock().now().nanoseconds)
             return
         started = self.monitor.begin()
         if not self._integrate(1):
