@@ -1,27 +1,49 @@
 """Test-session set-up shared by every package's tests.
 
-DDS isolation: tests that start ROS 2 nodes take a domain id from the `ros_domain_id` fixture, unique
-within the session, drawn from a block that depends on the process id, so that two test sessions on
-one machine (or a developer's stack running beside CI) do not see each other's topics. Discovery stays on
-this host.
+DDS isolation: tests that start ROS 2 nodes take a domain id from the `ros_domain_id` fixture. Ids are
+claimed with an exclusive lock file per id (/tmp/heli-ros-domains/<id>.lock) held for the test's
+duration, so two test sessions on one machine, or a test and a developer's own stack started through
+the same fixture, never share a domain. Discovery stays on this host.
 """
 
-import itertools
+import fcntl
 import os
+from pathlib import Path
 
 import pytest
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-# Fast DDS maps a domain id to UDP ports 7400 + 250 * id: ids above 232 overflow the port range.
-_BLOCK = 40
-_base = 1 + (os.getpid() % 5) * _BLOCK
-_ids = itertools.cycle(range(_base, _base + _BLOCK))
+# Fast DDS maps a domain id to UDP ports 7400 + 250 * id: ids above 232 overflow the port range. Id 0 (the
+# default of every ROS tool) is left to people.
+DOMAIN_IDS = range(1, 233)
+LOCK_DIR = Path('/tmp/heli-ros-domains')
+_next = [os.getpid() % len(DOMAIN_IDS)]
+
+
+def claim_domain():
+    """(domain id, open lock file) of a domain no other holder has claimed."""
+    LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    for _ in range(len(DOMAIN_IDS)):
+        domain = DOMAIN_IDS[_next[0] % len(DOMAIN_IDS)]
+        _next[0] += 1
+        handle = open(LOCK_DIR / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            continue
+        return domain, handle
+    raise RuntimeError(f'no free ROS domain id: all of {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} are claimed '
+                       f'(lock files in {LOCK_DIR})')
 
 
 @pytest.fixture
 def ros_domain_id(monkeypatch):
     """A DDS domain id of its own for one test; also set as ROS_DOMAIN_ID for child processes."""
-    domain = next(_ids)
+    domain, handle = claim_domain()
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
-    return domain
+    try:
+        yield domain
+    finally:
+        handle.close()

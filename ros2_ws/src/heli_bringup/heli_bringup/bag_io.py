@@ -521,14 +521,17 @@ def _recover(path, mcap_path, meta_info):
 
     schemas, channels, messages = {}, {}, []
     counts = {}
+    from mcap.records import Chunk
+    from mcap.stream_reader import breakup_chunk
     stop_reason = 'end of file'
     complete_chunks = 0
+    good_end = 8
+    size = mcap_path.stat().st_size
     with open(mcap_path, 'rb') as fh:
         reader = StreamReader(fh, emit_chunks=True)
         try:
-            from mcap.records import Chunk
-            from mcap.stream_reader import breakup_chunk
             for record in reader.records:
+                good_end = fh.tell()     # the stream reader reads whole records: this one is complete
                 inner = breakup_chunk(record) if isinstance(record, Chunk) else [record]
                 if isinstance(record, Chunk):
                     complete_chunks += 1
@@ -544,10 +547,7 @@ def _recover(path, mcap_path, meta_info):
                         messages.append((ch.topic, rec.log_time, bytes(rec.data)))
                         counts[ch.topic] = counts.get(ch.topic, 0) + 1
         except Exception as exc:   # the incomplete record at the end
-            stop_reason = f'{type(exc).__name__} at the incomplete record'
-            end_offset = fh.tell()
-        else:
-            end_offset = fh.tell()
+            stop_reason = f'{type(exc).__name__} in the record after it'
     if not channels:
         raise BagError(f'{mcap_path}: truncated or not closed, and no complete chunk to recover')
     messages.sort(key=lambda m: m[1])
@@ -568,9 +568,11 @@ def _recover(path, mcap_path, meta_info):
             qos = []
         topics[ch.topic] = TopicInfo(ch.topic, msgtype, counts.get(ch.topic, 0), hashes.get(ch.topic, ''), qos)
     note = (f'{mcap_path}: not closed cleanly; recovered {len(messages)} messages from {complete_chunks} '
-            f'complete chunk(s) ({stop_reason}, {end_offset} bytes read)')
-    return Bag(path, mcap_path, topics, custom, recovered=True, note=note, recovered_messages=messages,
+            f'complete chunk(s) up to byte {good_end} of {size} ({stop_reason})')
+    bag = Bag(path, mcap_path, topics, custom, recovered=True, note=note, recovered_messages=messages,
                start_ns=messages[0][1] if messages else 0, end_ns=messages[-1][1] if messages else 0)
+    bag.recovered_chunks, bag.recovered_bytes = complete_chunks, good_end
+    return bag
 
 
 # ----- a bag as a Trajectory -----------------------------------------------------------------------

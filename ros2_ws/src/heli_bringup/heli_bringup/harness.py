@@ -12,11 +12,10 @@ import time
 import numpy as np
 import rclpy
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 
-from heli_common.node_main import localhost_discovery_by_default
+from heli_common.node_main import localhost_discovery_by_default, make_executor
 from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_sim.noise_node import SensorNoiseNode
@@ -26,15 +25,6 @@ from heli_bringup.stack_parameters import stack_parameters
 from heli_bringup.trajectory import Trajectory
 
 EXECUTORS = ('single', 'events')
-
-
-def make_executor(kind, context):
-    if kind == 'single':
-        return SingleThreadedExecutor(context=context)
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
-    raise ValueError(f"executor: expected one of {', '.join(EXECUTORS)}, got {kind!r}")
 
 
 def _overrides(values):

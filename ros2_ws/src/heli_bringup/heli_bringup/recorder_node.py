@@ -122,6 +122,8 @@ class RecorderNode(Node):
         self._clock_topic = self.resolve_topic_name(CLOCK)
         self.topics = {}
         self._pending = []           # topics waiting for a publisher (optional or of unknown type)
+        self._timer_ticks = 0
+        self._type_warned = set()
         names = DEFAULT_TOPICS if list(p['topics']) == ['default'] else list(p['topics'])
         for name in names:
             resolved = self.resolve_topic_name(name)
@@ -136,7 +138,9 @@ class RecorderNode(Node):
                 self._subscribe(entry, reliable=True)
         self._discover()
         self.create_timer(0.1, self._on_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.context.on_shutdown(self.close)
+        # A closure, not the bound method: rclpy holds methods weakly, and a recorder nobody else keeps
+        # must still close its bag when its context shuts down.
+        self.context.on_shutdown(lambda: self.close())
         self.get_logger().info(f'recording {len(self.topics)} topics into {self.path} '
                                f'(stamps: {p["stamp_source"]}, chunks of {p["chunk_size"]} bytes)')
 
@@ -203,8 +207,24 @@ class RecorderNode(Node):
     def _on_timer(self):
         if self.closed:
             return
-        self._discover()
         self.writer.close_chunk_if_older(self.max_chunk_age)
+        self._discover()                    # every 0.1 s while a topic waits for its publisher
+        self._timer_ticks += 1
+        if self._timer_ticks % 10 == 0:
+            self._check_types()
+
+    def _check_types(self):
+        """Warn (once per topic) when a subscribed topic is published with another type: DDS does not
+        match such a publisher, so none of its messages can be recorded."""
+        graph = dict(self.get_topic_names_and_types())
+        for entry in self.topics.values():
+            if entry.subscription is None or entry.name in self._type_warned:
+                continue
+            others = [t for t in graph.get(entry.name, ()) if t != entry.msgtype]
+            if others:
+                self._type_warned.add(entry.name)
+                self.get_logger().warn(f'{entry.name} is published as {", ".join(others)}, not {entry.msgtype}: '
+                                       'those publishers are not recorded')
 
     # ----- recording -----
 
@@ -323,6 +343,8 @@ def main(args=None):
 
     from rclpy.signals import SignalHandlerOptions
 
+    from heli_common.node_main import localhost_discovery_by_default
+
     from heli_bringup.harness import make_executor
 
     argv = sys.argv if args is None else args
@@ -333,6 +355,7 @@ def main(args=None):
                         ('chunk_size', opts.chunk_size)):
         if value is not None:
             overrides.append(Parameter(name, value=value))
+    localhost_discovery_by_default()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):

@@ -94,6 +94,7 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
     from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
 
+    from heli_common.node_main import localhost_discovery_by_default
     from heli_common.topics import MEASURED_STATE, REFERENCE, RESET_SERVICE, STREAM_QOS
     from heli_control.rise_controller_node import RiseControllerNode
     from heli_msgs.msg import AttitudeReference, AttitudeState
@@ -110,6 +111,7 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
     def cdr(msg, msgtype):
         return bytes(store.serialize_cdr(msg, msgtype))
 
+    localhost_discovery_by_default()
     context = Context()
     if domain_id is None:
         domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
@@ -155,8 +157,8 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
                     results = controller.set_parameters(changed)
                     bad = [r.reason for r in results if not r.successful]
                     if bad:
-                        raise ValueError(f'controller refused the recorded gains at t = {tick["stamp_ns"] / 1e9:.3f} s: '
-                                         f'{bad[0]}')
+                        at = tick['stamp_ns'] / 1e9
+                        raise ValueError(f'controller refused the recorded gains at t = {at:.3f} s: {bad[0]}')
                     applied = wanted
                     gain_changes += 1
                 if state.tick == 0:

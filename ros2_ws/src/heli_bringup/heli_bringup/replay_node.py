@@ -147,6 +147,8 @@ def build_parser():
 
 
 def main(args=None):
+    from heli_common.node_main import localhost_discovery_by_default
+
     from heli_bringup.run_outputs import fail
     argv = sys.argv if args is None else args
     parser = build_parser()
@@ -158,6 +160,7 @@ def main(args=None):
         fail(str(exc))
     if bag.note:
         print(f'warning: {bag.note}', file=sys.stderr)
+    localhost_discovery_by_default()
     rclpy.init(args=argv)
     try:
         node = ReplayNode(bag, opts.topics, opts.rate, opts.start, opts.loop, opts.clock)

@@ -15,7 +15,7 @@ import numpy as np
 from heli_control.reference import DEG, ConstantReference, SineReference, SmoothStepReference
 from heli_control.rise import GainError, RiseGains
 from heli_control.sdu import SDUError, sdu
-from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping
+from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping, resolve_named_file
 from heli_sim.disturbance import Disturbance
 from heli_sim.model import load_model, resolve_model_path
 from heli_sim.noise import SensorNoise
@@ -71,14 +71,7 @@ class Scenario:
 
 
 def resolve_scenario_path(name_or_path):
-    candidate = Path(name_or_path)
-    if candidate.suffix in ('.yaml', '.yml') or candidate.exists():
-        return candidate
-    named = SCENARIOS_DIR / f'{name_or_path}.yaml'
-    if not named.exists():
-        known = ', '.join(sorted(p.stem for p in SCENARIOS_DIR.glob('*.yaml')))
-        raise ConfigError(f'scenario {name_or_path!r}: no such scenario file (known scenarios: {known})')
-    return named
+    return resolve_named_file(name_or_path, SCENARIOS_DIR, 'scenario')
 
 
 def load_scenario(name_or_path='paper', overrides=None):

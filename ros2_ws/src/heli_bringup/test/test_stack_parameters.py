@@ -460,8 +460,6 @@ def test_plant_refuses_a_non_finite_command(context):
         driver.destroy_node()
 
 
-@pytest.mark.xfail(strict=True, reason='sensor_noise forwards a non-finite true state (it is dropped and '
-                   'counted only later, by the controller); reported to the lead')
 def test_noise_node_drops_a_non_finite_true_state(context):
     noise = SensorNoiseNode(context=context)
     driver = Node('test_truth', context=context)
@@ -479,6 +477,7 @@ def test_noise_node_drops_a_non_finite_true_state(context):
         pub.publish(ControllerRig.measurement(1, eta=(float('nan'), 0.0, 0.0)))
         _spin_for(executor, 0.3)
         assert len(out) == 1, 'a non-finite true state was forwarded as a measurement'
+        assert noise.refused_inputs == 1
     finally:
         executor.shutdown()
         noise.destroy_node()

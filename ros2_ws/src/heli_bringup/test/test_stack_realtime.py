@@ -8,17 +8,17 @@ context of its own on the test's DDS domain:
   RT_E1_BOUND_DEG per axis;
 - SIGINT stops every process with status 0 within a few seconds.
 
-RT_E1_BOUND_DEG: the lockstep run of the same scenario has max |e1| after 3 s of about 0.012 / 0.029 /
-0.11 deg (roll / pitch / yaw, true state) and the measured e1 adds the sensor noise (sigma 0.02-0.04 deg).
-Real-time runs on 2 busy cores measured about 0.03 / 0.07 / 0.22 deg (scheduling jitter of the 500 Hz loops
-and the plant's 1 kHz timer, and stale measurements between ticks). The bound is 1 / 1 / 2 deg: about
-10x margin over what was measured, and still one to two orders of magnitude below the 10-20 deg swing of
-the reference, so a broken loop (D = I diverges within 0.1 s, a stalled stream leaves degrees of error)
-fails it.
+RT_E1_BOUND_DEG, measured (not derived): max |e1| after 3 s from the measured state (what rise_state.e1
+holds) in real time at the nominal rates (one process, events executor, 10 s, 500 Hz reached) was
+0.088 / 0.128 / 0.53 deg (roll / pitch / yaw; lockstep: 0.012 / 0.029 / 0.11 deg from the true state; yaw
+loses most, plausibly to the asynchronous sampling: each tick uses a measurement up to a period old). The bound is
+0.5 / 0.5 / 1.5 deg, 3-6x that. Starved runs fail it: with one of the 2 cores taken by another job, the
+separate-process stack reached only 200-230 Hz on the plant and gave 1.0-1.3 / 1.7-2.1 / 2.4-4.9 deg;
+a broken loop (D = I diverges within 0.1 s, a stalled stream) gives degrees to tens of degrees.
 """
 
-import math
-import signal
+import os
+import struct
 import time
 
 import numpy as np
@@ -40,7 +40,7 @@ WARM_UP_S = 2.0
 WINDOW_S = 10.0
 TRACKING_AFTER_S = 3.0
 RATE_TOLERANCE = 0.05
-RT_E1_BOUND_DEG = (1.0, 1.0, 2.0)
+RT_E1_BOUND_DEG = (0.5, 0.5, 1.5)
 STOP_WITHIN_S = 5.0
 
 STREAMS = {   # topic: (type, declared rate in Hz, from the parameter file)
@@ -61,20 +61,29 @@ class Monitor:
         self.e1 = []
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         for topic, (msg_type, _) in STREAMS.items():
-            self.node.create_subscription(msg_type, topic, self._callback(topic), qos)
+            # Only the stamp is needed, except for rise_state: the others are taken as CDR bytes (no
+            # deserialisation), to keep the observer's CPU away from the stack it measures.
+            raw = topic != CONTROLLER_STATE
+            self.node.create_subscription(msg_type, topic, self._callback(topic, raw), qos, raw=raw)
         from rclpy.experimental import EventsExecutor   # keeps up with 2500 msg/s where the other one may not
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
 
-    def _callback(self, topic):
+    def _callback(self, topic, raw):
         stamps = self.stamps[topic]
+
+        def on_bytes(data):
+            # CDR: 4-byte encapsulation header (byte 1: 1 little-endian, 0 big-endian), then the message;
+            # each stream's first field is std_msgs/Header, whose first field is the stamp (int32 sec,
+            # uint32 nanosec).
+            sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+            stamps.append(sec * timeutil.NS_PER_S + nanosec)
 
         def on_message(msg):
             ns = timeutil.from_msg(msg.header.stamp)
             stamps.append(ns)
-            if topic == CONTROLLER_STATE:
-                self.e1.append((ns, tuple(msg.e1)))
-        return on_message
+            self.e1.append((ns, tuple(msg.e1)))
+        return on_bytes if raw else on_message
 
     def spin_for(self, seconds):
         deadline = time.monotonic() + seconds
@@ -106,7 +115,6 @@ def _log_tails(log_dir):
 def realtime_stack(ros_domain_id, tmp_path):
     params = stack_parameters(load_scenario('paper'), 'realtime', 0.0)
     parameter_file = write_parameter_file(params, tmp_path)
-    import os
     env = dict(os.environ)
     assert env['ROS_DOMAIN_ID'] == str(ros_domain_id)
     monitor = Monitor(ros_domain_id)
@@ -148,8 +156,9 @@ def test_realtime_stack_rates_tracking_and_clean_stop(realtime_stack):
     e1 = monitor.e1
     t_first = e1[0][0]
     late = np.array([v for ns, v in e1 if ns - t_first >= TRACKING_AFTER_S * 1e9])
-    assert len(late) > 1000
+    assert len(late) > 1000, f'{len(late)} controller states after {TRACKING_AFTER_S:g} s'
     max_e1_deg = np.degrees(np.max(np.abs(late), axis=0))
+    assert np.all(np.isfinite(max_e1_deg))
     print(f'realtime max |e1| after {TRACKING_AFTER_S:g} s, deg: roll {max_e1_deg[0]:.4f}, pitch '
           f'{max_e1_deg[1]:.4f}, yaw {max_e1_deg[2]:.4f} (bound {RT_E1_BOUND_DEG})')
 
@@ -159,11 +168,14 @@ def test_realtime_stack_rates_tracking_and_clean_stop(realtime_stack):
     stop_s = time.monotonic() - t0
     print(f'stopped in {stop_s:.2f} s: {codes}')
 
-    assert not problems, '; '.join(problems) + '\n' + _log_tails(log_dir)
     for axis, value, bound in zip(('roll', 'pitch', 'yaw'), max_e1_deg, RT_E1_BOUND_DEG):
-        assert value <= bound, f'{axis}: max |e1| = {value:.4f} deg > {bound} deg'
-    assert all(math.isfinite(v) for v in max_e1_deg)
-    assert codes == {name: 0 for _, _, name in EXECUTABLES}, f'exit codes {codes}\n{_log_tails(log_dir)}'
-    assert stop_s < STOP_WITHIN_S, f'the stack took {stop_s:.1f} s to stop after SIGINT'
+        if not value <= bound:
+            problems.append(f'{axis}: max |e1| = {value:.4f} deg > {bound} deg')
+    if codes != {name: 0 for _, _, name in EXECUTABLES}:
+        problems.append(f'exit codes {codes}')
+    if stop_s >= STOP_WITHIN_S:
+        problems.append(f'the stack took {stop_s:.1f} s to stop after SIGINT')
     for _, _, name in EXECUTABLES:
-        assert 'Traceback' not in (log_dir / f'{name}.log').read_text(), _log_tails(log_dir)
+        if 'Traceback' in (log_dir / f'{name}.log').read_text():
+            problems.append(f'{name}: a traceback in its output')
+    assert not problems, '; '.join(problems) + f' (load average {os.getloadavg()[0]:.2f})\n' + _log_tails(log_dir)

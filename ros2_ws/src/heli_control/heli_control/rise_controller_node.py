@@ -56,7 +56,7 @@ PARAMETERS = [
                   '(condition (44) of the paper)', 0.5, 1.0e6, length=3),
     ParameterSpec('d', [1.0, -1.0, -1.0], 'D: diagonal of the SDU sign matrix of the input gain g, '
                   'each +1 or -1 (default: diag(1, -1, -1), MODEL.md)', -1.0, 1.0, length=3),
-    ParameterSpec('input_timeout', 0.1, 'realtime: seconds without an accepted measurement or reference '
+    ParameterSpec('input_timeout', 0.25, 'realtime: seconds without an accepted measurement or reference '
                   'before the failsafe (neutral servos, ERROR)', 0.001, 60.0),
     ParameterSpec('reference_jump_limit', 0.02, 'largest accepted difference, rad (and rad/s for the '
                   'rate), between a reference sample and its second-order prediction from the previous '
@@ -200,7 +200,7 @@ class RiseControllerNode(LifecycleNode):
             self.measurement, self.measurement_ns = msg, ns
             self.measurement_received_ns = self.get_clock().now().nanoseconds
         if self.lockstep:
-            self._lockstep_try()
+            self._lockstep_try(repeated_measurement=ns == 'repeat')
 
     def _on_reference(self, msg):
         ns = self._accept(msg.header.stamp, (msg.eta_r, msg.eta_r_dot, msg.eta_r_ddot), self.reference_ns,
@@ -237,14 +237,15 @@ class RiseControllerNode(LifecycleNode):
 
     # ----- ticks -----
 
-    def _lockstep_try(self):
+    def _lockstep_try(self, repeated_measurement=False):
         meas = self.measurement
         if meas is None or not self.active:
             return
         key = (meas.tick, self.measurement_ns)
         if self._answered is not None and self._answered[0] == key:
-            # The plant published this tick again (retransmit): answer again with the same command.
-            self.command_pub.publish(self._answered[1])
+            if repeated_measurement:
+                # The plant published this tick again (retransmit): answer again with the same command.
+                self.command_pub.publish(self._answered[1])
             return
         ref = self._references.get(self.measurement_ns)
         if ref is None:

@@ -6,6 +6,7 @@ import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 
 
 def localhost_discovery_by_default():
@@ -16,15 +17,32 @@ def localhost_discovery_by_default():
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 
 
-def run_node(node_class, name, args=None):
-    """Spin one node on a single-threaded executor (MultiThreadedExecutor starves timers on 2 cores).
+def make_executor(kind=None, context=None):
+    """'events' (rclpy.experimental.EventsExecutor, the default: about five times the message throughput
+    of the others here) or 'single' (SingleThreadedExecutor); HELI_EXECUTOR chooses when `kind` is None.
+    MultiThreadedExecutor is not offered: it starves timers on two cores."""
+    kind = kind or os.environ.get('HELI_EXECUTOR', 'events')
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    if kind == 'single':
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"executor: expected 'events' or 'single' (HELI_EXECUTOR), got {kind!r}")
 
-    A construction error (a bad parameter) prints one line naming it and exits with status 2.
+
+def run_node(node_class, name, args=None):
+    """Spin one node on a single-threaded executor (see `make_executor`) until SIGINT or SIGTERM.
+
+    The signals only raise a flag, checked between callbacks: shutting the context down from inside a
+    signal handler would interrupt a callback mid-publish (rclpy's default handler does, and the
+    EventsExecutor then logs the interrupted callback as a fatal error). A construction error (a bad
+    parameter) prints one line naming it and exits with status 2.
     """
     localhost_discovery_by_default()
-    rclpy.init(args=args)
-    # SIGTERM (what a process manager sends) shuts down as cleanly as Ctrl-C does.
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.append(True))
     try:
         node = node_class()
     except ValueError as exc:
@@ -34,11 +52,20 @@ def run_node(node_class, name, args=None):
     start = getattr(node, 'start', None)
     if start is not None:
         start()
-    executor = SingleThreadedExecutor()
+    try:
+        executor = make_executor()
+    except ValueError as exc:
+        print(f'{name}: {exc}', file=sys.stderr)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 2
     executor.add_node(node)
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        # spin_once in a loop, not spin(): the loop sees the stop flag within 0.1 s (the EventsExecutor's
+        # spin() would not return on a signal at all).
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
         pass
     finally:
         executor.shutdown()

@@ -30,6 +30,18 @@ def load_yaml_mapping(path):
     return data
 
 
+def resolve_named_file(name_or_path, directory, kind):
+    """A configuration file given by name (a YAML file in `directory`) or by its path."""
+    candidate = Path(name_or_path)
+    if candidate.suffix in ('.yaml', '.yml') or candidate.exists():
+        return candidate
+    named = Path(directory) / f'{name_or_path}.yaml'
+    if not named.exists():
+        known = ', '.join(sorted(p.stem for p in Path(directory).glob('*.yaml')))
+        raise ConfigError(f'{kind} {name_or_path!r}: no such {kind} file (known {kind}s: {known})')
+    return named
+
+
 class Section:
     """A mapping being read: remembers where it came from and which keys were used.
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping
+from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping, resolve_named_file
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / 'config' / 'models'
 
@@ -91,14 +91,7 @@ def _parameters(section):
 
 def resolve_model_path(name_or_path):
     """A model given by name ('default', 'paper_literal') or by the path of a YAML file."""
-    candidate = Path(name_or_path)
-    if candidate.suffix in ('.yaml', '.yml') or candidate.exists():
-        return candidate
-    named = MODELS_DIR / f'{name_or_path}.yaml'
-    if not named.exists():
-        known = ', '.join(sorted(p.stem for p in MODELS_DIR.glob('*.yaml')))
-        raise ConfigError(f"model {name_or_path!r}: no such model file (known models: {known})")
-    return named
+    return resolve_named_file(name_or_path, MODELS_DIR, 'model')
 
 
 def load_model(name_or_path='default'):

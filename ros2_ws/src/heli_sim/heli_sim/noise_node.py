@@ -59,6 +59,7 @@ class SensorNoiseNode(Node):
         self._last = None            # (tick, stamp, measured message) of the newest tick
         self.forwarded = 0
         self.dropped = 0
+        self.refused_inputs = 0
         self.received_ns = None
         self.monitor = CycleMonitor(None)
         self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, STREAM_QOS)
@@ -72,6 +73,11 @@ class SensorNoiseNode(Node):
             # A retransmitted tick (lockstep): the same measurement again, no new draw. A measurement
             # dropped on purpose goes out now, as a lost DDS sample would on retransmission.
             self.pub.publish(self._last[1])
+            return
+        if not all(math.isfinite(v) for v in (*msg.eta, *msg.eta_dot)):
+            self.refused_inputs += 1   # never forwarded: a measurement is made of a real state
+            self.get_logger().warn(f'dropped a non-finite true state ({self.refused_inputs} so far)',
+                                   throttle_duration_sec=1.0)
             return
         started = self.monitor.begin()
         self.received_ns = self.get_clock().now().nanoseconds
@@ -93,6 +99,7 @@ class SensorNoiseNode(Node):
         values.pop('deadline misses (total)')
         values['forwarded (total)'] = self.forwarded
         values['dropped on purpose (drop_fraction)'] = self.dropped
+        values['refused inputs: non_finite'] = self.refused_inputs
         if self.received_ns is None:
             values['age of newest true state (s)'] = 'never'
             return WARN, 'no true state received yet', values

@@ -28,6 +28,9 @@ from heli_sim.disturbance import Disturbance
 from heli_sim.model import load_model
 from heli_sim.plant import Plant
 
+# Realtime: the largest backlog, in state periods, that one timer call catches up on.
+MAX_CATCH_UP = 5
+
 PARAMETERS = [
     ParameterSpec('timing_mode', 'lockstep', 'lockstep: the plant owns /clock and waits for each command; '
                   'realtime: wall-clock timers', choices=TIMING_MODES, read_only=True),
@@ -89,7 +92,6 @@ class PlantSimulatorNode(Node):
         self.refused_commands = 0
         self.stale_commands = 0
         self.commanded = False           # realtime: an active command has arrived (integration started)
-        self._held_ticks = 0             # realtime: physics ticks spent holding the initial state
         self.command_received_ns = None  # node-clock time of the newest accepted command
         self.monitor = CycleMonitor(p['state_rate'])
         self.state_listeners = []        # in-process observers (the one-process harness)
@@ -101,10 +103,15 @@ class PlantSimulatorNode(Node):
             self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
             self._answered_tick = -1
             self._last_seen_tick = None
+            self._tick_at_last_check = None
+            self.retransmits = 0
             self.create_timer(p['lockstep_retransmit_period'], self._retransmit,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
-            self.create_timer(1.0 / p['physics_rate'], self._physics_tick)
+            self._origin_ns = None
+            self._physics_period_ns = timeutil.period_ns(p['physics_rate'])
+            self.overruns = 0
+            self.create_timer(1.0 / p['state_rate'], self._physics_tick)
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         self.get_logger().info(
             f"{p['timing_mode']}: model '{self.plant.model.name}', RK4 at {p['physics_rate']:g} Hz, "
@@ -173,11 +180,16 @@ class PlantSimulatorNode(Node):
             self._publish_state(self.control_tick * self.state_period_ns)
 
     def _retransmit(self):
-        if self.done or self.crashed and self._last_seen_tick is not None:
+        """Steady-clock timer: publish the current tick again if the loop made no progress since the
+        previous call (start-up before discovery, or a lost sample)."""
+        if self.done:
             return
-        if self._last_seen_tick == self.control_tick:
-            self.get_logger().debug(f'lockstep: no answer for tick {self.control_tick}; publishing it again')
-        self._publish_tick()
+        if self._tick_at_last_check == self.control_tick or self._last_seen_tick is None:
+            if self._last_seen_tick is not None:
+                self.retransmits += 1
+                self.get_logger().debug(f'lockstep: no answer for tick {self.control_tick}; publishing it again')
+            self._publish_tick()
+        self._tick_at_last_check = self.control_tick
 
     def _on_command(self, msg):
         command = self._valid_command(msg)
@@ -214,27 +226,38 @@ class PlantSimulatorNode(Node):
     # ----- real time -----
 
     def _physics_tick(self):
+        """Realtime: runs at the state rate and integrates every physics step due by the clock since
+        integration began, so simulated time keeps up with the clock even when a timer call is late
+        (a timer at the physics rate would silently lose the late periods). A backlog beyond
+        `MAX_CATCH_UP` state periods is skipped, counted as an overrun, rather than let the node fall
+        ever further behind."""
         if self.crashed or self.done:
             return
+        now = self.get_clock().now().nanoseconds
         if not self.commanded:
             # Until the controller's first active command (peers still starting, DDS discovery), hold
             # the initial state and keep publishing it: integrated with neutral servos, the model's
             # bias G would diverge within about 0.5 s, before a separate-process stack has connected.
-            self._held_ticks += 1
-            if self._held_ticks % self.substeps == 0:
-                self._publish_state(self.get_clock().now().nanoseconds)
+            self._publish_state(now)
             return
         started = self.monitor.begin()
-        if not self._integrate(1):
-            self._publish_state(self.get_clock().now().nanoseconds)
+        if self._origin_ns is None:
+            self._origin_ns = now - self.plant.tick * self._physics_period_ns
+        due = (now - self._origin_ns) // self._physics_period_ns - self.plant.tick
+        limit = MAX_CATCH_UP * self.substeps
+        if due > limit:
+            self.overruns += 1
+            self._origin_ns += (due - limit) * self._physics_period_ns
+            due = limit
+        if due > 0 and not self._integrate(int(due)):
+            self._publish_state(now)
             self._finish()
             return
-        if self.plant.tick % self.substeps == 0:
-            self.control_tick += 1
-            self._publish_state(self.get_clock().now().nanoseconds)
-            self.monitor.end(started)
-            if self.end_tick is not None and self.control_tick >= self.end_tick:
-                self._finish()
+        self.control_tick = self.plant.tick // self.substeps
+        self._publish_state(now)
+        self.monitor.end(started)
+        if self.end_tick is not None and self.control_tick >= self.end_tick:
+            self._finish()
 
     # ----- diagnostics -----
 
@@ -249,6 +272,10 @@ class PlantSimulatorNode(Node):
             values['age of held command (s)'] = (self.get_clock().now().nanoseconds - self.command_received_ns) * 1e-9
         values['refused commands (non-finite)'] = self.refused_commands
         values['stale commands (lockstep)'] = self.stale_commands
+        if self.lockstep:
+            values['retransmitted ticks (lockstep)'] = self.retransmits
+        else:
+            values['overruns (backlog skipped)'] = self.overruns
         if self.crashed:
             return ERROR, f'crashed at t = {self.crash_time:.4f} s: integration stopped', values
         if self.done:

@@ -1,0 +1,146 @@
+"""heli_bringup.bag_io without ROS nodes: types and hashes, writing, reading, recovery, bad input."""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from heli_bringup import bag_io
+
+
+def _state_cdr(tick, stamp_ns, eta=(0.1, 0.2, 0.3), status=0):
+    store = bag_io.typestore()
+    cls = store.types[bag_io.STATE_TYPE]
+    header_cls = store.types['std_msgs/msg/Header']
+    time_cls = store.types['builtin_interfaces/msg/Time']
+    msg = cls(header=header_cls(stamp=time_cls(sec=stamp_ns // 10 ** 9, nanosec=stamp_ns % 10 ** 9),
+                                frame_id='world'),
+              eta=np.array(eta, dtype=float), eta_dot=np.zeros(3), tick=tick, status=status)
+    return bytes(store.serialize_cdr(msg, bag_io.STATE_TYPE))
+
+
+def _write_bag(path, n=2000, chunk_size=4096, custom=None, close=True):
+    writer = bag_io.BagWriter(path, custom_data=custom or {'scenario': '{"name": "t"}', 'seeds': '{}'},
+                              chunk_size=chunk_size)
+    conn = writer.add_connection('/true_state', bag_io.STATE_TYPE, [bag_io.qos_reliable_volatile()])
+    for k in range(n):
+        writer.write(conn, k * 2_000_000, _state_cdr(k, k * 2_000_000))
+    if close:
+        writer.close()
+    return writer
+
+
+def test_heli_msgs_hashes_equal_the_ones_rosidl_generated():
+    """The type_description_hash written to bags equals rosidl's (share/heli_msgs/msg/*.json)."""
+    share = bag_io._msg_dirs('heli_msgs')[0]
+    names = sorted(p.stem for p in share.glob('*.msg'))
+    assert names == ['AttitudeReference', 'AttitudeState', 'RiseControllerState', 'ServoCommand']
+    for name in names:
+        generated = share / f'{name}.json'
+        if not generated.exists():
+            pytest.skip('rosidl type description files not installed')
+        hashes = {h['type_name']: h['hash_string'] for h in json.loads(generated.read_text())['type_hashes']}
+        assert bag_io.type_hash(f'heli_msgs/msg/{name}') == hashes[f'heli_msgs/msg/{name}']
+
+
+def test_roundtrip_with_metadata(tmp_path):
+    bag_path = tmp_path / 'bag'
+    writer = _write_bag(bag_path, n=500, custom={'scenario': '{"name": "t"}', 'git_revision': 'abc'})
+    assert writer.message_counts() == {'/true_state': 500}
+    info = yaml.safe_load((bag_path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert (info['version'], info['storage_identifier'], info['message_count']) == (9, 'mcap', 500)
+    assert info['custom_data'] == {'scenario': '{"name": "t"}', 'git_revision': 'abc'}
+    topic = info['topics_with_message_count'][0]
+    assert topic['message_count'] == 500
+    tm = topic['topic_metadata']
+    assert (tm['name'], tm['type'], tm['serialization_format']) == ('/true_state', bag_io.STATE_TYPE, 'cdr')
+    assert tm['type_description_hash'] == bag_io.type_hash(bag_io.STATE_TYPE)
+    assert tm['offered_qos_profiles'][0]['reliability'] == 'reliable'
+    with bag_io.open_bag(bag_path) as bag:
+        assert not bag.recovered
+        info = bag.topics['/true_state']
+        assert (info.msgtype, info.count) == (bag_io.STATE_TYPE, 500)
+        assert info.digest == bag_io.type_hash(bag_io.STATE_TYPE)
+        assert bag.custom_data['git_revision'] == 'abc'
+        assert bag.custom_json('scenario') == {'name': 't'}
+        msgs = list(bag.messages())
+        assert [t for _, t, _ in msgs] == [k * 2_000_000 for k in range(500)]
+        assert bag.decode('/true_state', msgs[7][2]).tick == 7
+    # A bare .mcap (no metadata.yaml beside it) opens too, custom data from the MCAP's own metadata record.
+    with bag_io.open_bag(bag_path / 'bag.mcap') as bag:
+        assert bag.custom_data['git_revision'] == 'abc' and bag.topics['/true_state'].count == 500
+
+
+def test_chunks_are_bounded_and_flushed(tmp_path):
+    """Every chunk holds at most chunk_size bytes (plus one message), and closed chunks are on disk
+    while the writer is still open: what a SIGKILL leaves behind."""
+    writer = _write_bag(tmp_path / 'bag', n=2000, chunk_size=4096, close=False)
+    on_disk = (tmp_path / 'bag' / 'bag.mcap').stat().st_size
+    assert writer.storage.chunks_written >= 30
+    assert on_disk >= writer.storage.chunks_written * 4096
+    with bag_io.open_bag(tmp_path / 'bag', recover=True) as bag:
+        assert bag.recovered and bag.recovered_chunks == writer.storage.chunks_written
+        ticks = [bag.decode('/true_state', d).tick for _, _, d in bag.messages()]
+        assert ticks == list(range(len(ticks)))            # a prefix, without a hole
+        assert 2000 - len(ticks) <= 4096 // 60 + 1          # at most the pending chunk is missing
+        assert bag.custom_json('scenario') == {'name': 't'}      # from the metadata.yaml written at once
+        assert bag.topics['/true_state'].digest == bag_io.type_hash(bag_io.STATE_TYPE)
+    writer.close()
+
+
+@pytest.mark.parametrize('fraction', [0.5, 0.77])
+def test_truncated_bag_error_and_recovery(tmp_path, fraction):
+    bag_path = tmp_path / 'bag'
+    _write_bag(bag_path, n=2000, chunk_size=4096)
+    mcap = bag_path / 'bag.mcap'
+    full = mcap.stat().st_size
+    with open(mcap, 'r+b') as fh:
+        fh.truncate(int(full * fraction))
+    with pytest.raises(bag_io.BagError) as err:
+        bag_io.open_bag(bag_path)
+    assert str(err.value).startswith(f'{mcap}: truncated') and '\n' not in str(err.value)
+    with bag_io.open_bag(bag_path, recover=True) as bag:
+        ticks = [bag.decode('/true_state', d).tick for _, _, d in bag.messages()]
+    assert ticks == list(range(len(ticks)))
+    assert 0 < len(ticks) < 2000
+
+
+def test_not_a_bag(tmp_path):
+    random_file = tmp_path / 'noise.mcap'
+    random_file.write_bytes(os.urandom(5000))
+    with pytest.raises(bag_io.BagError, match='not an MCAP file'):
+        bag_io.open_bag(random_file)
+    with pytest.raises(bag_io.BagError, match='no such file'):
+        bag_io.open_bag(tmp_path / 'missing')
+    (tmp_path / 'empty').mkdir()
+    with pytest.raises(bag_io.BagError, match='not a bag'):
+        bag_io.open_bag(tmp_path / 'empty')
+    (tmp_path / 'x.txt').write_text('hello')
+    with pytest.raises(bag_io.BagError, match='not a bag'):
+        bag_io.open_bag(tmp_path / 'x.txt')
+    bad_meta = tmp_path / 'badmeta'
+    bad_meta.mkdir()
+    (bad_meta / 'metadata.yaml').write_bytes(os.urandom(300))
+    with pytest.raises(bag_io.BagError, match='metadata'):
+        bag_io.open_bag(bad_meta)
+
+
+def test_never_overwrites(tmp_path):
+    (tmp_path / 'bag').mkdir()
+    with pytest.raises(bag_io.BagError, match='exists already'):
+        bag_io.BagWriter(tmp_path / 'bag')
+
+
+def test_clock_stamp_parser():
+    store = bag_io.typestore()
+    clock = store.types[bag_io.CLOCK_TYPE](clock=store.types['builtin_interfaces/msg/Time'](sec=12, nanosec=345))
+    assert bag_io.clock_stamp_ns(bytes(store.serialize_cdr(clock, bag_io.CLOCK_TYPE))) == 12 * 10 ** 9 + 345
+
+
+def test_bag_scenario_defaults():
+    s = bag_io.BagScenario(None, control_rate=250.0)
+    assert (s.name, s.metrics_window, s.control_rate) == ('bag', 20.0, 250.0)
+    assert Path(bag_io.__file__).name == 'bag_io.py'

@@ -1,0 +1,515 @@
+"""Bad input, stale data, lifecycle and diagnostics of the nodes, in one process (issue parts 1 and 2).
+
+Each test constructs the node under test directly (RiseControllerNode, PlantSimulatorNode,
+SensorNoiseNode, ReferenceGeneratorNode) with parameter_overrides in a fresh rclpy Context on the test's
+own DDS domain, spins it with a SingleThreadedExecutor together with a test node that publishes crafted
+messages and records what comes out, and reads the node's counters both directly and from /diagnostics.
+
+- Controller, lockstep (one command per accepted measurement/reference pair, so "no command" is exact):
+  a non-finite measurement or reference, an out-of-order stamp and a reference jump no C^3 reference can
+  make are dropped, counted per kind and never turned into a command.
+- Controller, realtime: a duplicate stamp is dropped and counted; no command ever carries a refused
+  measurement.
+- Failsafe (realtime): no measurement for `input_timeout` -> MODE_NEUTRAL commands carrying
+  `neutral_command` from the first tick past the timeout (FAILSAFE_JITTER_S allowed for scheduling),
+  ERROR diagnostics; fresh data -> MODE_ACTIVE again through a reset: rise_state tick 0 with t0 the
+  recovery tick, integrators zero.
+- Lifecycle: autostart false -> nothing until configure + activate; invalid gains fail configure (the
+  node stays unconfigured) and fail construction with autostart naming the parameter; deactivate sends
+  one neutral command (default: servo centre, zeros) and then nothing.
+- Plant: a non-finite servo command is refused and counted; an attitude beyond `attitude_limit` or a
+  numerical blow-up is a crash: STATUS_CRASHED on true_state, logged once, integration stopped.
+- /diagnostics from the four node types, about once a second, with the keys the issue asks for.
+"""
+
+import math
+import time
+
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.lifecycle import TransitionCallbackReturn
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+from heli_common import timeutil
+from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
+from heli_control.reference_node import ReferenceGeneratorNode
+from heli_control.rise_controller_node import RiseControllerNode
+from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+from heli_sim.model import load_model
+from heli_sim.noise_node import SensorNoiseNode
+from heli_sim.plant_node import PlantSimulatorNode
+
+TICK_NS = 2_000_000            # 500 Hz, the controller's default rate
+# Scheduling allowance on top of "input_timeout + one tick" for the failsafe to engage: the controller's
+# timer and the test's publisher share one executor on a 2-core machine that may be running other tests;
+# measured: 0.1-2 ms past timeout + tick on an idle machine.
+FAILSAFE_JITTER_S = 0.015
+DIAGNOSTICS_PERIOD_TOLERANCE_S = 0.15
+
+
+def _params(**values):
+    return [Parameter(name, value=value) for name, value in values.items()]
+
+
+class Bench:
+    """A test node in a Context of its own: publishers for every input, recorders for every output."""
+
+    def __init__(self, domain_id):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.node = Node('failsafe_bench', context=self.context)
+        self.executor.add_node(self.node)
+        self.nodes = []
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.meas_pub = self.node.create_publisher(AttitudeState, MEASURED_STATE, STREAM_QOS)
+        self.ref_pub = self.node.create_publisher(AttitudeReference, REFERENCE, STREAM_QOS)
+        self.cmd_pub = self.node.create_publisher(ServoCommand, SERVO_COMMAND, STREAM_QOS)
+        self.commands, self.rise_states, self.true_states, self.diagnostics = [], [], [], []
+        self.node.create_subscription(ServoCommand, SERVO_COMMAND, self.commands.append, qos)
+        self.node.create_subscription(RiseControllerState, CONTROLLER_STATE, self.rise_states.append, qos)
+        self.node.create_subscription(AttitudeState, TRUE_STATE, self.true_states.append, qos)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, qos)
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            self.diagnostics.append((timeutil.from_msg(msg.header.stamp), status))
+
+    def add(self, node):
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_for(self, seconds):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def spin_until(self, predicate, timeout=5.0):
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.005)
+        return predicate()
+
+    def wait_matched(self, pairs, timeout=5.0):
+        """Wait until every (publisher, minimum subscriber count) pair is matched (DDS discovery)."""
+        assert self.spin_until(lambda: all(p.get_subscription_count() >= n for p, n in pairs), timeout), \
+            'publishers and subscriptions did not match within %g s' % timeout
+
+    def statuses(self, name):
+        return [(stamp, s) for stamp, s in self.diagnostics if s.name == name]
+
+    def close(self):
+        self.executor.shutdown()
+        for node in self.nodes + [self.node]:
+            node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture
+def bench(ros_domain_id):
+    b = Bench(ros_domain_id)
+    try:
+        yield b
+    finally:
+        b.close()
+
+
+# ----- crafted messages -----
+
+AMPLITUDE = (0.1, 0.15, 0.2)    # rad: a slow sine reference, C^3 with bounded derivatives
+OMEGA = 0.5                     # rad/s
+
+
+def reference_msg(stamp_ns, jump=0.0, bad_field=None):
+    t = stamp_ns * 1e-9
+    msg = AttitudeReference()
+    msg.header.stamp = timeutil.to_msg(stamp_ns)
+    msg.eta_r = [a * math.sin(OMEGA * t) for a in AMPLITUDE]
+    msg.eta_r_dot = [a * OMEGA * math.cos(OMEGA * t) for a in AMPLITUDE]
+    msg.eta_r_ddot = [-a * OMEGA ** 2 * math.sin(OMEGA * t) for a in AMPLITUDE]
+    msg.eta_r[2] += jump
+    if bad_field is not None:
+        field, value = bad_field
+        values = list(getattr(msg, field))
+        values[1] = value
+        setattr(msg, field, values)
+    return msg
+
+
+def measurement_msg(stamp_ns, tick, eta=(0.001, -0.002, 0.003), eta_dot=(0.0, 0.0, 0.0)):
+    msg = AttitudeState()
+    msg.header.stamp = timeutil.to_msg(stamp_ns)
+    msg.header.frame_id = 'world'
+    msg.eta, msg.eta_dot, msg.tick = list(eta), list(eta_dot), tick
+    return msg
+
+
+def command_msg(values, mode=ServoCommand.MODE_ACTIVE):
+    msg = ServoCommand()
+    msg.header.stamp = timeutil.to_msg(time.time_ns())
+    msg.delta_lon, msg.delta_lat, msg.delta_ped = (float(v) for v in values)
+    msg.mode = mode
+    return msg
+
+
+def _finite(command):
+    return all(math.isfinite(v) for v in (command.delta_lon, command.delta_lat, command.delta_ped))
+
+
+class InputStream:
+    """Realtime inputs from a timer of the bench: a fresh measurement and reference every `period`;
+    `measurement` / `reference` switch either stream off and on. Stamps are system time (what the
+    realtime nodes use), ticks count up from 1."""
+
+    def __init__(self, bench, period=0.005):
+        self.bench = bench
+        self.measurement = True
+        self.reference = True
+        self.tick = 0
+        self.last_measurement_ns = None
+        self.last_reference_ns = None
+        self.timer = bench.node.create_timer(period, self._publish)
+
+    def _publish(self):
+        now = time.time_ns()
+        if self.measurement:
+            self.tick += 1
+            self.bench.meas_pub.publish(measurement_msg(now, self.tick))
+            self.last_measurement_ns = now
+        if self.reference:
+            self.bench.ref_pub.publish(reference_msg(now))
+            self.last_reference_ns = now
+
+    def stop(self):
+        self.bench.node.destroy_timer(self.timer)
+
+
+# ----- controller: bad input -----
+
+def test_controller_refuses_bad_input_and_never_commands_it(bench):
+    """Lockstep: the command for tick k needs the measurement of tick k and the reference stamped with its
+    time, so every accepted pair gives exactly one command and a refused input gives none."""
+    ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(timing_mode='lockstep')))
+    bench.wait_matched([(bench.meas_pub, 1), (bench.ref_pub, 1), (ctl.command_pub, 1), (ctl.state_pub, 1)])
+
+    def good(k):
+        bench.ref_pub.publish(reference_msg(k * TICK_NS))
+        bench.meas_pub.publish(measurement_msg(k * TICK_NS, k))
+        assert bench.spin_until(lambda: any(c.measurement_tick == k for c in bench.commands), 3.0), \
+            f'no command for the good tick {k}; commands so far: {[c.measurement_tick for c in bench.commands]}'
+
+    for k in (1, 2, 3):
+        good(k)
+    # Tick 4: a measurement with a NaN angle (the reference of tick 4 is fine).
+    bench.ref_pub.publish(reference_msg(4 * TICK_NS))
+    bench.meas_pub.publish(measurement_msg(4 * TICK_NS, 4, eta=(0.0, math.nan, 0.0)))
+    good(5)
+    # Tick 6: a reference with an infinite rate (the measurement is fine).
+    bench.ref_pub.publish(reference_msg(6 * TICK_NS, bad_field=('eta_r_dot', math.inf)))
+    bench.meas_pub.publish(measurement_msg(6 * TICK_NS, 6))
+    # Out of order: a measurement and a reference older than the newest accepted ones (tick 2's stamp:
+    # its reference is still held, so an accepted measurement would be answered).
+    bench.meas_pub.publish(measurement_msg(2 * TICK_NS, 2, eta=(0.01, 0.01, 0.01)))
+    bench.ref_pub.publish(reference_msg(1 * TICK_NS))
+    good(7)
+    # Tick 8: the reference jumps by 0.5 rad on yaw between two samples 2 ms apart.
+    bench.ref_pub.publish(reference_msg(8 * TICK_NS, jump=0.5))
+    bench.meas_pub.publish(measurement_msg(8 * TICK_NS, 8))
+    # Non-finite eta_r_ddot, negative infinity in a measured rate: the other fields count too.
+    bench.ref_pub.publish(reference_msg(9 * TICK_NS, bad_field=('eta_r_ddot', -math.inf)))
+    bench.meas_pub.publish(measurement_msg(10 * TICK_NS, 10, eta_dot=(0.0, 0.0, -math.inf)))
+    good(11)
+    bench.spin_for(0.1)
+
+    assert [c.measurement_tick for c in bench.commands] == [1, 2, 3, 5, 7, 11]
+    assert all(_finite(c) and c.mode == ServoCommand.MODE_ACTIVE for c in bench.commands)
+    assert [s.tick for s in bench.rise_states] == [0, 1, 2, 3, 4, 5]
+    # The jump was refused: e1 never carries it (|e1| stays at the size of the reference, < 0.3 rad).
+    assert max(abs(v) for s in bench.rise_states for v in s.e1) < 0.3
+    expected = {'non_finite': 4, 'out_of_order': 2, 'duplicate': 0, 'reference_jump': 1}
+    assert ctl.refused_inputs == expected
+
+    # The same counts on /diagnostics.
+    assert bench.spin_until(lambda: bench.statuses('rise_controller'), 2.0), 'no /diagnostics from the controller'
+    values = {kv.key: kv.value for kv in bench.statuses('rise_controller')[-1][1].values}
+    for kind, n in expected.items():
+        assert values[f'refused inputs: {kind}'] == str(n), values
+
+
+def test_realtime_controller_refuses_duplicate_stamps(bench):
+    """Realtime: the controller holds the newest input between arrivals; a second message with the stamp
+    of the previous one is dropped and counted, and no command carries it."""
+    ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(timing_mode='realtime')))
+    bench.wait_matched([(bench.meas_pub, 1), (bench.ref_pub, 1), (ctl.command_pub, 1)])
+    stream = InputStream(bench)
+    assert bench.spin_until(lambda: len(bench.commands) > 20, 3.0), 'the realtime controller does not command'
+    bad_ticks = set()
+    for i in range(5):
+        bench.spin_for(0.03)
+        # A duplicate of the newest measurement's stamp with another tick and other values, and a duplicate
+        # reference (stamp of the newest one, values that jump: accepted, it would show in e1).
+        bad_tick = 1_000_000 + i
+        bad_ticks.add(bad_tick)
+        bench.meas_pub.publish(measurement_msg(stream.last_measurement_ns, bad_tick, eta=(0.2, 0.2, 0.2)))
+        bench.ref_pub.publish(reference_msg(stream.last_reference_ns, jump=0.3))
+    # A NaN measurement in real time: refused, never commanded.
+    bad_ticks.add(2_000_000)
+    bench.meas_pub.publish(measurement_msg(time.time_ns(), 2_000_000, eta=(math.nan, 0.0, 0.0)))
+    bench.spin_for(0.1)
+    stream.stop()
+
+    assert ctl.refused_inputs['duplicate'] == 10, ctl.refused_inputs
+    assert ctl.refused_inputs['non_finite'] == 1, ctl.refused_inputs
+    assert all(c.measurement_tick not in bad_ticks for c in bench.commands)
+    assert all(_finite(c) for c in bench.commands)
+    # The inputs used are the stream's: e1 moves with the slow reference only (a few 0.01 rad over the
+    # test), where an accepted duplicate would step it by 0.2 rad (measurement) or 0.3 rad (reference).
+    for axis in range(3):
+        values = [s.e1[axis] for s in bench.rise_states]
+        assert max(values) - min(values) < 0.1, f'e1[{axis}] spans {min(values):.3f} .. {max(values):.3f} rad'
+
+
+# ----- controller: failsafe and recovery -----
+
+def test_failsafe_on_stale_measurement_and_recovery(bench):
+    timeout = 0.2
+    neutral = [0.05, -0.1, 0.2]
+    ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(
+        timing_mode='realtime', input_timeout=timeout, neutral_command=neutral)))
+    bench.wait_matched([(bench.meas_pub, 1), (bench.ref_pub, 1), (ctl.command_pub, 1), (ctl.state_pub, 1)])
+    stream = InputStream(bench)
+    assert bench.spin_until(lambda: len(bench.rise_states) > 50, 3.0), 'the realtime controller does not command'
+    assert all(c.mode == ServoCommand.MODE_ACTIVE for c in bench.commands)
+
+    # The measurement stops; the reference goes on.
+    stream.measurement = False
+    last_measurement_ns = stream.last_measurement_ns
+    n_before = len(bench.commands)
+
+    def first_neutral():
+        return next((c for c in bench.commands[n_before:] if c.mode == ServoCommand.MODE_NEUTRAL), None)
+    assert bench.spin_until(lambda: first_neutral() is not None, timeout + 1.0), 'no failsafe'
+    latency = (timeutil.from_msg(first_neutral().header.stamp) - last_measurement_ns) * 1e-9
+    print(f'failsafe: first neutral command {latency * 1e3:.1f} ms after the last measurement '
+          f'(input_timeout {timeout * 1e3:g} ms, tick 2 ms)')
+    assert latency > timeout, f'failsafe after {latency:.4f} s, before the input timeout {timeout} s'
+    assert latency <= timeout + TICK_NS * 1e-9 + FAILSAFE_JITTER_S, \
+        f'failsafe after {latency:.4f} s: later than input_timeout {timeout} s + one tick (+ jitter allowance)'
+
+    # Failsafe: neutral commands every tick, ERROR on /diagnostics within its 1 s period.
+    n_diag = len(bench.statuses('rise_controller'))
+    assert bench.spin_until(lambda: len(bench.statuses('rise_controller')) > n_diag, 1.5)
+    level, message = bench.statuses('rise_controller')[-1][1].level, bench.statuses('rise_controller')[-1][1].message
+    assert level == DiagnosticStatus.ERROR, (level, message)
+    assert 'failsafe' in message
+    failsafe_commands = [c for c in bench.commands[n_before:] if c.mode == ServoCommand.MODE_NEUTRAL]
+    i_first = bench.commands.index(first_neutral())
+    assert all(c.mode == ServoCommand.MODE_NEUTRAL for c in bench.commands[i_first:])
+    assert all([c.delta_lon, c.delta_lat, c.delta_ped] == neutral for c in failsafe_commands)
+    span = (timeutil.from_msg(failsafe_commands[-1].header.stamp) -
+            timeutil.from_msg(failsafe_commands[0].header.stamp)) * 1e-9
+    rate = (len(failsafe_commands) - 1) / span
+    assert rate > 400, f'failsafe commands at {rate:.0f} Hz, expected one per 500 Hz tick'
+    assert ctl.neutral_commands >= len(failsafe_commands)
+    rise_states_in_failsafe = len(bench.rise_states)
+
+    # Fresh data: recovery with a reset at the first fresh tick.
+    n_before = len(bench.commands)
+    stream.measurement = True
+    assert bench.spin_until(lambda: any(c.mode == ServoCommand.MODE_ACTIVE for c in bench.commands[n_before:]),
+                            1.0), 'no recovery'
+    assert bench.spin_until(lambda: len(bench.rise_states) > rise_states_in_failsafe + 20, 1.0)
+    stream.stop()
+    first_active = next(c for c in bench.commands[n_before:] if c.mode == ServoCommand.MODE_ACTIVE)
+    recovered = bench.rise_states[rise_states_in_failsafe:]
+    first = recovered[0]
+    assert first.tick == 0
+    recovery_ns = timeutil.from_msg(first.header.stamp)
+    assert recovery_ns == timeutil.from_msg(first_active.header.stamp)
+    assert abs(timeutil.from_msg(first.t0) - recovery_ns) <= 1000, 't0 is not the recovery tick'
+    assert list(first.integral_e2) == [0.0, 0.0, 0.0] and list(first.pi) == [0.0, 0.0, 0.0]
+    assert list(first.e2_initial) == list(first.e2)
+    assert [s.tick for s in recovered] == list(range(len(recovered)))
+    assert all(s.t0 == first.t0 for s in recovered)
+    assert all(c.mode == ServoCommand.MODE_ACTIVE for c in bench.commands[bench.commands.index(first_active):])
+
+
+# ----- controller: lifecycle -----
+
+def _state(node):
+    return node._state_machine.current_state[1]
+
+
+def test_lifecycle_configure_activate_deactivate(bench):
+    ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(
+        timing_mode='realtime', autostart=False)))
+    bench.wait_matched([(bench.meas_pub, 1), (bench.ref_pub, 1), (ctl.command_pub, 1)])
+    stream = InputStream(bench)
+    bench.spin_for(0.3)
+    assert _state(ctl) == 'unconfigured' and not bench.commands
+    assert ctl.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    assert _state(ctl) == 'inactive'
+    bench.spin_for(0.2)
+    assert not bench.commands, 'an inactive controller commanded'
+    assert ctl.trigger_activate() == TransitionCallbackReturn.SUCCESS
+    assert _state(ctl) == 'active'
+    assert bench.spin_until(lambda: len(bench.rise_states) > 20, 2.0), 'an active controller does not command'
+    assert bench.rise_states[0].tick == 0
+    assert all(c.mode == ServoCommand.MODE_ACTIVE for c in bench.commands)
+
+    n = len(bench.commands)
+    assert ctl.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+    assert _state(ctl) == 'inactive'
+    bench.spin_for(0.3)     # inputs keep coming
+    stream.stop()
+    after = bench.commands[n:]
+    # Commands already in flight when deactivate ran are active ones computed before it.
+    neutral = [c for c in after if c.mode == ServoCommand.MODE_NEUTRAL]
+    assert len(neutral) == 1, f'{len(neutral)} neutral commands after deactivate, expected exactly one'
+    assert after[-1] is neutral[0], 'commands after the neutral one: the controller did not stop'
+    # Default neutral_command: servo centre (for the default model this is not hover trim).
+    assert [neutral[0].delta_lon, neutral[0].delta_lat, neutral[0].delta_ped] == [0.0, 0.0, 0.0]
+
+    assert ctl.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+    assert _state(ctl) == 'unconfigured'
+
+
+def test_lifecycle_invalid_gains(bench, capfd):
+    # alpha < 1/2 breaks condition (44): refused by the parameter rule at construction, autostart or not.
+    for autostart in (True, False):
+        with pytest.raises(ValueError, match=r'alpha\[0\]'):
+            RiseControllerNode(context=bench.context, parameter_overrides=_params(
+                alpha=[0.4, 1.0, 1.0], autostart=autostart))
+    # d within its parameter range [-1, 1] but not +-1: only the gains' own check (configure) sees it.
+    with pytest.raises(ValueError, match=r'd\[0\]'):
+        RiseControllerNode(context=bench.context, parameter_overrides=_params(d=[0.5, -1.0, -1.0]))
+    ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(
+        timing_mode='realtime', autostart=False, d=[0.5, -1.0, -1.0])))
+    assert ctl.trigger_configure() == TransitionCallbackReturn.FAILURE
+    assert _state(ctl) == 'unconfigured' and ctl.controller is None
+    assert 'configure refused: parameter d[0]' in capfd.readouterr().err
+
+    # Unconfigured, a gain set is accepted (configure checks it); configured, the set is checked at once.
+    assert ctl.set_parameters(_params(d=[1.0, -1.0, -1.0]))[0].successful
+    assert ctl.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    result = ctl.set_parameters(_params(d=[1.0, 0.0, -1.0]))[0]
+    assert not result.successful and 'd[1]' in result.reason, result.reason
+    assert list(ctl.get_parameter('d').value) == [1.0, -1.0, -1.0]
+
+
+# ----- plant -----
+
+def test_plant_refuses_non_finite_commands(bench):
+    plant = bench.add(PlantSimulatorNode(context=bench.context, parameter_overrides=_params(timing_mode='realtime')))
+    bench.wait_matched([(bench.cmd_pub, 1), (plant.state_pub, 1)])
+    trim = load_model('default').trim_command().tolist()
+    bench.cmd_pub.publish(command_msg([math.nan, 0.0, 0.0]))
+    assert bench.spin_until(lambda: plant.refused_commands == 1, 2.0)
+    bench.spin_for(0.05)
+    assert not plant.commanded and plant.control_tick == 0, 'a refused command started the integration'
+    bench.cmd_pub.publish(command_msg(trim))
+    assert bench.spin_until(lambda: plant.control_tick > 10, 2.0), 'a good command did not start the plant'
+    for bad in ([0.0, math.inf, 0.0], [0.0, 0.0, -math.inf], [math.nan] * 3):
+        bench.cmd_pub.publish(command_msg(bad))
+    assert bench.spin_until(lambda: plant.refused_commands == 4, 2.0), plant.refused_commands
+    assert list(plant.command) == trim, 'a refused command replaced the held one'
+    assert all(math.isfinite(v) for v in plant.plant.x)
+    assert not plant.crashed
+    assert bench.spin_until(lambda: bench.statuses('plant_simulator'), 2.0)
+    values = {kv.key: kv.value for kv in bench.statuses('plant_simulator')[-1][1].values}
+    assert values['refused commands (non-finite)'] == '4', values
+
+
+@pytest.mark.parametrize('case', ['attitude_limit', 'blow_up'])
+def test_plant_crash_stops_integration(bench, capfd, case):
+    if case == 'attitude_limit':
+        # Servo centre does not hold this model in hover: it turns over; a 0.05 rad limit is hit fast.
+        overrides, command = _params(timing_mode='realtime', attitude_limit=0.05), [0.0, 0.0, 0.0]
+    else:
+        # A finite but absurd command: the RK4 step overflows to a non-finite state.
+        overrides, command = _params(timing_mode='realtime'), [1e300, 0.0, 0.0]
+    plant = bench.add(PlantSimulatorNode(context=bench.context, parameter_overrides=overrides))
+    bench.wait_matched([(bench.cmd_pub, 1), (plant.state_pub, 1)])
+    bench.cmd_pub.publish(command_msg(command))
+    assert bench.spin_until(lambda: plant.crashed, 3.0), 'no crash'
+    assert bench.spin_until(lambda: any(s.status == AttitudeState.STATUS_CRASHED for s in bench.true_states), 1.0)
+    x, tick, n_states = plant.plant.x, plant.plant.tick, len(bench.true_states)
+    bench.spin_for(0.3)
+    crashed = [s for s in bench.true_states if s.status == AttitudeState.STATUS_CRASHED]
+    assert len(crashed) == 1, f'{len(crashed)} crashed states'
+    assert bench.true_states[-1] is crashed[0], 'states after the crash'
+    assert plant.plant.x == x and plant.plant.tick == tick, 'the plant still integrates after the crash'
+    assert len(bench.true_states) == n_states
+    if case == 'attitude_limit':
+        assert max(abs(v) for v in crashed[0].eta) >= 0.05
+    else:
+        assert not all(math.isfinite(v) for v in list(crashed[0].eta) + list(crashed[0].eta_dot))
+    # Said once, in the log and on /diagnostics (ERROR, with the crash time).
+    bench.spin_until(lambda: bench.statuses('plant_simulator'), 1.5)
+    err = capfd.readouterr().err
+    assert err.count('crash at t =') == 1, err
+    status = bench.statuses('plant_simulator')[-1][1]
+    assert status.level == DiagnosticStatus.ERROR and status.message.startswith('crashed at t ='), status.message
+
+
+# ----- diagnostics -----
+
+# The issue's list (section 2), as key names each node publishes.
+ISSUE_KEYS = {
+    'achieved rate': lambda keys: 'achieved rate (Hz)' in keys,
+    'compute time per cycle': lambda keys: {'compute time mean (ms)', 'compute time max (ms)'} <= keys,
+    'deadline misses': lambda keys: 'deadline misses (total)' in keys,
+    'age of the newest input': lambda keys: any(k.startswith('age of ') for k in keys),
+    'counts of refused inputs': lambda keys: any(k.startswith('refused ') for k in keys),
+}
+NODE_NAMES = ('plant_simulator', 'sensor_noise', 'reference_generator', 'rise_controller')
+
+
+@pytest.fixture
+def diagnostics_of_a_running_stack(bench):
+    """The four nodes closed in a loop (realtime) for 2.3 s: /diagnostics as the bench received them."""
+    kw = {'context': bench.context}
+    trim = load_model('default').trim_command().tolist()
+    bench.add(PlantSimulatorNode(parameter_overrides=_params(timing_mode='realtime'), **kw))
+    bench.add(SensorNoiseNode(parameter_overrides=_params(noise_mode='off'), **kw))
+    bench.add(ReferenceGeneratorNode(parameter_overrides=_params(timing_mode='realtime', shape='constant'), **kw))
+    bench.add(RiseControllerNode(parameter_overrides=_params(timing_mode='realtime', neutral_command=trim), **kw))
+    bench.spin_until(lambda: all(len(bench.statuses(n)) >= 2 for n in NODE_NAMES), 3.5)
+    return {name: bench.statuses(name) for name in NODE_NAMES}
+
+
+def test_diagnostics_from_every_node_about_once_a_second(diagnostics_of_a_running_stack):
+    for name, reports in diagnostics_of_a_running_stack.items():
+        assert len(reports) >= 2, f'{name}: {len(reports)} /diagnostics reports in 3.5 s'
+        stamps = [stamp for stamp, _ in reports]
+        for a, b in zip(stamps, stamps[1:]):
+            assert abs((b - a) * 1e-9 - 1.0) <= DIAGNOSTICS_PERIOD_TOLERANCE_S, f'{name}: period {(b - a) * 1e-9:.3f} s'
+        keys = {kv.key for kv in reports[-1][1].values}
+        for item in ('achieved rate', 'compute time per cycle'):
+            assert ISSUE_KEYS[item](keys), f'{name}: no key for {item} in {sorted(keys)}'
+        print(f'{name}: ' + ', '.join(f'{kv.key} = {kv.value}' for kv in reports[-1][1].values))
+    controller = {kv.key: kv.value for kv in diagnostics_of_a_running_stack['rise_controller'][-1][1].values}
+    assert float(controller['achieved rate (Hz)']) > 100
+    for kind in ('non_finite', 'out_of_order', 'duplicate', 'reference_jump'):
+        assert controller[f'refused inputs: {kind}'] == '0'
+    for key in ('age of newest measurement (s)', 'age of newest reference (s)', 'deadline misses (total)',
+                'neutral commands (total)', 'lifecycle'):
+        assert key in controller, sorted(controller)
+    plant = {kv.key for kv in diagnostics_of_a_running_stack['plant_simulator'][-1][1].values}
+    assert {'age of held command (s)', 'refused commands (non-finite)', 'deadline misses (total)'} <= plant
+    noise = {kv.key for kv in diagnostics_of_a_running_stack['sensor_noise'][-1][1].values}
+    assert {'age of newest true state (s)', 'dropped on purpose (drop_fraction)'} <= noise
+
+
+def test_diagnostics_keys_the_issue_lists_for_every_node(diagnostics_of_a_running_stack):
+    missing = []
+    for name, reports in diagnostics_of_a_running_stack.items():
+        keys = {kv.key for kv in reports[-1][1].values}
+        missing += [f'{name}: {item}' for item, present in ISSUE_KEYS.items() if not present(keys)]
+    assert not missing, 'issue section 2 keys missing: ' + '; '.join(missing)
