@@ -2,7 +2,7 @@
 stack's default rate.
 
 A publisher (this process) sends the stack's own message mix (true_state, measured_state, reference,
-servo_command twice, rise_state, /clock: real payloads, the stack's QoS) at rising total rates, each
+servo_command, rise_state, /clock: real payloads, the stack's QoS) at rising total rates, each
 burst into a fresh heli_record process (its own DDS domain, localhost discovery); the bag's counts are
 compared with the published ones. The highest rate without a drop, minus the stack's rate at 500 Hz,
 is the headroom. With --lockstep S, also times an S-second one-process lockstep run with and without
@@ -21,11 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
-# Messages per control tick of the running stack: /clock, true_state, measured_state, reference,
-# rise_state, and servo_command twice (the controller re-sends its previous command when the next
-# reference arrives; see the report).
-PER_TICK = ('/clock', 'true_state', 'measured_state', 'reference', 'servo_command', 'servo_command',
-            'rise_state')
+# Messages per control tick of the running stack (what a bag of it holds): /clock, true_state,
+# measured_state, reference, servo_command, rise_state.
+PER_TICK = ('/clock', 'true_state', 'measured_state', 'reference', 'servo_command', 'rise_state')
 CONTROL_RATE = 500.0
 
 
@@ -131,7 +129,7 @@ def main(argv=None):
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--seconds', type=float, default=3.0, help='length of each burst, s')
     parser.add_argument('--rates', type=float, nargs='+',
-                        default=[3500, 5000, 7000, 9000, 11000, 14000, 18000, 24000, 32000],
+                        default=[3000, 5000, 7000, 9000, 11000, 13000, 16000, 20000, 25000, 32000],
                         help='total publish rates to try, msg/s')
     parser.add_argument('--domain-id', type=int, default=180 + os.getpid() % 40)
     parser.add_argument('--lockstep', type=float, default=0.0,

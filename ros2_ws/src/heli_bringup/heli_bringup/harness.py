@@ -56,7 +56,8 @@ class Stack:
             raise
         self.nodes = [self.plant, self.noise, self.reference, self.controller]
         self.executor = make_executor(executor, self.context)
-        for node in self.nodes + [factory(self.context) for factory in extra_nodes]:
+        self.extra_nodes = [factory(self.context) for factory in extra_nodes]
+        for node in self.nodes + self.extra_nodes:
             self.executor.add_node(node)
 
     def __enter__(self):
@@ -66,8 +67,9 @@ class Stack:
         self.close()
 
     def close(self):
+        # Our own list: executor.shutdown() empties the executor's.
         self.executor.shutdown()
-        for node in list(self.executor.get_nodes()):
+        for node in self.extra_nodes + self.nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 

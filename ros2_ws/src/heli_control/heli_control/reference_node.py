@@ -16,7 +16,7 @@ from heli_common import timeutil
 from heli_common.node_main import run_node
 from heli_common.diagnostics import OK, CycleMonitor, DiagnosticsPublisher
 from heli_common.params import NodeParameters, ParameterSpec
-from heli_common.topics import CLOCK, CLOCK_QOS, REFERENCE, STREAM_QOS, TIMING_MODES
+from heli_common.topics import CLOCK, CLOCK_QOS, REFERENCE, PUBLISH_QOS, STREAM_QOS, TIMING_MODES
 from heli_control.reference import ConstantReference, SineReference, SmoothStepReference
 from heli_msgs.msg import AttitudeReference
 
@@ -60,7 +60,7 @@ class ReferenceGeneratorNode(Node):
         p = self.params.values()
         self.reference = reference_from_parameters(p)
         self.period_ns = timeutil.period_ns(p['rate'])
-        self.pub = self.create_publisher(AttitudeReference, REFERENCE, STREAM_QOS)
+        self.pub = self.create_publisher(AttitudeReference, REFERENCE, PUBLISH_QOS)
         self.published = 0
         self.monitor = CycleMonitor(p['rate'])
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)

@@ -36,7 +36,7 @@ from heli_common.diagnostics import ERROR, OK, CycleMonitor, DiagnosticsPublishe
 from heli_common.node_main import run_node
 from heli_common.params import NodeParameters, ParameterSpec
 from heli_common.topics import (CONTROLLER_STATE, MEASURED_STATE, REFERENCE, RESET_SERVICE, SERVO_COMMAND,
-                                STREAM_QOS, TIMING_MODES)
+                                PUBLISH_QOS, STREAM_QOS, TIMING_MODES)
 from heli_control.rise import GainError, RiseController, RiseGains
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
@@ -83,6 +83,7 @@ class RiseControllerNode(LifecycleNode):
         self.failsafe = False
         self._pending_gains = None
         self._pending_reset = False
+        self._configure_error = None        # why the last configure failed (a parameter)
 
         self.measurement = None
         self.measurement_ns = None
@@ -99,8 +100,8 @@ class RiseControllerNode(LifecycleNode):
         self.monitor = CycleMonitor(self.rate)
         self.step_listeners = []            # in-process observers (the one-process harness)
 
-        self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, STREAM_QOS)
-        self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, STREAM_QOS)
+        self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, PUBLISH_QOS)
+        self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, PUBLISH_QOS)
         self.create_subscription(AttitudeState, MEASURED_STATE, self._on_measurement, STREAM_QOS)
         self.create_subscription(AttitudeReference, REFERENCE, self._on_reference, STREAM_QOS)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
@@ -110,7 +111,7 @@ class RiseControllerNode(LifecycleNode):
         if self.params['autostart']:
             self.trigger_configure()
             if self.controller is None:
-                raise ValueError('configuration failed: see the log above')
+                raise ValueError(self._configure_error or 'configuration failed: see the log above')
             self.trigger_activate()
 
     # ----- lifecycle -----
@@ -119,8 +120,11 @@ class RiseControllerNode(LifecycleNode):
         try:
             gains = RiseGains.create(*(self.params[name] for name in GAIN_PARAMETERS))
         except GainError as exc:
-            self.get_logger().error(f'configure refused: parameter {exc}')
+            # Kept for autostart: construction then fails with this one line, naming the parameter.
+            self._configure_error = f'parameter {exc}'
+            self.get_logger().error(f'configure refused: {self._configure_error}')
             return TransitionCallbackReturn.FAILURE
+        self._configure_error = None
         self.controller = RiseController(gains, 1.0 / self.rate)
         self.get_logger().info(f"configured: {'lockstep' if self.lockstep else 'realtime'} at "
                                f'{self.rate:g} Hz, gains {gains.describe()}')

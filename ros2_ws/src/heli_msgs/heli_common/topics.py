@@ -1,11 +1,13 @@
 """Topic and service names (relative, so that a namespace or a remap places the whole stack) and QoS.
 
 QoS choices, one per stream:
-- state, reference, servo command, controller state: RELIABLE, KEEP_LAST 10, VOLATILE. Reliable because
-  the lockstep mode must not lose a sample (a lost one stalls the loop until the retransmit) and the
-  regression replay compares every command; depth 10 absorbs scheduling jitter at 500 Hz-1 kHz in real
-  time without queueing stale data for long; volatile because a late joiner wants the current sample,
-  not history.
+- state, reference, servo command, controller state: RELIABLE, VOLATILE, KEEP_LAST; publishers keep 100
+  samples (PUBLISH_QOS), subscribers 10 (STREAM_QOS). Reliable because the lockstep mode must not lose a
+  sample (a lost one stalls the loop until the retransmit) and the regression replay compares every
+  command. A reliable writer can resend only what its history still holds: 100 samples (200 ms at
+  500 Hz) let a recorder in another process, on a loaded machine, catch up without losing any; the
+  controller's own queues stay at 10, so it never works through stale data; volatile because a late
+  joiner wants the current sample, not history.
 - /clock: RELIABLE, KEEP_LAST 10 from the plant; rclpy's time source subscribes BEST_EFFORT depth 1,
   which is compatible, and lockstep peers that act on every tick subscribe RELIABLE.
 """
@@ -22,6 +24,8 @@ RESET_SERVICE = '~/reset'            # std_srvs/Trigger on the controller: resta
 
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 

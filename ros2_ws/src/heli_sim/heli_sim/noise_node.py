@@ -16,7 +16,7 @@ from rclpy.node import Node
 from heli_common.node_main import run_node
 from heli_common.diagnostics import OK, WARN, CycleMonitor, DiagnosticsPublisher
 from heli_common.params import NodeParameters, ParameterSpec
-from heli_common.topics import MEASURED_STATE, STREAM_QOS, TRUE_STATE
+from heli_common.topics import MEASURED_STATE, PUBLISH_QOS, STREAM_QOS, TRUE_STATE
 from heli_msgs.msg import AttitudeState
 from heli_sim.noise import SensorNoise
 
@@ -62,7 +62,7 @@ class SensorNoiseNode(Node):
         self.refused_inputs = 0
         self.received_ns = None
         self.monitor = CycleMonitor(None)
-        self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, STREAM_QOS)
+        self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, PUBLISH_QOS)
         self.create_subscription(AttitudeState, TRUE_STATE, self._on_true_state, STREAM_QOS)
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         self.get_logger().info(f"noise {p['noise_mode']}: {self.noise.describe()}")

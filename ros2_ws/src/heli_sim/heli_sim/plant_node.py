@@ -22,7 +22,8 @@ from heli_common import timeutil
 from heli_common.node_main import run_node
 from heli_common.diagnostics import ERROR, OK, WARN, CycleMonitor, DiagnosticsPublisher
 from heli_common.params import NodeParameters, ParameterSpec
-from heli_common.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, STREAM_QOS, TIMING_MODES, TRUE_STATE
+from heli_common.topics import (CLOCK, CLOCK_QOS, PUBLISH_QOS, SERVO_COMMAND, STREAM_QOS, TIMING_MODES,
+                                TRUE_STATE)
 from heli_msgs.msg import AttitudeState, ServoCommand
 from heli_sim.disturbance import Disturbance
 from heli_sim.model import load_model
@@ -97,7 +98,7 @@ class PlantSimulatorNode(Node):
         self.state_listeners = []        # in-process observers (the one-process harness)
         self.done_listeners = []         # called once when the run completes or crashes
 
-        self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, STREAM_QOS)
+        self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, PUBLISH_QOS)
         self.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command, STREAM_QOS)
         if self.lockstep:
             self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
