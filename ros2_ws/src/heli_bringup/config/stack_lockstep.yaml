@@ -20,6 +20,7 @@ sensor_noise:
     sigma_eta: [0.0003902674850578181, 0.0005854012275867271, 0.0007805349701156362]
     sigma_eta_dot: [3.902674850578181e-05, 5.854012275867272e-05, 7.805349701156363e-05]
     seed: 1
+    expected_rate: 500.0
     drop_fraction: 0.0
     drop_seed: 0
 reference_generator:

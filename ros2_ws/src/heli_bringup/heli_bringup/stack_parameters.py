@@ -43,6 +43,7 @@ def stack_parameters(scenario, timing='lockstep', duration=None):
             **sim_time, 'noise_mode': 'sigma' if noise_on else 'off',
             'sigma_eta': noise_sigma[:3].tolist(), 'sigma_eta_dot': noise_sigma[3:].tolist(),
             'seed': int(scenario.noise.seed),
+            'expected_rate': scenario.control_rate,
             'drop_fraction': scenario.noise_config.get('drop_fraction', 0.0),
             'drop_seed': scenario.noise_config.get('drop_seed', 0),
         },

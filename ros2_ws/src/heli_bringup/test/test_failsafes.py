@@ -20,6 +20,14 @@ messages and records what comes out, and reads the node's counters both directly
 - Plant: a non-finite servo command is refused and counted; an attitude beyond `attitude_limit` or a
   numerical blow-up is a crash: STATUS_CRASHED on true_state, logged once, integration stopped.
 - /diagnostics from the four node types, about once a second, with the keys the issue asks for.
+
+Two tests are expected failures that name a gap, so that it shows in every run's summary (-ra):
+- test_stale_measurement_does_not_wind_up_the_command (strict xfail): until input_timeout the realtime
+  controller integrates the last measurement every tick; over 0.2 s its command winds up by about 0.9
+  servo units, which crashes the default helicopter (test_fault_injection.py). It passes, and then must
+  lose its marker, once the controller holds its command on a stale measurement.
+- test_diagnostics_keys_the_issue_lists_for_every_node: xfails naming the items a node does not publish
+  (now: sensor_noise deadline misses; reference_generator age of newest input and refused counts).
 """
 
 import math
@@ -342,9 +350,6 @@ def test_failsafe_on_stale_measurement_and_recovery(bench):
     assert all(c.mode == ServoCommand.MODE_ACTIVE for c in bench.commands[bench.commands.index(first_active):])
 
 
-@pytest.mark.xfail(strict=True, reason='the realtime controller integrates a stale measurement every tick until '
-                   'input_timeout: its command winds up (Pi at beta per second, plus K (e2 - e2(t0))) before the '
-                   'failsafe; offline, 0.05 s of it crashes the default helicopter (test_fault_injection.py)')
 def test_stale_measurement_does_not_wind_up_the_command(bench):
     """Measurements that track the reference exactly (e1 = e2 = 0: the command stays 0), then none: until
     the failsafe engages the controller has no news of the helicopter, and its command should hold rather

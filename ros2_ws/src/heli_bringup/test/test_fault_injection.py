@@ -3,44 +3,49 @@
 Each test starts a `heli_record` subprocess (the bag), an in-test probe node (a Context of its own on
 the test's DDS domain: servo_command, rise_state, true_state, measured_state, /diagnostics) and the four
 nodes through heli_bringup.launcher.launch, injects one fault, and asserts its outcome; then it stops the
-recorder with SIGINT and checks that no data was lost from the bag: the recorder exited 0, the bag holds
-exactly the messages the probe received on each of its four stack topics over the time both were
-listening, the plant's true_state never paused while the plant was flying (it publishes while the
-controller or the noise node is dead), and rise_state ticks count 0, 1, 2, ... within each t0 segment.
+recorder with SIGINT and checks that no data was lost from the bag: the recorder exited 0; on each of
+the probe's four stack topics the bag holds exactly the messages the probe received over the time both
+listened (the first messages of a restarted publisher excepted: whichever subscriber discovery matches
+first gets them); the plant's true_state never paused while the plant flew (it publishes on while the
+controller or the noise node is dead); rise_state ticks run 0, 1, 2, ... within each t0 segment, and
+the bag shows the t0 segments the probe saw.
 
 Kill = SIGKILL of that child of the ProcessGroup; restart = the same executable with the same parameter
-file (launcher.executable_path + ProcessGroup.start). Restart to first output takes 2-4 s on this
-machine (Python start-up twice over, the .pth re-exec, then DDS discovery).
+file (launcher.executable_path + ProcessGroup.start). From restart to the first output seen: 0.7-3.3 s
+here (Python starts twice, the .pth re-exec, then DDS discovery, which may reach the probe and the
+recorder a second or more after the plant).
 
-The physics that shapes the kill tests (measured offline with heli_sim.plant + heli_control.rise and in
-these tests):
-- Servo centre is far from hover trim in this model, and the trim depends on the attitude (delta_ped
-  from -2.4 at eta = 0 to +0.6 at the paper's attitude at t = 11 s) and on the disturbance. So the kill
-  tests fly the paper's scenario in hover: reference eta = 0, disturbance off, the paper's sensor noise
-  (sigma 0.022 / 0.034 / 0.045 deg, rates a tenth), published gains, and the controller's
-  `neutral_command` set to the hover trim `load_model('default').trim_command()` (about
-  [-0.310, -0.082, -2.403]). With servo centre (the default, zeros) the helicopter crosses the 80 deg
-  crash limit 0.3 s into the failsafe; with the paper's sine and disturbance the eta = 0 trim gives out
-  within 0.6-0.8 s. (The default's semantics, servo-centre neutral commands, are asserted in
-  test_failsafes.py.)
-- Stale data: until `input_timeout` has passed the controller keeps computing, every tick, from the last
-  measurement it got, so its integrators (Pi: beta per second) wind up on a frozen error. Offline, 0.05 s
-  of that crashes the helicopter with the published gains, 0.25 s (the node's default timeout) puts it at
-  60 deg yaw by the time the failsafe engages; 0.01-0.02 s is survivable. The noise-kill test therefore
-  sets input_timeout = KILL_INPUT_TIMEOUT_S (0.02 s; the measurement stream's largest gap measured here
-  was 8 ms, so it does not trip in normal running). See test_failsafes.py for the wind-up itself.
-- The failsafe's hover trim holds this (open-loop unstable) helicopter for a few seconds: in real time
-  roll and yaw drifted to about 15 deg over a 4 s failsafe. The noise node is restarted as soon as the
-  failsafe is seen.
-- Recovery (the controller's documented transition: integrators reset, t0 restarted) restarts the RISE
-  law at delta(t0) = 0, servo centre, not at the trim it held: a bump of about 2.4 servo units on delta_ped,
-  a few degrees of yaw before the loop settles.
-- Controller killed: the plant holds the last command, one sample of a signal that chatters (the RISE
-  sgn term and the noise: std about 0.02 / 0.01 / 0.07 servo units here; c12 W turns 0.02 on delta_lon into
-  about 1 N m of yaw torque). The helicopter crashes 1.2-1.6 s after the kill (offline and in real time),
-  before a restarted controller can be up (2-4 s): the plant declares the crash and stops, and the
-  restarted controller, with no measurement, holds the failsafe. The test asserts that outcome (and, if a
-  faster machine gets the controller back first, that the loop resumes from t0).
+The physics that shapes the kill tests (offline with heli_sim.plant + heli_control.rise, and in these
+tests):
+- Servo centre is far from hover trim in this model, and the trim depends on the attitude (delta_ped from
+  -2.4 at eta = 0 to +0.6 at the paper's attitude at t = 11 s) and on the disturbance. So the kill tests
+  fly the paper's scenario in hover: reference eta = 0, disturbance off, the paper's sensor noise (sigma
+  0.022 / 0.034 / 0.045 deg, rates a tenth), published gains, and the controller's `neutral_command`
+  set to the hover trim `load_model('default').trim_command()` (about [-0.310, -0.082, -2.403]). With
+  servo centre (the default, zeros) the helicopter crosses the 80 deg crash limit 0.3 s into the
+  failsafe; with the paper's sine and disturbance even the eta = 0 trim gives out within 0.6-0.8 s.
+  (The default's semantics, servo-centre neutral commands, are asserted in test_failsafes.py.)
+- Stale data: until `input_timeout` has passed, the controller computes every tick from the last
+  measurement it got, so its command winds up on a frozen error (Pi at beta per second). Offline, 0.05 s
+  of it crashes the helicopter with the published gains; with the node's default 0.25 s it is at 60 deg
+  yaw when the failsafe engages (a real-time run crashed 40 ms into the failsafe); 0.01-0.02 s is
+  survivable. The noise-kill test therefore sets input_timeout = KILL_INPUT_TIMEOUT_S = 0.02 s (the
+  measurement stream's largest gap here was 8 ms in normal running). test_failsafes.py shows the wind-up.
+- The hover trim holds this open-loop unstable helicopter for a few seconds only (roll and yaw drifted to
+  about 15 deg over a 4 s failsafe): the noise node is restarted as soon as the failsafe is seen.
+- Recovery (the documented transition: integrators reset, t0 restarted) restarts the RISE law at
+  delta(t0) = 0, servo centre, not at the trim it held: a step of about 2.4 servo units on delta_ped, seen
+  as 9-15 deg of yaw before the loop settles.
+- Controller killed: the plant holds the last command, one sample of a signal that chatters (the sgn term
+  and the noise: std about 0.02 / 0.01 / 0.07 servo units; c12 W turns 0.02 on delta_lon into about 1 N m
+  of yaw torque), and the helicopter crashes 0.85-1.8 s after the kill (measured in 8 runs), usually
+  before the restarted controller is back. The test asserts the outcome the timing gives: either the
+  crash (declared once, true_state stops, the restarted controller settles in the failsafe) or, when the
+  restart wins, the loop resuming from a new t0 and coming back.
+- Scheduling stalls: now and then (2 of about 15 stack runs) two or three of the processes stop for about
+  0.33 s at once while the others run on: the VM's vCPU is taken by the host (/proc/stat steal time). A
+  stall of the controller or its inputs beyond input_timeout is a failsafe and a reset the test did not
+  cause; the tests note it and carry on where that is not the subject.
 
 Figures and bounds: the constants below, each with what was measured.
 """
@@ -49,6 +54,7 @@ import collections
 import math
 import os
 import signal
+import struct
 import subprocess
 import time
 
@@ -59,6 +65,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 
 from heli_common import timeutil
 from heli_common.topics import (CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, STREAM_QOS,
@@ -70,27 +77,31 @@ from heli_bringup.launcher import EXECUTABLES, executable_path, launch, write_pa
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
-DEG = math.pi / 180.0
 NS = timeutil.NS_PER_S
 CONTROL_RATE = 500.0
 TICK_S = 1.0 / CONTROL_RATE
 KILL_INPUT_TIMEOUT_S = 0.02     # the controller's failsafe timeout in the noise-kill test (module docstring)
-CONTROLLER_KILL_INPUT_TIMEOUT_S = 0.25   # the node's default: no input goes stale in that test
-STARTUP_TIMEOUT_S = 40.0        # launch -> first rise_state (discovery of 4 processes on a busy machine)
-WARM_UP_S = 3.0                 # first rise_state -> fault: the start-up transient has settled to < 1 deg
+STARTUP_TIMEOUT_S = 40.0        # launch -> loop running and recorder subscribed (a busy machine: 5-10 s)
+WARM_UP_S = 3.0                 # loop running -> fault
 # Failsafe latency: first NEUTRAL command after the newest measurement, at most input_timeout + one tick;
-# FAILSAFE_JITTER_S more for the timer of a process sharing 2 cores with five others (measured: ...).
+# FAILSAFE_JITTER_S more for the timer of a process sharing 2 cores with five others (measured: 21-32 ms
+# for the 20 ms timeout, i.e. up to 10 ms past timeout + tick).
 FAILSAFE_JITTER_S = 0.03
-
-# Recovery after a kill and restart: max |eta| (hover: |e1| from the true state) over the second after
-# RECOVERY_WITHIN_S from the first tick of the recovered loop must be within RECOVERY_BOUND_DEG.
+# Recovery after the noise-node restart: max |eta| (hover: |e1| from the true state) over the second that
+# starts RECOVERY_WITHIN_S after the first tick of the recovered loop. Measured (8 runs): failsafe 1.3-3.4 s
+# (restart to recovered loop), peak 2-8 deg roll, 9-15 deg yaw; back within RECOVERY_BOUND_DEG 1.3-2.6 s
+# after recovery; 3-4 s after it 0.12-0.36 / 0.01-0.14 / 0.16-1.17 deg (roll / pitch / yaw).
 RECOVERY_WITHIN_S = 3.0
 RECOVERY_BOUND_DEG = (1.0, 1.0, 2.0)
 # Before the fault, a sanity bound (the loop is tracking): 3 s after start the hover transient leaves up to
 # 3.2 deg of yaw (measured) in real time.
 PRE_FAULT_BOUND_DEG = (2.0, 2.0, 5.0)
-TRUE_STATE_MAX_GAP_S = 0.1      # the plant publishes at 500 Hz; no pause longer than this, ever
-
+# Controller restart that beats the crash (the plant held a chattering command for up to ~1 s): offline the
+# helicopter swings up to 45 deg and is back within 0.4 / 0.02 / 0.7 deg 5-6 s after the resume; real time
+# is slower (5.5 deg yaw 3-4 s after, measured once). A loose bound: the loop is back.
+RESUME_WITHIN_S = 5.0
+RESUME_BOUND_DEG = (2.0, 2.0, 4.0)
+TRUE_STATE_MAX_GAP_S = 0.1      # the plant publishes at 500 Hz: no pause longer than this while it flies
 BAG_EDGE_S = 0.2                # bag vs probe: compared inside their common time span minus this margin
 
 
@@ -113,27 +124,53 @@ def realtime_parameters(scenario, **controller):
     return params
 
 
-def fault_parameters(input_timeout=KILL_INPUT_TIMEOUT_S):
-    """The kill tests' stack: the hover scenario, hover-trim failsafe."""
-    scenario = fault_scenario()
-    return realtime_parameters(scenario, neutral_command=hover_trim(), input_timeout=input_timeout)
-
-
 def hover_trim():
     return [float(v) for v in fault_scenario().model.trim_command()]
 
 
+def fault_parameters(**controller):
+    """The kill tests' stack: the hover scenario with the hover trim as failsafe command."""
+    return realtime_parameters(fault_scenario(), neutral_command=hover_trim(), **controller)
+
+
+def now_ns():
+    return time.time_ns()
+
+
 # ----- probe -------------------------------------------------------------------------------------------
 
+# recv: receive time, system clock ns (the clock the realtime nodes stamp with); stamp: header stamp.
 Command = collections.namedtuple('Command', 'recv stamp mode delta measurement_tick')
 RiseState = collections.namedtuple('RiseState', 'recv stamp tick t0 e1 integral pi')
 State = collections.namedtuple('State', 'recv stamp tick status eta finite')
 Report = collections.namedtuple('Report', 'recv stamp name level message values')
 
 
+def _header_end(data):
+    """Offset, in a CDR message whose first field is std_msgs/Header, of the 8-aligned field after it."""
+    pos = 16 + struct.unpack_from('<I', data, 12)[0]      # encapsulation 4, stamp 8, frame_id length 4 + chars
+    return 4 + ((pos - 4 + 7) & ~7)
+
+
+def parse_state(data):
+    """(stamp ns, eta, eta_dot, tick, status) of a CDR heli_msgs/AttitudeState (little endian)."""
+    sec, nanosec = struct.unpack_from('<iI', data, 4)
+    v = struct.unpack_from('<6dQB', data, _header_end(data))
+    return sec * NS + nanosec, v[0:3], v[3:6], v[6], v[7]
+
+
+def parse_command(data):
+    """(stamp ns, (delta_lon, delta_lat, delta_ped), measurement_tick, mode) of a CDR heli_msgs/ServoCommand."""
+    sec, nanosec = struct.unpack_from('<iI', data, 4)
+    lon, lat, ped, _, _, tick, mode = struct.unpack_from('<3diIQB', data, _header_end(data))
+    return sec * NS + nanosec, (lon, lat, ped), tick, mode
+
+
 class Probe:
-    """Subscribes the stack's outputs in a Context of its own (EventsExecutor: it keeps up with the
-    ~2.5k msg/s of the stack); stores compact tuples, receive time in time.monotonic()."""
+    """Subscribes the stack's outputs in a Context of its own (EventsExecutor) and stores compact tuples.
+    The three busiest streams are taken as CDR bytes and unpacked with struct (1 us a message against
+    24 us for rclpy's deserialisation): the probe shares two cores with the stack it measures. Windows
+    are taken on header stamps, not on receive times: a starved probe lags, stamps do not."""
 
     def __init__(self, domain_id):
         self.context = Context()
@@ -142,47 +179,47 @@ class Probe:
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.commands, self.rise_states, self.true_states, self.measured = [], [], [], []
         self.reports = []
-        self.neutral_count = 0          # O(1) state for the predicates of spin_until (called per event)
+        self.neutral_count = 0          # O(1) state for the predicates of spin_until
         self.crash = None
-        self.node.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command, qos)
+        self.node.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command, qos, raw=True)
         self.node.create_subscription(RiseControllerState, CONTROLLER_STATE, self._on_rise_state, qos)
-        self.node.create_subscription(AttitudeState, TRUE_STATE, self._on_state(self.true_states), qos)
-        self.node.create_subscription(AttitudeState, MEASURED_STATE, self._on_state(self.measured), qos)
+        self.node.create_subscription(AttitudeState, TRUE_STATE, self._on_state(self.true_states), qos, raw=True)
+        self.node.create_subscription(AttitudeState, MEASURED_STATE, self._on_state(self.measured), qos, raw=True)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, qos)
         from rclpy.experimental import EventsExecutor
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.closed = False
 
-    def _on_command(self, m):
-        if m.mode == ServoCommand.MODE_NEUTRAL:
+    def _on_command(self, data):
+        stamp, delta, tick, mode = parse_command(data)
+        if mode == ServoCommand.MODE_NEUTRAL:
             self.neutral_count += 1
-        self.commands.append(Command(time.monotonic(), timeutil.from_msg(m.header.stamp), m.mode,
-                                     (m.delta_lon, m.delta_lat, m.delta_ped), m.measurement_tick))
+        self.commands.append(Command(now_ns(), stamp, mode, delta, tick))
 
     def _on_rise_state(self, m):
-        self.rise_states.append(RiseState(time.monotonic(), timeutil.from_msg(m.header.stamp), m.tick,
+        self.rise_states.append(RiseState(now_ns(), timeutil.from_msg(m.header.stamp), m.tick,
                                           timeutil.from_msg(m.t0), tuple(m.e1), tuple(m.integral_e2),
                                           tuple(m.pi)))
 
     def _on_state(self, store):
-        def on_message(m):
-            values = (*m.eta, *m.eta_dot)
-            state = State(time.monotonic(), timeutil.from_msg(m.header.stamp), m.tick, m.status, tuple(m.eta),
-                          all(math.isfinite(v) for v in values))
+        def on_message(data):
+            stamp, eta, eta_dot, tick, status = parse_state(data)
+            state = State(now_ns(), stamp, tick, status, eta, all(map(math.isfinite, eta + eta_dot)))
             store.append(state)
-            if m.status == AttitudeState.STATUS_CRASHED and store is self.true_states and self.crash is None:
+            if status == AttitudeState.STATUS_CRASHED and self.crash is None and store is self.true_states:
                 self.crash = state
         return on_message
 
     def _on_diagnostics(self, m):
         for s in m.status:
-            self.reports.append(Report(time.monotonic(), timeutil.from_msg(m.header.stamp), s.name,
+            self.reports.append(Report(now_ns(), timeutil.from_msg(m.header.stamp), s.name,
                                        s.level, s.message, {kv.key: kv.value for kv in s.values}))
 
     def spin_for(self, seconds):
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.01)
+            self.executor.spin_once(timeout_sec=0.005)
 
     def spin_until(self, predicate, timeout, check_every=0.01):
         """Spin until `predicate()` holds (checked every `check_every` s, not per message: the probe must
@@ -199,26 +236,33 @@ class Probe:
                 return predicate()
             self.executor.spin_once(timeout_sec=0.005)
 
-    def lag(self):
-        """Largest delay, s, from a true state's stamp (system time) to its reception by the probe."""
-        offset = time.time() - time.monotonic()
-        return max(s.recv + offset - s.stamp / NS for s in self.true_states) if self.true_states else 0.0
+    def spin_past(self, stamp_ns, timeout=10.0):
+        """Spin until the probe holds every true state stamped before `stamp_ns` (or the plant crashed)."""
+        return self.spin_until(lambda: self.crash is not None or (
+            self.true_states and self.true_states[-1].stamp >= stamp_ns), timeout)
 
     def diagnostics(self, name, since=None):
-        return [r for r in self.reports if r.name == name and (since is None or r.recv >= since)]
+        return [r for r in self.reports if r.name == name and (since is None or r.stamp >= since)]
 
     def crashed(self):
         return self.crash is not None
 
+    def lag(self):
+        """Largest delay, s, from a true state's stamp to its reception by the probe."""
+        return max((s.recv - s.stamp) / NS for s in self.true_states) if self.true_states else 0.0
+
     def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+        if not self.closed:
+            self.closed = True
+            self.executor.shutdown()
+            self.node.destroy_node()
+            rclpy.try_shutdown(context=self.context)
 
 
 # ----- the stack, the recorder -------------------------------------------------------------------------
 
 PACKAGES = {name: (package, executable) for package, executable, name in EXECUTABLES}
+PUBLISHES = {'sensor_noise': (MEASURED_STATE,), 'rise_controller': (SERVO_COMMAND, CONTROLLER_STATE)}
 
 
 class FaultStack:
@@ -240,15 +284,17 @@ class FaultStack:
         self.probe = Probe(domain_id)
         self.group = launch(self.parameter_file, env=self.env, log_dir=tmp_path)
         self.killed = set()
+        self.restarts = []              # (wall ns, topics the restarted node publishes)
         self.recorder_code = None
         self.codes = None
 
     def wait_running(self, timeout=STARTUP_TIMEOUT_S):
-        """Until the loop runs and the recorder subscribes (it starts first but may come up last: about
-        5 s of imports on a busy machine)."""
+        """Until the loop runs and the recorder subscribes (it starts first but may come up last: its
+        imports take seconds on a busy machine)."""
         node = self.probe.node
         ok = self.probe.spin_until(lambda: self.failed() or self.recorder.poll() is not None or (
-            len(self.probe.rise_states) > 10 and node.count_subscribers('/' + CONTROLLER_STATE) >= 2), timeout)
+            len(self.probe.rise_states) > 10 and node.count_subscribers('/' + CONTROLLER_STATE) >= 2),
+            timeout, check_every=0.1)
         assert not self.failed(), f'a node exited: {self.failed()}\n{self.log_tails()}'
         assert self.recorder.poll() is None, f'heli_record exited: {self.recorder.returncode}\n{self.log_tails()}'
         assert ok, f'no rise_state or no recorder within {timeout:g} s\n{self.log_tails()}'
@@ -256,21 +302,20 @@ class FaultStack:
     def failed(self):
         return [(n, c) for n, c in self.group.poll_failed() if n not in self.killed]
 
-    def child(self, name):
-        return next(proc for n, proc, _ in reversed(self.group.children) if n == name)
-
     def kill(self, name):
-        proc = self.child(name)
+        proc = next(proc for n, proc, _ in reversed(self.group.children) if n == name)
         proc.kill()
         proc.wait(timeout=5.0)
         self.killed.add(name)
-        return time.monotonic()
+        return now_ns()
 
     def restart(self, name):
         package, executable = PACKAGES[name]
         argv = [str(executable_path(package, executable)), '--ros-args', '--params-file', str(self.parameter_file)]
+        t = now_ns()
         self.group.start(f'{name}_restarted', argv, env=self.env, log_dir=self.tmp)
-        return time.monotonic()
+        self.restarts.append((t, PUBLISHES.get(name, ())))
+        return t
 
     def stop_recorder(self, timeout=10.0):
         self.recorder.send_signal(signal.SIGINT)
@@ -314,7 +359,8 @@ def make_stack(ros_domain_id, tmp_path):
 
 def finish_and_check_bag(stack, segments=None):
     """Stop the recorder (SIGINT), then the stack; check that no data was lost from the bag (module
-    docstring). `segments`: the number of t0 segments rise_state must show (1 + recoveries)."""
+    docstring). `segments`: the least number of t0 segments rise_state must show (1 + the recoveries the
+    test caused); the bag must show the same t0 segments as the probe saw."""
     probe = stack.probe
     probe.spin_for(0.3)
     code = stack.stop_recorder()
@@ -324,12 +370,12 @@ def finish_and_check_bag(stack, segments=None):
     unexpected = {n: c for n, c in codes.items() if c != 0 and n not in stack.killed}
     assert not unexpected, f'exit codes {codes}\n{stack.log_tails()}'
 
+    names = (TRUE_STATE, MEASURED_STATE, SERVO_COMMAND, CONTROLLER_STATE)
+    recorded = {name: [] for name in names}
+    rise, true_ticks = [], []
     with bag_io.open_bag(stack.bag_path) as bag:
         assert not bag.recovered
-        recorded = {name: [] for name in (TRUE_STATE, MEASURED_STATE, SERVO_COMMAND, CONTROLLER_STATE)}
-        rise = []
-        true_ticks = []
-        for topic, _, data in bag.messages(topics=['/' + name for name in recorded]):
+        for topic, _, data in bag.messages(topics=['/' + name for name in names]):
             msg = bag.decode(topic, data)
             name = topic[1:]
             stamp = msg.header.stamp.sec * NS + msg.header.stamp.nanosec
@@ -343,25 +389,31 @@ def finish_and_check_bag(stack, segments=None):
                 SERVO_COMMAND: [c.stamp for c in probe.commands],
                 CONTROLLER_STATE: [s.stamp for s in probe.rise_states]}
     report = []
-    for name in recorded:
+    for name in names:
         bag_stamps, probe_stamps = recorded[name], received[name]
         assert bag_stamps, f'{name}: nothing recorded'
         lo = max(min(bag_stamps), min(probe_stamps)) + BAG_EDGE_S * NS
         hi = min(max(bag_stamps), max(probe_stamps)) - BAG_EDGE_S * NS
-        in_bag = collections.Counter(s for s in bag_stamps if lo <= s <= hi)
-        in_probe = collections.Counter(s for s in probe_stamps if lo <= s <= hi)
+        # A restarted publisher's first messages reach whichever subscriber discovery matches first
+        # (volatile QoS): from the restart until both have its first message, the two may differ.
+        skip = [(t, max(min((s for s in bag_stamps if s >= t), default=t), min((s for s in probe_stamps if s >= t),
+                                                                                 default=t)))
+                for t, topics in stack.restarts if name in topics]
+
+        def compared(stamps):
+            return collections.Counter(s for s in stamps if lo <= s <= hi and not any(a <= s <= b for a, b in skip))
+        in_bag, in_probe = compared(bag_stamps), compared(probe_stamps)
         missing, extra = in_probe - in_bag, in_bag - in_probe
-        report.append(f'{name} {sum(in_bag.values())} ({sum(extra.values())} the probe missed)')
-        # Every message the probe got is in the bag. The bag may hold more: a restarted publisher's first
-        # messages reach whichever subscriber discovery matches first (volatile QoS).
-        assert not missing, (f'{name}: over {(hi - lo) / NS:.1f} s the bag lacks {sum(missing.values())} of the '
-                             f'{sum(in_probe.values())} messages the probe received')
+        report.append(f'{name} {sum(in_bag.values())}')
+        assert not missing and not extra, (
+            f'{name}: over {(hi - lo) / NS:.1f} s the bag lacks {sum(missing.values())} of the '
+            f'{sum(in_probe.values())} messages the probe received and has {sum(extra.values())} it did not')
         if name in (TRUE_STATE, CONTROLLER_STATE):
             twice = [s for s, n in collections.Counter(bag_stamps).items() if n > 1]
             assert not twice, f'{name}: {len(twice)} messages recorded twice'
-    print('bag vs probe over the common span: ' + ', '.join(report) + f'; probe lag max {probe.lag() * 1e3:.1f} ms')
+    print('bag = probe over the common span: ' + ', '.join(report) + f' messages; probe lag max {probe.lag():.3f} s')
 
-    # The plant never paused, whatever else was dead; its tick never went back.
+    # The plant never paused while flying, whatever else was dead; its tick never went back.
     stamps = np.array([s for s, _, _ in true_ticks])
     gap = np.max(np.diff(stamps)) / NS
     assert gap <= TRUE_STATE_MAX_GAP_S, f'true_state paused for {gap:.3f} s'
@@ -372,74 +424,108 @@ def finish_and_check_bag(stack, segments=None):
     by_t0 = collections.OrderedDict()
     for t0, tick in rise:
         by_t0.setdefault(t0, []).append(tick)
+    controller_starts = [t for t, topics in stack.restarts if CONTROLLER_STATE in topics]
     for i, (t0, ticks) in enumerate(by_t0.items()):
-        first = ticks[0] if i == 0 else 0   # the recorder may have joined after the very first tick
+        # A new controller process may reach the recorder after its first ticks (discovery); a recovery
+        # of a running one (same publisher) must start at tick 0.
+        late_join = i == 0 or any(t0 >= t for t in controller_starts)
+        first = ticks[0] if late_join else 0
         assert ticks == list(range(first, first + len(ticks))), \
             f'rise_state segment {i} (t0 {t0}): ticks not contiguous from {first}'
+    probe_t0 = list(collections.OrderedDict.fromkeys(s.t0 for s in probe.rise_states))
+    common = [t0 for t0 in by_t0 if probe_t0[0] <= t0 <= probe_t0[-1]]
+    assert common == [t0 for t0 in probe_t0 if min(by_t0) <= t0 <= max(by_t0)], 'bag and probe saw other t0 segments'
     if segments is not None:
-        assert len(by_t0) == segments, f'{len(by_t0)} t0 segments in the bag, expected {segments}'
+        assert len(by_t0) >= segments, f'{len(by_t0)} t0 segments in the bag, expected {segments} at least'
+    if len(by_t0) > (segments or 1):
+        print(f'note: {len(by_t0)} t0 segments in the bag: a failsafe the test did not cause (scheduling stall?)')
 
 
-def max_abs_eta_deg(states, start, end):
-    """max |eta| per axis, deg, of true states received in [start, end) (monotonic seconds)."""
-    window = [s.eta for s in states if start <= s.recv < end]
-    assert window, f'no true state in [{start:.2f}, {end:.2f})'
-    return np.degrees(np.max(np.abs(np.array(window)), axis=0))
+def true_window(states, start_ns, end_ns):
+    window = [s.eta for s in states if start_ns <= s.stamp < end_ns]
+    assert window, f'no true state stamped in the {(end_ns - start_ns) / NS:.2f} s window'
+    return np.array(window)
 
 
-def settle_time(states, start, bound_deg):
-    """Seconds after `start` (monotonic) of the last true state outside `bound_deg`."""
-    last = start
+def max_abs_eta_deg(states, start_ns, end_ns):
+    """max |eta| per axis, deg, over the true states stamped in [start, end)."""
+    return np.degrees(np.max(np.abs(true_window(states, start_ns, end_ns)), axis=0))
+
+
+def settle_time(states, start_ns, bound_deg):
+    """Seconds after `start_ns` of the last true state outside `bound_deg`."""
+    last = start_ns
     for s in states:
-        if s.recv >= start and np.any(np.abs(np.degrees(s.eta)) > bound_deg):
-            last = s.recv
-    return last - start
+        if s.stamp >= start_ns and np.any(np.abs(np.degrees(s.eta)) > bound_deg):
+            last = s.stamp
+    return (last - start_ns) / NS
 
 
 def _fmt(v):
     return '/'.join(f'{x:.3f}' for x in v)
 
 
-# ----- tests -------------------------------------------------------------------------------------------
+def assert_not_starved(rise_states, start_ns, end_ns):
+    """The loop ran at its rate (90 % of it at least) over [start, end): the tests' bounds hold for a
+    machine that runs the stack; one whose 2 cores other jobs take cannot (the stack then runs at
+    150-400 Hz and degrades, which is not the fault under test)."""
+    n = sum(1 for s in rise_states if start_ns <= s.stamp < end_ns)
+    rate = n / ((end_ns - start_ns) / NS)
+    assert rate >= 0.9 * CONTROL_RATE, (f'starved: rise_state at {rate:.0f} Hz, not {CONTROL_RATE:g}; other jobs on '
+                                        f'the cores? (load average {os.getloadavg()[0]:.1f})')
+
+
+def warm_up(stack):
+    """Wait for the loop, fly WARM_UP_S; returns the max |eta| (deg) of the last second."""
+    probe = stack.probe
+    stack.wait_running()
+    neutral_at_start = probe.neutral_count     # the controller's start-up failsafe, before its inputs came
+    probe.spin_for(WARM_UP_S)
+    end = probe.true_states[-1].stamp
+    pre = max_abs_eta_deg(probe.true_states, end - NS, end)
+    assert not probe.crashed(), f'crash before the fault\n{stack.log_tails()}'
+    assert_not_starved(probe.rise_states, end - 2 * NS, end)
+    if probe.neutral_count > neutral_at_start:
+        print(f'note: failsafe during the warm-up ({probe.neutral_count - neutral_at_start} neutral commands): '
+              f'a scheduling stall?')
+    assert np.all(pre <= PRE_FAULT_BOUND_DEG), f'not tracking before the fault: {_fmt(pre)} deg'
+    return pre
+
+
+# ----- tests: kills ------------------------------------------------------------------------------------
 
 def test_noise_node_killed_failsafe_then_recovery(make_stack):
     """Noise node SIGKILLed: the controller commands neutral_command (hover trim) with MODE_NEUTRAL within
     input_timeout (+ one tick) and reports ERROR; the noise node restarted, the loop recovers through a
     reset (rise_state tick 0 at a new t0, integrators zero) and tracking returns within RECOVERY_WITHIN_S."""
     trim = hover_trim()
-    stack = make_stack(fault_parameters())
+    stack = make_stack(fault_parameters(input_timeout=KILL_INPUT_TIMEOUT_S))
     probe = stack.probe
-    stack.wait_running()
-    neutral_at_start = probe.neutral_count     # the controller's start-up failsafe, before its inputs came
-    probe.spin_for(WARM_UP_S)
-    pre = max_abs_eta_deg(probe.true_states, time.monotonic() - 1.0, time.monotonic())
-    assert probe.neutral_count == neutral_at_start and not probe.crashed(), \
-        'failsafe or crash before the fault (input_timeout too short for the machine\'s scheduling?)'
+    pre = warm_up(stack)
 
     n_commands, n_neutral = len(probe.commands), probe.neutral_count
     t_kill = stack.kill('sensor_noise')
-    assert probe.spin_until(lambda: probe.neutral_count > n_neutral, 2.0), f'no failsafe after the noise node was killed\n{stack.log_tails()}'
+    assert probe.spin_until(lambda: probe.neutral_count > n_neutral, 2.0), \
+        f'no failsafe after the noise node was killed\n{stack.log_tails()}'
     n_rise = len(probe.rise_states)
     t_restart = stack.restart('sensor_noise')
-    i_neutral = next(i for i in range(n_commands, len(probe.commands))
-                     if probe.commands[i].mode == ServoCommand.MODE_NEUTRAL)
-    first_neutral = probe.commands[i_neutral]
-    last_measurement = max(s.stamp for s in probe.measured)
+    first_neutral = next(c for c in probe.commands[n_commands:] if c.mode == ServoCommand.MODE_NEUTRAL)
+    last_measurement = max(s.stamp for s in probe.measured if s.stamp < t_kill)
     latency = (first_neutral.stamp - last_measurement) / NS
     assert probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), 25.0), \
         f'no recovery after the noise node was restarted\n{stack.log_tails()}'
     assert not probe.crashed(), f'the plant crashed in the failsafe\n{stack.log_tails()}'
     recovery = probe.rise_states[n_rise]
-    t_recovered = recovery.recv
-    probe.spin_for(RECOVERY_WITHIN_S + 1.0)
-    after = max_abs_eta_deg(probe.true_states, t_recovered + RECOVERY_WITHIN_S, t_recovered + RECOVERY_WITHIN_S + 1.0)
-    settle = settle_time(probe.true_states, t_recovered, np.array(RECOVERY_BOUND_DEG))
-    failsafe_commands = [c for c in probe.commands[i_neutral:] if c.stamp < recovery.stamp]
-    errors = [r for r in probe.diagnostics('rise_controller', since=t_kill)
-              if first_neutral.stamp < r.stamp < recovery.stamp]
-    peak = max_abs_eta_deg(probe.true_states, t_kill, t_recovered + RECOVERY_WITHIN_S)
+    t_rec = recovery.stamp
+    assert probe.spin_past(t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS), RECOVERY_WITHIN_S + 10.0)
+    after = max_abs_eta_deg(probe.true_states, t_rec + int(RECOVERY_WITHIN_S * NS),
+                            t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS))
+    settle = settle_time(probe.true_states, t_rec, np.array(RECOVERY_BOUND_DEG))
+    peak = max_abs_eta_deg(probe.true_states, t_kill, t_rec + int(RECOVERY_WITHIN_S * NS))
+    failsafe_commands = [c for c in probe.commands[n_commands:] if first_neutral.stamp <= c.stamp < t_rec]
+    errors = [r for r in probe.diagnostics('rise_controller', since=first_neutral.stamp) if r.stamp < t_rec]
     print(f'noise kill: failsafe {latency * 1e3:.1f} ms after the newest measurement; restart -> recovered loop '
-          f'{t_recovered - t_restart:.2f} s (failsafe {t_recovered - first_neutral.recv:.2f} s); |eta| max deg: '
+          f'{(t_rec - t_restart) / NS:.2f} s (failsafe {(t_rec - first_neutral.stamp) / NS:.2f} s); |eta| max deg: '
           f'before {_fmt(pre)}, failsafe and recovery {_fmt(peak)}, {RECOVERY_WITHIN_S:g}-{RECOVERY_WITHIN_S + 1:g} '
           f's after recovery {_fmt(after)}; within {RECOVERY_BOUND_DEG} deg {settle:.2f} s after recovery')
 
@@ -454,98 +540,105 @@ def test_noise_node_killed_failsafe_then_recovery(make_stack):
     assert len(failsafe_commands) >= 0.8 * CONTROL_RATE * span, f'{len(failsafe_commands)} neutral commands in {span:.2f} s'
     assert recovery.tick == 0 and abs(recovery.t0 - recovery.stamp) <= 1000, 'recovery is not a reset at t0'
     assert recovery.integral == (0.0, 0.0, 0.0) and recovery.pi == (0.0, 0.0, 0.0)
-    assert np.all(pre <= PRE_FAULT_BOUND_DEG), f'not tracking before the fault: {_fmt(pre)} deg'
     assert np.all(after <= RECOVERY_BOUND_DEG), \
         f'tracking not back {RECOVERY_WITHIN_S:g} s after recovery: max |e1| {_fmt(after)} deg > {RECOVERY_BOUND_DEG}'
+    assert not probe.crashed()
     finish_and_check_bag(stack, segments=2)
 
 
 def test_controller_killed_plant_holds_its_command(make_stack):
     """Controller SIGKILLed: no command from anyone; the plant goes on integrating and publishing with the
-    last command held and reports that command and its age on /diagnostics (WARN while flying); the held
-    command does not hold this helicopter (module docstring), so the plant declares a crash, says so once
-    and stops; the restarted controller comes up and, with no measurement, commands the failsafe. Should
-    the restart beat the crash (a faster machine), the loop must resume from t0 instead."""
+    last command held and reports that command and its age on /diagnostics (WARN while flying). The held
+    command does not hold this helicopter (module docstring): the plant declares a crash, says so once and
+    stops; the restarted controller comes up and, with no fresh measurement, settles in the failsafe.
+    Should the restart beat the crash (a faster machine), the loop must resume from t0 instead."""
     trim = hover_trim()
-    stack = make_stack(fault_parameters(input_timeout=CONTROLLER_KILL_INPUT_TIMEOUT_S))
+    stack = make_stack(fault_parameters())
     probe = stack.probe
-    stack.wait_running()
-    neutral_at_start = probe.neutral_count
-    probe.spin_for(WARM_UP_S)
-    pre = max_abs_eta_deg(probe.true_states, time.monotonic() - 1.0, time.monotonic())
-    assert probe.neutral_count == neutral_at_start and not probe.crashed(), 'failsafe or crash before the fault'
+    pre = warm_up(stack)
 
     t_kill = stack.kill('rise_controller')
     probe.spin_for(0.05)
     last = probe.commands[-1]
     n_commands, n_rise = len(probe.commands), len(probe.rise_states)
+    # Restart once the plant has reported on the hold (its 1 Hz /diagnostics, from 0.2 s after the kill
+    # when it calls the command stale): a restarted controller that reached the plant first would end the
+    # hold before any report.
+    assert probe.spin_until(lambda: probe.diagnostics('plant_simulator', since=t_kill + NS // 5), 2.0)
     t_restart = stack.restart('rise_controller')
-    # The restarted controller's first command, active (the plant still flying) or neutral (its start-up
-    # failsafe: no measurement yet, or none ever since the plant crashed).
     assert probe.spin_until(lambda: len(probe.commands) > n_commands, 15.0), \
         f'the restarted controller does not command\n{stack.log_tails()}'
-    t_back = probe.commands[n_commands].recv
+    back = probe.commands[n_commands]
     probe.spin_for(2.0)
     crash = probe.crash
-    resumed = probe.rise_states[n_rise] if len(probe.rise_states) > n_rise else None
-    if resumed is not None:
-        probe.spin_for(RECOVERY_WITHIN_S + 1.0)
-    # The plant's reports while it held the dead controller's last command. The restarted controller may
-    # reach the plant (its start-up failsafe: neutral commands) before the probe sees it: a report with
-    # another command is past the hold.
     expected = ', '.join(f'{v:.6g}' for v in last.delta)
-    reports = probe.diagnostics('plant_simulator', since=t_kill + 0.15)
+    # The plant's reports while it held the dead controller's last command (the restarted controller may
+    # reach the plant, with its start-up failsafe's neutral commands, before it reaches the probe: a
+    # report with another command is past the hold).
+    reports = probe.diagnostics('plant_simulator', since=t_kill + NS // 5)
     held = [r for r in reports if r.values['command (delta_lon, delta_lat, delta_ped)'] == expected]
-    taken_over = [r for r in reports if r not in held]
-    flying = [s for s in probe.true_states if t_kill <= s.recv < (crash.recv if crash else t_back)]
-    print(f'controller kill: {"crash %.2f s after the kill" % (crash.recv - t_kill) if crash else "no crash"}; '
-          f'restart -> first command {t_back - t_restart:.2f} s; plant reports while the controller was dead: '
-          + '; '.join(f"{r.level[0] if isinstance(r.level, bytes) else r.level}/{r.message}/age "
-                      f"{r.values['age of held command (s)']}" for r in held) + f'; |eta| max before {_fmt(pre)} deg')
+    flying = [s for s in probe.true_states if t_kill <= s.stamp < (crash.stamp if crash else back.stamp)]
+    print(f'controller kill: {"crash %.2f s after the kill" % ((crash.stamp - t_kill) / NS) if crash else "no crash"}'
+          f'; restart -> first command seen {(back.recv - t_restart) / NS:.2f} s; plant reports holding the last '
+          f'command: ' + '; '.join(f"{r.message} (age {float(r.values['age of held command (s)']):.3f} s)" for r in held)
+          + f'; |eta| max before {_fmt(pre)} deg')
 
-    assert np.all(pre <= PRE_FAULT_BOUND_DEG), f'not tracking before the fault: {_fmt(pre)} deg'
     # While dead: no command from anyone.
-    assert all(c.recv >= t_restart for c in probe.commands[n_commands:]), 'a command while the controller was dead'
+    assert all(c.stamp >= t_restart for c in probe.commands[n_commands:]), 'a command while the controller was dead'
     # The plant flew on, integrating and publishing at its rate, with the last command held ...
-    span = flying[-1].recv - flying[0].recv
+    span = (flying[-1].stamp - flying[0].stamp) / NS
     assert len(flying) >= 0.8 * CONTROL_RATE * span, f'{len(flying)} true states in {span:.2f} s'
     assert len({s.eta for s in flying}) > 0.9 * len(flying), 'the plant stopped integrating'
-    # ... and said so: the held command, its age growing from the last command, WARN (ERROR once crashed).
-    assert held, 'no /diagnostics report from the plant while the controller was dead'
-    assert all(r.recv > held[-1].recv for r in taken_over), 'the held command came back'
+    # ... and said so: the held command, its age counted from the last command, WARN (ERROR once crashed).
+    assert held, 'no /diagnostics report from the plant while it held the last command'
+    assert all(r.recv < held[0].recv or r in held for r in reports[:reports.index(held[-1]) + 1]), \
+        'the held command changed and came back'
     for r in held:
         age = float(r.values['age of held command (s)'])
         since_last = (r.stamp - last.stamp) / NS
         assert abs(age - since_last) < 0.05, f'age of held command {age:.3f} s, last command {since_last:.3f} s before'
-        if crash is not None and r.recv > crash.recv + 0.01:
+        if crash is not None and r.stamp > crash.stamp:
             assert r.level == DiagnosticStatus.ERROR and r.message.startswith('crashed'), (r.level, r.message)
-        elif crash is None or r.recv < crash.recv - 0.01:
+        else:
             assert r.level == DiagnosticStatus.WARN and r.message == 'holding a stale servo command', (r.level, r.message)
 
     if crash is not None:
-        # Said once, then silence on true_state; the restarted controller holds the failsafe.
+        # Said once, then silence on true_state; the restarted controller ends in the failsafe (it may
+        # have computed a few ticks from the crashed state: DDS can hand a late reader the noise node's
+        # last sample).
         assert sum(s.status == AttitudeState.STATUS_CRASHED for s in probe.true_states) == 1
         assert probe.true_states[-1].status == AttitudeState.STATUS_CRASHED, 'true states after the crash'
-        assert resumed is None
-        back = probe.commands[n_commands:]
-        assert back and all(c.mode == ServoCommand.MODE_NEUTRAL and list(c.delta) == trim for c in back)
+        tail = probe.commands[-int(CONTROL_RATE * 0.5):]
+        assert tail and all(c.mode == ServoCommand.MODE_NEUTRAL and list(c.delta) == trim for c in tail)
         assert probe.spin_until(lambda: any(r.level == DiagnosticStatus.ERROR for r in
-                                            probe.diagnostics('rise_controller', since=t_back)), 2.0)
-        report = next(r for r in probe.diagnostics('rise_controller', since=t_back) if r.level == DiagnosticStatus.ERROR)
+                                            probe.diagnostics('rise_controller', since=back.stamp)), 2.0)
+        report = next(r for r in probe.diagnostics('rise_controller', since=back.stamp)
+                      if r.level == DiagnosticStatus.ERROR)
         assert 'failsafe' in report.message and report.values['lifecycle'] == 'active'
-        finish_and_check_bag(stack, segments=1)
+        finish_and_check_bag(stack, segments=None)
     else:
-        assert resumed is not None and resumed.tick == 0 and abs(resumed.t0 - resumed.stamp) <= 1000
-        after = max_abs_eta_deg(probe.true_states, resumed.recv + RECOVERY_WITHIN_S, resumed.recv + RECOVERY_WITHIN_S + 1.0)
-        assert np.all(after <= RECOVERY_BOUND_DEG), f'tracking not back after the controller restart: {_fmt(after)} deg'
+        # Resumed from a t0 of its own. The probe may have been matched to the new process some ticks
+        # after its first one (discovery), so the tick count is checked against t0.
+        resumed = probe.rise_states[n_rise]
+        assert resumed.t0 >= t_restart, 'no new t0 after the restart'
+        assert abs(resumed.tick - (resumed.stamp - resumed.t0) / NS * CONTROL_RATE) <= 0.1 * resumed.tick + 5
+        t0 = resumed.t0
+        assert probe.spin_past(t0 + int((RESUME_WITHIN_S + 1.0) * NS), RESUME_WITHIN_S + 10.0)
+        after = max_abs_eta_deg(probe.true_states, t0 + int(RESUME_WITHIN_S * NS), t0 + int((RESUME_WITHIN_S + 1.0) * NS))
+        print(f'controller kill: resumed; |eta| max {RESUME_WITHIN_S:g}-{RESUME_WITHIN_S + 1:g} s after: {_fmt(after)} deg')
+        assert np.all(after <= RESUME_BOUND_DEG), f'tracking not back after the controller restart: {_fmt(after)} deg'
         finish_and_check_bag(stack, segments=2)
 
 
-# ----- message loss -----
+# ----- message loss ------------------------------------------------------------------------------------
 
 LOSS_FRACTION = 0.3
-LOSS_WARM_UP_S = 5.0
+LOSS_WARM_UP_S = 5.0            # the paper's start-up transient (yaw) is down to about 0.1 deg by then
 LOSS_WINDOW_S = 4.0
+# RMS |e1| (the controller's, from the measured state) over the window, lossy / lossless, per axis.
+# Measured (6 runs): 0.98-1.42 roll, 1.02-1.72 pitch, 0.93-2.40 yaw (2.40 on a starved machine; lossless
+# RMS 0.022-0.024 / 0.034-0.037 / 0.046-0.056 deg). The controller holds the newest measurement, so a
+# lost one costs a tick of staleness, not a missed command.
 LOSS_MAX_FACTOR = 3.0
 
 
@@ -554,119 +647,157 @@ def _loss_run(make_stack, drop_fraction, label):
     stack = make_stack(realtime_parameters(scenario), label)
     probe = stack.probe
     stack.wait_running()
-    t_first = probe.rise_states[0].recv
-    probe.spin_until(lambda: False, t_first + LOSS_WARM_UP_S + LOSS_WINDOW_S - time.monotonic())
-    start, end = t_first + LOSS_WARM_UP_S, t_first + LOSS_WARM_UP_S + LOSS_WINDOW_S
-    e1 = np.array([s.e1 for s in probe.rise_states if start <= s.recv < end])
+    neutral_at_start = probe.neutral_count     # the controller's start-up failsafe, before its inputs came
+    start = probe.rise_states[0].stamp + int(LOSS_WARM_UP_S * NS)
+    end = start + int(LOSS_WINDOW_S * NS)
+    assert probe.spin_until(lambda: probe.rise_states[-1].stamp >= end or probe.crashed(),
+                            LOSS_WARM_UP_S + LOSS_WINDOW_S + 10.0)
+    rise = [s for s in probe.rise_states if start <= s.stamp < end]
+    assert_not_starved(rise, start, end)
+    e1 = np.array([s.e1 for s in rise])
     rms = np.degrees(np.sqrt(np.mean(e1 ** 2, axis=0)))
-    n_true = sum(1 for s in probe.true_states if start <= s.recv < end)
-    n_meas = sum(1 for s in probe.measured if start <= s.recv < end)
+    n_true = sum(1 for s in probe.true_states if start <= s.stamp < end)
+    n_meas = sum(1 for s in probe.measured if start <= s.stamp < end)
     noise = probe.diagnostics('sensor_noise')[-1].values
-    rise_rate = len(e1) / LOSS_WINDOW_S
     crashed = probe.crashed()
+    neutral = probe.neutral_count - neutral_at_start
     finish_and_check_bag(stack, segments=1)
-    return {'rms': rms, 'forwarded': n_meas / max(n_true, 1), 'rise_rate': rise_rate, 'crashed': crashed,
-            'dropped': int(noise['dropped on purpose (drop_fraction)']), 'total': int(noise['forwarded (total)'])}
+    return {'rms': rms, 'forwarded': n_meas / max(n_true, 1), 'rise_rate': len(rise) / LOSS_WINDOW_S,
+            'true_rate': n_true / LOSS_WINDOW_S, 'crashed': crashed, 'neutral': neutral,
+            'dropped': int(noise['dropped on purpose (drop_fraction)']), 'forwarded_total': int(noise['forwarded (total)'])}
 
 
 def test_measurement_loss_degrades_tracking_boundedly(make_stack):
+    """drop_fraction 0.3 on the measured state (the noise node's fault option), the paper's scenario in
+    real time: no crash, no failsafe, and RMS |e1| (the controller's, from the measured state) after the
+    start-up transient at most LOSS_MAX_FACTOR times that of the same run without loss."""
     base = _loss_run(make_stack, 0.0, 'no_loss')
     lossy = _loss_run(make_stack, LOSS_FRACTION, 'loss')
     factor = lossy['rms'] / base['rms']
+    frac = lossy['dropped'] / (lossy['dropped'] + lossy['forwarded_total'])
     print(f'message loss {LOSS_FRACTION:g}: RMS |e1| deg {_fmt(base["rms"])} -> {_fmt(lossy["rms"])} '
-          f'(factor {_fmt(factor)}); measured_state forwarded {base["forwarded"]:.3f} -> {lossy["forwarded"]:.3f}; '
-          f'rise_state {base["rise_rate"]:.0f} / {lossy["rise_rate"]:.0f} Hz; noise node dropped '
-          f'{lossy["dropped"]} of {lossy["dropped"] + lossy["total"]}')
+          f'(factor {_fmt(factor)}); measured/true over the window {base["forwarded"]:.3f} -> '
+          f'{lossy["forwarded"]:.3f}; noise node dropped {frac:.3f}; rise_state {base["rise_rate"]:.0f} / '
+          f'{lossy["rise_rate"]:.0f} Hz, true_state {base["true_rate"]:.0f} / {lossy["true_rate"]:.0f} Hz')
     assert not base['crashed'] and not lossy['crashed']
+    assert base['neutral'] == 0 and lossy['neutral'] == 0, \
+        f"a failsafe while flying ({base['neutral']} / {lossy['neutral']} neutral commands): a scheduling stall?"
     assert abs(lossy['forwarded'] - (1 - LOSS_FRACTION)) < 0.05
-    frac = lossy['dropped'] / (lossy['dropped'] + lossy['total'])
     assert abs(frac - LOSS_FRACTION) < 0.03, f'the noise node dropped {frac:.3f}'
     assert np.all(factor <= LOSS_MAX_FACTOR), f'tracking degraded by {_fmt(factor)} > {LOSS_MAX_FACTOR}'
 
 
-# ----- flood of bad messages -----
+# ----- flood of bad messages ---------------------------------------------------------------------------
 
-FLOOD_RATE = 1000.0
+FLOOD_RATE = 1000.0             # Hz, on each of the two topics
 FLOOD_S = 5.0
+# rise_state during the flood: within 5 % of its rate in the 2 s before (measured, 7 runs: 1.0-3.6 % lower;
+# 475-492 Hz against 488-500 Hz), and within 10 % of the nominal 500 Hz (the calm rate itself is 488-500
+# Hz on this shared machine). Before the controller throttled its refusal warnings itself, the flood
+# starved it (rclpy's throttle_duration_sec costs ~0.5 ms a call): 0 Hz and a crash.
 FLOOD_RATE_TOLERANCE = 0.05
-FLOOD_BOUND_DEG = (1.0, 1.0, 2.0)
+FLOOD_BOUND_DEG = (1.0, 1.0, 2.0)    # max |e1| during the flood; measured 0.08-0.12 / 0.13-0.15 / 0.17-0.27 deg
+FLOOD_COUNTED = 0.95            # refused / sent, at least (measured 0.978-1.000)
+FLOOD_TICK = 10 ** 9            # the tick the flood's measurements carry
 
 
 class Flooder:
-    """A foreign publisher in the probe's context: every 1/FLOOD_RATE s one measured_state with a NaN and
-    one reference stamped 10 s in the past."""
+    """A foreign publisher in the probe's context: FLOOD_RATE a second of measured_state with a NaN and as
+    many references stamped 10 s in the past, as CDR bytes made once with the stamp patched in. A 1 kHz
+    timer publishes what is due by the clock, so that a late timer call does not lower the rate."""
 
     def __init__(self, probe):
         self.node = Node('foreign_flooder', context=probe.context)
         self.meas_pub = self.node.create_publisher(AttitudeState, MEASURED_STATE, STREAM_QOS)
         self.ref_pub = self.node.create_publisher(AttitudeReference, REFERENCE, STREAM_QOS)
+        nan = AttitudeState(eta=[0.0, math.nan, 0.0], tick=FLOOD_TICK)
+        self.nan = bytearray(serialize_message(nan))
+        self.old = bytearray(serialize_message(AttitudeReference(eta_r=[0.5, 0.5, 0.5])))
         self.sent_nan = self.sent_old = 0
         self.timer = None
+        self.started = None
         probe.executor.add_node(self.node)
 
     def start(self):
+        self.started = time.monotonic()
         self.timer = self.node.create_timer(1.0 / FLOOD_RATE, self._publish)
 
     def stop(self):
         self.node.destroy_timer(self.timer)
 
     def _publish(self):
-        now = time.time_ns()
-        m = AttitudeState()
-        m.header.stamp = timeutil.to_msg(now)
-        m.eta = [0.0, math.nan, 0.0]
-        m.tick = 10 ** 9 + self.sent_nan
-        self.meas_pub.publish(m)
-        self.sent_nan += 1
-        r = AttitudeReference()
-        r.header.stamp = timeutil.to_msg(now - 10 * NS)
-        r.eta_r = [0.5, 0.5, 0.5]
-        self.ref_pub.publish(r)
-        self.sent_old += 1
+        due = int((time.monotonic() - self.started) * FLOOD_RATE) + 1 - self.sent_nan
+        for _ in range(due):
+            now = now_ns()
+            struct.pack_into('<iI', self.nan, 4, now // NS, now % NS)
+            self.meas_pub.publish(bytes(self.nan))
+            self.sent_nan += 1
+            old = now - 10 * NS
+            struct.pack_into('<iI', self.old, 4, old // NS, old % NS)
+            self.ref_pub.publish(bytes(self.old))
+            self.sent_old += 1
 
 
 def test_flood_of_bad_messages_is_refused_and_the_loop_holds(make_stack):
+    """The paper's scenario in real time; a foreign publisher sends, for FLOOD_S, FLOOD_RATE a second of
+    NaN measurements and as many references stamped 10 s back. The controller refuses and counts them
+    (its /diagnostics counters rise by what was sent, FLOOD_COUNTED at least), never commands from them,
+    never fails safe, and keeps its rate and its tracking."""
     stack = make_stack(realtime_parameters(load_scenario('paper')))
     probe = stack.probe
     flooder = Flooder(probe)
     stack.wait_running()
-    assert probe.spin_until(lambda: flooder.meas_pub.get_subscription_count() >= 1
-                            and flooder.ref_pub.get_subscription_count() >= 1, 10.0)
+    # Controller, probe and recorder on measured_state; controller and recorder on reference.
+    assert probe.spin_until(lambda: flooder.meas_pub.get_subscription_count() >= 3
+                            and flooder.ref_pub.get_subscription_count() >= 2, 10.0, check_every=0.1)
     probe.spin_for(WARM_UP_S)
-    # Counters before: the controller's newest report, then the flood starts right after it.
+    # Counters before: the controller's newest report; the flood starts right after it.
+    t_calm = now_ns()
     n = len(probe.diagnostics('rise_controller'))
     assert probe.spin_until(lambda: len(probe.diagnostics('rise_controller')) > n, 2.0)
     before = probe.diagnostics('rise_controller')[-1].values
-    i_rise, i_cmd = len(probe.rise_states), len(probe.commands)
-    t_start = time.monotonic()
+    t_start = now_ns()
     flooder.start()
     probe.spin_for(FLOOD_S)
     flooder.stop()
-    t_end = time.monotonic()
+    t_end = now_ns()
     n = len(probe.diagnostics('rise_controller'))
     assert probe.spin_until(lambda: len(probe.diagnostics('rise_controller')) > n + 1, 3.0)
     after = probe.diagnostics('rise_controller')[-1].values
 
     refused_nan = int(after['refused inputs: non_finite']) - int(before['refused inputs: non_finite'])
     refused_old = int(after['refused inputs: out_of_order']) - int(before['refused inputs: out_of_order'])
-    flood_rise = [s for s in probe.rise_states[i_rise:] if t_start + 0.2 <= s.recv < t_end]
-    stamps = np.array([s.stamp for s in flood_rise])
-    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) / NS)
-    commands = probe.commands[i_cmd:]
-    e1 = np.degrees(np.max(np.abs(np.array([s.e1 for s in flood_rise])), axis=0))
-    sent_rate = flooder.sent_nan / (t_end - t_start)
+    def rate_of(states):
+        span = (states[-1].stamp - states[0].stamp) / NS if len(states) > 1 else 0.0
+        return (len(states) - 1) / span if span else 0.0
+    flood_rise = [s for s in probe.rise_states if t_start + NS // 5 <= s.stamp < t_end]
+    rate = rate_of(flood_rise)
+    calm_rate = rate_of([s for s in probe.rise_states if t_calm - 2 * NS <= s.stamp < t_calm])
+    commands = [c for c in probe.commands if c.stamp >= t_start]
+    e1 = np.degrees(np.max(np.abs(np.array([s.e1 for s in flood_rise])), axis=0)) if flood_rise else None
+    sent_rate = flooder.sent_nan / ((t_end - t_start) / NS)
     print(f'flood: sent {flooder.sent_nan} NaN measurements and {flooder.sent_old} old references in '
-          f'{t_end - t_start:.2f} s ({sent_rate:.0f} Hz each); refused {refused_nan} non-finite, {refused_old} '
-          f'out-of-order; rise_state {rate:.1f} Hz during the flood; max |e1| {_fmt(e1)} deg')
-    assert sent_rate >= 0.9 * FLOOD_RATE, f'the flood reached only {sent_rate:.0f} Hz'
-    assert refused_nan == flooder.sent_nan, f'{refused_nan} of {flooder.sent_nan} NaN measurements refused'
-    assert refused_old == flooder.sent_old, f'{refused_old} of {flooder.sent_old} old references refused'
+          f'{(t_end - t_start) / NS:.2f} s ({sent_rate:.0f} Hz each); controller refused {refused_nan} non-finite, '
+          f'{refused_old} out-of-order; rise_state {rate:.1f} Hz during the flood ({calm_rate:.1f} Hz in the 2 s '
+          f'before); max |e1| '
+          f'{_fmt(e1) if e1 is not None else "-"} deg; probe lag max {probe.lag():.3f} s')
+    assert_not_starved(probe.rise_states, t_calm - 2 * NS, t_calm)
+    assert not probe.crashed()
     assert all(all(math.isfinite(v) for v in c.delta) for c in commands)
     assert all(c.mode == ServoCommand.MODE_ACTIVE for c in commands), 'failsafe during the flood'
-    assert all(c.measurement_tick < 10 ** 9 for c in commands), 'a command computed from a flood message'
-    assert abs(rate - CONTROL_RATE) <= FLOOD_RATE_TOLERANCE * CONTROL_RATE, f'rise_state at {rate:.1f} Hz'
+    assert all(c.measurement_tick != FLOOD_TICK for c in commands), 'a command computed from a flood message'
+    assert sent_rate >= 0.9 * FLOOD_RATE, f'the flood reached only {sent_rate:.0f} Hz'
+    # Reliable, but the controller's subscription keeps 10 samples (so that it never works through stale
+    # data): a burst it takes late overwrites some (measured: 0-112 of 5000). Every one it got was
+    # refused; none was used.
+    assert FLOOD_COUNTED * flooder.sent_nan <= refused_nan <= flooder.sent_nan, \
+        f'{refused_nan} of {flooder.sent_nan} NaN measurements refused'
+    assert FLOOD_COUNTED * flooder.sent_old <= refused_old <= flooder.sent_old, \
+        f'{refused_old} of {flooder.sent_old} old references refused'
+    assert rate >= (1 - FLOOD_RATE_TOLERANCE) * calm_rate, \
+        f'rise_state at {rate:.1f} Hz during the flood, {calm_rate:.1f} Hz before it'
+    assert rate >= (1 - 2 * FLOOD_RATE_TOLERANCE) * CONTROL_RATE, f'rise_state at {rate:.1f} Hz during the flood'
     assert np.all(e1 <= FLOOD_BOUND_DEG), f'max |e1| {_fmt(e1)} deg during the flood'
-    assert not probe.crashed()
     probe.executor.remove_node(flooder.node)
     flooder.node.destroy_node()
     finish_and_check_bag(stack, segments=1)

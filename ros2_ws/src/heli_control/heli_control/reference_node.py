@@ -66,6 +66,9 @@ class ReferenceGeneratorNode(Node):
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         self._origin_ns = None
         self._last_ns = None
+        self._clock_received_ns = None
+        self.refused_clock = 0
+        self.lockstep = p['timing_mode'] == 'lockstep'
         if p['timing_mode'] == 'lockstep':
             self.create_subscription(ClockMsg, CLOCK, self._on_clock, CLOCK_QOS)
         else:
@@ -87,10 +90,24 @@ class ReferenceGeneratorNode(Node):
     def _diagnostics(self, elapsed):
         values = self.monitor.report(elapsed)
         values['published (total)'] = self.published
+        if self.lockstep:
+            received = self._clock_received_ns
+            values['age of newest input /clock (s)'] = ('never' if received is None else
+                                                        (self.get_clock().now().nanoseconds - received) * 1e-9)
+        else:
+            values['age of newest input (s)'] = 'no input: timer-driven'
+        values['refused inputs: /clock backwards'] = self.refused_clock
         return OK, 'publishing' if self.published else 'waiting for the first tick', values
 
     def _on_clock(self, msg):
         ns = timeutil.from_msg(msg.clock)
+        if self._last_ns is not None and ns < self._last_ns:
+            self.refused_clock += 1   # time going backwards: not a tick of this run
+            self.get_logger().warn(f'refused a /clock of {ns} ns, before the newest {self._last_ns} ns',
+                                   throttle_duration_sec=1.0)
+            return
+        self._last_ns = ns
+        self._clock_received_ns = self.get_clock().now().nanoseconds
         # A repeated tick (the plant's retransmit) is answered again: the controller may have missed it.
         if ns % self.period_ns == 0:
             self._publish(ns, timeutil.to_seconds(ns))

@@ -8,8 +8,9 @@ Lifecycle: configure reads and validates the gains; activate starts commanding (
 after it); deactivate sends the neutral command once and stops. With `autostart` (default) the node
 configures and activates itself at start-up, as a plain node would.
 
-Timing: realtime, a timer at `rate` computes from the newest measurement and reference (both held
-between their arrivals); lockstep, the tick is the measurement's: the command for plant tick k is
+Timing: realtime, a timer at `rate` computes from the newest measurement and reference (the reference
+held between its arrivals; a tick that finds no new measurement republishes the previous command
+instead of stepping the law on old data); lockstep, the tick is the measurement's: the command for plant tick k is
 computed as soon as the measurement of tick k and the reference stamped with the same time are in.
 
 Gains K, beta, alpha and the sign matrix D are parameters; a change is validated as a whole (refused
@@ -26,6 +27,7 @@ integrators cleared and t0 restarted at the first tick of recovery, as after `~/
 
 import math
 import sys
+import time
 from collections import OrderedDict
 
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
@@ -95,8 +97,12 @@ class RiseControllerNode(LifecycleNode):
         self._answered = None               # lockstep: (tick key, command) of the newest tick
         self._activated_ns = None
         self.refused_inputs = {kind: 0 for kind in REFUSAL_KINDS}
+        self._refusal_warned = {}           # kind -> time.monotonic() of its last warning
         self.ticks = 0
         self.neutral_commands = 0
+        self.held_ticks = 0                 # realtime: ticks without a new measurement (command held)
+        self._used_measurement_ns = None
+        self._held_command = None
         self.monitor = CycleMonitor(self.rate)
         self.step_listeners = []            # in-process observers (the one-process harness)
 
@@ -133,6 +139,7 @@ class RiseControllerNode(LifecycleNode):
     def on_activate(self, state):
         self.controller.reset()
         self._answered = None
+        self._held_command = None
         self.failsafe = False
         self._activated_ns = self.get_clock().now().nanoseconds
         self.active = True
@@ -192,8 +199,14 @@ class RiseControllerNode(LifecycleNode):
         return ns
 
     def _refuse(self, kind, text):
+        """Count a refused input; warn at most once a second per kind. Throttled here, not with rclpy's
+        throttle_duration_sec: that looks up the caller's source line on every call (about 0.5 ms), which
+        under a flood of bad messages starves the control timer."""
         self.refused_inputs[kind] += 1
-        self.get_logger().warn(f'{text} ({self.refused_inputs[kind]} {kind} so far)', throttle_duration_sec=1.0)
+        now = time.monotonic()
+        if now - self._refusal_warned.get(kind, -math.inf) >= 1.0:
+            self._refusal_warned[kind] = now
+            self.get_logger().warn(f'{text} ({self.refused_inputs[kind]} {kind} so far)')
         return None
 
     def _on_measurement(self, msg):
@@ -278,8 +291,17 @@ class RiseControllerNode(LifecycleNode):
         if self.failsafe:
             self.failsafe = False
             self._pending_reset = True
+            self._held_command = None
             self.get_logger().warn('recovered from failsafe: fresh inputs; integrators reset, t0 restarts now')
-        self._compute(now, self.measurement, self.reference)
+        if self.measurement_ns == self._used_measurement_ns and self._held_command is not None:
+            # No measurement since the previous tick: hold that tick's command. Stepping the law again
+            # on the same sample would integrate an error nobody measured (Pi grows at beta per second),
+            # winding the command up until the failsafe.
+            self.command_pub.publish(self._held_command)
+            self.held_ticks += 1
+            return
+        self._used_measurement_ns = self.measurement_ns
+        self._held_command = self._compute(now, self.measurement, self.reference)
 
     def _publish_neutral(self, stamp_ns=None):
         command = ServoCommand()
@@ -337,6 +359,7 @@ class RiseControllerNode(LifecycleNode):
             values[f'age of newest {name} (s)'] = (now - received) * 1e-9 if received is not None else 'never'
         values.update({f'refused inputs: {kind}': n for kind, n in self.refused_inputs.items()})
         values['neutral commands (total)'] = self.neutral_commands
+        values['held ticks, no new measurement (total)'] = self.held_ticks
         values['lifecycle'] = 'active' if self.active else ('inactive' if self.controller else 'unconfigured')
         if self.failsafe:
             return ERROR, 'failsafe: inputs stale, neutral servos', values

@@ -39,6 +39,9 @@ PARAMETERS = [
     ParameterSpec('drop_fraction', 0.0, 'fraction of measurements deliberately not forwarded (fault '
                   'injection: message loss; in lockstep a dropped tick goes out on the plant\'s retransmit)',
                   0.0, 1.0, read_only=True),
+    ParameterSpec('expected_rate', 500.0, 'rate of the incoming true state, Hz (the plant\'s state_rate): '
+                  'diagnostics count a measurement that takes longer than its period as a deadline miss',
+                  0.1, 100000.0, read_only=True),
     ParameterSpec('drop_seed', 0, 'seed of the message-loss draw', 0, 2 ** 31 - 1, read_only=True),
 ]
 
@@ -61,7 +64,9 @@ class SensorNoiseNode(Node):
         self.dropped = 0
         self.refused_inputs = 0
         self.received_ns = None
-        self.monitor = CycleMonitor(None)
+        # Event-driven: a cycle (one measurement) taking longer than the true state's period is a
+        # deadline miss; that period is the plant's state rate.
+        self.monitor = CycleMonitor(p['expected_rate'])
         self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, PUBLISH_QOS)
         self.create_subscription(AttitudeState, TRUE_STATE, self._on_true_state, STREAM_QOS)
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
@@ -95,8 +100,6 @@ class SensorNoiseNode(Node):
 
     def _diagnostics(self, elapsed):
         values = self.monitor.report(elapsed)
-        values.pop('nominal rate (Hz)')
-        values.pop('deadline misses (total)')
         values['forwarded (total)'] = self.forwarded
         values['dropped on purpose (drop_fraction)'] = self.dropped
         values['refused inputs: non_finite'] = self.refused_inputs
