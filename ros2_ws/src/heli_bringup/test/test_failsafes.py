@@ -21,13 +21,11 @@ messages and records what comes out, and reads the node's counters both directly
   numerical blow-up is a crash: STATUS_CRASHED on true_state, logged once, integration stopped.
 - /diagnostics from the four node types, about once a second, with the keys the issue asks for.
 
-Two tests are expected failures that name a gap, so that it shows in every run's summary (-ra):
-- test_stale_measurement_does_not_wind_up_the_command (strict xfail): until input_timeout the realtime
-  controller integrates the last measurement every tick; over 0.2 s its command winds up by about 0.9
-  servo units, which crashes the default helicopter (test_fault_injection.py). It passes, and then must
-  lose its marker, once the controller holds its command on a stale measurement.
-- test_diagnostics_keys_the_issue_lists_for_every_node: xfails naming the items a node does not publish
-  (now: sensor_noise deadline misses; reference_generator age of newest input and refused counts).
+test_diagnostics_keys_the_issue_lists_for_every_node xfails, naming them, if a node does not publish
+one of the issue's items, so that the gap shows in a run's summary (-ra) without failing the suite.
+test_stale_measurement_does_not_wind_up_the_command: the realtime controller holds its command on a tick
+without a new measurement (before 5314b09 it stepped the law on the old sample: the command wound up by
+about 0.9 servo units in 0.2 s, which crashes the default helicopter, see test_fault_injection.py).
 """
 
 import math
