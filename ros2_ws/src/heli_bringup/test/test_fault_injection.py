@@ -5,8 +5,8 @@ the test's DDS domain: servo_command, rise_state, true_state, measured_state, /d
 nodes through heli_bringup.launcher.launch, injects one fault, and asserts its outcome; then it stops the
 recorder with SIGINT and checks that no data was lost from the bag: the recorder exited 0; on each of
 the probe's four stack topics the bag holds exactly the messages the probe received over the time both
-listened (the first messages of a restarted publisher excepted: whichever subscriber discovery matches
-first gets them); the plant's true_state never paused while the plant flew (it publishes on while the
+listened (the last messages of a killed publisher and the first of a restarted one excepted: whichever
+subscribers the dying process or discovery served first get them); the plant's true_state never paused while the plant flew (it publishes on while the
 controller or the noise node is dead); rise_state ticks run 0, 1, 2, ... within each t0 segment, and
 the bag shows the t0 segments the probe saw.
 
@@ -37,17 +37,19 @@ tests):
   about 15 deg over a 4 s failsafe): the noise node is restarted as soon as the failsafe is seen.
 - Recovery (the documented transition: integrators reset, t0 restarted) restarts the RISE law at
   delta(t0) = 0, servo centre, not at the trim it held: a step of about 2.4 servo units on delta_ped, seen
-  as 9-15 deg of yaw before the loop settles.
+  as 3-22 deg of yaw before the loop settles.
 - Controller killed: the plant holds the last command, one sample of a signal that chatters (the sgn term
   and the noise: std about 0.02 / 0.01 / 0.07 servo units; c12 W turns 0.02 on delta_lon into about 1 N m
-  of yaw torque), and the helicopter crashes 0.85-1.8 s after the kill (measured in 8 runs), usually
-  before the restarted controller is back. The test asserts the outcome the timing gives: either the
+  of yaw torque), and the helicopter crashes 0.85-2.5 s after the kill (13 runs), usually before the
+  restarted controller is back (2 of 13 runs resumed). The test asserts the outcome the timing gives: either the
   crash (declared once, true_state stops, the restarted controller settles in the failsafe) or, when the
   restart wins, the loop resuming from a new t0 and coming back.
-- Scheduling stalls: now and then (2 of about 15 stack runs) two or three of the processes stop for about
-  0.33 s at once while the others run on: the VM's vCPU is taken by the host (/proc/stat steal time). A
-  stall of the controller or its inputs beyond input_timeout is a failsafe and a reset the test did not
-  cause; the tests note it and carry on where that is not the subject.
+- Scheduling stalls: now and then two or three of the processes stop for about 0.33 s at once while the
+  others run on (the VM's vCPUs are shared: /proc/stat shows steal time). A stall of the controller or
+  its inputs beyond input_timeout is a failsafe and a reset the test did not cause; the tests note it and
+  carry on where that is not the subject. A machine that cannot run the stack at its rate (another test
+  session on the two cores) fails `assert_not_starved` with a message that says so; pytestmark reruns a
+  failed test once.
 
 Figures and bounds: the constants below, each with what was measured.
 """
@@ -94,9 +96,10 @@ WARM_UP_S = 3.0                 # loop running -> fault
 # 10 ms past timeout + tick).
 FAILSAFE_JITTER_S = 0.03
 # Recovery after the noise-node restart: max |eta| (hover: |e1| from the true state) over the second that
-# starts RECOVERY_WITHIN_S after the first tick of the recovered loop. Measured (8 runs): failsafe 1.3-3.4 s
-# (restart to recovered loop), peak 2-8 deg roll, 9-15 deg yaw; back within RECOVERY_BOUND_DEG 1.3-2.6 s
-# after recovery; 3-4 s after it 0.12-0.36 / 0.01-0.14 / 0.16-1.17 deg (roll / pitch / yaw).
+# starts RECOVERY_WITHIN_S after the first tick of the recovered loop. Measured (6 runs, input_timeout
+# 0.05 s, command held on stale ticks): failsafe 1.4-3.4 s (restart to recovered loop), peak 0.4-12 deg
+# roll, 2.8-22 deg yaw; back within RECOVERY_BOUND_DEG 0.1-3.0 s after recovery; 4-5 s after it
+# 0.01-0.26 / 0.006-0.03 / 0.05-0.75 deg (roll / pitch / yaw).
 RECOVERY_WITHIN_S = 4.0
 RECOVERY_BOUND_DEG = (1.0, 1.0, 2.0)
 # Before the fault, a sanity bound (the loop is tracking): 3 s after start the hover transient leaves up to
@@ -675,8 +678,9 @@ LOSS_FRACTION = 0.3
 LOSS_WARM_UP_S = 5.0            # the paper's start-up transient (yaw) is down to about 0.1 deg by then
 LOSS_WINDOW_S = 4.0
 # RMS |e1| (the controller's, from the measured state) over the window, lossy / lossless, per axis.
-# Measured (6 runs): 0.98-1.42 roll, 1.02-1.72 pitch, 0.93-2.40 yaw (2.40 on a starved machine; lossless
-# RMS 0.022-0.024 / 0.034-0.037 / 0.046-0.056 deg). A tick that finds no new measurement holds the
+# Measured (12 runs): 0.98-1.42 roll, 0.98-1.72 pitch, 0.93-1.42 yaw with the CPUs to ourselves (up to
+# 1.76 / 1.62 / 2.44 on a machine another test session starved); lossless RMS 0.022-0.026 / 0.034-0.039 /
+# 0.046-0.061 deg. A tick that finds no new measurement holds the
 # previous command, so a lost measurement costs a tick of staleness.
 LOSS_MAX_FACTOR = 3.0
 
