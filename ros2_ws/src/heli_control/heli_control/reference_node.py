@@ -14,9 +14,9 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from heli_common import timeutil
 from heli_common.node_main import run_node
-from heli_common.diagnostics import OK, CycleMonitor, DiagnosticsPublisher
+from heli_common.diagnostics import OK, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_common.params import NodeParameters, ParameterSpec
-from heli_common.topics import CLOCK, CLOCK_QOS, REFERENCE, PUBLISH_QOS, STREAM_QOS, TIMING_MODES
+from heli_common.topics import CLOCK, CLOCK_QOS, PUBLISH_QOS, REFERENCE, TIMING_MODES
 from heli_control.reference import ConstantReference, SineReference, SmoothStepReference
 from heli_msgs.msg import AttitudeReference
 
@@ -68,6 +68,7 @@ class ReferenceGeneratorNode(Node):
         self._last_ns = None
         self._clock_received_ns = None
         self.refused_clock = 0
+        self._warnings = ThrottledWarnings(self.get_logger())
         self.lockstep = p['timing_mode'] == 'lockstep'
         if p['timing_mode'] == 'lockstep':
             self.create_subscription(ClockMsg, CLOCK, self._on_clock, CLOCK_QOS)
@@ -103,8 +104,8 @@ class ReferenceGeneratorNode(Node):
         ns = timeutil.from_msg(msg.clock)
         if self._last_ns is not None and ns < self._last_ns:
             self.refused_clock += 1   # time going backwards: not a tick of this run
-            self.get_logger().warn(f'refused a /clock of {ns} ns, before the newest {self._last_ns} ns',
-                                   throttle_duration_sec=1.0)
+            self._warnings.warn('clock_backwards', f'refused a /clock of {ns} ns, before the newest '
+                                f'{self._last_ns} ns ({self.refused_clock} so far)')
             return
         self._last_ns = ns
         self._clock_received_ns = self.get_clock().now().nanoseconds

@@ -27,14 +27,13 @@ integrators cleared and t0 restarted at the first tick of recovery, as after `~/
 
 import math
 import sys
-import time
 from collections import OrderedDict
 
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
 from heli_common import timeutil
-from heli_common.diagnostics import ERROR, OK, CycleMonitor, DiagnosticsPublisher
+from heli_common.diagnostics import ERROR, OK, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_common.node_main import run_node
 from heli_common.params import NodeParameters, ParameterSpec
 from heli_common.topics import (CONTROLLER_STATE, MEASURED_STATE, REFERENCE, RESET_SERVICE, SERVO_COMMAND,
@@ -97,7 +96,7 @@ class RiseControllerNode(LifecycleNode):
         self._answered = None               # lockstep: (tick key, command) of the newest tick
         self._activated_ns = None
         self.refused_inputs = {kind: 0 for kind in REFUSAL_KINDS}
-        self._refusal_warned = {}           # kind -> time.monotonic() of its last warning
+        self._warnings = ThrottledWarnings(self.get_logger())
         self.ticks = 0
         self.neutral_commands = 0
         self.held_ticks = 0                 # realtime: ticks without a new measurement (command held)
@@ -199,14 +198,9 @@ class RiseControllerNode(LifecycleNode):
         return ns
 
     def _refuse(self, kind, text):
-        """Count a refused input; warn at most once a second per kind. Throttled here, not with rclpy's
-        throttle_duration_sec: that looks up the caller's source line on every call (about 0.5 ms), which
-        under a flood of bad messages starves the control timer."""
+        """Count a refused input; warn at most once a second per kind."""
         self.refused_inputs[kind] += 1
-        now = time.monotonic()
-        if now - self._refusal_warned.get(kind, -math.inf) >= 1.0:
-            self._refusal_warned[kind] = now
-            self.get_logger().warn(f'{text} ({self.refused_inputs[kind]} {kind} so far)')
+        self._warnings.warn(kind, f'{text} ({self.refused_inputs[kind]} {kind} so far)')
         return None
 
     def _on_measurement(self, msg):

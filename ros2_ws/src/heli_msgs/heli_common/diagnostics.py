@@ -5,6 +5,7 @@ misses) and reports, besides, the age of its newest input and its counts of refu
 publication period runs on the node's clock, so under sim time it is once per simulated second.
 """
 
+import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -56,6 +57,23 @@ class CycleMonitor:
         }
         self._reset_window()
         return values
+
+
+class ThrottledWarnings:
+    """At most one warning per kind and period. rclpy's throttle_duration_sec looks up the caller's
+    source line on every call (about 0.5 ms): under a flood of bad input that alone starves a 500 Hz
+    node, so the nodes count every refusal and throttle the log line here instead."""
+
+    def __init__(self, logger, period=1.0):
+        self.logger = logger
+        self.period = period
+        self._last = {}
+
+    def warn(self, kind, text):
+        now = time.monotonic()
+        if now - self._last.get(kind, -math.inf) >= self.period:
+            self._last[kind] = now
+            self.logger.warn(text)
 
 
 class DiagnosticsPublisher:

@@ -14,7 +14,7 @@ import numpy as np
 from rclpy.node import Node
 
 from heli_common.node_main import run_node
-from heli_common.diagnostics import OK, WARN, CycleMonitor, DiagnosticsPublisher
+from heli_common.diagnostics import OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_common.params import NodeParameters, ParameterSpec
 from heli_common.topics import MEASURED_STATE, PUBLISH_QOS, STREAM_QOS, TRUE_STATE
 from heli_msgs.msg import AttitudeState
@@ -63,6 +63,7 @@ class SensorNoiseNode(Node):
         self.forwarded = 0
         self.dropped = 0
         self.refused_inputs = 0
+        self._warnings = ThrottledWarnings(self.get_logger())
         self.received_ns = None
         # Event-driven: a cycle (one measurement) taking longer than the true state's period is a
         # deadline miss; that period is the plant's state rate.
@@ -81,8 +82,7 @@ class SensorNoiseNode(Node):
             return
         if not all(math.isfinite(v) for v in (*msg.eta, *msg.eta_dot)):
             self.refused_inputs += 1   # never forwarded: a measurement is made of a real state
-            self.get_logger().warn(f'dropped a non-finite true state ({self.refused_inputs} so far)',
-                                   throttle_duration_sec=1.0)
+            self._warnings.warn('non_finite', f'dropped a non-finite true state ({self.refused_inputs} so far)')
             return
         started = self.monitor.begin()
         self.received_ns = self.get_clock().now().nanoseconds

@@ -20,7 +20,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from heli_common import timeutil
 from heli_common.node_main import run_node
-from heli_common.diagnostics import ERROR, OK, WARN, CycleMonitor, DiagnosticsPublisher
+from heli_common.diagnostics import ERROR, OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_common.params import NodeParameters, ParameterSpec
 from heli_common.topics import (CLOCK, CLOCK_QOS, PUBLISH_QOS, SERVO_COMMAND, STREAM_QOS, TIMING_MODES,
                                 TRUE_STATE)
@@ -94,6 +94,7 @@ class PlantSimulatorNode(Node):
         self.stale_commands = 0
         self.commanded = False           # realtime: an active command has arrived (integration started)
         self.command_received_ns = None  # node-clock time of the newest accepted command
+        self._warnings = ThrottledWarnings(self.get_logger())
         self.monitor = CycleMonitor(p['state_rate'])
         self.state_listeners = []        # in-process observers (the one-process harness)
         self.done_listeners = []         # called once when the run completes or crashes
@@ -148,7 +149,8 @@ class PlantSimulatorNode(Node):
         values_ = (msg.delta_lon, msg.delta_lat, msg.delta_ped)
         if not all(math.isfinite(v) for v in values_):
             self.refused_commands += 1
-            self.get_logger().warn(f'refused a non-finite servo command {values_}', throttle_duration_sec=1.0)
+            self._warnings.warn('non_finite', f'refused a non-finite servo command {values_} '
+                                f'({self.refused_commands} so far)')
             return None
         return values_
 
