@@ -23,9 +23,10 @@ messages and records what comes out, and reads the node's counters both directly
 
 test_diagnostics_keys_the_issue_lists_for_every_node xfails, naming them, if a node does not publish
 one of the issue's items, so that the gap shows in a run's summary (-ra) without failing the suite.
-test_stale_measurement_does_not_wind_up_the_command: the realtime controller holds its command on a tick
-without a new measurement (before 5314b09 it stepped the law on the old sample: the command wound up by
-about 0.9 servo units in 0.2 s, which crashes the default helicopter, see test_fault_injection.py).
+test_stale_measurement_does_not_wind_up_the_command: the realtime controller steps only on a new
+measurement, so without one it commands nothing new until the failsafe (before 5314b09 its timer stepped
+the law on the old sample: the command wound up by about 0.9 servo units in 0.2 s, which crashes the
+default helicopter, see test_fault_injection.py).
 """
 
 import math
@@ -375,7 +376,8 @@ def test_stale_measurement_does_not_wind_up_the_command(bench):
     assert bench.spin_until(lambda: any(c.mode == ServoCommand.MODE_NEUTRAL for c in bench.commands[n:]), 2.0)
     bench.node.destroy_timer(timer)
     stale = [c for c in bench.commands[n:] if c.mode == ServoCommand.MODE_ACTIVE]
-    drift = max(abs(v) for c in stale for v in (c.delta_lon, c.delta_lat, c.delta_ped))
+    # (Commands already in flight when the stream stopped may come after it; none may drift.)
+    drift = max((abs(v) for c in stale for v in (c.delta_lon, c.delta_lat, c.delta_ped)), default=0.0)
     print(f'stale measurement: {len(stale)} active commands before the failsafe; |delta| up to {drift:.3f} '
           f'servo units (fresh: {worst_fresh:.3f})')
     assert drift <= max(0.01, 2 * worst_fresh), f'the command wound up to {drift:.3f} servo units on a stale measurement'

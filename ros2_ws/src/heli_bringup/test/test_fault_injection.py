@@ -25,8 +25,9 @@ tests):
   servo centre (the default, zeros) the helicopter crosses the 80 deg crash limit 0.3 s into the
   failsafe; with the paper's sine and disturbance even the eta = 0 trim gives out within 0.6-0.8 s.
   (The default's semantics, servo-centre neutral commands, are asserted in test_failsafes.py.)
-- Stale data: until `input_timeout` has passed, the controller holds its last command on every tick
-  without a new measurement (since 5314b09). Before, it stepped the law again on the old sample and the
+- Stale data: until `input_timeout` has passed, the controller sends no new command without a new
+  measurement (it steps on each measurement's arrival; the plant holds the last command). Before
+  5314b09, its timer stepped the law again on the old sample and the
   command wound up (Pi at beta per second): offline, 0.05 s of that crashed the helicopter, and with the
   default 0.25 s timeout a real-time run crashed 40 ms into the failsafe. test_failsafes.py keeps the
   wind-up out. Holding is not hovering either: the held command is one sample of a chattering signal
@@ -97,7 +98,7 @@ WARM_UP_S = 3.0                 # loop running -> fault
 FAILSAFE_JITTER_S = 0.03
 # Recovery after the noise-node restart: max |eta| (hover: |e1| from the true state) over the second that
 # starts RECOVERY_WITHIN_S after the first tick of the recovered loop. Measured (6 runs, input_timeout
-# 0.05 s, command held on stale ticks): failsafe 1.4-3.4 s (restart to recovered loop), peak 0.4-12 deg
+# 0.05 s, before the controller stepped on arrival: command held on stale ticks): failsafe 1.4-3.4 s (restart to recovered loop), peak 0.4-12 deg
 # roll, 2.8-22 deg yaw; back within RECOVERY_BOUND_DEG 0.1-3.0 s after recovery; 4-5 s after it
 # 0.01-0.26 / 0.006-0.03 / 0.05-0.75 deg (roll / pitch / yaw).
 RECOVERY_WITHIN_S = 4.0
@@ -503,14 +504,14 @@ def _fmt(v):
     return '/'.join(f'{x:.3f}' for x in v)
 
 
-def assert_not_starved(commands, start_ns, end_ns):
-    """The controller ticked at its rate (90 % of it at least: servo_command, one per tick, computed or
-    held) over [start, end): the tests' bounds hold for a machine that runs the stack; one whose 2 cores
-    other jobs take cannot (the stack then runs at 150-400 Hz and degrades, which is not the fault under
-    test)."""
-    n = sum(1 for c in commands if start_ns <= c.stamp < end_ns)
+def assert_not_starved(messages, start_ns, end_ns, what='servo_command'):
+    """The stream `what` (servo_command: one per measurement the controller stepped on; true_state: one
+    per plant tick) ran at 90 % of the control rate at least over [start, end): the tests' bounds hold
+    for a machine that runs the stack; one whose 2 cores other jobs take cannot (the stack then falls
+    behind and degrades, which is not the fault under test)."""
+    n = sum(1 for c in messages if start_ns <= c.stamp < end_ns)
     rate = n / ((end_ns - start_ns) / NS)
-    assert rate >= 0.9 * CONTROL_RATE, (f'starved: servo_command at {rate:.0f} Hz, not {CONTROL_RATE:g}; other '
+    assert rate >= 0.9 * CONTROL_RATE, (f'starved: {what} at {rate:.0f} Hz, not {CONTROL_RATE:g}; other '
                                         f'jobs on the cores, or the VM host taking them? (load average '
                                         f'{os.getloadavg()[0]:.1f})')
 
@@ -696,7 +697,9 @@ def _loss_run(make_stack, drop_fraction, label):
     assert probe.spin_until(lambda: probe.rise_states[-1].stamp >= end or probe.crashed(),
                             LOSS_WARM_UP_S + LOSS_WINDOW_S + 10.0)
     rise = [s for s in probe.rise_states if start <= s.stamp < end]
-    assert_not_starved(probe.commands, start, end)
+    # The controller steps on the measurements that arrive (70 % of them with the loss): the plant's
+    # stream says whether the machine kept up.
+    assert_not_starved(probe.true_states, start, end, 'true_state')
     e1 = np.array([s.e1 for s in rise])
     rms = np.degrees(np.sqrt(np.mean(e1 ** 2, axis=0)))
     n_true = sum(1 for s in probe.true_states if start <= s.stamp < end)
@@ -739,10 +742,9 @@ def test_measurement_loss_degrades_tracking_boundedly(make_stack):
 # 500 Hz on each it fell 0.8-1.6 % and 0-1.2 % overflowed.
 FLOOD_RATE = 500.0
 FLOOD_S = 5.0
-# The loop's rate during the flood: servo_command (one per controller tick, computed or held) within 5 %
-# of its rate in the 2 s before, and within 10 % of the nominal 500 Hz. rise_state (ticks with a new
-# measurement; the others hold the command) is reported, not bounded: its share of the ticks (80-95 %)
-# beats with the phase of the noise node's stream. Before the controller throttled its refusal warnings
+# The loop's rate during the flood: servo_command (one per measurement the controller stepped on) within
+# 5 % of its rate in the 2 s before, and within 10 % of the nominal 500 Hz; rise_state (one per step,
+# like servo_command) is reported. Before the controller throttled its refusal warnings
 # itself, a 250 Hz flood already starved it (rclpy's throttle_duration_sec costs ~0.5 ms a call) and a
 # 500 Hz one crashed the helicopter.
 FLOOD_RATE_TOLERANCE = 0.05
@@ -835,7 +837,7 @@ def test_flood_of_bad_messages_is_refused_and_the_loop_holds(make_stack):
     print(f'flood: sent {flooder.sent_nan} NaN measurements and {flooder.sent_old} old references in '
           f'{(t_end - t_start) / NS:.2f} s ({sent_rate:.0f} Hz each); controller refused {refused_nan} non-finite, '
           f'{refused_old} out-of-order; servo_command {tick_rate:.1f} Hz during the flood ({calm_tick_rate:.1f} Hz '
-          f'in the 2 s before); rise_state (ticks with a new measurement) {rate:.1f} Hz ({calm_rate:.1f} Hz '
+          f'in the 2 s before); rise_state {rate:.1f} Hz ({calm_rate:.1f} Hz '
           f'before); max |e1| {_fmt(e1) if e1 is not None else "-"} deg; host CPU steal {steal:.1f} %')
     assert_not_starved(probe.commands, t_calm - 2 * NS, t_calm)
     assert not probe.crashed()

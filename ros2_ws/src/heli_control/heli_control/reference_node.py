@@ -1,8 +1,9 @@
 """reference_generator: publishes eta_r, eta_r_dot, eta_r_ddot at a fixed rate (thin shell over
 heli_control.reference).
 
-realtime: a timer at `rate`; t counts from the first tick (so the sine starts at zero whatever the
-clock's epoch). lockstep: acts on every /clock tick that is a multiple of its period, with t = the clock
+realtime: a timer at `rate` publishes every tick of a fixed grid that came due (a late timer call
+catches up, heli_common.schedule), stamped with the tick's grid time; t counts from the first tick (so
+the sine starts at zero whatever the clock's epoch). lockstep: acts on every /clock tick that is a multiple of its period, with t = the clock
 time, stamped exactly with that tick: the controller matches reference and measurement by stamp.
 """
 
@@ -16,6 +17,7 @@ from heli_common import timeutil
 from heli_common.node_main import run_node
 from heli_common.diagnostics import OK, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_common.params import NodeParameters, ParameterSpec
+from heli_common.schedule import TickSchedule
 from heli_common.topics import CLOCK, CLOCK_QOS, PUBLISH_QOS, REFERENCE, TIMING_MODES
 from heli_control.reference import ConstantReference, SineReference, SmoothStepReference
 from heli_msgs.msg import AttitudeReference
@@ -64,7 +66,8 @@ class ReferenceGeneratorNode(Node):
         self.published = 0
         self.monitor = CycleMonitor(p['rate'])
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
-        self._origin_ns = None
+        # realtime: catch up at most 50 ms (at 500 Hz) of late ticks; a longer stall is skipped
+        self.schedule = TickSchedule(self.period_ns, max(1, math.ceil(0.05 * p['rate'])))
         self._last_ns = None
         self._clock_received_ns = None
         self.refused_clock = 0
@@ -97,6 +100,7 @@ class ReferenceGeneratorNode(Node):
                                                         (self.get_clock().now().nanoseconds - received) * 1e-9)
         else:
             values['age of newest input (s)'] = 'no input: timer-driven'
+            values['overruns (backlog skipped)'] = self.schedule.overruns
         values['refused inputs: /clock backwards'] = self.refused_clock
         return OK, 'publishing' if self.published else 'waiting for the first tick', values
 
@@ -114,10 +118,8 @@ class ReferenceGeneratorNode(Node):
             self._publish(ns, timeutil.to_seconds(ns))
 
     def _on_timer(self):
-        now = self.get_clock().now().nanoseconds
-        if self._origin_ns is None:
-            self._origin_ns = now
-        self._publish(now, timeutil.to_seconds(now - self._origin_ns))
+        for tick in self.schedule.due(self.get_clock().now().nanoseconds):
+            self._publish(self.schedule.stamp_ns(tick), timeutil.to_seconds(tick * self.period_ns))
 
 
 def main(args=None):

@@ -8,10 +8,15 @@ Lifecycle: configure reads and validates the gains; activate starts commanding (
 after it); deactivate sends the neutral command once and stops. With `autostart` (default) the node
 configures and activates itself at start-up, as a plain node would.
 
-Timing: realtime, a timer at `rate` computes from the newest measurement and reference (the reference
-held between its arrivals; a tick that finds no new measurement republishes the previous command
-instead of stepping the law on old data); lockstep, the tick is the measurement's: the command for plant tick k is
-computed as soon as the measurement of tick k and the reference stamped with the same time are in.
+Timing: the law steps on the measurement's arrival in both modes, as a flight controller's attitude
+loop runs on its sensor's updates (PX4's rate controller is scheduled by the gyro topic): a step never
+reuses an old sample (which would integrate an error nobody measured and wind the command up) and the
+command leaves as soon as the measurement is in. lockstep: the command for plant tick k is computed as
+soon as the measurement of tick k and the reference stamped with the same time are in. realtime: each
+new measurement is answered with the newest reference (held between its arrivals); a measurement
+stream faster than `rate` is decimated onto a grid of `rate`, and a missing measurement is a missing
+step (counted), not a held one: the plant holds the servos between commands anyway. A wall-clock timer
+at `rate` is the watchdog that runs the failsafe.
 
 Gains K, beta, alpha and the sign matrix D are parameters; a change is validated as a whole (refused
 with the reason otherwise) and takes effect together at the next tick. `~/reset` (std_srvs/Trigger)
@@ -47,7 +52,9 @@ REFUSAL_KINDS = ('non_finite', 'out_of_order', 'duplicate', 'reference_jump')
 PARAMETERS = [
     ParameterSpec('timing_mode', 'lockstep', 'lockstep: compute when the measurement of a plant tick and '
                   'its reference are in; realtime: a timer at rate', choices=TIMING_MODES, read_only=True),
-    ParameterSpec('rate', 500.0, 'control rate, Hz (the integrators use the period 1/rate)', 1.0, 100000.0,
+    ParameterSpec('rate', 500.0, 'control rate, Hz: the integrators use the period 1/rate. lockstep: one '
+                  'step per plant tick; realtime: one step per new measurement, at most at this rate (a '
+                  'faster stream is decimated), and the failsafe watchdog runs at it', 1.0, 100000.0,
                   read_only=True),
     ParameterSpec('k', [2.8, 1.3, 4.75], 'K: diagonal of the linear gain, per axis (roll, pitch, yaw); > 0',
                   1.0e-9, 1.0e6, length=3),
@@ -99,9 +106,11 @@ class RiseControllerNode(LifecycleNode):
         self._warnings = ThrottledWarnings(self.get_logger())
         self.ticks = 0
         self.neutral_commands = 0
-        self.held_ticks = 0                 # realtime: ticks without a new measurement (command held)
-        self._used_measurement_ns = None
-        self._held_command = None
+        self.period_ns = timeutil.period_ns(self.rate)
+        self.missed_ticks = 0               # realtime: control periods without a new measurement
+        self.decimated = 0                  # realtime: measurements inside a control period, not stepped
+        self._next_due_ns = None            # realtime: measurement stamp from which the next step is due
+        self._stepped_ns = None             # realtime: stamp of the newest measurement stepped on
         self.monitor = CycleMonitor(self.rate)
         self.step_listeners = []            # in-process observers (the one-process harness)
 
@@ -138,7 +147,7 @@ class RiseControllerNode(LifecycleNode):
     def on_activate(self, state):
         self.controller.reset()
         self._answered = None
-        self._held_command = None
+        self._next_due_ns = self._stepped_ns = None
         self.failsafe = False
         self._activated_ns = self.get_clock().now().nanoseconds
         self.active = True
@@ -212,6 +221,8 @@ class RiseControllerNode(LifecycleNode):
             self.measurement_received_ns = self.get_clock().now().nanoseconds
         if self.lockstep:
             self._lockstep_try(repeated_measurement=ns == 'repeat')
+        else:
+            self._realtime_step(ns)
 
     def _on_reference(self, msg):
         ns = self._accept(msg.header.stamp, (msg.eta_r, msg.eta_r_dot, msg.eta_r_ddot), self.reference_ns,
@@ -264,38 +275,52 @@ class RiseControllerNode(LifecycleNode):
         command = self._compute(self.measurement_ns, meas, ref)
         self._answered = (key, command)
 
-    def _on_timer(self):
-        if not self.active:
+    def _fresh(self, received_ns, now):
+        return received_ns is not None and now - received_ns <= self.params['input_timeout'] * timeutil.NS_PER_S
+
+    def _realtime_step(self, ns):
+        """A new measurement stamped `ns` has been accepted: step the law on it if a step is due."""
+        if not self.active or self.reference is None:
             return
         now = self.get_clock().now().nanoseconds
-        timeout_ns = self.params['input_timeout'] * timeutil.NS_PER_S
-        fresh = all(received is not None and now - received <= timeout_ns
-                    for received in (self.measurement_received_ns, self.reference_received_ns))
-        if not fresh:
-            if not self.failsafe and now - self._activated_ns > timeout_ns:
-                self.failsafe = True
-                self.get_logger().error(
-                    f"failsafe: no accepted measurement/reference for {self.params['input_timeout']:g} s; "
-                    f'commanding neutral servos')
-            if self.failsafe:
-                started = self.monitor.begin()
-                self._publish_neutral(now)
-                self.monitor.end(started)
-            return
+        if not self._fresh(self.reference_received_ns, now):
+            return      # the watchdog engages (or holds) the failsafe
         if self.failsafe:
             self.failsafe = False
             self._pending_reset = True
-            self._held_command = None
+            self._next_due_ns = self._stepped_ns = None
             self.get_logger().warn('recovered from failsafe: fresh inputs; integrators reset, t0 restarts now')
-        if self.measurement_ns == self._used_measurement_ns and self._held_command is not None:
-            # No measurement since the previous tick: hold that tick's command. Stepping the law again
-            # on the same sample would integrate an error nobody measured (Pi grows at beta per second),
-            # winding the command up until the failsafe.
-            self.command_pub.publish(self._held_command)
-            self.held_ticks += 1
+        period = self.period_ns
+        if self._next_due_ns is not None:
+            # A quarter period of slack takes a sensor's stamp jitter; on a faster stream it decimates.
+            if ns < self._next_due_ns - period // 4:
+                self.decimated += 1
+                return
+            # On schedule: the grid goes on; after a gap (lost measurements) it restarts from this one.
+            self._next_due_ns = self._next_due_ns + period if ns - self._next_due_ns < period else ns + period
+        else:
+            self._next_due_ns = ns + period
+        if self._stepped_ns is not None:
+            self.missed_ticks += max(0, round((ns - self._stepped_ns) / period) - 1)
+        self._stepped_ns = ns
+        self._compute(now, self.measurement, self.reference)
+
+    def _on_timer(self):
+        """Realtime watchdog, at `rate`: with no accepted measurement or reference for input_timeout,
+        neutral servos every tick until a fresh measurement (with a fresh reference) recovers."""
+        if not self.active:
             return
-        self._used_measurement_ns = self.measurement_ns
-        self._held_command = self._compute(now, self.measurement, self.reference)
+        now = self.get_clock().now().nanoseconds
+        fresh = self._fresh(self.measurement_received_ns, now) and self._fresh(self.reference_received_ns, now)
+        if not fresh and not self.failsafe and now - self._activated_ns > self.params['input_timeout'] * timeutil.NS_PER_S:
+            self.failsafe = True
+            self.get_logger().error(
+                f"failsafe: no accepted measurement/reference for {self.params['input_timeout']:g} s; "
+                f'commanding neutral servos')
+        if self.failsafe:
+            started = self.monitor.begin()
+            self._publish_neutral(now)
+            self.monitor.end(started)
 
     def _publish_neutral(self, stamp_ns=None):
         command = ServoCommand()
@@ -353,7 +378,9 @@ class RiseControllerNode(LifecycleNode):
             values[f'age of newest {name} (s)'] = (now - received) * 1e-9 if received is not None else 'never'
         values.update({f'refused inputs: {kind}': n for kind, n in self.refused_inputs.items()})
         values['neutral commands (total)'] = self.neutral_commands
-        values['held ticks, no new measurement (total)'] = self.held_ticks
+        if not self.lockstep:
+            values['missed ticks, no new measurement (total)'] = self.missed_ticks
+            values['decimated measurements (total)'] = self.decimated
         values['lifecycle'] = 'active' if self.active else ('inactive' if self.controller else 'unconfigured')
         if self.failsafe:
             return ERROR, 'failsafe: inputs stale, neutral servos', values

@@ -22,6 +22,7 @@ from heli_common import timeutil
 from heli_common.node_main import run_node
 from heli_common.diagnostics import ERROR, OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_common.params import NodeParameters, ParameterSpec
+from heli_common.schedule import TickSchedule
 from heli_common.topics import (CLOCK, CLOCK_QOS, PUBLISH_QOS, SERVO_COMMAND, STREAM_QOS, TIMING_MODES,
                                 TRUE_STATE)
 from heli_msgs.msg import AttitudeState, ServoCommand
@@ -29,8 +30,10 @@ from heli_sim.disturbance import Disturbance
 from heli_sim.model import load_model
 from heli_sim.plant import Plant
 
-# Realtime: the largest backlog, in state periods, that one timer call catches up on.
-MAX_CATCH_UP = 5
+# Realtime: the largest backlog, in state periods, that one timer call catches up on (50 ms at 500 Hz:
+# longer than the stalls a busy 2-core machine gives a process, short enough that a real stall is not
+# replayed as a burst).
+MAX_CATCH_UP = 25
 
 PARAMETERS = [
     ParameterSpec('timing_mode', 'lockstep', 'lockstep: the plant owns /clock and waits for each command; '
@@ -110,9 +113,7 @@ class PlantSimulatorNode(Node):
             self.create_timer(p['lockstep_retransmit_period'], self._retransmit,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
-            self._origin_ns = None
-            self._physics_period_ns = timeutil.period_ns(p['physics_rate'])
-            self.overruns = 0
+            self.schedule = TickSchedule(self.state_period_ns, MAX_CATCH_UP)
             self.create_timer(1.0 / p['state_rate'], self._physics_tick)
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         self.get_logger().info(
@@ -229,11 +230,12 @@ class PlantSimulatorNode(Node):
     # ----- real time -----
 
     def _physics_tick(self):
-        """Realtime: runs at the state rate and integrates every physics step due by the clock since
-        integration began, so simulated time keeps up with the clock even when a timer call is late
-        (a timer at the physics rate would silently lose the late periods). A backlog beyond
-        `MAX_CATCH_UP` state periods is skipped, counted as an overrun, rather than let the node fall
-        ever further behind."""
+        """Realtime: runs at the state rate; every state tick due by the clock since integration began
+        is integrated (`substeps` RK4 steps with the held command) and published, stamped with its grid
+        time origin + k / state_rate. A late timer call thus catches up instead of losing periods, so
+        the stream keeps its declared rate and simulated time keeps up with the clock. A backlog beyond
+        `MAX_CATCH_UP` ticks is skipped, counted as an overrun, rather than let the node fall ever
+        further behind."""
         if self.crashed or self.done:
             return
         now = self.get_clock().now().nanoseconds
@@ -244,23 +246,19 @@ class PlantSimulatorNode(Node):
             self._publish_state(now)
             return
         started = self.monitor.begin()
-        if self._origin_ns is None:
-            self._origin_ns = now - self.plant.tick * self._physics_period_ns
-        due = (now - self._origin_ns) // self._physics_period_ns - self.plant.tick
-        limit = MAX_CATCH_UP * self.substeps
-        if due > limit:
-            self.overruns += 1
-            self._origin_ns += (due - limit) * self._physics_period_ns
-            due = limit
-        if due > 0 and not self._integrate(int(due)):
-            self._publish_state(now)
-            self._finish()
-            return
-        self.control_tick = self.plant.tick // self.substeps
-        self._publish_state(now)
+        if not self.schedule.started:
+            self.schedule.start(now - self.control_tick * self.state_period_ns, self.control_tick + 1)
+        for tick in self.schedule.due(now):
+            if not self._integrate(self.substeps):
+                self._publish_state(self.schedule.stamp_ns(tick))
+                self._finish()
+                return
+            self.control_tick = tick
+            self._publish_state(self.schedule.stamp_ns(tick))
+            if self.end_tick is not None and self.control_tick >= self.end_tick:
+                self._finish()
+                break
         self.monitor.end(started)
-        if self.end_tick is not None and self.control_tick >= self.end_tick:
-            self._finish()
 
     # ----- diagnostics -----
 
@@ -278,7 +276,7 @@ class PlantSimulatorNode(Node):
         if self.lockstep:
             values['retransmitted ticks (lockstep)'] = self.retransmits
         else:
-            values['overruns (backlog skipped)'] = self.overruns
+            values['overruns (backlog skipped)'] = self.schedule.overruns
         if self.crashed:
             return ERROR, f'crashed at t = {self.crash_time:.4f} s: integration stopped', values
         if self.done:
