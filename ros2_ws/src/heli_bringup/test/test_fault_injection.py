@@ -749,8 +749,8 @@ FLOOD_S = 5.0
 # 500 Hz one crashed the helicopter.
 FLOOD_RATE_TOLERANCE = 0.05
 FLOOD_BOUND_DEG = (1.0, 1.0, 2.0)    # max |e1| during the flood; measured 0.08-0.12 / 0.13-0.15 / 0.17-0.27 deg
-# refused / sent, at least (measured at 500 Hz: 0.988-1.000; the rest was overwritten in the controller's
-# 10-deep queue, which keeps it from working through stale data). Every one it took was refused.
+# refused / sent, at least (measured at 500 Hz with the subscription's former depth of 10: 0.95-1.000,
+# the rest overwritten in the queue; it keeps 50 now). Every one it took was refused.
 FLOOD_COUNTED = 0.95
 FLOOD_TICK = 10 ** 9            # the tick the flood's measurements carry
 
@@ -845,9 +845,8 @@ def test_flood_of_bad_messages_is_refused_and_the_loop_holds(make_stack):
     assert all(c.mode == ServoCommand.MODE_ACTIVE for c in commands), 'failsafe during the flood'
     assert all(c.measurement_tick != FLOOD_TICK for c in commands), 'a command computed from a flood message'
     assert sent_rate >= 0.9 * FLOOD_RATE, f'the flood reached only {sent_rate:.0f} Hz'
-    # Reliable, but the controller's subscription keeps 10 samples (so that it never works through stale
-    # data): a burst it takes late overwrites some (measured: 0-112 of 5000). Every one it got was
-    # refused; none was used.
+    # Reliable, but the controller's subscription is KEEP_LAST: a burst it takes very late could overwrite
+    # some. Every one it got was refused; none was used.
     assert FLOOD_COUNTED * flooder.sent_nan <= refused_nan <= flooder.sent_nan, \
         f'{refused_nan} of {flooder.sent_nan} NaN measurements refused'
     assert FLOOD_COUNTED * flooder.sent_old <= refused_old <= flooder.sent_old, \

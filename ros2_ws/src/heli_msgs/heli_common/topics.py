@@ -2,12 +2,15 @@
 
 QoS choices, one per stream:
 - state, reference, servo command, controller state: RELIABLE, VOLATILE, KEEP_LAST; publishers keep 100
-  samples (PUBLISH_QOS), subscribers 10 (STREAM_QOS). Reliable because the lockstep mode must not lose a
+  samples (PUBLISH_QOS), subscribers 50 (STREAM_QOS). Reliable because the lockstep mode must not lose a
   sample (a lost one stalls the loop until the retransmit) and the regression replay compares every
   command. A reliable writer can resend only what its history still holds: 100 samples (200 ms at
-  500 Hz) let a recorder in another process, on a loaded machine, catch up without losing any; the
-  controller's own queues stay at 10, so it never works through stale data; volatile because a late
-  joiner wants the current sample, not history.
+  500 Hz) let a recorder in another process, on a loaded machine, catch up without losing any. A
+  subscriber's 50 (100 ms at 500 Hz) hold the burst of a realtime publisher catching up after a stall
+  (up to 25 grid ticks, heli_common.schedule) on top of ordinary traffic: the controller steps on every
+  measurement in order (a late one is still the right next sample for its integrators; one overwritten
+  in a short queue would be a lost step). Volatile because a late joiner wants the current sample, not
+  history.
 - /clock: RELIABLE, KEEP_LAST 10 from the plant; rclpy's time source subscribes BEST_EFFORT depth 1,
   which is compatible, and lockstep peers that act on every tick subscribe RELIABLE.
 """
@@ -22,7 +25,7 @@ CONTROLLER_STATE = 'rise_state'      # heli_msgs/RiseControllerState, controller
 CLOCK = '/clock'                     # rosgraph_msgs/Clock, plant -> everyone in lockstep
 RESET_SERVICE = '~/reset'            # std_srvs/Trigger on the controller: restart t0
 
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
