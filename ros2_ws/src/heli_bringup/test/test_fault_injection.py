@@ -681,9 +681,13 @@ LOSS_WINDOW_S = 4.0
 # RMS |e1| (the controller's, from the measured state) over the window, lossy / lossless, per axis.
 # Measured (12 runs): 0.98-1.42 roll, 0.98-1.72 pitch, 0.93-1.42 yaw with the CPUs to ourselves (up to
 # 1.76 / 1.62 / 2.44 on a machine another test session starved); lossless RMS 0.022-0.026 / 0.034-0.039 /
-# 0.046-0.061 deg. A tick that finds no new measurement holds the
-# previous command, so a lost measurement costs a tick of staleness.
+# 0.046-0.061 deg. A lost measurement is a lost step: the plant holds the previous command a tick longer.
 LOSS_MAX_FACTOR = 3.0
+# A run whose controller failed safe is flown again, up to this many times: with 30 % loss the longest
+# gap in the measured stream is a few ticks (10 ms) against the 0.25 s input_timeout, so a failsafe
+# there is a scheduling stall of the VM (0.3-0.45 s seen, see the module docstring), not the loss; one
+# the loss caused would recur on every attempt (the drop sequence is seeded) and fail the test.
+LOSS_STALL_RETRIES = 2
 
 
 def _loss_run(make_stack, drop_fraction, label):
@@ -713,12 +717,22 @@ def _loss_run(make_stack, drop_fraction, label):
             'dropped': int(noise['dropped on purpose (drop_fraction)']), 'forwarded_total': int(noise['forwarded (total)'])}
 
 
+def _loss_run_without_stall(make_stack, drop_fraction, label):
+    for attempt in range(LOSS_STALL_RETRIES + 1):
+        run = _loss_run(make_stack, drop_fraction, f'{label}_{attempt}' if attempt else label)
+        if run['neutral'] == 0 or run['crashed']:
+            return run
+        print(f"note: {label}: a failsafe while flying ({run['neutral']} neutral commands), attempt "
+              f"{attempt + 1}: a scheduling stall? flown again")
+    return run
+
+
 def test_measurement_loss_degrades_tracking_boundedly(make_stack):
     """drop_fraction 0.3 on the measured state (the noise node's fault option), the paper's scenario in
     real time: no crash, no failsafe, and RMS |e1| (the controller's, from the measured state) after the
     start-up transient at most LOSS_MAX_FACTOR times that of the same run without loss."""
-    base = _loss_run(make_stack, 0.0, 'no_loss')
-    lossy = _loss_run(make_stack, LOSS_FRACTION, 'loss')
+    base = _loss_run_without_stall(make_stack, 0.0, 'no_loss')
+    lossy = _loss_run_without_stall(make_stack, LOSS_FRACTION, 'loss')
     factor = lossy['rms'] / base['rms']
     frac = lossy['dropped'] / (lossy['dropped'] + lossy['forwarded_total'])
     print(f'message loss {LOSS_FRACTION:g}: RMS |e1| deg {_fmt(base["rms"])} -> {_fmt(lossy["rms"])} '
@@ -727,7 +741,7 @@ def test_measurement_loss_degrades_tracking_boundedly(make_stack):
           f'{lossy["rise_rate"]:.0f} Hz, true_state {base["true_rate"]:.0f} / {lossy["true_rate"]:.0f} Hz')
     assert not base['crashed'] and not lossy['crashed']
     assert base['neutral'] == 0 and lossy['neutral'] == 0, \
-        f"a failsafe while flying ({base['neutral']} / {lossy['neutral']} neutral commands): a scheduling stall?"
+        f"a failsafe while flying ({base['neutral']} / {lossy['neutral']} neutral commands), {LOSS_STALL_RETRIES + 1} times"
     assert abs(lossy['forwarded'] - (1 - LOSS_FRACTION)) < 0.05
     assert abs(frac - LOSS_FRACTION) < 0.03, f'the noise node dropped {frac:.3f}'
     assert np.all(factor <= LOSS_MAX_FACTOR), f'tracking degraded by {_fmt(factor)} > {LOSS_MAX_FACTOR}'

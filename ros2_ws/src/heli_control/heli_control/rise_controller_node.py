@@ -102,6 +102,8 @@ class RiseControllerNode(LifecycleNode):
         self._references = OrderedDict()    # lockstep: stamp -> reference, the few newest
         self._answered = None               # lockstep: (tick key, command) of the newest tick
         self._activated_ns = None
+        self._watchdog_ns = None            # realtime: the watchdog's previous call
+        self.own_stalls = 0                 # realtime: watchdog calls after a stall of this process
         self.refused_inputs = {kind: 0 for kind in REFUSAL_KINDS}
         self._warnings = ThrottledWarnings(self.get_logger())
         self.ticks = 0
@@ -307,16 +309,28 @@ class RiseControllerNode(LifecycleNode):
 
     def _on_timer(self):
         """Realtime watchdog, at `rate`: with no accepted measurement or reference for input_timeout,
-        neutral servos every tick until a fresh measurement (with a fresh reference) recovers."""
+        neutral servos every tick until a fresh measurement (with a fresh reference) recovers.
+
+        A call that comes long after the previous one means this process did not run meanwhile (the
+        machine stalled it): the inputs that arrived during the stall are still queued behind this
+        call, so their age says nothing yet. The check waits one tick for them."""
         if not self.active:
             return
         now = self.get_clock().now().nanoseconds
-        fresh = self._fresh(self.measurement_received_ns, now) and self._fresh(self.reference_received_ns, now)
-        if not fresh and not self.failsafe and now - self._activated_ns > self.params['input_timeout'] * timeutil.NS_PER_S:
+        timeout_ns = self.params['input_timeout'] * timeutil.NS_PER_S
+        previous, self._watchdog_ns = self._watchdog_ns, now
+        if previous is not None and now - previous > max(5 * self.period_ns, timeout_ns / 2) and not self.failsafe:
+            self.own_stalls += 1
+            return
+        ages = {name: None if received is None else now - received for name, received in
+                (('measurement', self.measurement_received_ns), ('reference', self.reference_received_ns))}
+        stale = {name: age for name, age in ages.items() if age is None or age > timeout_ns}
+        if stale and not self.failsafe and now - self._activated_ns > timeout_ns:
             self.failsafe = True
             self.get_logger().error(
-                f"failsafe: no accepted measurement/reference for {self.params['input_timeout']:g} s; "
-                f'commanding neutral servos')
+                'failsafe: ' + ', '.join(f'no accepted {name}' + ('' if age is None else f' for {age * 1e-9:.3f} s')
+                                         for name, age in stale.items()) +
+                f" (input_timeout {self.params['input_timeout']:g} s); commanding neutral servos")
         if self.failsafe:
             started = self.monitor.begin()
             self._publish_neutral(now)
@@ -381,6 +395,7 @@ class RiseControllerNode(LifecycleNode):
         if not self.lockstep:
             values['missed ticks, no new measurement (total)'] = self.missed_ticks
             values['decimated measurements (total)'] = self.decimated
+            values['own stalls (watchdog checks deferred)'] = self.own_stalls
         values['lifecycle'] = 'active' if self.active else ('inactive' if self.controller else 'unconfigured')
         if self.failsafe:
             return ERROR, 'failsafe: inputs stale, neutral servos', values

@@ -30,10 +30,6 @@ from heli_sim.disturbance import Disturbance
 from heli_sim.model import load_model
 from heli_sim.plant import Plant
 
-# Realtime: the largest backlog, in state periods, that one timer call catches up on (50 ms at 500 Hz:
-# longer than the stalls a busy 2-core machine gives a process, short enough that a real stall is not
-# replayed as a burst).
-MAX_CATCH_UP = 25
 
 PARAMETERS = [
     ParameterSpec('timing_mode', 'lockstep', 'lockstep: the plant owns /clock and waits for each command; '
@@ -55,6 +51,10 @@ PARAMETERS = [
                   0.0, 1.0e7, read_only=True),
     ParameterSpec('attitude_limit', math.radians(80.0), '|phi|, |theta| or |psi| beyond this (rad), or a '
                   'non-finite state, is a crash: the plant stops integrating', 0.01, 1.56),
+    ParameterSpec('realtime_max_backlog', 0.02, 'realtime: the longest lag, s, that one timer call catches '
+                  'up on, integrating and publishing every state tick due (the loop runs open-loop on the '
+                  'held command meanwhile, so keep it short for an unstable airframe); a longer stall is '
+                  'skipped: simulated time pauses by it, counted as an overrun', 0.0, 10.0, read_only=True),
     ParameterSpec('lockstep_retransmit_period', 0.2, 'lockstep: wall seconds without an answer before '
                   'tick k is published again', 0.001, 60.0),
     ParameterSpec('frame_id', 'world', 'frame_id of the published states', read_only=True),
@@ -113,7 +113,8 @@ class PlantSimulatorNode(Node):
             self.create_timer(p['lockstep_retransmit_period'], self._retransmit,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
-            self.schedule = TickSchedule(self.state_period_ns, MAX_CATCH_UP)
+            backlog = max(1, int(p['realtime_max_backlog'] * p['state_rate'] + 1e-9))
+            self.schedule = TickSchedule(self.state_period_ns, backlog)
             self.create_timer(1.0 / p['state_rate'], self._physics_tick)
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         self.get_logger().info(
@@ -234,8 +235,8 @@ class PlantSimulatorNode(Node):
         is integrated (`substeps` RK4 steps with the held command) and published, stamped with its grid
         time origin + k / state_rate. A late timer call thus catches up instead of losing periods, so
         the stream keeps its declared rate and simulated time keeps up with the clock. A backlog beyond
-        `MAX_CATCH_UP` ticks is skipped, counted as an overrun, rather than let the node fall ever
-        further behind."""
+        `realtime_max_backlog` is skipped, counted as an overrun, rather than integrated open-loop or let
+        the node fall ever further behind."""
         if self.crashed or self.done:
             return
         now = self.get_clock().now().nanoseconds
