@@ -11,7 +11,8 @@ messages and records what comes out, and reads the node's counters both directly
 - Controller, realtime: a duplicate stamp is dropped and counted; no command ever carries a refused
   measurement.
 - Failsafe (realtime): no measurement for `input_timeout` -> MODE_NEUTRAL commands carrying
-  `neutral_command` from the first tick past the timeout (FAILSAFE_JITTER_S allowed for scheduling),
+  `neutral_command` from the first watchdog check past the timeout (the watchdog runs every
+  input_timeout / 10; FAILSAFE_JITTER_S allowed for scheduling), then one per tick,
   ERROR diagnostics; fresh data -> MODE_ACTIVE again through a reset: rise_state tick 0 with t0 the
   recovery tick, integrators zero.
 - Lifecycle: autostart false -> nothing until configure + activate; invalid gains fail configure (the
@@ -304,10 +305,10 @@ def test_failsafe_on_stale_measurement_and_recovery(bench):
     assert bench.spin_until(lambda: first_neutral() is not None, timeout + 1.0), 'no failsafe'
     latency = (timeutil.from_msg(first_neutral().header.stamp) - last_measurement_ns) * 1e-9
     print(f'failsafe: first neutral command {latency * 1e3:.1f} ms after the last measurement '
-          f'(input_timeout {timeout * 1e3:g} ms, tick 2 ms)')
+          f'(input_timeout {timeout * 1e3:g} ms, watchdog every {ctl.watchdog_period_s * 1e3:g} ms)')
     assert latency > timeout, f'failsafe after {latency:.4f} s, before the input timeout {timeout} s'
-    assert latency <= timeout + TICK_NS * 1e-9 + FAILSAFE_JITTER_S, \
-        f'failsafe after {latency:.4f} s: later than input_timeout {timeout} s + one tick (+ jitter allowance)'
+    assert latency <= timeout + ctl.watchdog_period_s + FAILSAFE_JITTER_S, \
+        f'failsafe after {latency:.4f} s: later than input_timeout {timeout} s + one watchdog period (+ jitter allowance)'
 
     # Failsafe: neutral commands every tick, ERROR on /diagnostics within its 1 s period.
     n_diag = len(bench.statuses('rise_controller'))

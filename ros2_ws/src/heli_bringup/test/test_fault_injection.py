@@ -90,9 +90,12 @@ NS = timeutil.NS_PER_S
 CONTROL_RATE = 500.0
 TICK_S = 1.0 / CONTROL_RATE
 KILL_INPUT_TIMEOUT_S = 0.05     # the controller's failsafe timeout in the noise-kill test (module docstring)
+# The controller's watchdog checks its inputs every input_timeout / 10, a tick at least.
+KILL_WATCHDOG_S = max(TICK_S, KILL_INPUT_TIMEOUT_S / 10)
 STARTUP_TIMEOUT_S = 40.0        # launch -> loop running and recorder subscribed (a busy machine: 5-10 s)
 WARM_UP_S = 3.0                 # loop running -> fault
-# Failsafe latency: first NEUTRAL command after the newest measurement, at most input_timeout + one tick;
+# Failsafe latency: first NEUTRAL command after the newest measurement, at most input_timeout + one
+# watchdog period (KILL_WATCHDOG_S);
 # FAILSAFE_JITTER_S more for the timer of a process sharing 2 cores with five others (measured: up to
 # 10 ms past timeout + tick).
 FAILSAFE_JITTER_S = 0.03
@@ -571,7 +574,7 @@ def test_noise_node_killed_failsafe_then_recovery(make_stack):
           f's after recovery {_fmt(after)}; within {RECOVERY_BOUND_DEG} deg {settle:.2f} s after recovery')
 
     assert latency > KILL_INPUT_TIMEOUT_S, f'failsafe {latency:.4f} s after the newest measurement: before the timeout'
-    assert latency <= KILL_INPUT_TIMEOUT_S + TICK_S + FAILSAFE_JITTER_S, \
+    assert latency <= KILL_INPUT_TIMEOUT_S + KILL_WATCHDOG_S + FAILSAFE_JITTER_S, \
         f'failsafe {latency:.4f} s after the newest measurement: input_timeout {KILL_INPUT_TIMEOUT_S} s + one tick exceeded'
     assert errors and all(r.level == DiagnosticStatus.ERROR and 'failsafe' in r.message for r in errors), \
         [(r.level, r.message) for r in errors]

@@ -15,8 +15,10 @@ command leaves as soon as the measurement is in. lockstep: the command for plant
 soon as the measurement of tick k and the reference stamped with the same time are in. realtime: each
 new measurement is answered with the newest reference (held between its arrivals); a measurement
 stream faster than `rate` is decimated onto a grid of `rate`, and a missing measurement is a missing
-step (counted), not a held one: the plant holds the servos between commands anyway. A wall-clock timer
-at `rate` is the watchdog that runs the failsafe.
+step (counted), not a held one: the plant holds the servos between commands anyway. A wall-clock
+watchdog timer, every input_timeout / 10 (a tick at least), runs the failsafe; a second timer at `rate`
+runs only in the failsafe, for the neutral commands (an idle rclpy timer at 500 Hz costs about 8 % of a
+core here, which a 2-core machine running the whole stack cannot spare).
 
 Gains K, beta, alpha and the sign matrix D are parameters; a change is validated as a whole (refused
 with the reason otherwise) and takes effect together at the next tick. `~/reset` (std_srvs/Trigger)
@@ -25,8 +27,8 @@ restarts t0 at the next tick.
 Bad input is never turned into a command: a measurement or reference with a non-finite field, an
 out-of-order or (in realtime) duplicate stamp, or a reference that jumps further than any C^3 reference
 can between two samples (`reference_jump_limit`) is dropped and counted. Failsafe (realtime): with no
-accepted measurement or reference for `input_timeout` seconds the controller commands neutral servos
-(mode NEUTRAL) every tick and reports ERROR; when both inputs are fresh again it recovers with a reset:
+accepted measurement or reference for `input_timeout` seconds (detected within a watchdog period, a
+tenth of it) the controller commands neutral servos (mode NEUTRAL) every tick and reports ERROR; when both inputs are fresh again it recovers with a reset:
 integrators cleared and t0 restarted at the first tick of recovery, as after `~/reset`.
 """
 
@@ -122,8 +124,10 @@ class RiseControllerNode(LifecycleNode):
         self.create_subscription(AttitudeReference, REFERENCE, self._on_reference, STREAM_QOS)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
+        self._watchdog = self._neutral_timer = None
         if not self.lockstep:
-            self.create_timer(1.0 / self.rate, self._on_timer)
+            self._start_watchdog(self.params['input_timeout'])
+            self._neutral_timer = self.create_timer(1.0 / self.rate, self._on_neutral_tick, autostart=False)
         if self.params['autostart']:
             self.trigger_configure()
             if self.controller is None:
@@ -158,6 +162,7 @@ class RiseControllerNode(LifecycleNode):
 
     def on_deactivate(self, state):
         self.active = False
+        self._end_failsafe()
         self._publish_neutral()
         self.get_logger().info('inactive: neutral servo command sent once; no further commands')
         return TransitionCallbackReturn.SUCCESS
@@ -169,6 +174,7 @@ class RiseControllerNode(LifecycleNode):
     def on_shutdown(self, state):
         if self.active:
             self.active = False
+            self._end_failsafe()
             self._publish_neutral()
         return TransitionCallbackReturn.SUCCESS
 
@@ -176,14 +182,15 @@ class RiseControllerNode(LifecycleNode):
 
     def _on_parameter_change(self, changes):
         gains = {name: list(changes[name]) for name in GAIN_PARAMETERS if name in changes}
-        if not gains or self.controller is None:
-            return None   # unconfigured: configure will read (and check) them
-        base = self._pending_gains or self.controller.gains
-        try:
-            self._pending_gains = base.replace(**gains)
-        except GainError as exc:
-            return str(exc)
-        self.get_logger().info(f'gains accepted, in effect from the next tick: {self._pending_gains.describe()}')
+        if gains and self.controller is not None:   # unconfigured: configure will read (and check) them
+            base = self._pending_gains or self.controller.gains
+            try:
+                self._pending_gains = base.replace(**gains)
+            except GainError as exc:
+                return str(exc)
+            self.get_logger().info(f'gains accepted, in effect from the next tick: {self._pending_gains.describe()}')
+        if 'input_timeout' in changes and self._watchdog is not None:
+            self._start_watchdog(changes['input_timeout'])
         return None
 
     def _on_reset(self, request, response):
@@ -288,7 +295,7 @@ class RiseControllerNode(LifecycleNode):
         if not self._fresh(self.reference_received_ns, now):
             return      # the watchdog engages (or holds) the failsafe
         if self.failsafe:
-            self.failsafe = False
+            self._end_failsafe()
             self._pending_reset = True
             self._next_due_ns = self._stepped_ns = None
             self.get_logger().warn('recovered from failsafe: fresh inputs; integrators reset, t0 restarts now')
@@ -307,34 +314,54 @@ class RiseControllerNode(LifecycleNode):
         self._stepped_ns = ns
         self._compute(now, self.measurement, self.reference)
 
-    def _on_timer(self):
-        """Realtime watchdog, at `rate`: with no accepted measurement or reference for input_timeout,
-        neutral servos every tick until a fresh measurement (with a fresh reference) recovers.
+    def _start_watchdog(self, input_timeout):
+        """(Re)create the watchdog timer for this input_timeout: a tenth of it, one control tick at least."""
+        if self._watchdog is not None:
+            self.destroy_timer(self._watchdog)
+        self.watchdog_period_s = max(1.0 / self.rate, input_timeout / 10.0)
+        self._watchdog_ns = None
+        self._watchdog = self.create_timer(self.watchdog_period_s, self._on_watchdog)
+
+    def _on_watchdog(self):
+        """Realtime: with no accepted measurement or reference for input_timeout, the failsafe: neutral
+        servos every tick (the neutral timer) until a fresh measurement, with a fresh reference, recovers.
 
         A call that comes long after the previous one means this process did not run meanwhile (the
         machine stalled it): the inputs that arrived during the stall are still queued behind this
-        call, so their age says nothing yet. The check waits one tick for them."""
-        if not self.active:
+        call, so their age says nothing yet. The check waits one period for them."""
+        if not self.active or self.failsafe:
             return
         now = self.get_clock().now().nanoseconds
         timeout_ns = self.params['input_timeout'] * timeutil.NS_PER_S
         previous, self._watchdog_ns = self._watchdog_ns, now
-        if previous is not None and now - previous > max(5 * self.period_ns, timeout_ns / 2) and not self.failsafe:
+        if previous is not None and now - previous > max(3 * self.watchdog_period_s * timeutil.NS_PER_S, timeout_ns / 2):
             self.own_stalls += 1
             return
         ages = {name: None if received is None else now - received for name, received in
                 (('measurement', self.measurement_received_ns), ('reference', self.reference_received_ns))}
         stale = {name: age for name, age in ages.items() if age is None or age > timeout_ns}
-        if stale and not self.failsafe and now - self._activated_ns > timeout_ns:
-            self.failsafe = True
-            self.get_logger().error(
-                'failsafe: ' + ', '.join(f'no accepted {name}' + ('' if age is None else f' for {age * 1e-9:.3f} s')
-                                         for name, age in stale.items()) +
-                f" (input_timeout {self.params['input_timeout']:g} s); commanding neutral servos")
-        if self.failsafe:
-            started = self.monitor.begin()
-            self._publish_neutral(now)
-            self.monitor.end(started)
+        if not stale or now - self._activated_ns <= timeout_ns:
+            return
+        self.failsafe = True
+        self.get_logger().error(
+            'failsafe: ' + ', '.join(f'no accepted {name}' + ('' if age is None else f' for {age * 1e-9:.3f} s')
+                                     for name, age in stale.items()) +
+            f" (input_timeout {self.params['input_timeout']:g} s); commanding neutral servos")
+        self._on_neutral_tick()
+        self._neutral_timer.reset()
+
+    def _on_neutral_tick(self):
+        if not (self.active and self.failsafe):
+            self._neutral_timer.cancel()
+            return
+        started = self.monitor.begin()
+        self._publish_neutral()
+        self.monitor.end(started)
+
+    def _end_failsafe(self):
+        self.failsafe = False
+        if self._neutral_timer is not None:
+            self._neutral_timer.cancel()
 
     def _publish_neutral(self, stamp_ns=None):
         command = ServoCommand()
