@@ -11,8 +11,8 @@ messages and records what comes out, and reads the node's counters both directly
 - Controller, realtime: a duplicate stamp is dropped and counted; no command ever carries a refused
   measurement.
 - Failsafe (realtime): no measurement for `input_timeout` -> MODE_NEUTRAL commands carrying
-  `neutral_command` from the first watchdog check past the timeout (the watchdog runs every
-  input_timeout / 10; FAILSAFE_JITTER_S allowed for scheduling), then one per tick,
+  `neutral_command` from the first watchdog check (every tick) past the timeout (FAILSAFE_JITTER_S
+  allowed for scheduling), then one per tick,
   ERROR diagnostics; fresh data -> MODE_ACTIVE again through a reset: rise_state tick 0 with t0 the
   recovery tick, integrators zero.
 - Lifecycle: autostart false -> nothing until configure + activate; invalid gains fail configure (the

@@ -90,8 +90,7 @@ NS = timeutil.NS_PER_S
 CONTROL_RATE = 500.0
 TICK_S = 1.0 / CONTROL_RATE
 KILL_INPUT_TIMEOUT_S = 0.05     # the controller's failsafe timeout in the noise-kill test (module docstring)
-# The controller's watchdog checks its inputs every input_timeout / 10, a tick at least.
-KILL_WATCHDOG_S = max(TICK_S, KILL_INPUT_TIMEOUT_S / 10)
+KILL_WATCHDOG_S = TICK_S         # the controller's watchdog checks its inputs every tick
 STARTUP_TIMEOUT_S = 40.0        # launch -> loop running and recorder subscribed (a busy machine: 5-10 s)
 WARM_UP_S = 3.0                 # loop running -> fault
 # Failsafe latency: first NEUTRAL command after the newest measurement, at most input_timeout + one
@@ -509,12 +508,13 @@ def _fmt(v):
 
 def assert_not_starved(messages, start_ns, end_ns, what='servo_command'):
     """The stream `what` (servo_command: one per measurement the controller stepped on; true_state: one
-    per plant tick) ran at 90 % of the control rate at least over [start, end): the tests' bounds hold
+    per plant tick) ran at 80 % of the control rate at least over [start, end): the tests' bounds hold
     for a machine that runs the stack; one whose 2 cores other jobs take cannot (the stack then falls
-    behind and degrades, which is not the fault under test)."""
+    behind and degrades, which is not the fault under test). Measured: 480-500 Hz of servo_command with
+    the machine to ourselves (a controller behind the stream skips to the newest measurement)."""
     n = sum(1 for c in messages if start_ns <= c.stamp < end_ns)
     rate = n / ((end_ns - start_ns) / NS)
-    assert rate >= 0.9 * CONTROL_RATE, (f'starved: {what} at {rate:.0f} Hz, not {CONTROL_RATE:g}; other '
+    assert rate >= 0.8 * CONTROL_RATE, (f'starved: {what} at {rate:.0f} Hz, not {CONTROL_RATE:g}; other '
                                         f'jobs on the cores, or the VM host taking them? (load average '
                                         f'{os.getloadavg()[0]:.1f})')
 
@@ -654,8 +654,14 @@ def test_controller_killed_plant_holds_its_command(make_stack):
         # last sample).
         assert sum(s.status == AttitudeState.STATUS_CRASHED for s in probe.true_states) == 1
         assert probe.true_states[-1].status == AttitudeState.STATUS_CRASHED, 'true states after the crash'
-        tail = probe.commands[-int(CONTROL_RATE * 0.5):]
-        assert tail and all(c.mode == ServoCommand.MODE_NEUTRAL and list(c.delta) == trim for c in tail)
+        n_tail = int(CONTROL_RATE * 0.5)
+
+        def settled():
+            tail = probe.commands[-n_tail:]
+            return len(tail) == n_tail and all(c.mode == ServoCommand.MODE_NEUTRAL and list(c.delta) == trim
+                                               for c in tail)
+        assert probe.spin_until(settled, 3.0), 'the restarted controller did not settle in the failsafe: ' + \
+            ', '.join(f'{c.mode}/{c.measurement_tick}' for c in probe.commands[-n_tail:][:20])
         assert probe.spin_until(lambda: any(r.level == DiagnosticStatus.ERROR for r in
                                             probe.diagnostics('rise_controller', since=back.stamp)), 2.0)
         report = next(r for r in probe.diagnostics('rise_controller', since=back.stamp)

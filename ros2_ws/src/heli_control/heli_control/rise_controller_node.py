@@ -15,10 +15,12 @@ command leaves as soon as the measurement is in. lockstep: the command for plant
 soon as the measurement of tick k and the reference stamped with the same time are in. realtime: each
 new measurement is answered with the newest reference (held between its arrivals); a measurement
 stream faster than `rate` is decimated onto a grid of `rate`, and a missing measurement is a missing
-step (counted), not a held one: the plant holds the servos between commands anyway. A wall-clock
-watchdog timer, every input_timeout / 10 (a tick at least), runs the failsafe; a second timer at `rate`
-runs only in the failsafe, for the neutral commands (an idle rclpy timer at 500 Hz costs about 8 % of a
-core here, which a 2-core machine running the whole stack cannot spare).
+step (counted), not a held one: the plant holds the servos between commands anyway. Behind the stream
+(a measurement older than `max_measurement_lag` when taken: the machine stalled a process) the
+controller skips to the newest queued measurement instead of working through the backlog. A wall-clock
+watchdog timer at `rate` runs the failsafe. (One timer, always running: a second, started and
+cancelled around the failsafe to save the idle timer's CPU, left the EventsExecutor of these wheels
+firing no timer of the node for about a second now and then.)
 
 Gains K, beta, alpha and the sign matrix D are parameters; a change is validated as a whole (refused
 with the reason otherwise) and takes effect together at the next tick. `~/reset` (std_srvs/Trigger)
@@ -27,8 +29,8 @@ restarts t0 at the next tick.
 Bad input is never turned into a command: a measurement or reference with a non-finite field, an
 out-of-order or (in realtime) duplicate stamp, or a reference that jumps further than any C^3 reference
 can between two samples (`reference_jump_limit`) is dropped and counted. Failsafe (realtime): with no
-accepted measurement or reference for `input_timeout` seconds (detected within a watchdog period, a
-tenth of it) the controller commands neutral servos (mode NEUTRAL) every tick and reports ERROR; when both inputs are fresh again it recovers with a reset:
+accepted measurement or reference for `input_timeout` seconds (detected at the next watchdog tick)
+the controller commands neutral servos (mode NEUTRAL) every tick and reports ERROR; when both inputs are fresh again it recovers with a reset:
 integrators cleared and t0 restarted at the first tick of recovery, as after `~/reset`.
 """
 
@@ -66,6 +68,10 @@ PARAMETERS = [
                   '(condition (44) of the paper)', 0.5, 1.0e6, length=3),
     ParameterSpec('d', [1.0, -1.0, -1.0], 'D: diagonal of the SDU sign matrix of the input gain g, '
                   'each +1 or -1 (default: diag(1, -1, -1), MODEL.md)', -1.0, 1.0, length=3),
+    ParameterSpec('max_measurement_lag', 0.02, 'realtime: a measurement whose stamp is older than this (s) '
+                  'when the controller takes it means a backlog (the machine stalled a process): the '
+                  'controller skips to the newest queued measurement rather than step on each in turn '
+                  'and answer the newest late; the skipped ones count as missed ticks', 0.0, 1.0),
     ParameterSpec('input_timeout', 0.25, 'realtime: seconds without an accepted measurement or reference '
                   'before the failsafe (neutral servos, ERROR)', 0.001, 60.0),
     ParameterSpec('reference_jump_limit', 0.02, 'largest accepted difference, rad (and rad/s for the '
@@ -113,6 +119,7 @@ class RiseControllerNode(LifecycleNode):
         self.period_ns = timeutil.period_ns(self.rate)
         self.missed_ticks = 0               # realtime: control periods without a new measurement
         self.decimated = 0                  # realtime: measurements inside a control period, not stepped
+        self.skipped_behind = 0             # realtime: measurements skipped to catch up with the stream
         self._next_due_ns = None            # realtime: measurement stamp from which the next step is due
         self._stepped_ns = None             # realtime: stamp of the newest measurement stepped on
         self.monitor = CycleMonitor(self.rate)
@@ -120,14 +127,14 @@ class RiseControllerNode(LifecycleNode):
 
         self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, PUBLISH_QOS)
         self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, PUBLISH_QOS)
-        self.create_subscription(AttitudeState, MEASURED_STATE, self._on_measurement, STREAM_QOS)
+        self._measurement_sub = self.create_subscription(AttitudeState, MEASURED_STATE, self._on_measurement,
+                                                         STREAM_QOS)
         self.create_subscription(AttitudeReference, REFERENCE, self._on_reference, STREAM_QOS)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
-        self._watchdog = self._neutral_timer = None
+        self.watchdog_period_s = 1.0 / self.rate
         if not self.lockstep:
-            self._start_watchdog(self.params['input_timeout'])
-            self._neutral_timer = self.create_timer(1.0 / self.rate, self._on_neutral_tick, autostart=False)
+            self.create_timer(self.watchdog_period_s, self._on_watchdog)
         if self.params['autostart']:
             self.trigger_configure()
             if self.controller is None:
@@ -162,7 +169,7 @@ class RiseControllerNode(LifecycleNode):
 
     def on_deactivate(self, state):
         self.active = False
-        self._end_failsafe()
+        self.failsafe = False
         self._publish_neutral()
         self.get_logger().info('inactive: neutral servo command sent once; no further commands')
         return TransitionCallbackReturn.SUCCESS
@@ -174,7 +181,7 @@ class RiseControllerNode(LifecycleNode):
     def on_shutdown(self, state):
         if self.active:
             self.active = False
-            self._end_failsafe()
+            self.failsafe = False
             self._publish_neutral()
         return TransitionCallbackReturn.SUCCESS
 
@@ -189,8 +196,6 @@ class RiseControllerNode(LifecycleNode):
             except GainError as exc:
                 return str(exc)
             self.get_logger().info(f'gains accepted, in effect from the next tick: {self._pending_gains.describe()}')
-        if 'input_timeout' in changes and self._watchdog is not None:
-            self._start_watchdog(changes['input_timeout'])
         return None
 
     def _on_reset(self, request, response):
@@ -221,17 +226,33 @@ class RiseControllerNode(LifecycleNode):
         self._warnings.warn(kind, f'{text} ({self.refused_inputs[kind]} {kind} so far)')
         return None
 
-    def _on_measurement(self, msg):
+    def _take_measurement(self, msg):
         ns = self._accept(msg.header.stamp, (msg.eta, msg.eta_dot), self.measurement_ns, 'measurement')
-        if ns is None:
-            return
-        if ns != 'repeat':
+        if ns is not None and ns != 'repeat':
             self.measurement, self.measurement_ns = msg, ns
             self.measurement_received_ns = self.get_clock().now().nanoseconds
+        return ns
+
+    def _on_measurement(self, msg):
+        ns = self._take_measurement(msg)
         if self.lockstep:
-            self._lockstep_try(repeated_measurement=ns == 'repeat')
-        else:
-            self._realtime_step(ns)
+            if ns is not None:
+                self._lockstep_try(repeated_measurement=ns == 'repeat')
+            return
+        if ns is None:
+            return
+        if self.measurement_received_ns - ns > self.params['max_measurement_lag'] * timeutil.NS_PER_S:
+            # Behind the stream: every queued measurement is checked and counted as usual, but only the
+            # newest is stepped on; stepping on each in turn would answer the newest later still (a
+            # step and its two publications cost about ten times a take), and this helicopter does not
+            # forgive a late command. rclpy's executors take one sample per callback, so the queue is
+            # drained here through the subscription's own take.
+            while (taken := self._measurement_sub.handle.take_message(AttitudeState, False)) is not None:
+                newer = self._take_measurement(taken[0])
+                if newer is not None:
+                    ns = newer
+                    self.skipped_behind += 1
+        self._realtime_step(ns)
 
     def _on_reference(self, msg):
         ns = self._accept(msg.header.stamp, (msg.eta_r, msg.eta_r_dot, msg.eta_r_ddot), self.reference_ns,
@@ -295,7 +316,7 @@ class RiseControllerNode(LifecycleNode):
         if not self._fresh(self.reference_received_ns, now):
             return      # the watchdog engages (or holds) the failsafe
         if self.failsafe:
-            self._end_failsafe()
+            self.failsafe = False
             self._pending_reset = True
             self._next_due_ns = self._stepped_ns = None
             self.get_logger().warn('recovered from failsafe: fresh inputs; integrators reset, t0 restarts now')
@@ -314,54 +335,35 @@ class RiseControllerNode(LifecycleNode):
         self._stepped_ns = ns
         self._compute(now, self.measurement, self.reference)
 
-    def _start_watchdog(self, input_timeout):
-        """(Re)create the watchdog timer for this input_timeout: a tenth of it, one control tick at least."""
-        if self._watchdog is not None:
-            self.destroy_timer(self._watchdog)
-        self.watchdog_period_s = max(1.0 / self.rate, input_timeout / 10.0)
-        self._watchdog_ns = None
-        self._watchdog = self.create_timer(self.watchdog_period_s, self._on_watchdog)
-
     def _on_watchdog(self):
-        """Realtime: with no accepted measurement or reference for input_timeout, the failsafe: neutral
-        servos every tick (the neutral timer) until a fresh measurement, with a fresh reference, recovers.
+        """Realtime, at `rate`: with no accepted measurement or reference for input_timeout, the
+        failsafe: neutral servos every tick until a fresh measurement, with a fresh reference, recovers.
 
         A call that comes long after the previous one means this process did not run meanwhile (the
         machine stalled it): the inputs that arrived during the stall are still queued behind this
-        call, so their age says nothing yet. The check waits one period for them."""
-        if not self.active or self.failsafe:
+        call, so their age says nothing yet. The check waits one tick for them."""
+        if not self.active:
             return
         now = self.get_clock().now().nanoseconds
-        timeout_ns = self.params['input_timeout'] * timeutil.NS_PER_S
         previous, self._watchdog_ns = self._watchdog_ns, now
-        if previous is not None and now - previous > max(3 * self.watchdog_period_s * timeutil.NS_PER_S, timeout_ns / 2):
-            self.own_stalls += 1
-            return
-        ages = {name: None if received is None else now - received for name, received in
-                (('measurement', self.measurement_received_ns), ('reference', self.reference_received_ns))}
-        stale = {name: age for name, age in ages.items() if age is None or age > timeout_ns}
-        if not stale or now - self._activated_ns <= timeout_ns:
-            return
-        self.failsafe = True
-        self.get_logger().error(
-            'failsafe: ' + ', '.join(f'no accepted {name}' + ('' if age is None else f' for {age * 1e-9:.3f} s')
-                                     for name, age in stale.items()) +
-            f" (input_timeout {self.params['input_timeout']:g} s); commanding neutral servos")
-        self._on_neutral_tick()
-        self._neutral_timer.reset()
-
-    def _on_neutral_tick(self):
-        if not (self.active and self.failsafe):
-            self._neutral_timer.cancel()
-            return
+        if not self.failsafe:
+            timeout_ns = self.params['input_timeout'] * timeutil.NS_PER_S
+            if previous is not None and now - previous > max(5 * self.period_ns, timeout_ns / 2):
+                self.own_stalls += 1
+                return
+            ages = {name: None if received is None else now - received for name, received in
+                    (('measurement', self.measurement_received_ns), ('reference', self.reference_received_ns))}
+            stale = {name: age for name, age in ages.items() if age is None or age > timeout_ns}
+            if not stale or now - self._activated_ns <= timeout_ns:
+                return
+            self.failsafe = True
+            self.get_logger().error(
+                'failsafe: ' + ', '.join(f'no accepted {name}' + ('' if age is None else f' for {age * 1e-9:.3f} s')
+                                         for name, age in stale.items()) +
+                f" (input_timeout {self.params['input_timeout']:g} s); commanding neutral servos")
         started = self.monitor.begin()
-        self._publish_neutral()
+        self._publish_neutral(now)
         self.monitor.end(started)
-
-    def _end_failsafe(self):
-        self.failsafe = False
-        if self._neutral_timer is not None:
-            self._neutral_timer.cancel()
 
     def _publish_neutral(self, stamp_ns=None):
         command = ServoCommand()
@@ -422,6 +424,7 @@ class RiseControllerNode(LifecycleNode):
         if not self.lockstep:
             values['missed ticks, no new measurement (total)'] = self.missed_ticks
             values['decimated measurements (total)'] = self.decimated
+            values['measurements skipped to catch up (total)'] = self.skipped_behind
             values['own stalls (watchdog checks deferred)'] = self.own_stalls
         values['lifecycle'] = 'active' if self.active else ('inactive' if self.controller else 'unconfigured')
         if self.failsafe:
