@@ -82,12 +82,16 @@ from heli_bringup.launcher import EXECUTABLES, executable_path, launch, write_pa
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
-# Separate processes at 500 Hz on two cores: a run the machine starves (another job on the cores) is
-# run once more before it counts as a failure; a defect fails both runs.
+# Separate processes on two cores: a run the machine starves (another job on the cores) is run once
+# more before it counts as a failure; a defect fails both runs.
 pytestmark = pytest.mark.flaky(reruns=1)
 
 NS = timeutil.NS_PER_S
-CONTROL_RATE = 500.0
+# The fault tests fly the stack at 250 Hz (control and state; physics 1 kHz), half the default: the
+# four nodes, the recorder and the probe at 500 Hz take about 1.5 of the 2 cores, and during a full test
+# run the VM's host took 20-30 % of them (/proc/stat steal, measured); the starved loop then crashed
+# before any fault was injected. The default rate's real-time figures are test_stack_realtime.py's.
+CONTROL_RATE = 250.0
 TICK_S = 1.0 / CONTROL_RATE
 KILL_INPUT_TIMEOUT_S = 0.05     # the controller's failsafe timeout in the noise-kill test (module docstring)
 KILL_WATCHDOG_S = TICK_S         # the controller's watchdog checks its inputs every tick
@@ -99,10 +103,11 @@ WARM_UP_S = 3.0                 # loop running -> fault
 # 10 ms past timeout + tick).
 FAILSAFE_JITTER_S = 0.03
 # Recovery after the noise-node restart: max |eta| (hover: |e1| from the true state) over the second that
-# starts RECOVERY_WITHIN_S after the first tick of the recovered loop. Measured (6 runs, input_timeout
-# 0.05 s, before the controller stepped on arrival: command held on stale ticks): failsafe 1.4-3.4 s (restart to recovered loop), peak 0.4-12 deg
-# roll, 2.8-22 deg yaw; back within RECOVERY_BOUND_DEG 0.1-3.0 s after recovery; 4-5 s after it
-# 0.01-0.26 / 0.006-0.03 / 0.05-0.75 deg (roll / pitch / yaw).
+# starts RECOVERY_WITHIN_S after the first tick of the recovered loop. Measured at 250 Hz (2 runs,
+# input_timeout 0.05 s): failsafe 1.4-2.3 s (restart to recovered loop), peak 6.3-6.6 deg roll, 5.8-9.0
+# deg yaw; back within RECOVERY_BOUND_DEG 1.9-2.0 s after recovery; 4-5 s after it 0.12-0.14 / 0.04 /
+# 0.06-0.17 deg (roll / pitch / yaw). (At 500 Hz with the former timer-driven controller, 6 runs:
+# failsafe 1.4-3.4 s, peak 0.4-12 / 2.8-22 deg, back within 0.1-3.0 s.)
 RECOVERY_WITHIN_S = 4.0
 RECOVERY_BOUND_DEG = (1.0, 1.0, 2.0)
 # Before the fault, a sanity bound (the loop is tracking): 3 s after start the hover transient leaves up to
@@ -113,7 +118,7 @@ PRE_FAULT_BOUND_DEG = (2.0, 2.0, 5.0)
 # is slower (5.5 deg yaw 3-4 s after, measured once). A loose bound: the loop is back.
 RESUME_WITHIN_S = 5.0
 RESUME_BOUND_DEG = (2.0, 2.0, 4.0)
-# The plant publishes at 500 Hz: no pause longer than this while it flies (the faults last 1-3 s; a
+# The plant publishes at CONTROL_RATE: no pause longer than this while it flies (the faults last 1-3 s; a
 # scheduling stall of the plant's own process, 0.34 s measured once, is not one).
 TRUE_STATE_MAX_GAP_S = 0.5
 BAG_EDGE_S = 0.2                # bag vs probe: compared inside their common time span minus this margin
@@ -122,9 +127,10 @@ BAG_EDGE_S = 0.2                # bag vs probe: compared inside their common tim
 def fault_scenario():
     """The paper's scenario in hover (see the module docstring): reference eta = 0, no disturbance, the
     paper's 50 dB noise given as sigma (an SNR against a constant reference would be no noise)."""
-    paper = load_scenario('paper')
+    paper = load_scenario('paper', {'control_rate': CONTROL_RATE})
     sigma_deg = np.degrees(paper.noise.sigma)
     return load_scenario('paper', {
+        'control_rate': CONTROL_RATE,
         'reference': {'shape': 'constant'},
         'disturbance': {'enabled': False},
         'noise': {'sigma_eta_deg': sigma_deg[:3].tolist(), 'sigma_eta_dot_deg': sigma_deg[3:].tolist(),
@@ -510,7 +516,7 @@ def assert_not_starved(messages, start_ns, end_ns, what='servo_command'):
     """The stream `what` (servo_command: one per measurement the controller stepped on; true_state: one
     per plant tick) ran at 80 % of the control rate at least over [start, end): the tests' bounds hold
     for a machine that runs the stack; one whose 2 cores other jobs take cannot (the stack then falls
-    behind and degrades, which is not the fault under test). Measured: 480-500 Hz of servo_command with
+    behind and degrades, which is not the fault under test). Measured at 500 Hz: 480-500 Hz of servo_command with
     the machine to ourselves (a controller behind the stream skips to the newest measurement)."""
     n = sum(1 for c in messages if start_ns <= c.stamp < end_ns)
     rate = n / ((end_ns - start_ns) / NS)
@@ -700,7 +706,8 @@ LOSS_STALL_RETRIES = 2
 
 
 def _loss_run(make_stack, drop_fraction, label):
-    scenario = load_scenario('paper', {'noise.drop_fraction': drop_fraction, 'noise.drop_seed': 3})
+    scenario = load_scenario('paper', {'control_rate': CONTROL_RATE, 'noise.drop_fraction': drop_fraction,
+                                       'noise.drop_seed': 3})
     stack = make_stack(realtime_parameters(scenario), label)
     probe = stack.probe
     stack.wait_running()
@@ -758,22 +765,20 @@ def test_measurement_loss_degrades_tracking_boundedly(make_stack):
 
 # ----- flood of bad messages ---------------------------------------------------------------------------
 
-# Hz on each of the two topics: 1 kHz of bad messages in all, twice the rate of the controller's good
-# inputs. At 1 kHz on each (2 kHz in all) the loop does not hold on this 2-core machine: servo_command
-# fell 5-19 % below its calm rate (472, 424, 406 Hz against 498-500; the controller, the recorder and
-# the probe all take the extra messages) and 6-7 % of the flood overflowed the controller's queue; at
-# 500 Hz on each it fell 0.8-1.6 % and 0-1.2 % overflowed.
-FLOOD_RATE = 500.0
+# Hz on each of the two topics: the control rate, so twice as many bad messages as good inputs reach the
+# controller. (At 500 Hz, before the fault tests moved to 250 Hz: 1 kHz on each topic held servo_command
+# only 5-19 % below its calm rate; 500 Hz on each, 0.8-1.6 %.)
+FLOOD_RATE = CONTROL_RATE
 FLOOD_S = 5.0
 # The loop's rate during the flood: servo_command (one per measurement the controller stepped on) within
-# 5 % of its rate in the 2 s before, and within 10 % of the nominal 500 Hz; rise_state (one per step,
+# 5 % of its rate in the 2 s before, and within 10 % of the nominal CONTROL_RATE; rise_state (one per step,
 # like servo_command) is reported. Before the controller throttled its refusal warnings
 # itself, a 250 Hz flood already starved it (rclpy's throttle_duration_sec costs ~0.5 ms a call) and a
 # 500 Hz one crashed the helicopter.
 FLOOD_RATE_TOLERANCE = 0.05
-FLOOD_BOUND_DEG = (1.0, 1.0, 2.0)    # max |e1| during the flood; measured 0.08-0.12 / 0.13-0.15 / 0.17-0.27 deg
-# refused / sent, at least (measured at 500 Hz with the subscription's former depth of 10: 0.95-1.000,
-# the rest overwritten in the queue; it keeps 50 now). Every one it took was refused.
+FLOOD_BOUND_DEG = (1.0, 1.0, 2.0)    # max |e1| during the flood; measured 0.09-0.10 / 0.13-0.17 / 0.16-0.18 deg (250 Hz)
+# refused / sent, at least (measured: 1.000; with the subscription's former depth of 10, at 500 Hz,
+# 0.95-1.000, the rest overwritten in the queue). Every one it took was refused.
 FLOOD_COUNTED = 0.95
 FLOOD_TICK = 10 ** 9            # the tick the flood's measurements carry
 
@@ -820,7 +825,7 @@ def test_flood_of_bad_messages_is_refused_and_the_loop_holds(make_stack):
     NaN measurements and as many references stamped 10 s back (1 kHz of bad input in all). The controller refuses and counts them
     (its /diagnostics counters rise by what was sent, FLOOD_COUNTED at least), never commands from them,
     never fails safe, and keeps its rate and its tracking."""
-    stack = make_stack(realtime_parameters(load_scenario('paper')))
+    stack = make_stack(realtime_parameters(load_scenario('paper', {'control_rate': CONTROL_RATE})))
     probe = stack.probe
     flooder = Flooder(probe)
     stack.wait_running()
