@@ -222,7 +222,7 @@ def main(argv=None):
     for kind in executors:
         r = rt[kind]
         rows = [('realtime: noise publish -> receipt', r['transport'], False),
-                ("realtime: noise publish -> command (incl. tick wait)", r['to_command'], True),
+                ("realtime: noise publish -> command (step on arrival)", r['to_command'], True),
                 ('lockstep: noise publish -> command', lock_latency[kind], True)]
         for i, (label, s, judged) in enumerate(rows):
             met = ('yes' if s['p99'] < LATENCY_GOAL_US else 'NO') if judged else ''
