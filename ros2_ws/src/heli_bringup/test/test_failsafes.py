@@ -15,6 +15,9 @@ messages and records what comes out, and reads the node's counters both directly
   allowed for scheduling), then one per tick,
   ERROR diagnostics; fresh data -> MODE_ACTIVE again through a reset: rise_state tick 0 with t0 the
   recovery tick, integrators zero.
+- Controller, realtime stepping on arrival: a faster measurement stream is decimated onto the control
+  rate; a backlog older than max_measurement_lag is checked and counted whole, stepped on once, at
+  its newest sample.
 - Lifecycle: autostart false -> nothing until configure + activate; invalid gains fail configure (the
   node stays unconfigured) and fail construction with autostart naming the parameter; deactivate sends
   one neutral command (default: servo centre, zeros) and then nothing.
@@ -382,6 +385,53 @@ def test_stale_measurement_does_not_wind_up_the_command(bench):
     print(f'stale measurement: {len(stale)} active commands before the failsafe; |delta| up to {drift:.3f} '
           f'servo units (fresh: {worst_fresh:.3f})')
     assert drift <= max(0.01, 2 * worst_fresh), f'the command wound up to {drift:.3f} servo units on a stale measurement'
+
+
+# ----- controller: realtime stepping on arrival -----
+
+def test_realtime_controller_decimates_a_faster_measurement_stream(bench):
+    """A 200 Hz measurement stream into a 100 Hz controller: it steps on every second measurement (its
+    integrators assume 1/rate), counting the others as decimated, never stepping twice a period."""
+    ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(
+        timing_mode='realtime', rate=100.0)))
+    bench.wait_matched([(bench.meas_pub, 1), (bench.ref_pub, 1), (ctl.state_pub, 1)])
+    stream = InputStream(bench, period=0.005)
+    assert bench.spin_until(lambda: stream.tick >= 200, 5.0)
+    stream.stop()
+    bench.spin_for(0.05)
+    stepped = {s.tick for s in bench.rise_states}
+    used = [c.measurement_tick for c in bench.commands]
+    print(f'decimation: {len(used)} steps, {ctl.decimated} decimated of {stream.tick} measurements')
+    assert len(stepped) == len(used) > 0
+    assert abs(ctl.decimated - len(used)) <= 0.1 * stream.tick, (ctl.decimated, len(used))
+    # Two steps never come from measurements closer than the control period (less a quarter of slack).
+    stamps = [timeutil.from_msg(c.measurement_stamp) for c in bench.commands]
+    assert min(b - a for a, b in zip(stamps, stamps[1:])) >= 0.0075 * timeutil.NS_PER_S
+
+
+def test_realtime_controller_behind_the_stream_skips_to_the_newest_measurement(bench):
+    """A backlog (20 measurements stamped 100 ms in the past, as a stalled noise node would deliver them
+    at once): the controller checks and counts each one but steps only on the newest, instead of
+    answering it 20 steps late."""
+    ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(timing_mode='realtime')))
+    bench.wait_matched([(bench.meas_pub, 1), (bench.ref_pub, 1), (ctl.command_pub, 1)])
+    now = time.time_ns()
+    bench.ref_pub.publish(reference_msg(now))
+    bench.spin_for(0.05)
+    base = now - 100_000_000
+    for k in range(1, 21):
+        eta = (0.001, math.nan, 0.0) if k == 7 else (0.001, -0.002, 0.003)
+        bench.meas_pub.publish(measurement_msg(base + k * TICK_NS, k, eta=eta))
+    assert bench.spin_until(lambda: any(c.measurement_tick == 20 for c in bench.commands), 2.0), \
+        f'no command for the newest measurement: {[c.measurement_tick for c in bench.commands]}'
+    bench.spin_for(0.05)
+    ticks = [c.measurement_tick for c in bench.commands]
+    print(f'backlog of 20: stepped on {ticks}; skipped {ctl.skipped_behind}; refused {ctl.refused_inputs}')
+    assert ticks[-1] == 20
+    assert len(ticks) <= 3, f'stepped on {ticks}: worked through the backlog'
+    assert ctl.skipped_behind >= 20 - len(ticks) - 1
+    assert ctl.refused_inputs['non_finite'] == 1, 'a drained measurement escaped the checks'
+    assert 7 not in ticks
 
 
 # ----- controller: lifecycle -----
