@@ -50,7 +50,7 @@ tests):
   its inputs beyond input_timeout is a failsafe and a reset the test did not cause; the tests note it and
   carry on where that is not the subject. A machine that cannot run the stack at its rate (another test
   session on the two cores) fails `assert_not_starved` with a message that says so; pytestmark reruns a
-  failed test once.
+  failed test up to twice.
 
 Figures and bounds: the constants below, each with what was measured.
 """
@@ -82,9 +82,9 @@ from heli_bringup.launcher import EXECUTABLES, executable_path, launch, write_pa
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
-# Separate processes on two cores: a run the machine starves (another job on the cores) is run once
-# more before it counts as a failure; a defect fails both runs.
-pytestmark = pytest.mark.flaky(reruns=1)
+# Separate processes on two cores: a run the machine starves (another job on the cores, or the VM host)
+# is run up to twice more, 5 s apart, before it counts as a failure; a defect fails every run.
+pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=5)
 
 NS = timeutil.NS_PER_S
 # The fault tests fly the stack at 250 Hz (control and state; physics 1 kHz), half the default: the

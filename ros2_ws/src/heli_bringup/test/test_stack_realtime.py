@@ -36,9 +36,10 @@ from heli_bringup.launcher import EXECUTABLES, launch, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
-# Separate processes at 500 Hz on two cores: a run the machine starves (another job on the cores) is
-# run once more before it counts as a failure; a defect fails both runs.
-pytestmark = pytest.mark.flaky(reruns=1)
+# Separate processes at 500 Hz on two cores: a run the machine starves (another job on the cores, or the
+# VM host: it took 20-30 % of the CPU during some full test runs) is run up to twice more, 5 s apart,
+# before it counts as a failure; a defect fails every run.
+pytestmark = pytest.mark.flaky(reruns=2, reruns_delay=5)
 
 WARM_UP_S = 2.0
 WINDOW_S = 10.0
