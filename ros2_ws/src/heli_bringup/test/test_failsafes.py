@@ -437,6 +437,26 @@ def test_realtime_controller_behind_the_stream_skips_to_the_newest_measurement(b
     assert 7 not in ticks
 
 
+def test_watchdog_waits_one_tick_after_a_stall_of_its_own_process(bench):
+    """A watchdog call long after its previous one (the machine stalled the controller's process) finds
+    every input old, but the inputs that came during the stall are still queued behind it: it defers the
+    check by one tick (counted) instead of failing safe; a second stale call does fail safe, naming the
+    stale input and its age."""
+    ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(
+        timing_mode='realtime', input_timeout=0.2)))
+    bench.wait_matched([(ctl.command_pub, 1)])
+    bench.executor.remove_node(ctl)          # its timer must not run: the test calls the watchdog itself
+    now = ctl.get_clock().now().nanoseconds
+    ctl.measurement_received_ns = ctl.reference_received_ns = now - 500_000_000
+    ctl._activated_ns = now - 2 * timeutil.NS_PER_S
+    ctl._watchdog_ns = now - 500_000_000     # its previous call: 0.5 s ago, a stall of the process
+    ctl._on_watchdog()
+    assert (ctl.failsafe, ctl.own_stalls) == (False, 1)
+    ctl._on_watchdog()                        # one tick later, nothing arrived: the inputs are stale
+    assert ctl.failsafe and ctl.own_stalls == 1
+    assert bench.spin_until(lambda: any(c.mode == ServoCommand.MODE_NEUTRAL for c in bench.commands), 2.0)
+
+
 # ----- controller: lifecycle -----
 
 def _state(node):
