@@ -243,7 +243,7 @@ def test_controller_refuses_bad_input_and_never_commands_it(bench):
     assert [s.tick for s in bench.rise_states] == [0, 1, 2, 3, 4, 5]
     # The jump was refused: e1 never carries it (|e1| stays at the size of the reference, < 0.3 rad).
     assert max(abs(v) for s in bench.rise_states for v in s.e1) < 0.3
-    expected = {'non_finite': 4, 'out_of_order': 2, 'duplicate': 0, 'reference_jump': 1}
+    expected = {'non_finite': 4, 'out_of_order': 2, 'duplicate': 0, 'reference_jump': 1, 'crashed': 0}
     assert ctl.refused_inputs == expected
 
     # The same counts on /diagnostics.
@@ -385,6 +385,23 @@ def test_stale_measurement_does_not_wind_up_the_command(bench):
     print(f'stale measurement: {len(stale)} active commands before the failsafe; |delta| up to {drift:.3f} '
           f'servo units (fresh: {worst_fresh:.3f})')
     assert drift <= max(0.01, 2 * worst_fresh), f'the command wound up to {drift:.3f} servo units on a stale measurement'
+
+
+def test_controller_refuses_measurements_of_a_crashed_plant(bench):
+    """Lockstep: a measurement with status CRASHED (the plant stopped integrating) is dropped and counted
+    as 'crashed', never answered; the next good pair is."""
+    ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(timing_mode='lockstep')))
+    bench.wait_matched([(bench.meas_pub, 1), (bench.ref_pub, 1), (ctl.command_pub, 1)])
+    for k in (1, 2, 3):
+        bench.ref_pub.publish(reference_msg(k * TICK_NS))
+        msg = measurement_msg(k * TICK_NS, k)
+        if k == 2:
+            msg.status = AttitudeState.STATUS_CRASHED
+        bench.meas_pub.publish(msg)
+        bench.spin_until(lambda: any(c.measurement_tick == k for c in bench.commands), 1.0 if k != 2 else 0.2)
+    bench.spin_for(0.1)
+    assert [c.measurement_tick for c in bench.commands] == [1, 3]
+    assert ctl.refused_inputs['crashed'] == 1
 
 
 # ----- controller: realtime stepping on arrival -----
@@ -618,7 +635,7 @@ def test_diagnostics_from_every_node_about_once_a_second(diagnostics_of_a_runnin
         print(f'{name}: ' + ', '.join(f'{kv.key} = {kv.value}' for kv in reports[-1][1].values))
     controller = {kv.key: kv.value for kv in diagnostics_of_a_running_stack['rise_controller'][-1][1].values}
     assert float(controller['achieved rate (Hz)']) > 50
-    for kind in ('non_finite', 'out_of_order', 'duplicate', 'reference_jump'):
+    for kind in ('non_finite', 'out_of_order', 'duplicate', 'reference_jump', 'crashed'):
         assert controller[f'refused inputs: {kind}'] == '0'
     for key in ('age of newest measurement (s)', 'age of newest reference (s)', 'deadline misses (total)',
                 'neutral commands (total)', 'lifecycle'):

@@ -655,9 +655,8 @@ def test_controller_killed_plant_holds_its_command(make_stack):
             assert r.level == DiagnosticStatus.WARN and r.message == 'holding a stale servo command', (r.level, r.message)
 
     if crash is not None:
-        # Said once, then silence on true_state; the restarted controller ends in the failsafe (it may
-        # have computed a few ticks from the crashed state: DDS can hand a late reader the noise node's
-        # last sample).
+        # Said once, then silence on true_state; the restarted controller ends in the failsafe (the
+        # crashed sample DDS may hand it as a late reader is refused: status CRASHED).
         assert sum(s.status == AttitudeState.STATUS_CRASHED for s in probe.true_states) == 1
         assert probe.true_states[-1].status == AttitudeState.STATUS_CRASHED, 'true states after the crash'
         n_tail = int(CONTROL_RATE * 0.5)

@@ -27,8 +27,9 @@ with the reason otherwise) and takes effect together at the next tick. `~/reset`
 restarts t0 at the next tick.
 
 Bad input is never turned into a command: a measurement or reference with a non-finite field, an
-out-of-order or (in realtime) duplicate stamp, or a reference that jumps further than any C^3 reference
-can between two samples (`reference_jump_limit`) is dropped and counted. Failsafe (realtime): with no
+out-of-order or (in realtime) duplicate stamp, a reference that jumps further than any C^3 reference
+can between two samples (`reference_jump_limit`), or a measurement of a crashed plant (status CRASHED)
+is dropped and counted. Failsafe (realtime): with no
 accepted measurement or reference for `input_timeout` seconds (detected at the next watchdog tick)
 the controller commands neutral servos (mode NEUTRAL) every tick and reports ERROR; when both inputs are fresh again it recovers with a reset:
 integrators cleared and t0 restarted at the first tick of recovery, as after `~/reset`.
@@ -51,7 +52,7 @@ from heli_control.rise import GainError, RiseController, RiseGains
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 GAIN_PARAMETERS = ('k', 'beta', 'alpha', 'd')
-REFUSAL_KINDS = ('non_finite', 'out_of_order', 'duplicate', 'reference_jump')
+REFUSAL_KINDS = ('non_finite', 'out_of_order', 'duplicate', 'reference_jump', 'crashed')
 
 PARAMETERS = [
     ParameterSpec('timing_mode', 'lockstep', 'lockstep: compute when the measurement of a plant tick and '
@@ -227,6 +228,10 @@ class RiseControllerNode(LifecycleNode):
         return None
 
     def _take_measurement(self, msg):
+        if msg.status == AttitudeState.STATUS_CRASHED:
+            # The plant stopped integrating: there is no helicopter left to control, and a controller
+            # (re)started after the crash would otherwise step on the sample DDS hands a late joiner.
+            return self._refuse('crashed', f'dropped a measurement of a crashed plant (tick {msg.tick})')
         ns = self._accept(msg.header.stamp, (msg.eta, msg.eta_dot), self.measurement_ns, 'measurement')
         if ns is not None and ns != 'repeat':
             self.measurement, self.measurement_ns = msg, ns
