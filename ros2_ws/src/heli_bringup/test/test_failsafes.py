@@ -308,10 +308,10 @@ def test_failsafe_on_stale_measurement_and_recovery(bench):
     assert bench.spin_until(lambda: first_neutral() is not None, timeout + 1.0), 'no failsafe'
     latency = (timeutil.from_msg(first_neutral().header.stamp) - last_measurement_ns) * 1e-9
     print(f'failsafe: first neutral command {latency * 1e3:.1f} ms after the last measurement '
-          f'(input_timeout {timeout * 1e3:g} ms, watchdog every {ctl.watchdog_period_s * 1e3:g} ms)')
+          f'(input_timeout {timeout * 1e3:g} ms, watchdog every tick, 2 ms)')
     assert latency > timeout, f'failsafe after {latency:.4f} s, before the input timeout {timeout} s'
-    assert latency <= timeout + ctl.watchdog_period_s + FAILSAFE_JITTER_S, \
-        f'failsafe after {latency:.4f} s: later than input_timeout {timeout} s + one watchdog period (+ jitter allowance)'
+    assert latency <= timeout + TICK_NS * 1e-9 + FAILSAFE_JITTER_S, \
+        f'failsafe after {latency:.4f} s: later than input_timeout {timeout} s + one tick (+ jitter allowance)'
 
     # Failsafe: neutral commands every tick, ERROR on /diagnostics within its 1 s period.
     n_diag = len(bench.statuses('rise_controller'))

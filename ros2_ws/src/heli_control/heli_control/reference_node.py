@@ -3,8 +3,9 @@ heli_control.reference).
 
 realtime: a timer at `rate` publishes every tick of a fixed grid that came due (a late timer call
 catches up, heli_common.schedule), stamped with the tick's grid time; t counts from the first tick (so
-the sine starts at zero whatever the clock's epoch). lockstep: acts on every /clock tick that is a multiple of its period, with t = the clock
-time, stamped exactly with that tick: the controller matches reference and measurement by stamp.
+the sine starts at zero whatever the clock's epoch). lockstep: acts on every /clock tick that is a
+multiple of its period, with t = the clock time, stamped exactly with that tick: the controller matches
+reference and measurement by stamp.
 """
 
 import math

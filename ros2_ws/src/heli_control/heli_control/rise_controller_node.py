@@ -29,9 +29,9 @@ restarts t0 at the next tick.
 Bad input is never turned into a command: a measurement or reference with a non-finite field, an
 out-of-order or (in realtime) duplicate stamp, a reference that jumps further than any C^3 reference
 can between two samples (`reference_jump_limit`), or a measurement of a crashed plant (status CRASHED)
-is dropped and counted. Failsafe (realtime): with no
-accepted measurement or reference for `input_timeout` seconds (detected at the next watchdog tick)
-the controller commands neutral servos (mode NEUTRAL) every tick and reports ERROR; when both inputs are fresh again it recovers with a reset:
+is dropped and counted. Failsafe (realtime): with no accepted measurement or reference for
+`input_timeout` seconds (detected at the next watchdog tick) the controller commands neutral servos
+(mode NEUTRAL) every tick and reports ERROR; when both inputs are fresh again it recovers with a reset:
 integrators cleared and t0 restarted at the first tick of recovery, as after `~/reset`.
 """
 
@@ -56,7 +56,8 @@ REFUSAL_KINDS = ('non_finite', 'out_of_order', 'duplicate', 'reference_jump', 'c
 
 PARAMETERS = [
     ParameterSpec('timing_mode', 'lockstep', 'lockstep: compute when the measurement of a plant tick and '
-                  'its reference are in; realtime: a timer at rate', choices=TIMING_MODES, read_only=True),
+                  'its reference are in; realtime: compute on each new measurement with the newest '
+                  'reference', choices=TIMING_MODES, read_only=True),
     ParameterSpec('rate', 500.0, 'control rate, Hz: the integrators use the period 1/rate. lockstep: one '
                   'step per plant tick; realtime: one step per new measurement, at most at this rate (a '
                   'faster stream is decimated), and the failsafe watchdog runs at it', 1.0, 100000.0,
@@ -133,9 +134,8 @@ class RiseControllerNode(LifecycleNode):
         self.create_subscription(AttitudeReference, REFERENCE, self._on_reference, STREAM_QOS)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
-        self.watchdog_period_s = 1.0 / self.rate
         if not self.lockstep:
-            self.create_timer(self.watchdog_period_s, self._on_watchdog)
+            self.create_timer(1.0 / self.rate, self._on_watchdog)
         if self.params['autostart']:
             self.trigger_configure()
             if self.controller is None:
@@ -190,13 +190,14 @@ class RiseControllerNode(LifecycleNode):
 
     def _on_parameter_change(self, changes):
         gains = {name: list(changes[name]) for name in GAIN_PARAMETERS if name in changes}
-        if gains and self.controller is not None:   # unconfigured: configure will read (and check) them
-            base = self._pending_gains or self.controller.gains
-            try:
-                self._pending_gains = base.replace(**gains)
-            except GainError as exc:
-                return str(exc)
-            self.get_logger().info(f'gains accepted, in effect from the next tick: {self._pending_gains.describe()}')
+        if not gains or self.controller is None:
+            return None   # unconfigured: configure will read (and check) them
+        base = self._pending_gains or self.controller.gains
+        try:
+            self._pending_gains = base.replace(**gains)
+        except GainError as exc:
+            return str(exc)
+        self.get_logger().info(f'gains accepted, in effect from the next tick: {self._pending_gains.describe()}')
         return None
 
     def _on_reset(self, request, response):

@@ -7,10 +7,10 @@ QoS choices, one per stream:
   command. A reliable writer can resend only what its history still holds: 100 samples (200 ms at
   500 Hz) let a recorder in another process, on a loaded machine, catch up without losing any. A
   subscriber's 50 (100 ms at 500 Hz) hold the burst of a realtime publisher catching up after a stall
-  (up to 25 grid ticks, heli_common.schedule) on top of ordinary traffic: the controller steps on every
-  measurement in order (a late one is still the right next sample for its integrators; one overwritten
-  in a short queue would be a lost step). Volatile because a late joiner wants the current sample, not
-  history.
+  (up to 10 plant or 25 reference grid ticks, heli_common.schedule) on top of ordinary traffic, so that
+  no sample is overwritten unseen: the controller checks and counts every measurement it is sent (and
+  steps on each, or on the newest when it is behind, see rise_controller_node). Volatile because a late
+  joiner wants the current sample, not history.
 - /clock: RELIABLE, KEEP_LAST 10 from the plant; rclpy's time source subscribes BEST_EFFORT depth 1,
   which is compatible, and lockstep peers that act on every tick subscribe RELIABLE.
 """

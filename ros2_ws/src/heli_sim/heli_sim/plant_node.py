@@ -30,7 +30,6 @@ from heli_sim.disturbance import Disturbance
 from heli_sim.model import load_model
 from heli_sim.plant import Plant
 
-
 PARAMETERS = [
     ParameterSpec('timing_mode', 'lockstep', 'lockstep: the plant owns /clock and waits for each command; '
                   'realtime: wall-clock timers', choices=TIMING_MODES, read_only=True),
@@ -250,13 +249,11 @@ class PlantSimulatorNode(Node):
         if not self.schedule.started:
             self.schedule.start(now - self.control_tick * self.state_period_ns, self.control_tick + 1)
         for tick in self.schedule.due(now):
-            if not self._integrate(self.substeps):
-                self._publish_state(self.schedule.stamp_ns(tick))
-                self._finish()
-                return
-            self.control_tick = tick
+            ok = self._integrate(self.substeps)
+            if ok:
+                self.control_tick = tick
             self._publish_state(self.schedule.stamp_ns(tick))
-            if self.end_tick is not None and self.control_tick >= self.end_tick:
+            if not ok or (self.end_tick is not None and self.control_tick >= self.end_tick):
                 self._finish()
                 break
         self.monitor.end(started)
