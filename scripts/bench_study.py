@@ -57,6 +57,7 @@ from heli_sim.disturbance import Disturbance  # noqa: E402
 from heli_sim.noise import SensorNoise  # noqa: E402
 
 _BASE = {}
+BATCH_TASK_RUNS = 10   # runs per engine task
 
 
 def run_of_batch(index, duration=100.0):
@@ -71,6 +72,11 @@ def run_of_batch(index, duration=100.0):
     scenario = dataclasses.replace(base, noise=SensorNoise(sigma[:3], sigma[3:], seed=index),
                                    disturbance=Disturbance.from_seed(index, frequency=base.disturbance.frequency))
     return run_metrics(scenario)
+
+
+def runs_of_batch(indices, duration=100.0):
+    """The metrics of several runs of the batch (one engine task)."""
+    return [run_of_batch(i, duration) for i in indices]
 
 
 def fresh_process_warm_up():
@@ -141,8 +147,10 @@ def batch(runs, workers, duration):
         try:
             warm = client.run(warm_up)
             started = time.perf_counter()
-            futures = client.map(run_of_batch, range(runs), duration=duration, pure=False)
-            results = client.gather(futures)
+            # Tasks of several runs each, as the study runner sends them (heli_studies.study.default_chunk).
+            chunks = [range(i, min(i + BATCH_TASK_RUNS, runs)) for i in range(0, runs, BATCH_TASK_RUNS)]
+            futures = client.map(runs_of_batch, chunks, duration=duration, pure=False)
+            results = [m for chunk in client.gather(futures) for m in chunk]
             wall = time.perf_counter() - started
         finally:
             client.close()

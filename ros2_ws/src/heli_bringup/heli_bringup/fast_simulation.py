@@ -32,7 +32,7 @@ import math
 import os
 import tempfile
 import time
-from collections import deque
+from collections import OrderedDict, deque
 from pathlib import Path
 
 import numpy as np
@@ -89,9 +89,9 @@ METRICS_CHUNK_TICKS = 4096
 # Inlined into the kernel at numba's IR level: measured 10-30 % faster on this machine than a call per
 # RK4 stage; the operations, so the results, are the same.
 @njit(cache=True, nogil=True, inline='always')
-def _rhs(x0, x1, x2, x3, x4, x5, t, d_lon, d_lat, d_ped, mp, yaw_rate, a33_w2, m22_cos, dist, freq):
-    """dx/dt of the plant: `Plant._f` with `HelicopterModel.acceleration`, operation for operation."""
-    s_d = math.sin(freq * t)
+def _rhs(x0, x1, x2, x3, x4, x5, s_d, d_lon, d_lat, d_ped, mp, yaw_rate, a33_w2, m22_cos, dist):
+    """dx/dt of the plant: `Plant._f` with `HelicopterModel.acceleration`, operation for operation;
+    s_d = sin(freq t), the disturbance's phase at the stage's time (RK4's two midpoint stages share it)."""
     f1 = dist[0] + dist[1] * s_d
     f2 = dist[2] + dist[3] * s_d
     f3 = dist[4] + dist[5] * s_d
@@ -132,7 +132,10 @@ def _sign(v):
     return v if v != v else 0.0
 
 
-@njit(cache=True, nogil=True)
+# error_model='numpy': a division by zero gives inf/NaN (IEEE, the divergence check then stops the run)
+# instead of a Python ZeroDivisionError; the check numba otherwise puts before every division costs a
+# third of the kernel's time (measured) and no result changes.
+@njit(cache=True, nogil=True, error_model='numpy')
 def _run_chunk(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, substeps, period, limit,
                out_eta, out_eta_dot, out_delta, out_eta_m, out_eta_dot_m):
     """Run the control ticks of one chunk; returns how many ran (fewer when the plant diverged).
@@ -168,16 +171,19 @@ def _run_chunk(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, subs
         # The plant: RK4 steps with delta held (Plant.step), the divergence check after each.
         for _ in range(substeps):
             t = ticks[0] * h
+            s_start = math.sin(freq * t)
+            s_mid = math.sin(freq * (t + half))
+            s_end = math.sin(freq * (t + h))
             a0, a1, a2, a3, a4, a5 = x[0], x[1], x[2], x[3], x[4], x[5]
-            k1 = _rhs(a0, a1, a2, a3, a4, a5, t, d0, d1, d2, mp, yaw_rate, a33_w2, m22_cos, dist, freq)
+            k1 = _rhs(a0, a1, a2, a3, a4, a5, s_start, d0, d1, d2, mp, yaw_rate, a33_w2, m22_cos, dist)
             k2 = _rhs(a0 + half * k1[0], a1 + half * k1[1], a2 + half * k1[2], a3 + half * k1[3],
-                      a4 + half * k1[4], a5 + half * k1[5], t + half, d0, d1, d2, mp, yaw_rate, a33_w2,
-                      m22_cos, dist, freq)
+                      a4 + half * k1[4], a5 + half * k1[5], s_mid, d0, d1, d2, mp, yaw_rate, a33_w2,
+                      m22_cos, dist)
             k3 = _rhs(a0 + half * k2[0], a1 + half * k2[1], a2 + half * k2[2], a3 + half * k2[3],
-                      a4 + half * k2[4], a5 + half * k2[5], t + half, d0, d1, d2, mp, yaw_rate, a33_w2,
-                      m22_cos, dist, freq)
+                      a4 + half * k2[4], a5 + half * k2[5], s_mid, d0, d1, d2, mp, yaw_rate, a33_w2,
+                      m22_cos, dist)
             k4 = _rhs(a0 + h * k3[0], a1 + h * k3[1], a2 + h * k3[2], a3 + h * k3[3], a4 + h * k3[4],
-                      a5 + h * k3[5], t + h, d0, d1, d2, mp, yaw_rate, a33_w2, m22_cos, dist, freq)
+                      a5 + h * k3[5], s_end, d0, d1, d2, mp, yaw_rate, a33_w2, m22_cos, dist)
             x[0] = a0 + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
             x[1] = a1 + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
             x[2] = a2 + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
@@ -242,15 +248,66 @@ class _Loop:
 
     def run(self, m, out):
         """Run the next m control ticks into `out` (five (>= m, 3) arrays); returns (ticks run, eta_r)."""
-        k0 = self.k
-        times = (np.arange(k0, k0 + m, dtype=np.int64) * self.substeps) * self.h   # Plant.t = tick h
-        eta_r, eta_r_dot = _reference_many(self.reference, times)
-        ref = np.ascontiguousarray(np.concatenate([eta_r, eta_r_dot], axis=1))
+        ref = _reference_chunk(self.reference, self.k, m, self.substeps, self.h)
+        eta_r = ref[:, :3]
         noise = np.ascontiguousarray(self.noise.sample_many(m))
         done = _run_chunk(self.x, self.ctrl, self.ticks, ref, noise, self.mp, self.flags, self.dist,
                           self.freq, self.gains, self.h, self.substeps, self.period, self.limit, *out)
         self.k += done
-        return done, eta_r[:done]
+        return done, np.array(eta_r[:done])   # the caller's own, writable copy
+
+
+# The reference of a chunk depends only on the reference's parameters and the chunk's tick times, and a
+# study's runs mostly share both: the (ticks, 6) arrays of recent chunks are kept, read-only, and
+# evaluated again only for a new reference or timing. Bounded in bytes (a whole-run chunk of run_fast
+# is 50 000 x 6 doubles, 2.4 MB, for the paper's 100 s at 500 Hz).
+_REFERENCE_CACHE = OrderedDict()
+_REFERENCE_CACHE_BYTES = 64 * 2 ** 20
+
+
+def _parameter_key(value):
+    """A hashable, exact key of one reference attribute, or None for a kind this cache does not know."""
+    if isinstance(value, (bool, int, float, str)) or value is None:
+        return (type(value).__name__, value)
+    if isinstance(value, np.ndarray) and value.dtype.kind in 'fiub':
+        return ('ndarray', value.dtype.str, value.shape, value.tobytes())
+    if isinstance(value, (tuple, list)):
+        items = tuple(_parameter_key(v) for v in value)
+        return None if any(i is None for i in items) else (type(value).__name__, items)
+    return None
+
+
+def _reference_key(reference):
+    """The cache key of a reference object: its class and every attribute, or None (not cached) when an
+    attribute is of a kind whose value the key cannot hold exactly."""
+    attributes = getattr(reference, '__dict__', None)
+    if attributes is None:
+        return None
+    items = tuple((name, _parameter_key(v)) for name, v in sorted(attributes.items()))
+    if any(k is None for _, k in items):
+        return None
+    return (type(reference).__module__, type(reference).__qualname__, items)
+
+
+def _reference_chunk(reference, k0, m, substeps, h):
+    """[eta_r, eta_r_dot] at control ticks k0 .. k0 + m - 1, (m, 6), C-contiguous and read-only (cached or
+    not, so that the kernel is compiled for one array type)."""
+    key = _reference_key(reference)
+    if key is not None:
+        key = (key, k0, m, substeps, h)
+        ref = _REFERENCE_CACHE.get(key)
+        if ref is not None:
+            _REFERENCE_CACHE.move_to_end(key)
+            return ref
+    times = (np.arange(k0, k0 + m, dtype=np.int64) * substeps) * h   # Plant.t = tick h
+    eta_r, eta_r_dot = _reference_many(reference, times)
+    ref = np.ascontiguousarray(np.concatenate([eta_r, eta_r_dot], axis=1))
+    ref.flags.writeable = False
+    if key is not None and ref.nbytes <= _REFERENCE_CACHE_BYTES:
+        _REFERENCE_CACHE[key] = ref
+        while sum(r.nbytes for r in _REFERENCE_CACHE.values()) > _REFERENCE_CACHE_BYTES:
+            _REFERENCE_CACHE.popitem(last=False)
+    return ref
 
 
 def _reference_many(reference, times):

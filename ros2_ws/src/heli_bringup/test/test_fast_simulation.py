@@ -16,6 +16,7 @@ run with the noise sigma scaled by 1 + 2^-50, a rounding-sized change at every t
 
 import dataclasses
 import itertools
+import math
 import os
 import subprocess
 import sys
@@ -130,7 +131,7 @@ def test_compiled_right_hand_side_equals_the_model(model):
         x = rng.uniform(-1.0, 1.0, 6) * [0.5, 0.5, 3.0, 2.0, 2.0, 40.0]
         d = rng.uniform(-5.0, 5.0, 3)
         t = float(rng.uniform(0.0, 100.0))
-        got = fs._rhs(*x, t, *d, mp, *(bool(f) for f in flags), dist, 3.0)
+        got = fs._rhs(*x, math.sin(3.0 * t), *d, mp, *(bool(f) for f in flags), dist)
         fd = disturbance(t)
         want = model.acceleration(*x, *d, *fd)
         assert got[:3] == tuple(x[3:])
@@ -346,3 +347,24 @@ def test_a_delayed_scenario_takes_the_python_loop():
     undelayed = fs.run_fast(load_scenario('paper', {'duration': 2.0}))
     assert undelayed.meta['engine'] == 'numba'
     assert np.max(np.abs(undelayed.eta - reference.eta)) > 1e-9
+
+
+def test_reference_chunks_are_cached_by_value_and_read_only():
+    """A chunk's reference is evaluated once per reference parameters and timing: a second run reuses it,
+    a changed amplitude is a new entry, and the cached array cannot be written."""
+    from heli_control.reference import SineReference
+    reference = SineReference()
+    first = fs._reference_chunk(reference, 7, 100, 2, 0.001)
+    assert fs._reference_chunk(SineReference(), 7, 100, 2, 0.001) is first
+    assert not first.flags.writeable
+    times = (np.arange(7, 107, dtype=np.int64) * 2) * 0.001
+    eta_r, eta_r_dot = reference.evaluate_many(times)[:2]
+    np.testing.assert_array_equal(first, np.concatenate([eta_r, eta_r_dot], axis=1))
+    reference.amplitude = reference.amplitude * 2.0
+    changed = fs._reference_chunk(reference, 7, 100, 2, 0.001)
+    assert changed is not first
+    np.testing.assert_array_equal(changed[:, :3] - reference.offset, 2.0 * (first[:, :3] - reference.offset))
+    assert fs._reference_key(object()) is None
+    with_callable = SineReference()
+    with_callable.shape_function = np.sin
+    assert fs._reference_key(with_callable) is None
