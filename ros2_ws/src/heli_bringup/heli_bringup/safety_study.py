@@ -1,8 +1,8 @@
 """Offline studies of the loop's safety behaviour: failsafe survival, recovery transients, gain changes.
 No ROS import; deterministic (the scenario's seeds).
 
-The closed loop is the offline simulation's (heli_bringup.simulation) with the controller node's
-decisions modelled tick by tick:
+The closed loop is the offline simulation's (`heli_bringup.simulation.closed_loop`) with the
+controller node's decisions modelled tick by tick:
 
 - an input loss from `t_loss`: the plant holds the last command (no new one arrives) until the
   controller's watchdog sees no input for `input_timeout`, then the failsafe commands the neutral
@@ -24,7 +24,8 @@ import numpy as np
 from heli_control.neutral import NeutralCommand
 from heli_control.reference import ConstantReference
 from heli_control.rise import RiseController
-from heli_sim.plant import Plant
+
+from heli_bringup.simulation import closed_loop
 
 
 @dataclass
@@ -77,62 +78,46 @@ def fly(scenario, duration, fault=Fault(), neutral=None, bumpless=True, t_gains=
     """Fly `scenario` for `duration` s with `fault` (and a ~/reset at `t_reset`, a gain change to
     `new_gains` at `t_gains`); returns a Flight (stops at a crash)."""
     neutral = neutral or NeutralCommand()
-    plant = Plant(scenario.model, scenario.disturbance, scenario.physics_rate, scenario.initial_state)
     controller = RiseController(scenario.gains, scenario.control_period)
-    noise = copy.deepcopy(scenario.noise)
-    noise.reset()
     tc = scenario.control_period
-    n = int(round(duration * scenario.control_rate))
-    limit = math.radians(scenario.divergence_limit_deg)
-    log_t, log_eta, log_r, log_d = (np.full(n, np.nan), np.full((n, 3), np.nan), np.full((n, 3), np.nan),
-                                    np.full((n, 3), np.nan))
-    held = np.zeros(3)
-    state = 'active'
-    crash = None
-    gain_step = None
-    recovery_tick = None
-    count = n
-    for k in range(n):
-        t = plant.t
-        eta, eta_dot = plant.eta, plant.eta_dot
-        eta_m, eta_dot_m = noise.apply(eta, eta_dot)
-        eta_r, eta_r_dot = scenario.reference.evaluate(t)[:2]
+    k_gains = None if t_gains is None else int(round(t_gains * scenario.control_rate))
+    k_reset = None if t_reset is None else int(round(t_reset * scenario.control_rate))
+    node = {'state': 'active', 'held': np.zeros(3), 'gain_step': None, 'recovery_tick': None}
+
+    def decide(k, t, eta_m, eta_dot_m, eta_r, eta_r_dot):
+        """The controller node's command at tick k: the law, the neutral command, or nothing new."""
+        state = node['state']
         if fault.kind == 'deactivate' and t >= fault.t_loss:
             state = 'neutral'
         elif fault.kind == 'loss' and fault.t_loss <= t < fault.t_back:
             state = 'neutral' if t >= fault.t_loss + fault.input_timeout else 'silent'
         elif state != 'active':
             # Inputs back: recovery at this tick, from the command in force or from zero.
-            controller.reset(held if bumpless else None)
+            controller.reset(node['held'] if bumpless else None)
             state = 'active'
-            recovery_tick = k
-        if t_reset is not None and k == int(round(t_reset * scenario.control_rate)):
-            controller.reset(held if bumpless else None)
-            recovery_tick = k
+            node['recovery_tick'] = k
+        if k == k_reset:
+            controller.reset(node['held'] if bumpless else None)
+            node['recovery_tick'] = k
         if state == 'active':
-            if t_gains is not None and k == int(round(t_gains * scenario.control_rate)):
-                before = copy.deepcopy(controller)
-                old = before.step(t, eta_m, eta_dot_m, eta_r, eta_r_dot).delta
+            if k == k_gains:
+                old = copy.deepcopy(controller).step(t, eta_m, eta_dot_m, eta_r, eta_r_dot).delta
                 if bumpless:
                     controller.set_gains(new_gains)
                 else:
                     controller.gains = new_gains
-            held = controller.step(t, eta_m, eta_dot_m, eta_r, eta_r_dot).delta
-            if t_gains is not None and k == int(round(t_gains * scenario.control_rate)):
-                gain_step = held - old
-            neutral.observe(held, tc)
+            node['held'] = controller.step(t, eta_m, eta_dot_m, eta_r, eta_r_dot).delta
+            if k == k_gains:
+                node['gain_step'] = node['held'] - old
+            neutral.observe(node['held'], tc)
         elif state == 'neutral':
-            held = neutral.value()
-        log_t[k], log_eta[k], log_r[k], log_d[k] = t, eta, eta_r, held
-        for _ in range(scenario.substeps):
-            x = plant.step(held)
-            if not (plant.is_finite() and abs(x[0]) < limit and abs(x[1]) < limit and abs(x[2]) < limit):
-                crash = plant.t
-                break
-        if crash is not None:
-            count = k + 1
-            break
-    return Flight(log_t[:count], log_eta[:count], log_r[:count], log_d[:count], crash, gain_step, recovery_tick)
+            node['held'] = neutral.value()
+        node['state'] = state
+        return node['held']       # 'silent': no new command, the plant holds the last one
+
+    run = closed_loop(scenario, decide, ticks=int(round(duration * scenario.control_rate)))
+    return Flight(run.t, run.eta, run.eta_r, run.delta, run.divergence_time, node['gain_step'],
+                  node['recovery_tick'])
 
 
 def survival(scenario, kind, mode, t_fault=50.0, horizon=30.0, time_constant=0.5, trim=(0.0, 0.0, 0.0),

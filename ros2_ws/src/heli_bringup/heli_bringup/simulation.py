@@ -28,18 +28,34 @@ def fast_path_refusal(scenario):
     return None
 
 
-def run_offline(scenario, progress=None):
-    """Simulate `scenario`; stops early at a divergence. Returns a Trajectory (meta: timing)."""
+class LoopLog:
+    """What `closed_loop` logged, one row per control tick run (`count` of them): the plant time t_k, the
+    true state before the tick's substeps, the reference, the measurement and the command; the plant
+    time of a divergence (None if none) and the wall time."""
+
+    def __init__(self, count, t, eta, eta_dot, eta_r, delta, eta_m, eta_dot_m, divergence_time, wall):
+        self.count, self.t, self.eta, self.eta_dot, self.eta_r = count, t, eta, eta_dot, eta_r
+        self.delta, self.eta_m, self.eta_dot_m = delta, eta_m, eta_dot_m
+        self.divergence_time, self.wall = divergence_time, wall
+
+
+def closed_loop(scenario, command, ticks=None, progress=None):
+    """The discrete loop of `scenario` for `ticks` control ticks (default: its duration), with the servo
+    command of tick k chosen by `command(k, t, eta_m, eta_dot_m, eta_r, eta_r_dot) -> delta (3,)`.
+
+    Per tick: measure (true state plus the tick's noise row), evaluate the reference at the plant's time,
+    ask `command`, pass its answer through the scenario's transport delay, and take `substeps` RK4 steps
+    with it held, checking for divergence after each step (the loop stops at the first). The logged delta
+    is `command`'s answer (before the delay). Returns a LoopLog."""
     plant = Plant(scenario.model, scenario.disturbance, scenario.physics_rate, scenario.initial_state)
-    controller = RiseController(scenario.gains, scenario.control_period)
     noise = scenario.noise
     noise.reset()
     delay = DelayLine(scenario.transport_delay_ticks)
-    n = scenario.control_ticks
+    n = scenario.control_ticks if ticks is None else int(ticks)
     substeps = scenario.substeps
     limit = math.radians(scenario.divergence_limit_deg)
     log = {name: np.full((n, 3), np.nan) for name in ('eta', 'eta_dot', 'eta_r', 'delta', 'eta_m', 'eta_dot_m')}
-    t_log = np.arange(n) / scenario.control_rate
+    t_log = np.full(n, np.nan)
     divergence_time = None
     started = time.perf_counter()
     count = n
@@ -48,7 +64,8 @@ def run_offline(scenario, progress=None):
         eta, eta_dot = plant.eta, plant.eta_dot
         eta_m, eta_dot_m = noise.apply(eta, eta_dot)
         eta_r, eta_r_dot = scenario.reference.evaluate(t)[:2]
-        delta = controller.step(t, eta_m, eta_dot_m, eta_r, eta_r_dot).delta
+        delta = command(k, t, eta_m, eta_dot_m, eta_r, eta_r_dot)
+        t_log[k] = t
         log['eta'][k], log['eta_dot'][k], log['eta_r'][k] = eta, eta_dot, eta_r
         log['delta'][k], log['eta_m'][k], log['eta_dot_m'][k] = delta, eta_m, eta_dot_m
         applied = delay.push(delta) if delay.ticks else delta
@@ -63,10 +80,23 @@ def run_offline(scenario, progress=None):
         if progress is not None and k % 5000 == 0:
             progress(k / n)
     wall = time.perf_counter() - started
+    return LoopLog(count, t_log[:count], log['eta'][:count], log['eta_dot'][:count], log['eta_r'][:count],
+                   log['delta'][:count], log['eta_m'][:count], log['eta_dot_m'][:count], divergence_time, wall)
+
+
+def run_offline(scenario, progress=None):
+    """Simulate `scenario` with the RISE law; stops early at a divergence. Returns a Trajectory (meta:
+    timing)."""
+    controller = RiseController(scenario.gains, scenario.control_period)
+
+    def rise(k, t, eta_m, eta_dot_m, eta_r, eta_r_dot):
+        return controller.step(t, eta_m, eta_dot_m, eta_r, eta_r_dot).delta
+
+    run = closed_loop(scenario, rise, progress=progress)
+    count = run.count
     simulated = count / scenario.control_rate
-    return Trajectory(t=t_log[:count], eta=log['eta'][:count], eta_dot=log['eta_dot'][:count],
-                      eta_r=log['eta_r'][:count], delta=log['delta'][:count],
-                      eta_measured=log['eta_m'][:count], eta_dot_measured=log['eta_dot_m'][:count],
-                      divergence_time=divergence_time,
-                      meta={'source': 'offline', 'engine': 'python', 'wall_time_s': wall,
-                            'real_time_factor': simulated / wall if wall > 0 else None})
+    return Trajectory(t=np.arange(count) / scenario.control_rate, eta=run.eta, eta_dot=run.eta_dot,
+                      eta_r=run.eta_r, delta=run.delta, eta_measured=run.eta_m, eta_dot_measured=run.eta_dot_m,
+                      divergence_time=run.divergence_time,
+                      meta={'source': 'offline', 'engine': 'python', 'wall_time_s': run.wall,
+                            'real_time_factor': simulated / run.wall if run.wall > 0 else None})

@@ -1,17 +1,17 @@
-# Gain tuning: K, beta, alpha per axis by differential evolution, against the mean over 4 uncertain
+# Gain tuning: K, beta, alpha per axis by differential evolution, against the mean over 24 uncertain
 # runs (the robustness study's draws, 20 s each) of the weighted RMS |e1| plus servo effort, with a
-# divergence penalty; validated on 40 held-out draws. A small search (5 generations of 27), sized for a
-# shared 2-core machine: raise runs, popsize and maxiter for a real tuning. Writes tuned_gains.yaml
+# divergence penalty; validated on 100 held-out draws. 13 generations of 36 candidates (about 225 000
+# simulated seconds: minutes on the compiled core with two workers). Writes tuned_gains.yaml
 # (./heli offline --gains) and rise_controller.params.yaml (ROS parameter file). Run: ./heli study tune
 kind: tune
 name: tune
 description: >-
-  K, beta, alpha (alpha >= 1/2) by differential evolution; cost = mean over 4 uncertain 20 s runs of
-  RMS|e1| roll + pitch + yaw [deg] + 0.01 x servo RMS, diverged runs 100-200; held-out validation on 40 draws.
+  K, beta, alpha (alpha >= 1/2) by differential evolution; cost = mean over 24 uncertain 20 s runs of
+  RMS|e1| roll + pitch + yaw [deg] + 0.01 x servo RMS, diverged runs 100-200; held-out validation on 100 draws.
 scenario: paper
 seed: 11
-runs: 4
-validation_runs: 40
+runs: 24
+validation_runs: 100
 set:
   duration: 20.0
   metrics.window: 10.0
@@ -36,6 +36,6 @@ cost:
   effort: 0.01
   divergence_penalty: 100.0
 optimizer:
-  maxiter: 4
-  popsize: 3
+  maxiter: 12
+  popsize: 4
   tol: 0.001
