@@ -25,7 +25,14 @@ from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERV
 from heli_bringup.bag_io.errors import BagError
 from heli_bringup.bag_io.msgtypes import REFERENCE_TYPE, STATE_TYPE, typestore
 from heli_bringup.bag_io.reader import open_bag
-from heli_bringup.bag_io.stack import bag_timing, find_namespace, read_stack_messages, stamp_ns
+from heli_bringup.bag_io.stack import (
+    bag_timing,
+    find_namespace,
+    first_by_key,
+    inputs_by_stamp,
+    read_stack_messages,
+    stamp_ns,
+)
 from heli_bringup.run_outputs import CliParser, fail, guarded
 
 SERVOS = ('delta_lon', 'delta_lat', 'delta_ped')
@@ -43,15 +50,8 @@ def recorded_ticks(bag):
     if bag_timing(bag, commands) != 'lockstep':
         raise BagError(f'{bag.path}: recorded in realtime; the regression replay needs a lockstep bag '
                               '(each command computed from the measurement and reference of one stamp)')
-    meas = {}
-    for m in msgs[MEASURED_STATE]:
-        meas.setdefault((m.tick, stamp_ns(m.header.stamp)), m)
-    refs = {}
-    for r in msgs[REFERENCE]:
-        refs.setdefault(stamp_ns(r.header.stamp), r)
-    states = {}
-    for s in msgs[CONTROLLER_STATE]:
-        states.setdefault(stamp_ns(s.header.stamp), s)
+    meas, refs = inputs_by_stamp(msgs)
+    states = first_by_key(msgs[CONTROLLER_STATE], lambda s: stamp_ns(s.header.stamp))
     seen, ticks, incomplete = set(), [], 0
     for c in commands:
         key = (stamp_ns(c.header.stamp), c.measurement_tick, stamp_ns(c.measurement_stamp))
@@ -99,7 +99,7 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
     from std_srvs.srv import Trigger
 
     from heli_common.node_main import localhost_discovery_by_default
-    from heli_common.topics import MEASURED_STATE, REFERENCE, RESET_SERVICE, STREAM_QOS
+    from heli_common.topics import RESET_SERVICE, STREAM_QOS
     from heli_control.rise_controller_node import RiseControllerNode
     from heli_msgs.msg import AttitudeReference, AttitudeState
 

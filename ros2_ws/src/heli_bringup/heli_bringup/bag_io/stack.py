@@ -70,6 +70,20 @@ def read_stack_messages(bag, namespace=None, need_controller_state=False):
     return out
 
 
+def first_by_key(messages, key):
+    """{key(m): m} keeping the first message of each key (a retransmitted duplicate is dropped)."""
+    out = {}
+    for m in messages:
+        out.setdefault(key(m), m)
+    return out
+
+
+def inputs_by_stamp(msgs):
+    """The controller's inputs of a bag: measurements by (tick, stamp ns), references by stamp ns."""
+    return (first_by_key(msgs[MEASURED_STATE], lambda m: (m.tick, stamp_ns(m.header.stamp))),
+            first_by_key(msgs[REFERENCE], lambda r: stamp_ns(r.header.stamp)))
+
+
 def control_ticks(msgs, timing):
     """The control ticks of a recording, the harness's way: one per computed command (retransmitted
     duplicates dropped), in order, each with the true state, measurement and reference of its tick.
@@ -85,12 +99,7 @@ def control_ticks(msgs, timing):
             true_by_tick[m.tick] = m
         if m.status != 0 and crash_ns is None:
             crash_ns, crash_tick = stamp_ns(m.header.stamp), m.tick
-    meas = {}
-    for m in msgs[MEASURED_STATE]:
-        meas.setdefault((m.tick, stamp_ns(m.header.stamp)), m)
-    refs = {}
-    for r in msgs[REFERENCE]:
-        refs.setdefault(stamp_ns(r.header.stamp), r)
+    meas, refs = inputs_by_stamp(msgs)
     ref_stamps = sorted(refs)
     seen, commands = set(), []
     for c in msgs[SERVO_COMMAND]:
