@@ -8,6 +8,7 @@ from rcl_interfaces.msg import ParameterEvent
 from rclpy.serialization import deserialize_message
 from rosbags.rosbag2.storage_mcap import McapReader
 
+from heli_bringup.bag_io.metadata import channel_metadata
 from heli_bringup.bag_io.msgtypes import type_hash
 from heli_bringup.bag_io.reader import open_bag
 from heli_bringup.harness import run_stack
@@ -15,18 +16,6 @@ from heli_bringup.recorder_node import BagRecording
 from heli_bringup.scenario import load_scenario
 
 DURATION = 2.2   # simulated s: two diagnostics reports of the sim-time nodes
-
-
-def _channel_metadata(raw):
-    out, i = {}, 0
-    while i < len(raw):
-        n = int.from_bytes(raw[i:i + 4], 'little')
-        key = raw[i + 4:i + 4 + n].decode()
-        i += 4 + n
-        n = int.from_bytes(raw[i:i + 4], 'little')
-        out[key] = raw[i + 4:i + 4 + n].decode()
-        i += 4 + n
-    return out
 
 
 def test_lockstep_bag_holds_parameter_events_type_hashes_and_sim_time_diagnostics(ros_domain_id, tmp_path):
@@ -69,5 +58,5 @@ def test_lockstep_bag_holds_parameter_events_type_hashes_and_sim_time_diagnostic
         reader.close()
     assert channels
     for channel in channels:
-        metadata = _channel_metadata(channel.metadata)
+        metadata = channel_metadata(channel.metadata)
         assert metadata.get('topic_type_hash') == type_hash(channel.schema), channel.topic

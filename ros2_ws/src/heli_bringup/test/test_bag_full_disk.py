@@ -18,7 +18,7 @@ import pytest
 import yaml
 from rosbags.rosbag2.storage_mcap import McapReader
 
-from heli_bringup.bag_io.metadata import qos_reliable_volatile
+from heli_bringup.bag_io.metadata import channel_metadata, qos_reliable_volatile
 from heli_bringup.bag_io.msgtypes import STATE_TYPE, type_hash, typestore
 from heli_bringup.bag_io.reader import open_bag
 from heli_bringup.bag_io.writer import RESERVE_BYTES, RESERVE_NAME, BagWriteFailed, BagWriter
@@ -92,24 +92,12 @@ def test_channels_carry_topic_type_hash(tmp_path):
     reader.open()
     try:
         (channel,) = reader.channels.values()
-        metadata = _metadata_map(channel.metadata)
+        metadata = channel_metadata(channel.metadata)
     finally:
         reader.close()
     assert metadata['topic_type_hash'] == type_hash(STATE_TYPE)
     assert metadata['topic_type_hash'].startswith('RIHS01_')
     assert 'offered_qos_profiles' in metadata
-
-
-def _metadata_map(raw):
-    out, i = {}, 0
-    while i < len(raw):
-        n = int.from_bytes(raw[i:i + 4], 'little')
-        key = raw[i + 4:i + 4 + n].decode()
-        i += 4 + n
-        n = int.from_bytes(raw[i:i + 4], 'little')
-        out[key] = raw[i + 4:i + 4 + n].decode()
-        i += 4 + n
-    return out
 
 
 def _can_mount_tmpfs(directory):

@@ -157,3 +157,20 @@ def test_package_names_are_the_job_modules_objects():
         owners = [m for m in modules if name in vars(m) and vars(m)[name] is getattr(package, name)]
         assert owners, f'{name}: not defined by any job module'
     assert package.open_bag is reader.open_bag and package.BagWriter is writer.BagWriter
+
+
+def test_channel_metadata_parses_the_mcap_map_and_names_a_truncation():
+    from heli_bringup.bag_io.metadata import channel_metadata
+
+    def field(text):
+        data = text.encode()
+        return len(data).to_bytes(4, 'little') + data
+    raw = field('topic_type_hash') + field('RIHS01_ab') + field('offered_qos_profiles') + field('')
+    assert channel_metadata(raw) == {'topic_type_hash': 'RIHS01_ab', 'offered_qos_profiles': ''}
+    assert channel_metadata(b'') == {}
+    with pytest.raises(ValueError, match=r'a field of 15 bytes at byte 0 passes the end \(8\)'):
+        channel_metadata(raw[:8])
+    with pytest.raises(ValueError, match=r'a field of 9 bytes at byte 19 passes the end \(23\)'):
+        channel_metadata(raw[:23])
+    with pytest.raises(ValueError, match='truncated at byte 19 of 21'):
+        channel_metadata(raw[:21])

@@ -128,3 +128,25 @@ def bag_scenario(bag, traj=None):
         dt = float(np.median(np.diff(traj.t)))
         rate = 1.0 / dt if dt > 0 and math.isfinite(dt) else None
     return BagScenario(description, rate)
+
+
+# ----- MCAP channel metadata ---------------------------------------------------------------------------
+
+def channel_metadata(raw):
+    """The string map of an MCAP channel record's metadata field, from its raw bytes (as the rosbags MCAP
+    reader hands it over): a sequence of (uint32 little-endian length, UTF-8 key, length, value). This is
+    where rosbag2 looks for `offered_qos_profiles` and `topic_type_hash`."""
+    out, i = {}, 0
+    while i < len(raw):
+        fields = []
+        for _ in range(2):
+            if i + 4 > len(raw):
+                raise ValueError(f'channel metadata: truncated at byte {i} of {len(raw)}')
+            n = int.from_bytes(raw[i:i + 4], 'little')
+            if i + 4 + n > len(raw):
+                raise ValueError(f'channel metadata: a field of {n} bytes at byte {i} passes the end ({len(raw)})')
+            fields.append(bytes(raw[i + 4:i + 4 + n]).decode())
+            i += 4 + n
+        out[fields[0]] = fields[1]
+    return out
+
