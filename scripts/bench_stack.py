@@ -214,7 +214,8 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
             timed('sensor_noise: true state -> measurement', noise._on_true_state, states)
             timed('reference_generator: /clock -> reference', reference._on_clock, clocks)
             timed('rise_controller: reference + measurement -> command, state',
-                  lambda pair: (controller._on_reference(pair[0]), controller._on_measurement(pair[1])),
+                  lambda pair: (controller._on_lockstep_reference(pair[0]),
+                                controller._on_lockstep_measurement(pair[1])),
                   list(zip(refs, states)))
             commands = []
             for _ in range(calls):
