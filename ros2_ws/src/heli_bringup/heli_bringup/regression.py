@@ -136,10 +136,11 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
         executor = make_executor('events', context)
         executor.add_node(controller)
         executor.add_node(feeder)
-        answers = {}
+        answers = {}    # (tick, stamp) -> the servo values (the controller refills one message per step)
         controller.step_listeners.append(
             lambda command, state, meas, ref: answers.__setitem__(
-                (meas.tick, stamp_ns(meas.header.stamp)), (command, state)))
+                (meas.tick, stamp_ns(meas.header.stamp)),
+                (command.delta_lon, command.delta_lat, command.delta_ped)))
         deadline = time.monotonic() + 10.0
         while meas_pub.get_subscription_count() < 1 or ref_pub.get_subscription_count() < 1:
             if time.monotonic() > deadline:
@@ -188,10 +189,9 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
                     ref_pub.publish(cdr(r, REFERENCE_TYPE))
                     meas_pub.publish(meas_bytes)
                     sent = time.monotonic()
-            command, _ = answers.pop(key)
+            command = answers.pop(key)
             rec = tick['command']
-            for axis, (new, old) in enumerate(zip((command.delta_lon, command.delta_lat, command.delta_ped),
-                                                  (rec.delta_lon, rec.delta_lat, rec.delta_ped))):
+            for axis, (new, old) in enumerate(zip(command, (rec.delta_lon, rec.delta_lat, rec.delta_ped))):
                 diff = abs(new - old) if math.isfinite(new) and math.isfinite(old) else math.inf
                 if diff > worst[axis]:
                     worst[axis], worst_at[axis] = diff, tick['stamp_ns'] / 1e9

@@ -43,6 +43,7 @@ from heli_common.diagnostics import ERROR, OK, CycleMonitor, DiagnosticsPublishe
 from heli_common.node_main import run_node
 from heli_common.params import NodeParameters, declared
 from heli_common.signing import CommandSigner, load_key_parameter
+from heli_common.timeutil import NodeClock, set_stamp
 from heli_common.topics import (
     CONTROLLER_STATE,
     MEASURED_STATE,
@@ -98,6 +99,20 @@ class RiseControllerNode(LifecycleNode):
         self.neutral_commands = 0
         self.monitor = CycleMonitor(self.rate)
         self.step_listeners = []            # in-process observers (the one-process harness)
+        self._node_clock = NodeClock(self)  # the node's clock as integer ns, use_sim_time honoured
+
+        # One active command, one neutral command and one controller state message, refilled at every
+        # step: rclpy's Publisher.publish converts the message to its C form and hands it to the
+        # middleware before it returns (nothing keeps the Python object), and building these messages
+        # costs more than the law's step. In-process listeners (step_listeners) that keep a value past
+        # the call must copy it.
+        self._command = ServoCommand(mode=ServoCommand.MODE_ACTIVE)
+        self._command.header.frame_id = self.frame_id
+        self._neutral_command = ServoCommand(mode=ServoCommand.MODE_NEUTRAL)
+        self._neutral_command.header.frame_id = self.frame_id
+        self._state = RiseControllerState()
+        self._state.header.frame_id = self.frame_id
+        self._state_gains = None            # the RiseGains whose values _state holds
 
         self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, PUBLISH_QOS)
         self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, PUBLISH_QOS)
@@ -244,7 +259,7 @@ class RiseControllerNode(LifecycleNode):
         else:
             self.measurement = msg
             self.pairing.add_measurement(msg.tick, ns, msg)
-            self.supervisor.received('measurement', self.get_clock().now().nanoseconds)
+            self.supervisor.received('measurement', self._node_clock.now_ns())
         self._lockstep_step()
 
     def _on_lockstep_reference(self, msg):
@@ -253,7 +268,7 @@ class RiseControllerNode(LifecycleNode):
             return
         self.reference = msg
         self.pairing.add_reference(ns, msg)
-        self.supervisor.received('reference', self.get_clock().now().nanoseconds)
+        self.supervisor.received('reference', self._node_clock.now_ns())
         self._lockstep_step()
 
     def _lockstep_step(self):
@@ -322,11 +337,9 @@ class RiseControllerNode(LifecycleNode):
     # ----- commands -----
 
     def _publish_neutral(self, stamp_ns=None):
-        command = ServoCommand()
-        command.header.stamp = timeutil.to_msg(self.get_clock().now().nanoseconds if stamp_ns is None else stamp_ns)
-        command.header.frame_id = self.frame_id
-        command.mode = ServoCommand.MODE_NEUTRAL
-        command.delta_lon, command.delta_lat, command.delta_ped = (float(v) for v in self.neutral.value())
+        command = self._neutral_command
+        set_stamp(command.header.stamp, self._node_clock.now_ns() if stamp_ns is None else stamp_ns)
+        command.delta_lon, command.delta_lat, command.delta_ped = self.neutral.value().tolist()
         if self.measurement is not None:
             command.measurement_stamp = self.measurement.header.stamp
             command.measurement_tick = self.measurement.tick
@@ -348,26 +361,24 @@ class RiseControllerNode(LifecycleNode):
             self.controller.reset(self._in_force)   # bumpless: this step's command equals the one in force
             self._pending_reset = False
         step = self.controller.step(timeutil.to_seconds(stamp_ns), meas.eta, meas.eta_dot, ref.eta_r, ref.eta_r_dot)
-        stamp = timeutil.to_msg(stamp_ns)
-        command = ServoCommand()
-        command.header.stamp = stamp
-        command.header.frame_id = self.frame_id
-        command.delta_lon, command.delta_lat, command.delta_ped = (float(v) for v in step.delta)
+        command = self._command
+        set_stamp(command.header.stamp, stamp_ns)
+        command.delta_lon, command.delta_lat, command.delta_ped = step.delta.tolist()
         command.measurement_stamp = meas.header.stamp
         command.measurement_tick = meas.tick
-        command.mode = ServoCommand.MODE_ACTIVE
         self._publish_command(command)
         self.neutral.observe(step.delta, self.controller.period)
-        state = RiseControllerState()
-        state.header.stamp = stamp
-        state.header.frame_id = self.frame_id
+        state = self._state
+        set_stamp(state.header.stamp, stamp_ns)
         state.tick = step.tick
-        state.t0 = timeutil.to_msg(int(round(step.t0 * NS_PER_S)))
-        state.e1, state.e2, state.e2_initial = step.e1.tolist(), step.e2.tolist(), step.e2_initial.tolist()
-        state.integral_e2, state.pi = step.integral_e2.tolist(), step.pi.tolist()
+        set_stamp(state.t0, int(round(step.t0 * NS_PER_S)))
+        # float64[3] fields take the law's float64 arrays as they are (the setter copies them).
+        state.e1, state.e2, state.e2_initial = step.e1, step.e2, step.e2_initial
+        state.integral_e2, state.pi, state.delta = step.integral_e2, step.pi, step.delta
         g = step.gains
-        state.d, state.k, state.beta, state.alpha = g.d.tolist(), g.k.tolist(), g.beta.tolist(), g.alpha.tolist()
-        state.delta = step.delta.tolist()
+        if g is not self._state_gains:      # a RiseGains is immutable: copied into the message on change only
+            state.d, state.k, state.beta, state.alpha = g.d, g.k, g.beta, g.alpha
+            self._state_gains = g
         self.state_pub.publish(state)
         self.ticks += 1
         self.monitor.end(started)
