@@ -5,7 +5,8 @@ logic: heli_control.rise (the law), heli_control.input_checks (which inputs are 
 heli_control.step_schedule (when the law steps) and heli_control.failsafe (the realtime failsafe).
 
 Subscribes the measured state and the reference, publishes the servo command and the controller's
-internal state once per control step, and /diagnostics once a second.
+internal state (rise_state, while it has a subscriber) once per control step, and /diagnostics once a
+second.
 
 Lifecycle: configure reads and validates the gains; activate starts commanding (t0 is the first step
 after it); deactivate sends the neutral command once and stops. With `autostart` (default) the node
@@ -263,7 +264,10 @@ class RiseControllerNode(LifecycleNode):
         self._lockstep_step()
 
     def _on_lockstep_reference(self, msg):
-        ns = self.checks.reference(timeutil.from_msg(msg.header.stamp), msg.eta_r, msg.eta_r_dot, msg.eta_r_ddot)
+        ns = timeutil.from_msg(msg.header.stamp)
+        if self.pairing.holds_reference(ns):
+            return      # sent again (the generator answers a retransmitted /clock with its window again)
+        ns = self.checks.reference(ns, msg.eta_r, msg.eta_r_dot, msg.eta_r_ddot)
         if ns is None or ns is REPEAT:
             return
         self.reference = msg
@@ -368,18 +372,25 @@ class RiseControllerNode(LifecycleNode):
         command.measurement_tick = meas.tick
         self._publish_command(command)
         self.neutral.observe(step.delta, self.controller.period)
+        # rise_state goes out while someone subscribes to it (a recorder, a tool): with nobody matched, its
+        # publication (the largest message of the loop) would cost time for nothing. The count is DDS's matched
+        # subscriptions, remote ones included, read at every step, so a subscriber gets every step from
+        # its match on.
+        subscribed = self.state_pub.get_subscription_count() > 0
         state = self._state
-        set_stamp(state.header.stamp, stamp_ns)
-        state.tick = step.tick
-        set_stamp(state.t0, int(round(step.t0 * NS_PER_S)))
-        # float64[3] fields take the law's float64 arrays as they are (the setter copies them).
-        state.e1, state.e2, state.e2_initial = step.e1, step.e2, step.e2_initial
-        state.integral_e2, state.pi, state.delta = step.integral_e2, step.pi, step.delta
-        g = step.gains
-        if g is not self._state_gains:      # a RiseGains is immutable: copied into the message on change only
-            state.d, state.k, state.beta, state.alpha = g.d, g.k, g.beta, g.alpha
-            self._state_gains = g
-        self.state_pub.publish(state)
+        if subscribed or self.step_listeners:
+            set_stamp(state.header.stamp, stamp_ns)
+            state.tick = step.tick
+            set_stamp(state.t0, int(round(step.t0 * NS_PER_S)))
+            # float64[3] fields take the law's float64 arrays as they are (the setter copies them).
+            state.e1, state.e2, state.e2_initial = step.e1, step.e2, step.e2_initial
+            state.integral_e2, state.pi, state.delta = step.integral_e2, step.pi, step.delta
+            g = step.gains
+            if g is not self._state_gains:  # a RiseGains is immutable: copied into the message on change only
+                state.d, state.k, state.beta, state.alpha = g.d, g.k, g.beta, g.alpha
+                self._state_gains = g
+        if subscribed:
+            self.state_pub.publish(state)
         self.ticks += 1
         self.monitor.end(started)
         for listener in self.step_listeners:
