@@ -15,6 +15,7 @@ plant_simulator:
     duration: 100.0
     attitude_limit: 1.3962634015954636
     command_delay_ticks: 0
+    lockstep_clock_ticks: 1
 sensor_noise:
   ros__parameters:
     use_sim_time: false
@@ -30,6 +31,7 @@ reference_generator:
     use_sim_time: false
     timing_mode: lockstep
     rate: 500.0
+    lockstep_lookahead_ticks: 1
     shape: sine
     amplitude: [0.17453292519943295, 0.2617993877991494, 0.3490658503988659]
     frequency: 0.1

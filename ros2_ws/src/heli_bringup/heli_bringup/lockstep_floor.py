@@ -7,17 +7,22 @@ message types, QoS and lockstep hand-off, each publishing as soon as its input i
     noise     measured_state                on true_state (the header and tick passed through)
     reference reference                     on /clock (stamped with the clock)
     control   servo_command + rise_state    once the measurement and the reference of one stamp are in
+                                            (rise_state only while it has a subscriber, as the stack)
 
 No physics, noise, law or diagnostics: each node fills its preallocated output message's stamp and tick
 and publishes it. What remains is what rclpy and Fast DDS cost per tick for this graph, the rate a
 lockstep stack of this graph cannot exceed on this machine and executor.
 
-Two graphs (`GRAPHS`), matching heli_bringup.stack_parameters' two lockstep layouts:
+Three graphs (`GRAPHS`), matching heli_bringup.stack_parameters' lockstep layouts (PEER_CLOCKS):
 - 'sim_time': the three peers of the plant run with use_sim_time true, so rclpy's time source of each
   subscribes /clock too: /clock reaches four subscriptions per tick (the reference's trigger and three
   time sources).
 - 'stamps': the peers take time from message stamps (use_sim_time false); /clock reaches only the
   reference generator's trigger.
+- 'lean': as 'stamps', and the plant publishes /clock every LEAN_CLOCK_TICKS ticks only; on each /clock
+  the reference generator publishes the references of the next LEAN_CLOCK_TICKS ticks at once (the
+  reference depends on time alone). Per tick that leaves the four hand-offs of the loop (true_state,
+  measured_state, reference, servo_command) and 1/LEAN_CLOCK_TICKS of a /clock.
 `recorder=True` adds a node with the in-process recorder's subscriptions (raw, depth 1000, on the six
 stack topics, /parameter_events and /diagnostics), which only counts what it receives.
 
@@ -54,17 +59,20 @@ from heli_common.topics import (
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 from heli_bringup.harness import SteadyRate
+from heli_bringup.stack_parameters import LEAN_CLOCK_TICKS
 
-GRAPHS = {'sim_time': True, 'stamps': False}     # graph name -> use_sim_time of the plant's peers
+GRAPHS = {'sim_time': True, 'stamps': False, 'lean': False}   # graph -> use_sim_time of the plant's peers
 RECORD_DEPTH = 1000                               # heli_bringup.recorder_node.RECORD_DEPTH
 RETRANSMIT_PERIOD = 0.2                           # s, the plant's lockstep_retransmit_period default
 
 
 class _Plant(Node):
-    def __init__(self, rate, end_tick, **kw):
+    def __init__(self, rate, end_tick, clock_ticks=1, **kw):
         super().__init__('plant_simulator', **kw)
         self.period_ns = timeutil.period_ns(rate)
         self.end_tick = end_tick
+        self.clock_ticks = clock_ticks
+        self.clocks = 0
         self.tick = 0
         self.done = Future()
         self.tick_listeners = []
@@ -76,13 +84,15 @@ class _Plant(Node):
         self._checked = None
         self.create_timer(RETRANSMIT_PERIOD, self._retransmit, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def publish_tick(self):
+    def publish_tick(self, retransmit=False):
         ns = self.tick * self.period_ns
         stamp = self.state.header.stamp
         stamp.sec, stamp.nanosec = ns // timeutil.NS_PER_S, ns % timeutil.NS_PER_S
         self.state.tick = self.tick
         self.clock.clock = stamp
-        self.clock_pub.publish(self.clock)
+        if retransmit or self.tick % self.clock_ticks == 0:
+            self.clock_pub.publish(self.clock)
+            self.clocks += 1
         self.state_pub.publish(self.state)
         for listener in self.tick_listeners:
             listener(self.tick)
@@ -97,7 +107,7 @@ class _Plant(Node):
 
     def _retransmit(self):
         if self._checked == self.tick and not self.done.done():
-            self.publish_tick()
+            self.publish_tick(retransmit=True)
         self._checked = self.tick
 
 
@@ -115,15 +125,31 @@ class _Noise(Node):
 
 
 class _Reference(Node):
-    def __init__(self, **kw):
+    """On each /clock at time t: the references of the ticks in [t, t + ahead ticks) not published yet."""
+
+    def __init__(self, rate, ahead=1, **kw):
         super().__init__('reference_generator', **kw)
+        self.period_ns = timeutil.period_ns(rate)
+        self.ahead = ahead
+        self.next_ns = 0
+        self.published = 0
         self.out = AttitudeReference()
         self.pub = self.create_publisher(AttitudeReference, REFERENCE, PUBLISH_QOS)
         self.create_subscription(ClockMsg, CLOCK, self._on_clock, CLOCK_QOS)
 
     def _on_clock(self, msg):
-        self.out.header.stamp = msg.clock
-        self.pub.publish(self.out)
+        ns = timeutil.from_msg(msg.clock)
+        if ns < self.next_ns:           # a retransmitted tick: its reference again
+            self.out.header.stamp = msg.clock
+            self.pub.publish(self.out)
+            self.published += 1
+            return
+        stamp = self.out.header.stamp
+        for k in range(self.ahead):
+            timeutil.set_stamp(stamp, ns + k * self.period_ns)
+            self.pub.publish(self.out)
+        self.published += self.ahead
+        self.next_ns = ns + self.ahead * self.period_ns
 
 
 class _Controller(Node):
@@ -132,7 +158,7 @@ class _Controller(Node):
         self.command = ServoCommand()
         self.state = RiseControllerState()
         self.measurement = None
-        self.reference_stamp = None
+        self.references = set()     # stamps (ns) of the references received and not yet answered
         self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, PUBLISH_QOS)
         self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, PUBLISH_QOS)
         self.create_subscription(AttitudeState, MEASURED_STATE, self._on_measurement, STREAM_QOS)
@@ -143,24 +169,27 @@ class _Controller(Node):
         self._try()
 
     def _on_reference(self, msg):
-        self.reference_stamp = msg.header.stamp
+        self.references.add(timeutil.from_msg(msg.header.stamp))
         self._try()
 
     def _try(self):
-        meas, ref = self.measurement, self.reference_stamp
-        if meas is None or ref is None:
+        meas = self.measurement
+        if meas is None:
             return
         stamp = meas.header.stamp
-        if stamp.sec != ref.sec or stamp.nanosec != ref.nanosec:
+        ns = timeutil.from_msg(stamp)
+        if ns not in self.references:
             return
+        self.references.discard(ns)
         self.measurement = None
         self.command.header.stamp = stamp
         self.command.measurement_stamp = stamp
         self.command.measurement_tick = meas.tick
         self.command_pub.publish(self.command)
-        self.state.header.stamp = stamp
-        self.state.tick = meas.tick
-        self.state_pub.publish(self.state)
+        if self.state_pub.get_subscription_count():
+            self.state.header.stamp = stamp
+            self.state.tick = meas.tick
+            self.state_pub.publish(self.state)
 
 
 class _Recorder(Node):
@@ -169,16 +198,18 @@ class _Recorder(Node):
     def __init__(self, **kw):
         super().__init__('heli_recorder', **kw)
         self.count = 0
+        self.by_topic = {}
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
         for msg_type, topic in ((AttitudeState, TRUE_STATE), (AttitudeState, MEASURED_STATE),
                                 (AttitudeReference, REFERENCE), (ServoCommand, SERVO_COMMAND),
                                 (RiseControllerState, CONTROLLER_STATE), (ClockMsg, CLOCK),
                                 (ParameterEvent, '/parameter_events'), (DiagnosticArray, '/diagnostics')):
-            self.create_subscription(msg_type, topic, self._on_message, qos, raw=True)
+            self.create_subscription(msg_type, topic, lambda data, t=topic: self._on_message(t), qos, raw=True)
 
-    def _on_message(self, data):
+    def _on_message(self, topic):
         self.count += 1
+        self.by_topic[topic] = self.by_topic.get(topic, 0) + 1
 
 
 def wait_for_matches(executor, publishers, timeout):
@@ -206,9 +237,10 @@ def run_floor(ticks, graph='sim_time', recorder=False, executor='events', rate=5
     rclpy.init(context=context, domain_id=domain_id)
     peers = {'context': context, 'parameter_overrides': [Parameter('use_sim_time', value=GRAPHS[graph])]}
     nodes = []
+    clock_ticks = LEAN_CLOCK_TICKS if graph == 'lean' else 1
     try:
-        plant = _Plant(rate, ticks, context=context)
-        noise, reference, controller = _Noise(**peers), _Reference(**peers), _Controller(**peers)
+        plant = _Plant(rate, ticks, clock_ticks, context=context)
+        noise, reference, controller = _Noise(**peers), _Reference(rate, clock_ticks, **peers), _Controller(**peers)
         nodes = [plant, noise, reference, controller]
         if recorder:
             nodes.append(_Recorder(context=context))
@@ -232,11 +264,14 @@ def run_floor(ticks, graph='sim_time', recorder=False, executor='events', rate=5
                   'clock_subscriptions': plant.clock_pub.get_subscription_count()}
         if recorder:
             # The answer to the last tick is still on its way: let it arrive before counting.
-            expected = 6 * (plant.tick + 1)
+            # state, measurement, command and controller state per tick, besides /clock and references
+            # (counted as they are published: the generator may not have answered the last /clock yet)
             deadline = time.monotonic() + 2.0
-            while nodes[-1].count < expected and time.monotonic() < deadline:
+            while (nodes[-1].count < 4 * (plant.tick + 1) + plant.clocks + reference.published
+                   and time.monotonic() < deadline):
                 ex.spin_once(timeout_sec=0.01)
             result['recorded'] = nodes[-1].count
+            result['recorded_by_topic'] = dict(nodes[-1].by_topic)
         ex.shutdown()
         return result
     finally:

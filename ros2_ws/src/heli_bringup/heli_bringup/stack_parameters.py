@@ -19,8 +19,13 @@ NODE_NAMES = tuple(node for _, node in STACK_NODES)
 # messages they answer, their own clocks on system time (use_sim_time false), so /clock reaches only
 # the reference generator, which acts on it, and tools. 'sim_time': their clocks follow /clock too
 # (use_sim_time true), which costs three more /clock deliveries per tick and changes nothing in the
-# loop: every lockstep decision is taken on message stamps.
-PEER_CLOCKS = ('stamps', 'sim_time')
+# loop: every lockstep decision is taken on message stamps. 'lean': as 'stamps', and the plant publishes
+# /clock with every LEAN_CLOCK_TICKS-th state only, the reference generator answering each /clock with the
+# references of the next LEAN_CLOCK_TICKS ticks (lockstep_clock_ticks, lockstep_lookahead_ticks): per tick
+# the loop is then the four hand-offs true_state, measured_state, reference, servo_command. The same loop
+# again, tick for tick; tools see /clock in steps of LEAN_CLOCK_TICKS control periods.
+PEER_CLOCKS = ('stamps', 'sim_time', 'lean')
+LEAN_CLOCK_TICKS = 10
 
 
 def reference_parameters(ref):
@@ -43,6 +48,7 @@ def stack_parameters(scenario, timing='lockstep', duration=None, peer_clock='sta
         raise ValueError(f"peer_clock: expected one of {', '.join(PEER_CLOCKS)}, got {peer_clock!r}")
     lockstep = timing == 'lockstep'
     sim_time = {'use_sim_time': lockstep and peer_clock == 'sim_time'}
+    clock_ticks = LEAN_CLOCK_TICKS if lockstep and peer_clock == 'lean' else 1
     noise_sigma = scenario.noise.sigma
     noise_on = bool(noise_sigma.any())
     mapping = {
@@ -56,6 +62,7 @@ def stack_parameters(scenario, timing='lockstep', duration=None, peer_clock='sta
             'duration': scenario.duration if duration is None else duration,
             'attitude_limit': math.radians(scenario.divergence_limit_deg),
             'command_delay_ticks': scenario.transport_delay_ticks,
+            'lockstep_clock_ticks': clock_ticks,
         },
         'sensor_noise': {
             **sim_time, 'noise_mode': 'sigma' if noise_on else 'off',
@@ -67,7 +74,7 @@ def stack_parameters(scenario, timing='lockstep', duration=None, peer_clock='sta
         },
         'reference_generator': {
             **sim_time, 'timing_mode': timing, 'rate': scenario.control_rate,
-            **reference_parameters(scenario.reference),
+            'lockstep_lookahead_ticks': clock_ticks, **reference_parameters(scenario.reference),
         },
         'rise_controller': {
             **sim_time, 'timing_mode': timing, 'rate': scenario.control_rate,

@@ -5,7 +5,10 @@ realtime: a timer at `rate` publishes every tick of a fixed grid that came due (
 catches up, heli_common.schedule), stamped with the tick's grid time; t counts from the first tick (so
 the sine starts at zero whatever the clock's epoch). lockstep: acts on every /clock tick that is a
 multiple of its period, with t = the clock time, stamped exactly with that tick: the controller matches
-reference and measurement by stamp.
+reference and measurement by stamp. With `lockstep_lookahead_ticks` n > 1 a /clock at time t also
+publishes the ticks of its grid up to t + n periods not yet published, so that a plant publishing /clock
+every n ticks (`lockstep_clock_ticks`) finds each tick's reference in place; a reference is a function
+of time alone, so publishing it ahead changes no value.
 """
 
 import math
@@ -54,6 +57,8 @@ class ReferenceGeneratorNode(Node):
         # realtime: catch up at most 50 ms (at 500 Hz) of late ticks; a longer stall is skipped
         self.schedule = TickSchedule(self.period_ns, max(1, math.ceil(0.05 * p['rate'])))
         self._last_ns = None
+        self._ahead_ns = None               # lockstep: the first grid time not published yet
+        self.lookahead_ns = p['lockstep_lookahead_ticks'] * self.period_ns
         self._clock_received_ns = None
         self.refused_clock = 0
         self._warnings = ThrottledWarnings(self.get_logger())
@@ -96,11 +101,21 @@ class ReferenceGeneratorNode(Node):
             self._warnings.warn('clock_backwards', f'refused a /clock of {ns} ns, before the newest '
                                 f'{self._last_ns} ns ({self.refused_clock} so far)')
             return
+        repeated = ns == self._last_ns
         self._last_ns = ns
         self._clock_received_ns = self._node_clock.now_ns()
-        # A repeated tick (the plant's retransmit) is answered again: the controller may have missed it.
-        if ns % self.period_ns == 0:
-            self._publish(ns, timeutil.to_seconds(ns))
+        # The grid times of the window [ns, ns + (n - 1) periods] (n = 1: the tick of ns, if on the grid)
+        # not published yet. A repeated /clock (the plant's retransmit: its tick went unanswered) gets the
+        # whole window again, since the controller may have missed it; the controller ignores references
+        # it holds already.
+        period = self.period_ns
+        first = -(-ns // period) * period
+        end = ns + self.lookahead_ns - period + 1
+        if not repeated and self._ahead_ns is not None:
+            first = max(first, self._ahead_ns)
+        for stamp in range(first, end, period):
+            self._publish(stamp, timeutil.to_seconds(stamp))
+        self._ahead_ns = max(self._ahead_ns or 0, first, -(-end // period) * period)
 
     def _on_timer(self):
         for tick in self.schedule.due(self._node_clock.now_ns()):

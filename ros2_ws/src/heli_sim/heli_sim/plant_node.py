@@ -8,7 +8,10 @@ timing_mode 'lockstep': the plant owns /clock. It publishes /clock and the state
 for the servo command computed from that tick's measurement (ServoCommand.measurement_tick == k) before
 integrating to tick k+1. Nothing else paces the loop, so a lockstep run is deterministic and as fast as
 the stack can compute. A steady-clock timer republishes tick k if nothing answers it (start-up, before
-DDS discovery has matched every peer).
+DDS discovery has matched every peer). With `lockstep_clock_ticks` n > 1, /clock goes out with every
+n-th tick only (and with a retransmitted, the crash and the final tick): peers that take time from the
+stamps of the states they answer need no /clock, and the loop saves a publication and its delivery
+per tick.
 """
 
 import math
@@ -47,6 +50,7 @@ class PlantSimulatorNode(Node):
                              f"state_rate ({p['state_rate']:g})")
         self.substeps = int(round(ratio))
         self.lockstep = p['timing_mode'] == 'lockstep'
+        self.clock_ticks = p['lockstep_clock_ticks']
         self.attitude_limit = p['attitude_limit']
         self.frame_id = p['frame_id']
         coeffs = p['disturbance_coefficients']
@@ -140,10 +144,10 @@ class PlantSimulatorNode(Node):
     def _published_clock_ns(self):
         return self._clock_ns
 
-    def _publish_state(self, stamp_ns):
+    def _publish_state(self, stamp_ns, clock=True):
         self._clock_ns = stamp_ns
         msg = self._state_msg(stamp_ns)
-        if self.lockstep:
+        if self.lockstep and clock:
             self.clock_pub.publish(self._clock_msg)   # its stamp is the state's
         self.state_pub.publish(msg)
         for listener in self.state_listeners:
@@ -184,12 +188,15 @@ class PlantSimulatorNode(Node):
         if self.lockstep and self.control_tick == 0 and self._last_seen_tick is None:
             self._publish_tick()
 
-    def _publish_tick(self):
+    def _publish_tick(self, retransmit=False):
         self._last_seen_tick = self.control_tick
         if self.crashed:
             self._publish_state(int(round(self.crash_time * timeutil.NS_PER_S)))
-        else:
-            self._publish_state(self.control_tick * self.state_period_ns)
+            return
+        tick = self.control_tick
+        clock = (retransmit or tick % self.clock_ticks == 0
+                 or (self.end_tick is not None and tick >= self.end_tick))
+        self._publish_state(tick * self.state_period_ns, clock)
 
     def _retransmit(self):
         """Steady-clock timer: publish the current tick again if the loop made no progress since the
@@ -200,7 +207,7 @@ class PlantSimulatorNode(Node):
             if self._last_seen_tick is not None:
                 self.retransmits += 1
                 self.get_logger().debug(f'lockstep: no answer for tick {self.control_tick}; publishing it again')
-            self._publish_tick()
+            self._publish_tick(retransmit=True)
         self._tick_at_last_check = self.control_tick
 
     def _authentic(self, msg):

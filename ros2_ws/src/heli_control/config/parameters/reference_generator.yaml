@@ -17,6 +17,17 @@ parameters:
     description: "publication rate (lockstep: the control rate or a multiple of it)"
     read_only: true
     validation: {bounds: [0.1, 100000.0]}
+  lockstep_lookahead_ticks:
+    type: integer
+    default: 1
+    unit: periods
+    description: >-
+      lockstep: on a /clock at time t, the references of every tick of this rate in [t, t + n periods)
+      not published yet go out at once (the reference depends on time alone); 1: the tick of t only.
+      Set it to the plant's lockstep_clock_ticks when /clock comes every n ticks (at most 16: the
+      controller holds the 16 newest references)
+    read_only: true
+    validation: {bounds: [1, 16]}
   shape:
     type: string
     default: sine

@@ -100,6 +100,15 @@ parameters:
     unit: s
     description: "lockstep: wall time without an answer before tick k is published again"
     validation: {bounds: [0.001, 60.0]}
+  lockstep_clock_ticks:
+    type: integer
+    default: 1
+    unit: state periods
+    description: >-
+      lockstep: /clock is published with the state of every n-th tick (and with every retransmitted
+      tick); 1: every tick. Peers that take time from message stamps need no finer /clock
+    read_only: true
+    validation: {bounds: [1, 1000]}
   frame_id:
     type: string
     default: world
