@@ -106,8 +106,8 @@ class ReferenceGeneratorNode(Node):
         self._clock_received_ns = self._node_clock.now_ns()
         # The grid times of the window [ns, ns + (n - 1) periods] (n = 1: the tick of ns, if on the grid)
         # not published yet. A repeated /clock (the plant's retransmit: its tick went unanswered) gets the
-        # whole window again, since the controller may have missed it; the controller ignores references
-        # it holds already.
+        # whole window again, since the controller may have missed it (n > 1: the controller refuses those
+        # it has passed already as out of order, and counts them).
         period = self.period_ns
         first = -(-ns // period) * period
         end = ns + self.lookahead_ns - period + 1

@@ -264,10 +264,7 @@ class RiseControllerNode(LifecycleNode):
         self._lockstep_step()
 
     def _on_lockstep_reference(self, msg):
-        ns = timeutil.from_msg(msg.header.stamp)
-        if self.pairing.holds_reference(ns):
-            return      # sent again (the generator answers a retransmitted /clock with its window again)
-        ns = self.checks.reference(ns, msg.eta_r, msg.eta_r_dot, msg.eta_r_ddot)
+        ns = self.checks.reference(timeutil.from_msg(msg.header.stamp), msg.eta_r, msg.eta_r_dot, msg.eta_r_ddot)
         if ns is None or ns is REPEAT:
             return
         self.reference = msg

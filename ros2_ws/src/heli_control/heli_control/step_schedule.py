@@ -46,10 +46,6 @@ class LockstepPairing:
         if len(refs) > self.keep_references:
             refs.popitem(last=False)
 
-    def holds_reference(self, stamp_ns):
-        """True if a reference stamped `stamp_ns` is held (one sent again is a repeat, whatever came since)."""
-        return stamp_ns in self._references
-
     def add_measurement(self, tick, stamp_ns, measurement):
         self._measurement = ((tick, stamp_ns), measurement)
 

@@ -147,8 +147,6 @@ def test_lockstep_keeps_only_the_newest_references():
     assert p.due() is None
     p.add_measurement(6, 6 * PERIOD, 'm6')
     assert p.due() == (6 * PERIOD, 'm6', 'r6')
-    assert p.holds_reference(6 * PERIOD) and p.holds_reference(9 * PERIOD)
-    assert not p.holds_reference(5 * PERIOD) and not p.holds_reference(10 * PERIOD)
 
 
 # ----- realtime schedule -----
