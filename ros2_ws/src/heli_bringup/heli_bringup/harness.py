@@ -175,10 +175,12 @@ class TrajectoryCollector:
         stack.controller.step_listeners.append(self._on_step)
 
     def _on_step(self, command, state, meas, ref):
-        x = self.plant.plant.x
+        # The plant's state is a tuple (a new one per step); the measurement and reference arrays belong
+        # to messages the executor delivered, never refilled, so they are kept as they are. The command
+        # message is refilled at every step: its values are copied.
         stamp = command.header.stamp
-        self.rows.append((stamp.sec + stamp.nanosec * 1e-9, x, tuple(meas.eta), tuple(meas.eta_dot),
-                          tuple(ref.eta_r), (command.delta_lon, command.delta_lat, command.delta_ped)))
+        self.rows.append((stamp.sec + stamp.nanosec * 1e-9, self.plant.plant.x, meas.eta, meas.eta_dot,
+                          ref.eta_r, (command.delta_lon, command.delta_lat, command.delta_ped)))
 
     def trajectory(self, meta):
         if not self.rows:
