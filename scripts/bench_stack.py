@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark of the ROS 2 stack (figures printed, not asserted).
 
-    ./heli bench stack [--lockstep-duration 10] [--repeat 3] [--graphs stamps,sim_time] [--recorder both]
+    ./heli bench stack [--lockstep-duration 10] [--repeat 3] [--graphs stamps,sim_time,lean] [--recorder both]
                        [--realtime-seconds 10] [--executors single,events] [--sections lockstep,realtime]
                        [--profile] [--domain-id N]
 
@@ -9,11 +9,14 @@
    the four nodes in one process on the EventsExecutor, alternated run by run with
    heli_bringup.lockstep_floor, the same graph in bare rclpy with no computation, `--repeat` times each;
    medians. Per lockstep graph (`--graphs`: 'stamps', the peers taking time from message stamps, the
-   stack's default; 'sim_time', their clocks following /clock as well) and with and without the
-   in-process bag recorder of `./heli run` (the floor: the recorder's subscriptions only). Figures:
-   steady ticks per wall second (from tick 200 to the end, so without discovery and start-up) and the
-   real-time factor it gives; ticks per CPU second of the process, the per-tick cost, which the other
-   jobs of a shared machine disturb far less than the wall rate; the stack/floor ratios.
+   stack's default; 'sim_time', their clocks following /clock as well; 'lean', /clock every tenth tick
+   and the references sent ten ticks ahead, heli_bringup.stack_parameters) and with and without the
+   in-process bag recorder of `./heli run` (the floor: the recorder's subscriptions only). A tick is one
+   control period (1/500 s simulated): the plant's state, the measurement, the reference, the servo
+   command. Figures: steady ticks per wall second (from tick 200 to the end, so without discovery and
+   start-up) and the real-time factor it gives (ticks/s / 500); ticks per CPU second of the process, the
+   per-tick cost, which the other jobs of a shared machine disturb far less than the wall rate; the
+   stack/floor ratios.
    Goals: stack >= 80 % of its graph's floor; >= 5x real time without the recorder, >= 3x with it.
 2. Real time, one process (about 10 s per executor): the controller's period error (from the stamps of its
    ticks, taken when its timer fires) beside a bare rclpy timer at the same rate in the same executor and
@@ -25,7 +28,7 @@
    over one period when the two timers drift); the transport part alone is reported beside it, and the
    event-driven lockstep loop gives the latency without that wait.
 
---profile adds a cProfile of one lockstep run (where the time goes).
+--profile adds a cProfile of one lockstep run of the first graph of --graphs (where the time goes).
 """
 
 import argparse
@@ -129,6 +132,7 @@ def _median(pairs, column):
 def print_lockstep(rows, duration, rate, repeat, w):
     print(f'1. Lockstep speed, paper scenario, {duration:g} simulated s, events executor, medians of {repeat} '
           'alternated runs')
+    print(f'   a tick: one control period, 1/{rate:g} s simulated; x real = ticks/s / {rate:g}')
     print(f'   goals: stack >= {FLOOR_GOAL:.0%} of its floor; >= {RTF_GOAL:g}x real time, '
           f'>= {RTF_GOAL_RECORDER:g}x with the recorder')
     print(f"   {'graph':<10}{'recorder':<10}{'':<7}{'ticks/s':>9}{'x real':>8}{'ticks/CPU-s':>13}"
@@ -148,11 +152,11 @@ def print_lockstep(rows, duration, rate, repeat, w):
     print('-' * w)
 
 
-def profile_lockstep(duration, executor, domain_id, top=25):
+def profile_lockstep(duration, executor, domain_id, graph='stamps', top=25):
     scenario = load_scenario('paper', {'duration': duration})
     profiler = cProfile.Profile()
     profiler.enable()
-    traj = run_stack(scenario, timing='lockstep', executor=executor, domain_id=domain_id)
+    traj = run_stack(scenario, timing='lockstep', executor=executor, domain_id=domain_id, peer_clock=graph)
     profiler.disable()
     out = io.StringIO()
     stats = pstats.Stats(profiler, stream=out).sort_stats('tottime')
@@ -165,12 +169,15 @@ def profile_lockstep(duration, executor, domain_id, top=25):
 def bench_callbacks(domain_id, calls=3000, rounds=5):
     """CPU microseconds per call of each node's lockstep callback, called directly in a loop (no
     executor; publications included, their subscriptions in the same context never taken): the
-    minimum over `rounds` rounds of `calls` calls, the least disturbed by other jobs."""
+    minimum over `rounds` rounds of `calls` calls, the least disturbed by other jobs. Commands are
+    signed and verified with a run key, as in the stack (the plant's are signed before the timing)."""
     from rclpy.context import Context
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock as ClockMsg
 
+    from heli_bringup.harness import make_run_key
     from heli_bringup.stack_parameters import stack_parameters
+    from heli_common.signing import CommandSigner, load_key
     from heli_control.reference_node import ReferenceGeneratorNode
     from heli_control.rise_controller_node import RiseControllerNode
     from heli_msgs.msg import AttitudeReference, ServoCommand
@@ -179,6 +186,10 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
 
     scenario = load_scenario('paper')
     params = stack_parameters(scenario, 'lockstep', 0.0)
+    key_dir, key_file = make_run_key()
+    for node in ('plant_simulator', 'rise_controller'):
+        params[node]['command_key_file'] = key_file
+    signer = CommandSigner(load_key(key_file), link_id=7)
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
 
@@ -218,20 +229,22 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
                                 controller._on_lockstep_measurement(pair[1])),
                   list(zip(refs, states)))
             commands = []
-            for _ in range(calls):
-                command = ServoCommand(delta_lon=-0.31, delta_lat=-0.08, delta_ped=-2.4)
-                commands.append(command)
+            for i in range(calls):
+                command = ServoCommand(delta_lon=-0.31, delta_lat=-0.08, delta_ped=-2.4,
+                                       measurement_tick=plant.control_tick + i)
+                commands.append(signer.sign(command))
 
             def step(command):
-                command.measurement_tick = plant.control_tick
                 plant._on_command(command)
                 if plant.control_tick % 100 == 0:
                     plant.plant.reset()      # a held command would crash the airframe within a second
             plant.end_tick = None
             timed('plant_simulator: command -> 2 RK4 steps, /clock + state', step, commands)
+        assert plant.verifier.accepted == rounds * calls, plant.verifier.refused
         return best
     finally:
         rclpy.try_shutdown(context=context)
+        shutil.rmtree(key_dir, ignore_errors=True)
 
 
 def print_callbacks(best, w):
@@ -377,8 +390,9 @@ def main(argv=None):
     print('=' * w)
 
     if args.profile:
-        factor, text = profile_lockstep(args.lockstep_duration, 'events', domain_id)
-        print(f'cProfile of one lockstep run, events executor ({factor:.2f}x real time under the profiler):')
+        factor, text = profile_lockstep(args.lockstep_duration, 'events', domain_id, graphs[0])
+        print(f'cProfile of one lockstep run, graph {graphs[0]}, events executor ({factor:.2f}x real time under '
+              'the profiler):')
         print(text)
     return 0
 
