@@ -135,19 +135,21 @@ def print_lockstep(rows, duration, rate, repeat, w):
     print(f'   a tick: one control period, 1/{rate:g} s simulated; x real = ticks/s / {rate:g}')
     print(f'   goals: stack >= {FLOOR_GOAL:.0%} of its floor; >= {RTF_GOAL:g}x real time, '
           f'>= {RTF_GOAL_RECORDER:g}x with the recorder')
-    print(f"   {'graph':<10}{'recorder':<10}{'':<7}{'ticks/s':>9}{'x real':>8}{'ticks/CPU-s':>13}"
-          f"{'stack/floor (wall, CPU)':>26}   goals met")
+    print(f"   {'graph':<10}{'recorder':<10}{'':<7}{'ticks/s':>9}{'x real':>8}{'ticks/CPU-s':>13}{'best':>7}"
+          f"{'stack/floor (wall, CPU, best CPU)':>35}   goals met")
     for (graph, recorder), row in rows.items():
-        stack = (_median(row['stack'], 0), _median(row['stack'], 1))
-        floor = (_median(row['floor'], 0), _median(row['floor'], 1))
-        wall_ratio, cpu_ratio = stack[0] / floor[0], stack[1] / floor[1]
+        stack = (_median(row['stack'], 0), _median(row['stack'], 1), max(p[1] for p in row['stack']))
+        floor = (_median(row['floor'], 0), _median(row['floor'], 1), max(p[1] for p in row['floor']))
+        wall_ratio, cpu_ratio, best_ratio = stack[0] / floor[0], stack[1] / floor[1], stack[2] / floor[2]
         goal = RTF_GOAL_RECORDER if recorder else RTF_GOAL
         met = (f"floor {'yes' if wall_ratio >= FLOOR_GOAL else 'NO'}, "
                f"speed {'yes' if stack[0] / rate >= goal else 'NO'}")
         rec = 'yes' if recorder else 'no'
         print(f"   {graph:<10}{rec:<10}{'stack':<7}{stack[0]:>9.0f}{stack[0] / rate:>7.2f}x{stack[1]:>13.0f}"
-              f"{wall_ratio:>14.2f}{cpu_ratio:>8.2f}     {met}")
-        print(f"   {'':<10}{'':<10}{'floor':<7}{floor[0]:>9.0f}{floor[0] / rate:>7.2f}x{floor[1]:>13.0f}")
+              f"{stack[2]:>7.0f}{wall_ratio:>15.2f}{cpu_ratio:>7.2f}{best_ratio:>7.2f}     {met}")
+        print(f"   {'':<10}{'':<10}{'floor':<7}{floor[0]:>9.0f}{floor[0] / rate:>7.2f}x{floor[1]:>13.0f}"
+              f"{floor[2]:>7.0f}")
+    print('   (best: the highest ticks/CPU-s of the rounds, the run least disturbed by other jobs)')
     print('   (ticks/CPU-s / ' + f'{rate:g}: the real-time factor the loop would have with a core of its own)')
     print('-' * w)
 
