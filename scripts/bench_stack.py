@@ -28,7 +28,9 @@
    over one period when the two timers drift); the transport part alone is reported beside it, and the
    event-driven lockstep loop gives the latency without that wait.
 
---profile adds a cProfile of one lockstep run of the first graph of --graphs (where the time goes).
+--profile adds a cProfile of one lockstep run of the first graph of --graphs (where the time goes);
+`--sections own_work` the CPU time per tick of that graph's floor, the stack, and the stack with the
+plant's RK4 step made a no-op and command signing off (least of --repeat alternated runs).
 """
 
 import argparse
@@ -249,6 +251,47 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
         shutil.rmtree(key_dir, ignore_errors=True)
 
 
+def bench_own_work(duration, graph, repeat, executor, domain_id):
+    """CPU microseconds per tick, the least of `repeat` alternated runs, of: the floor of `graph`, the
+    stack, and the stack with the plant's physics step made a no-op and command signing off (the rest of
+    its own work). {label: us}."""
+    from heli_sim.plant import Plant
+
+    scenario = load_scenario('paper', {'duration': duration})
+    real_step = Plant.step
+
+    def no_physics(plant, delta):
+        plant.tick += 1
+        return plant.x
+
+    runs = {'floor': [], 'stack': [], 'stack, no RK4 step and no signing': []}
+    try:
+        for _ in range(repeat):
+            for label, values in runs.items():
+                if label == 'floor':
+                    rate = _floor_once(scenario.control_ticks, graph, False, executor, domain_id)[1]
+                else:
+                    bare = label != 'stack'
+                    Plant.step = no_physics if bare else real_step
+                    traj = run_stack(scenario, timing='lockstep', executor=executor, domain_id=domain_id,
+                                     peer_clock=graph, command_key_file='' if bare else None)
+                    rate = traj.meta['steady_ticks_per_cpu_s']
+                values.append(1e6 / rate)
+    finally:
+        Plant.step = real_step
+    return {label: min(values) for label, values in runs.items()}
+
+
+def print_own_work(result, graph, duration, repeat, w):
+    print(f"Own work of the stack, graph {graph}, {duration:g} simulated s: CPU us per tick, least of {repeat} "
+          'alternated runs')
+    for label, us in result.items():
+        print(f'   {us:8.0f}  {label}')
+    print(f"   {result['stack'] - result['floor']:8.0f}  the stack's own work (stack - floor), of which "
+          f"{result['stack'] - result['stack, no RK4 step and no signing']:.0f} the RK4 steps and the signing")
+    print('-' * w)
+
+
 def print_callbacks(best, w):
     print('Per-node lockstep callback, called directly (no executor), CPU us per call, minimum of 5 rounds')
     for label, us in best.items():
@@ -352,14 +395,15 @@ def main(argv=None):
                         help='comma-separated executors of the real-time and latency sections: single, events')
     parser.add_argument('--sections', default='lockstep,callbacks,realtime',
                         help='comma-separated: lockstep (section 1), callbacks (per-node callback cost), '
-                        'realtime (sections 2 and 3)')
+                        'own_work (the stack against its floor with and without the RK4 steps and the '
+                        'signing, graph: the first of --graphs; not in the default), realtime (sections 2 and 3)')
     parser.add_argument('--profile', action='store_true', help='cProfile one lockstep run (events executor)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: 201 + pid %% 30, away from the test sessions)')
     args = parser.parse_args(argv)
     executors = _choices('executors', args.executors, ('single', 'events'))
     graphs = _choices('graphs', args.graphs, tuple(GRAPHS))
-    sections = _choices('sections', args.sections, ('lockstep', 'callbacks', 'realtime'))
+    sections = _choices('sections', args.sections, ('lockstep', 'callbacks', 'own_work', 'realtime'))
     recorders = {'both': (False, True), 'no': (False,), 'yes': (True,)}[args.recorder]
     if args.repeat < 1:
         parser.error(f'--repeat: expected at least 1, got {args.repeat}')
@@ -377,6 +421,8 @@ def main(argv=None):
         lock = bench_lockstep(args.lockstep_duration, graphs, recorders, args.repeat, 'events', domain_id)
     if 'callbacks' in sections:
         callbacks = bench_callbacks(domain_id)
+    if 'own_work' in sections:
+        own = bench_own_work(args.lockstep_duration, graphs[0], args.repeat, 'events', domain_id)
     if 'realtime' in sections:
         rt = {kind: bench_realtime(args.realtime_seconds, kind, domain_id) for kind in executors}
         lock_latency = {kind: bench_lockstep_latency(2.0, kind, domain_id) for kind in executors}
@@ -387,6 +433,8 @@ def main(argv=None):
         print_lockstep(lock, args.lockstep_duration, load_scenario('paper').control_rate, args.repeat, w)
     if 'callbacks' in sections:
         print_callbacks(callbacks, w)
+    if 'own_work' in sections:
+        print_own_work(own, graphs[0], args.lockstep_duration, args.repeat, w)
     if 'realtime' in sections:
         print_realtime(rt, lock_latency, executors, args.realtime_seconds, w)
     print('=' * w)
