@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Benchmark of the ROS 2 stack (figures printed, not asserted).
 
-    ./heli bench stack [--lockstep-duration 10] [--repeat 3] [--graphs stamps,sim_time] [--recorder both]
+    ./heli bench stack [--lockstep-duration 10] [--repeat 3] [--graphs stamps,sim_time,lean] [--recorder both]
                        [--realtime-seconds 10] [--executors single,events] [--sections lockstep,realtime]
                        [--profile] [--domain-id N]
 
@@ -9,11 +9,14 @@
    the four nodes in one process on the EventsExecutor, alternated run by run with
    heli_bringup.lockstep_floor, the same graph in bare rclpy with no computation, `--repeat` times each;
    medians. Per lockstep graph (`--graphs`: 'stamps', the peers taking time from message stamps, the
-   stack's default; 'sim_time', their clocks following /clock as well) and with and without the
-   in-process bag recorder of `./heli run` (the floor: the recorder's subscriptions only). Figures:
-   steady ticks per wall second (from tick 200 to the end, so without discovery and start-up) and the
-   real-time factor it gives; ticks per CPU second of the process, the per-tick cost, which the other
-   jobs of a shared machine disturb far less than the wall rate; the stack/floor ratios.
+   stack's default; 'sim_time', their clocks following /clock as well; 'lean', /clock every tenth tick
+   and the references sent ten ticks ahead, heli_bringup.stack_parameters) and with and without the
+   in-process bag recorder of `./heli run` (the floor: the recorder's subscriptions only). A tick is one
+   control period (1/500 s simulated): the plant's state, the measurement, the reference, the servo
+   command. Figures: steady ticks per wall second (from tick 200 to the end, so without discovery and
+   start-up) and the real-time factor it gives (ticks/s / 500); ticks per CPU second of the process, the
+   per-tick cost, which the other jobs of a shared machine disturb far less than the wall rate; the
+   stack/floor ratios.
    Goals: stack >= 80 % of its graph's floor; >= 5x real time without the recorder, >= 3x with it.
 2. Real time, one process (about 10 s per executor): the controller's period error (from the stamps of its
    ticks, taken when its timer fires) beside a bare rclpy timer at the same rate in the same executor and
@@ -25,7 +28,9 @@
    over one period when the two timers drift); the transport part alone is reported beside it, and the
    event-driven lockstep loop gives the latency without that wait.
 
---profile adds a cProfile of one lockstep run (where the time goes).
+--profile adds a cProfile of one lockstep run of the first graph of --graphs (where the time goes);
+`--sections own_work` the CPU time per tick of that graph's floor, the stack, and the stack with the
+plant's RK4 step made a no-op and command signing off (least of --repeat alternated runs).
 """
 
 import argparse
@@ -129,30 +134,33 @@ def _median(pairs, column):
 def print_lockstep(rows, duration, rate, repeat, w):
     print(f'1. Lockstep speed, paper scenario, {duration:g} simulated s, events executor, medians of {repeat} '
           'alternated runs')
+    print(f'   a tick: one control period, 1/{rate:g} s simulated; x real = ticks/s / {rate:g}')
     print(f'   goals: stack >= {FLOOR_GOAL:.0%} of its floor; >= {RTF_GOAL:g}x real time, '
           f'>= {RTF_GOAL_RECORDER:g}x with the recorder')
-    print(f"   {'graph':<10}{'recorder':<10}{'':<7}{'ticks/s':>9}{'x real':>8}{'ticks/CPU-s':>13}"
-          f"{'stack/floor (wall, CPU)':>26}   goals met")
+    print(f"   {'graph':<10}{'recorder':<10}{'':<7}{'ticks/s':>9}{'x real':>8}{'ticks/CPU-s':>13}{'best':>7}"
+          f"{'stack/floor (wall, CPU, best CPU)':>35}   goals met")
     for (graph, recorder), row in rows.items():
-        stack = (_median(row['stack'], 0), _median(row['stack'], 1))
-        floor = (_median(row['floor'], 0), _median(row['floor'], 1))
-        wall_ratio, cpu_ratio = stack[0] / floor[0], stack[1] / floor[1]
+        stack = (_median(row['stack'], 0), _median(row['stack'], 1), max(p[1] for p in row['stack']))
+        floor = (_median(row['floor'], 0), _median(row['floor'], 1), max(p[1] for p in row['floor']))
+        wall_ratio, cpu_ratio, best_ratio = stack[0] / floor[0], stack[1] / floor[1], stack[2] / floor[2]
         goal = RTF_GOAL_RECORDER if recorder else RTF_GOAL
         met = (f"floor {'yes' if wall_ratio >= FLOOR_GOAL else 'NO'}, "
                f"speed {'yes' if stack[0] / rate >= goal else 'NO'}")
         rec = 'yes' if recorder else 'no'
         print(f"   {graph:<10}{rec:<10}{'stack':<7}{stack[0]:>9.0f}{stack[0] / rate:>7.2f}x{stack[1]:>13.0f}"
-              f"{wall_ratio:>14.2f}{cpu_ratio:>8.2f}     {met}")
-        print(f"   {'':<10}{'':<10}{'floor':<7}{floor[0]:>9.0f}{floor[0] / rate:>7.2f}x{floor[1]:>13.0f}")
+              f"{stack[2]:>7.0f}{wall_ratio:>15.2f}{cpu_ratio:>7.2f}{best_ratio:>7.2f}     {met}")
+        print(f"   {'':<10}{'':<10}{'floor':<7}{floor[0]:>9.0f}{floor[0] / rate:>7.2f}x{floor[1]:>13.0f}"
+              f"{floor[2]:>7.0f}")
+    print('   (best: the highest ticks/CPU-s of the rounds, the run least disturbed by other jobs)')
     print('   (ticks/CPU-s / ' + f'{rate:g}: the real-time factor the loop would have with a core of its own)')
     print('-' * w)
 
 
-def profile_lockstep(duration, executor, domain_id, top=25):
+def profile_lockstep(duration, executor, domain_id, graph='stamps', top=25):
     scenario = load_scenario('paper', {'duration': duration})
     profiler = cProfile.Profile()
     profiler.enable()
-    traj = run_stack(scenario, timing='lockstep', executor=executor, domain_id=domain_id)
+    traj = run_stack(scenario, timing='lockstep', executor=executor, domain_id=domain_id, peer_clock=graph)
     profiler.disable()
     out = io.StringIO()
     stats = pstats.Stats(profiler, stream=out).sort_stats('tottime')
@@ -165,12 +173,15 @@ def profile_lockstep(duration, executor, domain_id, top=25):
 def bench_callbacks(domain_id, calls=3000, rounds=5):
     """CPU microseconds per call of each node's lockstep callback, called directly in a loop (no
     executor; publications included, their subscriptions in the same context never taken): the
-    minimum over `rounds` rounds of `calls` calls, the least disturbed by other jobs."""
+    minimum over `rounds` rounds of `calls` calls, the least disturbed by other jobs. Commands are
+    signed and verified with a run key, as in the stack (the plant's are signed before the timing)."""
     from rclpy.context import Context
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock as ClockMsg
 
+    from heli_bringup.harness import make_run_key
     from heli_bringup.stack_parameters import stack_parameters
+    from heli_common.signing import CommandSigner, load_key
     from heli_control.reference_node import ReferenceGeneratorNode
     from heli_control.rise_controller_node import RiseControllerNode
     from heli_msgs.msg import AttitudeReference, ServoCommand
@@ -179,6 +190,10 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
 
     scenario = load_scenario('paper')
     params = stack_parameters(scenario, 'lockstep', 0.0)
+    key_dir, key_file = make_run_key()
+    for node in ('plant_simulator', 'rise_controller'):
+        params[node]['command_key_file'] = key_file
+    signer = CommandSigner(load_key(key_file), link_id=7)
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
 
@@ -214,23 +229,67 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
             timed('sensor_noise: true state -> measurement', noise._on_true_state, states)
             timed('reference_generator: /clock -> reference', reference._on_clock, clocks)
             timed('rise_controller: reference + measurement -> command, state',
-                  lambda pair: (controller._on_reference(pair[0]), controller._on_measurement(pair[1])),
+                  lambda pair: (controller._on_lockstep_reference(pair[0]),
+                                controller._on_lockstep_measurement(pair[1])),
                   list(zip(refs, states)))
             commands = []
-            for _ in range(calls):
-                command = ServoCommand(delta_lon=-0.31, delta_lat=-0.08, delta_ped=-2.4)
-                commands.append(command)
+            for i in range(calls):
+                command = ServoCommand(delta_lon=-0.31, delta_lat=-0.08, delta_ped=-2.4,
+                                       measurement_tick=plant.control_tick + i)
+                commands.append(signer.sign(command))
 
             def step(command):
-                command.measurement_tick = plant.control_tick
                 plant._on_command(command)
                 if plant.control_tick % 100 == 0:
                     plant.plant.reset()      # a held command would crash the airframe within a second
             plant.end_tick = None
             timed('plant_simulator: command -> 2 RK4 steps, /clock + state', step, commands)
+        assert plant.verifier.accepted == rounds * calls, plant.verifier.refused
         return best
     finally:
         rclpy.try_shutdown(context=context)
+        shutil.rmtree(key_dir, ignore_errors=True)
+
+
+def bench_own_work(duration, graph, repeat, executor, domain_id):
+    """CPU microseconds per tick, the least of `repeat` alternated runs, of: the floor of `graph`, the
+    stack, and the stack with the plant's physics step made a no-op and command signing off (the rest of
+    its own work). {label: us}."""
+    from heli_sim.plant import Plant
+
+    scenario = load_scenario('paper', {'duration': duration})
+    real_step = Plant.step
+
+    def no_physics(plant, delta):
+        plant.tick += 1
+        return plant.x
+
+    runs = {'floor': [], 'stack': [], 'stack, no RK4 step and no signing': []}
+    try:
+        for _ in range(repeat):
+            for label, values in runs.items():
+                if label == 'floor':
+                    rate = _floor_once(scenario.control_ticks, graph, False, executor, domain_id)[1]
+                else:
+                    bare = label != 'stack'
+                    Plant.step = no_physics if bare else real_step
+                    traj = run_stack(scenario, timing='lockstep', executor=executor, domain_id=domain_id,
+                                     peer_clock=graph, command_key_file='' if bare else None)
+                    rate = traj.meta['steady_ticks_per_cpu_s']
+                values.append(1e6 / rate)
+    finally:
+        Plant.step = real_step
+    return {label: min(values) for label, values in runs.items()}
+
+
+def print_own_work(result, graph, duration, repeat, w):
+    print(f"Own work of the stack, graph {graph}, {duration:g} simulated s: CPU us per tick, least of {repeat} "
+          'alternated runs')
+    for label, us in result.items():
+        print(f'   {us:8.0f}  {label}')
+    print(f"   {result['stack'] - result['floor']:8.0f}  the stack's own work (stack - floor), of which "
+          f"{result['stack'] - result['stack, no RK4 step and no signing']:.0f} the RK4 steps and the signing")
+    print('-' * w)
 
 
 def print_callbacks(best, w):
@@ -336,14 +395,15 @@ def main(argv=None):
                         help='comma-separated executors of the real-time and latency sections: single, events')
     parser.add_argument('--sections', default='lockstep,callbacks,realtime',
                         help='comma-separated: lockstep (section 1), callbacks (per-node callback cost), '
-                        'realtime (sections 2 and 3)')
+                        'own_work (the stack against its floor with and without the RK4 steps and the '
+                        'signing, graph: the first of --graphs; not in the default), realtime (sections 2 and 3)')
     parser.add_argument('--profile', action='store_true', help='cProfile one lockstep run (events executor)')
     parser.add_argument('--domain-id', type=int, default=None,
                         help='ROS_DOMAIN_ID (default: 201 + pid %% 30, away from the test sessions)')
     args = parser.parse_args(argv)
     executors = _choices('executors', args.executors, ('single', 'events'))
     graphs = _choices('graphs', args.graphs, tuple(GRAPHS))
-    sections = _choices('sections', args.sections, ('lockstep', 'callbacks', 'realtime'))
+    sections = _choices('sections', args.sections, ('lockstep', 'callbacks', 'own_work', 'realtime'))
     recorders = {'both': (False, True), 'no': (False,), 'yes': (True,)}[args.recorder]
     if args.repeat < 1:
         parser.error(f'--repeat: expected at least 1, got {args.repeat}')
@@ -361,6 +421,8 @@ def main(argv=None):
         lock = bench_lockstep(args.lockstep_duration, graphs, recorders, args.repeat, 'events', domain_id)
     if 'callbacks' in sections:
         callbacks = bench_callbacks(domain_id)
+    if 'own_work' in sections:
+        own = bench_own_work(args.lockstep_duration, graphs[0], args.repeat, 'events', domain_id)
     if 'realtime' in sections:
         rt = {kind: bench_realtime(args.realtime_seconds, kind, domain_id) for kind in executors}
         lock_latency = {kind: bench_lockstep_latency(2.0, kind, domain_id) for kind in executors}
@@ -371,13 +433,16 @@ def main(argv=None):
         print_lockstep(lock, args.lockstep_duration, load_scenario('paper').control_rate, args.repeat, w)
     if 'callbacks' in sections:
         print_callbacks(callbacks, w)
+    if 'own_work' in sections:
+        print_own_work(own, graphs[0], args.lockstep_duration, args.repeat, w)
     if 'realtime' in sections:
         print_realtime(rt, lock_latency, executors, args.realtime_seconds, w)
     print('=' * w)
 
     if args.profile:
-        factor, text = profile_lockstep(args.lockstep_duration, 'events', domain_id)
-        print(f'cProfile of one lockstep run, events executor ({factor:.2f}x real time under the profiler):')
+        factor, text = profile_lockstep(args.lockstep_duration, 'events', domain_id, graphs[0])
+        print(f'cProfile of one lockstep run, graph {graphs[0]}, events executor ({factor:.2f}x real time under '
+              'the profiler):')
         print(text)
     return 0
 

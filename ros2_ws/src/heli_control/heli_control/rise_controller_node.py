@@ -5,7 +5,8 @@ logic: heli_control.rise (the law), heli_control.input_checks (which inputs are 
 heli_control.step_schedule (when the law steps) and heli_control.failsafe (the realtime failsafe).
 
 Subscribes the measured state and the reference, publishes the servo command and the controller's
-internal state once per control step, and /diagnostics once a second.
+internal state (rise_state, while it has a subscriber) once per control step, and /diagnostics once a
+second.
 
 Lifecycle: configure reads and validates the gains; activate starts commanding (t0 is the first step
 after it); deactivate sends the neutral command once and stops. With `autostart` (default) the node
@@ -43,6 +44,7 @@ from heli_common.diagnostics import ERROR, OK, CycleMonitor, DiagnosticsPublishe
 from heli_common.node_main import run_node
 from heli_common.params import NodeParameters, declared
 from heli_common.signing import CommandSigner, load_key_parameter
+from heli_common.timeutil import NodeClock, set_stamp
 from heli_common.topics import (
     CONTROLLER_STATE,
     MEASURED_STATE,
@@ -98,6 +100,20 @@ class RiseControllerNode(LifecycleNode):
         self.neutral_commands = 0
         self.monitor = CycleMonitor(self.rate)
         self.step_listeners = []            # in-process observers (the one-process harness)
+        self._node_clock = NodeClock(self)  # the node's clock as integer ns, use_sim_time honoured
+
+        # One active command, one neutral command and one controller state message, refilled at every
+        # step: rclpy's Publisher.publish converts the message to its C form and hands it to the
+        # middleware before it returns (nothing keeps the Python object), and building these messages
+        # costs more than the law's step. In-process listeners (step_listeners) that keep a value past
+        # the call must copy it.
+        self._command = ServoCommand(mode=ServoCommand.MODE_ACTIVE)
+        self._command.header.frame_id = self.frame_id
+        self._neutral_command = ServoCommand(mode=ServoCommand.MODE_NEUTRAL)
+        self._neutral_command.header.frame_id = self.frame_id
+        self._state = RiseControllerState()
+        self._state.header.frame_id = self.frame_id
+        self._state_gains = None            # the RiseGains whose values _state holds
 
         self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, PUBLISH_QOS)
         self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, PUBLISH_QOS)
@@ -244,7 +260,7 @@ class RiseControllerNode(LifecycleNode):
         else:
             self.measurement = msg
             self.pairing.add_measurement(msg.tick, ns, msg)
-            self.supervisor.received('measurement', self.get_clock().now().nanoseconds)
+            self.supervisor.received('measurement', self._node_clock.now_ns())
         self._lockstep_step()
 
     def _on_lockstep_reference(self, msg):
@@ -253,7 +269,7 @@ class RiseControllerNode(LifecycleNode):
             return
         self.reference = msg
         self.pairing.add_reference(ns, msg)
-        self.supervisor.received('reference', self.get_clock().now().nanoseconds)
+        self.supervisor.received('reference', self._node_clock.now_ns())
         self._lockstep_step()
 
     def _lockstep_step(self):
@@ -322,11 +338,9 @@ class RiseControllerNode(LifecycleNode):
     # ----- commands -----
 
     def _publish_neutral(self, stamp_ns=None):
-        command = ServoCommand()
-        command.header.stamp = timeutil.to_msg(self.get_clock().now().nanoseconds if stamp_ns is None else stamp_ns)
-        command.header.frame_id = self.frame_id
-        command.mode = ServoCommand.MODE_NEUTRAL
-        command.delta_lon, command.delta_lat, command.delta_ped = (float(v) for v in self.neutral.value())
+        command = self._neutral_command
+        set_stamp(command.header.stamp, self._node_clock.now_ns() if stamp_ns is None else stamp_ns)
+        command.delta_lon, command.delta_lat, command.delta_ped = self.neutral.value().tolist()
         if self.measurement is not None:
             command.measurement_stamp = self.measurement.header.stamp
             command.measurement_tick = self.measurement.tick
@@ -348,27 +362,32 @@ class RiseControllerNode(LifecycleNode):
             self.controller.reset(self._in_force)   # bumpless: this step's command equals the one in force
             self._pending_reset = False
         step = self.controller.step(timeutil.to_seconds(stamp_ns), meas.eta, meas.eta_dot, ref.eta_r, ref.eta_r_dot)
-        stamp = timeutil.to_msg(stamp_ns)
-        command = ServoCommand()
-        command.header.stamp = stamp
-        command.header.frame_id = self.frame_id
-        command.delta_lon, command.delta_lat, command.delta_ped = (float(v) for v in step.delta)
+        command = self._command
+        set_stamp(command.header.stamp, stamp_ns)
+        command.delta_lon, command.delta_lat, command.delta_ped = step.delta.tolist()
         command.measurement_stamp = meas.header.stamp
         command.measurement_tick = meas.tick
-        command.mode = ServoCommand.MODE_ACTIVE
         self._publish_command(command)
         self.neutral.observe(step.delta, self.controller.period)
-        state = RiseControllerState()
-        state.header.stamp = stamp
-        state.header.frame_id = self.frame_id
-        state.tick = step.tick
-        state.t0 = timeutil.to_msg(int(round(step.t0 * NS_PER_S)))
-        state.e1, state.e2, state.e2_initial = step.e1.tolist(), step.e2.tolist(), step.e2_initial.tolist()
-        state.integral_e2, state.pi = step.integral_e2.tolist(), step.pi.tolist()
-        g = step.gains
-        state.d, state.k, state.beta, state.alpha = g.d.tolist(), g.k.tolist(), g.beta.tolist(), g.alpha.tolist()
-        state.delta = step.delta.tolist()
-        self.state_pub.publish(state)
+        # rise_state goes out while someone subscribes to it (a recorder, a tool): with nobody matched, its
+        # publication (the largest message of the loop) would cost time for nothing. The count is DDS's matched
+        # subscriptions, remote ones included, read at every step, so a subscriber gets every step from
+        # its match on.
+        subscribed = self.state_pub.get_subscription_count() > 0
+        state = self._state
+        if subscribed or self.step_listeners:
+            set_stamp(state.header.stamp, stamp_ns)
+            state.tick = step.tick
+            set_stamp(state.t0, int(round(step.t0 * NS_PER_S)))
+            # float64[3] fields take the law's float64 arrays as they are (the setter copies them).
+            state.e1, state.e2, state.e2_initial = step.e1, step.e2, step.e2_initial
+            state.integral_e2, state.pi, state.delta = step.integral_e2, step.pi, step.delta
+            g = step.gains
+            if g is not self._state_gains:  # a RiseGains is immutable: copied into the message on change only
+                state.d, state.k, state.beta, state.alpha = g.d, g.k, g.beta, g.alpha
+                self._state_gains = g
+        if subscribed:
+            self.state_pub.publish(state)
         self.ticks += 1
         self.monitor.end(started)
         for listener in self.step_listeners:
