@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from heli_bringup import reference_figures
+from heli_bringup.fast_simulation import run_fast
 from heli_bringup.harness import Stack, TrajectoryCollector, run_stack
 from heli_bringup.metrics import compute_metrics
 from heli_bringup.scenario import load_scenario
@@ -31,7 +32,9 @@ _cache = {}
 def _paper_runs(domain_id):
     if 'paper' not in _cache:
         scenario = load_scenario('paper')
-        offline = run_offline(scenario)
+        # The compiled core gives run_offline's trajectory bit for bit (test_fast_simulation.py) in a
+        # hundredth of its time.
+        offline = run_fast(scenario)
         stack = run_stack(scenario, timing='lockstep', executor='events', domain_id=domain_id,
                           wall_timeout=240.0)
         _cache['paper'] = (scenario, stack, offline)
