@@ -22,104 +22,28 @@ divergence times).
 API: `run_fast(scenario) -> Trajectory`, `run_metrics(scenario) -> dict` (the metrics of the run without
 keeping its trajectory), `warm_up() -> seconds`.
 
-The kernel is compiled with `cache=True`: the machine code is written beside this file
-(`__pycache__`), or, where that folder is not writable (an installed, read-only package), in numba's
-per-user cache folder; when neither is writable, in a folder under the system's temporary directory
-(`_choose_cache_dir`). NUMBA_CACHE_DIR, when set, wins.
+The kernel is compiled with `cache=True`, in the cache folder that heli_sim.compiled_plant chooses.
+numba keys a cached function on its own file only: after an edit of `_rhs` in compiled_plant.py, delete
+this module's cached `_run_chunk*` files in `__pycache__` (or touch this file) so that the kernel is
+compiled again with it.
 """
 
 import math
-import os
-import tempfile
 import time
 from collections import OrderedDict, deque
-from pathlib import Path
 
 import numpy as np
 
+from heli_sim.compiled_plant import _rhs, model_arguments, njit
 
-def _writable(folder):
-    """True when `folder` exists or can be created and a file can be written in it."""
-    try:
-        os.makedirs(folder, exist_ok=True)
-        tempfile.TemporaryFile(dir=folder).close()
-        return True
-    except OSError:
-        return False
+from heli_bringup.metrics import compute_metrics, metrics_from_window
+from heli_bringup.simulation import fast_path_refusal, run_offline
+from heli_bringup.trajectory import Trajectory
 
+__all__ = ['model_arguments', 'run_fast', 'run_metrics', 'warm_up']
 
-def _choose_cache_dir(source_dir, user_cache_dir, environ):
-    """The NUMBA_CACHE_DIR this module needs, or None when numba's own choice works.
-
-    numba caches beside the source (`source_dir/__pycache__`), else in `user_cache_dir`; when neither is
-    writable it refuses to cache at all (a RuntimeError at import). Then a per-user folder under the
-    temporary directory is used."""
-    if environ.get('NUMBA_CACHE_DIR'):
-        return None
-    if _writable(os.path.join(source_dir, '__pycache__')) or _writable(user_cache_dir):
-        return None
-    return os.path.join(tempfile.gettempdir(), f'heli-numba-cache-{os.getuid()}')
-
-
-def _configure_numba_cache():
-    import numba
-    from numba.misc.appdirs import AppDirs
-    folder = _choose_cache_dir(str(Path(__file__).resolve().parent),
-                               AppDirs(appname='numba', appauthor=False).user_cache_dir, os.environ)
-    if folder is not None:
-        os.makedirs(folder, exist_ok=True)
-        numba.config.CACHE_DIR = folder
-    return numba
-
-
-njit = _configure_numba_cache().njit
-
-from heli_bringup.metrics import compute_metrics, metrics_from_window  # noqa: E402
-from heli_bringup.simulation import fast_path_refusal, run_offline  # noqa: E402
-from heli_bringup.trajectory import Trajectory  # noqa: E402
-
-# Layout of the model parameter vector `mp` the kernel reads.
-_C = 0           # c0 .. c15 at 0 .. 15
-_CD00, _CD01, _CD10, _CD11, _CD22, _ROTOR_SPEED = 16, 17, 18, 19, 20, 21
-_MP_SIZE = 22
 # Ticks per kernel call in run_metrics: bounds the memory of a run to a few such chunks plus the window.
 METRICS_CHUNK_TICKS = 4096
-
-
-# Inlined into the kernel at numba's IR level: measured 10-30 % faster on this machine than a call per
-# RK4 stage; the operations, so the results, are the same.
-@njit(cache=True, nogil=True, inline='always')
-def _rhs(x0, x1, x2, x3, x4, x5, s_d, d_lon, d_lat, d_ped, mp, yaw_rate, a33_w2, m22_cos, dist):
-    """dx/dt of the plant: `Plant._f` with `HelicopterModel.acceleration`, operation for operation;
-    s_d = sin(freq t), the disturbance's phase at the stage's time (RK4's two midpoint stages share it)."""
-    f1 = dist[0] + dist[1] * s_d
-    f2 = dist[2] + dist[3] * s_d
-    f3 = dist[4] + dist[5] * s_d
-    phi, theta, psi, dtheta, dpsi = x0, x1, x2, x4, x5
-    c0, c1, c2, c3, c4, c5, c6, c7 = mp[0], mp[1], mp[2], mp[3], mp[4], mp[5], mp[6], mp[7]
-    c8, c9, c10, c11, c12, c13, c14, c15 = mp[8], mp[9], mp[10], mp[11], mp[12], mp[13], mp[14], mp[15]
-    w = dpsi if yaw_rate else mp[_ROTOR_SPEED]
-    w2 = w * w
-    v1 = mp[_CD00] * d_lon + mp[_CD01] * d_lat
-    v2 = mp[_CD10] * d_lon + mp[_CD11] * d_lat
-    v3 = mp[_CD22] * d_ped
-    a33 = c15 * w2 if a33_w2 else c15
-    u1 = c8 * w2 * v1 + c9 * w + c10
-    u2 = c11 * w2 * v2
-    u3 = (c12 * w + c13) * v1 + a33 * v3 + c14 * w2 + c15
-    sp, cp = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    t1 = u1
-    t2 = cp * u2 - sp * u3
-    t3 = -st * u1 + sp * ct * u2 + cp * ct * u3
-    c3psi = math.cos(c3 * psi)
-    s = c6 * math.sin(2.0 * c3 * psi)
-    m22 = c1 + c2 * (c3psi if m22_cos else c3psi * c3psi)
-    r1 = t1 - c7 * cp - f1
-    r2 = t2 - (s * dpsi * dtheta + s * dtheta * dpsi) - f2
-    r3 = t3 + s * dtheta * dtheta - f3
-    det = m22 * c5 - c4 * c4
-    return (x3, x4, x5, r1 / c0, (c5 * r2 - c4 * r3) / det, (m22 * r3 - c4 * r2) / det)
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -199,20 +123,6 @@ def _run_chunk(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, subs
                 ticks[2] = 1
                 return j + 1
     return m
-
-
-def model_arguments(model):
-    """The kernel's view of a HelicopterModel: the parameter vector `mp` and the flags of its choices
-    (yaw-rate rotor speed, A33 = c15 W^2, M22 with cos instead of cos^2; the C_delta form is in mp)."""
-    p = model.p
-    mp = np.zeros(_MP_SIZE)
-    mp[_C:_C + 16] = [getattr(p, f'c{i}') for i in range(16)]
-    cd = np.asarray(model.c_delta, dtype=float)
-    mp[_CD00], mp[_CD01], mp[_CD10], mp[_CD11], mp[_CD22] = cd[0, 0], cd[0, 1], cd[1, 0], cd[1, 1], cd[2, 2]
-    mp[_ROTOR_SPEED] = p.rotor_speed
-    flags = np.array([p.rotor_speed_source == 'yaw_rate', p.a33 == 'c15_rotor_speed_squared', p.m22 == 'cos'],
-                     dtype=np.int64)
-    return mp, flags
 
 
 class _Loop:

@@ -27,6 +27,7 @@ import pytest
 import yaml
 
 from heli_control.reference import DEG, ConstantReference, SineReference, SmoothStepReference
+from heli_sim import compiled_plant
 from heli_sim.disturbance import Disturbance
 from heli_sim.model import HelicopterModel, load_model, resolve_model_path
 from heli_sim.noise import SensorNoise
@@ -143,9 +144,9 @@ def test_loop_reads_every_model_choice(tmp_path_factory):
                         a33='c15_rotor_speed_squared', m22='cos', c_delta='printed')
     loop = fs._Loop(load_scenario('paper', {'model': model, 'controller.d': [1, -1, -1]}))
     np.testing.assert_array_equal(loop.flags, [1, 1, 1])
-    assert loop.mp[fs._ROTOR_SPEED] == 45.0
+    assert loop.mp[compiled_plant._ROTOR_SPEED] == 45.0
     printed = load_scenario('paper', {'model': model, 'controller.d': [1, -1, -1]}).model.c_delta
-    assert loop.mp[fs._CD10] == printed[1, 0] and loop.mp[fs._CD11] == printed[1, 1]
+    assert loop.mp[compiled_plant._CD10] == printed[1, 0] and loop.mp[compiled_plant._CD11] == printed[1, 1]
     np.testing.assert_array_equal(fs._Loop(load_scenario('paper')).flags, [0, 0, 0])
 
 
@@ -316,11 +317,11 @@ def test_cache_dir_choice(tmp_path):
     blocker = tmp_path / 'a_file'
     blocker.write_text('not a folder')
     unwritable = str(blocker / 'sub')     # a folder cannot be made under a file, even by root
-    assert fs._choose_cache_dir(str(tmp_path), unwritable, {}) is None
-    assert fs._choose_cache_dir(unwritable, str(tmp_path / 'user'), {}) is None
-    chosen = fs._choose_cache_dir(unwritable, unwritable, {})
+    assert compiled_plant._choose_cache_dir(str(tmp_path), unwritable, {}) is None
+    assert compiled_plant._choose_cache_dir(unwritable, str(tmp_path / 'user'), {}) is None
+    chosen = compiled_plant._choose_cache_dir(unwritable, unwritable, {})
     assert chosen is not None and chosen.startswith(os.path.realpath(__import__('tempfile').gettempdir()))
-    assert fs._choose_cache_dir(unwritable, unwritable, {'NUMBA_CACHE_DIR': '/x'}) is None
+    assert compiled_plant._choose_cache_dir(unwritable, unwritable, {'NUMBA_CACHE_DIR': '/x'}) is None
 
 
 def test_a_fresh_process_loads_the_kernel_from_the_cache():

@@ -1,6 +1,7 @@
 """plant_simulator: the helicopter model as a ROS 2 node (a thin shell over heli_sim.plant.Plant).
 
-Integrates the model with RK4 at `physics_rate`, holding the latest servo command between updates
+Integrates the model with RK4 at `physics_rate` (the compiled step of heli_sim.compiled_plant, equal to
+Plant.step to the bit), holding the latest servo command between updates
 (zero-order hold), and publishes the true attitude/rate state at `state_rate`.
 
 timing_mode 'realtime': a wall-clock (or sim-clock, with use_sim_time) timer runs the physics steps.
@@ -31,10 +32,10 @@ from heli_common.timeutil import NodeClock
 from heli_common.topics import CLOCK, CLOCK_QOS, PUBLISH_QOS, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
 from heli_msgs.msg import AttitudeState, ServoCommand
 
+from heli_sim.compiled_plant import make_plant
 from heli_sim.delay import DelayLine
 from heli_sim.disturbance import Disturbance
 from heli_sim.model import load_model
-from heli_sim.plant import Plant
 
 PARAMETERS = declared('heli_sim', 'plant_simulator')   # config/parameters/plant_simulator.yaml
 
@@ -67,7 +68,8 @@ class PlantSimulatorNode(Node):
             disturbance = Disturbance.none()
         else:
             raise ValueError(f'parameter disturbance_coefficients: expected 6 values (or [0.0]), got {coeffs!r}')
-        self.plant = Plant(load_model(p['model']), disturbance, p['physics_rate'], p['initial_state'])
+        self.plant, integrator = make_plant(load_model(p['model']), disturbance, p['physics_rate'],
+                                            p['initial_state'])
         self.state_period_ns = timeutil.period_ns(p['state_rate'])
         self.end_tick = int(round(p['duration'] * p['state_rate'])) if p['duration'] > 0 else None
 
@@ -120,7 +122,7 @@ class PlantSimulatorNode(Node):
         self.diagnostics = DiagnosticsPublisher(
             self, self._diagnostics, stamp_ns=self._published_clock_ns if self.lockstep else None)
         self.get_logger().info(
-            f"{p['timing_mode']}: model '{self.plant.model.name}', RK4 at {p['physics_rate']:g} Hz, "
+            f"{p['timing_mode']}: model '{self.plant.model.name}', {integrator} at {p['physics_rate']:g} Hz, "
             f"state at {p['state_rate']:g} Hz, disturbance {disturbance.describe()}")
 
     def _on_parameter_change(self, changes):

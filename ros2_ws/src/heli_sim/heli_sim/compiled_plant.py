@@ -1,0 +1,177 @@
+"""The plant's RK4 step compiled with numba: `Plant.step` with `HelicopterModel.acceleration` and the
+disturbance, operation for operation, so the same state to the last bit (test_compiled_plant.py), in a
+small fraction of the Python step's time. No ROS import.
+
+`CompiledPlant` is a `Plant` whose `step` runs the compiled function; the plant node uses it when numba
+is installed (`make_plant`). `_rhs` and `model_arguments` are also the right-hand side of the offline
+simulation's compiled loop (heli_bringup.fast_simulation): one compiled copy of the model.
+
+The machine code is cached (`cache=True`) beside this file (`__pycache__`), or, where that folder is not
+writable, in numba's per-user cache folder, or else in a folder under the system's temporary directory
+(`_choose_cache_dir`). NUMBA_CACHE_DIR, when set, wins.
+"""
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from heli_sim.plant import Plant
+
+
+def _writable(folder):
+    """True when `folder` exists or can be created and a file can be written in it."""
+    try:
+        os.makedirs(folder, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+        return True
+    except OSError:
+        return False
+
+
+def _choose_cache_dir(source_dir, user_cache_dir, environ):
+    """The NUMBA_CACHE_DIR this module needs, or None when numba's own choice works.
+
+    numba caches beside the source (`source_dir/__pycache__`), else in `user_cache_dir`; when neither is
+    writable it refuses to cache at all (a RuntimeError at import). Then a per-user folder under the
+    temporary directory is used."""
+    if environ.get('NUMBA_CACHE_DIR'):
+        return None
+    if _writable(os.path.join(source_dir, '__pycache__')) or _writable(user_cache_dir):
+        return None
+    return os.path.join(tempfile.gettempdir(), f'heli-numba-cache-{os.getuid()}')
+
+
+def _configure_numba_cache():
+    import numba
+    from numba.misc.appdirs import AppDirs
+    folder = _choose_cache_dir(str(Path(__file__).resolve().parent),
+                               AppDirs(appname='numba', appauthor=False).user_cache_dir, os.environ)
+    if folder is not None:
+        os.makedirs(folder, exist_ok=True)
+        numba.config.CACHE_DIR = folder
+    return numba
+
+
+njit = _configure_numba_cache().njit
+
+
+# Layout of the model parameter vector `mp` the kernel reads.
+_C = 0           # c0 .. c15 at 0 .. 15
+_CD00, _CD01, _CD10, _CD11, _CD22, _ROTOR_SPEED = 16, 17, 18, 19, 20, 21
+_MP_SIZE = 22
+# Inlined into the kernel at numba's IR level: measured 10-30 % faster on this machine than a call per
+# RK4 stage; the operations, so the results, are the same.
+@njit(cache=True, nogil=True, inline='always')
+def _rhs(x0, x1, x2, x3, x4, x5, s_d, d_lon, d_lat, d_ped, mp, yaw_rate, a33_w2, m22_cos, dist):
+    """dx/dt of the plant: `Plant._f` with `HelicopterModel.acceleration`, operation for operation;
+    s_d = sin(freq t), the disturbance's phase at the stage's time (RK4's two midpoint stages share it)."""
+    f1 = dist[0] + dist[1] * s_d
+    f2 = dist[2] + dist[3] * s_d
+    f3 = dist[4] + dist[5] * s_d
+    phi, theta, psi, dtheta, dpsi = x0, x1, x2, x4, x5
+    c0, c1, c2, c3, c4, c5, c6, c7 = mp[0], mp[1], mp[2], mp[3], mp[4], mp[5], mp[6], mp[7]
+    c8, c9, c10, c11, c12, c13, c14, c15 = mp[8], mp[9], mp[10], mp[11], mp[12], mp[13], mp[14], mp[15]
+    w = dpsi if yaw_rate else mp[_ROTOR_SPEED]
+    w2 = w * w
+    v1 = mp[_CD00] * d_lon + mp[_CD01] * d_lat
+    v2 = mp[_CD10] * d_lon + mp[_CD11] * d_lat
+    v3 = mp[_CD22] * d_ped
+    a33 = c15 * w2 if a33_w2 else c15
+    u1 = c8 * w2 * v1 + c9 * w + c10
+    u2 = c11 * w2 * v2
+    u3 = (c12 * w + c13) * v1 + a33 * v3 + c14 * w2 + c15
+    sp, cp = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    t1 = u1
+    t2 = cp * u2 - sp * u3
+    t3 = -st * u1 + sp * ct * u2 + cp * ct * u3
+    c3psi = math.cos(c3 * psi)
+    s = c6 * math.sin(2.0 * c3 * psi)
+    m22 = c1 + c2 * (c3psi if m22_cos else c3psi * c3psi)
+    r1 = t1 - c7 * cp - f1
+    r2 = t2 - (s * dpsi * dtheta + s * dtheta * dpsi) - f2
+    r3 = t3 + s * dtheta * dtheta - f3
+    det = m22 * c5 - c4 * c4
+    return (x3, x4, x5, r1 / c0, (c5 * r2 - c4 * r3) / det, (m22 * r3 - c4 * r2) / det)
+
+
+@njit(cache=True, nogil=True, error_model='numpy')
+def _rk4_step(x0, x1, x2, x3, x4, x5, t, h, d0, d1, d2, mp, flags, dist, freq):
+    """One RK4 step of h from state x at time t with the command held: `Plant.step`'s operations."""
+    yaw_rate, a33_w2, m22_cos = flags[0] != 0, flags[1] != 0, flags[2] != 0
+    half = 0.5 * h
+    s_start = math.sin(freq * t)
+    s_mid = math.sin(freq * (t + half))
+    s_end = math.sin(freq * (t + h))
+    k1 = _rhs(x0, x1, x2, x3, x4, x5, s_start, d0, d1, d2, mp, yaw_rate, a33_w2, m22_cos, dist)
+    k2 = _rhs(x0 + half * k1[0], x1 + half * k1[1], x2 + half * k1[2], x3 + half * k1[3], x4 + half * k1[4],
+              x5 + half * k1[5], s_mid, d0, d1, d2, mp, yaw_rate, a33_w2, m22_cos, dist)
+    k3 = _rhs(x0 + half * k2[0], x1 + half * k2[1], x2 + half * k2[2], x3 + half * k2[3], x4 + half * k2[4],
+              x5 + half * k2[5], s_mid, d0, d1, d2, mp, yaw_rate, a33_w2, m22_cos, dist)
+    k4 = _rhs(x0 + h * k3[0], x1 + h * k3[1], x2 + h * k3[2], x3 + h * k3[3], x4 + h * k3[4], x5 + h * k3[5],
+              s_end, d0, d1, d2, mp, yaw_rate, a33_w2, m22_cos, dist)
+    sixth = h / 6.0
+    return (x0 + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            x1 + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            x2 + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+            x3 + sixth * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+            x4 + sixth * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+            x5 + sixth * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]))
+
+
+def model_arguments(model):
+    """The kernel's view of a HelicopterModel: the parameter vector `mp` and the flags of its choices
+    (yaw-rate rotor speed, A33 = c15 W^2, M22 with cos instead of cos^2; the C_delta form is in mp)."""
+    p = model.p
+    mp = np.zeros(_MP_SIZE)
+    mp[_C:_C + 16] = [getattr(p, f'c{i}') for i in range(16)]
+    cd = np.asarray(model.c_delta, dtype=float)
+    mp[_CD00], mp[_CD01], mp[_CD10], mp[_CD11], mp[_CD22] = cd[0, 0], cd[0, 1], cd[1, 0], cd[1, 1], cd[2, 2]
+    mp[_ROTOR_SPEED] = p.rotor_speed
+    flags = np.array([p.rotor_speed_source == 'yaw_rate', p.a33 == 'c15_rotor_speed_squared', p.m22 == 'cos'],
+                     dtype=np.int64)
+    return mp, flags
+
+
+def compilable(model, disturbance):
+    """Why `CompiledPlant` cannot integrate this model and disturbance (None if it can): it reads a
+    HelicopterModel's constants and a Disturbance's coefficients and frequency."""
+    if not (hasattr(model, 'p') and hasattr(model, 'c_delta')):
+        return f'model {type(model).__name__}: not a HelicopterModel'
+    coefficients = getattr(disturbance, 'coefficients', None)
+    if coefficients is None or np.shape(coefficients) != (3, 2) or not hasattr(disturbance, 'frequency'):
+        return f'disturbance {type(disturbance).__name__}: not a Disturbance (3x2 coefficients, frequency)'
+    return None
+
+
+class CompiledPlant(Plant):
+    """A Plant whose step is the compiled `_rk4_step` (same state, bit for bit)."""
+
+    def __init__(self, model, disturbance, physics_rate=1000.0, initial_state=None):
+        refusal = compilable(model, disturbance)
+        if refusal:
+            raise ValueError(f'CompiledPlant: {refusal}')
+        super().__init__(model, disturbance, physics_rate, initial_state)
+        self._mp, self._flags = model_arguments(model)
+        # Fresh writable arrays: numba compiles a read-only or strided array as another type.
+        self._dist = np.array(disturbance.coefficients, dtype=float).reshape(6)
+        self._freq = float(disturbance.frequency)
+
+    def step(self, delta):
+        """Advance one physics step of h seconds with the servo command `delta` held."""
+        x = self.x
+        self.x = _rk4_step(x[0], x[1], x[2], x[3], x[4], x[5], self.tick * self.h, self.h, float(delta[0]),
+                           float(delta[1]), float(delta[2]), self._mp, self._flags, self._dist, self._freq)
+        self.tick += 1
+        return self.x
+
+
+def make_plant(model, disturbance, physics_rate=1000.0, initial_state=None):
+    """(plant, integrator name): a CompiledPlant where it can integrate the model, else the Python Plant
+    (the same trajectory, slower)."""
+    if compilable(model, disturbance) is None:
+        return CompiledPlant(model, disturbance, physics_rate, initial_state), 'compiled RK4 (numba)'
+    return Plant(model, disturbance, physics_rate, initial_state), 'Python RK4'

@@ -1,0 +1,55 @@
+"""The compiled RK4 step (heli_sim.compiled_plant) against Plant.step: the same state to the last bit for
+every model choice, a disturbance, a non-zero initial state and changing commands; and the choice
+between the two that the plant node makes."""
+
+import dataclasses
+import itertools
+
+import numpy as np
+import pytest
+
+from heli_sim.compiled_plant import CompiledPlant, compilable, make_plant
+from heli_sim.disturbance import Disturbance
+from heli_sim.model import HelicopterModel, load_model
+from heli_sim.plant import Plant
+
+
+def _models():
+    base = load_model('default').p
+    for source, a33, m22, c_delta in itertools.product(('constant', 'yaw_rate'), ('c15', 'c15_rotor_speed_squared'),
+                                                       ('cos_squared', 'cos'), ('derived', 'printed')):
+        yield HelicopterModel(dataclasses.replace(base, rotor_speed=45.0, rotor_speed_source=source, a33=a33,
+                                                  m22=m22, c_delta=c_delta))
+
+
+@pytest.mark.parametrize('model', list(_models()),
+                         ids=lambda m: f'{m.p.rotor_speed_source}-{m.p.a33}-{m.p.m22}-{m.p.c_delta}')
+def test_compiled_step_equals_the_python_step_bit_for_bit(model):
+    disturbance = Disturbance.from_seed(7, frequency=3.0)
+    initial = (0.05, -0.02, 0.3, 0.1, -0.2, 1.5)
+    compiled = CompiledPlant(model, disturbance, 1000.0, initial)
+    python = Plant(model, disturbance, 1000.0, initial)
+    rng = np.random.default_rng(11)
+    delta = np.zeros(3)
+    for k in range(400):
+        if k % 2 == 0:
+            delta = rng.uniform(-0.2, 0.2, 3)   # a command held over two steps, as at 500 Hz control
+        assert compiled.step(delta) == python.step(delta), k
+        assert compiled.t == python.t
+    compiled.reset()
+    python.reset()
+    assert compiled.x == python.x == initial and compiled.tick == 0
+
+
+def test_make_plant_takes_the_compiled_step_where_it_can():
+    model = load_model('default')
+    plant, name = make_plant(model, Disturbance.none(), 500.0)
+    assert isinstance(plant, CompiledPlant) and name == 'compiled RK4 (numba)' and plant.h == 1.0 / 500.0
+
+    def gust(t):
+        return (0.1, 0.0, 0.0)
+    assert compilable(model, gust) == 'disturbance function: not a Disturbance (3x2 coefficients, frequency)'
+    plant, name = make_plant(model, gust, 500.0)
+    assert type(plant) is Plant and name == 'Python RK4'
+    with pytest.raises(ValueError, match='CompiledPlant: disturbance function: not a Disturbance'):
+        CompiledPlant(model, gust)
