@@ -44,6 +44,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -74,10 +75,10 @@ def _params(**values):
 class Bench:
     """A test node in a Context of its own: publishers for every input, recorders for every output."""
 
-    def __init__(self, domain_id):
+    def __init__(self, domain_id, executor=SingleThreadedExecutor):
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = executor(context=self.context)
         self.node = Node('failsafe_bench', context=self.context)
         self.executor.add_node(self.node)
         self.nodes = []
@@ -558,7 +559,10 @@ def test_lifecycle_invalid_gains(bench, capfd):
 # ----- plant -----
 
 def test_plant_refuses_non_finite_commands(bench):
-    plant = bench.add(PlantSimulatorNode(context=bench.context, parameter_overrides=_params(timing_mode='realtime')))
+    # realtime_start_answers 0: integration starts at the first active command (crafted commands answer no
+    # published state, so the start gate would hold the plant).
+    plant = bench.add(PlantSimulatorNode(context=bench.context, parameter_overrides=_params(
+        timing_mode='realtime', realtime_start_answers=0)))
     bench.wait_matched([(bench.cmd_pub, 1), (plant.state_pub, 1)])
     trim = load_model('default').trim_command().tolist()
     bench.cmd_pub.publish(command_msg([math.nan, 0.0, 0.0]))
@@ -582,10 +586,11 @@ def test_plant_refuses_non_finite_commands(bench):
 def test_plant_crash_stops_integration(bench, capfd, case):
     if case == 'attitude_limit':
         # Servo centre does not hold this model in hover: it turns over; a 0.05 rad limit is hit fast.
-        overrides, command = _params(timing_mode='realtime', attitude_limit=0.05), [0.0, 0.0, 0.0]
+        overrides, command = _params(timing_mode='realtime', attitude_limit=0.05, realtime_start_answers=0), \
+            [0.0, 0.0, 0.0]
     else:
         # A finite but absurd command: the RK4 step overflows to a non-finite state.
-        overrides, command = _params(timing_mode='realtime'), [1e300, 0.0, 0.0]
+        overrides, command = _params(timing_mode='realtime', realtime_start_answers=0), [1e300, 0.0, 0.0]
     plant = bench.add(PlantSimulatorNode(context=bench.context, parameter_overrides=overrides))
     bench.wait_matched([(bench.cmd_pub, 1), (plant.state_pub, 1)])
     bench.cmd_pub.publish(command_msg(command))
@@ -624,10 +629,21 @@ NODE_NAMES = ('plant_simulator', 'sensor_noise', 'reference_generator', 'rise_co
 
 
 @pytest.fixture
-def diagnostics_of_a_running_stack(bench):
+def diagnostics_of_a_running_stack(ros_domain_id):
     """The four nodes closed in a loop (realtime, hover) until each has published two reports: /diagnostics
     as the bench received them. 100 Hz control and state (stable for this model, MODEL.md), so that one
-    executor keeps up with the loop."""
+    executor keeps up with the loop. The executor is the EventsExecutor every node executable spins:
+    with the SingleThreadedExecutor the loop's round trip here is 14 ms (median) against a 10 ms period,
+    and at 100 Hz a command one period late already turns the helicopter over (docs/realtime.md); the
+    plant's start gate then holds it at its initial state."""
+    bench = Bench(ros_domain_id, EventsExecutor)
+    try:
+        yield _run_stack_for_diagnostics(bench)
+    finally:
+        bench.close()
+
+
+def _run_stack_for_diagnostics(bench):
     kw = {'context': bench.context}
     trim = load_model('default').trim_command().tolist()
     rate = 100.0
@@ -641,9 +657,6 @@ def diagnostics_of_a_running_stack(bench):
     return {name: bench.statuses(name) for name in NODE_NAMES}
 
 
-@pytest.mark.skip(reason='known defect, not yet mended: the four nodes in one process in realtime (100 Hz, '
-                         'hover) turn the plant over within their first second (the controller then refuses '
-                         'crashed measurements), in full runs on a quiet machine too')
 def test_diagnostics_from_every_node_about_once_a_second(diagnostics_of_a_running_stack):
     for name, reports in diagnostics_of_a_running_stack.items():
         assert len(reports) >= 2, f'{name}: {len(reports)} /diagnostics reports in 3.5 s'
@@ -662,7 +675,8 @@ def test_diagnostics_from_every_node_about_once_a_second(diagnostics_of_a_runnin
                 'neutral commands (total)', 'lifecycle'):
         assert key in controller, sorted(controller)
     plant = {kv.key for kv in diagnostics_of_a_running_stack['plant_simulator'][-1][1].values}
-    assert {'age of held command (s)', 'refused commands (non-finite)', 'deadline misses (total)'} <= plant
+    assert {'age of held command (s)', 'refused commands (non-finite)', 'deadline misses (total)',
+            'loop delay max (state periods)', 'ticks integrated with a command 2+ periods old (total)'} <= plant
     noise = {kv.key for kv in diagnostics_of_a_running_stack['sensor_noise'][-1][1].values}
     assert {'age of newest true state (s)', 'dropped on purpose (drop_fraction)'} <= noise
 

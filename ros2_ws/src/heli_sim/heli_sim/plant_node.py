@@ -3,7 +3,10 @@
 Integrates the model with RK4 at `physics_rate`, holding the latest servo command between updates
 (zero-order hold), and publishes the true attitude/rate state at `state_rate`.
 
-timing_mode 'realtime': a wall-clock (or sim-clock, with use_sim_time) timer runs the physics steps.
+timing_mode 'realtime': a wall-clock (or sim-clock, with use_sim_time) timer runs the physics steps. It
+holds (and publishes) the initial state until the controller answers it promptly, `realtime_start_answers`
+times in a row (heli_sim.closed_loop.StartGate), so integration begins on a loop that keeps up; /diagnostics
+reports how old the applied command is (the loop delay, in state periods).
 timing_mode 'lockstep': the plant owns /clock. It publishes /clock and the state of tick k, then waits
 for the servo command computed from that tick's measurement (ServoCommand.measurement_tick == k) before
 integrating to tick k+1. Nothing else paces the loop, so a lockstep run is deterministic and as fast as
@@ -28,6 +31,7 @@ from heli_common.timeutil import NodeClock
 from heli_common.topics import CLOCK, CLOCK_QOS, PUBLISH_QOS, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
 from heli_msgs.msg import AttitudeState, ServoCommand
 
+from heli_sim.closed_loop import LoopDelay, StartGate
 from heli_sim.delay import DelayLine
 from heli_sim.disturbance import Disturbance
 from heli_sim.model import load_model
@@ -84,7 +88,8 @@ class PlantSimulatorNode(Node):
         self._refused_reported = 0       # verifier refusals up to the previous diagnostics report
         self.command_links = set()       # link ids of the applied commands
         self.command_writers = 0         # publishers on servo_command, at the last diagnostics report
-        self.commanded = False           # realtime: an active command has arrived (integration started)
+        self.commanded = False           # realtime: the start gate opened (integration started)
+        self.command_tick = 0            # realtime: the state tick the held command answers
         self.command_received_ns = None  # node-clock time of the newest accepted command
         self._warnings = ThrottledWarnings(self.get_logger())
         self.monitor = CycleMonitor(p['state_rate'])
@@ -111,6 +116,8 @@ class PlantSimulatorNode(Node):
         else:
             backlog = max(1, int(p['realtime_max_backlog'] * p['state_rate'] + 1e-9))
             self.schedule = TickSchedule(self.state_period_ns, backlog)
+            self.start_gate = StartGate(p['realtime_start_answers'])
+            self.loop_delay = LoopDelay()
             self._tick_timer = self.create_timer(1.0 / p['state_rate'], self._physics_tick)
         # Stamped with the node's time: in lockstep the simulated time of the newest /clock it published.
         self.diagnostics = DiagnosticsPublisher(
@@ -225,9 +232,13 @@ class PlantSimulatorNode(Node):
             if not self._authentic(msg):
                 return
             self.command = command
+            self.command_tick = msg.measurement_tick
             self.command_stamp_ns = timeutil.from_msg(msg.header.stamp)
             self.command_received_ns = self._node_clock.now_ns()
-            self.commanded = self.commanded or msg.mode == ServoCommand.MODE_ACTIVE
+            if not self.commanded and msg.mode == ServoCommand.MODE_ACTIVE:
+                self.commanded = self.start_gate.answered(timeutil.from_msg(msg.measurement_stamp))
+                if self.commanded:
+                    self.get_logger().info(f'realtime: integration starts; {self.start_gate.describe()}')
             return
         if self.done or self.crashed or msg.measurement_tick != self.control_tick:
             self.stale_commands += 1   # a retransmitted answer for a tick already advanced
@@ -266,9 +277,10 @@ class PlantSimulatorNode(Node):
             return
         now = self._node_clock.now_ns()
         if not self.commanded:
-            # Until the controller's first active command (peers still starting, DDS discovery), hold
-            # the initial state and keep publishing it: integrated with neutral servos, the model's
-            # bias G would diverge within about 0.5 s, before a separate-process stack has connected.
+            # Until the start gate opens (peers still starting, DDS discovery, a controller still working
+            # through a queue of old states), hold the initial state and keep publishing it: integrated
+            # open-loop on the first command, the model's bias G diverges within about 0.5 s.
+            self.start_gate.published(now)
             self._publish_state(now)
             return
         started = self.monitor.begin()
@@ -278,6 +290,7 @@ class PlantSimulatorNode(Node):
             until = self._tick_timer.time_until_next_call()
             self.schedule.start_on_timer(now + (until or 0), self.control_tick + 1)
         for tick in self.schedule.due(now):
+            self.loop_delay.integrated(self.control_tick, self.command_tick)
             ok = self._integrate(self.substeps)
             if ok:
                 self.control_tick = tick
@@ -333,6 +346,11 @@ class PlantSimulatorNode(Node):
             values['retransmitted ticks (lockstep)'] = self.retransmits
         else:
             values['overruns (backlog skipped)'] = self.schedule.overruns
+            largest, late = self.loop_delay.report()
+            values['loop delay max (state periods)'] = 'none integrated' if largest is None else largest
+            values['ticks integrated with a command 2+ periods old (total)'] = late
+            if not self.commanded:
+                values['start gate'] = self.start_gate.describe()
         security = self._security_report(values)
         if self.crashed:
             return ERROR, f'crashed at t = {self.crash_time:.4f} s: integration stopped', values
@@ -343,6 +361,8 @@ class PlantSimulatorNode(Node):
         if not self.lockstep and self.command_received_ns is not None and \
                 self.get_clock().now().nanoseconds - self.command_received_ns > 0.1 * timeutil.NS_PER_S:
             return WARN, 'holding a stale servo command', values
+        if not self.lockstep and not self.commanded:
+            return OK, 'holding the initial state until the controller answers promptly', values
         return OK, 'integrating', values
 
 

@@ -94,6 +94,17 @@ parameters:
       airframe); a longer stall is skipped: simulated time pauses by it, counted as an overrun
     read_only: true
     validation: {bounds: [0.0, 10.0]}
+  realtime_start_answers:
+    type: integer
+    default: 50
+    unit: answers
+    description: >-
+      realtime: the initial state is held (and published) until the controller has answered that many held
+      states in a row promptly (each answer's measurement one of the two newest published states, no
+      period without one), so integration begins on a loop that keeps up; 0: integration begins at the
+      first active command
+    read_only: true
+    validation: {bounds: [0, 100000]}
   lockstep_retransmit_period:
     type: double
     default: 0.2
