@@ -40,6 +40,8 @@ from rclpy.serialization import deserialize_message
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
+from heli_bringup.host_starvation import StarvationWatch
+
 # Measured in this file's runs on the 2-core machine shared with other jobs (load average 12-19): a stack
 # up 10-40 s after its start, one ros2 CLI call 4-20 s, lockstep at 0.08-0.45x real time, a stop 3-7 s.
 STARTUP_TIMEOUT_S = 120.0
@@ -53,6 +55,7 @@ RT_WINDOW_S = 5.0
 # fails it, as it should: at load average 12-19 the realtime stack crashed within 0.3-2.6 s of its start
 # (the controller's commands fell to 150-360 Hz), whether started by ros2 launch or by heli_launch.
 RT_RATE_TOLERANCE = 0.02
+RT_ATTEMPTS = 3
 
 STREAMS = ('true_state', 'measured_state', 'reference', 'servo_command', 'rise_state')
 NODES = ('plant_simulator', 'sensor_noise', 'reference_generator', 'rise_controller')
@@ -326,32 +329,78 @@ def _config(name):
 
 # ----- ros2 launch -----
 
-@pytest.mark.skip(reason='known defect, not yet mended: the realtime stack turns the plant over in its first '
-                         'second now and then, also on a quiet machine (see test_failsafes); the lockstep '
-                         'and params_file launch tests cover ros2 launch')
+def _node_pids(launch):
+    """{node name: pid} of the stack's node processes that `ros2 launch` started (in its process group)."""
+    pids = {}
+    for proc in _group_members(launch.pid):
+        try:
+            parts = {os.path.basename(part) for part in proc.cmdline()[:2]}
+        except psutil.Error:
+            continue
+        pids.update({name: proc.pid for name in NODES if name in parts})
+    return pids
+
+
+def _fly_realtime_launch(probe, processes, name, rates):
+    """One attempt: `ros2 launch` the realtime stack, count every stream over RT_WINDOW_S. Returns (the
+    launch process, the problems found, the evidence that the host starved the nodes meanwhile)."""
+    for stamps in (*probe.stamps.values(), probe.commands.raw, probe.states.raw):
+        stamps.clear()
+    launch = processes.start(name, ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py', 'timing:=realtime'])
+    watch = StarvationWatch(lambda: _node_pids(launch))
+    try:
+        wait_stack_up(probe, processes)
+        time.sleep(2.0)                 # start-up transient (failsafe until every input is in, recovery)
+        window_start = time.time_ns()
+        time.sleep(RT_WINDOW_S)
+        window_end = time.time_ns()
+        time.sleep(0.3)                 # messages stamped inside the window still in flight
+    finally:
+        watch.stop()
+    problems = [f'exited: {processes.failed()}'] if processes.failed() else []
+    measured = {topic: sum(window_start <= ns < window_end for ns in list(probe.stamps[topic]))
+                / ((window_end - window_start) / 1e9) for topic in STREAMS}
+    off = {t: round(r, 1) for t, r in measured.items() if abs(r - rates[t]) > RT_RATE_TOLERANCE * rates[t]}
+    if off:
+        problems.append(f'rates off their declared {rates}: {off}')
+    log = processes.log(name)
+    crash = re.search(r'crash at t = [^\n]*', log)
+    if crash:
+        problems.append(crash.group(0))
+    elif 'realtime: integration starts' not in log:
+        problems.append('the plant never started integrating: its start gate held it (the controller did not '
+                        'answer its states promptly)')
+    evidence = watch.evidence()
+    print(f'{name}: rates over {RT_WINDOW_S:.1f} s: ' + ', '.join(f'{t} {r:.1f} Hz' for t, r in measured.items())
+          + f'; load average {os.getloadavg()[0]:.1f}; run-queue wait (worst {watch.interval:g} s) '
+          f'{watch.describe()}; steal {watch.steal_percent():.1f} %; starved: {", ".join(evidence) or "no"}')
+    return launch, problems, evidence
+
+
 def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes):
+    """Every stream at its declared rate, the plant integrating (its start gate opened) and not crashed.
+    An attempt that fails is flown again (RT_ATTEMPTS in all) only when it shows that the host starved the
+    nodes (heli_bringup.host_starvation); if every attempt was starved the test is not judged (skipped
+    with the evidence); any other failure fails it."""
     declared = yaml.safe_load(_config('stack_realtime.yaml').read_text())
     rates = {'true_state': declared['plant_simulator']['ros__parameters']['state_rate'],
              'measured_state': declared['plant_simulator']['ros__parameters']['state_rate'],
              'reference': declared['reference_generator']['ros__parameters']['rate'],
              'servo_command': declared['rise_controller']['ros__parameters']['rate'],
              'rise_state': declared['rise_controller']['ros__parameters']['rate']}
-    launch = processes.start('launch', ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py',
-                                        'timing:=realtime'])
-    wait_stack_up(probe, processes)
-    time.sleep(2.0)                     # start-up transient (failsafe until every input is in, recovery)
-    window_start = time.time_ns()
-    time.sleep(RT_WINDOW_S)
-    window_end = time.time_ns()
-    time.sleep(0.3)                     # messages stamped inside the window still in flight
-    assert not processes.failed(), f'{processes.failed()}\n{processes.tails()}'
-    measured = {topic: sum(window_start <= ns < window_end for ns in list(probe.stamps[topic]))
-                / ((window_end - window_start) / 1e9) for topic in STREAMS}
-    print('ros2 launch realtime, rates over %.1f s: %s (load average %.1f)' % (
-        RT_WINDOW_S, ', '.join(f'{t} {r:.1f} Hz' for t, r in measured.items()), os.getloadavg()[0]))
-    off = {t: r for t, r in measured.items() if abs(r - rates[t]) > RT_RATE_TOLERANCE * rates[t]}
-    assert not off, f'rates off their declared {rates}: {off}\n{processes.tails()}'
-    stop_launch(launch, processes)
+    for attempt in range(1, RT_ATTEMPTS + 1):
+        launch, problems, starved = _fly_realtime_launch(probe, processes, f'launch{attempt}', rates)
+        if not problems:
+            stop_launch(launch, processes)
+            return
+        if not starved:
+            pytest.fail('; '.join(problems) + f' (the host did not starve the nodes)\n{processes.tails()}')
+        print(f'attempt {attempt} failed and was starved ({", ".join(starved)}): ' + '; '.join(problems))
+        processes.kill_all()
+        processes.started.clear()
+        time.sleep(5.0)
+    pytest.skip(f'not judged: the host starved all {RT_ATTEMPTS} attempts ({", ".join(starved)}): '
+                + '; '.join(problems))
 
 
 def test_ros2_launch_lockstep_ticks_and_lifecycle(probe, processes):
