@@ -20,7 +20,12 @@ recorder writes a bag; after --duration wall seconds every process gets SIGINT (
 and every namespace is deleted (with its veths and bridge), on a normal exit, on an error, on Ctrl-C and
 on SIGTERM alike. The figures are then read from the bag: the rate of every stream at the recorder,
 the latency from a measurement's stamp to the stamp of the servo command computed from it (p50, p99;
-all namespaces share one kernel clock), and RMS |e1| per axis of the true state against the reference.
+all namespaces share one kernel clock), and RMS |e1| per axis of the true state against the reference,
+from skip_s (0.5 s) after the plant's first integrated tick: the plant holds its initial state until the
+controller answers it promptly (heli_sim.closed_loop.StartGate), while the reference already moves. The
+run's --duration starts when the plant logs that its integration started. Beside the figures,
+`starved` names what shows that the host starved the processes during the run (run-queue wait of their
+main threads, CPU steal: heli_bringup.host_starvation), empty when nothing did.
 --same-host runs the same processes without namespaces (loopback, default transports) for comparison.
 Exit status: 0 if every stream arrived and the loop tracked (RMS |e1| < 1 deg per axis), 1 otherwise,
 2 if the namespaces cannot be made here (the reason is printed).
@@ -164,7 +169,8 @@ def percentile(values, q):
 
 
 def figures(bag_dir, skip_s=0.5):
-    """Rates, latency and tracking from the recorded bag, from skip_s after the first servo command."""
+    """Rates, latency and tracking from the recorded bag, from skip_s after the first true state the plant
+    integrated (tick 1; before it the plant holds its initial state)."""
     from heli_bringup.bag_io.reader import open_bag
     from heli_bringup.bag_io.stack import read_stack_messages, stamp_ns
     from heli_bringup.metrics import AXES
@@ -174,12 +180,15 @@ def figures(bag_dir, skip_s=0.5):
         times.setdefault(topic.rsplit('/', 1)[-1], []).append(t)
     if not times.get('servo_command'):
         raise RuntimeError(f'{bag_dir}: no servo command reached the recorder')
-    start = times['servo_command'][0] + int(skip_s * 1e9)
+    msgs = read_stack_messages(bag)
+    integrated = [stamp_ns(s.header.stamp) for s in msgs['true_state'] if s.tick >= 1]
+    if not integrated:
+        raise RuntimeError(f'{bag_dir}: the plant never integrated (it held its initial state throughout)')
+    start = integrated[0] + int(skip_s * 1e9)
     rates = {}
     for stream in STREAMS:
         t = np.array([x for x in times.get(stream, []) if x >= start])
         rates[stream] = (len(t) - 1) / ((t[-1] - t[0]) * 1e-9) if len(t) > 1 else 0.0
-    msgs = read_stack_messages(bag)
     commands = [c for c in msgs['servo_command'] if stamp_ns(c.header.stamp) >= start and c.mode == 0]
     latency_ms = np.array([(stamp_ns(c.header.stamp) - stamp_ns(c.measurement_stamp)) * 1e-6 for c in commands])
     # Tracking: each true state against the reference sample nearest in stamp (both on the 500 Hz grid).
@@ -240,6 +249,7 @@ def _check_alive(children, out):
 
 
 def run(args):
+    from heli_bringup.host_starvation import StarvationWatch
     from heli_bringup.scenario import load_scenario
     from heli_bringup.stack_parameters import as_ros_parameter_file, stack_parameters
     across = not args.same_host
@@ -275,9 +285,11 @@ def run(args):
             children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log, stderr=subprocess.STDOUT),
                              log))
             _wait_for(role, READY[role], children, out, startup_end, args.startup_timeout)
-        # The run's --duration starts once the controller commands the servos.
+        # The run's --duration starts once the plant integrates (the controller answers it promptly).
         if not lockstep:
             _wait_for('ctrl', 'recovered from failsafe', children, out, startup_end, args.startup_timeout)
+            _wait_for('plant', 'integration starts', children, out, startup_end, args.startup_timeout)
+        watch = StarvationWatch(lambda: {role: p.pid for role, p, _ in children if p.poll() is None})
         deadline = time.monotonic() + args.duration
         while time.monotonic() < deadline:
             if lockstep and 'run complete' in (out / 'plant.log').read_text():
@@ -285,6 +297,7 @@ def run(args):
                 break
             _check_alive(children, out)
             time.sleep(0.1)
+        watch.stop()
     finally:
         stop(children)
         spaces.delete()
@@ -292,7 +305,8 @@ def run(args):
         return lockstep_check(bag_dir, scenario, out, extra={'drop_percent': args.drop_percent})
     result = {'mode': 'same host' if not across else f'namespaces, discovery {args.discovery}',
               'drop_percent': args.drop_percent,
-              'duration_s': args.duration, 'load_average': os.getloadavg(), **figures(bag_dir)}
+              'duration_s': args.duration, 'load_average': os.getloadavg(), **figures(bag_dir),
+              'run_queue_wait_worst': watch.worst, 'starved': watch.evidence()}
     (out / 'figures.json').write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
     ok = not result['plant_crashed'] and all(result['rates_hz'][s] > 0 for s in STREAMS[:4]) and all(

@@ -10,8 +10,11 @@ made (not root, no CAP_SYS_ADMIN).
 
 TRACK_BOUND_DEG: a tracking loop gives hundredths to tenths of a degree (docs/across_hosts.md); a
 diverged or stalled loop gives degrees to tens of degrees (the plant stops at 80 deg). A starved machine
-(load average far above the 2 cores) pushes the loop's delay past its margin (10 ms, scripts/study_delay.py)
-and the run diverges: retried like the other realtime test.
+(load average far above the 2 cores) pushes the loop's delay past its margin (8 ms, scripts/study_delay.py)
+and the run diverges: a failed realtime run is flown again (ATTEMPTS in all) only when the script's
+figures name evidence that the host starved its processes (`starved`: run-queue wait of a main thread
+over 15 % of a 0.5 s interval, CPU steal); when every attempt was starved the test is skipped as not
+judged, with the evidence; any other failure fails it.
 """
 
 import json
@@ -26,6 +29,7 @@ import pytest
 
 SCRIPT = Path(__file__).resolve().parents[4] / 'scripts' / 'netns_stack.py'
 TRACK_BOUND_DEG = 1.0
+ATTEMPTS = 3
 STREAMS = ('true_state', 'measured_state', 'reference', 'servo_command')
 
 
@@ -53,26 +57,47 @@ def _tag(suffix):
     return f't{os.getpid() % 100000}{suffix}'   # unique per test process (the names carry it)
 
 
-@pytest.mark.skipif(os.environ.get('HELI_NETNS_REALTIME') != '1',
-                    reason='known failure, not yet mended: the realtime stack across namespaces crashes within '
-                           'seconds on this 2-core machine (the streams do arrive); HELI_NETNS_REALTIME=1 runs it')
-def test_streams_cross_the_namespaces_and_the_loop_tracks(ros_domain_id, tmp_path):
-    tag = _tag('a')
-    proc = subprocess.Popen([sys.executable, str(SCRIPT), '--duration', '6', '--out', str(tmp_path),
+def _fly_across(ros_domain_id, out, tag):
+    """One realtime run of the script: (problems, starvation evidence, figures)."""
+    proc = subprocess.Popen([sys.executable, str(SCRIPT), '--duration', '6', '--out', str(out),
                              '--domain-id', str(ros_domain_id), '--tag', tag],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     output, _ = proc.communicate(timeout=240)
     assert _namespaces_of(tag) == []
-    figures_file = tmp_path / 'figures.json'
+    figures_file = out / 'figures.json'
     assert figures_file.exists(), output
     figures = json.loads(figures_file.read_text())
     assert figures['mode'] == 'namespaces, discovery subnet'
-    assert not figures['plant_crashed'], figures
-    for stream in STREAMS:
-        assert figures['rates_hz'][stream] > 100.0, (stream, figures)
-    for axis, rms in figures['rms_e1_deg'].items():
-        assert rms < TRACK_BOUND_DEG, (axis, figures)
-    assert proc.returncode == 0, output
+    problems = ['the plant crashed'] if figures['plant_crashed'] else []
+    problems += [f'{stream} at {figures["rates_hz"][stream]:.1f} Hz' for stream in STREAMS
+                 if not figures['rates_hz'][stream] > 100.0]
+    problems += [f'{axis} RMS |e1| {rms:.3f} deg' for axis, rms in figures['rms_e1_deg'].items()
+                 if not rms < TRACK_BOUND_DEG]
+    if not problems and proc.returncode != 0:
+        problems.append(f'exit status {proc.returncode}: {output[-2000:]}')
+    print(f'{tag}: rates {figures["rates_hz"]}, RMS |e1| {figures["rms_e1_deg"]} deg, latency '
+          f'{figures["latency_ms"]} ms, run-queue wait (worst 0.5 s) {figures["run_queue_wait_worst"]}, '
+          f'load {figures["load_average"][0]:.1f}; starved: {", ".join(figures["starved"]) or "no"}')
+    return problems, figures['starved'], figures
+
+
+@pytest.mark.skipif(os.environ.get('HELI_NETNS_REALTIME') != '1',
+                    reason='cannot hold on this shared 2-core machine, measured: the loop across the namespaces '
+                           'had latency p50 7-17 ms, p99 20-27 ms against the 8 ms it tolerates, its processes '
+                           'waiting for a CPU 20-57 % of 0.5 s intervals (load average 4.5), and crashed; the same '
+                           'processes without namespaces crashed too at that load (docs/across_hosts.md); '
+                           'HELI_NETNS_REALTIME=1 runs it (about 2 min when every attempt is starved)')
+def test_streams_cross_the_namespaces_and_the_loop_tracks(ros_domain_id, tmp_path):
+    for attempt in range(1, ATTEMPTS + 1):
+        problems, starved, figures = _fly_across(ros_domain_id, tmp_path / f'attempt{attempt}', _tag(f'a{attempt}'))
+        if not problems:
+            return
+        if not starved:
+            pytest.fail('; '.join(problems) + f' (the host did not starve the processes): {figures}')
+        print(f'attempt {attempt} failed and was starved ({", ".join(starved)}): ' + '; '.join(problems))
+        time.sleep(5.0)
+    pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts ({", ".join(starved)}): '
+                + '; '.join(problems))
 
 
 def test_lockstep_across_namespaces_equals_offline(ros_domain_id, tmp_path):
