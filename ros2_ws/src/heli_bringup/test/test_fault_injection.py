@@ -413,15 +413,17 @@ class FaultStack:
         self._last_waits = (start, waits)
 
     def wait_running(self, timeout=STARTUP_TIMEOUT_S):
-        """Until the loop runs and the recorder subscribes (it starts first but may come up last: its
-        imports take seconds on a busy machine)."""
+        """Until the loop runs (the plant integrates: its start gate holds the initial state, tick 0, until
+        the controller answers it promptly) and the recorder subscribes (it starts first but may come up
+        last: its imports take seconds on a busy machine)."""
         node = self.probe.node
+        states = self.probe.true_states
         ok = self.probe.spin_until(lambda: self.failed() or self.recorder.poll() is not None or (
-            len(self.probe.rise_states) > 10 and node.count_subscribers('/' + CONTROLLER_STATE) >= 2),
-            timeout, check_every=0.1)
+            len(self.probe.rise_states) > 10 and states and states[-1].tick >= 1
+            and node.count_subscribers('/' + CONTROLLER_STATE) >= 2), timeout, check_every=0.1)
         assert not self.failed(), f'a node exited: {self.failed()}\n{self.log_tails()}'
         assert self.recorder.poll() is None, f'heli_record exited: {self.recorder.returncode}\n{self.log_tails()}'
-        assert ok, f'no rise_state or no recorder within {timeout:g} s\n{self.log_tails()}'
+        assert ok, f'no rise_state, no integrating plant or no recorder within {timeout:g} s\n{self.log_tails()}'
         self.running = True
 
     def failed(self):

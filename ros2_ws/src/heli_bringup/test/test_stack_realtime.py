@@ -54,7 +54,9 @@ from heli_bringup.stack_parameters import stack_parameters
 NS = timeutil.NS_PER_S
 WARM_UP_S = 2.0
 WINDOW_S = 10.0
-TRACKING_AFTER_S = 5.0          # from the first true state: the start-up transient (yaw) is over by then
+# From the first integrated true state (tick 1: until the controller answers promptly the plant holds and
+# publishes its initial state, tick 0): the start-up transient (yaw) is over by then.
+TRACKING_AFTER_S = 5.0
 RATE_TOLERANCE = 0.01
 # max |e1| from the true state after 5 s (roll / pitch / yaw, deg): see the module docstring.
 RT_E1_BOUND_DEG = (0.25, 0.4, 1.0)
@@ -161,6 +163,7 @@ class Monitor:
         self.node = Node('test_realtime_monitor', context=self.context)
         self.stamps = {topic: [] for topic in STREAMS}
         self.true_eta = []              # (stamp ns, eta)
+        self.first_integrated = None    # stamp ns of the first true state with tick >= 1
         self.reference = []             # (stamp ns, eta_r)
         self.modes = []                 # (stamp ns, mode) of servo_command
         self.reports = []               # (receive ns, node name, {key: value})
@@ -184,6 +187,10 @@ class Monitor:
             stamps.append(ns)
             if angles is not None:
                 angles.append((ns, struct.unpack_from('<3d', data, _header_end(data))))
+                # eta x3, eta_dot x3, tick (uint64)
+                if topic == TRUE_STATE and self.first_integrated is None and \
+                        struct.unpack_from('<Q', data, _header_end(data) + 48)[0] >= 1:
+                    self.first_integrated = ns
             elif modes is not None:
                 # delta x3, measurement_stamp (int32, uint32), measurement_tick (uint64), mode (uint8)
                 modes.append((ns, struct.unpack_from('<3diIQB', data, _header_end(data))[6]))
@@ -266,7 +273,12 @@ def fly(params, domain_id, log_dir):
                 f'{name} waited for a CPU {100 * w:.0f} % of a {WAIT_SAMPLE_S:g} s interval at start-up'
                 for name, w in sampler.worst_startup.items() if w > RUN_QUEUE_STARVED_STARTUP]
         sampler.running = True
-        first_true = monitor.true_eta[0][0]
+        if not monitor.spin_until(lambda: monitor.first_integrated is not None, 30.0):
+            return None, ['the plant never started integrating within 30 s: its start gate held it (the '
+                          'controller did not answer its states promptly)', _log_tails(log_dir)], [
+                f'{name} waited for a CPU {100 * w:.0f} % of a {WAIT_SAMPLE_S:g} s interval'
+                for name, w in sampler.worst.items() if w > RUN_QUEUE_STARVED]
+        first_true = monitor.first_integrated
         monitor.spin_until(lambda: time.time_ns() - first_true >= TRACKING_AFTER_S * NS, 30.0)
         monitor.spin_for(WARM_UP_S)
         # Every node has reported once: the stall counters before the window.
