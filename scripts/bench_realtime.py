@@ -113,20 +113,21 @@ def _ros_node(role, args):
 
             def take(msg):
                 t = mono()
+                if self.t_end is None:
+                    if stream != 'true_state' or msg.tick < 1:
+                        # The stack is still starting: the plant holds its initial state (tick 0) until the
+                        # controller answers it promptly (its start gate); the window starts once it integrates.
+                        return
+                    self.t_end = t + int((args.warmup + args.duration) * 1e9)
+                    self.t_begin = t + int(args.warmup * 1e9)
                 if stream == 'servo_command':
-                    if self.t_end is None and msg.mode != ServoCommand.MODE_ACTIVE:
-                        return      # the stack is still starting (the controller's start-up failsafe)
-                    if self.t_end is None:
-                        self.t_end = t + int((args.warmup + args.duration) * 1e9)
-                        self.t_begin = t + int(args.warmup * 1e9)
                     if self.cpu_begin is None and t >= self.t_begin:
                         self.cpu_begin = time.process_time()
                     if t >= self.t_end:
                         self.finish()
                     self.source.append(timeutil.from_msg(msg.measurement_stamp))
-                if self.t_end is not None:
-                    rx.append(t)
-                    stamps.append(timeutil.from_msg(msg.header.stamp))
+                rx.append(t)
+                stamps.append(timeutil.from_msg(msg.header.stamp))
             return take
 
         def finish(self):
