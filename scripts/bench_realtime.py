@@ -247,7 +247,7 @@ def run_phase(phase, args, tmp):
         try:
             probe.wait(timeout=STARTUP_TIMEOUT + args.warmup + args.duration)
         except subprocess.TimeoutExpired:
-            raise PlantCrashed(f'{phase}: no active servo command reached the probe within '
+            raise PlantCrashed(f'{phase}: no integrated state (tick 1) reached the probe within '
                                f'{STARTUP_TIMEOUT + args.warmup + args.duration:.0f} s') from None
         elapsed = time.monotonic() - t0
         cpu1 = _cpu_seconds(pids)
@@ -267,10 +267,10 @@ def run_phase(phase, args, tmp):
         raise RuntimeError(f'{phase}: the probe recorded nothing (log: {Path(tmp) / (phase + ".log")})')
     data = np.load(out)
     logs = Path(tmp) / 'nodes'
-    crashed = [line for f in sorted(logs.glob('*.log')) for line in f.read_text().splitlines()
+    crashed = [line[line.index('crash at'):] for f in sorted(logs.glob('*.log')) for line in f.read_text().splitlines()
                if 'crash at' in line] if logs.exists() else []
     if crashed:
-        raise PlantCrashed(f'{phase}: the plant crashed during the run: {crashed[0][-150:]}')
+        raise PlantCrashed(f'{phase}: the plant crashed during the run: {crashed[0][:150]}')
     cpu = {n: (cpu1[n] - cpu0[n]) / elapsed * 100 for n in pids}
     cpu['probe'] = float(data['probe_cpu']) * 100
     return analyse(data, args.rate, cpu, load)
