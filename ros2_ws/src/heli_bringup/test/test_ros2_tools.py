@@ -52,8 +52,9 @@ RT_WINDOW_S = 5.0
 # time (a late timer catches up), the controller answers each measurement: with the CPU it needs, every
 # stream counts 500 Hz to within a few messages per window (test_stack_realtime.py measures 499.6-500.1 Hz
 # for the same four processes under heli_launch). 2 % is 10 messages of a 5 s window. A starved stack
-# fails it, as it should: at load average 12-19 the realtime stack crashed within 0.3-2.6 s of its start
-# (the controller's commands fell to 150-360 Hz), whether started by ros2 launch or by heli_launch.
+# fails it (at load average 4-8 here the nodes' main threads waited for a CPU 77-93 % of 0.5 s intervals,
+# the plant fell to 90-310 Hz or crashed): such an attempt is flown again, and reported as not judged
+# when every attempt was starved (RT_ATTEMPTS).
 RT_RATE_TOLERANCE = 0.02
 RT_ATTEMPTS = 3
 
