@@ -215,7 +215,7 @@ def run_phase(phase, args, tmp):
     shutil.rmtree(Path(tmp) / 'nodes', ignore_errors=True)
     me = [sys.executable, str(Path(__file__).resolve())]
     common = ['--rate', str(args.rate), '--duration', str(args.duration), '--warmup', str(args.warmup)]
-    children, probe = [], None
+    children, probe, nodes = [], None, []
     log = open(Path(tmp) / f'{phase}.log', 'w')
     try:
         # The probe first: its discovery by the publishers is over before the stack flies (a reader
@@ -243,6 +243,7 @@ def run_phase(phase, args, tmp):
                     for p in psutil.Process(launcher.pid).children()}
         else:
             pids = {role: c.pid for role, c in zip(FLOOR_ROLES, children)}
+        nodes = [psutil.Process(pid) for pid in pids.values()]
         cpu0, t0 = _cpu_seconds(pids), time.monotonic()
         try:
             probe.wait(timeout=STARTUP_TIMEOUT + args.warmup + args.duration)
@@ -261,6 +262,13 @@ def run_phase(phase, args, tmp):
                 c.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 c.kill()
+        # A node whose clean-up hangs ignores SIGINT and SIGTERM by then (heli_common.node_main); killed
+        # with its launcher, it would be left spinning as an orphan (seen here: a plant, 25 minutes).
+        for proc in psutil.wait_procs(nodes, timeout=5)[1]:
+            try:
+                proc.kill()
+            except psutil.Error:
+                pass
         log.close()
         lock.close()
     if not out.exists():
