@@ -113,20 +113,21 @@ def _ros_node(role, args):
 
             def take(msg):
                 t = mono()
+                if self.t_end is None:
+                    if stream != 'true_state' or msg.tick < 1:
+                        # The stack is still starting: the plant holds its initial state (tick 0) until the
+                        # controller answers it promptly (its start gate); the window starts once it integrates.
+                        return
+                    self.t_end = t + int((args.warmup + args.duration) * 1e9)
+                    self.t_begin = t + int(args.warmup * 1e9)
                 if stream == 'servo_command':
-                    if self.t_end is None and msg.mode != ServoCommand.MODE_ACTIVE:
-                        return      # the stack is still starting (the controller's start-up failsafe)
-                    if self.t_end is None:
-                        self.t_end = t + int((args.warmup + args.duration) * 1e9)
-                        self.t_begin = t + int(args.warmup * 1e9)
                     if self.cpu_begin is None and t >= self.t_begin:
                         self.cpu_begin = time.process_time()
                     if t >= self.t_end:
                         self.finish()
                     self.source.append(timeutil.from_msg(msg.measurement_stamp))
-                if self.t_end is not None:
-                    rx.append(t)
-                    stamps.append(timeutil.from_msg(msg.header.stamp))
+                rx.append(t)
+                stamps.append(timeutil.from_msg(msg.header.stamp))
             return take
 
         def finish(self):
@@ -214,7 +215,7 @@ def run_phase(phase, args, tmp):
     shutil.rmtree(Path(tmp) / 'nodes', ignore_errors=True)
     me = [sys.executable, str(Path(__file__).resolve())]
     common = ['--rate', str(args.rate), '--duration', str(args.duration), '--warmup', str(args.warmup)]
-    children, probe = [], None
+    children, probe, nodes = [], None, []
     log = open(Path(tmp) / f'{phase}.log', 'w')
     try:
         # The probe first: its discovery by the publishers is over before the stack flies (a reader
@@ -242,11 +243,12 @@ def run_phase(phase, args, tmp):
                     for p in psutil.Process(launcher.pid).children()}
         else:
             pids = {role: c.pid for role, c in zip(FLOOR_ROLES, children)}
+        nodes = [psutil.Process(pid) for pid in pids.values()]
         cpu0, t0 = _cpu_seconds(pids), time.monotonic()
         try:
             probe.wait(timeout=STARTUP_TIMEOUT + args.warmup + args.duration)
         except subprocess.TimeoutExpired:
-            raise PlantCrashed(f'{phase}: no active servo command reached the probe within '
+            raise PlantCrashed(f'{phase}: no integrated state (tick 1) reached the probe within '
                                f'{STARTUP_TIMEOUT + args.warmup + args.duration:.0f} s') from None
         elapsed = time.monotonic() - t0
         cpu1 = _cpu_seconds(pids)
@@ -260,16 +262,23 @@ def run_phase(phase, args, tmp):
                 c.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 c.kill()
+        # A node whose clean-up hangs ignores SIGINT and SIGTERM by then (heli_common.node_main); killed
+        # with its launcher, it would be left spinning as an orphan (seen here: a plant, 25 minutes).
+        for proc in psutil.wait_procs(nodes, timeout=5)[1]:
+            try:
+                proc.kill()
+            except psutil.Error:
+                pass
         log.close()
         lock.close()
     if not out.exists():
         raise RuntimeError(f'{phase}: the probe recorded nothing (log: {Path(tmp) / (phase + ".log")})')
     data = np.load(out)
     logs = Path(tmp) / 'nodes'
-    crashed = [line for f in sorted(logs.glob('*.log')) for line in f.read_text().splitlines()
+    crashed = [line[line.index('crash at'):] for f in sorted(logs.glob('*.log')) for line in f.read_text().splitlines()
                if 'crash at' in line] if logs.exists() else []
     if crashed:
-        raise PlantCrashed(f'{phase}: the plant crashed during the run: {crashed[0][-150:]}')
+        raise PlantCrashed(f'{phase}: the plant crashed during the run: {crashed[0][:150]}')
     cpu = {n: (cpu1[n] - cpu0[n]) / elapsed * 100 for n in pids}
     cpu['probe'] = float(data['probe_cpu']) * 100
     return analyse(data, args.rate, cpu, load)
