@@ -84,11 +84,15 @@ exec 8>"/tmp/heli-ros2-tools-$(printf '%s' "$(readlink -f "$VENV")" | sha256sum 
 lock 8
 pip_sha="$(tree_hash "${packages[@]/#/$SRC/}")"
 pip_note="Python tools up to date"
-if [[ "$(cat "$PIP_STAMP" 2>/dev/null || true)" != "$pip_sha" || ! -x "$VENV/bin/ros2" ]]; then
+# The entry points' interpreter must exist: a venv reached through a since-removed link leaves scripts
+# whose first line names a python that is gone.
+entry_python="$(head -n 1 "$VENV/bin/ros2" 2>/dev/null | sed -n 's/^#!//p')"
+if [[ "$(cat "$PIP_STAMP" 2>/dev/null || true)" != "$pip_sha" || ! -x "$VENV/bin/ros2" || ! -x "$entry_python" ]]; then
   copy_sources "${packages[@]}"
   pip_log="$scratch/pip.log"
   t0=$SECONDS
-  if ! (cd "$scratch/src" && "$VENV/bin/python" -m pip install --disable-pip-version-check --no-input -q \
+  # Through the venv's resolved path, so that the scripts' first line does not depend on a link to it.
+  if ! (cd "$scratch/src" && "$(readlink -f "$VENV")/bin/python" -m pip install --disable-pip-version-check --no-input -q \
         --no-deps --no-build-isolation --force-reinstall "${packages[@]}") >"$pip_log" 2>&1; then
     tail -n 40 "$pip_log" >&2
     fail "pip install of the tools failed (packages: ${packages[*]})"
