@@ -86,7 +86,7 @@ pip_sha="$(tree_hash "${packages[@]/#/$SRC/}")"
 pip_note="Python tools up to date"
 # The entry points' interpreter must exist: a venv reached through a since-removed link leaves scripts
 # whose first line names a python that is gone.
-entry_python="$(head -n 1 "$VENV/bin/ros2" 2>/dev/null | sed -n 's/^#!//p')"
+entry_python="$( { head -n 1 "$VENV/bin/ros2" 2>/dev/null || true; } | sed -n 's/^#!//p')"
 if [[ "$(cat "$PIP_STAMP" 2>/dev/null || true)" != "$pip_sha" || ! -x "$VENV/bin/ros2" || ! -x "$entry_python" ]]; then
   copy_sources "${packages[@]}"
   pip_log="$scratch/pip.log"
