@@ -304,8 +304,9 @@ def assert_lockstep_ticks(probe, period_ns, sim_window_s=0.5, timeout=60.0):
     return speed
 
 
-def stop_launch(launch, processes):
-    """SIGINT to `ros2 launch` alone: it stops its nodes; every one finishes cleanly, nothing is left."""
+def stop_launch(launch, processes, name='launch'):
+    """SIGINT to `ros2 launch` alone (started as process `name`): it stops its nodes; every one finishes
+    cleanly, nothing is left."""
     t0 = time.monotonic()
     launch.send_signal(signal.SIGINT)
     try:
@@ -314,7 +315,7 @@ def stop_launch(launch, processes):
         raise AssertionError(f'ros2 launch still running {STOP_WITHIN_S} s after SIGINT\n{processes.tails()}')
     stop_s = time.monotonic() - t0
     wait_until(lambda: not _group_members(launch.pid), 5.0, 'the launched nodes to exit')
-    log = processes.log('launch')
+    log = processes.log(name)
     print(f'ros2 launch stopped in {stop_s:.2f} s, status {status}')
     assert status == 0, f'ros2 launch exit status {status}\n{log}'
     for name in NODES:
@@ -392,7 +393,7 @@ def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes):
     for attempt in range(1, RT_ATTEMPTS + 1):
         launch, problems, starved = _fly_realtime_launch(probe, processes, f'launch{attempt}', rates)
         if not problems:
-            stop_launch(launch, processes)
+            stop_launch(launch, processes, f'launch{attempt}')
             return
         if not starved:
             pytest.fail('; '.join(problems) + f' (the host did not starve the nodes)\n{processes.tails()}')

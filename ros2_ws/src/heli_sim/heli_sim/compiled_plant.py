@@ -159,6 +159,11 @@ class CompiledPlant(Plant):
         # Fresh writable arrays: numba compiles a read-only or strided array as another type.
         self._dist = np.array(disturbance.coefficients, dtype=float).reshape(6)
         self._freq = float(disturbance.frequency)
+        # Compile (or load from the cache) now, not at the first step: that takes from half a second to
+        # tens of seconds, and a realtime plant would stop publishing for as long in the middle of a flight.
+        x = self.x
+        _rk4_step(x[0], x[1], x[2], x[3], x[4], x[5], 0.0, self.h, 0.0, 0.0, 0.0, self._mp, self._flags,
+                  self._dist, self._freq)
 
     def step(self, delta):
         """Advance one physics step of h seconds with the servo command `delta` held."""

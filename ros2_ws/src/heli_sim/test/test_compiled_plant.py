@@ -4,6 +4,8 @@ between the two that the plant node makes."""
 
 import dataclasses
 import itertools
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -53,3 +55,17 @@ def test_make_plant_takes_the_compiled_step_where_it_can():
     assert type(plant) is Plant and name == 'Python RK4'
     with pytest.raises(ValueError, match='CompiledPlant: disturbance function: not a Disturbance'):
         CompiledPlant(model, gust)
+
+
+def test_the_step_is_compiled_when_the_plant_is_made():
+    """A realtime plant must not stop in flight to compile: in a fresh process, the compiled step exists
+    right after construction, before any step."""
+    code = ('from heli_sim.compiled_plant import CompiledPlant, _rk4_step\n'
+            'from heli_sim.disturbance import Disturbance\n'
+            'from heli_sim.model import load_model\n'
+            'assert not _rk4_step.signatures\n'
+            "CompiledPlant(load_model('default'), Disturbance.none(), 1000.0)\n"
+            'print(len(_rk4_step.signatures))\n')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == '1'
