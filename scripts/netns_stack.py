@@ -235,6 +235,8 @@ def lockstep_check(bag_dir, scenario, out, tol=1e-9, extra=None):
     diff = {name: float(np.max(np.abs(getattr(traj, name)[:len(k)] - getattr(offline, name)[k])))
             for name in ('eta', 'eta_dot', 'eta_r', 'delta')}
     result = {'mode': 'lockstep', 'ticks_recorded': int(len(traj.t)), 'ticks_offline': int(len(offline.t)),
+              'first_tick_recorded': int(k[0]) if len(k) else None,
+              'ticks_contiguous': bool(len(k) and np.array_equal(k, np.arange(k[0], k[0] + len(k)))),
               'max_abs_difference': diff, 'tolerance': tol, **(extra or {})}
     (out / 'figures.json').write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
