@@ -78,6 +78,7 @@ from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERV
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 from heli_bringup import bag_io
+from heli_bringup.host_starvation import cpu_steal
 from heli_bringup.launcher import EXECUTABLES, executable_path, launch, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
@@ -166,16 +167,6 @@ def fault_parameters(**controller):
 
 def now_ns():
     return time.time_ns()
-
-
-def cpu_steal():
-    """(steal, total) jiffies of all CPUs from /proc/stat: the share the VM's host took (Linux)."""
-    try:
-        with open('/proc/stat') as fh:
-            fields = [int(v) for v in fh.readline().split()[1:]]
-        return fields[7], sum(fields[:8])
-    except (OSError, ValueError, IndexError):
-        return 0, 0
 
 
 def steal_since(mark):

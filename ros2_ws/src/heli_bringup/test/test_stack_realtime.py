@@ -47,6 +47,7 @@ from heli_common import timeutil
 from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
+from heli_bringup.host_starvation import cpu_steal
 from heli_bringup.launcher import EXECUTABLES, launch, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
@@ -96,16 +97,6 @@ def _stamp(data):
     # is the stamp (int32 sec, uint32 nanosec).
     sec, nanosec = struct.unpack_from('<iI', data, 4)
     return sec * NS + nanosec
-
-
-def cpu_steal():
-    """(steal, total) jiffies of all CPUs from /proc/stat (Linux)."""
-    try:
-        with open('/proc/stat') as fh:
-            fields = [int(v) for v in fh.readline().split()[1:]]
-        return fields[7], sum(fields[:8])
-    except (OSError, ValueError, IndexError):
-        return 0, 0
 
 
 def schedstat(pid):
