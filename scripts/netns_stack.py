@@ -271,6 +271,8 @@ def run(args):
         if lockstep:   # the plant stops at the scenario's duration; the wall duration bounds the run
             scenario = load_scenario(args.scenario, {'duration': args.sim_duration})
         parameters = stack_parameters(scenario, args.timing, None if lockstep else 0.0)
+        for node in parameters.values():
+            node['stream_reliability'] = args.stream_reliability
         parameter_file = out / 'parameters.yaml'
         parameter_file.write_text(yaml.safe_dump(as_ros_parameter_file(parameters), sort_keys=False))
         if across:
@@ -306,7 +308,7 @@ def run(args):
     if lockstep:
         return lockstep_check(bag_dir, scenario, out, extra={'drop_percent': args.drop_percent})
     result = {'mode': 'same host' if not across else f'namespaces, discovery {args.discovery}',
-              'drop_percent': args.drop_percent,
+              'drop_percent': args.drop_percent, 'stream_reliability': args.stream_reliability,
               'duration_s': args.duration, 'load_average': os.getloadavg(), **figures(bag_dir),
               'run_queue_wait_worst': watch.worst, 'starved': watch.evidence()}
     (out / 'figures.json').write_text(json.dumps(result, indent=1))
@@ -328,6 +330,8 @@ def main(argv=None):
     parser.add_argument('--drop-percent', type=int, default=0,
                         help='namespaces: drop this percentage of received UDP datagrams (nftables)')
     parser.add_argument('--discovery', choices=('subnet', 'static'), default='subnet')
+    parser.add_argument('--stream-reliability', choices=('reliable', 'best_effort'), default='reliable',
+                        help='QoS reliability of the data streams of every node')
     parser.add_argument('--tag', help='short tag in the names of the namespaces and veths '
                         '(default: the process id; up to 8 characters)')
     parser.add_argument('--same-host', action='store_true', help='no namespaces: the comparison run')

@@ -50,10 +50,11 @@ class Stack:
     The controller signs its servo commands and the plant verifies them with a key made for this run
     (`command_key_file`: None, the default, makes one; '' runs unauthenticated; a path uses that file).
     `peer_clock` (lockstep): 'stamps', the plant's peers on system time, taking time from the stamps
-    they answer, or 'sim_time', their clocks following /clock (heli_bringup.stack_parameters)."""
+    they answer, or 'sim_time', their clocks following /clock (heli_bringup.stack_parameters).
+    `stream_reliability`: every node's QoS reliability of the data streams (heli_common.topics)."""
 
     def __init__(self, scenario, timing='lockstep', executor='events', domain_id=None, duration=None,
-                 extra_nodes=(), command_key_file=None, peer_clock='stamps'):
+                 extra_nodes=(), command_key_file=None, peer_clock='stamps', stream_reliability='reliable'):
         self.scenario = scenario
         self.timing = timing
         self._key_dir = None
@@ -68,6 +69,8 @@ class Stack:
         params = stack_parameters(scenario, timing, duration, peer_clock)
         for node in ('plant_simulator', 'rise_controller'):
             params[node]['command_key_file'] = command_key_file
+        for node in params.values():
+            node['stream_reliability'] = stream_reliability
         kw = {'context': self.context}
         # Extra nodes (the recorder) first: their subscriptions then see the stack's parameter
         # declarations on /parameter_events, which a later joiner misses (the topic is volatile).
@@ -197,7 +200,7 @@ class TrajectoryCollector:
 
 def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wall_timeout=None,
               duration=None, extra_nodes=(), command_key_file=None, progress=None, progress_period=0.5,
-              peer_clock='stamps'):
+              peer_clock='stamps', stream_reliability='reliable'):
     """Run `scenario` through the ROS 2 stack in this process; returns a Trajectory.
 
     lockstep runs until the plant has simulated the scenario's duration (or crashed); realtime runs for
@@ -209,7 +212,7 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
     if wall_timeout is None:
         wall_timeout = max(60.0, 3.0 * sim_duration) if timing == 'lockstep' else sim_duration + 10.0
     with Stack(scenario, timing, executor, domain_id, sim_duration, extra_nodes, command_key_file,
-               peer_clock) as stack:
+               peer_clock, stream_reliability) as stack:
         collector = TrajectoryCollector(stack, int(sim_duration * scenario.control_rate) + 1)
         if progress is not None:
             plant = stack.plant

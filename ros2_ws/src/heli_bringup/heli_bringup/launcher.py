@@ -103,13 +103,17 @@ def add_realtime_options(parser):
                         help='freeze: gc.freeze() after start-up, collection only between callbacks')
     parser.add_argument('--executor', choices=('events', 'single'),
                         help='the executor of every node (default: HELI_EXECUTOR, else events)')
+    reliability = declared('heli_sim', 'plant_simulator')['stream_reliability']
+    parser.add_argument('--stream-reliability', choices=reliability.choices, default=reliability.default,
+                        help='QoS reliability of the data streams of every node (docs/timing_and_qos.md)')
 
 
 def with_realtime_settings(parameters, args):
     """`parameters` with the real-time options given to every stack node, checked against the
     declarations (a bad value is refused naming the parameter)."""
     settings = {'rt_priority': args.rt_priority, 'cpu_affinity': args.cpu_affinity,
-                'lock_memory': args.lock_memory, 'gc_mode': args.gc_mode}
+                'lock_memory': args.lock_memory, 'gc_mode': args.gc_mode,
+                'stream_reliability': args.stream_reliability}
     return {node: declared(package, node).check_values({**parameters[node], **settings})
             if node in parameters else parameters[node] for package, node in STACK_NODES}
 

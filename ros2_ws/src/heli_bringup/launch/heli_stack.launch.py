@@ -1,4 +1,5 @@
 """ros2 launch heli_bringup heli_stack.launch.py [timing:=realtime|lockstep] [params_file:=...]
+                                              [stream_reliability:=reliable|best_effort]
 
 The four nodes of the heli stack as separate processes. Their parameters come from one ROS parameter file:
 by default the paper's scenario in the chosen timing mode, config/stack_<timing>.yaml of this package
@@ -16,8 +17,10 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from heli_common.param_schema import declared
 from launch import LaunchDescription
 
+STREAM_RELIABILITY = declared('heli_sim', 'plant_simulator')['stream_reliability'].choices
 # (package, executable), in start order: the plant last, so that its first lockstep tick finds its peers
 # subscribed (it retransmits an unanswered tick anyway).
 EXECUTABLES = (('heli_sim', 'sensor_noise'), ('heli_control', 'reference_generator'),
@@ -28,8 +31,14 @@ def _nodes(context):
     params_file = LaunchConfiguration('params_file').perform(context)
     if not os.path.isfile(params_file):
         raise ValueError(f'params_file: not a file: {params_file!r}')
+    parameters = [params_file]
+    reliability = LaunchConfiguration('stream_reliability').perform(context)
+    if reliability:
+        if reliability not in STREAM_RELIABILITY:
+            raise ValueError(f'stream_reliability: {reliability!r} is not one of {", ".join(STREAM_RELIABILITY)}')
+        parameters.append({'stream_reliability': reliability})
     return [Node(package=package, executable=executable, name=executable, output='screen',
-                 parameters=[params_file])
+                 parameters=parameters)
             for package, executable in EXECUTABLES]
 
 
@@ -43,5 +52,8 @@ def generate_launch_description():
         DeclareLaunchArgument('params_file', default_value=default_params,
                               description='ROS parameter file of the four nodes '
                                           '(default: config/stack_<timing>.yaml)'),
+        DeclareLaunchArgument('stream_reliability', default_value='',
+                              description='QoS reliability of the data streams of every node: reliable or '
+                                          'best_effort (default: as the parameter file says)'),
         OpaqueFunction(function=_nodes),
     ])

@@ -173,3 +173,22 @@ def test_bad_start_up_parameter_fails_cleanly(ros_domain_id, package, executable
     assert lines[-1].startswith(f'{executable}: ') and named in lines[-1], lines[-1]
     value = assignment.split(':=')[1]
     assert value.strip('[]').split(',')[0] in lines[-1], lines[-1]
+
+
+def test_heli_launch_options_reach_every_node_parameter():
+    """heli_launch's stack-wide options land in every node's parameters, checked against the declarations."""
+    import argparse
+
+    from heli_bringup.launcher import add_realtime_options, with_realtime_settings
+    from heli_bringup.scenario import load_scenario
+    from heli_bringup.stack_parameters import stack_parameters
+    parser = argparse.ArgumentParser()
+    add_realtime_options(parser)
+    args = parser.parse_args(['--stream-reliability', 'best_effort', '--rt-priority', '40'])
+    parameters = with_realtime_settings(stack_parameters(load_scenario('paper'), 'realtime', 0.0), args)
+    assert {(node, p['stream_reliability'], p['rt_priority']) for node, p in parameters.items()} == {
+        (node, 'best_effort', 40) for node in ('plant_simulator', 'sensor_noise', 'reference_generator',
+                                               'rise_controller')}
+    args.rt_priority = 100
+    with pytest.raises(ValueError, match='rt_priority'):
+        with_realtime_settings(stack_parameters(load_scenario('paper'), 'realtime', 0.0), args)

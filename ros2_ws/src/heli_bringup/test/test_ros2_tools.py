@@ -491,6 +491,29 @@ def test_ros2_launch_refuses_a_missing_params_file(ros_domain_id, tmp_path):
     assert 'process started' not in out + err, out + err
 
 
+def test_ros2_launch_stream_reliability_reaches_every_node(probe, processes):
+    """stream_reliability:=best_effort: every data stream's writer offers BEST_EFFORT (the probe's view of
+    the graph); a value outside the choices is refused before any node starts."""
+    status, out, err = ros2('launch', 'heli_bringup', 'heli_stack.launch.py', 'stream_reliability:=fast')
+    assert status == 1, (status, out, err)
+    assert "stream_reliability: 'fast' is not one of reliable, best_effort" in out + err, out + err
+    assert 'process started' not in out + err, out + err
+
+    launch = processes.start('launch', ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py',
+                                        'timing:=lockstep', 'stream_reliability:=best_effort'])
+    wait_until(lambda: set(NODES) <= probe.node_names(), STARTUP_TIMEOUT_S, 'the four nodes', processes)
+    writers = {'true_state': 'plant_simulator', 'measured_state': 'sensor_noise',
+               'reference': 'reference_generator', 'servo_command': 'rise_controller',
+               'rise_state': 'rise_controller'}
+
+    def offered():
+        return {topic: {(i.node_name, i.qos_profile.reliability)
+                        for i in probe.node.get_publishers_info_by_topic(f'/{topic}')} for topic in writers}
+    wait_until(lambda: all(offered().values()), STARTUP_TIMEOUT_S, 'a publisher on every stream', processes)
+    assert offered() == {topic: {(node, ReliabilityPolicy.BEST_EFFORT)} for topic, node in writers.items()}
+    stop_launch(launch, processes)
+
+
 # ----- ros2 run -----
 
 def test_ros2_run_each_node(probe, processes):

@@ -142,6 +142,31 @@ def test_configuration_equals_offline(overrides, ros_domain_id):
         assert np.max(np.abs(stack.eta - undelayed.eta)) > 1e-6
 
 
+def test_best_effort_streams_equal_offline(ros_domain_id):
+    """stream_reliability best_effort on every node: in one process no sample is lost, and the run is the
+    offline one (a lost sample would only wait for the plant's retransmit)."""
+    scenario = load_scenario('paper', {'duration': 1.0})
+    stack = run_stack(scenario, executor='events', domain_id=ros_domain_id, stream_reliability='best_effort')
+    assert_equals_offline(stack, run_offline(scenario))
+
+
+@pytest.mark.parametrize('reliability', ['reliable', 'best_effort'])
+def test_stream_reliability_sets_every_data_stream(reliability, ros_domain_id):
+    from rclpy.qos import ReliabilityPolicy
+    expected = ReliabilityPolicy.BEST_EFFORT if reliability == 'best_effort' else ReliabilityPolicy.RELIABLE
+    with Stack(load_scenario('paper', {'duration': 0.1}), domain_id=ros_domain_id,
+               stream_reliability=reliability) as stack:
+        seen = {}
+        for node in stack.nodes:
+            for endpoint in list(node.publishers) + list(node.subscriptions):
+                seen[(node.get_name(), endpoint.topic_name)] = endpoint.qos_profile.reliability
+    data = {k: v for k, v in seen.items() if k[1].rsplit('/', 1)[-1] in
+            ('true_state', 'measured_state', 'reference', 'servo_command', 'rise_state')}
+    assert len(data) == 9, sorted(data)     # 5 publishers, 4 subscriptions
+    assert all(v == expected for v in data.values()), data
+    assert seen[('plant_simulator', '/clock')] == ReliabilityPolicy.RELIABLE
+
+
 def test_other_seeds_change_the_run(ros_domain_id):
     """The seeds reach the nodes: another noise seed gives another measurement (a guard against the
     equality test above passing because a seed is ignored on both sides)."""

@@ -23,7 +23,7 @@ from heli_common.node_main import run_node
 from heli_common.params import NodeParameters, declared
 from heli_common.schedule import TickSchedule
 from heli_common.timeutil import NodeClock
-from heli_common.topics import CLOCK, CLOCK_QOS, PUBLISH_QOS, REFERENCE
+from heli_common.topics import CLOCK, CLOCK_QOS, REFERENCE, stream_qos
 from heli_msgs.msg import AttitudeReference
 
 from heli_control.reference import ConstantReference, SineReference, SmoothStepReference
@@ -48,7 +48,7 @@ class ReferenceGeneratorNode(Node):
         self.period_ns = timeutil.period_ns(p['rate'])
         self._node_clock = NodeClock(self)
         self._msg = AttitudeReference()     # refilled for every sample: publish() serialises at once
-        self.pub = self.create_publisher(AttitudeReference, REFERENCE, PUBLISH_QOS)
+        self.pub = self.create_publisher(AttitudeReference, REFERENCE, stream_qos(p['stream_reliability'])[0])
         self.published = 0
         self.monitor = CycleMonitor(p['rate'])
         # lockstep: stamped with the newest /clock it answered (its own clock may stay on system time).

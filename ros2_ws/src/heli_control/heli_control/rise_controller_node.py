@@ -48,11 +48,10 @@ from heli_common.timeutil import NodeClock, set_stamp
 from heli_common.topics import (
     CONTROLLER_STATE,
     MEASURED_STATE,
-    PUBLISH_QOS,
     REFERENCE,
     RESET_SERVICE,
     SERVO_COMMAND,
-    STREAM_QOS,
+    stream_qos,
 )
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
@@ -115,14 +114,16 @@ class RiseControllerNode(LifecycleNode):
         self._state.header.frame_id = self.frame_id
         self._state_gains = None            # the RiseGains whose values _state holds
 
-        self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, PUBLISH_QOS)
-        self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, PUBLISH_QOS)
+        publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
+        self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, publish_qos)
+        self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, publish_qos)
         if self.lockstep:
-            self.create_subscription(AttitudeState, MEASURED_STATE, self._on_lockstep_measurement, STREAM_QOS)
-            self.create_subscription(AttitudeReference, REFERENCE, self._on_lockstep_reference, STREAM_QOS)
+            on_measurement, on_reference = self._on_lockstep_measurement, self._on_lockstep_reference
         else:
-            self.create_subscription(AttitudeState, MEASURED_STATE, self._on_realtime_measurement, STREAM_QOS)
-            self.create_subscription(AttitudeReference, REFERENCE, self._on_realtime_reference, STREAM_QOS)
+            on_measurement, on_reference = self._on_realtime_measurement, self._on_realtime_reference
+        self.create_subscription(AttitudeState, MEASURED_STATE, on_measurement, subscribe_qos)
+        self.create_subscription(AttitudeReference, REFERENCE, on_reference, subscribe_qos)
+        if not self.lockstep:
             self.create_timer(1.0 / self.rate, self._on_watchdog)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
         # lockstep: stamped with the newest accepted measurement's time (its own clock may stay on system

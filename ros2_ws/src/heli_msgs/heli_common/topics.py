@@ -13,6 +13,11 @@ QoS choices, one per stream:
   joiner wants the current sample, not history.
 - /clock: RELIABLE, KEEP_LAST 10 from the plant; rclpy's time source subscribes BEST_EFFORT depth 1,
   which is compatible, and lockstep peers that act on every tick subscribe RELIABLE.
+- The node parameter `stream_reliability: best_effort` makes the data streams (not /clock) BEST_EFFORT
+  on both ends, same depths (`stream_qos`): a lost sample is not resent, so a slow or lossy link delays
+  nothing behind it. Every node of one stack takes the same value, since a reliable subscriber does not
+  match a best-effort publisher (the recorder adapts to what the publishers offer). In lockstep a lost
+  sample then waits for the plant's retransmit timer.
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -31,5 +36,19 @@ PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability
                          durability=DurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+
+STREAM_RELIABILITY = ('reliable', 'best_effort')
+
+
+def stream_qos(reliability='reliable'):
+    """(publisher QoS, subscriber QoS) of the data streams for `reliability`, one of STREAM_RELIABILITY."""
+    if reliability == 'reliable':
+        return PUBLISH_QOS, STREAM_QOS
+    if reliability != 'best_effort':
+        raise ValueError(f'stream_reliability {reliability!r}: expected one of {", ".join(STREAM_RELIABILITY)}')
+    return tuple(QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=profile.depth,
+                            reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+                 for profile in (PUBLISH_QOS, STREAM_QOS))
+
 
 TIMING_MODES = ('lockstep', 'realtime')

@@ -18,7 +18,7 @@ from heli_common.node_main import run_node
 from heli_common.param_schema import declared_defaults
 from heli_common.params import NodeParameters, declared
 from heli_common.timeutil import NodeClock
-from heli_common.topics import MEASURED_STATE, PUBLISH_QOS, STREAM_QOS, TRUE_STATE
+from heli_common.topics import MEASURED_STATE, TRUE_STATE, stream_qos
 from heli_msgs.msg import AttitudeState
 
 from heli_sim.noise import SensorNoise
@@ -64,8 +64,9 @@ class SensorNoiseNode(Node):
         # One measurement message, refilled for every new tick (publish() serialises at once); it is
         # also what a retransmitted tick is answered with.
         self._out = AttitudeState()
-        self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, PUBLISH_QOS)
-        self.create_subscription(AttitudeState, TRUE_STATE, self._on_true_state, STREAM_QOS)
+        publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
+        self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, publish_qos)
+        self.create_subscription(AttitudeState, TRUE_STATE, self._on_true_state, subscribe_qos)
         # Stamped with the node's clock: this node has no timing mode of its own (it forwards whatever
         # the plant publishes), so under the lockstep stack's `peer_clock: stamps` that is system time.
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)

@@ -32,7 +32,7 @@ from heli_common.params import NodeParameters, declared
 from heli_common.schedule import TickSchedule
 from heli_common.signing import CommandVerifier, load_key_parameter
 from heli_common.timeutil import NodeClock
-from heli_common.topics import CLOCK, CLOCK_QOS, PUBLISH_QOS, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
+from heli_common.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, TRUE_STATE, stream_qos
 from heli_msgs.msg import AttitudeState, ServoCommand
 
 from heli_sim.closed_loop import LoopDelay, StartGate
@@ -109,8 +109,9 @@ class PlantSimulatorNode(Node):
         self._state = AttitudeState()
         self._state.header.frame_id = self.frame_id
         self._clock_msg = ClockMsg(clock=self._state.header.stamp)
-        self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, PUBLISH_QOS)
-        self.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command, STREAM_QOS)
+        publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
+        self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, publish_qos)
+        self.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command, subscribe_qos)
         if self.lockstep:
             self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
             self._answered_tick = -1

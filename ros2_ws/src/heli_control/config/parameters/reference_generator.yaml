@@ -99,6 +99,16 @@ parameters:
     description: constant reference
     read_only: true
     validation: {fixed_size: 3, bounds: [-3.2, 3.2]}
+  stream_reliability:
+    type: string
+    default: reliable
+    description: >-
+      QoS reliability of the data streams this node publishes and subscribes (states, reference, servo
+      command, controller state; /clock stays reliable): reliable resends a lost sample, best_effort
+      does not. Give every node of a stack the same value: a reliable subscriber does not match a
+      best-effort publisher
+    read_only: true
+    validation: {one_of: [reliable, best_effort]}
   rt_priority:
     type: integer
     default: 0

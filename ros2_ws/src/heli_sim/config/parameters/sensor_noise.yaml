@@ -79,6 +79,16 @@ parameters:
     description: seed of the message-loss draw
     read_only: true
     validation: {bounds: [0, 2147483647]}
+  stream_reliability:
+    type: string
+    default: reliable
+    description: >-
+      QoS reliability of the data streams this node publishes and subscribes (states, reference, servo
+      command, controller state; /clock stays reliable): reliable resends a lost sample, best_effort
+      does not. Give every node of a stack the same value: a reliable subscriber does not match a
+      best-effort publisher
+    read_only: true
+    validation: {one_of: [reliable, best_effort]}
   rt_priority:
     type: integer
     default: 0
