@@ -4,6 +4,8 @@ network namespace, joined by veth pairs to a bridge, talking real DDS over the k
 
     sudo: source scripts/env.sh; python scripts/netns_stack.py [--duration 10] [--discovery subnet|static]
                                                               [--same-host] [--out DIR]
+                                                              [--stream-reliability best_effort]
+                                                              [--rt-priority N] [--drop-percent P]
 
 What it makes (names carry this process's id or --tag, so two runs do not collide):
 - a namespace `h<pid>sw` holding the bridge `br0` (the "switch"; nothing of it is in the host's namespace),
@@ -122,11 +124,12 @@ def executable(package, name):
     return str(Path(get_package_prefix(package)) / 'lib' / package / name)
 
 
-def node_commands(parameter_file, bag_dir, timing='realtime'):
+def node_commands(parameter_file, bag_dir, timing='realtime', stream_reliability='reliable'):
     """(role, argv) of the five processes, the plant last (it holds its state until commanded)."""
     params = ['--ros-args', '--params-file', str(parameter_file)]
     return [
         ('rec', [executable('heli_bringup', 'heli_record'), '--ros-args', '-p', f'output:={bag_dir}',
+                 '-p', f'stream_reliability:={stream_reliability}',
                  '-p', f'timing:={timing}', '-p', 'stamp_source:=' + ('clock' if timing == 'lockstep' else 'system')]),
         ('noise', [executable('heli_sim', 'sensor_noise'), *params]),
         ('ref', [executable('heli_control', 'reference_generator'), *params]),
@@ -273,6 +276,7 @@ def run(args):
         parameters = stack_parameters(scenario, args.timing, None if lockstep else 0.0)
         for node in parameters.values():
             node['stream_reliability'] = args.stream_reliability
+            node['rt_priority'] = args.rt_priority
         parameter_file = out / 'parameters.yaml'
         parameter_file.write_text(yaml.safe_dump(as_ros_parameter_file(parameters), sort_keys=False))
         if across:
@@ -283,7 +287,7 @@ def run(args):
         # One process at a time, each waited for until it logs that it is up: the start-up of a
         # Python process (imports) loads the machine, and the loop closes only when the plant starts.
         startup_end = time.monotonic() + args.startup_timeout
-        for role, argv in node_commands(parameter_file, bag_dir, args.timing):
+        for role, argv in node_commands(parameter_file, bag_dir, args.timing, args.stream_reliability):
             prefix = ['ip', 'netns', 'exec', spaces.name(role)] if across else []
             log = open(out / f'{role}.log', 'w')
             children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log, stderr=subprocess.STDOUT),
@@ -309,6 +313,7 @@ def run(args):
         return lockstep_check(bag_dir, scenario, out, extra={'drop_percent': args.drop_percent})
     result = {'mode': 'same host' if not across else f'namespaces, discovery {args.discovery}',
               'drop_percent': args.drop_percent, 'stream_reliability': args.stream_reliability,
+              'rt_priority': args.rt_priority,
               'duration_s': args.duration, 'load_average': os.getloadavg(), **figures(bag_dir),
               'run_queue_wait_worst': watch.worst, 'starved': watch.evidence()}
     (out / 'figures.json').write_text(json.dumps(result, indent=1))
@@ -332,6 +337,8 @@ def main(argv=None):
     parser.add_argument('--discovery', choices=('subnet', 'static'), default='subnet')
     parser.add_argument('--stream-reliability', choices=('reliable', 'best_effort'), default='reliable',
                         help='QoS reliability of the data streams of every node')
+    parser.add_argument('--rt-priority', type=int, default=0,
+                        help='SCHED_FIFO priority of the four nodes (1-99; docs/realtime.md); 0: normal scheduling')
     parser.add_argument('--tag', help='short tag in the names of the namespaces and veths '
                         '(default: the process id; up to 8 characters)')
     parser.add_argument('--same-host', action='store_true', help='no namespaces: the comparison run')

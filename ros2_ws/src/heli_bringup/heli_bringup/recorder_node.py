@@ -37,6 +37,8 @@ from heli_bringup import bag_io
 
 DEFAULT_TOPICS = [TRUE_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, CONTROLLER_STATE, CLOCK,
                   bag_io.PARAMETER_EVENTS, bag_io.DIAGNOSTICS]
+# The data streams, subscribed with the stack's stream_reliability.
+STREAM_TOPICS = (TRUE_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, CONTROLLER_STATE)
 # Topics subscribed only once a publisher shows up (its QoS decides ours); the others at once.
 OPTIONAL_TOPICS = (bag_io.DIAGNOSTICS,)
 # Subscription depth: in lockstep the recorder shares the executor with the stack and must never lose a
@@ -102,7 +104,8 @@ class RecorderNode(Node):
             if msgtype is None or name in OPTIONAL_TOPICS:
                 self._pending.append(entry)
             else:
-                self._subscribe(entry, reliable=True)
+                stream = name in STREAM_TOPICS
+                self._subscribe(entry, reliable=not stream or p['stream_reliability'] == 'reliable')
             if name == bag_io.PARAMETER_EVENTS:
                 # In the bag from the start, with its publishers' QoS: a run that changes no parameter
                 # after the recorder joined has no event, and the bag still says the topic was recorded.
@@ -276,7 +279,8 @@ class BagRecording:
     """The recorder as an extra node of the one-process harness (heli_run): records `path` (replacing an
     earlier bag there) with the scenario, its seeds, the git revision and the timing as custom_data."""
 
-    def __init__(self, path, scenario, timing, chunk_size=PARAMETERS['chunk_size'].default):
+    def __init__(self, path, scenario, timing, chunk_size=PARAMETERS['chunk_size'].default,
+                 stream_reliability=PARAMETERS['stream_reliability'].default):
         import shutil
         from pathlib import Path
         self.path = Path(path)
@@ -290,6 +294,7 @@ class BagRecording:
         self.custom_data = bag_io.scenario_custom_data(scenario, timing)
         self.timing = timing
         self.chunk_size = chunk_size
+        self.stream_reliability = stream_reliability
         self.node = None
 
     def extra_nodes(self):
@@ -297,7 +302,8 @@ class BagRecording:
 
     def _make(self, context):
         overrides = [Parameter('output', value=str(self.path)), Parameter('chunk_size', value=self.chunk_size),
-                     Parameter('stamp_source', value='clock' if self.timing == 'lockstep' else 'system')]
+                     Parameter('stamp_source', value='clock' if self.timing == 'lockstep' else 'system'),
+                     Parameter('stream_reliability', value=self.stream_reliability)]
         self.node = RecorderNode(custom_data=self.custom_data, context=context, parameter_overrides=overrides)
         return self.node
 

@@ -142,12 +142,23 @@ def test_configuration_equals_offline(overrides, ros_domain_id):
         assert np.max(np.abs(stack.eta - undelayed.eta)) > 1e-6
 
 
-def test_best_effort_streams_equal_offline(ros_domain_id):
-    """stream_reliability best_effort on every node: in one process no sample is lost, and the run is the
-    offline one (a lost sample would only wait for the plant's retransmit)."""
+def test_best_effort_streams_equal_offline_and_are_recorded(ros_domain_id, tmp_path):
+    """stream_reliability best_effort on every node and the recorder: in one process no sample is lost, the
+    run is the offline one (a lost sample would only wait for the plant's retransmit), and the bag holds
+    every tick of every stream."""
+    from heli_bringup.bag_io.reader import open_bag
+    from heli_bringup.bag_io.stack import read_trajectory
+    from heli_bringup.recorder_node import BagRecording
     scenario = load_scenario('paper', {'duration': 1.0})
-    stack = run_stack(scenario, executor='events', domain_id=ros_domain_id, stream_reliability='best_effort')
-    assert_equals_offline(stack, run_offline(scenario))
+    recording = BagRecording(tmp_path / 'bag', scenario, 'lockstep', stream_reliability='best_effort')
+    stack = run_stack(scenario, executor='events', domain_id=ros_domain_id, stream_reliability='best_effort',
+                      extra_nodes=recording.extra_nodes())
+    recording.close()
+    offline = run_offline(scenario)
+    assert_equals_offline(stack, offline)
+    recorded = read_trajectory(open_bag(tmp_path / 'bag'))
+    assert len(recorded.t) == len(offline.t)
+    assert np.max(np.abs(recorded.eta - offline.eta)) <= TOL_RAD
 
 
 @pytest.mark.parametrize('reliability', ['reliable', 'best_effort'])

@@ -14,6 +14,15 @@ parameters:
     default: [default]
     description: "topics to record; 'default': the stack's topics, /clock, /parameter_events, /diagnostics"
     read_only: true
+  stream_reliability:
+    type: string
+    default: reliable
+    description: >-
+      QoS reliability of the subscriptions to the stack's five data streams, made at start-up: the
+      stack's own stream_reliability (a reliable subscription does not match best-effort publishers);
+      other topics follow what their publishers offer
+    read_only: true
+    validation: {one_of: [reliable, best_effort]}
   stamp_source:
     type: string
     default: system
