@@ -124,6 +124,13 @@ def executable(package, name):
     return str(Path(get_package_prefix(package)) / 'lib' / package / name)
 
 
+def _fifo_starter(priority):
+    """A preexec_fn that puts the child on SCHED_FIFO `priority` (root: the script's precondition)."""
+    def start():
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    return start
+
+
 def node_commands(parameter_file, bag_dir, timing='realtime', stream_reliability='reliable'):
     """(role, argv) of the five processes, the plant last (it holds its state until commanded)."""
     params = ['--ros-args', '--params-file', str(parameter_file)]
@@ -204,13 +211,24 @@ def figures(bag_dir, skip_s=0.5):
         idx = np.clip(np.searchsorted(ref_t, st_t), 0, len(ref_t) - 1)
         e1 = np.degrees(ref_v[idx] - np.array([s.eta for s in states], dtype=float))
         rms = {a: float(np.sqrt(np.mean(e1[:, i] ** 2))) for i, a in enumerate(AXES)}
+        # The second half alone: the start transient (the reference moves while the plant waits for the
+        # start gate) is over by then in a run of 20 s or more.
+        late = e1[st_t >= st_t[0] + (st_t[-1] - st_t[0]) // 2]
+        rms_late = {a: float(np.sqrt(np.mean(late[:, i] ** 2))) for i, a in enumerate(AXES)}
         analysed = float((st_t[-1] - st_t[0]) * 1e-9)
     else:   # the plant crashed (and stopped publishing) before the analysed window
-        rms, analysed = {a: float('inf') for a in AXES}, 0.0
-    return {'rates_hz': rates,
+        rms, rms_late, analysed = {a: float('inf') for a in AXES}, {a: float('inf') for a in AXES}, 0.0
+    # Rate from the publishers' header stamps as well: a recorder held off the CPU receives in bursts,
+    # which its receive times show and the stamps do not.
+    stamp_rates = {}
+    for stream, items in msgs.items():
+        t = np.array([x for x in (stamp_ns(m.header.stamp) for m in items) if x >= start])
+        stamp_rates[stream] = (len(t) - 1) / ((t[-1] - t[0]) * 1e-9) if len(t) > 1 else 0.0
+    return {'rates_hz': rates, 'rates_hz_by_stamp': stamp_rates,
             'latency_ms': {'p50': percentile(latency_ms, 50), 'p99': percentile(latency_ms, 99),
                            'samples': int(len(latency_ms))},
-            'rms_e1_deg': rms, 'plant_crashed': crashed, 'seconds_analysed': analysed}
+            'rms_e1_deg': rms, 'rms_e1_deg_second_half': rms_late, 'plant_crashed': crashed,
+            'seconds_analysed': analysed}
 
 
 # A line each process logs once it is up (the controller: on its first command from fresh inputs).
@@ -290,8 +308,11 @@ def run(args):
         for role, argv in node_commands(parameter_file, bag_dir, args.timing, args.stream_reliability):
             prefix = ['ip', 'netns', 'exec', spaces.name(role)] if across else []
             log = open(out / f'{role}.log', 'w')
-            children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log, stderr=subprocess.STDOUT),
-                             log))
+            # The recorder has no real-time parameters of its own: with --rt-priority it runs SCHED_FIFO
+            # below the nodes, so that it records rather than the loop waits.
+            start = _fifo_starter(args.rt_priority - 10) if role == 'rec' and args.rt_priority > 10 else None
+            children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                                    preexec_fn=start), log))
             _wait_for(role, READY[role], children, out, startup_end, args.startup_timeout)
         # The run's --duration starts once the plant integrates (the controller answers it promptly).
         if not lockstep:
@@ -338,7 +359,8 @@ def main(argv=None):
     parser.add_argument('--stream-reliability', choices=('reliable', 'best_effort'), default='reliable',
                         help='QoS reliability of the data streams of every node')
     parser.add_argument('--rt-priority', type=int, default=0,
-                        help='SCHED_FIFO priority of the four nodes (1-99; docs/realtime.md); 0: normal scheduling')
+                        help='SCHED_FIFO priority of the four nodes (1-99; docs/realtime.md), the recorder 10 below; '
+                        '0: normal scheduling')
     parser.add_argument('--tag', help='short tag in the names of the namespaces and veths '
                         '(default: the process id; up to 8 characters)')
     parser.add_argument('--same-host', action='store_true', help='no namespaces: the comparison run')

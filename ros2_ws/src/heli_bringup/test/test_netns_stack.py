@@ -2,19 +2,18 @@
 its own, over DDS on a bridge (discovery range SUBNET, UDPv4 only). Skipped where namespaces cannot be
 made (not root, no CAP_SYS_ADMIN).
 
-- a short run: every stream the stack publishes arrives at the recorder in the fifth namespace, and the
-  loop tracks (RMS |e1| of the true state against the reference below TRACK_BOUND_DEG per axis);
+- a realtime flight with the nodes on SCHED_FIFO (`--rt-priority`; the script runs as root anyway):
+  every stream at 500 Hz by its stamps, measurement-to-command latency p99 under LATENCY_P99_BOUND_MS,
+  and the loop tracks (RMS |e1| of the true state against the reference over the second half of the
+  flight below TRACK_BOUND_DEG per axis); the bounds and what they rest on are with the constants;
 - lockstep across the namespaces (every sample over UDP through the bridge) equals the offline
   simulation to 1e-9 rad, whatever the load;
 - nothing stays behind: no namespace of the run exists after it, also when it is stopped by SIGTERM.
 
-TRACK_BOUND_DEG: a tracking loop gives hundredths to tenths of a degree (docs/across_hosts.md); a
-diverged or stalled loop gives degrees to tens of degrees (the plant stops at 80 deg). A starved machine
-(load average far above the 2 cores) pushes the loop's delay past its margin (8 ms, scripts/study_delay.py)
-and the run diverges: a failed realtime run is flown again (ATTEMPTS in all) only when the script's
-figures name evidence that the host starved its processes (`starved`: run-queue wait of a main thread
-over 15 % of a 0.5 s interval, CPU steal); when every attempt was starved the test is skipped as not
-judged, with the evidence; any other failure fails it.
+A failed realtime attempt is flown again (ATTEMPTS in all) only when the script's figures name evidence
+that the host starved one of the four nodes (`starved`: run-queue wait of a main thread over 15 % of a
+0.5 s interval, CPU steal); when every attempt was starved the test is skipped as not judged, with the
+evidence; any other failure fails it.
 """
 
 import json
@@ -28,8 +27,16 @@ from pathlib import Path
 import pytest
 
 SCRIPT = Path(__file__).resolve().parents[4] / 'scripts' / 'netns_stack.py'
-TRACK_BOUND_DEG = 1.0
-ATTEMPTS = 3
+# The realtime flight: 12 s after the start gate opens, the four nodes SCHED_FIFO 40 (the recorder 30).
+# Measured across the namespaces at load average 5-9 (docs/across_hosts.md, 3 runs of 12-20 s): rates by
+# stamp 499.3-500.0 Hz, latency p99 1.39-1.93 ms, RMS |e1| over the second half at most 0.010 / 0.013 /
+# 0.029 deg (12 s; the start transient is still in yaw); without SCHED_FIFO at that load the loop crashed.
+FLIGHT_S = 12
+RT_PRIORITY = 40
+TRACK_BOUND_DEG = 0.1
+RATE_TOLERANCE_HZ = 5.0
+LATENCY_P99_BOUND_MS = 4.0
+ATTEMPTS = 2
 STREAMS = ('true_state', 'measured_state', 'reference', 'servo_command')
 
 
@@ -58,9 +65,10 @@ def _tag(suffix):
 
 
 def _fly_across(ros_domain_id, out, tag):
-    """One realtime run of the script: (problems, starvation evidence, figures)."""
-    proc = subprocess.Popen([sys.executable, str(SCRIPT), '--duration', '6', '--out', str(out),
-                             '--domain-id', str(ros_domain_id), '--tag', tag],
+    """One realtime run of the script with SCHED_FIFO nodes: (problems, the nodes' starvation evidence,
+    figures)."""
+    proc = subprocess.Popen([sys.executable, str(SCRIPT), '--duration', str(FLIGHT_S), '--out', str(out),
+                             '--domain-id', str(ros_domain_id), '--tag', tag, '--rt-priority', str(RT_PRIORITY)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     output, _ = proc.communicate(timeout=240)
     assert _namespaces_of(tag) == []
@@ -69,31 +77,34 @@ def _fly_across(ros_domain_id, out, tag):
     figures = json.loads(figures_file.read_text())
     assert figures['mode'] == 'namespaces, discovery subnet'
     problems = ['the plant crashed'] if figures['plant_crashed'] else []
-    problems += [f'{stream} at {figures["rates_hz"][stream]:.1f} Hz' for stream in STREAMS
+    problems += [f'{stream} at {figures["rates_hz_by_stamp"][stream]:.1f} Hz by stamp' for stream in STREAMS
+                 if not abs(figures['rates_hz_by_stamp'][stream] - 500.0) <= RATE_TOLERANCE_HZ]
+    problems += [f'{stream} at {figures["rates_hz"][stream]:.1f} Hz at the recorder' for stream in STREAMS
                  if not figures['rates_hz'][stream] > 100.0]
-    problems += [f'{axis} RMS |e1| {rms:.3f} deg' for axis, rms in figures['rms_e1_deg'].items()
-                 if not rms < TRACK_BOUND_DEG]
+    problems += [f'{axis} RMS |e1| {rms:.4f} deg over the second half' for axis, rms in
+                 figures['rms_e1_deg_second_half'].items() if not rms < TRACK_BOUND_DEG]
+    p99 = figures['latency_ms']['p99']
+    if not p99 < LATENCY_P99_BOUND_MS:
+        problems.append(f'latency p99 {p99:.2f} ms')
     if not problems and proc.returncode != 0:
         problems.append(f'exit status {proc.returncode}: {output[-2000:]}')
-    print(f'{tag}: rates {figures["rates_hz"]}, RMS |e1| {figures["rms_e1_deg"]} deg, latency '
-          f'{figures["latency_ms"]} ms, run-queue wait (worst 0.5 s) {figures["run_queue_wait_worst"]}, '
-          f'load {figures["load_average"][0]:.1f}; starved: {", ".join(figures["starved"]) or "no"}')
-    return problems, figures['starved'], figures
+    print(f'{tag}: rates by stamp {figures["rates_hz_by_stamp"]}, RMS |e1| second half '
+          f'{figures["rms_e1_deg_second_half"]} deg, latency {figures["latency_ms"]} ms, run-queue wait (worst '
+          f'0.5 s) {figures["run_queue_wait_worst"]}, load {figures["load_average"][0]:.1f}; starved: '
+          f'{", ".join(figures["starved"]) or "no"}')
+    # The recorder runs below the nodes and the figures come from the publishers' stamps: its own wait
+    # for a CPU explains no failure of the loop.
+    starved = [line for line in figures['starved'] if not line.startswith('rec ')]
+    return problems, starved, figures
 
 
-@pytest.mark.skipif(os.environ.get('HELI_NETNS_REALTIME') != '1',
-                    reason='cannot hold on this shared 2-core machine, measured: the loop across the namespaces '
-                           'had latency p50 7-17 ms, p99 20-27 ms against the 8 ms it tolerates, its processes '
-                           'waiting for a CPU 20-57 % of 0.5 s intervals (load average 4.5), and crashed; the same '
-                           'processes without namespaces crashed too at that load (docs/across_hosts.md); '
-                           'HELI_NETNS_REALTIME=1 runs it (about 2 min when every attempt is starved)')
 def test_streams_cross_the_namespaces_and_the_loop_tracks(ros_domain_id, tmp_path):
     for attempt in range(1, ATTEMPTS + 1):
         problems, starved, figures = _fly_across(ros_domain_id, tmp_path / f'attempt{attempt}', _tag(f'a{attempt}'))
         if not problems:
             return
         if not starved:
-            pytest.fail('; '.join(problems) + f' (the host did not starve the processes): {figures}')
+            pytest.fail('; '.join(problems) + f' (the host did not starve the nodes): {figures}')
         print(f'attempt {attempt} failed and was starved ({", ".join(starved)}): ' + '; '.join(problems))
         time.sleep(5.0)
     pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts ({", ".join(starved)}): '
