@@ -66,7 +66,7 @@ class ReferenceGeneratorNode(Node):
         if p['timing_mode'] == 'lockstep':
             self.create_subscription(ClockMsg, CLOCK, self._on_clock, CLOCK_QOS)
         else:
-            self.create_timer(1.0 / p['rate'], self._on_timer)
+            self._timer = self.create_timer(1.0 / p['rate'], self._on_timer)
         self.get_logger().info(f"{p['timing_mode']}: {self.reference.describe()} at {p['rate']:g} Hz")
 
     def _publish(self, stamp_ns, t):
@@ -118,7 +118,14 @@ class ReferenceGeneratorNode(Node):
         self._ahead_ns = max(self._ahead_ns or 0, first, -(-end // period) * period)
 
     def _on_timer(self):
-        for tick in self.schedule.due(self._node_clock.now_ns()):
+        now = self._node_clock.now_ns()
+        if not self.schedule.started:
+            # The grid on the timer's own phase (TickSchedule.start_on_timer): each later call publishes
+            # the tick of its scheduled time. Started from this call's clock reading, the grid would carry
+            # its lateness, and every more punctual call would find no tick due and the next one two.
+            until = self._timer.time_until_next_call()
+            self.schedule.start_on_timer(now + (until or 0), 0)
+        for tick in self.schedule.due(now):
             self._publish(self.schedule.stamp_ns(tick), timeutil.to_seconds(tick * self.period_ns))
 
 
