@@ -15,7 +15,6 @@ run with the noise sigma scaled by 1 + 2^-50, a rounding-sized change at every t
 """
 
 import dataclasses
-import itertools
 import math
 import os
 import subprocess
@@ -29,7 +28,7 @@ import yaml
 from heli_control.reference import DEG, ConstantReference, SineReference, SmoothStepReference
 from heli_sim import compiled_plant
 from heli_sim.disturbance import Disturbance
-from heli_sim.model import HelicopterModel, load_model, resolve_model_path
+from heli_sim.model import HelicopterModel, every_choice, load_model, resolve_model_path
 from heli_sim.noise import SensorNoise
 
 from heli_bringup import fast_simulation as fs
@@ -113,14 +112,11 @@ def test_a_reference_with_only_evaluate_gives_the_same_run():
 
 
 def _model_variants():
-    base = load_model('default').p
-    for source, a33, m22, c_delta in itertools.product(('constant', 'yaw_rate'), ('c15', 'c15_rotor_speed_squared'),
-                                                       ('cos_squared', 'cos'), ('derived', 'printed')):
-        yield HelicopterModel(dataclasses.replace(base, rotor_speed=45.0, rotor_speed_source=source, a33=a33,
-                                                  m22=m22, c_delta=c_delta))
+    base = dataclasses.replace(load_model('default').p, rotor_speed=45.0)
+    return [HelicopterModel(p) for p in every_choice(base)]
 
 
-@pytest.mark.parametrize('model', list(_model_variants()),
+@pytest.mark.parametrize('model', _model_variants(),
                          ids=lambda m: f'{m.p.rotor_speed_source}-{m.p.a33}-{m.p.m22}-{m.p.c_delta}')
 def test_compiled_right_hand_side_equals_the_model(model):
     """_rhs against HelicopterModel.acceleration plus Disturbance, bit for bit, for every model choice."""

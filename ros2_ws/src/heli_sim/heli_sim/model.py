@@ -8,6 +8,8 @@ integrator, which runs 4000 times per simulated second and so avoids numpy's per
 No ROS import.
 """
 
+import dataclasses
+import itertools
 import math
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -88,6 +90,13 @@ def _parameters(section):
     values['name'] = section.string('name', 'unnamed')
     section.finish()
     return ModelParameters(**values)
+
+
+def every_choice(parameters):
+    """`parameters` (ModelParameters) once for each combination of the four modelling choices above, in a
+    fixed order: 16 variants that differ only where the paper's print and the project's reading differ."""
+    for source, a33, m22, c_delta in itertools.product(ROTOR_SPEED_SOURCES, A33_FORMS, M22_FORMS, C_DELTA_FORMS):
+        yield dataclasses.replace(parameters, rotor_speed_source=source, a33=a33, m22=m22, c_delta=c_delta)
 
 
 def resolve_model_path(name_or_path):

@@ -3,7 +3,6 @@ every model choice, a disturbance, a non-zero initial state and changing command
 between the two that the plant node makes."""
 
 import dataclasses
-import itertools
 import subprocess
 import sys
 
@@ -12,19 +11,16 @@ import pytest
 
 from heli_sim.compiled_plant import CompiledPlant, compilable, make_plant
 from heli_sim.disturbance import Disturbance
-from heli_sim.model import HelicopterModel, load_model
+from heli_sim.model import HelicopterModel, every_choice, load_model
 from heli_sim.plant import Plant
 
 
 def _models():
-    base = load_model('default').p
-    for source, a33, m22, c_delta in itertools.product(('constant', 'yaw_rate'), ('c15', 'c15_rotor_speed_squared'),
-                                                       ('cos_squared', 'cos'), ('derived', 'printed')):
-        yield HelicopterModel(dataclasses.replace(base, rotor_speed=45.0, rotor_speed_source=source, a33=a33,
-                                                  m22=m22, c_delta=c_delta))
+    base = dataclasses.replace(load_model('default').p, rotor_speed=45.0)
+    return [HelicopterModel(p) for p in every_choice(base)]
 
 
-@pytest.mark.parametrize('model', list(_models()),
+@pytest.mark.parametrize('model', _models(),
                          ids=lambda m: f'{m.p.rotor_speed_source}-{m.p.a33}-{m.p.m22}-{m.p.c_delta}')
 def test_compiled_step_equals_the_python_step_bit_for_bit(model):
     disturbance = Disturbance.from_seed(7, frequency=3.0)

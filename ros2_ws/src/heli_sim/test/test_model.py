@@ -228,3 +228,17 @@ def test_literal_rotor_speed_is_the_yaw_rate(literal):
     assert a[2, 2] == pytest.approx(p.c15 * 4.0, rel=1e-15)
     assert a[0, 0] == pytest.approx(p.c8 * 4.0, rel=1e-15)
     assert b[0] == pytest.approx(p.c9 * 2.0 + p.c10, rel=1e-15)
+
+
+def test_every_choice_gives_the_16_combinations_and_keeps_the_rest():
+    from heli_sim.model import A33_FORMS, C_DELTA_FORMS, M22_FORMS, ROTOR_SPEED_SOURCES, every_choice
+    base = load_model('default').p
+    variants = list(every_choice(base))
+    switches = [(p.rotor_speed_source, p.a33, p.m22, p.c_delta) for p in variants]
+    assert len(set(switches)) == 16
+    assert {s[0] for s in switches} == set(ROTOR_SPEED_SOURCES) and {s[1] for s in switches} == set(A33_FORMS)
+    assert {s[2] for s in switches} == set(M22_FORMS) and {s[3] for s in switches} == set(C_DELTA_FORMS)
+    unchanged = {'rotor_speed_source', 'a33', 'm22', 'c_delta'}
+    for p in variants:
+        assert {f.name: getattr(p, f.name) for f in dataclasses.fields(p) if f.name not in unchanged} == \
+            {f.name: getattr(base, f.name) for f in dataclasses.fields(base) if f.name not in unchanged}
