@@ -29,7 +29,8 @@ run's --duration starts when the plant logs that its integration started. Beside
 `starved` names what shows that the host starved the processes during the run (run-queue wait of their
 main threads, CPU steal: heli_bringup.host_starvation), empty when nothing did.
 --same-host runs the same processes without namespaces (loopback, default transports) for comparison.
-Exit status: 0 if every stream arrived and the loop tracked (RMS |e1| < 1 deg per axis), 1 otherwise,
+Exit status: 0 if every stream arrived and the loop tracked (RMS |e1| over the second half < 1 deg per
+axis), 1 otherwise,
 2 if the namespaces cannot be made here (the reason is printed).
 """
 
@@ -340,7 +341,7 @@ def run(args):
     (out / 'figures.json').write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
     ok = not result['plant_crashed'] and all(result['rates_hz'][s] > 0 for s in STREAMS[:4]) and all(
-        v < TRACK_LIMIT_DEG for v in result['rms_e1_deg'].values())
+        v < TRACK_LIMIT_DEG for v in result['rms_e1_deg_second_half'].values())
     return 0 if ok else 1
 
 
