@@ -3,8 +3,9 @@ its own, over DDS on a bridge (discovery range SUBNET, UDPv4 only). Skipped wher
 made (not root, no CAP_SYS_ADMIN).
 
 - a realtime flight with the nodes on SCHED_FIFO (`--rt-priority`; the script runs as root anyway):
-  every stream at 500 Hz by its stamps and the loop tracks (RMS |e1| of the true state against the reference over the second half of the
-  flight below TRACK_BOUND_DEG per axis); the bounds and what they rest on are with the constants;
+  every stream at 500 Hz by its stamps and the loop tracks (RMS |e1| of the true state against the
+  reference over the second half of the flight below TRACK_BOUND_DEG per axis); the bounds and what
+  they rest on are with the constants;
 - lockstep across the namespaces (every sample over UDP through the bridge) equals the offline
   simulation to 1e-9 rad, whatever the load;
 - nothing stays behind: no namespace of the run exists after it, also when it is stopped by SIGTERM.
@@ -27,11 +28,13 @@ import pytest
 
 SCRIPT = Path(__file__).resolve().parents[4] / 'scripts' / 'netns_stack.py'
 # The realtime flight: 12 s after the start gate opens, the four nodes SCHED_FIFO 40 (the recorder 30).
-# Measured across the namespaces at load average 5-9.5 (docs/across_hosts.md; 10 runs of 12-20 s): rates by
-# stamp 493.8-500.0 Hz (the plant and the controller skip to the newest tick after a stall); RMS |e1| over the second half 0.003-0.04 deg per axis in 7 runs, 0.107 deg of yaw in
-# one at load 9.5; latency p99 1.39-1.93 ms in 6 runs, 5.8 and 9.5 ms in two (a timing figure: printed and
-# documented, not asserted). Without SCHED_FIFO at that load the loop crashed. TRACK_BOUND_DEG separates a
-# loop that tracks (hundredths of a degree) from one that diverged or stalled (degrees).
+# Measured across the namespaces at load average 5-9.5 (docs/across_hosts.md; 10 runs of 12-20 s):
+# - rates by stamp 493.8-500.0 Hz (the plant and the controller skip to the newest tick after a stall);
+# - RMS |e1| over the second half 0.003-0.04 deg per axis, and 0.107 deg of yaw in one run at load 9.5;
+# - latency p99 1.39-1.93 ms in most runs, 5.8 and 9.5 ms in two: a timing figure, printed and
+#   documented, not asserted.
+# Without SCHED_FIFO at that load the loop crashed. TRACK_BOUND_DEG separates a loop that tracks
+# (hundredths of a degree) from one that diverged or stalled (degrees).
 FLIGHT_S = 12
 RT_PRIORITY = 40
 TRACK_BOUND_DEG = 0.25
