@@ -183,10 +183,11 @@ class InputStream:
     `measurement` / `reference` switch either stream off and on. Stamps are system time (what the
     realtime nodes use), ticks count up from 1."""
 
-    def __init__(self, bench, period=0.005):
+    def __init__(self, bench, period=0.005, held=False):
         self.bench = bench
         self.measurement = True
         self.reference = True
+        self.held = held            # measurements as from a plant holding its initial state: tick 0
         self.tick = 0
         self.last_measurement_ns = None
         self.last_reference_ns = None
@@ -195,7 +196,7 @@ class InputStream:
     def _publish(self):
         now = time.time_ns()
         if self.measurement:
-            self.tick += 1
+            self.tick += 0 if self.held else 1
             self.bench.meas_pub.publish(measurement_msg(now, self.tick))
             self.last_measurement_ns = now
         if self.reference:
@@ -256,6 +257,27 @@ def test_controller_refuses_bad_input_and_never_commands_it(bench):
     values = {kv.key: kv.value for kv in bench.statuses('rise_controller')[-1][1].values}
     for kind, n in expected.items():
         assert values[f'refused inputs: {kind}'] == str(n), values
+
+
+def test_realtime_controller_stays_at_t0_while_the_plant_holds_its_initial_state(bench):
+    """Tick-0 measurements (a realtime plant before its start gate opens) are answered with the command in
+    force, servo centre at start, and each restarts t0: no wind-up against the moving reference. The first
+    integrated tick steps the law on from the newest held state's t0."""
+    ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(timing_mode='realtime')))
+    bench.wait_matched([(bench.meas_pub, 1), (bench.ref_pub, 1), (ctl.command_pub, 1), (ctl.state_pub, 1)])
+    stream = InputStream(bench, held=True)
+    assert bench.spin_until(lambda: len(bench.rise_states) > 100, 5.0), 'the realtime controller does not command'
+    held = [c for c in bench.commands if c.mode == ServoCommand.MODE_ACTIVE]
+    assert held and {(c.delta_lon, c.delta_lat, c.delta_ped) for c in held} == {(0.0, 0.0, 0.0)}
+    assert {s.tick for s in bench.rise_states} == {0}
+    assert len({(s.t0.sec, s.t0.nanosec) for s in bench.rise_states}) == len(bench.rise_states)
+    n_states = len(bench.rise_states)
+    stream.held = False
+    assert bench.spin_until(lambda: len(bench.rise_states) > n_states + 100, 5.0)
+    flying = [s for s in bench.rise_states[n_states:] if s.tick > 0]
+    assert len({(s.t0.sec, s.t0.nanosec) for s in flying}) == 1, 't0 moved after the plant started'
+    assert [s.tick for s in flying[:50]] == list(range(flying[0].tick, flying[0].tick + 50))
+    assert any(abs(s.delta[2]) > 0.0 for s in flying), 'the law does not act once the plant integrates'
 
 
 def test_realtime_controller_refuses_duplicate_stamps(bench):

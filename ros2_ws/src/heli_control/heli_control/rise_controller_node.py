@@ -59,7 +59,7 @@ from heli_control.failsafe import ENGAGE, RECOVER, Failsafe
 from heli_control.input_checks import REPEAT, InputChecker
 from heli_control.neutral import NeutralCommand
 from heli_control.rise import GainError, RiseController, RiseGains
-from heli_control.step_schedule import LockstepPairing, RealtimeSchedule
+from heli_control.step_schedule import LockstepPairing, RealtimeSchedule, restarts_t0
 
 GAIN_PARAMETERS = ('k', 'beta', 'alpha', 'd')
 CRASHED = AttitudeState.STATUS_CRASHED
@@ -308,6 +308,8 @@ class RiseControllerNode(LifecycleNode):
             self.get_logger().warn('recovered from failsafe: fresh inputs; t0 restarts now, from the neutral '
                                    'command in force')
         if self.schedule.due(ns):
+            if restarts_t0(self.measurement.tick):
+                self._pending_reset = True      # the plant holds its initial state: no wind-up meanwhile
             self._compute(now, self.measurement, self.reference)
 
     def _on_realtime_reference(self, msg):

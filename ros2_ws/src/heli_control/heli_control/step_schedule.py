@@ -21,7 +21,22 @@ step on its newest sample (one more per ten ticks the executor interleaves with 
 of a late step on each in turn (a step and its publications cost about ten times a take); a stream lagging
 steadily by less than twice the limit is stepped on at each tick, on its newest sample; a fresh
 measurement ends the backlog and is stepped on at once.
+
+A realtime plant holds its initial state, and publishes it as tick 0 (`HELD_STATE_TICK`), until its
+start gate opens (heli_sim.closed_loop.StartGate): the controller must answer those states promptly, but
+integrating against a reference that moves while the state cannot would wind the law up (Pi after a
+2.6 s hold commanded 6.6 / -2.9 / -8.8 servo units against a hover trim of -0.31 / -0.08 / -2.40, and
+the plant crashed 0.3 s into its integration). `restarts_t0(tick)` says which measurements restart t0
+(the law's command stays the one in force); the plant's first integrated tick then finds the law at the
+newest held state's t0, as offline at t = 0.
 """
+
+HELD_STATE_TICK = 0
+
+
+def restarts_t0(measurement_tick):
+    """True for a measurement of a plant that holds its initial state: the law's t0 moves to it."""
+    return measurement_tick == HELD_STATE_TICK
 
 from collections import OrderedDict
 

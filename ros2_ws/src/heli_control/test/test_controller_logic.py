@@ -319,3 +319,9 @@ def test_failsafe_timeout_changes_at_run_time_and_deactivation_clears_it():
     assert verdicts.index(ENGAGE) == 25              # the first call with no measurement for over 50 ms
     f.deactivate()
     assert not f.engaged
+
+
+def test_only_the_held_initial_state_restarts_t0():
+    from heli_control.step_schedule import restarts_t0
+    assert restarts_t0(0)
+    assert not any(restarts_t0(tick) for tick in (1, 2, 500, 2**40))
