@@ -31,6 +31,8 @@ the plant crashed 0.3 s into its integration). `restarts_t0(tick)` says which me
 newest held state's t0, as offline at t = 0.
 """
 
+from collections import OrderedDict
+
 HELD_STATE_TICK = 0
 
 
@@ -38,7 +40,6 @@ def restarts_t0(measurement_tick):
     """True for a measurement of a plant that holds its initial state: the law's t0 moves to it."""
     return measurement_tick == HELD_STATE_TICK
 
-from collections import OrderedDict
 
 
 class LockstepPairing:
