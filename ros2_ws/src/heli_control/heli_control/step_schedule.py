@@ -41,7 +41,6 @@ def restarts_t0(measurement_tick):
     return measurement_tick == HELD_STATE_TICK
 
 
-
 class LockstepPairing:
     """Pairs the newest measurement with the reference of the same stamp; remembers the answer."""
 
