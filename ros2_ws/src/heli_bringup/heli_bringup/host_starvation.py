@@ -1,16 +1,63 @@
-"""Evidence that the host starved a set of processes (Linux /proc; no ROS import).
+"""Evidence that the host starved a set of processes, tied to a failure (Linux /proc; no ROS import).
 
 A real-time flight of the Python stack on a shared machine can fail because the machine ran something
 else: the failure then says nothing about the code. The direct measure is run-queue wait, the time a
-thread was ready to run and got no CPU (/proc/<pid>/task/<tid>/schedstat, field 2), sampled over short
-intervals so that a stall shows even when a whole attempt averages it away; and the VM host's steal time
-(/proc/stat). `StarvationWatch` samples the main thread (where the executor spins) of each watched
-process in a thread of its own and names what it saw: a process that waited for a CPU more than
-`threshold` of an interval, or steal above `steal_threshold_percent` over the watch.
+thread was ready to run and got no CPU (/proc/<pid>/task/<tid>/schedstat, field 2), and the VM host's
+steal time (/proc/stat). `StarvationWatch` samples both over short intervals (SAMPLE_S) and keeps every
+sample with its wall-clock interval, so that the waiting can be placed in time.
+
+Waiting is normal on two shared cores: in flights that passed, some process of the stack waited for a CPU
+more than 15 % of a 0.5 s interval in nearly every flight. Such waiting is spread thin (a few ms at a
+time) and does not stop the loop. So a failure counts as the host's only when `explain` finds starvation
+that could have caused it (`Failure`):
+- in its window: the interval in which the failed assertion's event happened (the unexpected failsafe's
+  stamp back to its input_timeout before it, the tracking window that broke, the pause of a stream);
+- of its size: `gap_s` is the pause of the loop that the failure needs (the failsafe's input_timeout,
+  the time a stream's missing messages span, the loop delay the plant reported); some watched process
+  must have waited for a CPU at least EXPLAINS_SHARE of `gap_s` within a span of `gap_s` plus two sample
+  intervals inside the window, or the host must have stolen that much of every CPU there.
+Waiting spread over a long window does not add up to a stall: it is counted only within such a span.
 """
 
+import collections
+import os
 import threading
 import time
+
+# Run-queue wait and steal are sampled over intervals this long (the sampler reads one small file a
+# process: about 20 us a sample of six processes).
+SAMPLE_S = 0.05
+# A stall of `gap_s` explains a failure when a process waited for a CPU at least this share of `gap_s`
+# within a span of `gap_s` + 2 SAMPLE_S: a stall about as long as the gap (a process held off by the host
+# is ready to run the whole time; a tenth is left for the part of a period it would have slept anyway).
+# Measured in normal flights against it: NORMAL_WAIT_S.
+EXPLAINS_SHARE = 0.9
+# The most any node process of the realtime stack waited for a CPU within a span of 0.15 / 0.35 / 1 s
+# (scripts/measure_run_queue_wait.py, 15 s flights under heli_launch, the machine shared with another
+# job's CPU benchmarks, load average 3-6): in flights that flew through (500 Hz and 250 Hz) at most
+# 78 / 210 / 448 ms (the controller); in two that crashed, 101 / 254 / 717 ms. So a failsafe at the default
+# 0.25 s input_timeout needs 225 ms of waiting within 0.35 s: more than the flights that flew showed, less
+# than the crashed ones. Waiting of 15 % of an interval, the former evidence, was in every flight.
+NORMAL_WAIT_S = {0.15: 0.078, 0.35: 0.210, 1.0: 0.448}
+
+Sample = collections.namedtuple('Sample', 'name start_ns end_ns wait_ns')      # one process, one interval
+StealSample = collections.namedtuple('StealSample', 'start_ns end_ns steal_ns')  # ns stolen of each CPU
+Verdict = collections.namedtuple('Verdict', 'explained evidence seen')
+
+
+class Failure(collections.namedtuple('Failure', 'what start_ns end_ns gap_s processes')):
+    """A failed assertion as starvation would have to explain it: `what` (its message), the window
+    [start_ns, end_ns) (wall-clock ns, the clock the realtime nodes stamp with) in which its event
+    happened, `gap_s` the pause of the loop that causes it, `processes` the names whose waiting counts
+    (None: every watched process)."""
+
+    def __new__(cls, what, start_ns, end_ns, gap_s, processes=None):
+        if not end_ns >= start_ns:
+            raise ValueError(f'failure window: end_ns {end_ns} before start_ns {start_ns}')
+        if not gap_s > 0:
+            raise ValueError(f'failure gap_s must be > 0 s, got {gap_s}')
+        return super().__new__(cls, what, int(start_ns), int(end_ns), float(gap_s),
+                               None if processes is None else tuple(processes))
 
 
 def run_queue(pid):
@@ -33,53 +80,141 @@ def cpu_steal():
         return 0, 0
 
 
-class StarvationWatch:
-    """Samples run-queue wait of `processes()` ({name: pid}, asked at every sample, so processes that start
-    later are watched from then on) every `interval` seconds until `stop()`."""
+def _most_in_span(intervals, start_ns, end_ns, span_ns):
+    """Largest sum of values of consecutive (start, end, value) intervals (sorted by start) that overlap
+    [start_ns, end_ns] and cover at most `span_ns` together (one interval alone always counts)."""
+    inside = [(a, b, v) for a, b, v in intervals if b > start_ns and a < end_ns]
+    best, total, first = 0, 0, 0
+    for a, b, v in inside:
+        total += v
+        while first < len(inside) and b - inside[first][0] > span_ns and inside[first][0] < a:
+            total -= inside[first][2]
+            first += 1
+        best = max(best, total)
+    return best
 
-    def __init__(self, processes, interval=0.5, threshold=0.15, steal_threshold_percent=10.0):
+
+def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s=SAMPLE_S):
+    """Verdict(explained, evidence, seen) of `failure` against the run-queue `samples` and `steal_samples`
+    (module docstring). `evidence` names what explains the failure (empty when nothing does); `seen` names
+    the most each process waited for a CPU in such a span of the window, and the steal, in any case."""
+    pad = int(interval_s * 1e9)
+    lo, hi = failure.start_ns - pad, failure.end_ns + pad
+    span = int(failure.gap_s * 1e9) + 2 * pad
+    need = share * failure.gap_s
+    by_name = collections.defaultdict(list)
+    for s in samples:
+        if failure.processes is None or s.name in failure.processes:
+            by_name[s.name].append((s.start_ns, s.end_ns, s.wait_ns))
+    waited = {name: _most_in_span(sorted(v), lo, hi, span) / 1e9 for name, v in by_name.items()}
+    stolen = _most_in_span(sorted(steal_samples), lo, hi, span) / 1e9
+    evidence = [f'{name} waited for a CPU {1e3 * w:.0f} ms within {span / 1e9:.2f} s of the window'
+                for name, w in sorted(waited.items()) if w >= need]
+    if stolen >= need:
+        evidence.append(f'the VM host took {1e3 * stolen:.0f} ms of every CPU within {span / 1e9:.2f} s of the '
+                        'window')
+    window = f'{(hi - lo) / 1e9:.2f} s window'
+    if not waited and not steal_samples:
+        seen = f'no run-queue samples in the {window}'
+    else:
+        seen = (f'the most waited for a CPU within {span / 1e9:.2f} s of the {window}: '
+                + (', '.join(f'{name} {1e3 * w:.0f} ms' for name, w in sorted(waited.items())) or 'no process')
+                + f'; host steal {1e3 * stolen:.0f} ms; a {1e3 * failure.gap_s:.0f} ms pause needs '
+                f'{1e3 * need:.0f} ms')
+    return Verdict(bool(evidence), evidence, seen)
+
+
+def judge(failures, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s=SAMPLE_S):
+    """(explained, text) for the failures of one attempt: explained only when every failure is, since one
+    the host did not cause is a defect whatever else the host did; `text` names each failure with its
+    verdict."""
+    lines, explained = [], bool(failures)
+    for f in failures:
+        v = explain(f, samples, steal_samples, share, interval_s)
+        explained = explained and v.explained
+        lines.append(f'{f.what} [{"starved: " + "; ".join(v.evidence) if v.explained else "not starvation"}: '
+                     f'{v.seen}]')
+    return explained, '\n'.join(lines)
+
+
+class StarvationWatch:
+    """Samples the run-queue wait of the main thread (where the executor spins) of each of `processes()`
+    ({name: pid}, asked at every sample, so processes that start later are watched from then on) and the
+    host's steal every `interval` seconds: in a thread of its own (`thread=True`, until `stop()`), or at
+    each call of `sample()`. Every sample is kept (`samples`, `steal_samples`) for `explain`."""
+
+    def __init__(self, processes, interval=SAMPLE_S, threshold=0.15, steal_threshold_percent=10.0, thread=True):
         self.processes = processes
         self.interval = interval
         self.threshold = threshold
         self.steal_threshold_percent = steal_threshold_percent
         self.worst = {}                 # name: largest share of an interval spent waiting for a CPU
+        self.samples = []
+        self.steal_samples = []
+        self._cpus = os.cpu_count() or 1
         self._last = {}                 # name: (pid, wall ns, wait ns)
-        self._steal0 = cpu_steal()
+        self._steal0 = self._steal_last = (time.time_ns(), *cpu_steal())
         self._steal1 = None
+        self._next = 0.0
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
+        self._thread = None
+        if thread:
+            self._thread = threading.Thread(target=self._run, daemon=True)
+            self._thread.start()
 
     def _run(self):
         while not self._stop.wait(self.interval):
             self.sample()
 
+    def sample_due(self):
+        """sample() if `interval` has passed since the last (for a caller's own loop)."""
+        if time.monotonic() >= self._next:
+            self._next = time.monotonic() + self.interval
+            self.sample()
+
     def sample(self):
         for name, pid in dict(self.processes()).items():
             # The clock is read after the file: this thread may itself be held off between the two, and
-            # the interval then comes out longer, never the share larger than it was.
+            # the interval then comes out longer, never the wait larger than it was.
             stat = run_queue(pid)
-            now = time.monotonic_ns()
+            now = time.time_ns()
             if stat is None:
                 continue
             last = self._last.get(name)
             if last is not None and last[0] == pid and now > last[1]:
-                share = (stat[1] - last[2]) / (now - last[1])
-                if 0.0 <= share <= 1.0:        # beyond 1: a counter discontinuity, not evidence
-                    self.worst[name] = max(self.worst.get(name, 0.0), share)
+                wait = stat[1] - last[2]
+                if 0 <= wait <= now - last[1]:      # beyond the interval: a counter discontinuity
+                    self.samples.append(Sample(name, last[1], now, wait))
+                    self.worst[name] = max(self.worst.get(name, 0.0), wait / (now - last[1]))
             self._last[name] = (pid, now, stat[1])
+        now = time.time_ns()
+        steal, total = cpu_steal()
+        then, steal0, total0 = self._steal_last
+        if total > total0:
+            # jiffies of all CPUs: the share stolen over the interval, as seconds of each CPU.
+            self.steal_samples.append(StealSample(then, now, (steal - steal0) * (now - then) // (total - total0)))
+        self._steal_last = (now, steal, total)
 
     def stop(self):
         self._stop.set()
-        self._thread.join(timeout=5)
+        if self._thread is not None:
+            self._thread.join(timeout=5)
         self._steal1 = cpu_steal()
 
     def steal_percent(self):
-        (s0, t0), (s1, t1) = self._steal0, self._steal1 or cpu_steal()
+        (_, s0, t0), (s1, t1) = self._steal0, self._steal1 or cpu_steal()
         return 100.0 * (s1 - s0) / (t1 - t0) if t1 > t0 else 0.0
 
+    def explain(self, failure, share=EXPLAINS_SHARE):
+        return explain(failure, list(self.samples), list(self.steal_samples), share, self.interval)
+
+    def judge(self, failures, share=EXPLAINS_SHARE):
+        return judge(failures, list(self.samples), list(self.steal_samples), share, self.interval)
+
     def evidence(self):
-        """What shows the host starved the processes (empty: nothing)."""
+        """The intervals in which a process waited for a CPU more than `threshold` of it, and steal above
+        `steal_threshold_percent` over the watch: a description of the flight's load, not tied to a
+        failure (`explain` is)."""
         found = [f'{name} waited for a CPU {100 * share:.0f} % of a {self.interval:g} s interval'
                  for name, share in sorted(self.worst.items()) if share > self.threshold]
         steal = self.steal_percent()
@@ -89,3 +224,12 @@ class StarvationWatch:
 
     def describe(self):
         return ', '.join(f'{name} {100 * share:.0f} %' for name, share in sorted(self.worst.items())) or 'none'
+
+    def most_waited(self, span_s, start_ns=None, end_ns=None):
+        """{name: the most seconds the process waited for a CPU within any span of `span_s`} (calibration)."""
+        by_name = collections.defaultdict(list)
+        for s in self.samples:
+            by_name[s.name].append((s.start_ns, s.end_ns, s.wait_ns))
+        lo = -1 if start_ns is None else start_ns
+        hi = 2 ** 63 if end_ns is None else end_ns
+        return {name: _most_in_span(sorted(v), lo, hi, int(span_s * 1e9)) / 1e9 for name, v in by_name.items()}

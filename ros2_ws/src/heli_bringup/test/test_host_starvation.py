@@ -36,3 +36,113 @@ def test_a_process_that_appears_later_is_watched_from_then_on():
     time.sleep(0.2)
     watch.stop()
     assert set(watch.worst) == {'self'}
+
+
+# ----- explain: synthetic samples -----
+
+from heli_bringup.host_starvation import EXPLAINS_SHARE, Failure, Sample, StealSample, explain, judge  # noqa: E402
+
+MS = 1_000_000
+INTERVAL_NS = 50 * MS
+
+
+def samples(name, waits_ms, start_ns=0):
+    """Consecutive 50 ms samples of `name` from `start_ns`, waiting waits_ms[i] ms in the i-th."""
+    return [Sample(name, start_ns + i * INTERVAL_NS, start_ns + (i + 1) * INTERVAL_NS, int(w * MS))
+            for i, w in enumerate(waits_ms)]
+
+
+def quiet_with_stall(at_ms, stall_ms, name='rise_controller', length_ms=10_000):
+    """A 10 s flight of 50 ms samples, 2 ms of waiting in each, and `stall_ms` waited from `at_ms` on."""
+    waits = [2.0] * (length_ms // 50)
+    left, i = stall_ms, at_ms // 50
+    while left > 0:
+        waits[i] = min(50.0, left)
+        left -= waits[i]
+        i += 1
+    return samples(name, waits) + samples('plant_simulator', [2.0] * (length_ms // 50))
+
+
+# A failsafe at 5.0 s with input_timeout 0.25 s: its window is the timeout before the first neutral command.
+FAILSAFE = Failure('failsafe', 4_740 * MS, 5_000 * MS, 0.25)
+
+
+def test_a_stall_inside_the_window_of_its_size_explains_the_failure():
+    verdict = explain(FAILSAFE, quiet_with_stall(4_750, 250))
+    assert verdict.explained
+    # The span is the gap and a sample either side: seven 50 ms samples, the stall and 2 x 2 ms.
+    assert verdict.evidence == ['rise_controller waited for a CPU 254 ms within 0.35 s of the window']
+    assert 'plant_simulator 14 ms' in verdict.seen and 'needs 225 ms' in verdict.seen
+
+
+def test_a_stall_outside_the_window_does_not():
+    for at_ms in (3_000, 5_300, 9_000):           # before the window, just after it, long after
+        verdict = explain(FAILSAFE, quiet_with_stall(at_ms, 300))
+        assert not verdict.explained, (at_ms, verdict)
+        assert verdict.evidence == []
+        assert 'rise_controller' in verdict.seen
+
+
+def test_a_small_stall_inside_the_window_does_not():
+    verdict = explain(FAILSAFE, quiet_with_stall(4_750, 200))    # 200 ms: less than 0.9 of the 250 ms gap
+    assert not verdict.explained
+    assert 'rise_controller 206 ms' in verdict.seen
+    assert explain(FAILSAFE, quiet_with_stall(4_750, 230)).explained
+
+
+def test_waiting_spread_over_a_long_window_does_not_add_up_to_a_stall():
+    # 40 % of every 50 ms over 10 s (4 s waited in all): within any 0.35 s span, 140 ms.
+    spread = samples('sensor_noise', [20.0] * 200)
+    rate = Failure('measured_state short of 125 messages', 0, 10_000 * MS, 0.25)
+    verdict = explain(rate, spread)
+    assert not verdict.explained and 'sensor_noise 140 ms' in verdict.seen
+    # The same total in one place is a stall.
+    assert explain(rate, quiet_with_stall(6_000, 250, 'sensor_noise')).explained
+
+
+def test_only_the_named_processes_count():
+    stall = quiet_with_stall(4_750, 250)
+    assert not explain(FAILSAFE._replace(processes=('plant_simulator',)), stall).explained
+    assert explain(FAILSAFE._replace(processes=('rise_controller',)), stall).explained
+
+
+def test_host_steal_of_the_gap_size_in_the_window_explains():
+    steal = [StealSample(i * INTERVAL_NS, (i + 1) * INTERVAL_NS, (48 if 95 <= i < 100 else 1) * MS)
+             for i in range(200)]
+    verdict = explain(FAILSAFE, quiet_with_stall(0, 0), steal)
+    assert verdict.explained and verdict.evidence == [
+        'the VM host took 242 ms of every CPU within 0.35 s of the window']
+    assert not explain(FAILSAFE._replace(start_ns=8_000 * MS, end_ns=8_260 * MS), [], steal).explained
+
+
+def test_an_attempt_is_the_hosts_only_when_every_failure_is_explained():
+    stall = quiet_with_stall(4_750, 250)
+    tracking = Failure('yaw: max |e1| 1.2 deg', 7_000 * MS, 9_000 * MS, 0.06)
+    explained, text = judge([FAILSAFE], stall)
+    assert explained and text.startswith('failsafe [starved: rise_controller waited')
+    explained, text = judge([FAILSAFE, tracking], stall)
+    assert not explained
+    assert text.splitlines()[1].startswith('yaw: max |e1| 1.2 deg [not starvation: the most waited')
+    assert judge([], stall) == (False, '')
+
+
+def test_a_failure_window_and_gap_are_checked():
+    import pytest
+    with pytest.raises(ValueError, match='end_ns 1 before start_ns 2'):
+        Failure('x', 2, 1, 0.1)
+    with pytest.raises(ValueError, match='gap_s must be > 0 s, got 0'):
+        Failure('x', 1, 2, 0)
+    assert EXPLAINS_SHARE == 0.9
+
+
+def test_watch_keeps_timed_samples_for_explain():
+    watch = StarvationWatch(lambda: {'self': os.getpid()}, interval=0.02, thread=False)
+    deadline = time.monotonic() + 0.2
+    while time.monotonic() < deadline:
+        watch.sample_due()
+    watch.stop()
+    assert len(watch.samples) >= 5 and all(s.name == 'self' and s.end_ns > s.start_ns for s in watch.samples)
+    assert all(0 <= s.wait_ns <= s.end_ns - s.start_ns for s in watch.samples)
+    first, last = watch.samples[0].start_ns, watch.samples[-1].end_ns
+    verdict = watch.explain(Failure('x', first, last, 10.0))
+    assert not verdict.explained and verdict.seen.startswith('the most waited for a CPU within 10.04 s')

@@ -12,12 +12,15 @@ context of its own on the test's DDS domain:
 
 Starvation and reruns: a 500 Hz Python stack on two shared cores can be starved by the host (other jobs,
 or the VM's host: /proc/stat steal). The test flies a failed attempt again, up to ATTEMPTS in all, only
-when the attempt shows that it was starved: the main thread of a node process waited for a CPU more than
-RUN_QUEUE_STARVED of a WAIT_SAMPLE_S interval (/proc/<pid>/task/<pid>/schedstat), a stall counter on
-/diagnostics rose during the window (the plant's or the reference's 'overruns (backlog skipped)', the
-controller's 'measurements skipped to catch up' or 'own stalls'), or the host took more than
-STEAL_STARVED_PERCENT of the CPU. A failed attempt without such evidence fails at once; so does the last
-starved one.
+when starvation explains every failure of the attempt (heli_bringup.host_starvation.explain): a node
+process waited for a CPU, inside the window of the failure, for at least half the pause that causes it:
+- a stream below its rate: the time its missing messages span, within the counting window;
+- a failsafe command: the controller's input_timeout, before the first neutral command's stamp;
+- tracking beyond the bound: the largest loop delay the plant reported over the window (its /diagnostics
+  'loop delay max (state periods)'), and only if that is at least TRACKING_STALL_S: a shorter pause of
+  the loop cannot move the error that far (offline, below).
+Any other failure (exit codes, a slow stop, a traceback, a failure no starvation explains) fails the test
+at once, with what the run-queue samples showed in its window; so does the last starved attempt's.
 
 Bounds:
 - rates: every stream 499.6-500.1 Hz of the declared 500 in the runs README reports: RATE_TOLERANCE 1 %
@@ -47,7 +50,7 @@ from heli_common import timeutil
 from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
-from heli_bringup.host_starvation import cpu_steal
+from heli_bringup.host_starvation import Failure, StarvationWatch
 from heli_bringup.launcher import EXECUTABLES, launch, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
@@ -63,20 +66,27 @@ RATE_TOLERANCE = 0.01
 RT_E1_BOUND_DEG = (0.25, 0.4, 1.0)
 STOP_WITHIN_S = 5.0
 ATTEMPTS = 3
-STEAL_STARVED_PERCENT = 10.0
-# A node process whose main thread waited for a CPU more than this share of a WAIT_SAMPLE_S interval was
-# starved: it was ready to run and the machine ran something else.
-RUN_QUEUE_STARVED = 0.15
-WAIT_SAMPLE_S = 0.5
-# Before the streams appear the node processes import and discover at once, four on two cores: each may
-# wait for a CPU half the time without any other job. Start-up evidence needs more than that.
-RUN_QUEUE_STARVED_STARTUP = 0.6
-STALL_COUNTERS = {    # node: /diagnostics values that count the host's stalls of that node
+# The shortest stall of the loop that explains a tracking failure. Offline (the paper's scenario at 500 Hz
+# without noise, the controller's command held once from t = 10 s, max |e1| from t = 5 s, roll / pitch /
+# yaw deg): no hold 0.007 / 0.018 / 0.042; held 0.02 s 0.019 / 0.019 / 0.042; 0.05 s 0.089 / 0.051 /
+# 0.136; 0.08 s 0.21 / 0.08 / 0.34; 0.1 s 0.32 / 0.09 / 0.51 (beyond the roll bound). From 0.05 s a hold
+# adds a tenth of a degree to the flight's own error (0.088 / 0.128 / 0.53 deg measured), enough to cross
+# a bound; a shorter one adds a few hundredths at most. Normal flights (scripts/measure_run_queue_wait.py,
+# 500 Hz, load average 3 from another job's benchmarks) reported loop delays up to 22 periods (44 ms).
+TRACKING_STALL_S = 0.05
+STALL_COUNTERS = {    # node: /diagnostics values that count stalls of that node (printed with the figures)
     'plant_simulator': ('overruns (backlog skipped)',),
     'reference_generator': ('overruns (backlog skipped)',),
     'rise_controller': ('measurements skipped to catch up (total)', 'own stalls (watchdog checks deferred)'),
 }
-
+# The chain each stream depends on: the processes whose stall can pause it.
+CHAIN = {
+    TRUE_STATE: ('plant_simulator',),
+    MEASURED_STATE: ('plant_simulator', 'sensor_noise'),
+    REFERENCE: ('reference_generator',),
+    SERVO_COMMAND: ('plant_simulator', 'sensor_noise', 'rise_controller'),
+    CONTROLLER_STATE: ('plant_simulator', 'sensor_noise', 'rise_controller'),
+}
 STREAMS = {   # topic: (type, declared rate in Hz, from the parameter file)
     TRUE_STATE: (AttitudeState, lambda p: p['plant_simulator']['state_rate']),
     MEASURED_STATE: (AttitudeState, lambda p: p['plant_simulator']['state_rate']),
@@ -99,51 +109,6 @@ def _stamp(data):
     return sec * NS + nanosec
 
 
-def schedstat(pid):
-    """(ns on a CPU, ns waiting on a run queue) of the main thread of process `pid`, where its executor
-    spins (/proc/<pid>/task/<pid>/schedstat); None once the process is gone. Run-queue wait is time the
-    thread was ready to run and the machine gave the CPUs to something else: the direct measure of
-    starvation."""
-    try:
-        with open(f'/proc/{pid}/task/{pid}/schedstat') as fh:
-            fields = fh.read().split()
-        return int(fields[0]), int(fields[1])
-    except (OSError, ValueError, IndexError):
-        return None
-
-
-class WaitSampler:
-    """The largest share of a WAIT_SAMPLE_S interval each node process's main thread spent waiting for a
-    CPU: a stall shows in its interval even when the attempt as a whole (idle after a crash) averages it
-    away."""
-
-    def __init__(self, group):
-        self.group = group
-        self.worst = {}
-        self._last = None
-        self.worst_startup = {}         # the same before the streams appear (imports, discovery)
-        self.running = False
-
-    def sample(self):
-        # The reads are bracketed by two clock readings and a share is taken over the widest interval the
-        # two sets of reads can span: this (busy) process may itself be held off between the clock and the
-        # reads, and the share must not be overstated.
-        start = time.time_ns()
-        stats = {name: schedstat(proc.pid) for name, proc, _ in self.group.children}
-        end = time.time_ns()
-        if self._last is not None:
-            then, before = self._last
-            for name, stat in stats.items():
-                if stat is not None and before.get(name) is not None and end > then:
-                    share = (stat[1] - before[name][1]) / (end - then)
-                    # Above 1 (seen, under load, in the first seconds of a node) the counter is not one
-                    # thread's over the interval: a discontinuity, not evidence.
-                    if 0.0 <= share <= 1.0:
-                        worst = self.worst if self.running else self.worst_startup
-                        worst[name] = max(worst.get(name, 0.0), share)
-        self._last = (start, stats)
-
-
 class Monitor:
     """Every stream as CDR bytes (stamps, and the few fields the test reads, unpacked with struct: the
     monitor shares two cores with the stack it measures), /diagnostics deserialised (4 messages a second)."""
@@ -157,7 +122,7 @@ class Monitor:
         self.first_integrated = None    # stamp ns of the first true state with tick >= 1
         self.reference = []             # (stamp ns, eta_r)
         self.modes = []                 # (stamp ns, mode) of servo_command
-        self.reports = []               # (receive ns, node name, {key: value})
+        self.reports = []               # (stamp ns, node name, {key: value})
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         for topic, (msg_type, _) in STREAMS.items():
             self.node.create_subscription(msg_type, topic, self._callback(topic), qos, raw=True)
@@ -165,8 +130,7 @@ class Monitor:
         from rclpy.experimental import EventsExecutor  # keeps up with 2500 msg/s where the other one may not
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self.sampler = None
-        self._next_sample = 0.0
+        self.sampler = None             # a StarvationWatch sampled while the monitor spins
 
     def _callback(self, topic):
         stamps = self.stamps[topic]
@@ -189,7 +153,7 @@ class Monitor:
 
     def _on_diagnostics(self, msg):
         for s in msg.status:
-            self.reports.append((time.time_ns(), s.name, {kv.key: kv.value for kv in s.values}))
+            self.reports.append((timeutil.from_msg(msg.header.stamp), s.name, {kv.key: kv.value for kv in s.values}))
 
     def counters(self, node):
         """The newest stall counters of `node` ({key: int}), or None before its first report."""
@@ -200,9 +164,8 @@ class Monitor:
 
     def _spin_once(self):
         self.executor.spin_once(timeout_sec=0.05)
-        if self.sampler is not None and time.monotonic() >= self._next_sample:
-            self._next_sample = time.monotonic() + WAIT_SAMPLE_S
-            self.sampler.sample()
+        if self.sampler is not None:
+            self.sampler.sample_due()
 
     def spin_for(self, seconds):
         deadline = time.monotonic() + seconds
@@ -245,30 +208,47 @@ def true_e1_deg(true_eta, reference, start_ns, end_ns):
     return np.degrees(np.max(np.abs(eta_r - eta), axis=0))
 
 
+def loop_delay_s(reports, start_ns, end_ns, period_s):
+    """The largest loop delay, s, the plant reported for [start, end): its 1 Hz 'loop delay max (state
+    periods)' of each report stamped from start to one report period past end."""
+    delays = [int(v['loop delay max (state periods)']) for t, name, v in reports
+              if name == 'plant_simulator' and start_ns <= t < end_ns + int(1.1 * NS)
+              and str(v.get('loop delay max (state periods)', '')).isdigit()]
+    return max(delays, default=0) * period_s
+
+
 def fly(params, domain_id, log_dir):
-    """One attempt: start the stack, observe it, stop it. Returns (figures, problems, starved reasons)."""
+    """One attempt: start the stack, observe it, stop it. Returns (figures, failures, problems, watch):
+    failures (host_starvation.Failure) are those that starvation in their window may explain, problems
+    those nothing but the code can."""
     log_dir.mkdir()
     parameter_file = write_parameter_file(params, log_dir)
     env = dict(os.environ)
     assert env['ROS_DOMAIN_ID'] == str(domain_id)
     monitor = Monitor(domain_id)
     group = launch(parameter_file, env=env, log_dir=log_dir)
-    monitor.sampler = sampler = WaitSampler(group)
+    monitor.sampler = watch = StarvationWatch(lambda: {name: proc.pid for name, proc, _ in group.children},
+                                              thread=False)
+    period_s = 1.0 / params['plant_simulator']['state_rate']
+    timeout_s = params['rise_controller']['input_timeout']
+    failures, problems = [], []
     try:
+        start_ns = time.time_ns()
         started = monitor.spin_until(lambda: all(monitor.stamps.values()) or group.poll_failed(), timeout=30.0)
         assert not group.poll_failed(), f'a node exited: {group.poll_failed()}\n{_log_tails(log_dir)}'
         if not started:
-            problem = 'not every stream appeared within 30 s: ' + \
-                ', '.join(f'{t} {len(s)}' for t, s in monitor.stamps.items())
-            return None, [problem, _log_tails(log_dir)], [
-                f'{name} waited for a CPU {100 * w:.0f} % of a {WAIT_SAMPLE_S:g} s interval at start-up'
-                for name, w in sampler.worst_startup.items() if w > RUN_QUEUE_STARVED_STARTUP]
-        sampler.running = True
+            # Start-up: imports and discovery, four processes on two cores. A stream that never appears
+            # in 30 s would need the host to hold its publisher for most of that time.
+            failures.append(Failure('not every stream appeared within 30 s: ' + ', '.join(
+                f'{t} {len(s)}' for t, s in monitor.stamps.items()), start_ns, time.time_ns(), 15.0))
+            return None, failures, [_log_tails(log_dir)], watch
+        gate_ns = time.time_ns()
         if not monitor.spin_until(lambda: monitor.first_integrated is not None, 30.0):
-            return None, ['the plant never started integrating within 30 s: its start gate held it (the '
-                          'controller did not answer its states promptly)', _log_tails(log_dir)], [
-                f'{name} waited for a CPU {100 * w:.0f} % of a {WAIT_SAMPLE_S:g} s interval'
-                for name, w in sampler.worst.items() if w > RUN_QUEUE_STARVED]
+            # The start gate needs realtime_start_answers prompt answers in a row: a stall of the loop
+            # of any length restarts the count, so 30 s without an opening needs the loop held most of it.
+            failures.append(Failure('the plant never started integrating within 30 s: its start gate held it (the '
+                                    'controller did not answer its states promptly)', gate_ns, time.time_ns(), 15.0))
+            return None, failures, [_log_tails(log_dir)], watch
         first_true = monitor.first_integrated
         monitor.spin_until(lambda: time.time_ns() - first_true >= TRACKING_AFTER_S * NS, 30.0)
         monitor.spin_for(WARM_UP_S)
@@ -276,49 +256,54 @@ def fly(params, domain_id, log_dir):
         assert monitor.spin_until(lambda: all(monitor.counters(n) is not None for n in STALL_COUNTERS), 3.0), \
             'no /diagnostics from ' + ', '.join(n for n in STALL_COUNTERS if monitor.counters(n) is None)
         counters_before = {n: monitor.counters(n) for n in STALL_COUNTERS}
-        steal_mark = cpu_steal()
         window_start = time.time_ns()
         monitor.spin_for(WINDOW_S)
         window_end = time.time_ns()
-        steal, total = cpu_steal()
         monitor.spin_for(1.2)     # messages stamped inside the window still in flight; a diagnostics report
         counters_after = {n: monitor.counters(n) for n in STALL_COUNTERS}
         assert not group.poll_failed(), f'a node exited: {group.poll_failed()}\n{_log_tails(log_dir)}'
-        waits = sampler.worst
     finally:
         t0 = time.monotonic()
         codes = group.stop(grace=STOP_WITHIN_S)
         stop_s = time.monotonic() - t0
         monitor.close()
+        watch.stop()
 
-    starved = [f'{node} {key} +{counters_after[node][key] - counters_before[node][key]}'
-               for node in STALL_COUNTERS for key in counters_before[node]
-               if counters_after[node][key] > counters_before[node][key]]
-    steal_percent = 100.0 * (steal - steal_mark[0]) / (total - steal_mark[1]) if total > steal_mark[1] else 0.0
-    starved += [f'{name} waited for a CPU {100 * w:.0f} % of a {WAIT_SAMPLE_S:g} s interval'
-                for name, w in waits.items() if w > RUN_QUEUE_STARVED]
-    if steal_percent > STEAL_STARVED_PERCENT:
-        starved.append(f'host CPU steal {steal_percent:.1f} %')
-
+    stalls = [f'{node} {key} +{counters_after[node][key] - counters_before[node][key]}'
+              for node in STALL_COUNTERS for key in counters_before[node]
+              if counters_after[node][key] > counters_before[node][key]]
     duration_s = (window_end - window_start) / NS
-    rates, problems = {}, []
+    rates = {}
     for topic, (_, declared) in STREAMS.items():
         rate = declared(params)
         stamps = np.array(monitor.stamps[topic])
         rates[topic] = int(np.count_nonzero((stamps >= window_start) & (stamps < window_end))) / duration_s
         if abs(rates[topic] - rate) > RATE_TOLERANCE * rate:
-            problems.append(f'{topic}: {rates[topic]:.1f} Hz, declared {rate:g} Hz')
-    neutral = sum(1 for ns, mode in monitor.modes if window_start <= ns < window_end and mode != 0)
+            what = f'{topic}: {rates[topic]:.1f} Hz, declared {rate:g} Hz'
+            if rates[topic] < rate:    # the missing messages span this much of the window
+                failures.append(Failure(what, window_start, window_end, (rate - rates[topic]) * duration_s / rate,
+                                        CHAIN[topic]))
+            else:                      # more messages than the grid holds: no stall makes those
+                problems.append(what)
+    neutral = [ns for ns, mode in monitor.modes if window_start <= ns < window_end and mode != 0]
     if neutral:
-        problems.append(f'{neutral} failsafe (MODE_NEUTRAL) commands in the window')
+        failures.append(Failure(f'{len(neutral)} failsafe (MODE_NEUTRAL) commands in the window, the first '
+                                f'{(neutral[0] - window_start) / NS:.2f} s into it', neutral[0] - int(
+                                    (timeout_s + period_s) * NS), neutral[0], timeout_s))
     e1 = true_e1_deg(monitor.true_eta, monitor.reference, window_start, window_end)
+    delay_s = loop_delay_s(monitor.reports, window_start, window_end, period_s)
     if e1 is None:
-        problems.append(f'{len(monitor.true_eta)} true states in all, too few in the window: the plant stopped '
-                        f'(a crash?)')
+        failures.append(Failure(f'{len(monitor.true_eta)} true states in all, too few in the window: the plant '
+                                f'stopped (a crash?)', window_start, window_end, max(delay_s, TRACKING_STALL_S)))
         e1 = np.full(3, np.nan)
     for axis, value, bound in zip(('roll', 'pitch', 'yaw'), e1, RT_E1_BOUND_DEG):
         if not value <= bound:
-            problems.append(f'{axis}: max |e1| = {value:.4f} deg > {bound} deg')
+            what = (f'{axis}: max |e1| = {value:.4f} deg > {bound} deg (largest loop delay the plant reported '
+                    f'over the window {1e3 * delay_s:.0f} ms)')
+            if delay_s >= TRACKING_STALL_S:
+                failures.append(Failure(what, window_start, window_end, delay_s))
+            else:
+                problems.append(what + f': a stall shorter than {1e3 * TRACKING_STALL_S:.0f} ms does not explain it')
     if codes != {name: 0 for _, _, name in EXECUTABLES}:
         problems.append(f'exit codes {codes}')
     if stop_s >= STOP_WITHIN_S:
@@ -326,27 +311,31 @@ def fly(params, domain_id, log_dir):
     for _, _, name in EXECUTABLES:
         if 'Traceback' in (log_dir / f'{name}.log').read_text():
             problems.append(f'{name}: a traceback in its output')
+    window = watch.most_waited(0.35, window_start, window_end)
     print(f'realtime over {duration_s:.1f} s: ' + '; '.join(f'{t} {r:.1f} Hz' for t, r in rates.items())
           + f'; max |e1| from the true state, deg: roll {e1[0]:.4f}, pitch {e1[1]:.4f}, yaw {e1[2]:.4f} '
-          f'(bound {RT_E1_BOUND_DEG}); stopped in {stop_s:.2f} s; host steal {steal_percent:.1f} %; run-queue '
-          f"wait {', '.join(f'{n} {100 * w:.1f} %' for n, w in waits.items())}; starved: {', '.join(starved) or 'no'}")
-    if problems:
+          f'(bound {RT_E1_BOUND_DEG}); loop delay max {1e3 * delay_s:.0f} ms; stopped in {stop_s:.2f} s; host '
+          f'steal {watch.steal_percent():.1f} %; most waited for a CPU within 0.35 s of the window: '
+          f"{', '.join(f'{n} {1e3 * w:.0f} ms' for n, w in sorted(window.items()))}; stall counters: "
+          f"{', '.join(stalls) or 'none rose'}")
+    if failures or problems:
         problems.append(_log_tails(log_dir))
-    return {'rates': rates, 'e1_deg': e1, 'stop_s': stop_s}, problems, starved
+    return {'rates': rates, 'e1_deg': e1, 'stop_s': stop_s}, failures, problems, watch
 
 
 def test_realtime_stack_rates_tracking_and_clean_stop(ros_domain_id, tmp_path):
     params = stack_parameters(load_scenario('paper'), 'realtime', 0.0)
     for attempt in range(1, ATTEMPTS + 1):
-        _, problems, starved = fly(params, ros_domain_id, tmp_path / f'attempt{attempt}')
-        if not problems:
+        _, failures, problems, watch = fly(params, ros_domain_id, tmp_path / f'attempt{attempt}')
+        if not failures and not problems:
             return
-        if not starved:
-            pytest.fail('; '.join(problems[:-1]) + f' (no stall counted: not the host)\n{problems[-1]}')
-        print(f'attempt {attempt} failed and was starved ({", ".join(starved)}): '
-              + '; '.join(problems[:-1]))
-        time.sleep(5.0)
-    # Every attempt failed with proof that the host kept the stack from running: the flight says nothing
+        explained, verdicts = watch.judge(failures)
+        if problems[:-1] or not explained:
+            pytest.fail('; '.join(problems[:-1] + ([verdicts] if verdicts else []))
+                        + f'\n(attempt {attempt}: not a starved host)\n{problems[-1]}')
+        print(f'attempt {attempt} failed, every failure in a window where the host starved the stack:\n{verdicts}')
+        if attempt < ATTEMPTS:
+            time.sleep(5.0)
+    # Every attempt failed, each failure explained by starvation in its window: the flight says nothing
     # about the code, so the test is reported as not judged (pytest -ra lists the reason), not passed.
-    pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts ({", ".join(starved)}): '
-                + '; '.join(problems[:-1]))
+    pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts; the last: {verdicts}')
