@@ -34,11 +34,22 @@ SAMPLE_S = 0.05
 EXPLAINS_SHARE = 0.9
 # The most any node process of the realtime stack waited for a CPU within a span of 0.15 / 0.35 / 1 s
 # (scripts/measure_run_queue_wait.py, 15 s flights under heli_launch, the machine shared with another
-# job's CPU benchmarks, load average 3-6): in flights that flew through (500 Hz and 250 Hz) at most
-# 78 / 210 / 448 ms (the controller); in two that crashed, 101 / 254 / 717 ms. So a failsafe at the default
-# 0.25 s input_timeout needs 225 ms of waiting within 0.35 s: more than the flights that flew showed, less
-# than the crashed ones. Waiting of 15 % of an interval, the former evidence, was in every flight.
+# job's CPU benchmarks, load average 3-6, three flights at each rate): in the two that flew through (one at
+# 500 Hz, one at 250 Hz) at most 78 / 210 / 448 ms (the controller); in the four that crashed, 97-101 /
+# 244-254 / 493-717 ms. So a failsafe at the default 0.25 s input_timeout needs 225 ms of waiting within
+# 0.35 s: more than the flights that flew showed, less than each crashed one. (Waiting more than 15 % of a
+# 0.5 s interval, the evidence these tests took before, was in every one of the six flights.)
 NORMAL_WAIT_S = {0.15: 0.078, 0.35: 0.210, 1.0: 0.448}
+
+# The shortest stall of the loop (the plant's 'loop delay max (state periods)' on /diagnostics,
+# heli_sim.closed_loop.LoopDelay) that explains a tracking failure or a crash. Offline (the paper's
+# scenario at 500 Hz without noise, the controller's command held once from t = 10 s, max |e1| from t = 5 s,
+# roll / pitch / yaw deg): no hold 0.007 / 0.018 / 0.042; held 0.02 s 0.019 / 0.019 / 0.042; 0.05 s 0.089 /
+# 0.051 / 0.136; 0.08 s 0.21 / 0.08 / 0.34; 0.1 s 0.32 / 0.09 / 0.51; 0.2 s 1.16 / 0.43 / 1.84. From 0.05 s
+# a hold adds a tenth of a degree to a real-time flight's own error (0.088 / 0.128 / 0.53 deg measured),
+# enough to cross the tightest bound; a shorter one adds a few hundredths. Normal flights (above) reported
+# loop delays up to 22 periods of 500 Hz (44 ms) and 14 of 250 Hz (56 ms).
+SHORTEST_EXPLAINING_STALL_S = 0.05
 
 Sample = collections.namedtuple('Sample', 'name start_ns end_ns wait_ns')      # one process, one interval
 StealSample = collections.namedtuple('StealSample', 'start_ns end_ns steal_ns')  # ns stolen of each CPU
@@ -48,15 +59,16 @@ Verdict = collections.namedtuple('Verdict', 'explained evidence seen')
 class Failure(collections.namedtuple('Failure', 'what start_ns end_ns gap_s processes')):
     """A failed assertion as starvation would have to explain it: `what` (its message), the window
     [start_ns, end_ns) (wall-clock ns, the clock the realtime nodes stamp with) in which its event
-    happened, `gap_s` the pause of the loop that causes it, `processes` the names whose waiting counts
-    (None: every watched process)."""
+    happened, `gap_s` the pause of the loop that causes it (None: no pause causes it, a node that exited,
+    more messages than the grid holds), `processes` the names whose waiting counts (None: every watched
+    process)."""
 
     def __new__(cls, what, start_ns, end_ns, gap_s, processes=None):
         if not end_ns >= start_ns:
             raise ValueError(f'failure window: end_ns {end_ns} before start_ns {start_ns}')
-        if not gap_s > 0:
+        if gap_s is not None and not gap_s > 0:
             raise ValueError(f'failure gap_s must be > 0 s, got {gap_s}')
-        return super().__new__(cls, what, int(start_ns), int(end_ns), float(gap_s),
+        return super().__new__(cls, what, int(start_ns), int(end_ns), None if gap_s is None else float(gap_s),
                                None if processes is None else tuple(processes))
 
 
@@ -98,6 +110,8 @@ def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s
     """Verdict(explained, evidence, seen) of `failure` against the run-queue `samples` and `steal_samples`
     (module docstring). `evidence` names what explains the failure (empty when nothing does); `seen` names
     the most each process waited for a CPU in such a span of the window, and the steal, in any case."""
+    if failure.gap_s is None:
+        return Verdict(False, [], 'no stall of the host causes this')
     pad = int(interval_s * 1e9)
     lo, hi = failure.start_ns - pad, failure.end_ns + pad
     span = int(failure.gap_s * 1e9) + 2 * pad
@@ -122,6 +136,15 @@ def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s
                 + f'; host steal {1e3 * stolen:.0f} ms; a {1e3 * failure.gap_s:.0f} ms pause needs '
                 f'{1e3 * need:.0f} ms')
     return Verdict(bool(evidence), evidence, seen)
+
+
+def loop_stall(what, start_ns, end_ns, loop_delay_s, shortest_s=SHORTEST_EXPLAINING_STALL_S):
+    """The Failure of a tracking failure or a crash in [start, end) given the largest loop delay, s, the
+    plant reported over it; None when that delay is shorter than `shortest_s`: no stall of the loop
+    explains it then."""
+    if loop_delay_s < shortest_s:
+        return None
+    return Failure(what, start_ns, end_ns, loop_delay_s)
 
 
 def judge(failures, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s=SAMPLE_S):

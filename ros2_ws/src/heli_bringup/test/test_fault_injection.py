@@ -49,9 +49,13 @@ tests):
   trim it sent, which keeps the helicopter up longer than a restart takes) and restarted at once (the
   loop resumes from a new t0 and comes back).
 - Scheduling stalls: now and then two or three of the processes stop for about 0.33 s at once while the
-  others run on (the VM's vCPUs are shared: /proc/stat shows steal time). A failsafe the test did not
-  cause fails it; an attempt is flown again only when it proves the host starved it (ATTEMPTS below). A
-  machine that cannot run the stack at its rate fails `assert_not_starved` with a message that says so.
+  others run on (the VM's vCPUs are shared: /proc/stat shows steal time). A failed assertion whose event
+  a stall of the host can cause (a failsafe the test did not cause, a stream below its rate, tracking
+  beyond a bound, a crash, a pause of true_state) raises a `StallFailure`: the window of its event and the
+  pause that causes it (heli_bringup.host_starvation.Failure). The attempt is flown again (ATTEMPTS in
+  all) only when starvation inside that window, as long as that pause, explains it
+  (host_starvation.explain); otherwise, and for every other failed assertion, the test fails at once with
+  what the run-queue samples showed.
 
 Figures and bounds: the constants below, each with what was measured.
 """
@@ -78,25 +82,17 @@ from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERV
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 from heli_bringup import bag_io
-from heli_bringup.host_starvation import cpu_steal
+from heli_bringup.host_starvation import Failure, StarvationWatch, cpu_steal, judge, loop_stall
 from heli_bringup.launcher import EXECUTABLES, executable_path, launch, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
-# Separate processes on two cores: an attempt that fails is flown again (up to ATTEMPTS in all, 5 s apart)
-# only when it shows that the host starved it: the main thread (the executor) of a process of the stack (a
-# node, the recorder, or this test's probe) waited for a CPU more than RUN_QUEUE_STARVED of an interval of
-# WAIT_SAMPLE_S (/proc/<pid>/task/<pid>/schedstat: ready to run, and the machine ran something else), or the
-# VM's host took more than
-# STEAL_STARVED_PERCENT of the CPU (/proc/stat steal). A failure without that evidence fails at once.
+# Separate processes on two cores: an attempt whose StallFailure starvation in its window explains is flown
+# again, 5 s later, up to ATTEMPTS in all (module docstring).
 ATTEMPTS = 3
-RUN_QUEUE_STARVED = 0.15
-WAIT_SAMPLE_S = 0.5             # the run-queue waits are sampled over intervals this long
-# Until the loop runs the processes import and discover at once, six on two cores: each may wait for a
-# CPU half the time without any other job. Start-up evidence needs more than that.
-RUN_QUEUE_STARVED_STARTUP = 0.6
-STEAL_STARVED_PERCENT = 10.0
-
+# From a node's restart to its first output: 0.7-3.3 s measured (module docstring). A crash in the hold
+# later than this after the restart is the restart's delay, which the host's stalls make longer.
+RESTART_MAX_S = 3.3
 NS = timeutil.NS_PER_S
 # The fault tests fly the stack at 250 Hz (control and state; physics 1 kHz), half the default: the
 # four nodes, the recorder and the probe at 500 Hz take about 1.5 of the 2 cores, and during a full test
@@ -175,15 +171,13 @@ def steal_since(mark):
     return 100.0 * (steal - mark[0]) / (total - mark[1]) if total > mark[1] else 0.0
 
 
-def run_queue_wait_ns(pid):
-    """ns the main thread of process `pid` (where its executor spins) has waited for a CPU
-    (/proc/<pid>/task/<pid>/schedstat, field 2: ready to run, and the machine ran something else); None
-    once the process is gone."""
-    try:
-        with open(f'/proc/{pid}/task/{pid}/schedstat') as fh:
-            return int(fh.read().split()[1])
-    except (OSError, ValueError, IndexError):
-        return None
+class StallFailure(AssertionError):
+    """A failed assertion whose event a stall of the host can cause: `failure` (host_starvation.Failure)
+    holds its window and the pause that causes it (module docstring)."""
+
+    def __init__(self, what, start_ns, end_ns, gap_s, processes=None):
+        super().__init__(what)
+        self.failure = Failure(what, start_ns, end_ns, gap_s, processes)
 
 
 # ----- probe -------------------------------------------------------------------------------------------
@@ -242,8 +236,7 @@ class Probe:
         self.executor.add_node(self.node)
         self.closed = False
         self.started_ns = now_ns()
-        self.sampler = None             # called every WAIT_SAMPLE_S while the probe spins (FaultStack)
-        self._next_sample = 0.0
+        self.sampler = None             # called at every spin (FaultStack: the StarvationWatch's sample_due)
 
     def _on_reference(self, data):
         # Only a stamp newer than the newest kept: a foreign publisher's old-stamped references (the
@@ -293,8 +286,7 @@ class Probe:
 
     def _spin_once(self):
         self.executor.spin_once(timeout_sec=0.005)
-        if self.sampler is not None and time.monotonic() >= self._next_sample:
-            self._next_sample = time.monotonic() + WAIT_SAMPLE_S
+        if self.sampler is not None:
             self.sampler()
 
     def spin_for(self, seconds):
@@ -370,38 +362,14 @@ class FaultStack:
         self.recorder_code = None
         self.codes = None
         self.started_ns = now_ns()
-        self.steal_mark = cpu_steal()
-        self.starved = None             # evidence of starvation, set by close()
-        self.worst_wait = {}            # process: (largest share of an interval spent waiting for a CPU, at)
-        self.worst_startup = {}         # the same before the loop runs (imports, discovery: a higher bar)
         self.running = False
-        self._last_waits = None
-        self.probe.sampler = self._sample_waits
+        # Run-queue wait of every process of the stack, sampled while the probe spins (host_starvation).
+        self.watch = StarvationWatch(self._processes, thread=False)
+        self.probe.sampler = self.watch.sample_due
 
     def _processes(self):
-        procs = [(name, proc.pid) for name, proc, _ in self.group.children]
-        return procs + [('heli_record', self.recorder.pid), ('probe (this test)', os.getpid())]
-
-    def _sample_waits(self):
-        """Run-queue wait of every process over the last WAIT_SAMPLE_S: a stall shows in its interval
-        even when the attempt as a whole (idle after a crash, say) averages it away."""
-        # The reads are bracketed by two clock readings and a share is taken over the widest interval the
-        # two sets of reads can span (the probe itself may be held off between the clock and the reads):
-        # a share is never overstated.
-        start = now_ns()
-        waits = {name: run_queue_wait_ns(pid) for name, pid in self._processes()}
-        end = now_ns()
-        if self._last_waits is not None:
-            then, before = self._last_waits
-            for name, w in waits.items():
-                if w is not None and before.get(name) is not None and end > then:
-                    share = (w - before[name]) / (end - then)
-                    # Above 1 (seen, under load, in the first seconds of a node) the counter is not one
-                    # thread's over the interval: a discontinuity, not evidence.
-                    worst = self.worst_wait if self.running else self.worst_startup
-                    if 1.0 >= share > worst.get(name, (0.0, 0))[0]:
-                        worst[name] = (share, end)
-        self._last_waits = (start, waits)
+        procs = {name: proc.pid for name, proc, _ in self.group.children}
+        return {**procs, 'heli_record': self.recorder.pid, 'probe (this test)': os.getpid()}
 
     def wait_running(self, timeout=STARTUP_TIMEOUT_S):
         """Until the loop runs (the plant integrates: its start gate holds the initial state, tick 0, until
@@ -414,7 +382,11 @@ class FaultStack:
             and node.count_subscribers('/' + CONTROLLER_STATE) >= 2), timeout, check_every=0.1)
         assert not self.failed(), f'a node exited: {self.failed()}\n{self.log_tails()}'
         assert self.recorder.poll() is None, f'heli_record exited: {self.recorder.returncode}\n{self.log_tails()}'
-        assert ok, f'no rise_state, no integrating plant or no recorder within {timeout:g} s\n{self.log_tails()}'
+        if not ok:
+            # The start gate opens on realtime_start_answers prompt answers in a row, and imports take a few
+            # seconds: failing for the whole timeout needs the host to hold a process for half of it.
+            raise StallFailure(f'no rise_state, no integrating plant or no recorder within {timeout:g} s\n'
+                               f'{self.log_tails()}', self.started_ns, now_ns(), timeout / 2)
         self.running = True
 
     def failed(self):
@@ -452,20 +424,9 @@ class FaultStack:
         self.recorder_log.close()
         return self.recorder_code
 
-    def starvation(self):
-        """What shows the host starved this stack so far: [reason, ...] (module docstring), [] if nothing."""
-        out = [f'{name} waited for a CPU {100 * share:.0f} % of a {WAIT_SAMPLE_S:g} s interval, '
-               f'{(at - self.started_ns) / NS:.1f} s after the start'
-               for worst, bar in ((self.worst_wait, RUN_QUEUE_STARVED), (self.worst_startup, RUN_QUEUE_STARVED_STARTUP))
-               for name, (share, at) in worst.items() if share > bar]
-        steal = steal_since(self.steal_mark)
-        if steal > STEAL_STARVED_PERCENT:
-            out.append(f'host CPU steal {steal:.1f} %')
-        return out
-
     def close(self):
         if self.codes is None:
-            self.starved = self.starvation()
+            self.watch.stop()
             if self.recorder_code is None:
                 self.stop_recorder()
             self.codes = self.group.stop(grace=3.0)
@@ -502,20 +463,22 @@ class StackFactory:
             first = len(self.stacks)
             try:
                 return body()
-            except AssertionError as exc:
+            except StallFailure as exc:
                 mine = self.stacks[first:]
                 for stack in mine:
                     stack.close()
-                starved = [reason for stack in mine for reason in (stack.starved or [])]
-                if not starved:
-                    raise AssertionError(f'{exc}\n(attempt {self.attempt}: nothing shows a starved host)') from exc
+                samples = [s for stack in mine for s in stack.watch.samples]
+                steal = [s for stack in mine for s in stack.watch.steal_samples]
+                explained, verdict = judge([exc.failure], samples, steal)
+                if not explained:
+                    raise AssertionError(f'{verdict}\n(attempt {self.attempt}: no starvation in its window explains '
+                                         f'it)') from exc
                 if self.attempt == ATTEMPTS:
-                    # Proof on every attempt that the host kept the stack from running: not judged (pytest
-                    # -ra lists the reason), neither passed nor failed.
-                    pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts (last: '
-                                f'{", ".join(starved)}): {str(exc).splitlines()[0] if str(exc) else exc!r}')
-                print(f'attempt {self.attempt} failed and was starved ({", ".join(starved)}): '
-                      f'{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}; flown again')
+                    # Starvation in the failure's window, as long as its pause, on every attempt: not judged
+                    # (pytest -ra lists the reason), neither passed nor failed.
+                    pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts; the last: {verdict}')
+                print(f'attempt {self.attempt} failed in a window where the host starved the stack: {verdict}; '
+                      f'flown again')
                 time.sleep(5.0)
 
 
@@ -527,6 +490,57 @@ def make_stack(ros_domain_id, tmp_path):
 
 
 # ----- checks ------------------------------------------------------------------------------------------
+
+def plant_loop_delay_s(probe, start_ns, end_ns):
+    """The largest loop delay, s, the plant reported for [start, end): its 1 Hz 'loop delay max (state
+    periods)' (heli_sim.closed_loop.LoopDelay) in each report stamped from start to a report past end."""
+    key = 'loop delay max (state periods)'
+    delays = [int(r.values[key]) for r in probe.diagnostics('plant_simulator')
+              if start_ns <= r.stamp < end_ns + int(1.1 * NS) and str(r.values.get(key, '')).isdigit()]
+    return max(delays, default=0) * TICK_S
+
+
+def tracking_failure(probe, what, start_ns, end_ns):
+    """Tracking beyond a bound, or a crash, over [start, end): a StallFailure of the loop delay the plant
+    reported there when that is long enough to explain it (host_starvation.loop_stall), else a plain
+    AssertionError (no stall explains it: a defect)."""
+    delay = plant_loop_delay_s(probe, start_ns, end_ns)
+    text = f"{what} (the plant's largest loop delay over it: {1e3 * delay:.0f} ms)"
+    if loop_stall(what, start_ns, end_ns, delay) is None:
+        return AssertionError(f'{text}: shorter than a stall that explains it')
+    return StallFailure(text, start_ns, end_ns, delay)
+
+
+def rate_failure(what, start_ns, end_ns, count, rate, processes):
+    """A stream with `count` messages in [start, end) against `rate` a second: a StallFailure of the time its
+    missing messages span, the stall of `processes` that could have caused it."""
+    missing = max(rate * (end_ns - start_ns) / NS - count, 1.0)
+    return StallFailure(what, start_ns, end_ns, missing / rate, processes)
+
+
+def failsafe_failure(what, neutral_stamp_ns, timeout_s):
+    """An unexpected failsafe, its first neutral command stamped `neutral_stamp_ns`: the controller had no
+    fresh input for `timeout_s` before it."""
+    return StallFailure(what, neutral_stamp_ns - int((timeout_s + TICK_S) * NS), neutral_stamp_ns, timeout_s)
+
+
+def failsafe_start_before(probe, t_ns):
+    """Stamp of the first command of the run of neutral commands that ends before `t_ns` (`t_ns` if none)."""
+    before = [c for c in probe.commands if c.stamp < t_ns]
+    start = t_ns
+    for c in reversed(before):
+        if c.mode != ServoCommand.MODE_NEUTRAL:
+            if start != t_ns:
+                break
+            continue
+        start = c.stamp
+    return start
+
+
+def first_neutral_stamp(probe, since_ns=0):
+    return next((c.stamp for c in probe.commands if c.mode == ServoCommand.MODE_NEUTRAL and c.stamp >= since_ns),
+                None)
+
 
 def finish_and_check_bag(stack, segments):
     """Stop the recorder (SIGINT), then the stack; check that no data was lost from the bag (module
@@ -589,8 +603,11 @@ def finish_and_check_bag(stack, segments):
 
     # The plant never paused while flying, whatever else was dead; its tick never went back.
     stamps = np.array([s for s, _, _ in true_ticks])
-    gap = np.max(np.diff(stamps)) / NS
-    assert gap <= TRUE_STATE_MAX_GAP_S, f'true_state paused for {gap:.3f} s'
+    gaps = np.diff(stamps)
+    i = int(np.argmax(gaps))
+    if gaps[i] / NS > TRUE_STATE_MAX_GAP_S:
+        raise StallFailure(f'true_state paused for {gaps[i] / NS:.3f} s', int(stamps[i]), int(stamps[i + 1]),
+                           gaps[i] / NS, ('plant_simulator',))
     ticks = [t for _, t, _ in true_ticks]
     assert all(b >= a for a, b in zip(ticks, ticks[1:])), 'true_state tick went back'
 
@@ -610,6 +627,13 @@ def finish_and_check_bag(stack, segments):
     common = [t0 for t0 in by_t0 if probe_t0[0] <= t0 <= probe_t0[-1]]
     assert common == [t0 for t0 in probe_t0 if min(by_t0) <= t0 <= max(by_t0)], 'bag and probe saw other t0 segments'
     # Exactly the segments the test caused: one more is a failsafe and a reset it did not cause.
+    if len(by_t0) > segments:
+        t0s = list(by_t0)
+        timeout_s = stack.params['rise_controller']['input_timeout']
+        # The first segment the test did not cause, and the failsafe that ended the one before it.
+        start = failsafe_start_before(probe, t0s[segments])
+        raise failsafe_failure(f'{len(by_t0)} t0 segments in the bag, expected {segments}: a failsafe '
+                               f'{(start - t0s[0]) / NS:.2f} s after the first t0', start, timeout_s)
     assert len(by_t0) == segments, f'{len(by_t0)} t0 segments in the bag, expected {segments}'
 
 
@@ -637,17 +661,21 @@ def _fmt(v):
     return '/'.join(f'{x:.3f}' for x in v)
 
 
+CHAIN = {'servo_command': ('plant_simulator', 'sensor_noise', 'rise_controller'), 'true_state': ('plant_simulator',)}
+
+
 def assert_not_starved(messages, start_ns, end_ns, what='servo_command'):
     """The stream `what` (servo_command: one per measurement the controller stepped on; true_state: one
     per plant tick) ran at 80 % of the control rate at least over [start, end): the tests' bounds hold
     for a machine that runs the stack; one whose 2 cores other jobs take cannot (the stack then falls
     behind and degrades, which is not the fault under test). Measured at 500 Hz: 480-500 Hz of servo_command with
-    the machine to ourselves (a controller behind the stream skips to the newest measurement)."""
+    the machine to ourselves (a controller behind the stream skips to the newest measurement). Below it: a
+    StallFailure of the time the missing messages span."""
     n = sum(1 for c in messages if start_ns <= c.stamp < end_ns)
     rate = n / ((end_ns - start_ns) / NS)
-    assert rate >= 0.8 * CONTROL_RATE, (f'starved: {what} at {rate:.0f} Hz, not {CONTROL_RATE:g}; other '
-                                        f'jobs on the cores, or the VM host taking them? (load average '
-                                        f'{os.getloadavg()[0]:.1f})')
+    if rate < 0.8 * CONTROL_RATE:
+        raise rate_failure(f'{what} at {rate:.0f} Hz, not {CONTROL_RATE:g} (load average '
+                           f'{os.getloadavg()[0]:.1f})', start_ns, end_ns, n, CONTROL_RATE, CHAIN[what])
 
 
 def warm_up(stack):
@@ -655,14 +683,21 @@ def warm_up(stack):
     probe = stack.probe
     stack.wait_running()
     neutral_at_start = probe.neutral_count     # the controller's start-up failsafe, before its inputs came
+    running = probe.true_states[-1].stamp
     probe.spin_for(WARM_UP_S)
     end = probe.true_states[-1].stamp
     pre = max_abs_eta_deg(probe.true_states, end - NS, end)
-    assert not probe.crashed(), f'crash before the fault\n{stack.log_tails()}'
+    if probe.crashed():
+        raise tracking_failure(probe, f'crash before the fault\n{stack.log_tails()}', running, probe.crash.stamp)
     assert_not_starved(probe.commands, end - 2 * NS, end)
-    assert probe.neutral_count == neutral_at_start, \
-        f'failsafe during the warm-up ({probe.neutral_count - neutral_at_start} neutral commands)'
-    assert np.all(pre <= PRE_FAULT_BOUND_DEG), f'not tracking before the fault: {_fmt(pre)} deg'
+    if probe.neutral_count != neutral_at_start:
+        # The start-up failsafe ends before the loop runs; a neutral command after that is a new failsafe.
+        late = [c for c in probe.commands if c.mode == ServoCommand.MODE_NEUTRAL and c.stamp >= running]
+        raise failsafe_failure(f'failsafe during the warm-up ({probe.neutral_count - neutral_at_start} neutral '
+                               f'commands)', late[0].stamp if late else end,
+                               stack.params['rise_controller']['input_timeout'])
+    if not np.all(pre <= PRE_FAULT_BOUND_DEG):
+        raise tracking_failure(probe, f'not tracking before the fault: {_fmt(pre)} deg', end - NS, end)
     return pre
 
 
@@ -692,7 +727,14 @@ def _noise_node_killed(make_stack):
     latency = (first_neutral.stamp - last_measurement) / NS
     assert probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), 25.0), \
         f'no recovery after the noise node was restarted\n{stack.log_tails()}'
-    assert not probe.crashed(), f'the plant crashed in the failsafe\n{stack.log_tails()}'
+    if probe.crashed():
+        late_s = (probe.crash.stamp - t_restart) / NS - RESTART_MAX_S
+        what = (f'the plant crashed in the failsafe {(probe.crash.stamp - t_restart) / NS:.2f} s after the noise '
+                f'node was restarted\n{stack.log_tails()}')
+        # The hover trim holds the helicopter until a restart as slow as RESTART_MAX_S: a later crash is a
+        # restart the host held off that long.
+        assert late_s > 0, what
+        raise StallFailure(what, t_restart, probe.crash.stamp, late_s)
     recovery = probe.rise_states[n_rise]
     t_rec = recovery.stamp
     assert probe.spin_past(t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS), RECOVERY_WITHIN_S + 10.0)
@@ -708,9 +750,11 @@ def _noise_node_killed(make_stack):
           f's after recovery {_fmt(after)}; within {RECOVERY_BOUND_DEG} deg {settle:.2f} s after recovery')
 
     assert latency > KILL_INPUT_TIMEOUT_S, f'failsafe {latency:.4f} s after the newest measurement: before the timeout'
-    assert latency <= KILL_INPUT_TIMEOUT_S + KILL_WATCHDOG_S + FAILSAFE_JITTER_S, \
-        (f'failsafe {latency:.4f} s after the newest measurement: input_timeout {KILL_INPUT_TIMEOUT_S} s + '
-         f'one tick exceeded')
+    if latency > KILL_INPUT_TIMEOUT_S + KILL_WATCHDOG_S + FAILSAFE_JITTER_S:
+        # Late by this much past the timeout and one tick: the controller's watchdog held off that long.
+        raise StallFailure(f'failsafe {latency:.4f} s after the newest measurement: input_timeout '
+                           f'{KILL_INPUT_TIMEOUT_S} s + one tick exceeded', last_measurement, first_neutral.stamp,
+                           latency - KILL_INPUT_TIMEOUT_S - KILL_WATCHDOG_S, ('rise_controller',))
     assert errors and all(r.level == DiagnosticStatus.ERROR and 'failsafe' in r.message for r in errors), \
         [(r.level, r.message) for r in errors]
     assert all(c.mode == ServoCommand.MODE_NEUTRAL and list(c.delta) == trim for c in failsafe_commands), \
@@ -718,16 +762,19 @@ def _noise_node_killed(make_stack):
     # One per tick; the restarted node's start-up (a second of CPU for its imports) slows the others'
     # timers on two cores: measured 300-500 a second.
     span = (failsafe_commands[-1].stamp - failsafe_commands[0].stamp) / NS
-    assert len(failsafe_commands) >= 0.5 * CONTROL_RATE * span, \
-        f'{len(failsafe_commands)} neutral commands in {span:.2f} s'
+    if len(failsafe_commands) < 0.5 * CONTROL_RATE * span:
+        raise rate_failure(f'{len(failsafe_commands)} neutral commands in {span:.2f} s', failsafe_commands[0].stamp,
+                           failsafe_commands[-1].stamp, len(failsafe_commands), CONTROL_RATE, ('rise_controller',))
     assert recovery.tick == 0 and abs(recovery.t0 - recovery.stamp) <= 1000, 'recovery is not a reset at t0'
     # Bumpless recovery: integral zero at t0, Pi(t0) = D * the neutral command in force (the trim), so the
     # first command of the recovered loop equals it.
     assert recovery.integral == (0.0, 0.0, 0.0)
     d = fault_scenario().gains.d
     assert np.allclose(recovery.pi, d * np.array(trim), atol=1e-12), (recovery.pi, trim)
-    assert np.all(after <= RECOVERY_BOUND_DEG), \
-        f'tracking not back {RECOVERY_WITHIN_S:g} s after recovery: max |e1| {_fmt(after)} deg > {RECOVERY_BOUND_DEG}'
+    if not np.all(after <= RECOVERY_BOUND_DEG):
+        raise tracking_failure(probe, f'tracking not back {RECOVERY_WITHIN_S:g} s after recovery: max |e1| '
+                               f'{_fmt(after)} deg > {RECOVERY_BOUND_DEG}', t_rec,
+                               t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS))
     assert not probe.crashed()
     finish_and_check_bag(stack, segments=2)
 
@@ -744,7 +791,9 @@ def _assert_plant_held(probe, t_kill, last, until_ns, crash=None):
     held = [r for r in reports if r.values['command (delta_lon, delta_lat, delta_ped)'] == expected]
     flying = [s for s in probe.true_states if t_kill <= s.stamp < (crash.stamp if crash else until_ns)]
     span = (flying[-1].stamp - flying[0].stamp) / NS
-    assert len(flying) >= 0.8 * CONTROL_RATE * span, f'{len(flying)} true states in {span:.2f} s'
+    if len(flying) < 0.8 * CONTROL_RATE * span:
+        raise rate_failure(f'{len(flying)} true states in {span:.2f} s', flying[0].stamp, flying[-1].stamp,
+                           len(flying), CONTROL_RATE, ('plant_simulator',))
     assert len({s.eta for s in flying}) > 0.9 * len(flying), 'the plant stopped integrating'
     assert held, 'no /diagnostics report from the plant while it held the last command'
     assert len(held) == len(reports), 'the plant reported another command while the controller was dead'
@@ -849,7 +898,12 @@ def _controller_deactivated_killed_restarted(make_stack):
     _assert_plant_held(probe, t_kill, last, t_restart)
     assert probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), 20.0), \
         f'the restarted controller does not step\n{stack.log_tails()}'
-    assert not probe.crashed(), 'the plant crashed holding the hover trim before the restarted controller was back'
+    if probe.crashed():
+        what = (f'the plant crashed holding the hover trim {(probe.crash.stamp - t_restart) / NS:.2f} s after the '
+                f'controller was restarted, before it was back')
+        late_s = (probe.crash.stamp - t_restart) / NS - RESTART_MAX_S
+        assert late_s > 0, what          # the trim holds it longer than a restart takes (module docstring)
+        raise StallFailure(what, t_restart, probe.crash.stamp, late_s)
     resumed = probe.rise_states[n_rise]
     assert all(c.stamp >= t_restart for c in probe.commands[n_commands:]), 'a command while the controller was dead'
     # Resumed from a t0 of its own (the probe may be matched to the new process some ticks after its first).
@@ -857,12 +911,15 @@ def _controller_deactivated_killed_restarted(make_stack):
     assert abs(resumed.tick - (resumed.stamp - resumed.t0) / NS * CONTROL_RATE) <= 0.1 * resumed.tick + 5
     t0 = resumed.t0
     assert probe.spin_past(t0 + int((RESUME_WITHIN_S + 1.0) * NS), RESUME_WITHIN_S + 10.0)
-    assert not probe.crashed(), 'crash after the restarted controller resumed'
+    if probe.crashed():
+        raise tracking_failure(probe, 'crash after the restarted controller resumed', t0, probe.crash.stamp)
     after = max_abs_eta_deg(probe.true_states, t0 + int(RESUME_WITHIN_S * NS), t0 + int((RESUME_WITHIN_S + 1.0) * NS))
     print(f'controller deactivated, killed, restarted: first step {(resumed.recv - t_restart) / NS:.2f} s after the '
           f'restart; |eta| max before {_fmt(pre)} deg, {RESUME_WITHIN_S:g}-{RESUME_WITHIN_S + 1:g} s after the '
           f'resume {_fmt(after)} deg')
-    assert np.all(after <= RESUME_BOUND_DEG), f'tracking not back after the controller restart: {_fmt(after)} deg'
+    if not np.all(after <= RESUME_BOUND_DEG):
+        raise tracking_failure(probe, f'tracking not back after the controller restart: {_fmt(after)} deg', t0,
+                               t0 + int((RESUME_WITHIN_S + 1.0) * NS))
     finish_and_check_bag(stack, segments=2)
 
 
@@ -903,17 +960,22 @@ def _loss_run(make_stack, drop_fraction, label):
     # The controller steps on the measurements that arrive (70 % of them with the loss): the plant's
     # stream says whether the machine kept up.
     assert_not_starved(probe.true_states, start, end, 'true_state')
-    assert not probe.crashed(), 'the plant crashed'
+    if probe.crashed():
+        raise tracking_failure(probe, f'{label}: the plant crashed', probe.rise_states[0].stamp, probe.crash.stamp)
+    timeout_s = stack.params['rise_controller']['input_timeout']
+    if probe.neutral_count != neutral_at_start:
+        # With 30 % loss the longest gap in the measured stream is a few ticks against the 0.25 s timeout.
+        raise failsafe_failure(f'{label}: a failsafe while flying ({probe.neutral_count - neutral_at_start} neutral '
+                               f'commands)', first_neutral_stamp(probe, probe.rise_states[0].stamp), timeout_s)
     e1 = probe.true_e1(start, end)
     rms = np.degrees(np.sqrt(np.mean(e1 ** 2, axis=0)))
     n_true = sum(1 for s in probe.true_states if start <= s.stamp < end)
     n_meas = sum(1 for s in probe.measured if start <= s.stamp < end)
     noise = probe.diagnostics('sensor_noise')[-1].values
-    crashed = probe.crashed()
-    neutral = probe.neutral_count - neutral_at_start
+    delay_s = plant_loop_delay_s(probe, start, end)
     finish_and_check_bag(stack, segments=1)
     return {'rms': rms, 'forwarded': n_meas / max(n_true, 1), 'rise_rate': len(rise) / LOSS_WINDOW_S,
-            'true_rate': n_true / LOSS_WINDOW_S, 'crashed': crashed, 'neutral': neutral,
+            'true_rate': n_true / LOSS_WINDOW_S, 'window': (start, end), 'loop_delay_s': delay_s,
             'dropped': int(noise['dropped on purpose (drop_fraction)']),
             'forwarded_total': int(noise['forwarded (total)'])}
 
@@ -934,12 +996,16 @@ def _measurement_loss(make_stack):
           f'(factor {_fmt(factor)}); measured/true over the window {base["forwarded"]:.3f} -> '
           f'{lossy["forwarded"]:.3f}; noise node dropped {frac:.3f}; rise_state {base["rise_rate"]:.0f} / '
           f'{lossy["rise_rate"]:.0f} Hz, true_state {base["true_rate"]:.0f} / {lossy["true_rate"]:.0f} Hz')
-    assert not base['crashed'] and not lossy['crashed']
-    assert base['neutral'] == 0 and lossy['neutral'] == 0, \
-        f"a failsafe while flying ({base['neutral']} / {lossy['neutral']} neutral commands)"
     assert abs(lossy['forwarded'] - (1 - LOSS_FRACTION)) < 0.05
     assert abs(frac - LOSS_FRACTION) < 0.03, f'the noise node dropped {frac:.3f}'
-    assert np.all(factor <= LOSS_MAX_FACTOR), f'tracking degraded by {_fmt(factor)} > {LOSS_MAX_FACTOR}'
+    if not np.all(factor <= LOSS_MAX_FACTOR):
+        # The lossy flight's window, with the loop delay its plant reported there (the lossless flight's
+        # stall would lower the factor, not raise it).
+        what = f'tracking degraded by {_fmt(factor)} > {LOSS_MAX_FACTOR}'
+        delay = lossy['loop_delay_s']
+        text = f"{what} (the plant's largest loop delay over the lossy window: {1e3 * delay:.0f} ms)"
+        assert loop_stall(what, *lossy['window'], delay) is not None, f'{text}: shorter than a stall that explains it'
+        raise StallFailure(text, *lossy['window'], delay)
 
 
 # ----- flood of bad messages ---------------------------------------------------------------------------
@@ -1055,9 +1121,14 @@ def _flood(make_stack):
           f'in the 2 s before); rise_state {rate:.1f} Hz ({calm_rate:.1f} Hz '
           f'before); max |e1| (true state) {"-" if e1 is None else _fmt(e1)} deg; host CPU steal {steal:.1f} %')
     assert_not_starved(probe.commands, t_calm - 2 * NS, t_calm)
-    assert not crashed, 'the plant crashed during the flood'
+    if crashed:
+        raise tracking_failure(probe, 'the plant crashed during the flood', t_start, probe.crash.stamp)
     assert all(all(math.isfinite(v) for v in c.delta) for c in commands)
-    assert all(c.mode == ServoCommand.MODE_ACTIVE for c in commands), 'failsafe during the flood'
+    neutral = [c.stamp for c in commands if c.mode != ServoCommand.MODE_ACTIVE]
+    if neutral:
+        raise failsafe_failure(f'failsafe during the flood ({len(neutral)} neutral commands, the first '
+                               f'{(neutral[0] - t_start) / NS:.2f} s into it)', neutral[0],
+                               stack.params['rise_controller']['input_timeout'])
     assert all(c.measurement_tick != FLOOD_TICK for c in commands), 'a command computed from a flood message'
     assert sent_rate >= 0.9 * FLOOD_RATE, f'the flood reached only {sent_rate:.0f} Hz'
     # Reliable, but the controller's subscription is KEEP_LAST: a burst it takes very late could overwrite
@@ -1066,11 +1137,16 @@ def _flood(make_stack):
         f'{refused_nan} of {flooder.sent_nan} NaN measurements refused'
     assert FLOOD_COUNTED * flooder.sent_old <= refused_old <= flooder.sent_old, \
         f'{refused_old} of {flooder.sent_old} old references refused'
-    assert tick_rate >= (1 - FLOOD_RATE_TOLERANCE) * calm_tick_rate, \
-        (f'servo_command at {tick_rate:.1f} Hz during the flood, {calm_tick_rate:.1f} Hz before it (host CPU '
-         f'steal {steal:.1f} % meanwhile)')
-    assert tick_rate >= (1 - 2 * FLOOD_RATE_TOLERANCE) * CONTROL_RATE, f'servo_command at {tick_rate:.1f} Hz'
-    assert np.all(e1 <= FLOOD_BOUND_DEG), f'max |e1| {_fmt(e1)} deg during the flood'
+    flood_commands = [c for c in commands if t_start + NS // 5 <= c.stamp < t_end]
+    for floor, against in (((1 - FLOOD_RATE_TOLERANCE) * calm_tick_rate, f'{calm_tick_rate:.1f} Hz before it'),
+                           ((1 - 2 * FLOOD_RATE_TOLERANCE) * CONTROL_RATE, f'the nominal {CONTROL_RATE:g} Hz')):
+        if tick_rate < floor:
+            # The controller answers each measurement: its missing answers span this much of the flood.
+            raise rate_failure(f'servo_command at {tick_rate:.1f} Hz during the flood, against {against} '
+                               f'(host CPU steal {steal:.1f} % meanwhile)', t_start + NS // 5, t_end,
+                               len(flood_commands), floor, CHAIN['servo_command'])
+    if not np.all(e1 <= FLOOD_BOUND_DEG):
+        raise tracking_failure(probe, f'max |e1| {_fmt(e1)} deg during the flood', t_start, t_end)
     probe.executor.remove_node(flooder.node)
     flooder.node.destroy_node()
     finish_and_check_bag(stack, segments=1)

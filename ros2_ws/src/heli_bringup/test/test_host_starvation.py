@@ -124,6 +124,9 @@ def test_an_attempt_is_the_hosts_only_when_every_failure_is_explained():
     assert not explained
     assert text.splitlines()[1].startswith('yaw: max |e1| 1.2 deg [not starvation: the most waited')
     assert judge([], stall) == (False, '')
+    exited = Failure('rise_controller exited', 5_000 * MS, 5_000 * MS, None)
+    assert judge([exited], stall) == (False, 'rise_controller exited [not starvation: no stall of the host causes '
+                                               'this]')
 
 
 def test_a_failure_window_and_gap_are_checked():

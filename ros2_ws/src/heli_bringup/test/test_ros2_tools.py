@@ -40,7 +40,7 @@ from rclpy.serialization import deserialize_message
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
-from heli_bringup.host_starvation import StarvationWatch
+from heli_bringup.host_starvation import Failure, StarvationWatch
 
 # Measured in this file's runs on the 2-core machine shared with other jobs (load average 12-19): a stack
 # up 10-40 s after its start, one ros2 CLI call 4-20 s, lockstep at 0.08-0.45x real time, a stop 3-7 s.
@@ -53,8 +53,9 @@ RT_WINDOW_S = 5.0
 # stream counts 500 Hz to within a few messages per window (test_stack_realtime.py measures 499.6-500.1 Hz
 # for the same four processes under heli_launch). 2 % is 10 messages of a 5 s window. A starved stack
 # fails it (at load average 4-8 here the nodes' main threads waited for a CPU 77-93 % of 0.5 s intervals,
-# the plant fell to 90-310 Hz or crashed): such an attempt is flown again, and reported as not judged
-# when every attempt was starved (RT_ATTEMPTS).
+# the plant fell to 90-310 Hz or crashed): an attempt is flown again only when starvation inside the
+# window of each failure, as long as the pause that causes it, explains it (host_starvation.explain), and
+# is reported as not judged when every attempt was (RT_ATTEMPTS).
 RT_RATE_TOLERANCE = 0.02
 RT_ATTEMPTS = 3
 
@@ -343,13 +344,23 @@ def _node_pids(launch):
     return pids
 
 
+# A crash of the paper's sine needs the loop held longer than the controller's 0.25 s input_timeout
+# (offline, a 0.2 s hold leaves 1.2 / 0.4 / 1.8 deg: heli_bringup.host_starvation).
+CRASH_STALL_S = 0.25
+CHAIN = {'true_state': ('plant_simulator',), 'measured_state': ('plant_simulator', 'sensor_noise'),
+         'reference': ('reference_generator',), 'servo_command': ('plant_simulator', 'sensor_noise', 'rise_controller'),
+         'rise_state': ('plant_simulator', 'sensor_noise', 'rise_controller')}
+
+
 def _fly_realtime_launch(probe, processes, name, rates):
     """One attempt: `ros2 launch` the realtime stack, count every stream over RT_WINDOW_S. Returns (the
-    launch process, the problems found, the evidence that the host starved the nodes meanwhile)."""
+    launch process, the failures found (host_starvation.Failure: those a stall of the host can cause), the
+    watch of the nodes' run-queue wait)."""
     for stamps in (*probe.stamps.values(), probe.commands.raw, probe.states.raw):
         stamps.clear()
     launch = processes.start(name, ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py', 'timing:=realtime'])
     watch = StarvationWatch(lambda: _node_pids(launch))
+    launched = time.time_ns()
     try:
         wait_stack_up(probe, processes)
         time.sleep(2.0)                 # start-up transient (failsafe until every input is in, recovery)
@@ -359,24 +370,33 @@ def _fly_realtime_launch(probe, processes, name, rates):
         time.sleep(0.3)                 # messages stamped inside the window still in flight
     finally:
         watch.stop()
-    problems = [f'exited: {processes.failed()}'] if processes.failed() else []
-    measured = {topic: sum(window_start <= ns < window_end for ns in list(probe.stamps[topic]))
-                / ((window_end - window_start) / 1e9) for topic in STREAMS}
-    off = {t: round(r, 1) for t, r in measured.items() if abs(r - rates[t]) > RT_RATE_TOLERANCE * rates[t]}
-    if off:
-        problems.append(f'rates off their declared {rates}: {off}')
+    # A node that exited is a defect: a process held off by the host waits, it does not exit (no window).
+    failures = [Failure(f'exited: {processes.failed()}', window_end, window_end, None)] if processes.failed() else []
+    span_s = (window_end - window_start) / 1e9
+    measured = {topic: sum(window_start <= ns < window_end for ns in list(probe.stamps[topic])) / span_s
+                for topic in STREAMS}
+    for t, r in measured.items():
+        if abs(r - rates[t]) > RT_RATE_TOLERANCE * rates[t]:
+            what = f'{t} at {r:.1f} Hz, declared {rates[t]} Hz'
+            # Below: its missing messages span this long; above: no stall makes more than the grid holds.
+            gap_s = (rates[t] - r) * span_s / rates[t] if r < rates[t] else None
+            failures.append(Failure(what, window_start, window_end, gap_s, CHAIN[t]))
     log = processes.log(name)
     crash = re.search(r'crash at t = [^\n]*', log)
     if crash:
-        problems.append(crash.group(0))
+        failures.append(Failure(crash.group(0), launched, time.time_ns(), CRASH_STALL_S))
     elif 'realtime: integration starts' not in log:
-        problems.append('the plant never started integrating: its start gate held it (the controller did not '
-                        'answer its states promptly)')
-    evidence = watch.evidence()
+        # The gate opens on realtime_start_answers prompt answers in a row: failing all flight long needs
+        # the host to hold the loop for most of it.
+        failures.append(Failure('the plant never started integrating: its start gate held it (the controller did '
+                                'not answer its states promptly)', launched, window_end,
+                                (window_end - launched) / 2e9))
     print(f'{name}: rates over {RT_WINDOW_S:.1f} s: ' + ', '.join(f'{t} {r:.1f} Hz' for t, r in measured.items())
           + f'; load average {os.getloadavg()[0]:.1f}; run-queue wait (worst {watch.interval:g} s) '
-          f'{watch.describe()}; steal {watch.steal_percent():.1f} %; starved: {", ".join(evidence) or "no"}')
-    return launch, problems, evidence
+          f'{watch.describe()}; steal {watch.steal_percent():.1f} %; most waited for a CPU within 0.35 s of the '
+          'window: ' + ', '.join(f'{n} {1e3 * w:.0f} ms' for n, w in
+                                 sorted(watch.most_waited(0.35, window_start, window_end).items())))
+    return launch, failures, watch
 
 
 def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes):
@@ -391,18 +411,19 @@ def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes):
              'servo_command': declared['rise_controller']['ros__parameters']['rate'],
              'rise_state': declared['rise_controller']['ros__parameters']['rate']}
     for attempt in range(1, RT_ATTEMPTS + 1):
-        launch, problems, starved = _fly_realtime_launch(probe, processes, f'launch{attempt}', rates)
-        if not problems:
+        launch, failures, watch = _fly_realtime_launch(probe, processes, f'launch{attempt}', rates)
+        if not failures:
             stop_launch(launch, processes, f'launch{attempt}')
             return
-        if not starved:
-            pytest.fail('; '.join(problems) + f' (the host did not starve the nodes)\n{processes.tails()}')
-        print(f'attempt {attempt} failed and was starved ({", ".join(starved)}): ' + '; '.join(problems))
+        explained, verdict = watch.judge(failures)
+        if not explained:
+            pytest.fail(f'{verdict}\n(attempt {attempt}: no starvation in the window explains it)\n'
+                        f'{processes.tails()}')
+        print(f'attempt {attempt} failed, every failure in a window where the host starved the nodes:\n{verdict}')
         processes.kill_all()
         processes.started.clear()
         time.sleep(5.0)
-    pytest.skip(f'not judged: the host starved all {RT_ATTEMPTS} attempts ({", ".join(starved)}): '
-                + '; '.join(problems))
+    pytest.skip(f'not judged: the host starved all {RT_ATTEMPTS} attempts; the last: {verdict}')
 
 
 def test_ros2_launch_lockstep_ticks_and_lifecycle(probe, processes):

@@ -18,7 +18,7 @@ process waited for a CPU, inside the window of the failure, for at least half th
 - a failsafe command: the controller's input_timeout, before the first neutral command's stamp;
 - tracking beyond the bound: the largest loop delay the plant reported over the window (its /diagnostics
   'loop delay max (state periods)'), and only if that is at least TRACKING_STALL_S: a shorter pause of
-  the loop cannot move the error that far (offline, below).
+  the loop cannot move the error that far (offline figures: heli_bringup.host_starvation).
 Any other failure (exit codes, a slow stop, a traceback, a failure no starvation explains) fails the test
 at once, with what the run-queue samples showed in its window; so does the last starved attempt's.
 
@@ -50,7 +50,7 @@ from heli_common import timeutil
 from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
-from heli_bringup.host_starvation import Failure, StarvationWatch
+from heli_bringup.host_starvation import SHORTEST_EXPLAINING_STALL_S, Failure, StarvationWatch
 from heli_bringup.launcher import EXECUTABLES, launch, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
@@ -66,14 +66,8 @@ RATE_TOLERANCE = 0.01
 RT_E1_BOUND_DEG = (0.25, 0.4, 1.0)
 STOP_WITHIN_S = 5.0
 ATTEMPTS = 3
-# The shortest stall of the loop that explains a tracking failure. Offline (the paper's scenario at 500 Hz
-# without noise, the controller's command held once from t = 10 s, max |e1| from t = 5 s, roll / pitch /
-# yaw deg): no hold 0.007 / 0.018 / 0.042; held 0.02 s 0.019 / 0.019 / 0.042; 0.05 s 0.089 / 0.051 /
-# 0.136; 0.08 s 0.21 / 0.08 / 0.34; 0.1 s 0.32 / 0.09 / 0.51 (beyond the roll bound). From 0.05 s a hold
-# adds a tenth of a degree to the flight's own error (0.088 / 0.128 / 0.53 deg measured), enough to cross
-# a bound; a shorter one adds a few hundredths at most. Normal flights (scripts/measure_run_queue_wait.py,
-# 500 Hz, load average 3 from another job's benchmarks) reported loop delays up to 22 periods (44 ms).
-TRACKING_STALL_S = 0.05
+# The shortest stall of the loop that explains a tracking failure (the figures: heli_bringup.host_starvation).
+TRACKING_STALL_S = SHORTEST_EXPLAINING_STALL_S
 STALL_COUNTERS = {    # node: /diagnostics values that count stalls of that node (printed with the figures)
     'plant_simulator': ('overruns (backlog skipped)',),
     'reference_generator': ('overruns (backlog skipped)',),
@@ -293,8 +287,15 @@ def fly(params, domain_id, log_dir):
     e1 = true_e1_deg(monitor.true_eta, monitor.reference, window_start, window_end)
     delay_s = loop_delay_s(monitor.reports, window_start, window_end, period_s)
     if e1 is None:
-        failures.append(Failure(f'{len(monitor.true_eta)} true states in all, too few in the window: the plant '
-                                f'stopped (a crash?)', window_start, window_end, max(delay_s, TRACKING_STALL_S)))
+        # The plant stopped: the longest the stream paused in the window (to its end), or the loop delay
+        # that crashed it.
+        stamps = [window_start] + [t for t, _ in monitor.true_eta if window_start <= t < window_end] + [window_end]
+        paused_s = max(max(np.diff(stamps)) / NS, delay_s)
+        what = f'{len(monitor.true_eta)} true states in all, too few in the window: the plant stopped (a crash?)'
+        if paused_s >= TRACKING_STALL_S:
+            failures.append(Failure(what, window_start, window_end, paused_s))
+        else:
+            problems.append(what)
         e1 = np.full(3, np.nan)
     for axis, value, bound in zip(('roll', 'pitch', 'yaw'), e1, RT_E1_BOUND_DEG):
         if not value <= bound:
