@@ -41,6 +41,11 @@ EXPLAINS_SHARE = 0.9
 # 0.5 s interval, the evidence these tests took before, was in every one of the six flights.)
 NORMAL_WAIT_S = {0.15: 0.078, 0.35: 0.210, 1.0: 0.448}
 
+# A start gate (realtime_start_answers prompt answers in a row, about 0.1 s) that stays shut over a whole
+# window needs the host to hold the loop off throughout: some process waiting at least this share of the
+# window (the flights that flew, above, waited at most 45 % of their worst second).
+SUSTAINED_SHARE = 0.5
+
 # The shortest stall of the loop (the plant's 'loop delay max (state periods)' on /diagnostics,
 # heli_sim.closed_loop.LoopDelay) that explains a tracking failure or a crash. Offline (the paper's
 # scenario at 500 Hz without noise, the controller's command held once from t = 10 s, max |e1| from t = 5 s,
@@ -56,20 +61,22 @@ StealSample = collections.namedtuple('StealSample', 'start_ns end_ns steal_ns') 
 Verdict = collections.namedtuple('Verdict', 'explained evidence seen')
 
 
-class Failure(collections.namedtuple('Failure', 'what start_ns end_ns gap_s processes')):
+class Failure(collections.namedtuple('Failure', 'what start_ns end_ns gap_s processes span_s')):
     """A failed assertion as starvation would have to explain it: `what` (its message), the window
     [start_ns, end_ns) (wall-clock ns, the clock the realtime nodes stamp with) in which its event
     happened, `gap_s` the pause of the loop that causes it (None: no pause causes it, a node that exited,
     more messages than the grid holds), `processes` the names whose waiting counts (None: every watched
-    process)."""
+    process), `span_s` the span the waiting is summed over (None: `gap_s` and a sample either side; the
+    window, for a failure that needs the host to hold the loop off throughout, such as a start gate that
+    never opened)."""
 
-    def __new__(cls, what, start_ns, end_ns, gap_s, processes=None):
+    def __new__(cls, what, start_ns, end_ns, gap_s, processes=None, span_s=None):
         if not end_ns >= start_ns:
             raise ValueError(f'failure window: end_ns {end_ns} before start_ns {start_ns}')
         if gap_s is not None and not gap_s > 0:
             raise ValueError(f'failure gap_s must be > 0 s, got {gap_s}')
         return super().__new__(cls, what, int(start_ns), int(end_ns), None if gap_s is None else float(gap_s),
-                               None if processes is None else tuple(processes))
+                               None if processes is None else tuple(processes), span_s)
 
 
 def run_queue(pid):
@@ -114,7 +121,7 @@ def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s
         return Verdict(False, [], 'no stall of the host causes this')
     pad = int(interval_s * 1e9)
     lo, hi = failure.start_ns - pad, failure.end_ns + pad
-    span = int(failure.gap_s * 1e9) + 2 * pad
+    span = int(failure.gap_s * 1e9) + 2 * pad if failure.span_s is None else int(failure.span_s * 1e9)
     need = share * failure.gap_s
     by_name = collections.defaultdict(list)
     for s in samples:
@@ -145,6 +152,13 @@ def loop_stall(what, start_ns, end_ns, loop_delay_s, shortest_s=SHORTEST_EXPLAIN
     if loop_delay_s < shortest_s:
         return None
     return Failure(what, start_ns, end_ns, loop_delay_s)
+
+
+def sustained(what, start_ns, end_ns, processes=None, share=SUSTAINED_SHARE):
+    """The Failure of a start-up that did not happen over [start, end) (streams that never appeared, a start
+    gate that never opened): explained only by waiting of `share` of the whole window."""
+    window_s = (end_ns - start_ns) / 1e9
+    return Failure(what, start_ns, end_ns, share * window_s / EXPLAINS_SHARE, processes, span_s=window_s)
 
 
 def judge(failures, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s=SAMPLE_S):

@@ -78,11 +78,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
 from heli_common import timeutil
+from heli_common.param_schema import declared_defaults
 from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 from heli_bringup import bag_io
-from heli_bringup.host_starvation import Failure, StarvationWatch, cpu_steal, judge, loop_stall
+from heli_bringup.host_starvation import Failure, StarvationWatch, cpu_steal, judge, loop_stall, sustained
 from heli_bringup.launcher import EXECUTABLES, executable_path, launch, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
@@ -132,6 +133,12 @@ TRUE_STATE_MAX_GAP_S = 0.5
 BAG_EDGE_S = 0.2                # bag vs probe: compared inside their common time span minus this margin
 
 
+def input_timeout_s(params):
+    """The controller's input_timeout in the stack's parameters (its declared default where they omit it)."""
+    return params['rise_controller'].get('input_timeout', declared_defaults('heli_control', 'rise_controller')
+                                         ['input_timeout'])
+
+
 def fault_scenario():
     """The paper's scenario in hover (see the module docstring): reference eta = 0, no disturbance, the
     paper's 50 dB noise given as sigma (an SNR against a constant reference would be no noise)."""
@@ -173,11 +180,11 @@ def steal_since(mark):
 
 class StallFailure(AssertionError):
     """A failed assertion whose event a stall of the host can cause: `failure` (host_starvation.Failure)
-    holds its window and the pause that causes it (module docstring)."""
+    holds its window and the pause that causes it (module docstring); or give `failure` itself."""
 
-    def __init__(self, what, start_ns, end_ns, gap_s, processes=None):
+    def __init__(self, what, start_ns=None, end_ns=None, gap_s=None, processes=None, failure=None):
         super().__init__(what)
-        self.failure = Failure(what, start_ns, end_ns, gap_s, processes)
+        self.failure = failure or Failure(what, start_ns, end_ns, gap_s, processes)
 
 
 # ----- probe -------------------------------------------------------------------------------------------
@@ -383,10 +390,10 @@ class FaultStack:
         assert not self.failed(), f'a node exited: {self.failed()}\n{self.log_tails()}'
         assert self.recorder.poll() is None, f'heli_record exited: {self.recorder.returncode}\n{self.log_tails()}'
         if not ok:
-            # The start gate opens on realtime_start_answers prompt answers in a row, and imports take a few
-            # seconds: failing for the whole timeout needs the host to hold a process for half of it.
-            raise StallFailure(f'no rise_state, no integrating plant or no recorder within {timeout:g} s\n'
-                               f'{self.log_tails()}', self.started_ns, now_ns(), timeout / 2)
+            # The start gate opens on realtime_start_answers prompt answers in a row (0.1 s), and imports take
+            # a few seconds: failing for the whole timeout needs the host to hold the stack off throughout.
+            what = f'no rise_state, no integrating plant or no recorder within {timeout:g} s\n{self.log_tails()}'
+            raise StallFailure(what, failure=sustained(what, self.started_ns, now_ns()))
         self.running = True
 
     def failed(self):
@@ -629,7 +636,7 @@ def finish_and_check_bag(stack, segments):
     # Exactly the segments the test caused: one more is a failsafe and a reset it did not cause.
     if len(by_t0) > segments:
         t0s = list(by_t0)
-        timeout_s = stack.params['rise_controller']['input_timeout']
+        timeout_s = input_timeout_s(stack.params)
         # The first segment the test did not cause, and the failsafe that ended the one before it.
         start = failsafe_start_before(probe, t0s[segments])
         raise failsafe_failure(f'{len(by_t0)} t0 segments in the bag, expected {segments}: a failsafe '
@@ -695,7 +702,7 @@ def warm_up(stack):
         late = [c for c in probe.commands if c.mode == ServoCommand.MODE_NEUTRAL and c.stamp >= running]
         raise failsafe_failure(f'failsafe during the warm-up ({probe.neutral_count - neutral_at_start} neutral '
                                f'commands)', late[0].stamp if late else end,
-                               stack.params['rise_controller']['input_timeout'])
+                               input_timeout_s(stack.params))
     if not np.all(pre <= PRE_FAULT_BOUND_DEG):
         raise tracking_failure(probe, f'not tracking before the fault: {_fmt(pre)} deg', end - NS, end)
     return pre
@@ -962,7 +969,7 @@ def _loss_run(make_stack, drop_fraction, label):
     assert_not_starved(probe.true_states, start, end, 'true_state')
     if probe.crashed():
         raise tracking_failure(probe, f'{label}: the plant crashed', probe.rise_states[0].stamp, probe.crash.stamp)
-    timeout_s = stack.params['rise_controller']['input_timeout']
+    timeout_s = input_timeout_s(stack.params)
     if probe.neutral_count != neutral_at_start:
         # With 30 % loss the longest gap in the measured stream is a few ticks against the 0.25 s timeout.
         raise failsafe_failure(f'{label}: a failsafe while flying ({probe.neutral_count - neutral_at_start} neutral '
@@ -1128,7 +1135,7 @@ def _flood(make_stack):
     if neutral:
         raise failsafe_failure(f'failsafe during the flood ({len(neutral)} neutral commands, the first '
                                f'{(neutral[0] - t_start) / NS:.2f} s into it)', neutral[0],
-                               stack.params['rise_controller']['input_timeout'])
+                               input_timeout_s(stack.params))
     assert all(c.measurement_tick != FLOOD_TICK for c in commands), 'a command computed from a flood message'
     assert sent_rate >= 0.9 * FLOOD_RATE, f'the flood reached only {sent_rate:.0f} Hz'
     # Reliable, but the controller's subscription is KEEP_LAST: a burst it takes very late could overwrite

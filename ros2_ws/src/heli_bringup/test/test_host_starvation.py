@@ -1,9 +1,24 @@
-"""heli_bringup.host_starvation: run-queue wait read from /proc, and the evidence it names."""
+"""heli_bringup.host_starvation: run-queue wait read from /proc; which failures starvation explains, on
+synthetic samples (a stall inside the failure's window and of its size explains it, one outside it or
+smaller does not)."""
 
 import os
 import time
 
-from heli_bringup.host_starvation import StarvationWatch, cpu_steal, run_queue
+import pytest
+
+from heli_bringup.host_starvation import (
+    EXPLAINS_SHARE,
+    Failure,
+    Sample,
+    StarvationWatch,
+    StealSample,
+    cpu_steal,
+    explain,
+    judge,
+    run_queue,
+    sustained,
+)
 
 
 def test_run_queue_reads_this_process_and_none_for_a_gone_one():
@@ -40,7 +55,6 @@ def test_a_process_that_appears_later_is_watched_from_then_on():
 
 # ----- explain: synthetic samples -----
 
-from heli_bringup.host_starvation import EXPLAINS_SHARE, Failure, Sample, StealSample, explain, judge  # noqa: E402
 
 MS = 1_000_000
 INTERVAL_NS = 50 * MS
@@ -130,7 +144,6 @@ def test_an_attempt_is_the_hosts_only_when_every_failure_is_explained():
 
 
 def test_a_failure_window_and_gap_are_checked():
-    import pytest
     with pytest.raises(ValueError, match='end_ns 1 before start_ns 2'):
         Failure('x', 2, 1, 0.1)
     with pytest.raises(ValueError, match='gap_s must be > 0 s, got 0'):
@@ -149,3 +162,13 @@ def test_watch_keeps_timed_samples_for_explain():
     first, last = watch.samples[0].start_ns, watch.samples[-1].end_ns
     verdict = watch.explain(Failure('x', first, last, 10.0))
     assert not verdict.explained and verdict.seen.startswith('the most waited for a CPU within 10.04 s')
+
+
+def test_a_start_up_that_never_happened_needs_waiting_through_its_window():
+    gate = sustained('start gate shut', 0, 10_000 * MS)
+    assert gate.span_s == 10.0
+    # 60 % of every sample over the 10 s: the host held the loop off throughout.
+    assert explain(gate, samples('rise_controller', [30.0] * 200)).explained
+    # One long stall of 3 s, the rest quiet: a gate that needs 0.1 s of prompt answers had time to open.
+    verdict = explain(gate, quiet_with_stall(2_000, 3_000))
+    assert not verdict.explained and 'rise_controller 3' in verdict.seen and 'needs 5000 ms' in verdict.seen

@@ -40,7 +40,7 @@ from rclpy.serialization import deserialize_message
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
-from heli_bringup.host_starvation import Failure, StarvationWatch
+from heli_bringup.host_starvation import Failure, StarvationWatch, sustained
 
 # Measured in this file's runs on the 2-core machine shared with other jobs (load average 12-19): a stack
 # up 10-40 s after its start, one ros2 CLI call 4-20 s, lockstep at 0.08-0.45x real time, a stop 3-7 s.
@@ -386,11 +386,10 @@ def _fly_realtime_launch(probe, processes, name, rates):
     if crash:
         failures.append(Failure(crash.group(0), launched, time.time_ns(), CRASH_STALL_S))
     elif 'realtime: integration starts' not in log:
-        # The gate opens on realtime_start_answers prompt answers in a row: failing all flight long needs
-        # the host to hold the loop for most of it.
-        failures.append(Failure('the plant never started integrating: its start gate held it (the controller did '
-                                'not answer its states promptly)', launched, window_end,
-                                (window_end - launched) / 2e9))
+        # The gate opens on realtime_start_answers prompt answers in a row (0.1 s): shut all flight long
+        # needs the host to hold the loop off throughout (host_starvation.sustained).
+        failures.append(sustained('the plant never started integrating: its start gate held it (the controller '
+                                  'did not answer its states promptly)', launched, window_end))
     print(f'{name}: rates over {RT_WINDOW_S:.1f} s: ' + ', '.join(f'{t} {r:.1f} Hz' for t, r in measured.items())
           + f'; load average {os.getloadavg()[0]:.1f}; run-queue wait (worst {watch.interval:g} s) '
           f'{watch.describe()}; steal {watch.steal_percent():.1f} %; most waited for a CPU within 0.35 s of the '

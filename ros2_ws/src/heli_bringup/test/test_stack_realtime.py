@@ -47,10 +47,11 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from heli_common import timeutil
+from heli_common.param_schema import declared_defaults
 from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
-from heli_bringup.host_starvation import SHORTEST_EXPLAINING_STALL_S, Failure, StarvationWatch
+from heli_bringup.host_starvation import SHORTEST_EXPLAINING_STALL_S, Failure, StarvationWatch, sustained
 from heli_bringup.launcher import EXECUTABLES, launch, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
@@ -88,6 +89,12 @@ STREAMS = {   # topic: (type, declared rate in Hz, from the parameter file)
     SERVO_COMMAND: (ServoCommand, lambda p: p['rise_controller']['rate']),
     CONTROLLER_STATE: (RiseControllerState, lambda p: p['rise_controller']['rate']),
 }
+
+
+def input_timeout_s(params):
+    """The controller's input_timeout in the stack's parameters (its declared default where they omit it)."""
+    return params['rise_controller'].get('input_timeout', declared_defaults('heli_control', 'rise_controller')
+                                         ['input_timeout'])
 
 
 def _header_end(data):
@@ -224,7 +231,7 @@ def fly(params, domain_id, log_dir):
     monitor.sampler = watch = StarvationWatch(lambda: {name: proc.pid for name, proc, _ in group.children},
                                               thread=False)
     period_s = 1.0 / params['plant_simulator']['state_rate']
-    timeout_s = params['rise_controller']['input_timeout']
+    timeout_s = input_timeout_s(params)
     failures, problems = [], []
     try:
         start_ns = time.time_ns()
@@ -232,16 +239,16 @@ def fly(params, domain_id, log_dir):
         assert not group.poll_failed(), f'a node exited: {group.poll_failed()}\n{_log_tails(log_dir)}'
         if not started:
             # Start-up: imports and discovery, four processes on two cores. A stream that never appears
-            # in 30 s would need the host to hold its publisher for most of that time.
-            failures.append(Failure('not every stream appeared within 30 s: ' + ', '.join(
-                f'{t} {len(s)}' for t, s in monitor.stamps.items()), start_ns, time.time_ns(), 15.0))
+            # in 30 s needs the host to hold its publisher off for much of that time.
+            failures.append(sustained('not every stream appeared within 30 s: ' + ', '.join(
+                f'{t} {len(s)}' for t, s in monitor.stamps.items()), start_ns, time.time_ns()))
             return None, failures, [_log_tails(log_dir)], watch
         gate_ns = time.time_ns()
         if not monitor.spin_until(lambda: monitor.first_integrated is not None, 30.0):
-            # The start gate needs realtime_start_answers prompt answers in a row: a stall of the loop
-            # of any length restarts the count, so 30 s without an opening needs the loop held most of it.
-            failures.append(Failure('the plant never started integrating within 30 s: its start gate held it (the '
-                                    'controller did not answer its states promptly)', gate_ns, time.time_ns(), 15.0))
+            # The start gate needs realtime_start_answers prompt answers in a row (0.1 s): 30 s without an
+            # opening needs the host to hold the loop off throughout (host_starvation.sustained).
+            failures.append(sustained('the plant never started integrating within 30 s: its start gate held it '
+                                      '(the controller did not answer its states promptly)', gate_ns, time.time_ns()))
             return None, failures, [_log_tails(log_dir)], watch
         first_true = monitor.first_integrated
         monitor.spin_until(lambda: time.time_ns() - first_true >= TRACKING_AFTER_S * NS, 30.0)
