@@ -1,6 +1,13 @@
 """The offline closed loop (MODEL.md section 7): the figures the default configuration must show, the
 comparisons (D = I, PID, 1 kHz), generality over seeds, determinism, the wiring of one tick, and the
-heli_offline command line. Each 100 s scenario is simulated once (module-scoped fixtures)."""
+heli_offline command line. Each 100 s scenario is simulated once (module-scoped fixtures).
+
+The rows of the figures table are pinned on the compiled core (heli_bringup.fast_simulation), the engine
+`./heli offline` runs and the table names; the pure-Python loop (`--engine python`) flies the paper's
+scenario at 500 Hz and 1 kHz here, and gives the compiled core's trajectory to 1e-9 rad
+(test_compiled_core_equals_the_python_loop_on_the_paper_scenario; other configurations:
+test_fast_simulation.py), so the Python loop is held to the same pinned figures through that equality
+at a fifth of the time the Python loop would take for every row."""
 
 import json
 
@@ -12,6 +19,7 @@ from heli_sim.noise import SensorNoise
 from heli_sim.plant import Plant
 
 from heli_bringup import offline, reference_figures
+from heli_bringup.fast_simulation import run_fast
 from heli_bringup.metrics import compute_metrics
 from heli_bringup.scenario import load_scenario
 from heli_bringup.simulation import run_offline
@@ -21,20 +29,23 @@ BOUNDS_500HZ = {'roll': 0.005, 'pitch': 0.015, 'yaw': 0.06}
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
 
-def _run(overrides=None):
+def _run(overrides=None, engine='numba'):
+    """(scenario, trajectory, metrics) of the paper's scenario with `overrides`, on the compiled core
+    (`engine` 'numba', as `./heli offline`) or the pure-Python loop ('python')."""
     scenario = load_scenario('paper', overrides)
-    traj = run_offline(scenario)
+    traj = run_fast(scenario) if engine == 'numba' else run_offline(scenario)
     return scenario, traj, compute_metrics(traj, scenario.metrics_window)
 
 
 _row_runs = {}
 
 
-def _row_run(name):
-    """(scenario, trajectory, metrics) of the row `name` of config/reference_figures.yaml, run once."""
-    if name not in _row_runs:
-        _row_runs[name] = _run(reference_figures.row(name)['overrides'])
-    return _row_runs[name]
+def _row_run(name, engine='numba'):
+    """(scenario, trajectory, metrics) of the row `name` of config/reference_figures.yaml on `engine`, run
+    once."""
+    if (name, engine) not in _row_runs:
+        _row_runs[name, engine] = _run(reference_figures.row(name)['overrides'], engine)
+    return _row_runs[name, engine]
 
 
 TRAJECTORY_FIELDS = ('t', 'eta', 'eta_dot', 'eta_r', 'delta', 'eta_measured', 'eta_dot_measured')
@@ -51,12 +62,14 @@ def assert_same_run(fast, reference, atol=1e-9):
 
 @pytest.fixture(scope='module')
 def paper_500():
-    return _row_run('rise_500hz')
+    """The paper's scenario at 500 Hz on the pure-Python loop."""
+    return _row_run('rise_500hz', 'python')
 
 
 @pytest.fixture(scope='module')
 def paper_1k():
-    return _row_run('rise_1khz')
+    """The same at 1 kHz control, pure Python."""
+    return _row_run('rise_1khz', 'python')
 
 
 @pytest.fixture(scope='module')
@@ -68,9 +81,9 @@ def pid():
 
 @pytest.mark.parametrize('name', [r['name'] for r in reference_figures.load_figures()])
 def test_offline_run_gives_the_pinned_figures(name):
-    """Each configuration of the figures table (docs/figures.md) gives the figures of
-    config/reference_figures.yaml: RMS and max |e1| per axis, peak |delta| per servo, relative 1e-6;
-    the divergence time to 1e-9 s."""
+    """Each configuration of the figures table (docs/figures.md), run as `./heli offline` runs it (the
+    compiled core), gives the figures of config/reference_figures.yaml: RMS and max |e1| per axis, peak
+    |delta| per servo, relative 1e-6; the divergence time to 1e-9 s."""
     row = reference_figures.row(name)
     _, _, metrics = _row_run(name)
     problems = reference_figures.differences(reference_figures.figures_of(metrics), row['metrics'])
@@ -154,7 +167,7 @@ def test_compiled_core_equals_the_python_loop_on_the_paper_scenario(fixture, req
     """The paper scenario at 500 Hz and 1 kHz control, 100 s: not sensitive to rounding (a 2^-50 relative
     change of the noise leaves the trajectory within 1e-15 rad; test_fast_simulation.py), so the two
     implementations must agree to 1e-9 rad; the metrics are those of the Python run."""
-    from heli_bringup.fast_simulation import run_fast, run_metrics
+    from heli_bringup.fast_simulation import run_metrics
     scenario, traj, metrics = request.getfixturevalue(fixture)
     fast = run_fast(scenario)
     assert fast.meta['engine'] == 'numba' and traj.meta['engine'] == 'python'
@@ -167,12 +180,21 @@ def test_compiled_core_equals_the_python_loop_on_the_paper_scenario(fixture, req
     assert fast_metrics['samples'] == metrics['samples'] and fast_metrics['diverged'] is False
 
 
+DETERMINISM_S = 10.0
+
+
 def test_offline_run_is_deterministic(paper_500):
+    """A second Python run of the same scenario repeats the first bit for bit. Over its first DETERMINISM_S:
+    a run of that duration makes the same draws in the same order as the first 10 s of the 100 s one (every
+    draw is per tick), and the compiled core, which the pinned figures hold over the whole 100 s, equals
+    the Python loop to 1e-9 rad there."""
     _, first, _ = paper_500
-    _, second, _ = _run()
+    _, second, _ = _run({'duration': DETERMINISM_S}, 'python')
+    n = len(second.t)
+    assert n == int(DETERMINISM_S * 500)
     for name in ('t', 'eta', 'eta_dot', 'eta_r', 'delta', 'eta_measured', 'eta_dot_measured'):
-        np.testing.assert_array_equal(getattr(second, name), getattr(first, name), err_msg=name)
-    assert second.divergence_time == first.divergence_time
+        np.testing.assert_array_equal(getattr(second, name), getattr(first, name)[:n], err_msg=name)
+    assert second.divergence_time is None and first.divergence_time is None
 
 
 def test_one_tick_wiring(paper_500):
