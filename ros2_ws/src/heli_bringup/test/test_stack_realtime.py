@@ -121,6 +121,7 @@ class Monitor:
         self.stamps = {topic: [] for topic in STREAMS}
         self.true_eta = []              # (stamp ns, eta)
         self.first_integrated = None    # stamp ns of the first true state with tick >= 1
+        self.crash = None               # stamp ns of the true state with status CRASHED
         self.reference = []             # (stamp ns, eta_r)
         self.modes = []                 # (stamp ns, mode) of servo_command
         self.reports = []               # (stamp ns, node name, {key: value})
@@ -143,10 +144,13 @@ class Monitor:
             stamps.append(ns)
             if angles is not None:
                 angles.append((ns, struct.unpack_from('<3d', data, _header_end(data))))
-                # eta x3, eta_dot x3, tick (uint64)
-                if topic == TRUE_STATE and self.first_integrated is None and \
-                        struct.unpack_from('<Q', data, _header_end(data) + 48)[0] >= 1:
-                    self.first_integrated = ns
+                # eta x3, eta_dot x3, tick (uint64), status (uint8)
+                if topic == TRUE_STATE:
+                    tick, status = struct.unpack_from('<QB', data, _header_end(data) + 48)
+                    if self.first_integrated is None and tick >= 1:
+                        self.first_integrated = ns
+                    if status == AttitudeState.STATUS_CRASHED and self.crash is None:
+                        self.crash = ns
             elif modes is not None:
                 # delta x3, measurement_stamp (int32, uint32), measurement_tick (uint64), mode (uint8)
                 modes.append((ns, struct.unpack_from('<3diIQB', data, _header_end(data))[6]))
@@ -226,14 +230,14 @@ def fly(params, domain_id, log_dir):
     parameter_file = write_parameter_file(params, log_dir)
     env = dict(os.environ)
     assert env['ROS_DOMAIN_ID'] == str(domain_id)
-    monitor = Monitor(domain_id)
-    group = launch(parameter_file, env=env, log_dir=log_dir)
-    monitor.sampler = watch = StarvationWatch(lambda: {name: proc.pid for name, proc, _ in group.children},
-                                              thread=False)
     period_s = 1.0 / params['plant_simulator']['state_rate']
     timeout_s = input_timeout_s(params)
     failures, problems = [], []
+    monitor = Monitor(domain_id)
+    group = launch(parameter_file, env=env, log_dir=log_dir)
     try:
+        monitor.sampler = watch = StarvationWatch(lambda: {name: proc.pid for name, proc, _ in group.children},
+                                                  thread=False)
         start_ns = time.time_ns()
         started = monitor.spin_until(lambda: all(monitor.stamps.values()) or group.poll_failed(), timeout=30.0)
         assert not group.poll_failed(), f'a node exited: {group.poll_failed()}\n{_log_tails(log_dir)}'
@@ -270,6 +274,20 @@ def fly(params, domain_id, log_dir):
         monitor.close()
         watch.stop()
 
+    if monitor.crash is not None:
+        # A crash: the rates, failsafes and tracking after it follow from it. A stall of the loop long
+        # enough to explain it (the plant's loop delay up to its crash) is the host's only when a process
+        # waited that long in the flight before it.
+        what = (f'the plant crashed {(monitor.crash - first_true) / NS:.2f} s after it started integrating (the '
+                f'window began {(window_start - first_true) / NS:.2f} s after)')
+        delay_s = loop_delay_s(monitor.reports, first_true, monitor.crash, period_s)
+        what += f"; the plant's largest loop delay before it {1e3 * delay_s:.0f} ms"
+        if delay_s >= TRACKING_STALL_S:
+            failures.append(Failure(what, first_true, monitor.crash, delay_s))
+        else:
+            problems.append(what + f': a stall shorter than {1e3 * TRACKING_STALL_S:.0f} ms does not explain it')
+        problems.append(_log_tails(log_dir))
+        return None, failures, problems, watch
     stalls = [f'{node} {key} +{counters_after[node][key] - counters_before[node][key]}'
               for node in STALL_COUNTERS for key in counters_before[node]
               if counters_after[node][key] > counters_before[node][key]]
