@@ -498,20 +498,23 @@ def make_stack(ros_domain_id, tmp_path):
 
 # ----- checks ------------------------------------------------------------------------------------------
 
-def plant_loop_delay_s(probe, start_ns, end_ns):
+def plant_loop_delay_s(probe, start_ns, end_ns, clean=False):
     """The largest loop delay, s, the plant reported for [start, end): its 1 Hz 'loop delay max (state
-    periods)' (heli_sim.closed_loop.LoopDelay) in each report stamped from start to a report past end."""
+    periods)' (heli_sim.closed_loop.LoopDelay, the largest since its previous report) in each report
+    stamped from start to a report past end; `clean`: from the first report that covers nothing before
+    start (a second later), leaving out the hold of a dead controller the test caused."""
     key = 'loop delay max (state periods)'
+    first = start_ns + int(1.1 * NS) if clean else start_ns
     delays = [int(r.values[key]) for r in probe.diagnostics('plant_simulator')
-              if start_ns <= r.stamp < end_ns + int(1.1 * NS) and str(r.values.get(key, '')).isdigit()]
+              if first <= r.stamp < end_ns + int(1.1 * NS) and str(r.values.get(key, '')).isdigit()]
     return max(delays, default=0) * TICK_S
 
 
-def tracking_failure(probe, what, start_ns, end_ns):
+def tracking_failure(probe, what, start_ns, end_ns, clean=False):
     """Tracking beyond a bound, or a crash, over [start, end): a StallFailure of the loop delay the plant
-    reported there when that is long enough to explain it (host_starvation.loop_stall), else a plain
-    AssertionError (no stall explains it: a defect)."""
-    delay = plant_loop_delay_s(probe, start_ns, end_ns)
+    reported there (plant_loop_delay_s) when that is long enough to explain it (host_starvation.loop_stall),
+    else a plain AssertionError (no stall explains it: a defect)."""
+    delay = plant_loop_delay_s(probe, start_ns, end_ns, clean)
     text = f"{what} (the plant's largest loop delay over it: {1e3 * delay:.0f} ms)"
     if loop_stall(what, start_ns, end_ns, delay) is None:
         return AssertionError(f'{text}: shorter than a stall that explains it')
@@ -781,7 +784,7 @@ def _noise_node_killed(make_stack):
     if not np.all(after <= RECOVERY_BOUND_DEG):
         raise tracking_failure(probe, f'tracking not back {RECOVERY_WITHIN_S:g} s after recovery: max |e1| '
                                f'{_fmt(after)} deg > {RECOVERY_BOUND_DEG}', t_rec,
-                               t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS))
+                               t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS), clean=True)
     assert not probe.crashed()
     finish_and_check_bag(stack, segments=2)
 
@@ -919,14 +922,21 @@ def _controller_deactivated_killed_restarted(make_stack):
     t0 = resumed.t0
     assert probe.spin_past(t0 + int((RESUME_WITHIN_S + 1.0) * NS), RESUME_WITHIN_S + 10.0)
     if probe.crashed():
-        raise tracking_failure(probe, 'crash after the restarted controller resumed', t0, probe.crash.stamp)
+        restart_s = (resumed.stamp - t_restart) / NS
+        what = (f'crash {(probe.crash.stamp - t0) / NS:.2f} s after the restarted controller resumed, '
+                f'{restart_s:.2f} s after its restart')
+        if restart_s > RESTART_MAX_S:
+            # The trim held the helicopter for the restart's time: one later than RESTART_MAX_S left it
+            # drifting, and the host held the restarted process off for that much more.
+            raise StallFailure(what, t_restart, resumed.stamp, restart_s - RESTART_MAX_S)
+        raise tracking_failure(probe, what, t0, probe.crash.stamp, clean=True)
     after = max_abs_eta_deg(probe.true_states, t0 + int(RESUME_WITHIN_S * NS), t0 + int((RESUME_WITHIN_S + 1.0) * NS))
     print(f'controller deactivated, killed, restarted: first step {(resumed.recv - t_restart) / NS:.2f} s after the '
           f'restart; |eta| max before {_fmt(pre)} deg, {RESUME_WITHIN_S:g}-{RESUME_WITHIN_S + 1:g} s after the '
           f'resume {_fmt(after)} deg')
     if not np.all(after <= RESUME_BOUND_DEG):
         raise tracking_failure(probe, f'tracking not back after the controller restart: {_fmt(after)} deg', t0,
-                               t0 + int((RESUME_WITHIN_S + 1.0) * NS))
+                               t0 + int((RESUME_WITHIN_S + 1.0) * NS), clean=True)
     finish_and_check_bag(stack, segments=2)
 
 
@@ -952,7 +962,9 @@ LOSS_WINDOW_S = 4.0
 LOSS_MAX_FACTOR = 3.0
 
 
-def _loss_run(make_stack, drop_fraction, label):
+def _loss_run(make_stack, drop_fraction, label, then=None):
+    """One flight of the paper's scenario with `drop_fraction`: its figures over the loss window; `then(stack)`
+    flies on after the window (the flood), before the bag is checked."""
     scenario = load_scenario('paper', {'control_rate': CONTROL_RATE, 'noise.drop_fraction': drop_fraction,
                                        'noise.drop_seed': 3})
     stack = make_stack(realtime_parameters(scenario), label)
@@ -964,11 +976,13 @@ def _loss_run(make_stack, drop_fraction, label):
     assert probe.spin_until(lambda: probe.rise_states[-1].stamp >= end or probe.crashed(),
                             LOSS_WARM_UP_S + LOSS_WINDOW_S + 10.0)
     rise = [s for s in probe.rise_states if start <= s.stamp < end]
+    if probe.crashed():
+        first = next(s.stamp for s in probe.true_states if s.tick >= 1)
+        raise tracking_failure(probe, f'{label}: the plant crashed {(probe.crash.stamp - first) / NS:.2f} s after it '
+                               f'started integrating', first, probe.crash.stamp)
     # The controller steps on the measurements that arrive (70 % of them with the loss): the plant's
     # stream says whether the machine kept up.
     assert_not_starved(probe.true_states, start, end, 'true_state')
-    if probe.crashed():
-        raise tracking_failure(probe, f'{label}: the plant crashed', probe.rise_states[0].stamp, probe.crash.stamp)
     timeout_s = input_timeout_s(stack.params)
     if probe.neutral_count != neutral_at_start:
         # With 30 % loss the longest gap in the measured stream is a few ticks against the 0.25 s timeout.
@@ -980,6 +994,8 @@ def _loss_run(make_stack, drop_fraction, label):
     n_meas = sum(1 for s in probe.measured if start <= s.stamp < end)
     noise = probe.diagnostics('sensor_noise')[-1].values
     delay_s = plant_loop_delay_s(probe, start, end)
+    if then is not None:
+        then(stack)
     finish_and_check_bag(stack, segments=1)
     return {'rms': rms, 'forwarded': n_meas / max(n_true, 1), 'rise_rate': len(rise) / LOSS_WINDOW_S,
             'true_rate': n_true / LOSS_WINDOW_S, 'window': (start, end), 'loop_delay_s': delay_s,
@@ -987,15 +1003,19 @@ def _loss_run(make_stack, drop_fraction, label):
             'forwarded_total': int(noise['forwarded (total)'])}
 
 
-def test_measurement_loss_degrades_tracking_boundedly(make_stack):
+def test_measurement_loss_degrades_tracking_boundedly_and_a_flood_is_refused(make_stack):
     """drop_fraction 0.3 on the measured state (the noise node's fault option), the paper's scenario in
     real time: no crash, no failsafe, and RMS |e1| (from the true state) after the start-up transient at
-    most LOSS_MAX_FACTOR times that of the same run without loss."""
+    most LOSS_MAX_FACTOR times that of the same run without loss.
+
+    The flight without loss then takes the flood (`_flood`: the same scenario, after its loss window, so
+    the figure the loss is measured against is the calm loop's): one flight fewer than a flight each,
+    about 15-25 s of the suite (start-up, warm-up, bag check)."""
     make_stack.attempts(lambda: _measurement_loss(make_stack))
 
 
 def _measurement_loss(make_stack):
-    base = _loss_run(make_stack, 0.0, 'no_loss')
+    base = _loss_run(make_stack, 0.0, 'no_loss', then=_flood)
     lossy = _loss_run(make_stack, LOSS_FRACTION, 'loss')
     factor = lossy['rms'] / base['rms']
     frac = lossy['dropped'] / (lossy['dropped'] + lossy['forwarded_total'])
@@ -1075,23 +1095,17 @@ class Flooder:
             self.sent_old += 1
 
 
-def test_flood_of_bad_messages_is_refused_and_the_loop_holds(make_stack):
-    """The paper's scenario in real time; a foreign publisher sends, for FLOOD_S, FLOOD_RATE a second of
-    NaN measurements and as many references stamped 10 s back (1 kHz of bad input in all). The controller
-    refuses and counts them (its /diagnostics counters rise by what was sent, FLOOD_COUNTED at least),
-    never commands from them, never fails safe, and keeps its rate and its tracking."""
-    make_stack.attempts(lambda: _flood(make_stack))
-
-
-def _flood(make_stack):
-    stack = make_stack(realtime_parameters(load_scenario('paper', {'control_rate': CONTROL_RATE})))
+def _flood(stack):
+    """The paper's scenario in real time, the loop running for some seconds; a foreign publisher sends, for
+    FLOOD_S, FLOOD_RATE a second of NaN measurements and as many references stamped 10 s back (1 kHz of
+    bad input in all). The controller refuses and counts them (its /diagnostics counters rise by what was
+    sent, FLOOD_COUNTED at least), never commands from them, never fails safe, and keeps its rate and its
+    tracking."""
     probe = stack.probe
     flooder = Flooder(probe)
-    stack.wait_running()
     # Controller, probe and recorder on measured_state; controller and recorder on reference.
     assert probe.spin_until(lambda: flooder.meas_pub.get_subscription_count() >= 3
                             and flooder.ref_pub.get_subscription_count() >= 2, 10.0, check_every=0.1)
-    probe.spin_for(WARM_UP_S)
     # Counters before: the controller's newest report; the flood starts right after it.
     t_calm = now_ns()
     n = len(probe.diagnostics('rise_controller'))
@@ -1129,7 +1143,8 @@ def _flood(make_stack):
           f'before); max |e1| (true state) {"-" if e1 is None else _fmt(e1)} deg; host CPU steal {steal:.1f} %')
     assert_not_starved(probe.commands, t_calm - 2 * NS, t_calm)
     if crashed:
-        raise tracking_failure(probe, 'the plant crashed during the flood', t_start, probe.crash.stamp)
+        raise tracking_failure(probe, 'the plant crashed during the flood', min(t_start, probe.crash.stamp),
+                               probe.crash.stamp)
     assert all(all(math.isfinite(v) for v in c.delta) for c in commands)
     neutral = [c.stamp for c in commands if c.mode != ServoCommand.MODE_ACTIVE]
     if neutral:
@@ -1156,4 +1171,3 @@ def _flood(make_stack):
         raise tracking_failure(probe, f'max |e1| {_fmt(e1)} deg during the flood', t_start, t_end)
     probe.executor.remove_node(flooder.node)
     flooder.node.destroy_node()
-    finish_and_check_bag(stack, segments=1)

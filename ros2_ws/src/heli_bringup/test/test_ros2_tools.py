@@ -40,7 +40,7 @@ from rclpy.serialization import deserialize_message
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
-from heli_bringup.host_starvation import Failure, StarvationWatch, sustained
+from heli_bringup.host_starvation import Failure, StarvationWatch, loop_stall, sustained
 
 # Measured in this file's runs on the 2-core machine shared with other jobs (load average 12-19): a stack
 # up 10-40 s after its start, one ros2 CLI call 4-20 s, lockstep at 0.08-0.45x real time, a stop 3-7 s.
@@ -344,9 +344,6 @@ def _node_pids(launch):
     return pids
 
 
-# A crash of the paper's sine needs the loop held longer than the controller's 0.25 s input_timeout
-# (offline, a 0.2 s hold leaves 1.2 / 0.4 / 1.8 deg: heli_bringup.host_starvation).
-CRASH_STALL_S = 0.25
 CHAIN = {'true_state': ('plant_simulator',), 'measured_state': ('plant_simulator', 'sensor_noise'),
          'reference': ('reference_generator',), 'servo_command': ('plant_simulator', 'sensor_noise', 'rise_controller'),
          'rise_state': ('plant_simulator', 'sensor_noise', 'rise_controller')}
@@ -382,9 +379,18 @@ def _fly_realtime_launch(probe, processes, name, rates):
             gap_s = (rates[t] - r) * span_s / rates[t] if r < rates[t] else None
             failures.append(Failure(what, window_start, window_end, gap_s, CHAIN[t]))
     log = processes.log(name)
-    crash = re.search(r'crash at t = [^\n]*', log)
+    crash = re.search(r'\[(\d+\.\d+)\] \[plant_simulator\]: (crash at t = [^\n]*)', log)
+    started = re.search(r'\[(\d+\.\d+)\] \[plant_simulator\]: realtime: integration starts', log)
     if crash:
-        failures.append(Failure(crash.group(0), launched, time.time_ns(), CRASH_STALL_S))
+        # The loop's longest stall from the start of integration to the crash: the largest gap between
+        # the controller's answers (it answers each measurement, skipping to the newest after a stall).
+        start_ns = int(float(started.group(1)) * 1e9) if started else launched
+        crash_ns = int(float(crash.group(1)) * 1e9)
+        answers = sorted(ns for ns in list(probe.stamps['servo_command']) if start_ns <= ns <= crash_ns)
+        stall_s = max((b - a for a, b in zip(answers, answers[1:])), default=0) / 1e9
+        what = (f'{crash.group(2)}, {(crash_ns - start_ns) / 1e9:.2f} s after integration started; the longest '
+                f'pause of servo_command before it {1e3 * stall_s:.0f} ms')
+        failures.append(loop_stall(what, start_ns, crash_ns, stall_s) or Failure(what, start_ns, crash_ns, None))
     elif 'realtime: integration starts' not in log:
         # The gate opens on realtime_start_answers prompt answers in a row (0.1 s): shut all flight long
         # needs the host to hold the loop off throughout (host_starvation.sustained).

@@ -1,7 +1,7 @@
 """The stack in real time, as four separate processes (heli_bringup.launcher, as `./heli launch` starts it).
 
-The paper's scenario in realtime mode, observed for WINDOW_S after a warm-up by a monitor node in a
-context of its own on the test's DDS domain:
+The paper's scenario in realtime mode, observed for WINDOW_S from TRACKING_AFTER_S after the first
+integrated tick by a monitor node in a context of its own on the test's DDS domain:
 - every stream is published at its declared rate within RATE_TOLERANCE (true and measured state,
   reference, servo command and controller state: 500 Hz each), counted from the publishers' own stamps;
 - no failsafe: every servo command stamped in the window is MODE_ACTIVE;
@@ -57,10 +57,10 @@ from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
 NS = timeutil.NS_PER_S
-WARM_UP_S = 2.0
 WINDOW_S = 10.0
 # From the first integrated true state (tick 1: until the controller answers promptly the plant holds and
-# publishes its initial state, tick 0): the start-up transient (yaw) is over by then.
+# publishes its initial state, tick 0): the start-up transient (yaw) is over by then, and every node has
+# reported on /diagnostics (1 Hz), so the window starts there.
 TRACKING_AFTER_S = 5.0
 RATE_TOLERANCE = 0.01
 # max |e1| from the true state after 5 s (roll / pitch / yaw, deg): see the module docstring.
@@ -256,7 +256,6 @@ def fly(params, domain_id, log_dir):
             return None, failures, [_log_tails(log_dir)], watch
         first_true = monitor.first_integrated
         monitor.spin_until(lambda: time.time_ns() - first_true >= TRACKING_AFTER_S * NS, 30.0)
-        monitor.spin_for(WARM_UP_S)
         # Every node has reported once: the stall counters before the window.
         assert monitor.spin_until(lambda: all(monitor.counters(n) is not None for n in STALL_COUNTERS), 3.0), \
             'no /diagnostics from ' + ', '.join(n for n in STALL_COUNTERS if monitor.counters(n) is None)
