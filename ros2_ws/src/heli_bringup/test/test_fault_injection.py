@@ -534,6 +534,14 @@ def failsafe_failure(what, neutral_stamp_ns, timeout_s):
     return StallFailure(what, neutral_stamp_ns - int((timeout_s + TICK_S) * NS), neutral_stamp_ns, timeout_s)
 
 
+def restart_late(what, restart_ns, end_ns, process):
+    """A restart that took from `restart_ns` to `end_ns`, later than RESTART_MAX_S: explained when the
+    restarted `process` waited for a CPU that much over the whole restart (host_starvation.Failure
+    span_s: its start-up is spread over it, not one stall)."""
+    took_s = (end_ns - restart_ns) / NS
+    return Failure(what, restart_ns, end_ns, took_s - RESTART_MAX_S, (process,), span_s=took_s)
+
+
 def failsafe_start_before(probe, t_ns):
     """Stamp of the first command of the run of neutral commands that ends before `t_ns` (`t_ns` if none)."""
     before = [c for c in probe.commands if c.stamp < t_ns]
@@ -744,7 +752,7 @@ def _noise_node_killed(make_stack):
         # The hover trim holds the helicopter until a restart as slow as RESTART_MAX_S: a later crash is a
         # restart the host held off that long.
         assert late_s > 0, what
-        raise StallFailure(what, t_restart, probe.crash.stamp, late_s)
+        raise StallFailure(what, failure=restart_late(what, t_restart, probe.crash.stamp, 'sensor_noise_restarted'))
     recovery = probe.rise_states[n_rise]
     t_rec = recovery.stamp
     assert probe.spin_past(t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS), RECOVERY_WITHIN_S + 10.0)
@@ -913,7 +921,7 @@ def _controller_deactivated_killed_restarted(make_stack):
                 f'controller was restarted, before it was back')
         late_s = (probe.crash.stamp - t_restart) / NS - RESTART_MAX_S
         assert late_s > 0, what          # the trim holds it longer than a restart takes (module docstring)
-        raise StallFailure(what, t_restart, probe.crash.stamp, late_s)
+        raise StallFailure(what, failure=restart_late(what, t_restart, probe.crash.stamp, 'rise_controller_restarted'))
     resumed = probe.rise_states[n_rise]
     assert all(c.stamp >= t_restart for c in probe.commands[n_commands:]), 'a command while the controller was dead'
     # Resumed from a t0 of its own (the probe may be matched to the new process some ticks after its first).
@@ -927,8 +935,9 @@ def _controller_deactivated_killed_restarted(make_stack):
                 f'{restart_s:.2f} s after its restart')
         if restart_s > RESTART_MAX_S:
             # The trim held the helicopter for the restart's time: one later than RESTART_MAX_S left it
-            # drifting, and the host held the restarted process off for that much more.
-            raise StallFailure(what, t_restart, resumed.stamp, restart_s - RESTART_MAX_S)
+            # drifting. The host made the restart late when the restarted process waited for a CPU that
+            # long over it (its imports and discovery are spread over the whole restart).
+            raise StallFailure(what, failure=restart_late(what, t_restart, resumed.stamp, 'rise_controller_restarted'))
         raise tracking_failure(probe, what, t0, probe.crash.stamp, clean=True)
     after = max_abs_eta_deg(probe.true_states, t0 + int(RESUME_WITHIN_S * NS), t0 + int((RESUME_WITHIN_S + 1.0) * NS))
     print(f'controller deactivated, killed, restarted: first step {(resumed.recv - t_restart) / NS:.2f} s after the '
