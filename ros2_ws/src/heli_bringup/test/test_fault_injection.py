@@ -510,12 +510,12 @@ def plant_loop_delay_s(probe, start_ns, end_ns, clean=False):
     return max(delays, default=0) * TICK_S
 
 
-def tracking_failure(probe, what, start_ns, end_ns, clean=False):
+def tracking_failure(probe, what, start_ns, end_ns, clean=False, tails=''):
     """Tracking beyond a bound, or a crash, over [start, end): a StallFailure of the loop delay the plant
     reported there (plant_loop_delay_s) when that is long enough to explain it (host_starvation.loop_stall),
-    else a plain AssertionError (no stall explains it: a defect)."""
+    else a plain AssertionError (no stall explains it: a defect). `tails`: the logs, printed after."""
     delay = plant_loop_delay_s(probe, start_ns, end_ns, clean)
-    text = f"{what} (the plant's largest loop delay over it: {1e3 * delay:.0f} ms)"
+    text = f"{what} (the plant's largest loop delay over it: {1e3 * delay:.0f} ms){tails and chr(10) + tails}"
     if loop_stall(what, start_ns, end_ns, delay) is None:
         return AssertionError(f'{text}: shorter than a stall that explains it')
     return StallFailure(text, start_ns, end_ns, delay)
@@ -703,10 +703,12 @@ def warm_up(stack):
     neutral_at_start = probe.neutral_count     # the controller's start-up failsafe, before its inputs came
     running = probe.true_states[-1].stamp
     probe.spin_for(WARM_UP_S)
+    if probe.crashed():
+        first = next(s.stamp for s in probe.true_states if s.tick >= 1)
+        raise tracking_failure(probe, f'crash before the fault, {(probe.crash.stamp - first) / NS:.2f} s after the '
+                               f'plant started integrating', first, probe.crash.stamp, tails=stack.log_tails())
     end = probe.true_states[-1].stamp
     pre = max_abs_eta_deg(probe.true_states, end - NS, end)
-    if probe.crashed():
-        raise tracking_failure(probe, f'crash before the fault\n{stack.log_tails()}', running, probe.crash.stamp)
     assert_not_starved(probe.commands, end - 2 * NS, end)
     if probe.neutral_count != neutral_at_start:
         # The start-up failsafe ends before the loop runs; a neutral command after that is a new failsafe.
@@ -756,6 +758,9 @@ def _noise_node_killed(make_stack):
     recovery = probe.rise_states[n_rise]
     t_rec = recovery.stamp
     assert probe.spin_past(t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS), RECOVERY_WITHIN_S + 10.0)
+    if probe.crashed():
+        raise tracking_failure(probe, f'crash {(probe.crash.stamp - t_rec) / NS:.2f} s after the recovery', t_rec,
+                               probe.crash.stamp, clean=True, tails=stack.log_tails())
     after = max_abs_eta_deg(probe.true_states, t_rec + int(RECOVERY_WITHIN_S * NS),
                             t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS))
     settle = settle_time(probe.true_states, t_rec, np.array(RECOVERY_BOUND_DEG))
