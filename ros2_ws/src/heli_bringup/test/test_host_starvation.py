@@ -172,3 +172,10 @@ def test_a_start_up_that_never_happened_needs_waiting_through_its_window():
     # One long stall of 3 s, the rest quiet: a gate that needs 0.1 s of prompt answers had time to open.
     verdict = explain(gate, quiet_with_stall(2_000, 3_000))
     assert not verdict.explained and 'rise_controller 3' in verdict.seen and 'needs 5000 ms' in verdict.seen
+
+
+def test_a_tracking_failure_needs_a_loop_stall_of_the_shortest_explaining_length():
+    from heli_bringup.host_starvation import SHORTEST_EXPLAINING_STALL_S, loop_stall
+    assert loop_stall('yaw 1.2 deg', 0, MS, 0.044) is None            # the longest loop delay of normal flights
+    failure = loop_stall('yaw 1.2 deg', 0, MS, SHORTEST_EXPLAINING_STALL_S)
+    assert failure == Failure('yaw 1.2 deg', 0, MS, 0.05)
