@@ -55,6 +55,11 @@ SUSTAINED_SHARE = 0.5
 # enough to cross the tightest bound; a shorter one adds a few hundredths. Normal flights (above) reported
 # loop delays up to 22 periods of 500 Hz (44 ms) and 14 of 250 Hz (56 ms).
 SHORTEST_EXPLAINING_STALL_S = 0.05
+# The shortest stall of the loop that explains a crash (80 deg). Offline, the same scenario with the command
+# held once: held 0.2 / 0.3 / 0.4 / 0.5 s from t = 0.5 s, max |e1| yaw 5.6 / 5.6 / 10.6 / 27 deg, no crash;
+# 0.7 s: crash; from t = 10 s, held 0.5 s 17 deg, 0.7 s 25 deg, no crash; 1.0 s: crash. A crash after a
+# shorter stall than this is not the host's.
+SHORTEST_CRASH_STALL_S = 0.5
 
 Sample = collections.namedtuple('Sample', 'name start_ns end_ns wait_ns')      # one process, one interval
 StealSample = collections.namedtuple('StealSample', 'start_ns end_ns steal_ns')  # ns stolen of each CPU

@@ -83,7 +83,16 @@ from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERV
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 from heli_bringup import bag_io
-from heli_bringup.host_starvation import Failure, StarvationWatch, cpu_steal, judge, loop_stall, sustained
+from heli_bringup.host_starvation import (
+    SHORTEST_CRASH_STALL_S,
+    SHORTEST_EXPLAINING_STALL_S,
+    Failure,
+    StarvationWatch,
+    cpu_steal,
+    judge,
+    loop_stall,
+    sustained,
+)
 from heli_bringup.launcher import EXECUTABLES, executable_path, launch, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
@@ -510,13 +519,15 @@ def plant_loop_delay_s(probe, start_ns, end_ns, clean=False):
     return max(delays, default=0) * TICK_S
 
 
-def tracking_failure(probe, what, start_ns, end_ns, clean=False, tails=''):
-    """Tracking beyond a bound, or a crash, over [start, end): a StallFailure of the loop delay the plant
-    reported there (plant_loop_delay_s) when that is long enough to explain it (host_starvation.loop_stall),
-    else a plain AssertionError (no stall explains it: a defect). `tails`: the logs, printed after."""
+def tracking_failure(probe, what, start_ns, end_ns, clean=False, tails='', crash=False):
+    """Tracking beyond a bound, or a crash (`crash`), over [start, end): a StallFailure of the loop delay the
+    plant reported there (plant_loop_delay_s) when that is long enough to explain it (host_starvation:
+    SHORTEST_EXPLAINING_STALL_S, SHORTEST_CRASH_STALL_S), else a plain AssertionError (no stall explains it:
+    a defect). `tails`: the logs, printed after."""
     delay = plant_loop_delay_s(probe, start_ns, end_ns, clean)
     text = f"{what} (the plant's largest loop delay over it: {1e3 * delay:.0f} ms){tails and chr(10) + tails}"
-    if loop_stall(what, start_ns, end_ns, delay) is None:
+    shortest = SHORTEST_CRASH_STALL_S if crash else SHORTEST_EXPLAINING_STALL_S
+    if loop_stall(what, start_ns, end_ns, delay, shortest) is None:
         return AssertionError(f'{text}: shorter than a stall that explains it')
     return StallFailure(text, start_ns, end_ns, delay)
 
@@ -706,7 +717,8 @@ def warm_up(stack):
     if probe.crashed():
         first = next(s.stamp for s in probe.true_states if s.tick >= 1)
         raise tracking_failure(probe, f'crash before the fault, {(probe.crash.stamp - first) / NS:.2f} s after the '
-                               f'plant started integrating', first, probe.crash.stamp, tails=stack.log_tails())
+                               f'plant started integrating', first, probe.crash.stamp, tails=stack.log_tails(),
+                               crash=True)
     end = probe.true_states[-1].stamp
     pre = max_abs_eta_deg(probe.true_states, end - NS, end)
     assert_not_starved(probe.commands, end - 2 * NS, end)
@@ -760,7 +772,7 @@ def _noise_node_killed(make_stack):
     assert probe.spin_past(t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS), RECOVERY_WITHIN_S + 10.0)
     if probe.crashed():
         raise tracking_failure(probe, f'crash {(probe.crash.stamp - t_rec) / NS:.2f} s after the recovery', t_rec,
-                               probe.crash.stamp, clean=True, tails=stack.log_tails())
+                               probe.crash.stamp, clean=True, tails=stack.log_tails(), crash=True)
     after = max_abs_eta_deg(probe.true_states, t_rec + int(RECOVERY_WITHIN_S * NS),
                             t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS))
     settle = settle_time(probe.true_states, t_rec, np.array(RECOVERY_BOUND_DEG))
@@ -943,7 +955,7 @@ def _controller_deactivated_killed_restarted(make_stack):
             # drifting. The host made the restart late when the restarted process waited for a CPU that
             # long over it (its imports and discovery are spread over the whole restart).
             raise StallFailure(what, failure=restart_late(what, t_restart, resumed.stamp, 'rise_controller_restarted'))
-        raise tracking_failure(probe, what, t0, probe.crash.stamp, clean=True)
+        raise tracking_failure(probe, what, t0, probe.crash.stamp, clean=True, crash=True)
     after = max_abs_eta_deg(probe.true_states, t0 + int(RESUME_WITHIN_S * NS), t0 + int((RESUME_WITHIN_S + 1.0) * NS))
     print(f'controller deactivated, killed, restarted: first step {(resumed.recv - t_restart) / NS:.2f} s after the '
           f'restart; |eta| max before {_fmt(pre)} deg, {RESUME_WITHIN_S:g}-{RESUME_WITHIN_S + 1:g} s after the '
@@ -993,7 +1005,7 @@ def _loss_run(make_stack, drop_fraction, label, then=None):
     if probe.crashed():
         first = next(s.stamp for s in probe.true_states if s.tick >= 1)
         raise tracking_failure(probe, f'{label}: the plant crashed {(probe.crash.stamp - first) / NS:.2f} s after it '
-                               f'started integrating', first, probe.crash.stamp)
+                               f'started integrating', first, probe.crash.stamp, crash=True)
     # The controller steps on the measurements that arrive (70 % of them with the loss): the plant's
     # stream says whether the machine kept up.
     assert_not_starved(probe.true_states, start, end, 'true_state')
@@ -1158,7 +1170,7 @@ def _flood(stack):
     assert_not_starved(probe.commands, t_calm - 2 * NS, t_calm)
     if crashed:
         raise tracking_failure(probe, 'the plant crashed during the flood', min(t_start, probe.crash.stamp),
-                               probe.crash.stamp)
+                               probe.crash.stamp, crash=True)
     assert all(all(math.isfinite(v) for v in c.delta) for c in commands)
     neutral = [c.stamp for c in commands if c.mode != ServoCommand.MODE_ACTIVE]
     if neutral:

@@ -40,7 +40,7 @@ from rclpy.serialization import deserialize_message
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
-from heli_bringup.host_starvation import Failure, StarvationWatch, loop_stall, sustained
+from heli_bringup.host_starvation import SHORTEST_CRASH_STALL_S, Failure, StarvationWatch, loop_stall, sustained
 
 # Measured in this file's runs on the 2-core machine shared with other jobs (load average 12-19): a stack
 # up 10-40 s after its start, one ros2 CLI call 4-20 s, lockstep at 0.08-0.45x real time, a stop 3-7 s.
@@ -390,7 +390,8 @@ def _fly_realtime_launch(probe, processes, name, rates):
         stall_s = max((b - a for a, b in zip(answers, answers[1:])), default=0) / 1e9
         what = (f'{crash.group(2)}, {(crash_ns - start_ns) / 1e9:.2f} s after integration started; the longest '
                 f'pause of servo_command before it {1e3 * stall_s:.0f} ms')
-        failures.append(loop_stall(what, start_ns, crash_ns, stall_s) or Failure(what, start_ns, crash_ns, None))
+        failures.append(loop_stall(what, start_ns, crash_ns, stall_s, SHORTEST_CRASH_STALL_S)
+                        or Failure(what, start_ns, crash_ns, None))
     elif 'realtime: integration starts' not in log:
         # The gate opens on realtime_start_answers prompt answers in a row (0.1 s): shut all flight long
         # needs the host to hold the loop off throughout (host_starvation.sustained).

@@ -13,14 +13,19 @@ integrated tick by a monitor node in a context of its own on the test's DDS doma
 Starvation and reruns: a 500 Hz Python stack on two shared cores can be starved by the host (other jobs,
 or the VM's host: /proc/stat steal). The test flies a failed attempt again, up to ATTEMPTS in all, only
 when starvation explains every failure of the attempt (heli_bringup.host_starvation.explain): a node
-process waited for a CPU, inside the window of the failure, for at least half the pause that causes it:
+process waited for a CPU, inside the window of the failure, about as long as the pause that causes it
+(EXPLAINS_SHARE of it):
 - a stream below its rate: the time its missing messages span, within the counting window;
 - a failsafe command: the controller's input_timeout, before the first neutral command's stamp;
 - tracking beyond the bound: the largest loop delay the plant reported over the window (its /diagnostics
   'loop delay max (state periods)'), and only if that is at least TRACKING_STALL_S: a shorter pause of
-  the loop cannot move the error that far (offline figures: heli_bringup.host_starvation).
+  the loop cannot move the error that far (offline figures: heli_bringup.host_starvation);
+- a crash: the plant's largest loop delay from its first integrated tick to the crash, at least
+  SHORTEST_CRASH_STALL_S (offline, the flight survives a single hold of the command that long);
+- a start-up that did not happen (streams absent, the start gate shut for 30 s): half the window waited.
 Any other failure (exit codes, a slow stop, a traceback, a failure no starvation explains) fails the test
-at once, with what the run-queue samples showed in its window; so does the last starved attempt's.
+at once, with what the run-queue samples showed in its window. When every attempt was starved so, the
+test is reported as not judged (skipped, with the evidence).
 
 Bounds:
 - rates: every stream 499.6-500.1 Hz of the declared 500 in the runs README reports: RATE_TOLERANCE 1 %
@@ -51,7 +56,13 @@ from heli_common.param_schema import declared_defaults
 from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
-from heli_bringup.host_starvation import SHORTEST_EXPLAINING_STALL_S, Failure, StarvationWatch, sustained
+from heli_bringup.host_starvation import (
+    SHORTEST_CRASH_STALL_S,
+    SHORTEST_EXPLAINING_STALL_S,
+    Failure,
+    StarvationWatch,
+    sustained,
+)
 from heli_bringup.launcher import EXECUTABLES, launch, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
@@ -278,13 +289,14 @@ def fly(params, domain_id, log_dir):
         # enough to explain it (the plant's loop delay up to its crash) is the host's only when a process
         # waited that long in the flight before it.
         what = (f'the plant crashed {(monitor.crash - first_true) / NS:.2f} s after it started integrating (the '
-                f'window began {(window_start - first_true) / NS:.2f} s after)')
+                f'window starts {TRACKING_AFTER_S:g} s after)')
         delay_s = loop_delay_s(monitor.reports, first_true, monitor.crash, period_s)
         what += f"; the plant's largest loop delay before it {1e3 * delay_s:.0f} ms"
-        if delay_s >= TRACKING_STALL_S:
+        if delay_s >= SHORTEST_CRASH_STALL_S:
             failures.append(Failure(what, first_true, monitor.crash, delay_s))
         else:
-            problems.append(what + f': a stall shorter than {1e3 * TRACKING_STALL_S:.0f} ms does not explain it')
+            problems.append(what + f': a stall shorter than {1e3 * SHORTEST_CRASH_STALL_S:.0f} ms does not explain '
+                            'a crash')
         problems.append(_log_tails(log_dir))
         return None, failures, problems, watch
     stalls = [f'{node} {key} +{counters_after[node][key] - counters_before[node][key]}'
@@ -315,8 +327,8 @@ def fly(params, domain_id, log_dir):
         # that crashed it.
         stamps = [window_start] + [t for t, _ in monitor.true_eta if window_start <= t < window_end] + [window_end]
         paused_s = max(max(np.diff(stamps)) / NS, delay_s)
-        what = f'{len(monitor.true_eta)} true states in all, too few in the window: the plant stopped (a crash?)'
-        if paused_s >= TRACKING_STALL_S:
+        what = f'{len(monitor.true_eta)} true states in all, too few in the window: the plant stopped'
+        if paused_s >= SHORTEST_CRASH_STALL_S:
             failures.append(Failure(what, window_start, window_end, paused_s))
         else:
             problems.append(what)
