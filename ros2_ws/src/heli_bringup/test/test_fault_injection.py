@@ -652,16 +652,19 @@ def finish_and_check_bag(stack, segments):
         first = ticks[0] if late_join else 0
         assert ticks == list(range(first, first + len(ticks))), \
             f'rise_state segment {i} (t0 {t0}): ticks not contiguous from {first}'
-    probe_t0 = list(collections.OrderedDict.fromkeys(s.t0 for s in probe.rise_states))
-    common = [t0 for t0 in by_t0 if probe_t0[0] <= t0 <= probe_t0[-1]]
-    assert common == [t0 for t0 in probe_t0 if min(by_t0) <= t0 <= max(by_t0)], 'bag and probe saw other t0 segments'
-    # Exactly the segments the test caused: one more is a failsafe and a reset it did not cause. Those that
-    # ended before the plant integrated are the start-up's (the controller fails safe until its inputs
-    # come, then recovers with a new t0), which the recorder sees only when it joined early.
-    integrating = next((s for s, tick, _ in true_ticks if tick >= 1), None)
+    # The segments that ended before the plant integrated are the start-up's (the controller fails safe
+    # until its inputs come, then recovers with a new t0), which the recorder or the probe sees only when it
+    # joined early: both are compared, and counted, from the segment in force when the plant integrated.
+    integrating = next((s.stamp for s in probe.true_states if s.tick >= 1), None)
     running = [t0 for t0 in by_t0 if integrating is None or t0 <= integrating]
     by_t0 = collections.OrderedDict((t0, ticks) for t0, ticks in by_t0.items()
                                     if not running or t0 >= running[-1])
+    probe_t0 = [t0 for t0 in collections.OrderedDict.fromkeys(s.t0 for s in probe.rise_states)
+                if not running or t0 >= running[-1]]
+    common = [t0 for t0 in by_t0 if probe_t0[0] <= t0 <= probe_t0[-1]]
+    theirs = [t0 for t0 in probe_t0 if min(by_t0) <= t0 <= max(by_t0)]
+    assert common == theirs, f'bag and probe saw other t0 segments: bag {common}, probe {theirs}'
+    # Exactly the segments the test caused: one more is a failsafe and a reset it did not cause.
     if len(by_t0) > segments:
         t0s = list(by_t0)
         timeout_s = input_timeout_s(stack.params)
