@@ -291,7 +291,7 @@ def run(args):
         if not lockstep:
             _wait_for('ctrl', 'recovered from failsafe', children, out, startup_end, args.startup_timeout)
             _wait_for('plant', 'integration starts', children, out, startup_end, args.startup_timeout)
-        watch = StarvationWatch(lambda: {role: p.pid for role, p, _ in children if p.poll() is None})
+        watch = StarvationWatch(lambda: {role: p.pid for role, p, _ in children if p.poll() is None}, interval=0.5)
         deadline = time.monotonic() + args.duration
         while time.monotonic() < deadline:
             if lockstep and 'run complete' in (out / 'plant.log').read_text():
