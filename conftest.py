@@ -6,6 +6,7 @@ duration, so two test sessions on one machine, or a test and a developer's own s
 the same fixture, never share a domain. Discovery stays on this host.
 """
 
+import contextlib
 import fcntl
 import os
 from pathlib import Path
@@ -47,3 +48,35 @@ def ros_domain_id(monkeypatch):
         yield domain
     finally:
         handle.close()
+
+
+# Realtime flights of the separate-process stack run with the settings README says to run it with: the
+# nodes on SCHED_FIFO REALTIME_NODE_PRIORITY with gc_mode freeze, the test's observers (probe, monitor)
+# just below. Where the OS refuses SCHED_FIFO all stay on normal scheduling (gc_mode auto).
+REALTIME_NODE_PRIORITY = 40
+REALTIME_OBSERVER_PRIORITY = 30
+
+
+class RealtimeFlight:
+    def __init__(self):
+        from heli_common.realtime import fifo_permitted
+        # HELI_TEST_FIFO=0 flies them on normal scheduling (to compare).
+        self.fifo = os.environ.get('HELI_TEST_FIFO', '1') != '0' and fifo_permitted()
+
+    def parameters(self, parameters):
+        """Stack node parameters ({node: values}) with rt_priority set where SCHED_FIFO is permitted."""
+        if self.fifo:
+            for values in parameters.values():
+                values['rt_priority'] = REALTIME_NODE_PRIORITY
+                values['gc_mode'] = 'freeze'
+        return parameters
+
+    def observer(self):
+        """Context manager: the calling thread (and the threads it starts) on SCHED_FIFO below the nodes."""
+        from heli_common.realtime import fifo_thread
+        return fifo_thread(REALTIME_OBSERVER_PRIORITY) if self.fifo else contextlib.nullcontext(False)
+
+
+@pytest.fixture
+def realtime_flight():
+    return RealtimeFlight()

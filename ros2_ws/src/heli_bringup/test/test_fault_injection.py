@@ -460,12 +460,14 @@ class StackFactory:
     """make_stack(params, label): a FaultStack of this test; `attempts(body)` runs the test body again
     when, and only when, a failed attempt was starved (module docstring)."""
 
-    def __init__(self, domain_id, tmp_path):
+    def __init__(self, domain_id, tmp_path, realtime_flight):
         self.domain_id, self.tmp_path = domain_id, tmp_path
+        self.realtime_flight = realtime_flight      # SCHED_FIFO for the nodes and the probe (conftest.py)
         self.stacks = []
         self.attempt = 1
 
     def __call__(self, params, label='stack'):
+        params = self.realtime_flight.parameters(params)
         stack = FaultStack(params, self.domain_id, self.tmp_path, f'{label}_attempt{self.attempt}')
         self.stacks.append(stack)
         return stack
@@ -478,7 +480,8 @@ class StackFactory:
         for self.attempt in range(1, ATTEMPTS + 1):
             first = len(self.stacks)
             try:
-                return body()
+                with self.realtime_flight.observer():
+                    return body()
             except StallFailure as exc:
                 mine = self.stacks[first:]
                 for stack in mine:
@@ -499,8 +502,8 @@ class StackFactory:
 
 
 @pytest.fixture
-def make_stack(ros_domain_id, tmp_path):
-    factory = StackFactory(ros_domain_id, tmp_path)
+def make_stack(ros_domain_id, tmp_path, realtime_flight):
+    factory = StackFactory(ros_domain_id, tmp_path, realtime_flight)
     yield factory
     factory.close()
 

@@ -360,10 +360,11 @@ def fly(params, domain_id, log_dir):
     return {'rates': rates, 'e1_deg': e1, 'stop_s': stop_s}, failures, problems, watch
 
 
-def test_realtime_stack_rates_tracking_and_clean_stop(ros_domain_id, tmp_path):
-    params = stack_parameters(load_scenario('paper'), 'realtime', 0.0)
+def test_realtime_stack_rates_tracking_and_clean_stop(ros_domain_id, tmp_path, realtime_flight):
+    params = realtime_flight.parameters(stack_parameters(load_scenario('paper'), 'realtime', 0.0))
     for attempt in range(1, ATTEMPTS + 1):
-        _, failures, problems, watch = fly(params, ros_domain_id, tmp_path / f'attempt{attempt}')
+        with realtime_flight.observer():
+            _, failures, problems, watch = fly(params, ros_domain_id, tmp_path / f'attempt{attempt}')
         if not failures and not problems:
             return
         explained, verdicts = watch.judge(failures)

@@ -15,6 +15,7 @@ the youngest generation only at chosen moments: `maybe_collect(now)` between cal
 `collect_period` seconds.
 """
 
+import contextlib
 import ctypes
 import ctypes.util
 import gc
@@ -71,6 +72,28 @@ def set_fifo_priority(priority, warn=print, name='rt_priority'):
         warn(f'{name} {priority}: SCHED_FIFO refused by the OS ({exc.strerror or exc}); normal scheduling')
         return False
     return True
+
+
+@contextlib.contextmanager
+def fifo_thread(priority):
+    """The calling thread (and the threads it starts meanwhile) on SCHED_FIFO `priority` for the block,
+    then back to its former policy; yields False, with the policy unchanged, where the OS refuses."""
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError):
+        yield False
+        return
+    try:
+        yield True
+    finally:
+        os.sched_setscheduler(0, policy, param)
+
+
+def fifo_permitted():
+    """True where this process may use SCHED_FIFO (root, CAP_SYS_NICE or an rtprio limit)."""
+    with fifo_thread(1) as permitted:
+        return permitted
 
 
 def set_affinity(cpus, warn=print, name='cpu_affinity'):

@@ -94,7 +94,10 @@ class SensorNoiseNode(Node):
         out.eta = eta
         out.eta_dot = eta_dot
         self._last = (key, out)
-        if self.drop_fraction > 0.0 and self._drop_rng.random() < self.drop_fraction:
+        # The plant's held initial state (tick 0: lockstep's first tick, realtime's states before the start
+        # gate opens) is never dropped: the loss models the flight's link, and a realtime plant's gate
+        # waits for a run of prompt answers, which a 30 % loss would hold shut for seconds.
+        if self.drop_fraction > 0.0 and msg.tick > 0 and self._drop_rng.random() < self.drop_fraction:
             self.dropped += 1
         else:
             self.forwarded += 1

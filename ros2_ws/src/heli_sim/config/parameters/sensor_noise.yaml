@@ -61,7 +61,7 @@ parameters:
     default: 0.0
     description: >-
       fraction of measurements deliberately not forwarded (fault injection: message loss; in lockstep a
-      dropped tick goes out on the plant's retransmit)
+      dropped tick goes out on the plant's retransmit); the plant's initial state (tick 0) is never dropped
     read_only: true
     validation: {bounds: [0.0, 1.0]}
   expected_rate:
