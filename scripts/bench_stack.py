@@ -339,8 +339,8 @@ class Probe:
             key = (msg.measurement_tick, timeutil.from_msg(msg.measurement_stamp))
             self.cmd_pub.setdefault(key, time.perf_counter_ns())
         stack.controller.command_pub.publish = timed_command_publish
-        stack.controller.step_listeners.append(
-            lambda command, state, meas, ref: self.tick_ns.append(timeutil.from_msg(state.header.stamp)))
+        stack.controller.command_listeners.append(
+            lambda command, meas, ref: self.tick_ns.append(timeutil.from_msg(command.header.stamp)))
 
     def period_errors(self, stamps_ns, skip_s):
         t = np.asarray(stamps_ns, dtype=np.int64)

@@ -172,9 +172,9 @@ class TrajectoryCollector:
     def __init__(self, stack, capacity):
         self.plant = stack.plant
         self.rows = []
-        stack.controller.step_listeners.append(self._on_step)
+        stack.controller.command_listeners.append(self._on_step)
 
-    def _on_step(self, command, state, meas, ref):
+    def _on_step(self, command, meas, ref):
         # The plant's state is a tuple (a new one per step); the measurement and reference arrays belong
         # to messages the executor delivered, never refilled, so they are kept as they are. The command
         # message is refilled at every step: its values are copied.

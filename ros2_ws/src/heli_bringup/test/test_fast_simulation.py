@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 import yaml
 
+from heli_common.jit import choose_cache_dir
 from heli_control.reference import DEG, ConstantReference, SineReference, SmoothStepReference
 from heli_sim import compiled_plant
 from heli_sim.disturbance import Disturbance
@@ -317,11 +318,11 @@ def test_cache_dir_choice(tmp_path):
     blocker = tmp_path / 'a_file'
     blocker.write_text('not a folder')
     unwritable = str(blocker / 'sub')     # a folder cannot be made under a file, even by root
-    assert compiled_plant._choose_cache_dir(str(tmp_path), unwritable, {}) is None
-    assert compiled_plant._choose_cache_dir(unwritable, str(tmp_path / 'user'), {}) is None
-    chosen = compiled_plant._choose_cache_dir(unwritable, unwritable, {})
+    assert choose_cache_dir(str(tmp_path), unwritable, {}) is None
+    assert choose_cache_dir(unwritable, str(tmp_path / 'user'), {}) is None
+    chosen = choose_cache_dir(unwritable, unwritable, {})
     assert chosen is not None and chosen.startswith(os.path.realpath(__import__('tempfile').gettempdir()))
-    assert compiled_plant._choose_cache_dir(unwritable, unwritable, {'NUMBA_CACHE_DIR': '/x'}) is None
+    assert choose_cache_dir(unwritable, unwritable, {'NUMBA_CACHE_DIR': '/x'}) is None
 
 
 def test_a_fresh_process_loads_the_kernel_from_the_cache():

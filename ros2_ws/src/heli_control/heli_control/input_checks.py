@@ -13,10 +13,14 @@ when it
 - is a measurement of a crashed plant (`crashed`): the plant stopped integrating, there is no
   helicopter left to control.
 
-Stamps are integer nanoseconds. The accepted stamp is returned, so the caller's hot path is one call.
+Stamps are integer nanoseconds; the vectors are 3 values each (numpy arrays, lists or tuples). The accepted
+stamp is returned, so the caller's hot path is one call. A numpy array is read by index or converted to a
+list of floats once (an iteration over it, or arithmetic on its elements, costs several times as much).
 """
 
-import math
+from math import isfinite
+
+import numpy as np
 
 REFUSAL_KINDS = ('non_finite', 'out_of_order', 'duplicate', 'reference_jump', 'crashed')
 REPEAT = 'repeat'
@@ -41,7 +45,9 @@ class InputChecker:
         """The stamp if the measurement is accepted, REPEAT for a lockstep retransmit, else None."""
         if crashed:
             return self._refuse('crashed', f'dropped a measurement of a crashed plant (tick {tick})')
-        verdict = self._stamp(stamp_ns, (eta, eta_dot), self.measurement_ns, 'measurement')
+        finite = (isfinite(eta[0]) and isfinite(eta[1]) and isfinite(eta[2]) and isfinite(eta_dot[0])
+                  and isfinite(eta_dot[1]) and isfinite(eta_dot[2]))
+        verdict = self._stamp(stamp_ns, finite, self.measurement_ns, 'measurement')
         if verdict is not None and verdict is not REPEAT:
             self.measurement_ns = stamp_ns
         return verdict
@@ -49,21 +55,21 @@ class InputChecker:
     def reference(self, stamp_ns, eta_r, eta_r_dot, eta_r_ddot, check_jump=True):
         """The stamp if the reference is accepted, REPEAT for a lockstep retransmit, else None.
         `check_jump` False (the caller's failsafe, after which any jump is expected) skips the jump test."""
-        verdict = self._stamp(stamp_ns, (eta_r, eta_r_dot, eta_r_ddot), self.reference_ns, 'reference')
+        values = (_floats(eta_r), _floats(eta_r_dot), _floats(eta_r_ddot))
+        finite = all(map(isfinite, values[0] + values[1] + values[2]))
+        verdict = self._stamp(stamp_ns, finite, self.reference_ns, 'reference')
         if verdict is None or verdict is REPEAT:
             return verdict
         if check_jump and self._reference is not None and self._jumps(
-                eta_r, eta_r_dot, (stamp_ns - self.reference_ns) * 1e-9):
+                values[0], values[1], (stamp_ns - self.reference_ns) * 1e-9):
             return None
         self.reference_ns = stamp_ns
-        self._reference = (eta_r, eta_r_dot, eta_r_ddot)
+        self._reference = values
         return stamp_ns
 
-    def _stamp(self, ns, arrays, last_ns, what):
-        for arr in arrays:
-            for v in arr:
-                if not math.isfinite(v):
-                    return self._refuse('non_finite', f'dropped a {what} with a non-finite field')
+    def _stamp(self, ns, finite, last_ns, what):
+        if not finite:
+            return self._refuse('non_finite', f'dropped a {what} with a non-finite field')
         if last_ns is not None and ns <= last_ns:
             if ns < last_ns:
                 return self._refuse('out_of_order', f'dropped a {what} stamped {ns} ns, older than the newest '
@@ -74,9 +80,9 @@ class InputChecker:
         return ns
 
     def _jumps(self, eta_r, eta_r_dot, dt):
-        """True (and counted) if the reference departs from the Taylor prediction from the previous one by
-        more than jump_limit. Over a gap longer than jump_window_s the check is skipped: the failsafe and
-        its reset handle such a gap."""
+        """True (and counted) if the reference (lists of floats) departs from the Taylor prediction from the
+        previous one by more than jump_limit. Over a gap longer than jump_window_s the check is skipped: the
+        failsafe and its reset handle such a gap."""
         if dt > self.jump_window_s:
             return False
         limit = self.jump_limit
@@ -96,3 +102,10 @@ class InputChecker:
         self.refused[kind] += 1
         if self.on_refuse is not None:
             self.on_refuse(kind, f'{text} ({self.refused[kind]} {kind} so far)')
+
+
+def _floats(vector):
+    """The 3 values of `vector` as a list of Python floats."""
+    if type(vector) is np.ndarray:
+        return vector.tolist()
+    return [float(v) for v in vector]

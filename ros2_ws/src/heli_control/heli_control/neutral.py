@@ -33,15 +33,23 @@ class NeutralCommand:
         self.trim = trim
         self.time_constant = float(time_constant)
         self.filtered = None
+        self._gain_of = (None, None, None)  # (dt, time_constant, 1 - exp(-dt / time_constant))
 
     def observe(self, command, dt):
-        """Feed one active command that was held `dt` seconds (the control period). Exact discretisation
-        of the first-order low-pass: y += (1 - exp(-dt / tau)) (u - y); the first command starts it."""
-        u = np.asarray(command, dtype=float)
-        if self.filtered is None:
-            self.filtered = u.copy()
-        else:
-            self.filtered += (1.0 - math.exp(-dt / self.time_constant)) * (u - self.filtered)
+        """Feed one active command (3 numbers) that was held `dt` seconds (the control period). Exact
+        discretisation of the first-order low-pass: y += (1 - exp(-dt / tau)) (u - y); the first command
+        starts it. Once per control tick: element by element on floats, the gain kept while dt and tau stay."""
+        f = self.filtered
+        if f is None:
+            self.filtered = np.array(command, dtype=float).reshape(3)
+            return
+        last_dt, last_tau, a = self._gain_of
+        if dt != last_dt or self.time_constant != last_tau:
+            a = 1.0 - math.exp(-dt / self.time_constant)
+            self._gain_of = (dt, self.time_constant, a)
+        u0, u1, u2 = command
+        f0, f1, f2 = f.tolist()
+        f[0], f[1], f[2] = f0 + a * (u0 - f0), f1 + a * (u1 - f1), f2 + a * (u2 - f2)
 
     def value(self):
         """The neutral command now, servo units [delta_lon, delta_lat, delta_ped]."""

@@ -174,3 +174,15 @@ class RiseController:
         self._pi = pi + g.beta * np.sign(e2) * self.period
         self.tick += 1
         return out
+
+    def advance(self, t, eta, eta_dot, eta_r, eta_r_dot):
+        """One tick, as `step`, for a caller that needs the command only (the controller node, once per
+        tick): returns delta as a tuple of 3 floats. The tick's other values are read with `internals()`."""
+        self._last = self.step(t, eta, eta_dot, eta_r, eta_r_dot)
+        return tuple(self._last.delta.tolist())
+
+    def internals(self):
+        """(e1, e2, e2_initial, integral_e2, pi, delta) of the newest tick, as in its RiseStep: arrays of 3
+        that a later tick may overwrite (copy what is kept)."""
+        s = self._last
+        return s.e1, s.e2, s.e2_initial, s.integral_e2, s.pi, s.delta

@@ -56,10 +56,11 @@ from heli_common.topics import (
 )
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
+from heli_control.compiled_rise import CompiledRiseController
 from heli_control.failsafe import ENGAGE, RECOVER, Failsafe
 from heli_control.input_checks import REPEAT, InputChecker
 from heli_control.neutral import NeutralCommand
-from heli_control.rise import GainError, RiseController, RiseGains
+from heli_control.rise import GainError, RiseGains
 from heli_control.step_schedule import LockstepPairing, RealtimeSchedule
 
 GAIN_PARAMETERS = ('k', 'beta', 'alpha', 'd')
@@ -99,13 +100,17 @@ class RiseControllerNode(LifecycleNode):
         self.ticks = 0
         self.neutral_commands = 0
         self.monitor = CycleMonitor(self.rate)
-        self.step_listeners = []            # in-process observers (the one-process harness)
+        # In-process observers (the one-process harness, tests) of every step: command listeners are called
+        # with (command, measurement, reference), step listeners also with the controller state message,
+        # which is filled for them even while nobody subscribes to rise_state.
+        self.command_listeners = []
+        self.step_listeners = []
         self._node_clock = NodeClock(self)  # the node's clock as integer ns, use_sim_time honoured
 
         # One active command, one neutral command and one controller state message, refilled at every
         # step: rclpy's Publisher.publish converts the message to its C form and hands it to the
         # middleware before it returns (nothing keeps the Python object), and building these messages
-        # costs more than the law's step. In-process listeners (step_listeners) that keep a value past
+        # costs more than the law's step. In-process listeners that keep a value past
         # the call must copy it.
         self._command = ServoCommand(mode=ServoCommand.MODE_ACTIVE)
         self._command.header.frame_id = self.frame_id
@@ -171,7 +176,7 @@ class RiseControllerNode(LifecycleNode):
             self.get_logger().error(f'configure refused: {self._configure_error}')
             return TransitionCallbackReturn.FAILURE
         self._configure_error = None
-        self.controller = RiseController(gains, 1.0 / self.rate)
+        self.controller = CompiledRiseController(gains, 1.0 / self.rate)
         self.get_logger().info(f"configured: {'lockstep' if self.lockstep else 'realtime'} at "
                                f'{self.rate:g} Hz, gains {gains.describe()}')
         return TransitionCallbackReturn.SUCCESS
@@ -361,14 +366,15 @@ class RiseControllerNode(LifecycleNode):
         if self._pending_reset:
             self.controller.reset(self._in_force)   # bumpless: this step's command equals the one in force
             self._pending_reset = False
-        step = self.controller.step(timeutil.to_seconds(stamp_ns), meas.eta, meas.eta_dot, ref.eta_r, ref.eta_r_dot)
+        controller = self.controller
+        delta = controller.advance(stamp_ns / NS_PER_S, meas.eta, meas.eta_dot, ref.eta_r, ref.eta_r_dot)
         command = self._command
         set_stamp(command.header.stamp, stamp_ns)
-        command.delta_lon, command.delta_lat, command.delta_ped = step.delta.tolist()
+        command.delta_lon, command.delta_lat, command.delta_ped = delta
         command.measurement_stamp = meas.header.stamp
         command.measurement_tick = meas.tick
         self._publish_command(command)
-        self.neutral.observe(step.delta, self.controller.period)
+        self.neutral.observe(delta, controller.period)
         # rise_state goes out while someone subscribes to it (a recorder, a tool): with nobody matched, its
         # publication (the largest message of the loop) would cost time for nothing. The count is DDS's matched
         # subscriptions, remote ones included, read at every step, so a subscriber gets every step from
@@ -377,12 +383,13 @@ class RiseControllerNode(LifecycleNode):
         state = self._state
         if subscribed or self.step_listeners:
             set_stamp(state.header.stamp, stamp_ns)
-            state.tick = step.tick
-            set_stamp(state.t0, int(round(step.t0 * NS_PER_S)))
-            # float64[3] fields take the law's float64 arrays as they are (the setter copies them).
-            state.e1, state.e2, state.e2_initial = step.e1, step.e2, step.e2_initial
-            state.integral_e2, state.pi, state.delta = step.integral_e2, step.pi, step.delta
-            g = step.gains
+            state.tick = controller.tick - 1
+            set_stamp(state.t0, int(round(controller.t0 * NS_PER_S)))
+            # Written into the message's own float64[3] arrays (a setter would make a new array each).
+            e1, e2, e2_initial, integral_e2, pi, delta_ = controller.internals()
+            state.e1[:], state.e2[:], state.e2_initial[:] = e1, e2, e2_initial
+            state.integral_e2[:], state.pi[:], state.delta[:] = integral_e2, pi, delta_
+            g = controller.gains
             if g is not self._state_gains:  # a RiseGains is immutable: copied into the message on change only
                 state.d, state.k, state.beta, state.alpha = g.d, g.k, g.beta, g.alpha
                 self._state_gains = g
@@ -390,6 +397,8 @@ class RiseControllerNode(LifecycleNode):
             self.state_pub.publish(state)
         self.ticks += 1
         self.monitor.end(started)
+        for listener in self.command_listeners:
+            listener(command, meas, ref)
         for listener in self.step_listeners:
             listener(command, state, meas, ref)
         return command

@@ -49,17 +49,44 @@ def command_layout(msg):
 
     Little-endian, fixed widths; the frame id follows as UTF-8 with a 2-byte length prefix, so no two
     different commands have the same layout."""
-    frame = msg.header.frame_id.encode('utf-8')
-    return _TAG + _LAYOUT.pack(
-        msg.header.stamp.sec, msg.header.stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped,
-        msg.measurement_stamp.sec, msg.measurement_stamp.nanosec, msg.measurement_tick, msg.mode,
-        msg.link_id, msg.signature_timestamp) + struct.pack('<H', len(frame)) + frame
+    return _TAG + _fields(msg) + _frame_bytes(msg.header.frame_id)
+
+
+def _fields(msg):
+    """The layout after the tag, up to the frame id."""
+    stamp, measured = msg.header.stamp, msg.measurement_stamp
+    return _LAYOUT.pack(stamp.sec, stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped, measured.sec,
+                        measured.nanosec, msg.measurement_tick, msg.mode, msg.link_id, msg.signature_timestamp)
+
+
+def _frame_bytes(frame_id):
+    """The layout's end: the frame id as UTF-8 with its 2-byte length prefix."""
+    frame = frame_id.encode('utf-8')
+    return struct.pack('<H', len(frame)) + frame
 
 
 def signature_of(key, msg):
     """The truncated HMAC-SHA256 of `msg`'s layout under `key`, as an unsigned 64-bit integer."""
     digest = hmac.digest(key, command_layout(msg), 'sha256')
     return int.from_bytes(digest[:SIGNATURE_BITS // 8], 'big')
+
+
+class _Mac:
+    """`signature_of` under one key, for a signer or verifier that computes it once per command: the
+    HMAC keyed with the key and fed the layout's tag is made once and copied per message (the key's pad
+    blocks are not hashed again), and the frame id's bytes are kept while it stays the same."""
+
+    def __init__(self, key):
+        self._keyed = hmac.new(key, _TAG, 'sha256')
+        self._frame = (None, None)      # (frame id, _frame_bytes of it)
+
+    def signature(self, msg):
+        frame_id = msg.header.frame_id
+        if frame_id != self._frame[0]:
+            self._frame = (frame_id, _frame_bytes(frame_id))
+        mac = self._keyed.copy()
+        mac.update(_fields(msg) + self._frame[1])
+        return int.from_bytes(mac.digest()[:SIGNATURE_BITS // 8], 'big')
 
 
 def wall_timestamp(now_ns=None):
@@ -141,6 +168,7 @@ class CommandSigner:
 
     def __init__(self, key, link_id=DEFAULT_LINK_ID, clock_ns=time.time_ns):
         self.key = _check_key(key, 'signing key')
+        self._mac = _Mac(self.key)
         if not (isinstance(link_id, int) and 0 <= link_id <= 255):
             raise ValueError(f'link_id: expected an integer in [0, 255], got {link_id!r}')
         self.link_id = link_id
@@ -154,7 +182,7 @@ class CommandSigner:
         self.last_timestamp = timestamp
         msg.link_id = self.link_id
         msg.signature_timestamp = timestamp
-        msg.signature = signature_of(self.key, msg)
+        msg.signature = self._mac.signature(msg)
         return msg
 
 
@@ -169,6 +197,7 @@ class CommandVerifier:
 
     def __init__(self, key, max_skew=60.0, clock_ns=time.time_ns):
         self.key = _check_key(key, 'verification key')
+        self._mac = _Mac(self.key)
         if not max_skew > 0:
             raise ValueError(f'max_skew: expected a positive number of seconds, got {max_skew!r}')
         self.max_skew_units = int(max_skew * 1e9) // TIMESTAMP_UNIT_NS
@@ -186,7 +215,7 @@ class CommandVerifier:
     def check(self, msg):
         if msg.signature == 0 and msg.signature_timestamp == 0:
             return self._refuse('unsigned', f'unsigned command (link {msg.link_id})')
-        expected = signature_of(self.key, msg)
+        expected = self._mac.signature(msg)
         if not hmac.compare_digest(expected.to_bytes(8, 'big'), int(msg.signature).to_bytes(8, 'big')):
             return self._refuse('forged', f'signature does not verify (link {msg.link_id}, timestamp '
                                 f'{msg.signature_timestamp}): wrong key or altered command')

@@ -48,6 +48,20 @@ def test_signature_is_truncated_hmac_sha256_of_the_layout():
     assert msg.signature != 0
 
 
+def test_signer_and_verifier_compute_signature_of_as_the_frame_id_changes():
+    """The signer's and the verifier's MAC (keyed once, copied per command, the frame id's bytes kept)
+    is signature_of for every command, the frame id changing between them."""
+    signer, verifier = CommandSigner(KEY, clock_ns=FakeClock()), CommandVerifier(KEY, clock_ns=FakeClock())
+    for i, frame in enumerate(['world', 'world', 'base_link', '', 'wörld', 'world']):
+        msg = command(delta=(0.1 * i, -0.2, 2.4), tick=i)
+        msg.header.frame_id = frame
+        signer.sign(msg)
+        assert msg.signature == signing.signature_of(KEY, msg), frame
+        assert verifier.check(msg) is None, frame
+        msg.header.frame_id = frame + 'x'
+        assert verifier.check(msg) == 'forged', frame
+
+
 def test_layout_covers_every_signed_field():
     base = signing.command_layout(CommandSigner(KEY, clock_ns=FakeClock()).sign(command()))
     changes = {'delta_lon': 0.1000001, 'delta_lat': 0.0, 'delta_ped': 49.0, 'measurement_tick': 8,

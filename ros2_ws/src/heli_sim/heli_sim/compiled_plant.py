@@ -6,57 +6,18 @@ small fraction of the Python step's time. No ROS import.
 is installed (`make_plant`). `_rhs` and `model_arguments` are also the right-hand side of the offline
 simulation's compiled loop (heli_bringup.fast_simulation): one compiled copy of the model.
 
-The machine code is cached (`cache=True`) beside this file (`__pycache__`), or, where that folder is not
-writable, in numba's per-user cache folder, or else in a folder under the system's temporary directory
-(`_choose_cache_dir`). NUMBA_CACHE_DIR, when set, wins.
+The machine code is cached (`cache=True`) beside this file (`__pycache__`), or where heli_common.jit finds a
+writable folder.
 """
 
 import math
-import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
+from heli_common.jit import numba_for
 from heli_sim.plant import Plant
 
-
-def _writable(folder):
-    """True when `folder` exists or can be created and a file can be written in it."""
-    try:
-        os.makedirs(folder, exist_ok=True)
-        tempfile.TemporaryFile(dir=folder).close()
-        return True
-    except OSError:
-        return False
-
-
-def _choose_cache_dir(source_dir, user_cache_dir, environ):
-    """The NUMBA_CACHE_DIR this module needs, or None when numba's own choice works.
-
-    numba caches beside the source (`source_dir/__pycache__`), else in `user_cache_dir`; when neither is
-    writable it refuses to cache at all (a RuntimeError at import). Then a per-user folder under the
-    temporary directory is used."""
-    if environ.get('NUMBA_CACHE_DIR'):
-        return None
-    if _writable(os.path.join(source_dir, '__pycache__')) or _writable(user_cache_dir):
-        return None
-    return os.path.join(tempfile.gettempdir(), f'heli-numba-cache-{os.getuid()}')
-
-
-def _configure_numba_cache():
-    import numba
-    from numba.misc.appdirs import AppDirs
-    folder = _choose_cache_dir(str(Path(__file__).resolve().parent),
-                               AppDirs(appname='numba', appauthor=False).user_cache_dir, os.environ)
-    if folder is not None:
-        os.makedirs(folder, exist_ok=True)
-        numba.config.CACHE_DIR = folder
-    return numba
-
-
-njit = _configure_numba_cache().njit
-
+njit = numba_for(__file__).njit
 
 # Layout of the model parameter vector `mp` the kernel reads.
 _C = 0           # c0 .. c15 at 0 .. 15

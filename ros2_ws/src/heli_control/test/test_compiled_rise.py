@@ -1,0 +1,94 @@
+"""The compiled RISE tick (heli_control.compiled_rise) against the reference RiseController: the same
+commands and internals to the last bit, through resets with a held command, bumpless gain changes, zero
+and non-finite errors."""
+
+import math
+
+import numpy as np
+import pytest
+
+from heli_control.compiled_rise import CompiledRiseController
+from heli_control.rise import RiseController, RiseGains
+
+TC = 0.002
+FIELDS = ('e1', 'e2', 'e2_initial', 'integral_e2', 'pi', 'delta')
+
+
+def _inputs(rng):
+    return (rng.normal(0, 0.01, 3), rng.normal(0, 0.05, 3), rng.normal(0, 0.01, 3), rng.normal(0, 0.05, 3))
+
+
+def _assert_same(a, b, k):
+    assert (a.tick, a.t, a.t0, a.gains.describe()) == (b.tick, b.t, b.t0, b.gains.describe()), k
+    for name in FIELDS:
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype == np.float64 and np.array_equal(x, y, equal_nan=True), (k, name, x, y)
+        assert np.array_equal(np.signbit(x), np.signbit(y)), (k, name)
+
+
+def test_step_equals_the_reference_step_bit_for_bit():
+    gains = RiseGains.published()
+    compiled, python = CompiledRiseController(gains, TC), RiseController(gains, TC)
+    rng = np.random.default_rng(5)
+    changed = gains.replace(k=(5.6, 0.7, 9.5), alpha=(0.5, 3.0, 1.5), beta=(0.0, 2.0, 9.0), d=(-1.0, 1.0, 1.0))
+    for k in range(600):
+        if k == 150:
+            for c in (compiled, python):
+                c.set_gains(changed)
+        if k == 300:
+            held = python.step(k * TC, *_inputs(np.random.default_rng(1))).delta
+            compiled.step(k * TC, *_inputs(np.random.default_rng(1)))
+            for c in (compiled, python):
+                c.reset(held)
+        if k == 450:
+            for c in (compiled, python):
+                c.set_gains(gains)
+                c.reset()     # a reset takes a pending gain change at once
+        args = _inputs(rng)
+        if k % 97 == 0:
+            args = (args[0], args[1], args[0], args[1])   # zero error: sgn(e2) = 0, Pi unchanged
+        _assert_same(compiled.step(k * TC, *args), python.step(k * TC, *args), k)
+
+
+def test_advance_gives_the_steps_command_and_internals():
+    gains = RiseGains.published()
+    compiled, python = CompiledRiseController(gains, TC), RiseController(gains, TC)
+    rng = np.random.default_rng(8)
+    for k in range(200):
+        if k == 100:
+            for c in (compiled, python):
+                c.set_gains(gains.replace(k=(1.0, 2.0, 3.0)))
+        args = _inputs(rng)
+        expected = python.step(k * TC, *args)
+        delta = compiled.advance(k * TC, *args)
+        assert type(delta) is tuple and delta == tuple(expected.delta.tolist()), k
+        for name, row in zip(FIELDS, compiled.internals()):
+            assert np.array_equal(row, getattr(expected, name)), (k, name)
+        assert compiled.tick == python.tick and compiled.t0 == python.t0
+
+
+def test_reference_advance_matches_its_step():
+    a, b = RiseController(RiseGains.published(), TC), RiseController(RiseGains.published(), TC)
+    rng = np.random.default_rng(2)
+    for k in range(20):
+        args = _inputs(rng)
+        step = a.step(k * TC, *args)
+        assert b.advance(k * TC, *args) == tuple(step.delta.tolist())
+        for name, row in zip(FIELDS, b.internals()):
+            assert np.array_equal(row, getattr(step, name)), (k, name)
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_non_finite_input_gives_what_numpy_gives(bad):
+    compiled, python = CompiledRiseController(RiseGains.published(), TC), RiseController(RiseGains.published(), TC)
+    with np.errstate(invalid='ignore'):
+        for k in range(4):
+            eta = [0.01, bad if k == 2 else 0.02, 0.03]
+            _assert_same(compiled.step(k * TC, eta, [0.0] * 3, [0.0] * 3, [0.1] * 3),
+                         python.step(k * TC, eta, [0.0] * 3, [0.0] * 3, [0.1] * 3), k)
+
+
+def test_lists_and_tuples_are_taken_as_the_reference_takes_them():
+    compiled, python = CompiledRiseController(RiseGains.published(), TC), RiseController(RiseGains.published(), TC)
+    args = ([0.1, 0.2, 0.3], (0.0, 0.1, 0.0), [0.0, 0.0, 0.0], np.array([1, 2, 3]))
+    _assert_same(compiled.step(0.0, *args), python.step(0.0, *args), 0)
