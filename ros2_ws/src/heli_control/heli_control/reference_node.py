@@ -14,6 +14,7 @@ of time alone, so publishing it ahead changes no value.
 import math
 import sys
 
+import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
@@ -47,7 +48,8 @@ class ReferenceGeneratorNode(Node):
         self.reference = reference_from_parameters(p)
         self.period_ns = timeutil.period_ns(p['rate'])
         self._node_clock = NodeClock(self)
-        self._msg = AttitudeReference()     # refilled for every sample: publish() serialises at once
+        # Refilled for every sample, its arrays in place: publish() serialises at once.
+        self._msg = AttitudeReference()
         self.pub = self.create_publisher(AttitudeReference, REFERENCE, PUBLISH_QOS)
         self.published = 0
         self.monitor = CycleMonitor(p['rate'])
@@ -74,12 +76,24 @@ class ReferenceGeneratorNode(Node):
         eta_r, eta_r_dot, eta_r_ddot, _ = self.reference.evaluate(t)
         msg = self._msg
         timeutil.set_stamp(msg.header.stamp, stamp_ns)
-        msg.eta_r = eta_r
-        msg.eta_r_dot = eta_r_dot
-        msg.eta_r_ddot = eta_r_ddot
+        msg.eta_r[:], msg.eta_r_dot[:], msg.eta_r_ddot[:] = eta_r, eta_r_dot, eta_r_ddot
         self.pub.publish(msg)
         self.published += 1
         self.monitor.end(started)
+
+    def _publish_many(self, stamps_ns):
+        """The samples of several grid times (lockstep lookahead), evaluated in one call (evaluate_many
+        gives each time's evaluate values, bit for bit) and published in order."""
+        started = self.monitor.begin()
+        eta_r, eta_r_dot, eta_r_ddot, _ = self.reference.evaluate_many(np.array(stamps_ns) / timeutil.NS_PER_S)
+        msg = self._msg
+        stamp, angle, rate, acceleration = msg.header.stamp, msg.eta_r, msg.eta_r_dot, msg.eta_r_ddot
+        for i, stamp_ns in enumerate(stamps_ns):
+            timeutil.set_stamp(stamp, stamp_ns)
+            angle[:], rate[:], acceleration[:] = eta_r[i], eta_r_dot[i], eta_r_ddot[i]
+            self.pub.publish(msg)
+        self.published += len(stamps_ns)
+        self.monitor.end(started, len(stamps_ns))
 
     def _diagnostics(self, elapsed):
         values = self.monitor.report(elapsed)
@@ -113,8 +127,11 @@ class ReferenceGeneratorNode(Node):
         end = ns + self.lookahead_ns - period + 1
         if not repeated and self._ahead_ns is not None:
             first = max(first, self._ahead_ns)
-        for stamp in range(first, end, period):
-            self._publish(stamp, timeutil.to_seconds(stamp))
+        stamps = range(first, end, period)
+        if len(stamps) > 1:
+            self._publish_many(stamps)
+        elif stamps:
+            self._publish(first, timeutil.to_seconds(first))
         self._ahead_ns = max(self._ahead_ns or 0, first, -(-end // period) * period)
 
     def _on_timer(self):

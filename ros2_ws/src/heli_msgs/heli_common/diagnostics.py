@@ -33,16 +33,20 @@ class CycleMonitor:
     def begin(self):
         return time.perf_counter()
 
-    def end(self, started):
-        """Close one cycle that began at `started` (perf_counter); a cycle longer than the nominal
-        period is a deadline miss: the next one cannot start on time."""
+    def end(self, started, cycles=1):
+        """Close one cycle that began at `started` (perf_counter), or `cycles` done together (each then
+        takes its share of the time); a cycle longer than the nominal period is a deadline miss: the
+        next one cannot start on time."""
         dt = time.perf_counter() - started
-        self.cycles += 1
-        self.total_cycles += 1
+        self.cycles += cycles
+        self.total_cycles += cycles
         self.compute_sum += dt
-        self.compute_max = max(self.compute_max, dt)
+        if cycles != 1:
+            dt /= cycles
+        if dt > self.compute_max:
+            self.compute_max = dt
         if self.nominal_period is not None and dt > self.nominal_period:
-            self.total_deadline_misses += 1
+            self.total_deadline_misses += cycles
 
     def report(self, elapsed=None):
         """Key/values for this window (achieved rate over `elapsed` seconds, by default wall time)."""

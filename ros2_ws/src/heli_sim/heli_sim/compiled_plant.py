@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from heli_common.jit import numba_for
+
 from heli_sim.plant import Plant
 
 njit = numba_for(__file__).njit
@@ -83,6 +84,19 @@ def _rk4_step(x0, x1, x2, x3, x4, x5, t, h, d0, d1, d2, mp, flags, dist, freq):
             x5 + sixth * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]))
 
 
+@njit(cache=True, nogil=True, error_model='numpy')
+def _advance(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, limit, mp, flags, dist, freq):
+    """Up to `steps` RK4 steps (`_rk4_step` at t = tick h), stopping after the first whose state is beyond
+    the attitude limit or has a rate that is not finite (`Plant.advance`). (state, steps taken, within)."""
+    for n in range(steps):
+        x0, x1, x2, x3, x4, x5 = _rk4_step(x0, x1, x2, x3, x4, x5, (tick + n) * h, h, d0, d1, d2, mp, flags,
+                                           dist, freq)
+        if not (abs(x0) < limit and abs(x1) < limit and abs(x2) < limit and math.isfinite(x3)
+                and math.isfinite(x4) and math.isfinite(x5)):
+            return (x0, x1, x2, x3, x4, x5), n + 1, False
+    return (x0, x1, x2, x3, x4, x5), steps, True
+
+
 def model_arguments(model):
     """The kernel's view of a HelicopterModel: the parameter vector `mp` and the flags of its choices
     (yaw-rate rotor speed, A33 = c15 W^2, M22 with cos instead of cos^2; the C_delta form is in mp)."""
@@ -125,6 +139,8 @@ class CompiledPlant(Plant):
         x = self.x
         _rk4_step(x[0], x[1], x[2], x[3], x[4], x[5], 0.0, self.h, 0.0, 0.0, 0.0, self._mp, self._flags,
                   self._dist, self._freq)
+        _advance(x[0], x[1], x[2], x[3], x[4], x[5], 0, 1, self.h, 0.0, 0.0, 0.0, 1.0, self._mp, self._flags,
+                 self._dist, self._freq)
 
     def step(self, delta):
         """Advance one physics step of h seconds with the servo command `delta` held."""
@@ -133,6 +149,15 @@ class CompiledPlant(Plant):
                            float(delta[1]), float(delta[2]), self._mp, self._flags, self._dist, self._freq)
         self.tick += 1
         return self.x
+
+    def advance(self, delta, steps, attitude_limit):
+        """`Plant.advance` in one compiled call (the same states: each step is `_rk4_step`)."""
+        x = self.x
+        self.x, taken, within = _advance(x[0], x[1], x[2], x[3], x[4], x[5], self.tick, steps, self.h,
+                                         float(delta[0]), float(delta[1]), float(delta[2]), float(attitude_limit),
+                                         self._mp, self._flags, self._dist, self._freq)
+        self.tick += taken
+        return within
 
 
 def make_plant(model, disturbance, physics_rate=1000.0, initial_state=None):

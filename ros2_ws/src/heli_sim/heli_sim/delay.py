@@ -20,7 +20,7 @@ class DelayLine:
 
     def push(self, command):
         """Enter the command of this tick; returns the command to apply in this tick."""
-        command = tuple(float(v) for v in command)
+        command = tuple(map(float, command))
         if self.ticks == 0:
             return command
         self._queue.append(command)

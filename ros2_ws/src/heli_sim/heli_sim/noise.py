@@ -5,7 +5,12 @@ standard deviation of each channel is `sigma_i = rms_i * 10^(-SNR/20)`, `rms_i` 
 on that channel (for the paper's sine, A_i/sqrt(2) on angles and 0.1 A_i/sqrt(2) on rates).
 """
 
+from math import isfinite
+
 import numpy as np
+
+# Rows drawn at once for `sample`: one generator call per BLOCK measurements instead of one per measurement.
+BLOCK = 256
 
 
 def sigma_from_snr(rms, snr_db):
@@ -22,7 +27,9 @@ class SensorNoise:
     """Draws one noise sample per measurement: 3 angle channels then 3 rate channels, in that order.
 
     The draw order is part of the contract: the offline simulation and the ROS noise node use the same
-    seed and order, so that a lockstep run reproduces an offline run exactly.
+    seed and order, so that a lockstep run reproduces an offline run exactly. The generator fills an
+    array in that same order, so `sample` takes its rows from blocks of BLOCK draws (the same stream, at a
+    fraction of the cost of one generator call per row), and `sample_many` continues the same stream.
     """
 
     def __init__(self, sigma_eta, sigma_eta_dot, seed=0):
@@ -44,10 +51,18 @@ class SensorNoise:
 
     def reset(self):
         self._rng = np.random.default_rng(self.seed)
+        self._block = np.zeros((0, 6))      # drawn rows, scaled; those from _next on not handed out yet
+        self._next = 0
 
     def sample(self):
-        """One noise vector (6,): [eta noise (rad), eta_dot noise (rad/s)]."""
-        return self._rng.standard_normal(6) * self.sigma
+        """One noise vector (6,): [eta noise (rad), eta_dot noise (rad/s)]. A read-only view of a row of the
+        current block (blocks are never refilled in place, so a kept row keeps its values)."""
+        if self._next == len(self._block):
+            self._block = self._rng.standard_normal((BLOCK, 6)) * self.sigma
+            self._block.setflags(write=False)
+            self._next = 0
+        self._next += 1
+        return self._block[self._next - 1]
 
     def sample_many(self, n):
         """The next n noise vectors at once, (n, 6): row j equals what the j-th of n successive `sample()`
@@ -55,11 +70,27 @@ class SensorNoise:
         whole batch of ticks in one call and stay on the same stream."""
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ValueError(f'noise sample count: expected an integer >= 0, got {n!r}')
-        return self._rng.standard_normal((int(n), 6)) * self.sigma
+        n = int(n)
+        held = self._block[self._next:self._next + n]
+        self._next += len(held)
+        if len(held) == n:
+            return held.copy()
+        return np.concatenate([held, self._rng.standard_normal((n - len(held), 6)) * self.sigma])
 
     def apply(self, eta, eta_dot):
         n = self.sample()
         return np.asarray(eta, float) + n[:3], np.asarray(eta_dot, float) + n[3:]
+
+    def measure_into(self, eta, eta_dot, out_eta, out_eta_dot):
+        """`apply` for float64 arrays of 3, written into `out_eta` and `out_eta_dot`, and only for a finite
+        state: True if it was measured (one sample drawn), False for a non-finite value (no draw)."""
+        if not (isfinite(eta[0]) and isfinite(eta[1]) and isfinite(eta[2]) and isfinite(eta_dot[0])
+                and isfinite(eta_dot[1]) and isfinite(eta_dot[2])):
+            return False
+        n = self.sample()
+        np.add(eta, n[:3], out=out_eta)
+        np.add(eta_dot, n[3:], out=out_eta_dot)
+        return True
 
     def describe(self):
         return {'seed': self.seed, 'sigma_eta': self.sigma[:3].tolist(), 'sigma_eta_dot': self.sigma[3:].tolist()}

@@ -61,8 +61,8 @@ class SensorNoiseNode(Node):
         # deadline miss; that period is the plant's state rate.
         self.monitor = CycleMonitor(p['expected_rate'])
         self._node_clock = NodeClock(self)
-        # One measurement message, refilled for every new tick (publish() serialises at once); it is
-        # also what a retransmitted tick is answered with.
+        # One measurement message, refilled for every new tick (publish() serialises at once; the noise is
+        # added straight into its arrays); it is also what a retransmitted tick is answered with.
         self._out = AttitudeState()
         self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, PUBLISH_QOS)
         self.create_subscription(AttitudeState, TRUE_STATE, self._on_true_state, STREAM_QOS)
@@ -79,19 +79,16 @@ class SensorNoiseNode(Node):
             # dropped on purpose goes out now, as a lost DDS sample would on retransmission.
             self.pub.publish(self._last[1])
             return
-        if not all(math.isfinite(v) for v in (*msg.eta, *msg.eta_dot)):
+        started = self.monitor.begin()
+        out = self._out
+        if not self.noise.measure_into(msg.eta, msg.eta_dot, out.eta, out.eta_dot):
             self.refused_inputs += 1   # never forwarded: a measurement is made of a real state
             self._warnings.warn('non_finite', f'dropped a non-finite true state ({self.refused_inputs} so far)')
             return
-        started = self.monitor.begin()
         self.received_ns = self._node_clock.now_ns()
-        out = self._out
         out.header = msg.header
         out.tick = msg.tick
         out.status = msg.status
-        eta, eta_dot = self.noise.apply(msg.eta, msg.eta_dot)
-        out.eta = eta
-        out.eta_dot = eta_dot
         self._last = (key, out)
         if self.drop_fraction > 0.0 and self._drop_rng.random() < self.drop_fraction:
             self.dropped += 1

@@ -58,5 +58,17 @@ class Plant:
         self.tick += 1
         return self.x
 
+    def advance(self, delta, steps, attitude_limit):
+        """`steps` physics steps with `delta` held, stopping after the first one whose state has an angle
+        not within +-attitude_limit or a rate that is not finite (a NaN angle fails the comparison). True
+        if every step stayed within; the state and time are then those of the last step taken."""
+        isfinite = math.isfinite
+        for _ in range(steps):
+            x = self.step(delta)
+            if not (abs(x[0]) < attitude_limit and abs(x[1]) < attitude_limit and abs(x[2]) < attitude_limit
+                    and isfinite(x[3]) and isfinite(x[4]) and isfinite(x[5])):
+                return False
+        return True
+
     def is_finite(self):
         return all(math.isfinite(v) for v in self.x)

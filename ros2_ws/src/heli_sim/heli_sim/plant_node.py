@@ -174,21 +174,15 @@ class PlantSimulatorNode(Node):
     def _integrate(self, substeps):
         """Advance one state tick (`substeps` physics steps) with the held command as it leaves the
         transport delay line; False once crashed."""
-        limit = self.attitude_limit
-        isfinite = math.isfinite
         self.applied_command = command = self.delay.push(self.command)
-        for _ in range(substeps):
-            x = self.plant.step(command)
-            # A NaN angle fails its comparison; the rates need their own finiteness check.
-            if not (abs(x[0]) < limit and abs(x[1]) < limit and abs(x[2]) < limit and isfinite(x[3])
-                    and isfinite(x[4]) and isfinite(x[5])):
-                self.crashed = True
-                self.crash_time = self.plant.t
-                self.get_logger().error(
-                    f'crash at t = {self.plant.t:.4f} s: state {tuple(round(v, 4) for v in x)} beyond the '
-                    f'attitude limit {self.attitude_limit:.4f} rad or not finite; integration stopped')
-                return False
-        return True
+        if self.plant.advance(command, substeps, self.attitude_limit):
+            return True
+        self.crashed = True
+        self.crash_time = self.plant.t
+        self.get_logger().error(
+            f'crash at t = {self.plant.t:.4f} s: state {tuple(round(v, 4) for v in self.plant.x)} beyond the '
+            f'attitude limit {self.attitude_limit:.4f} rad or not finite; integration stopped')
+        return False
 
     # ----- lockstep -----
 

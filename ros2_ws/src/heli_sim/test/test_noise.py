@@ -8,7 +8,7 @@ import pytest
 from heli_control.reference import DEG, SineReference
 
 from heli_sim.disturbance import Disturbance
-from heli_sim.noise import SensorNoise, sigma_from_snr
+from heli_sim.noise import BLOCK, SensorNoise, sigma_from_snr
 
 # ----- noise -----
 
@@ -66,6 +66,46 @@ def test_apply_adds_the_sample():
         n = b.sample()
         np.testing.assert_array_equal(m_eta, eta + n[:3])
         np.testing.assert_array_equal(m_rate, eta_dot + n[3:])
+
+
+def test_block_draws_are_the_stream_of_one_draw_per_sample():
+    """`sample` takes its rows from blocks; across block ends, and mixed with `sample_many` and `reset`,
+    the values are those of one generator call of 6 per measurement."""
+    sigma = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    noise = SensorNoise(sigma[:3], sigma[3:], seed=21)
+    rng = np.random.default_rng(21)
+    kept = []
+    for k in range(3 * BLOCK + 5):
+        row = noise.sample()
+        assert row.shape == (6,) and not row.flags.writeable
+        assert np.array_equal(row, rng.standard_normal(6) * sigma), k
+        kept.append((row, row.copy()))
+    for n in (7, 0, BLOCK, 2 * BLOCK + 3):
+        want = np.array([rng.standard_normal(6) * sigma for _ in range(n)]).reshape(n, 6)
+        assert np.array_equal(noise.sample_many(n), want), n
+        assert np.array_equal(noise.sample(), rng.standard_normal(6) * sigma)
+    assert all(np.array_equal(row, copy) for row, copy in kept)   # rows handed out keep their values
+    noise.reset()
+    assert np.array_equal(noise.sample(), np.random.default_rng(21).standard_normal(6) * sigma)
+
+
+def test_measure_into_writes_apply_and_draws_only_for_a_finite_state():
+    a = SensorNoise((0.1, 0.2, 0.3), (0.4, 0.5, 0.6), seed=3)
+    b = SensorNoise((0.1, 0.2, 0.3), (0.4, 0.5, 0.6), seed=3)
+    out_eta, out_rate = np.zeros(3), np.zeros(3)
+    want_eta = None
+    for k in range(5):
+        eta, eta_dot = np.array([1.0, 2.0, 3.0]) * k, np.array([-1.0, 0.0, 1.0])
+        if k == 2:
+            eta[1] = math.nan
+            assert not a.measure_into(eta, eta_dot, out_eta, out_rate)
+            assert np.array_equal(out_eta, want_eta)     # left as it was
+            continue
+        want_eta, want_rate = b.apply(eta, eta_dot)
+        assert a.measure_into(eta, eta_dot, out_eta, out_rate)
+        assert np.array_equal(out_eta, want_eta) and np.array_equal(out_rate, want_rate), k
+    eta_dot = np.array([0.0, math.inf, 0.0])
+    assert not a.measure_into(np.zeros(3), eta_dot, out_eta, out_rate)
 
 
 def test_same_seed_same_sequence_and_reset():
