@@ -253,16 +253,17 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
 
 def bench_own_work(duration, graph, repeat, executor, domain_id):
     """CPU microseconds per tick, the least of `repeat` alternated runs, of: the floor of `graph`, the
-    stack, and the stack with the plant's physics step made a no-op and command signing off (the rest of
+    stack, and the stack with the plant's physics steps made a no-op and command signing off (the rest of
     its own work). {label: us}."""
+    from heli_sim.compiled_plant import CompiledPlant
     from heli_sim.plant import Plant
 
     scenario = load_scenario('paper', {'duration': duration})
-    real_step = Plant.step
+    real = {cls: cls.advance for cls in (Plant, CompiledPlant)}
 
-    def no_physics(plant, delta):
-        plant.tick += 1
-        return plant.x
+    def no_physics(plant, delta, steps, attitude_limit):
+        plant.tick += steps
+        return True
 
     runs = {'floor': [], 'stack': [], 'stack, no RK4 step and no signing': []}
     try:
@@ -272,13 +273,15 @@ def bench_own_work(duration, graph, repeat, executor, domain_id):
                     rate = _floor_once(scenario.control_ticks, graph, False, executor, domain_id)[1]
                 else:
                     bare = label != 'stack'
-                    Plant.step = no_physics if bare else real_step
+                    for cls, advance in real.items():
+                        cls.advance = no_physics if bare else advance
                     traj = run_stack(scenario, timing='lockstep', executor=executor, domain_id=domain_id,
                                      peer_clock=graph, command_key_file='' if bare else None)
                     rate = traj.meta['steady_ticks_per_cpu_s']
                 values.append(1e6 / rate)
     finally:
-        Plant.step = real_step
+        for cls, advance in real.items():
+            cls.advance = advance
     return {label: min(values) for label, values in runs.items()}
 
 
