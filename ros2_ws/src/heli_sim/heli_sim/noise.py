@@ -5,9 +5,13 @@ standard deviation of each channel is `sigma_i = rms_i * 10^(-SNR/20)`, `rms_i` 
 on that channel (for the paper's sine, A_i/sqrt(2) on angles and 0.1 A_i/sqrt(2) on rates).
 """
 
-from math import isfinite
+import math
 
 import numpy as np
+
+from heli_common.jit import numba_for
+
+njit = numba_for(__file__).njit
 
 # Rows drawn at once for `sample`: one generator call per BLOCK measurements instead of one per measurement.
 BLOCK = 256
@@ -21,6 +25,19 @@ def sigma_from_snr(rms, snr_db):
     if np.any(rms < 0) or not np.all(np.isfinite(rms)):
         raise ValueError(f'rms: expected finite non-negative values, got {rms.tolist()}')
     return rms * 10.0 ** (-snr_db / 20.0)
+
+
+@njit(cache=True, nogil=True)
+def _measure(eta, eta_dot, block, row, out_eta, out_eta_dot):
+    """`apply` with noise row `row` of `block`, into the out arrays; False (nothing written) for a state
+    with a non-finite value."""
+    for i in range(3):
+        if not (math.isfinite(eta[i]) and math.isfinite(eta_dot[i])):
+            return False
+    for i in range(3):
+        out_eta[i] = eta[i] + block[row, i]
+        out_eta_dot[i] = eta_dot[i] + block[row, 3 + i]
+    return True
 
 
 class SensorNoise:
@@ -58,11 +75,18 @@ class SensorNoise:
         """One noise vector (6,): [eta noise (rad), eta_dot noise (rad/s)]. A read-only view of a row of the
         current block (blocks are never refilled in place, so a kept row keeps its values)."""
         if self._next == len(self._block):
-            self._block = self._rng.standard_normal((BLOCK, 6)) * self.sigma
-            self._block.setflags(write=False)
-            self._next = 0
+            self._refill()
         self._next += 1
         return self._block[self._next - 1]
+
+    def _refill(self):
+        self._block = self._readonly(self._rng.standard_normal((BLOCK, 6)) * self.sigma)
+        self._next = 0
+
+    @staticmethod
+    def _readonly(block):
+        block.setflags(write=False)
+        return block
 
     def sample_many(self, n):
         """The next n noise vectors at once, (n, 6): row j equals what the j-th of n successive `sample()`
@@ -83,13 +107,13 @@ class SensorNoise:
 
     def measure_into(self, eta, eta_dot, out_eta, out_eta_dot):
         """`apply` for float64 arrays of 3, written into `out_eta` and `out_eta_dot`, and only for a finite
-        state: True if it was measured (one sample drawn), False for a non-finite value (no draw)."""
-        if not (isfinite(eta[0]) and isfinite(eta[1]) and isfinite(eta[2]) and isfinite(eta_dot[0])
-                and isfinite(eta_dot[1]) and isfinite(eta_dot[2])):
+        state: True if it was measured (one sample drawn), False for a non-finite value (no draw). One
+        compiled call (the same sums as `apply`)."""
+        if self._next == len(self._block):
+            self._refill()
+        if not _measure(eta, eta_dot, self._block, self._next, out_eta, out_eta_dot):
             return False
-        n = self.sample()
-        np.add(eta, n[:3], out=out_eta)
-        np.add(eta_dot, n[3:], out=out_eta_dot)
+        self._next += 1
         return True
 
     def describe(self):
