@@ -173,8 +173,10 @@ def profile_lockstep(duration, executor, domain_id, graph='stamps', top=25):
 def bench_callbacks(domain_id, calls=3000, rounds=5):
     """CPU microseconds per call of each node's lockstep callback, called directly in a loop (no
     executor; publications included, their subscriptions in the same context never taken): the
-    minimum over `rounds` rounds of `calls` calls, the least disturbed by other jobs. Commands are
-    signed and verified with a run key, as in the stack (the plant's are signed before the timing)."""
+    minimum over `rounds` rounds of `calls` calls, the least disturbed by other jobs; and the same with
+    the publications stubbed out, alternated round by round. {label: (us, us without publications)}.
+    Commands are signed and verified with a run key, as in the stack (the plant's are signed before the
+    timing)."""
     from rclpy.context import Context
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock as ClockMsg
@@ -206,14 +208,21 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
         controller = make(RiseControllerNode, 'rise_controller')
         period = timeutil.period_ns(scenario.control_rate)
         best = {}
+        publishers = [pub for node in (plant, noise, reference, controller) for pub in node.publishers]
+        real_publish = {pub: pub.publish for pub in publishers}
 
         def timed(label, fn, inputs):
+            # Alternate rounds with the publications stubbed out: what the node computes besides them.
+            stubbed = round_ % 2 == 1
+            for pub in publishers:
+                pub.publish = (lambda msg: None) if stubbed else real_publish[pub]
             started = time.process_time()
             for item in inputs:
                 fn(item)
-            best[label] = min(best.get(label, float('inf')), (time.process_time() - started) / len(inputs) * 1e6)
+            key = (label, stubbed)
+            best[key] = min(best.get(key, float('inf')), (time.process_time() - started) / len(inputs) * 1e6)
 
-        for round_ in range(rounds):
+        for round_ in range(2 * rounds):
             ticks = range(round_ * calls, (round_ + 1) * calls)     # fresh stamps: no input is a repeat
             states, clocks, refs = [], [], []
             for k in ticks:
@@ -244,8 +253,9 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
                     plant.plant.reset()      # a held command would crash the airframe within a second
             plant.end_tick = None
             timed('plant_simulator: command -> 2 RK4 steps, /clock + state', step, commands)
-        assert plant.verifier.accepted == rounds * calls, plant.verifier.refused
-        return best
+        assert plant.verifier.accepted == 2 * rounds * calls, plant.verifier.refused
+        labels = [label for label, stubbed in best if not stubbed]
+        return {label: (best[(label, False)], best[(label, True)]) for label in labels}
     finally:
         rclpy.try_shutdown(context=context)
         shutil.rmtree(key_dir, ignore_errors=True)
@@ -296,10 +306,11 @@ def print_own_work(result, graph, duration, repeat, w):
 
 
 def print_callbacks(best, w):
-    print('Per-node lockstep callback, called directly (no executor), CPU us per call, minimum of 5 rounds')
-    for label, us in best.items():
-        print(f'   {us:8.1f}  {label}')
-    print(f'   {sum(best.values()):8.1f}  total per tick')
+    print('Per-node lockstep callback, called directly (no executor), CPU us per call, minimum of 5 rounds;')
+    print('   beside it the same without its publications (rounds with publish() stubbed): its own work')
+    for label, (us, own) in best.items():
+        print(f'   {us:8.1f} {own:8.1f}  {label}')
+    print(f"   {sum(v[0] for v in best.values()):8.1f} {sum(v[1] for v in best.values()):8.1f}  total per tick")
     print('-' * w)
 
 

@@ -19,6 +19,7 @@ controller; a writer that floods the topic still costs the plant the time to ref
 dropped or delayed command is not detected here (the plant's stale-command diagnostics do that).
 """
 
+import hashlib
 import hmac
 import os
 import stat
@@ -72,21 +73,34 @@ def signature_of(key, msg):
 
 
 class _Mac:
-    """`signature_of` under one key, for a signer or verifier that computes it once per command: the
-    HMAC keyed with the key and fed the layout's tag is made once and copied per message (the key's pad
-    blocks are not hashed again), and the frame id's bytes are kept while it stays the same."""
+    """`signature_of` under one key, for a signer or verifier that computes it once per command.
+
+    HMAC-SHA256 as RFC 2104 defines it, H((K ^ opad) || H((K ^ ipad) || m)), from two SHA-256 states made
+    once, the inner one already fed K ^ ipad and the layout's tag, the outer one K ^ opad: per command a
+    copy of each, the rest of the layout and the inner digest. The same signature as `signature_of`, at
+    about half the cost of hmac's own copy (which adds a Python object per call). The frame id's bytes
+    are kept while it stays the same."""
+
+    _BLOCK = 64     # SHA-256's block size
 
     def __init__(self, key):
-        self._keyed = hmac.new(key, _TAG, 'sha256')
+        if len(key) > self._BLOCK:
+            key = hashlib.sha256(key).digest()
+        key = key.ljust(self._BLOCK, b'\0')
+        self._inner = hashlib.sha256(bytes(b ^ 0x36 for b in key))
+        self._inner.update(_TAG)
+        self._outer = hashlib.sha256(bytes(b ^ 0x5C for b in key))
         self._frame = (None, None)      # (frame id, _frame_bytes of it)
 
     def signature(self, msg):
         frame_id = msg.header.frame_id
         if frame_id != self._frame[0]:
             self._frame = (frame_id, _frame_bytes(frame_id))
-        mac = self._keyed.copy()
-        mac.update(_fields(msg) + self._frame[1])
-        return int.from_bytes(mac.digest()[:SIGNATURE_BITS // 8], 'big')
+        inner = self._inner.copy()
+        inner.update(_fields(msg) + self._frame[1])
+        outer = self._outer.copy()
+        outer.update(inner.digest())
+        return int.from_bytes(outer.digest()[:SIGNATURE_BITS // 8], 'big')
 
 
 def wall_timestamp(now_ns=None):

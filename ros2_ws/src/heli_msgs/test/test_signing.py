@@ -60,6 +60,10 @@ def test_signer_and_verifier_compute_signature_of_as_the_frame_id_changes():
         assert verifier.check(msg) is None, frame
         msg.header.frame_id = frame + 'x'
         assert verifier.check(msg) == 'forged', frame
+    # The RFC 2104 construction for any key length (a key longer than SHA-256's block is hashed first).
+    for key in (b'', b'k' * 32, b'k' * 64, bytes(range(100))):
+        want = int.from_bytes(hmac.new(key, signing.command_layout(msg), 'sha256').digest()[:8], 'big')
+        assert signing._Mac(key).signature(msg) == want, len(key)
 
 
 def test_layout_covers_every_signed_field():
