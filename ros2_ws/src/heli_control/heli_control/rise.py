@@ -127,6 +127,7 @@ class RiseController:
         self.period = float(period)
         self.gains = gains
         self._next_gains = None
+        self._last = None               # the newest tick's RiseStep, for internals()
         self.reset()
 
     def set_gains(self, gains: RiseGains):
