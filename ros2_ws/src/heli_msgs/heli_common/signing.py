@@ -19,6 +19,7 @@ controller; a writer that floods the topic still costs the plant the time to ref
 dropped or delayed command is not detected here (the plant's stale-command diagnostics do that).
 """
 
+import hashlib
 import hmac
 import os
 import stat
@@ -49,17 +50,57 @@ def command_layout(msg):
 
     Little-endian, fixed widths; the frame id follows as UTF-8 with a 2-byte length prefix, so no two
     different commands have the same layout."""
-    frame = msg.header.frame_id.encode('utf-8')
-    return _TAG + _LAYOUT.pack(
-        msg.header.stamp.sec, msg.header.stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped,
-        msg.measurement_stamp.sec, msg.measurement_stamp.nanosec, msg.measurement_tick, msg.mode,
-        msg.link_id, msg.signature_timestamp) + struct.pack('<H', len(frame)) + frame
+    return _TAG + _fields(msg) + _frame_bytes(msg.header.frame_id)
+
+
+def _fields(msg):
+    """The layout after the tag, up to the frame id."""
+    stamp, measured = msg.header.stamp, msg.measurement_stamp
+    return _LAYOUT.pack(stamp.sec, stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped, measured.sec,
+                        measured.nanosec, msg.measurement_tick, msg.mode, msg.link_id, msg.signature_timestamp)
+
+
+def _frame_bytes(frame_id):
+    """The layout's end: the frame id as UTF-8 with its 2-byte length prefix."""
+    frame = frame_id.encode('utf-8')
+    return struct.pack('<H', len(frame)) + frame
 
 
 def signature_of(key, msg):
     """The truncated HMAC-SHA256 of `msg`'s layout under `key`, as an unsigned 64-bit integer."""
     digest = hmac.digest(key, command_layout(msg), 'sha256')
     return int.from_bytes(digest[:SIGNATURE_BITS // 8], 'big')
+
+
+class _Mac:
+    """`signature_of` under one key, for a signer or verifier that computes it once per command.
+
+    HMAC-SHA256 as RFC 2104 defines it, H((K ^ opad) || H((K ^ ipad) || m)), from two SHA-256 states made
+    once, the inner one already fed K ^ ipad and the layout's tag, the outer one K ^ opad: per command a
+    copy of each, the rest of the layout and the inner digest. The same signature as `signature_of`, at
+    about half the cost of hmac's own copy (which adds a Python object per call). The frame id's bytes
+    are kept while it stays the same."""
+
+    _BLOCK = 64     # SHA-256's block size
+
+    def __init__(self, key):
+        if len(key) > self._BLOCK:
+            key = hashlib.sha256(key).digest()
+        key = key.ljust(self._BLOCK, b'\0')
+        self._inner = hashlib.sha256(bytes(b ^ 0x36 for b in key))
+        self._inner.update(_TAG)
+        self._outer = hashlib.sha256(bytes(b ^ 0x5C for b in key))
+        self._frame = (None, None)      # (frame id, _frame_bytes of it)
+
+    def signature(self, msg):
+        frame_id = msg.header.frame_id
+        if frame_id != self._frame[0]:
+            self._frame = (frame_id, _frame_bytes(frame_id))
+        inner = self._inner.copy()
+        inner.update(_fields(msg) + self._frame[1])
+        outer = self._outer.copy()
+        outer.update(inner.digest())
+        return int.from_bytes(outer.digest()[:SIGNATURE_BITS // 8], 'big')
 
 
 def wall_timestamp(now_ns=None):
@@ -141,6 +182,7 @@ class CommandSigner:
 
     def __init__(self, key, link_id=DEFAULT_LINK_ID, clock_ns=time.time_ns):
         self.key = _check_key(key, 'signing key')
+        self._mac = _Mac(self.key)
         if not (isinstance(link_id, int) and 0 <= link_id <= 255):
             raise ValueError(f'link_id: expected an integer in [0, 255], got {link_id!r}')
         self.link_id = link_id
@@ -154,7 +196,7 @@ class CommandSigner:
         self.last_timestamp = timestamp
         msg.link_id = self.link_id
         msg.signature_timestamp = timestamp
-        msg.signature = signature_of(self.key, msg)
+        msg.signature = self._mac.signature(msg)
         return msg
 
 
@@ -169,6 +211,7 @@ class CommandVerifier:
 
     def __init__(self, key, max_skew=60.0, clock_ns=time.time_ns):
         self.key = _check_key(key, 'verification key')
+        self._mac = _Mac(self.key)
         if not max_skew > 0:
             raise ValueError(f'max_skew: expected a positive number of seconds, got {max_skew!r}')
         self.max_skew_units = int(max_skew * 1e9) // TIMESTAMP_UNIT_NS
@@ -186,7 +229,7 @@ class CommandVerifier:
     def check(self, msg):
         if msg.signature == 0 and msg.signature_timestamp == 0:
             return self._refuse('unsigned', f'unsigned command (link {msg.link_id})')
-        expected = signature_of(self.key, msg)
+        expected = self._mac.signature(msg)
         if not hmac.compare_digest(expected.to_bytes(8, 'big'), int(msg.signature).to_bytes(8, 'big')):
             return self._refuse('forged', f'signature does not verify (link {msg.link_id}, timestamp '
                                 f'{msg.signature_timestamp}): wrong key or altered command')

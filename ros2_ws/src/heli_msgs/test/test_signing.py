@@ -48,6 +48,24 @@ def test_signature_is_truncated_hmac_sha256_of_the_layout():
     assert msg.signature != 0
 
 
+def test_signer_and_verifier_compute_signature_of_as_the_frame_id_changes():
+    """The signer's and the verifier's MAC (keyed once, copied per command, the frame id's bytes kept)
+    is signature_of for every command, the frame id changing between them."""
+    signer, verifier = CommandSigner(KEY, clock_ns=FakeClock()), CommandVerifier(KEY, clock_ns=FakeClock())
+    for i, frame in enumerate(['world', 'world', 'base_link', '', 'wörld', 'world']):
+        msg = command(delta=(0.1 * i, -0.2, 2.4), tick=i)
+        msg.header.frame_id = frame
+        signer.sign(msg)
+        assert msg.signature == signing.signature_of(KEY, msg), frame
+        assert verifier.check(msg) is None, frame
+        msg.header.frame_id = frame + 'x'
+        assert verifier.check(msg) == 'forged', frame
+    # The RFC 2104 construction for any key length (a key longer than SHA-256's block is hashed first).
+    for key in (b'', b'k' * 32, b'k' * 64, bytes(range(100))):
+        want = int.from_bytes(hmac.new(key, signing.command_layout(msg), 'sha256').digest()[:8], 'big')
+        assert signing._Mac(key).signature(msg) == want, len(key)
+
+
 def test_layout_covers_every_signed_field():
     base = signing.command_layout(CommandSigner(KEY, clock_ns=FakeClock()).sign(command()))
     changes = {'delta_lon': 0.1000001, 'delta_lat': 0.0, 'delta_ped': 49.0, 'measurement_tick': 8,

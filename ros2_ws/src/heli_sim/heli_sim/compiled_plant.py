@@ -6,57 +6,19 @@ small fraction of the Python step's time. No ROS import.
 is installed (`make_plant`). `_rhs` and `model_arguments` are also the right-hand side of the offline
 simulation's compiled loop (heli_bringup.fast_simulation): one compiled copy of the model.
 
-The machine code is cached (`cache=True`) beside this file (`__pycache__`), or, where that folder is not
-writable, in numba's per-user cache folder, or else in a folder under the system's temporary directory
-(`_choose_cache_dir`). NUMBA_CACHE_DIR, when set, wins.
+The machine code is cached (`cache=True`) beside this file (`__pycache__`), or where heli_common.jit finds a
+writable folder.
 """
 
 import math
-import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
+from heli_common.jit import numba_for
+
 from heli_sim.plant import Plant
 
-
-def _writable(folder):
-    """True when `folder` exists or can be created and a file can be written in it."""
-    try:
-        os.makedirs(folder, exist_ok=True)
-        tempfile.TemporaryFile(dir=folder).close()
-        return True
-    except OSError:
-        return False
-
-
-def _choose_cache_dir(source_dir, user_cache_dir, environ):
-    """The NUMBA_CACHE_DIR this module needs, or None when numba's own choice works.
-
-    numba caches beside the source (`source_dir/__pycache__`), else in `user_cache_dir`; when neither is
-    writable it refuses to cache at all (a RuntimeError at import). Then a per-user folder under the
-    temporary directory is used."""
-    if environ.get('NUMBA_CACHE_DIR'):
-        return None
-    if _writable(os.path.join(source_dir, '__pycache__')) or _writable(user_cache_dir):
-        return None
-    return os.path.join(tempfile.gettempdir(), f'heli-numba-cache-{os.getuid()}')
-
-
-def _configure_numba_cache():
-    import numba
-    from numba.misc.appdirs import AppDirs
-    folder = _choose_cache_dir(str(Path(__file__).resolve().parent),
-                               AppDirs(appname='numba', appauthor=False).user_cache_dir, os.environ)
-    if folder is not None:
-        os.makedirs(folder, exist_ok=True)
-        numba.config.CACHE_DIR = folder
-    return numba
-
-
-njit = _configure_numba_cache().njit
-
+njit = numba_for(__file__).njit
 
 # Layout of the model parameter vector `mp` the kernel reads.
 _C = 0           # c0 .. c15 at 0 .. 15
@@ -122,6 +84,19 @@ def _rk4_step(x0, x1, x2, x3, x4, x5, t, h, d0, d1, d2, mp, flags, dist, freq):
             x5 + sixth * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]))
 
 
+@njit(cache=True, nogil=True, error_model='numpy')
+def _advance(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, limit, mp, flags, dist, freq):
+    """Up to `steps` RK4 steps (`_rk4_step` at t = tick h), stopping after the first whose state is beyond
+    the attitude limit or has a rate that is not finite (`Plant.advance`). (state, steps taken, within)."""
+    for n in range(steps):
+        x0, x1, x2, x3, x4, x5 = _rk4_step(x0, x1, x2, x3, x4, x5, (tick + n) * h, h, d0, d1, d2, mp, flags,
+                                           dist, freq)
+        if not (abs(x0) < limit and abs(x1) < limit and abs(x2) < limit and math.isfinite(x3)
+                and math.isfinite(x4) and math.isfinite(x5)):
+            return (x0, x1, x2, x3, x4, x5), n + 1, False
+    return (x0, x1, x2, x3, x4, x5), steps, True
+
+
 def model_arguments(model):
     """The kernel's view of a HelicopterModel: the parameter vector `mp` and the flags of its choices
     (yaw-rate rotor speed, A33 = c15 W^2, M22 with cos instead of cos^2; the C_delta form is in mp)."""
@@ -164,6 +139,8 @@ class CompiledPlant(Plant):
         x = self.x
         _rk4_step(x[0], x[1], x[2], x[3], x[4], x[5], 0.0, self.h, 0.0, 0.0, 0.0, self._mp, self._flags,
                   self._dist, self._freq)
+        _advance(x[0], x[1], x[2], x[3], x[4], x[5], 0, 1, self.h, 0.0, 0.0, 0.0, 1.0, self._mp, self._flags,
+                 self._dist, self._freq)
 
     def step(self, delta):
         """Advance one physics step of h seconds with the servo command `delta` held."""
@@ -172,6 +149,15 @@ class CompiledPlant(Plant):
                            float(delta[1]), float(delta[2]), self._mp, self._flags, self._dist, self._freq)
         self.tick += 1
         return self.x
+
+    def advance(self, delta, steps, attitude_limit):
+        """`Plant.advance` in one compiled call (the same states: each step is `_rk4_step`)."""
+        x = self.x
+        self.x, taken, within = _advance(x[0], x[1], x[2], x[3], x[4], x[5], self.tick, steps, self.h,
+                                         float(delta[0]), float(delta[1]), float(delta[2]), float(attitude_limit),
+                                         self._mp, self._flags, self._dist, self._freq)
+        self.tick += taken
+        return within
 
 
 def make_plant(model, disturbance, physics_rate=1000.0, initial_state=None):
