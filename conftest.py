@@ -71,6 +71,10 @@ class RealtimeFlight:
                 values['gc_mode'] = 'freeze'
         return parameters
 
+    def launch_arguments(self):
+        """The same settings as arguments of heli_stack.launch.py."""
+        return [f'rt_priority:={REALTIME_NODE_PRIORITY}', 'gc_mode:=freeze'] if self.fifo else []
+
     def observer(self):
         """Context manager: the calling thread (and the threads it starts) on SCHED_FIFO below the nodes."""
         from heli_common.realtime import fifo_thread

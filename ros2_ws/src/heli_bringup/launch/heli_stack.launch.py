@@ -1,5 +1,6 @@
 """ros2 launch heli_bringup heli_stack.launch.py [timing:=realtime|lockstep] [params_file:=...]
                                               [stream_reliability:=reliable|best_effort]
+                                              [rt_priority:=N] [gc_mode:=auto|freeze]
 
 The four nodes of the heli stack as separate processes. Their parameters come from one ROS parameter file:
 by default the paper's scenario in the chosen timing mode, config/stack_<timing>.yaml of this package
@@ -20,7 +21,12 @@ from launch_ros.actions import Node
 from heli_common.param_schema import declared
 from launch import LaunchDescription
 
-STREAM_RELIABILITY = declared('heli_sim', 'plant_simulator')['stream_reliability'].choices
+# Launch arguments that set one parameter on every node, over the parameter file: (name, description).
+STACK_WIDE = (
+    ('stream_reliability', 'QoS reliability of the data streams: reliable or best_effort'),
+    ('rt_priority', 'SCHED_FIFO priority 1-99 (0: normal scheduling; docs/realtime.md)'),
+    ('gc_mode', 'auto, or freeze: gc.freeze() after start-up, collection between callbacks'),
+)
 # (package, executable), in start order: the plant last, so that its first lockstep tick finds its peers
 # subscribed (it retransmits an unanswered tick anyway).
 EXECUTABLES = (('heli_sim', 'sensor_noise'), ('heli_control', 'reference_generator'),
@@ -31,12 +37,18 @@ def _nodes(context):
     params_file = LaunchConfiguration('params_file').perform(context)
     if not os.path.isfile(params_file):
         raise ValueError(f'params_file: not a file: {params_file!r}')
-    parameters = [params_file]
-    reliability = LaunchConfiguration('stream_reliability').perform(context)
-    if reliability:
-        if reliability not in STREAM_RELIABILITY:
-            raise ValueError(f'stream_reliability: {reliability!r} is not one of {", ".join(STREAM_RELIABILITY)}')
-        parameters.append({'stream_reliability': reliability})
+    overrides = {}
+    for name, _ in STACK_WIDE:
+        text = LaunchConfiguration(name).perform(context)
+        if not text:
+            continue
+        spec = declared('heli_sim', 'plant_simulator')[name]
+        value = int(text) if spec.type == 'integer' and text.lstrip('-').isdigit() else text
+        reason = spec.check(value)
+        if reason:
+            raise ValueError(reason)
+        overrides[name] = value
+    parameters = [params_file] + ([overrides] if overrides else [])
     return [Node(package=package, executable=executable, name=executable, output='screen',
                  parameters=parameters)
             for package, executable in EXECUTABLES]
@@ -52,8 +64,8 @@ def generate_launch_description():
         DeclareLaunchArgument('params_file', default_value=default_params,
                               description='ROS parameter file of the four nodes '
                                           '(default: config/stack_<timing>.yaml)'),
-        DeclareLaunchArgument('stream_reliability', default_value='',
-                              description='QoS reliability of the data streams of every node: reliable or '
-                                          'best_effort (default: as the parameter file says)'),
+        *(DeclareLaunchArgument(name, default_value='', description=f'{text} on every node (default: as the '
+                                                                     'parameter file says)')
+          for name, text in STACK_WIDE),
         OpaqueFunction(function=_nodes),
     ])

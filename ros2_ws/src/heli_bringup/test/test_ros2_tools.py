@@ -349,13 +349,14 @@ CHAIN = {'true_state': ('plant_simulator',), 'measured_state': ('plant_simulator
          'rise_state': ('plant_simulator', 'sensor_noise', 'rise_controller')}
 
 
-def _fly_realtime_launch(probe, processes, name, rates):
+def _fly_realtime_launch(probe, processes, name, rates, arguments=()):
     """One attempt: `ros2 launch` the realtime stack, count every stream over RT_WINDOW_S. Returns (the
     launch process, the failures found (host_starvation.Failure: those a stall of the host can cause), the
     watch of the nodes' run-queue wait)."""
     for stamps in (*probe.stamps.values(), probe.commands.raw, probe.states.raw):
         stamps.clear()
-    launch = processes.start(name, ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py', 'timing:=realtime'])
+    launch = processes.start(name, ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py', 'timing:=realtime',
+                                    *arguments])
     watch = StarvationWatch(lambda: _node_pids(launch))
     launched = time.time_ns()
     try:
@@ -405,11 +406,14 @@ def _fly_realtime_launch(probe, processes, name, rates):
     return launch, failures, watch
 
 
-def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes):
-    """Every stream at its declared rate, the plant integrating (its start gate opened) and not crashed.
-    An attempt that fails is flown again (RT_ATTEMPTS in all) only when it shows that the host starved the
-    nodes (heli_bringup.host_starvation); if every attempt was starved the test is not judged (skipped
-    with the evidence); any other failure fails it."""
+def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes, realtime_flight):
+    """Every stream at its declared rate, the plant integrating (its start gate opened) and not crashed,
+    with the settings README says to run with as launch arguments (`rt_priority:=40 gc_mode:=freeze`)
+    where the OS permits SCHED_FIFO (conftest.py realtime_flight). An attempt that fails is flown again
+    (RT_ATTEMPTS in all) only when it shows that the host starved the nodes (heli_bringup.host_starvation);
+    if every attempt was starved the test is not judged (skipped with the evidence); any other failure
+    fails it."""
+    arguments = realtime_flight.launch_arguments()
     declared = yaml.safe_load(_config('stack_realtime.yaml').read_text())
     rates = {'true_state': declared['plant_simulator']['ros__parameters']['state_rate'],
              'measured_state': declared['plant_simulator']['ros__parameters']['state_rate'],
@@ -417,7 +421,7 @@ def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes):
              'servo_command': declared['rise_controller']['ros__parameters']['rate'],
              'rise_state': declared['rise_controller']['ros__parameters']['rate']}
     for attempt in range(1, RT_ATTEMPTS + 1):
-        launch, failures, watch = _fly_realtime_launch(probe, processes, f'launch{attempt}', rates)
+        launch, failures, watch = _fly_realtime_launch(probe, processes, f'launch{attempt}', rates, arguments)
         if not failures:
             stop_launch(launch, processes, f'launch{attempt}')
             return
@@ -523,7 +527,7 @@ def test_ros2_launch_stream_reliability_reaches_every_node(probe, processes):
     the graph); a value outside the choices is refused before any node starts."""
     status, out, err = ros2('launch', 'heli_bringup', 'heli_stack.launch.py', 'stream_reliability:=fast')
     assert status == 1, (status, out, err)
-    assert "stream_reliability: 'fast' is not one of reliable, best_effort" in out + err, out + err
+    assert "stream_reliability: expected one of reliable, best_effort, got 'fast'" in out + err, out + err
     assert 'process started' not in out + err, out + err
 
     launch = processes.start('launch', ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py',
