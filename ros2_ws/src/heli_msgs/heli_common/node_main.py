@@ -3,6 +3,7 @@
 import os
 import signal
 import sys
+import threading
 import time
 
 import rclpy
@@ -12,6 +13,9 @@ from rclpy.signals import SignalHandlerOptions
 from heli_common.realtime import GcPolicy, apply_settings
 
 REALTIME_PARAMETERS = ('rt_priority', 'cpu_affinity', 'lock_memory', 'gc_mode')
+# A stopping node still running this long after SIGINT or SIGTERM exits (watch_stop_signals); below
+# the 5 s after which `ros2 launch` and heli_launch escalate to the next signal.
+STOP_GRACE_S = 3.0
 
 
 def localhost_discovery_by_default():
@@ -57,10 +61,9 @@ def run_node(node_class, name, args=None):
     parameter) prints one line naming it and exits with status 2.
     """
     localhost_discovery_by_default()
+    stop, stage = [], ['start-up']
+    watch_stop_signals(name, stop, stage)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.append(True))
     try:
         node = node_class()
     except ValueError as exc:
@@ -88,18 +91,49 @@ def run_node(node_class, name, args=None):
     try:
         # spin_once in a loop, not spin(): the loop sees the stop flag within 0.1 s (the EventsExecutor's
         # spin() would not return on a signal at all). Between two callbacks the GC policy may collect.
+        stage[0] = 'spinning'
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
             gc_policy.maybe_collect(time.monotonic())
     except ExternalShutdownException:
         pass
     finally:
-        # Stopping: a repeated Ctrl-C (a terminal and `ros2 launch` both send one) must not kill the
-        # process during its clean-up or the interpreter's teardown, where Python restores the default
-        # handlers; SIGKILL still ends a clean-up that hangs.
+        # A repeated Ctrl-C (a terminal and `ros2 launch` both send one) must not kill the process during
+        # its clean-up or the interpreter's teardown, where Python restores the default handlers.
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
+        stage[0] = 'executor shutdown'
         executor.shutdown()
+        stage[0] = 'node destruction'
         node.destroy_node()
+        stage[0] = 'rclpy shutdown'
         rclpy.try_shutdown()
+        stage[0] = 'interpreter exit'
     return 0
+
+
+def watch_stop_signals(name, stop, stage, grace_s=STOP_GRACE_S):
+    """SIGINT and SIGTERM append to `stop` (the spin loop ends at its next turn and the clean-up runs).
+    Python runs a signal handler only when the main thread is back in the interpreter, which an executor
+    call stuck in C never is; but the C-level handler writes the signal to the wakeup fd from whichever
+    thread takes it. A thread reading that fd starts a timer at the first signal: if the process is still
+    there `grace_s` later, it says which stage (`stage[0]`) it was stuck in and exits, since the stop was
+    asked for and a node has nothing left to save."""
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
+    signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.append(True))
+
+    def stuck():
+        print(f'{name}: still in {stage[0]} {grace_s:g} s after the stop signal; exiting', file=sys.stderr,
+              flush=True)
+        os._exit(0)
+
+    def take():
+        if os.read(read_end, 64):
+            stop.append(True)
+            timer = threading.Timer(grace_s, stuck)
+            timer.daemon = True
+            timer.start()
+    threading.Thread(target=take, name='stop-signals', daemon=True).start()
