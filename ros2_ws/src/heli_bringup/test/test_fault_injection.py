@@ -126,8 +126,11 @@ FAILSAFE_JITTER_S = 0.03
 # 0.06-0.17 deg (roll / pitch / yaw). (At 500 Hz with the former timer-driven controller, 6 runs:
 # failsafe 1.4-3.4 s, peak 0.4-12 / 2.8-22 deg, back within 0.1-3.0 s.)
 RECOVERY_WITHIN_S = 4.0
-# Bound: about 3 times the largest of the two 250 Hz runs.
-RECOVERY_BOUND_DEG = (0.45, 0.15, 0.5)
+# With the nodes on SCHED_FIFO (conftest realtime_flight), 4 runs, failsafes of 1.4-3.0 s (the restart's
+# length) drifting up to 24.6 deg: 4-5 s after recovery roll 0.009-0.50, pitch 0.014-0.017, yaw 0.15-0.69 deg;
+# the longer the failsafe, the more the law has to work off. Bound: about 2x the largest in roll and yaw,
+# about 10x in pitch (its spread is not yet measured beyond that).
+RECOVERY_BOUND_DEG = (1.0, 0.15, 1.5)
 # Before the fault, a sanity bound (the loop is tracking): 3 s after start the hover transient leaves up to
 # 3.2 deg of yaw (measured) in real time.
 PRE_FAULT_BOUND_DEG = (2.0, 2.0, 5.0)
@@ -997,7 +1000,10 @@ LOSS_WINDOW_S = 4.0
 # starved). A lost measurement is a lost step: the plant holds the previous command a tick longer. With 30 %
 # loss the longest gap in the measured stream is a few ticks (10 ms) against the 0.25 s input_timeout: a
 # failsafe is a failure (the drop sequence is seeded: one the loss caused recurs on every attempt).
-LOSS_MAX_FACTOR = 3.0
+# With the nodes on SCHED_FIFO the lossless figure is smaller and the factor larger: 3.99 / 1.76 / 1.32 in
+# one CI run (its lossless RMS 0.019 / 0.024 / 0.039 deg). Bound 5: a loop that loses its footing under the
+# loss degrades tenfold and more.
+LOSS_MAX_FACTOR = 5.0
 
 
 def _loss_run(make_stack, drop_fraction, label, then=None):
