@@ -126,8 +126,8 @@ FAILSAFE_JITTER_S = 0.03
 # 0.06-0.17 deg (roll / pitch / yaw). (At 500 Hz with the former timer-driven controller, 6 runs:
 # failsafe 1.4-3.4 s, peak 0.4-12 / 2.8-22 deg, back within 0.1-3.0 s.)
 RECOVERY_WITHIN_S = 4.0
-# With the nodes on SCHED_FIFO (conftest realtime_flight), 4 runs, failsafes of 1.4-3.0 s (the restart's
-# length) drifting up to 24.6 deg: 4-5 s after recovery roll 0.009-0.50, pitch 0.014-0.017, yaw 0.15-0.69 deg;
+# With the nodes on SCHED_FIFO (conftest realtime_flight), 5 runs, failsafes of 1.4-3.0 s (the restart's
+# length) drifting up to 24.6 deg: 4-5 s after recovery roll 0.009-0.60, pitch 0.014-0.017, yaw 0.15-0.69 deg;
 # the longer the failsafe, the more the law has to work off. Bound: about 2x the largest in roll and yaw,
 # about 10x in pitch (its spread is not yet measured beyond that).
 RECOVERY_BOUND_DEG = (1.0, 0.15, 1.5)
