@@ -23,9 +23,9 @@ API: `run_fast(scenario) -> Trajectory`, `run_metrics(scenario) -> dict` (the me
 keeping its trajectory), `warm_up() -> seconds`.
 
 The kernel is compiled with `cache=True`, in the cache folder that heli_sim.compiled_plant chooses.
-numba keys a cached function on its own file only: after an edit of `_rhs` in compiled_plant.py, delete
-this module's cached `_run_chunk*` files in `__pycache__` (or touch this file) so that the kernel is
-compiled again with it.
+numba keys a cached function on its own file only: after an edit of `_rhs` in compiled_plant.py or of
+`sign` in heli_control/compiled_rise.py, delete this module's cached `_run_chunk*` files in
+`__pycache__` (or touch this file) so that the kernel is compiled again with it.
 """
 
 import math
@@ -34,6 +34,7 @@ from collections import OrderedDict, deque
 
 import numpy as np
 
+from heli_control.compiled_rise import sign
 from heli_sim.compiled_plant import _rhs, model_arguments, njit
 
 from heli_bringup.metrics import compute_metrics, metrics_from_window
@@ -44,16 +45,6 @@ __all__ = ['model_arguments', 'run_fast', 'run_metrics', 'warm_up']
 
 # Ticks per kernel call in run_metrics: bounds the memory of a run to a few such chunks plus the window.
 METRICS_CHUNK_TICKS = 4096
-
-
-@njit(cache=True, nogil=True, inline='always')
-def _sign(v):
-    """np.sign of a float: -1, 0 or +1, NaN for NaN."""
-    if v > 0.0:
-        return 1.0
-    if v < 0.0:
-        return -1.0
-    return v if v != v else 0.0
 
 
 # error_model='numpy': a division by zero gives inf/NaN (IEEE, the divergence check then stops the run)
@@ -90,7 +81,7 @@ def _run_chunk(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, subs
             k, beta, alpha, d = gains[0, i], gains[1, i], gains[2, i], gains[3, i]
             out_delta[j, i] = d * (k * (e2 - ctrl[6 + i] + alpha * ctrl[i])) + d * ctrl[3 + i]
             ctrl[i] = ctrl[i] + e2 * period
-            ctrl[3 + i] = ctrl[3 + i] + beta * _sign(e2) * period
+            ctrl[3 + i] = ctrl[3 + i] + beta * sign(e2) * period
         d0, d1, d2 = out_delta[j, 0], out_delta[j, 1], out_delta[j, 2]
         # The plant: RK4 steps with delta held (Plant.step), the divergence check after each.
         for _ in range(substeps):

@@ -148,9 +148,12 @@ def test_loop_reads_every_model_choice(tmp_path_factory):
 
 
 def test_sign_is_numpy_sign():
+    """The kernel's sign, shared with the compiled controller tick."""
+    from heli_control.compiled_rise import sign
+    assert fs.sign is sign
     values = [-2.5, -1e-300, -0.0, 0.0, 1e-300, 3.0, np.inf, -np.inf]
-    assert [fs._sign(v) for v in values] == [float(np.sign(v)) for v in values]
-    assert np.isnan(fs._sign(np.nan))
+    assert [sign(v) for v in values] == [float(np.sign(v)) for v in values]
+    assert np.isnan(sign(np.nan))
 
 
 # ----- trajectories: the non-sensitive configurations, to 1e-9 rad over 100 s -----

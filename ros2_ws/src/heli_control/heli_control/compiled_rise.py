@@ -23,8 +23,9 @@ K, BETA, ALPHA, D = range(4)
 
 
 @njit(cache=True, nogil=True, inline='always')
-def _sign(x):
-    """np.sign of a float: 1, -1, 0 for either zero, NaN for NaN."""
+def sign(x):
+    """np.sign of a float in compiled code: 1, -1, 0 for either zero, NaN for NaN (the offline kernel,
+    heli_bringup.fast_simulation, uses it too)."""
     if x > 0.0:
         return 1.0
     if x < 0.0:
@@ -53,7 +54,7 @@ def _rise_tick(eta, eta_dot, eta_r, eta_r_dot, g, period, first, s):
         s[PI, i] = pi
         s[DELTA, i] = delta
         s[NEXT_INTEGRAL, i] = integral + e2 * period
-        s[NEXT_PI, i] = pi + g[BETA, i] * _sign(e2) * period
+        s[NEXT_PI, i] = pi + g[BETA, i] * sign(e2) * period
     return s[DELTA, 0], s[DELTA, 1], s[DELTA, 2]
 
 
