@@ -357,7 +357,9 @@ def main(argv=None):
     parser.add_argument('--drop-percent', type=int, default=0,
                         help='namespaces: drop this percentage of received UDP datagrams (nftables)')
     parser.add_argument('--discovery', choices=('subnet', 'static'), default='subnet')
-    parser.add_argument('--stream-reliability', choices=('reliable', 'best_effort'), default='reliable',
+    from heli_common.param_schema import declared
+    reliability = declared('heli_sim', 'plant_simulator')['stream_reliability']
+    parser.add_argument('--stream-reliability', choices=reliability.choices, default=reliability.default,
                         help='QoS reliability of the data streams of every node')
     parser.add_argument('--rt-priority', type=int, default=0,
                         help='SCHED_FIFO priority of the four nodes (1-99; docs/realtime.md), the recorder 10 below; '
