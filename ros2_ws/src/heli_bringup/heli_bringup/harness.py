@@ -18,7 +18,7 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 
-from heli_common.node_main import localhost_discovery_by_default, make_executor
+from heli_common.node_main import make_executor, middleware_defaults
 from heli_common.signing import create_key_file
 from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.rise_controller_node import RiseControllerNode
@@ -61,7 +61,7 @@ class Stack:
         if command_key_file is None:
             self._key_dir, command_key_file = make_run_key()
         self.command_key_file = command_key_file
-        localhost_discovery_by_default()
+        middleware_defaults()
         self.context = Context()
         if domain_id is None:
             domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))

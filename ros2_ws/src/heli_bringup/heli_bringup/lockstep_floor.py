@@ -44,7 +44,7 @@ from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from heli_common import timeutil
-from heli_common.node_main import localhost_discovery_by_default, make_executor
+from heli_common.node_main import make_executor, middleware_defaults
 from heli_common.topics import (
     CLOCK,
     CLOCK_QOS,
@@ -230,7 +230,7 @@ def run_floor(ticks, graph='sim_time', recorder=False, executor='events', rate=5
     """
     if graph not in GRAPHS:
         raise ValueError(f"graph: expected one of {', '.join(GRAPHS)}, got {graph!r}")
-    localhost_discovery_by_default()
+    middleware_defaults()
     context = Context()
     if domain_id is None:
         domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))

@@ -346,7 +346,7 @@ def main(args=None):
 
     from rclpy.signals import SignalHandlerOptions
 
-    from heli_common.node_main import localhost_discovery_by_default
+    from heli_common.node_main import middleware_defaults
 
     from heli_bringup.harness import make_executor
 
@@ -358,7 +358,7 @@ def main(args=None):
                         ('chunk_size', opts.chunk_size)):
         if value is not None:
             overrides.append(Parameter(name, value=value))
-    localhost_discovery_by_default()
+    middleware_defaults()
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     stop = []
     for sig in (signal.SIGINT, signal.SIGTERM):

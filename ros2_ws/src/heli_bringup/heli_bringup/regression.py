@@ -98,7 +98,7 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
     from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
 
-    from heli_common.node_main import localhost_discovery_by_default
+    from heli_common.node_main import middleware_defaults
     from heli_common.topics import RESET_SERVICE, STREAM_QOS
     from heli_control.rise_controller_node import RiseControllerNode
     from heli_msgs.msg import AttitudeReference, AttitudeState
@@ -115,7 +115,7 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
     def cdr(msg, msgtype):
         return bytes(store.serialize_cdr(msg, msgtype))
 
-    localhost_discovery_by_default()
+    middleware_defaults()
     context = Context()
     if domain_id is None:
         domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))

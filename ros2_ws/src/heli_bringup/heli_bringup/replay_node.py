@@ -149,7 +149,7 @@ def build_parser():
 
 
 def main(args=None):
-    from heli_common.node_main import localhost_discovery_by_default
+    from heli_common.node_main import middleware_defaults
 
     from heli_bringup.run_outputs import fail
     argv = sys.argv if args is None else args
@@ -162,7 +162,7 @@ def main(args=None):
         fail(str(exc))
     if bag.note:
         print(f'warning: {bag.note}', file=sys.stderr)
-    localhost_discovery_by_default()
+    middleware_defaults()
     rclpy.init(args=argv)
     try:
         node = ReplayNode(bag, opts.topics, opts.rate, opts.start, opts.loop, opts.clock)

@@ -23,23 +23,22 @@ tests):
   fly the paper's scenario in hover: reference eta = 0, disturbance off, the paper's sensor noise (sigma
   0.022 / 0.034 / 0.045 deg, rates a tenth), published gains, and the controller's `neutral_command`
   set to the hover trim `load_model('default').trim_command()` (about [-0.310, -0.082, -2.403]). With
-  servo centre (the default, zeros) the helicopter crosses the 80 deg crash limit 0.3 s into the
-  failsafe; with the paper's sine and disturbance even the eta = 0 trim gives out within 0.6-0.8 s.
-  (The default's semantics, servo-centre neutral commands, are asserted in test_failsafes.py.)
+  servo centre (neutral_mode centre) the helicopter crosses the 80 deg crash limit 0.3 s into the
+  failsafe; with the paper's sine and disturbance even the eta = 0 trim gives out within 0.6-0.8 s. The
+  kill tests fly neutral_mode trim, so that what the plant holds is known; the default, hold_filtered, is
+  flown in test_failsafes.py and scripts/study_safety.py.
 - Stale data: until `input_timeout` has passed, the controller sends no new command without a new
-  measurement (it steps on each measurement's arrival; the plant holds the last command). Before
-  5314b09, its timer stepped the law again on the old sample and the
-  command wound up (Pi at beta per second): offline, 0.05 s of that crashed the helicopter, and with the
-  default 0.25 s timeout a real-time run crashed 40 ms into the failsafe. test_failsafes.py keeps the
-  wind-up out. Holding is not hovering either: the held command is one sample of a chattering signal
-  (below), and 0.25 s of it left the helicopter swinging 34-54 deg in yaw through the failsafe and the
-  recovery (settled 3.2-4.0 s after it). The noise-kill test sets input_timeout = KILL_INPUT_TIMEOUT_S =
-  0.05 s (the measurement stream's largest gap in normal running here: 8 ms).
+  measurement (it steps on each measurement's arrival; the plant holds the last command). Stepping the
+  law again on an old sample would wind the command up (Pi at beta per second: offline, 0.05 s of that
+  crashes the helicopter); test_failsafes.py keeps that wind-up out. Holding is not hovering either: the
+  held command is one sample of a chattering signal (below), and 0.25 s of it left the helicopter swinging
+  34-54 deg in yaw through the failsafe and the recovery (settled 3.2-4.0 s after it). The noise-kill test
+  sets input_timeout = KILL_INPUT_TIMEOUT_S = 0.05 s (the measurement stream's largest gap in normal
+  running here: 8 ms).
 - The hover trim holds this open-loop unstable helicopter for a few seconds only (roll and yaw drifted to
   about 15 deg over a 4 s failsafe): the noise node is restarted as soon as the failsafe is seen.
-- Recovery (the documented transition: integrators reset, t0 restarted) restarts the RISE law at
-  delta(t0) = 0, servo centre, not at the trim it held: a step of about 2.4 servo units on delta_ped, seen
-  as 3-22 deg of yaw before the loop settles.
+- Recovery restarts t0 bumplessly (docs/safety.md): the first command of the recovered law equals the
+  neutral command in force, so the excursion after it is the drift of the failsafe being worked off.
 - Controller killed: the plant holds the last command, one sample of a signal that chatters (the sgn term
   and the noise: std about 0.02 / 0.01 / 0.07 servo units; c12 W turns 0.02 on delta_lon into about 1 N m
   of yaw torque), and the helicopter crashes 0.85-2.5 s after the kill (13 runs), usually before the
@@ -126,19 +125,21 @@ FAILSAFE_JITTER_S = 0.03
 # 0.06-0.17 deg (roll / pitch / yaw). (At 500 Hz with the former timer-driven controller, 6 runs:
 # failsafe 1.4-3.4 s, peak 0.4-12 / 2.8-22 deg, back within 0.1-3.0 s.)
 RECOVERY_WITHIN_S = 4.0
-# With the nodes on SCHED_FIFO (conftest realtime_flight), 5 runs, failsafes of 1.4-3.0 s (the restart's
-# length) drifting up to 24.6 deg: 4-5 s after recovery roll 0.009-0.60, pitch 0.014-0.017, yaw 0.15-0.69 deg;
-# the longer the failsafe, the more the law has to work off. Bound: about 2x the largest in roll and yaw,
-# about 10x in pitch (its spread is not yet measured beyond that).
-RECOVERY_BOUND_DEG = (1.0, 0.15, 1.5)
-# Before the fault, a sanity bound (the loop is tracking): 3 s after start the hover transient leaves up to
-# 3.2 deg of yaw (measured) in real time.
-PRE_FAULT_BOUND_DEG = (2.0, 2.0, 5.0)
-# Controller restart that beats the crash (the plant held a chattering command for up to ~1 s): offline the
-# helicopter swings up to 45 deg and is back within 0.4 / 0.02 / 0.7 deg 5-6 s after the resume; real time
-# is slower (5.5 deg yaw 3-4 s after, measured once). A loose bound: the loop is back.
+# With the nodes on SCHED_FIFO (conftest realtime_flight), 10 runs (5 of them on an otherwise idle machine),
+# failsafes of 1.4-3.6 s (the restart's length) drifting up to 24.6 deg: 4-5 s after recovery roll
+# 0.009-0.60, pitch 0.007-0.030, yaw 0.09-0.69 deg; the longer the failsafe, the more the law has to work
+# off, so the spread is wide. Bound: 1.7x the largest in roll, 3.3x in pitch, 2.2x in yaw.
+RECOVERY_BOUND_DEG = (1.0, 0.1, 1.5)
+# Before the fault, a precondition (the loop is tracking), max |e1| over the last second of the warm-up:
+# 0.013-0.05 / 0.010-0.021 / 0.016-0.056 deg in 13 of 14 warm-ups of an idle-machine series, 0.121 / 0.473 /
+# 0.816 deg in one (the host busy). Bound: about 2x that one.
+PRE_FAULT_BOUND_DEG = (0.25, 1.0, 2.0)
+# The controller deactivated (the plant holds the hover trim), killed and restarted: max |e1| 5-6 s after
+# the resume, 4 runs on an idle machine, restarts of 2.7-3.5 s: roll 0.013-0.044, pitch 0.005-0.014, yaw
+# 0.024-0.061 deg. The residual grows with the time the trim held the helicopter (see RECOVERY_BOUND_DEG:
+# up to 0.6 / 0.03 / 0.69 deg after 3.6 s), so the bound is about 6x the largest.
 RESUME_WITHIN_S = 5.0
-RESUME_BOUND_DEG = (2.0, 2.0, 4.0)
+RESUME_BOUND_DEG = (0.25, 0.1, 0.4)
 # The plant publishes at CONTROL_RATE: no pause longer than this while it flies (the faults last 1-3 s; a
 # scheduling stall of the plant's own process, 0.34 s measured once, is not one).
 TRUE_STATE_MAX_GAP_S = 0.5
@@ -353,6 +354,14 @@ class Probe:
 
 # ----- the stack, the recorder -------------------------------------------------------------------------
 
+# The Fast DDS transports of the stack's processes. On the default (shared memory and UDP), one flight in six
+# here restarted the SIGKILLed controller into a reader that got every measurement but no reference for the
+# 20 s the test waited, while the recorder received all 6560 references from the same writer (the
+# controller's /diagnostics: 'age of newest reference' never). The cause was not isolated; Fast DDS has open
+# reports of a reader restarted after a SIGKILL that matches but receives nothing over shared memory
+# (eProsima/Fast-DDS#5053, #2811). With UDP alone a restart does not take that path; docs/timing_and_qos.md
+# tells users who restart killed nodes the same.
+RESTART_TRANSPORTS = 'UDPv4'
 PACKAGES = {name: (package, executable) for package, executable, name in EXECUTABLES}
 PUBLISHES = {'sensor_noise': (MEASURED_STATE,), 'rise_controller': (SERVO_COMMAND, CONTROLLER_STATE)}
 
@@ -364,7 +373,8 @@ class FaultStack:
         tmp_path = tmp_path / label
         tmp_path.mkdir()
         self.tmp = tmp_path
-        self.env = os.environ.copy()
+        # UDP only (RESTART_TRANSPORTS): these tests SIGKILL a node and start it again.
+        self.env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS=RESTART_TRANSPORTS)
         assert self.env['ROS_DOMAIN_ID'] == str(domain_id)
         self.parameter_file = write_parameter_file(params, tmp_path)
         self.params = params
@@ -829,7 +839,9 @@ def _noise_node_killed(make_stack):
     finish_and_check_bag(stack, segments=2)
 
 
-CRASH_WITHIN_S = 10.0   # controller killed, its last command held: the crash came 0.85-2.5 s after the kill (13 runs)
+# Controller killed, its last command held: the crash came 0.85-2.5 s after the kill (13 runs; 0.89-1.61 s
+# in 5 more): 2x the largest.
+CRASH_WITHIN_S = 5.0
 
 
 def _assert_plant_held(probe, t_kill, last, until_ns, crash=None):
@@ -1001,8 +1013,8 @@ LOSS_WINDOW_S = 4.0
 # loss the longest gap in the measured stream is a few ticks (10 ms) against the 0.25 s input_timeout: a
 # failsafe is a failure (the drop sequence is seeded: one the loss caused recurs on every attempt).
 # With the nodes on SCHED_FIFO the lossless figure is smaller and the factor larger: 3.99 / 1.76 / 1.32 in
-# one CI run (its lossless RMS 0.019 / 0.024 / 0.039 deg). Bound 5: a loop that loses its footing under the
-# loss degrades tenfold and more.
+# one CI run (its lossless RMS 0.019 / 0.024 / 0.039 deg); 0.81-2.74 over 5 runs on an idle machine. Bound 5:
+# a loop that loses its footing under the loss degrades tenfold and more.
 LOSS_MAX_FACTOR = 5.0
 
 
@@ -1092,10 +1104,9 @@ FLOOD_S = 5.0
 # itself, a 250 Hz flood already starved it (rclpy's throttle_duration_sec costs ~0.5 ms a call) and a
 # 500 Hz one crashed the helicopter.
 FLOOD_RATE_TOLERANCE = 0.05
-# max |e1| during the flood, from the true state against the reference at its stamp. Measured with e1 from
-# the measured state, which adds the noise (sigma 0.022 / 0.034 / 0.045 deg: about 0.07 / 0.11 / 0.15 deg at
-# the peak of 1250 samples): 0.09-0.10 / 0.13-0.17 / 0.16-0.18 deg (250 Hz); the bound is twice that.
-FLOOD_BOUND_DEG = (0.2, 0.35, 0.4)
+# max |e1| during the flood, from the true state against the reference at its stamp, 5 runs on an idle
+# machine: roll 0.013-0.029, pitch 0.032-0.060, yaw 0.050-0.068 deg. Bound: 2.5-3.5x the largest.
+FLOOD_BOUND_DEG = (0.1, 0.15, 0.2)
 # refused / sent, at least (measured: 1.000; with the subscription's former depth of 10, at 500 Hz,
 # 0.95-1.000, the rest overwritten in the queue). Every one it took was refused.
 FLOOD_COUNTED = 0.95

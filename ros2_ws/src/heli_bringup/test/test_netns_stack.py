@@ -33,11 +33,13 @@ SCRIPT = Path(__file__).resolve().parents[4] / 'scripts' / 'netns_stack.py'
 # - RMS |e1| over the second half 0.003-0.04 deg per axis, and 0.107 deg of yaw in one run at load 9.5;
 # - latency p99 1.39-1.93 ms in most runs, 5.8 and 9.5 ms in two: a timing figure, printed and
 #   documented, not asserted.
-# Without SCHED_FIFO at that load the loop crashed. TRACK_BOUND_DEG separates a loop that tracks
-# (hundredths of a degree) from one that diverged or stalled (degrees).
+# With nothing else running (5 runs, load average 1-7): rates by stamp 496.8-500.0 Hz, RMS |e1| over the
+# second half roll 0.002-0.013, pitch 0.007-0.017, yaw 0.005-0.032 deg, latency p99 1.43-4.87 ms.
+# Without SCHED_FIFO at that load the loop crashed. TRACK_BOUND_DEG is 3x the largest RMS of the quiet
+# runs (the one loaded run at 0.107 deg is beyond it); RATE_TOLERANCE_HZ takes the loaded runs' 6.2 Hz.
 FLIGHT_S = 12
 RT_PRIORITY = 40
-TRACK_BOUND_DEG = 0.25
+TRACK_BOUND_DEG = 0.1
 RATE_TOLERANCE_HZ = 10.0
 ATTEMPTS = 2
 STREAMS = ('true_state', 'measured_state', 'reference', 'servo_command')

@@ -31,12 +31,11 @@ Bounds:
 - rates: every stream 499.6-500.1 Hz of the declared 500 in the runs README reports: RATE_TOLERANCE 1 %
   (the grid publishers publish every period of their grid, so only a stall beyond 50 ms, counted as an
   overrun, loses stamps; the controller steps once per measurement).
-- max |e1| from the true state: not yet measured from repeated runs. Every attempt in the session that
-  wrote this test was starved (load average 15-20 from other jobs on the 2 cores; the nodes' main threads
-  waited for a CPU most of the time). The bound is derived from the figure measured before with e1 from the
-  measured state (max 0.088 / 0.128 / 0.53 deg after 3 s, one process): the true-state error is that plus
-  at most the noise's peak (about 3.3 sigma: 0.07 / 0.11 / 0.15 deg), times 1.5. Measure the spread (the
-  test prints the figure) and tighten it.
+- max |e1| from the true state, 5 runs on this machine with nothing else running (load average 1-7, the
+  test's own processes; nodes on SCHED_FIFO 40 by the realtime_flight fixture): roll 0.012-0.031, pitch
+  0.025-0.057, yaw 0.067-0.094 deg; every stream 499.9-500.0 Hz. RT_E1_BOUND_DEG is about 3x the largest
+  per axis (2.6x in pitch): a loop whose latency or period doubled, or whose law changed, leaves it,
+  while the spread of these runs stays inside.
 """
 
 import os
@@ -75,7 +74,7 @@ WINDOW_S = 10.0
 TRACKING_AFTER_S = 5.0
 RATE_TOLERANCE = 0.01
 # max |e1| from the true state after 5 s (roll / pitch / yaw, deg): see the module docstring.
-RT_E1_BOUND_DEG = (0.25, 0.4, 1.0)
+RT_E1_BOUND_DEG = (0.1, 0.15, 0.25)
 STOP_WITHIN_S = 5.0
 ATTEMPTS = 3
 # The shortest stall of the loop that explains a tracking failure (the figures: heli_bringup.host_starvation).

@@ -18,12 +18,25 @@ REALTIME_PARAMETERS = ('rt_priority', 'cpu_affinity', 'lock_memory', 'gc_mode')
 STOP_GRACE_S = 3.0
 
 
-def localhost_discovery_by_default():
-    """DDS discovery stays on this host unless the user chose otherwise (Jazzy's
-    ROS_AUTOMATIC_DISCOVERY_RANGE; the older ROS_LOCALHOST_ONLY counts as a choice too): who may command
-    the servos starts with who can see them."""
+PUBLICATION_MODE_VARIABLE = 'RMW_FASTRTPS_PUBLICATION_MODE'
+
+
+def middleware_defaults():
+    """The middleware settings every heli process takes unless its environment chooses otherwise; call
+    before rclpy.init.
+
+    - DDS discovery stays on this host (Jazzy's ROS_AUTOMATIC_DISCOVERY_RANGE; the older
+      ROS_LOCALHOST_ONLY counts as a choice too): who may command the servos starts with who can see them.
+    - Fast DDS writes each sample from the publishing thread (RMW_FASTRTPS_PUBLICATION_MODE=SYNCHRONOUS)
+      instead of handing it to the participant's asynchronous writer thread. A 500 Hz loop then skips one
+      thread wake-up per sample, and nothing busy-waits: with the nodes on SCHED_FIFO and the
+      asynchronous thread, a noise node and a reference generator were seen spinning at full CPU in
+      their main and 'dds.asyn' threads for minutes, holding both cores, once a reader of theirs at a lower
+      priority fell behind (docs/realtime.md).
+    """
     if 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ and 'ROS_LOCALHOST_ONLY' not in os.environ:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ.setdefault(PUBLICATION_MODE_VARIABLE, 'SYNCHRONOUS')
 
 
 def make_executor(kind=None, context=None):
@@ -60,7 +73,7 @@ def run_node(node_class, name, args=None):
     EventsExecutor then logs the interrupted callback as a fatal error). A construction error (a bad
     parameter) prints one line naming it and exits with status 2.
     """
-    localhost_discovery_by_default()
+    middleware_defaults()
     stop, stage = [], ['start-up']
     watch_stop_signals(name, stop, stage)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
