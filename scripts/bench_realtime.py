@@ -2,7 +2,7 @@
 """Real-time quality of the separate-process stack beside its floor, in one invocation (figures printed,
 not asserted).
 
-    ./heli bench realtime [--duration 60] [--rate 500] [--rt-priority N] [--cpu-affinity CPUS]
+    ./heli bench realtime [--duration 60] [--scenario paper|PATH] [--rate HZ] [--rt-priority N] [--cpu-affinity CPUS]
                           [--lock-memory] [--gc-mode freeze] [--executor events|single]
                           [--only stack|floor] [--json PATH] [--png PATH]
 
@@ -225,8 +225,8 @@ def run_phase(phase, args, tmp):
         time.sleep(args.probe_lead)
         if phase == 'stack':
             launcher = subprocess.Popen(
-                [str(ROOT / 'ros2_ws/install/heli_bringup/lib/heli_bringup/heli_launch'), *_rt_args(args),
-                 '--log-dir', str(Path(tmp) / 'nodes')]
+                [str(ROOT / 'ros2_ws/install/heli_bringup/lib/heli_bringup/heli_launch'), args.scenario,
+                 *_rt_args(args), '--log-dir', str(Path(tmp) / 'nodes')]
                 + (['--executor', args.executor] if args.executor else []),
                 env=env, stdout=log, stderr=subprocess.STDOUT)
             children.append(launcher)
@@ -344,7 +344,9 @@ def main(argv=None):
     parser.add_argument('--warmup', type=float, default=2.0, help='seconds after the first command not recorded')
     parser.add_argument('--probe-lead', type=float, default=4.0,
                         help='seconds between the probe\'s start and the nodes\' (default %(default)s)')
-    parser.add_argument('--rate', type=float, default=500.0, help='the floor\'s rate, Hz (the stack: the scenario)')
+    parser.add_argument('--scenario', default='paper', help='the stack\'s scenario, name or YAML path (default paper)')
+    parser.add_argument('--rate', type=float,
+                        help='the floor\'s rate, Hz (default: the scenario\'s control_rate, the stack\'s rate)')
     parser.add_argument('--rt-priority', type=int, default=0)
     parser.add_argument('--cpu-affinity', default='')
     parser.add_argument('--lock-memory', action='store_true')
@@ -354,6 +356,10 @@ def main(argv=None):
     parser.add_argument('--json', help='write the figures (without the raw samples) to this file')
     parser.add_argument('--png', default='out/bench_realtime.png', help='the histograms (default %(default)s)')
     args, ros_args = parser.parse_known_args(argv)
+    if args.rate is None and not args.role:
+        sys.path.insert(0, str(ROOT / 'ros2_ws/src/heli_bringup'))
+        from heli_bringup.scenario import load_scenario
+        args.rate = load_scenario(args.scenario).control_rate
     if args.role:
         sys.argv = [sys.argv[0]] + ros_args
         return _ros_node(args.role, args)

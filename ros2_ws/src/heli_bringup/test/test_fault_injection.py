@@ -132,8 +132,9 @@ RECOVERY_WITHIN_S = 4.0
 RECOVERY_BOUND_DEG = (1.0, 0.1, 1.5)
 # Before the fault, a precondition (the loop is tracking), max |e1| over the last second of the warm-up:
 # 0.013-0.05 / 0.010-0.021 / 0.016-0.056 deg in 13 of 14 warm-ups of an idle-machine series, 0.121 / 0.473 /
-# 0.816 deg in one (the host busy). Bound: about 2x that one.
-PRE_FAULT_BOUND_DEG = (0.25, 1.0, 2.0)
+# 0.816 deg in one and 0.258 / 0.273 / 0.662 in another, with the VM's host busy (steal about 7 %).
+# Bound: about 2x the largest per axis.
+PRE_FAULT_BOUND_DEG = (0.5, 1.0, 2.0)
 # The controller deactivated (the plant holds the hover trim), killed and restarted: max |e1| 5-6 s after
 # the resume, 4 runs on an idle machine, restarts of 2.7-3.5 s: roll 0.013-0.044, pitch 0.005-0.014, yaw
 # 0.024-0.061 deg. The residual grows with the time the trim held the helicopter (see RECOVERY_BOUND_DEG:
@@ -198,6 +199,21 @@ class StallFailure(AssertionError):
     def __init__(self, what, start_ns=None, end_ns=None, gap_s=None, processes=None, failure=None):
         super().__init__(what)
         self.failure = failure or Failure(what, start_ns, end_ns, gap_s, processes)
+
+
+class UnservedRestart(AssertionError):
+    """A node restarted after a SIGKILL that never received a stream its live peer publishes (the transport's
+    defect, UNSERVED_AFTER_S): the attempt is flown again."""
+
+
+def unserved_restart(probe, name, key, t_restart):
+    """The evidence, or None: every /diagnostics report of the restarted `name` from UNSERVED_AFTER_S after
+    `t_restart` on (at least two) says `key` ('age of newest ... (s)') never."""
+    reports = [r for r in probe.diagnostics(name, since=t_restart + int(UNSERVED_AFTER_S * NS)) if key in r.values]
+    if len(reports) >= 2 and all(r.values[key] == 'never' for r in reports):
+        return (f'{name}, restarted, reports {key!r} never in all {len(reports)} /diagnostics reports from '
+                f'{UNSERVED_AFTER_S:g} s after its restart on')
+    return None
 
 
 # ----- probe -------------------------------------------------------------------------------------------
@@ -354,14 +370,18 @@ class Probe:
 
 # ----- the stack, the recorder -------------------------------------------------------------------------
 
-# The Fast DDS transports of the stack's processes. On the default (shared memory and UDP), one flight in six
-# here restarted the SIGKILLed controller into a reader that got every measurement but no reference for the
-# 20 s the test waited, while the recorder received all 6560 references from the same writer (the
-# controller's /diagnostics: 'age of newest reference' never). The cause was not isolated; Fast DDS has open
-# reports of a reader restarted after a SIGKILL that matches but receives nothing over shared memory
-# (eProsima/Fast-DDS#5053, #2811). With UDP alone a restart does not take that path; docs/timing_and_qos.md
-# tells users who restart killed nodes the same.
-RESTART_TRANSPORTS = 'UDPv4'
+# A restarted node that never receives from a live writer. In one flight in six here the controller, restarted
+# after a SIGKILL, received every measurement but no reference for the 20 s the test waited, while the
+# recorder received all 6560 references from the same writer (the controller's /diagnostics: 'age of
+# newest reference (s)' never, no refusal). Fast DDS has open reports of a reader restarted after a SIGKILL
+# that matches but receives nothing over shared memory (eProsima/Fast-DDS#5053, #2811). UDP alone avoids
+# that path, but a reliable reader then holds every later sample behind a lost datagram until its repair:
+# in the one CI run made with it, the noise-kill flight's 0.05 s input_timeout fired again after its
+# recovery (a 52 ms gap, no host stall in its window), and the loss test's drop count was off by 0.037.
+# So the stack keeps the default transports, and an attempt whose restarted node says, in every
+# /diagnostics report from UNSERVED_AFTER_S after its restart on, that it never received a stream its live
+# peer publishes is flown again (UnservedRestart), with that evidence printed.
+UNSERVED_AFTER_S = 2.0
 PACKAGES = {name: (package, executable) for package, executable, name in EXECUTABLES}
 PUBLISHES = {'sensor_noise': (MEASURED_STATE,), 'rise_controller': (SERVO_COMMAND, CONTROLLER_STATE)}
 
@@ -373,8 +393,7 @@ class FaultStack:
         tmp_path = tmp_path / label
         tmp_path.mkdir()
         self.tmp = tmp_path
-        # UDP only (RESTART_TRANSPORTS): these tests SIGKILL a node and start it again.
-        self.env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS=RESTART_TRANSPORTS)
+        self.env = os.environ.copy()
         assert self.env['ROS_DOMAIN_ID'] == str(domain_id)
         self.parameter_file = write_parameter_file(params, tmp_path)
         self.params = params
@@ -495,6 +514,13 @@ class StackFactory:
             try:
                 with self.realtime_flight.observer():
                     return body()
+            except UnservedRestart as exc:
+                for stack in self.stacks[first:]:
+                    stack.close()
+                if self.attempt == ATTEMPTS:
+                    raise AssertionError(f'{exc} (on all {ATTEMPTS} attempts)') from exc
+                print(f'attempt {self.attempt}: {exc}; flown again')
+                time.sleep(5.0)
             except StallFailure as exc:
                 mine = self.stacks[first:]
                 for stack in mine:
@@ -782,8 +808,12 @@ def _noise_node_killed(make_stack):
     first_neutral = next(c for c in probe.commands[n_commands:] if c.mode == ServoCommand.MODE_NEUTRAL)
     last_measurement = max(s.stamp for s in probe.measured if s.stamp < t_kill)
     latency = (first_neutral.stamp - last_measurement) / NS
-    assert probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), 25.0), \
-        f'no recovery after the noise node was restarted\n{stack.log_tails()}'
+    recovered = probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), 25.0)
+    if not recovered or probe.crashed():
+        unserved = unserved_restart(probe, 'sensor_noise', 'age of newest true state (s)', t_restart)
+        if unserved:
+            raise UnservedRestart(unserved)
+    assert recovered, f'no recovery after the noise node was restarted\n{stack.log_tails()}'
     if probe.crashed():
         late_s = (probe.crash.stamp - t_restart) / NS - RESTART_MAX_S
         what = (f'the plant crashed in the failsafe {(probe.crash.stamp - t_restart) / NS:.2f} s after the noise '
@@ -958,8 +988,12 @@ def _controller_deactivated_killed_restarted(make_stack):
     assert probe.spin_until(lambda: probe.diagnostics('plant_simulator', since=t_kill + NS // 5), 2.0)
     t_restart = stack.restart('rise_controller')
     _assert_plant_held(probe, t_kill, last, t_restart)
-    assert probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), 20.0), \
-        f'the restarted controller does not step\n{stack.log_tails()}'
+    resumed = probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), 20.0)
+    if not resumed or probe.crashed():
+        unserved = unserved_restart(probe, 'rise_controller', 'age of newest reference (s)', t_restart)
+        if unserved:
+            raise UnservedRestart(unserved)
+    assert resumed, f'the restarted controller does not step\n{stack.log_tails()}'
     if probe.crashed():
         what = (f'the plant crashed holding the hover trim {(probe.crash.stamp - t_restart) / NS:.2f} s after the '
                 f'controller was restarted, before it was back')
