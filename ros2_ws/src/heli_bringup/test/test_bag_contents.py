@@ -45,6 +45,11 @@ def test_lockstep_bag_holds_parameter_events_type_hashes_and_sim_time_diagnostic
     # Simulated time (a run of DURATION s), not the wall clock (about 1.8e9 s since 1970), for the plant,
     # the controller and the reference generator; the sensor-noise node, which has no timing mode, stamps
     # with its clock (system time: the lockstep peers run with use_sim_time false).
+    # The controller stamps with the newest measurement's time; a report before its first measurement (when
+    # start-up takes over a second) carries its own clock, system time, and comes before every other.
+    controller = by_node['rise_controller']
+    while len(controller) > 1 and controller[0] > 1e9:
+        controller.pop(0)
     for name, stamps in by_node.items():
         if name == 'sensor_noise':
             continue

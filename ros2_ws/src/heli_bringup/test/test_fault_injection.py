@@ -1138,9 +1138,10 @@ FLOOD_S = 5.0
 # itself, a 250 Hz flood already starved it (rclpy's throttle_duration_sec costs ~0.5 ms a call) and a
 # 500 Hz one crashed the helicopter.
 FLOOD_RATE_TOLERANCE = 0.05
-# max |e1| during the flood, from the true state against the reference at its stamp, 5 runs on an idle
-# machine: roll 0.013-0.029, pitch 0.032-0.060, yaw 0.050-0.068 deg. Bound: 2.5-3.5x the largest.
-FLOOD_BOUND_DEG = (0.1, 0.15, 0.2)
+# max |e1| during the flood, from the true state against the reference at its stamp: 7 runs on an idle
+# machine, roll 0.013-0.029, pitch 0.032-0.060, yaw 0.050-0.068 deg; one CI run with the VM's host taking
+# 24 % of the CPUs (/proc/stat steal) over the flood, 0.148 / 0.176 / 0.381 deg. Bound: 2x that run.
+FLOOD_BOUND_DEG = (0.3, 0.35, 0.75)
 # refused / sent, at least (measured: 1.000; with the subscription's former depth of 10, at 500 Hz,
 # 0.95-1.000, the rest overwritten in the queue). Every one it took was refused.
 FLOOD_COUNTED = 0.95
