@@ -1090,7 +1090,8 @@ def _loss_run(make_stack, drop_fraction, label, then=None):
     return {'rms': rms, 'forwarded': n_meas / max(n_true, 1), 'rise_rate': len(rise) / LOSS_WINDOW_S,
             'true_rate': n_true / LOSS_WINDOW_S, 'window': (start, end), 'loop_delay_s': delay_s,
             'dropped': int(noise['dropped on purpose (drop_fraction)']),
-            'forwarded_total': int(noise['forwarded (total)'])}
+            'forwarded_total': int(noise['forwarded (total)']),
+            'forwarded_initial': int(noise['forwarded initial states (tick 0)'])}
 
 
 def test_measurement_loss_degrades_tracking_boundedly_and_a_flood_is_refused(make_stack):
@@ -1108,7 +1109,9 @@ def _measurement_loss(make_stack):
     base = _loss_run(make_stack, 0.0, 'no_loss', then=_flood)
     lossy = _loss_run(make_stack, LOSS_FRACTION, 'loss')
     factor = lossy['rms'] / base['rms']
-    frac = lossy['dropped'] / (lossy['dropped'] + lossy['forwarded_total'])
+    # Over the states the loss applies to: the held initial state (tick 0, as long as the start gate takes)
+    # is never dropped.
+    frac = lossy['dropped'] / (lossy['dropped'] + lossy['forwarded_total'] - lossy['forwarded_initial'])
     print(f'message loss {LOSS_FRACTION:g}: RMS |e1| deg {_fmt(base["rms"])} -> {_fmt(lossy["rms"])} '
           f'(factor {_fmt(factor)}); measured/true over the window {base["forwarded"]:.3f} -> '
           f'{lossy["forwarded"]:.3f}; noise node dropped {frac:.3f}; rise_state {base["rise_rate"]:.0f} / '

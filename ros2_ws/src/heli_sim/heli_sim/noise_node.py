@@ -53,6 +53,7 @@ class SensorNoiseNode(Node):
         self._drop_rng = np.random.default_rng(p['drop_seed'])
         self._last = None            # (tick, stamp, measured message) of the newest tick
         self.forwarded = 0
+        self.forwarded_initial = 0   # of them, the plant's held initial state (tick 0), never dropped
         self.dropped = 0
         self.refused_inputs = 0
         self._warnings = ThrottledWarnings(self.get_logger())
@@ -98,12 +99,14 @@ class SensorNoiseNode(Node):
             self.dropped += 1
         else:
             self.forwarded += 1
+            self.forwarded_initial += msg.tick == 0
             self.pub.publish(out)
         self.monitor.end(started)
 
     def _diagnostics(self, elapsed):
         values = self.monitor.report(elapsed)
         values['forwarded (total)'] = self.forwarded
+        values['forwarded initial states (tick 0)'] = self.forwarded_initial
         values['dropped on purpose (drop_fraction)'] = self.dropped
         values['refused inputs: non_finite'] = self.refused_inputs
         if self.received_ns is None:
