@@ -27,16 +27,11 @@ def middleware_defaults():
 
     - DDS discovery stays on this host (Jazzy's ROS_AUTOMATIC_DISCOVERY_RANGE; the older
       ROS_LOCALHOST_ONLY counts as a choice too): who may command the servos starts with who can see them.
-    - Fast DDS writes each sample from the publishing thread (RMW_FASTRTPS_PUBLICATION_MODE=SYNCHRONOUS)
-      instead of handing it to the participant's asynchronous writer thread. A 500 Hz loop then skips one
-      thread wake-up per sample, and nothing busy-waits: with the nodes on SCHED_FIFO and the
-      asynchronous thread, a noise node and a reference generator were seen spinning at full CPU in
-      their main and 'dds.asyn' threads for minutes, holding both cores, once a reader of theirs at a lower
-      priority fell behind (docs/realtime.md).
+    - Fast DDS's publication mode (PUBLICATION_MODE_VARIABLE) is left to the environment: both modes have
+      a failure seen here (docs/realtime.md, "Fast DDS publication mode").
     """
     if 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ and 'ROS_LOCALHOST_ONLY' not in os.environ:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.setdefault(PUBLICATION_MODE_VARIABLE, 'SYNCHRONOUS')
 
 
 def make_executor(kind=None, context=None):

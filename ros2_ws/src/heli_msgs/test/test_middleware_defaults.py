@@ -13,11 +13,11 @@ def _clear(monkeypatch):
         monkeypatch.delenv(name, raising=False)
 
 
-def test_an_empty_environment_gets_localhost_discovery_and_synchronous_publication(monkeypatch):
+def test_an_empty_environment_gets_localhost_discovery_and_fast_dds_own_publication_mode(monkeypatch):
     _clear(monkeypatch)
     middleware_defaults()
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
-    assert os.environ[PUBLICATION_MODE_VARIABLE] == 'SYNCHRONOUS'
+    assert PUBLICATION_MODE_VARIABLE not in os.environ
     assert 'ROS_LOCALHOST_ONLY' not in os.environ
 
 
