@@ -4,11 +4,11 @@ Each test starts a `heli_record` subprocess (the bag), an in-test probe node (a 
 the test's DDS domain: servo_command, rise_state, true_state, measured_state, /diagnostics) and the four
 nodes through heli_bringup.launcher.launch, injects one fault, and asserts its outcome; then it stops the
 recorder with SIGINT and checks that no data was lost from the bag: the recorder exited 0; on each of
-the probe's four stack topics the bag holds exactly the messages the probe received over the time both
-listened (the last messages of a killed publisher and the first of a restarted one excepted: whichever
-subscribers the dying process or discovery served first get them); the plant's true_state never paused
-while the plant flew (it publishes on while the
-controller or the noise node is dead); rise_state ticks run 0, 1, 2, ... within each t0 segment, and
+the probe's four stack topics the bag holds every message the probe received over the time both listened
+(those the probe missed are counted; the last messages of a killed publisher and the first of a restarted
+one excepted: whichever subscribers the dying process or discovery served first get them); the plant's
+true_state never paused while the plant flew (it publishes on while the controller or the noise node is
+dead); rise_state ticks run 0, 1, 2, ... within each t0 segment, and
 the bag shows the t0 segments the probe saw.
 
 Kill = SIGKILL of that child of the ProcessGroup; restart = the same executable with the same parameter
@@ -663,10 +663,14 @@ def finish_and_check_bag(stack, segments):
             return collections.Counter(s for s in stamps if lo <= s <= hi and not any(a <= s <= b for a, b in skip))
         in_bag, in_probe = compared(bag_stamps), compared(probe_stamps)
         missing, extra = in_probe - in_bag, in_bag - in_probe
-        report.append(f'{name} {sum(in_bag.values())}')
-        assert not missing and not extra, (
+        missed = f' ({sum(extra.values())} the probe missed)' if extra else ''
+        report.append(f'{name} {sum(in_bag.values())}{missed}')
+        # The claim is that the bag loses nothing: every message the probe received is in it. Messages in
+        # the bag that the probe lacks are the probe's own losses (ci run: 11 true states in a row, 44 ms,
+        # at integration start, the probe's process at a lower priority than the nodes); they are reported.
+        assert not missing, (
             f'{name}: over {(hi - lo) / NS:.1f} s the bag lacks {sum(missing.values())} of the '
-            f'{sum(in_probe.values())} messages the probe received and has {sum(extra.values())} it did not')
+            f'{sum(in_probe.values())} messages the probe received (and has {sum(extra.values())} it did not)')
         if name in (TRUE_STATE, CONTROLLER_STATE):
             twice = [s for s, n in collections.Counter(bag_stamps).items() if n > 1]
             assert not twice, f'{name}: {len(twice)} messages recorded twice'
