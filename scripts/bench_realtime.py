@@ -356,14 +356,13 @@ def main(argv=None):
     parser.add_argument('--json', help='write the figures (without the raw samples) to this file')
     parser.add_argument('--png', default='out/bench_realtime.png', help='the histograms (default %(default)s)')
     args, ros_args = parser.parse_known_args(argv)
-    if args.rate is None and not args.role:
-        sys.path.insert(0, str(ROOT / 'ros2_ws/src/heli_bringup'))
-        from heli_bringup.scenario import load_scenario
-        args.rate = load_scenario(args.scenario).control_rate
     if args.role:
         sys.argv = [sys.argv[0]] + ros_args
         return _ros_node(args.role, args)
     sys.path.insert(0, str(ROOT / 'ros2_ws/src/heli_bringup'))
+    if args.rate is None:
+        from heli_bringup.scenario import load_scenario
+        args.rate = load_scenario(args.scenario).control_rate
     phases = [args.only] if args.only else ['stack', 'floor']
     with tempfile.TemporaryDirectory(prefix='bench_realtime_') as tmp:
         results = {p: run_phase_retrying(p, args, tmp) for p in phases}

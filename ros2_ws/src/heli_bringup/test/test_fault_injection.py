@@ -216,6 +216,18 @@ def unserved_restart(probe, name, key, t_restart):
     return None
 
 
+def await_restarted_step(probe, n_rise, timeout_s, name, key, t_restart):
+    """Spin until the loop steps again (a rise_state past the first `n_rise`) or the plant crashes; True if
+    either happened within `timeout_s`. When neither did, or the plant crashed, and the restarted `name`
+    shows the transport's defect (unserved_restart on `key`), raises UnservedRestart."""
+    done = probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), timeout_s)
+    if not done or probe.crashed():
+        unserved = unserved_restart(probe, name, key, t_restart)
+        if unserved:
+            raise UnservedRestart(unserved)
+    return done
+
+
 # ----- probe -------------------------------------------------------------------------------------------
 
 # recv: receive time, system clock ns (the clock the realtime nodes stamp with); stamp: header stamp.
@@ -812,11 +824,7 @@ def _noise_node_killed(make_stack):
     first_neutral = next(c for c in probe.commands[n_commands:] if c.mode == ServoCommand.MODE_NEUTRAL)
     last_measurement = max(s.stamp for s in probe.measured if s.stamp < t_kill)
     latency = (first_neutral.stamp - last_measurement) / NS
-    recovered = probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), 25.0)
-    if not recovered or probe.crashed():
-        unserved = unserved_restart(probe, 'sensor_noise', 'age of newest true state (s)', t_restart)
-        if unserved:
-            raise UnservedRestart(unserved)
+    recovered = await_restarted_step(probe, n_rise, 25.0, 'sensor_noise', 'age of newest true state (s)', t_restart)
     assert recovered, f'no recovery after the noise node was restarted\n{stack.log_tails()}'
     if probe.crashed():
         late_s = (probe.crash.stamp - t_restart) / NS - RESTART_MAX_S
@@ -992,12 +1000,8 @@ def _controller_deactivated_killed_restarted(make_stack):
     assert probe.spin_until(lambda: probe.diagnostics('plant_simulator', since=t_kill + NS // 5), 2.0)
     t_restart = stack.restart('rise_controller')
     _assert_plant_held(probe, t_kill, last, t_restart)
-    resumed = probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), 20.0)
-    if not resumed or probe.crashed():
-        unserved = unserved_restart(probe, 'rise_controller', 'age of newest reference (s)', t_restart)
-        if unserved:
-            raise UnservedRestart(unserved)
-    assert resumed, f'the restarted controller does not step\n{stack.log_tails()}'
+    stepped = await_restarted_step(probe, n_rise, 20.0, 'rise_controller', 'age of newest reference (s)', t_restart)
+    assert stepped, f'the restarted controller does not step\n{stack.log_tails()}'
     if probe.crashed():
         what = (f'the plant crashed holding the hover trim {(probe.crash.stamp - t_restart) / NS:.2f} s after the '
                 f'controller was restarted, before it was back')

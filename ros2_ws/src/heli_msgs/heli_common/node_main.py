@@ -18,16 +18,13 @@ REALTIME_PARAMETERS = ('rt_priority', 'cpu_affinity', 'lock_memory', 'gc_mode')
 STOP_GRACE_S = 3.0
 
 
-PUBLICATION_MODE_VARIABLE = 'RMW_FASTRTPS_PUBLICATION_MODE'
-
-
 def middleware_defaults():
     """The middleware settings every heli process takes unless its environment chooses otherwise; call
     before rclpy.init.
 
     - DDS discovery stays on this host (Jazzy's ROS_AUTOMATIC_DISCOVERY_RANGE; the older
       ROS_LOCALHOST_ONLY counts as a choice too): who may command the servos starts with who can see them.
-    - Fast DDS's publication mode (PUBLICATION_MODE_VARIABLE) is left to the environment: both modes have
+    - Fast DDS's publication mode (RMW_FASTRTPS_PUBLICATION_MODE) is left to the environment: both modes have
       a failure seen here (docs/realtime.md, "Fast DDS publication mode").
     """
     if 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ and 'ROS_LOCALHOST_ONLY' not in os.environ:

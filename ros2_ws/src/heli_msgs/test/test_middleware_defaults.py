@@ -3,7 +3,9 @@ chooses otherwise."""
 
 import os
 
-from heli_common.node_main import PUBLICATION_MODE_VARIABLE, middleware_defaults
+from heli_common.node_main import middleware_defaults
+
+PUBLICATION_MODE_VARIABLE = 'RMW_FASTRTPS_PUBLICATION_MODE'
 
 VARIABLES = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOCALHOST_ONLY', PUBLICATION_MODE_VARIABLE)
 
