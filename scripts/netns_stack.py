@@ -296,6 +296,8 @@ def run(args):
         for node in parameters.values():
             node['stream_reliability'] = args.stream_reliability
             node['rt_priority'] = args.rt_priority
+        if lockstep:   # the bag must hold the run from tick 0: the plant waits for the noise node and the recorder
+            parameters['plant_simulator']['lockstep_start_subscribers'] = 2
         parameter_file = out / 'parameters.yaml'
         parameter_file.write_text(yaml.safe_dump(as_ros_parameter_file(parameters), sort_keys=False))
         if across:

@@ -12,8 +12,9 @@ made (not root, no CAP_SYS_ADMIN).
 
 A failed realtime attempt is flown again (ATTEMPTS in all) only when the script's figures name evidence
 that the host starved one of the four nodes (`starved`: run-queue wait of a main thread over 15 % of a
-0.5 s interval, CPU steal); when every attempt was starved the test is skipped as not judged, with the
-evidence; any other failure fails it.
+0.5 s interval, CPU steal), or, where the only failure is a stream short of its rate by stamp, the
+recorder that counted the stamps; when every attempt was starved the test is skipped as not judged,
+with the evidence; any other failure fails it.
 """
 
 import json
@@ -81,23 +82,26 @@ def _fly_across(ros_domain_id, out, tag):
     assert figures_file.exists(), output
     figures = json.loads(figures_file.read_text())
     assert figures['mode'] == 'namespaces, discovery subnet'
+    rate_problems = [f'{stream} at {figures["rates_hz_by_stamp"][stream]:.1f} Hz by stamp' for stream in STREAMS
+                     if not abs(figures['rates_hz_by_stamp'][stream] - 500.0) <= RATE_TOLERANCE_HZ]
     problems = ['the plant crashed'] if figures['plant_crashed'] else []
-    problems += [f'{stream} at {figures["rates_hz_by_stamp"][stream]:.1f} Hz by stamp' for stream in STREAMS
-                 if not abs(figures['rates_hz_by_stamp'][stream] - 500.0) <= RATE_TOLERANCE_HZ]
     problems += [f'{stream} at {figures["rates_hz"][stream]:.1f} Hz at the recorder' for stream in STREAMS
                  if not figures['rates_hz'][stream] > 100.0]
     problems += [f'{axis} RMS |e1| {rms:.4f} deg over the second half' for axis, rms in
                  figures['rms_e1_deg_second_half'].items() if not rms < TRACK_BOUND_DEG]
-    if not problems and proc.returncode != 0:
+    if not problems and not rate_problems and proc.returncode != 0:
         problems.append(f'exit status {proc.returncode}: {output[-2000:]}')
     print(f'{tag}: rates by stamp {figures["rates_hz_by_stamp"]}, RMS |e1| second half '
           f'{figures["rms_e1_deg_second_half"]} deg, latency {figures["latency_ms"]} ms, run-queue wait (worst '
           f'0.5 s) {figures["run_queue_wait_worst"]}, load {figures["load_average"][0]:.1f}; starved: '
           f'{", ".join(figures["starved"]) or "no"}')
-    # The recorder runs below the nodes and the figures come from the publishers' stamps: its own wait
-    # for a CPU explains no failure of the loop.
+    # The nodes' wait for a CPU explains any failure. The recorder's explains only a short rate by stamp:
+    # the stamps are counted in its bag, and a recorder held off the CPU loses samples there (its reader
+    # history overflows) while the loop runs on; it explains no crash and no tracking error.
     starved = [line for line in figures['starved'] if not line.startswith('rec ')]
-    return problems, starved, figures
+    if rate_problems and not problems:
+        starved += [line for line in figures['starved'] if line.startswith('rec ')]
+    return problems + rate_problems, starved, figures
 
 
 def test_streams_cross_the_namespaces_and_the_loop_tracks(ros_domain_id, tmp_path):
@@ -123,9 +127,9 @@ def test_lockstep_across_namespaces_equals_offline(ros_domain_id, tmp_path):
                            '--tag', tag], capture_output=True, text=True, timeout=240)
     assert _namespaces_of(tag) == []
     figures = json.loads((tmp_path / 'figures.json').read_text())
-    # Every tick from the first recorded one to the end, each equal to offline. The recorder may join
-    # late: its subscriptions are matched across the namespaces by discovery while the loop, which
-    # does not wait for it, already runs (seen: the first 26 ticks of 500, once in three runs).
+    # Every tick from the first recorded one to the end, each equal to offline. The plant starts once the
+    # noise node and the recorder subscribe to true_state (lockstep_start_subscribers 2); the recorder's
+    # other subscriptions are matched by discovery too and may still join a few ticks late.
     assert figures['ticks_offline'] == 500, figures
     assert figures['ticks_contiguous'], figures
     assert figures['first_tick_recorded'] <= LATE_RECORDER_TICKS, figures

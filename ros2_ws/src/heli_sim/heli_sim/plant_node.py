@@ -12,7 +12,9 @@ timing_mode 'lockstep': the plant owns /clock. It publishes /clock and the state
 for the servo command computed from that tick's measurement (ServoCommand.measurement_tick == k) before
 integrating to tick k+1. Nothing else paces the loop, so a lockstep run is deterministic and as fast as
 the stack can compute. A steady-clock timer republishes tick k if nothing answers it (start-up, before
-DDS discovery has matched every peer). With `lockstep_clock_ticks` n > 1, /clock goes out with every
+DDS discovery has matched every peer); with `lockstep_start_subscribers` n, tick 0 waits until n
+subscribers of true_state are matched (a recorder that must hold the whole run).
+With `lockstep_clock_ticks` n > 1, /clock goes out with every
 n-th tick only (and with a retransmitted, the crash and the final tick): peers that take time from the
 stamps of the states they answer need no /clock, and the loop saves a publication and its delivery
 per tick.
@@ -118,6 +120,8 @@ class PlantSimulatorNode(Node):
             self._last_seen_tick = None
             self._tick_at_last_check = None
             self.retransmits = 0
+            self.start_subscribers = p['lockstep_start_subscribers']
+            self._waiting_logged = False
             self.create_timer(p['lockstep_retransmit_period'], self._retransmit,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         else:
@@ -189,8 +193,19 @@ class PlantSimulatorNode(Node):
 
     def start(self):
         """Publish the initial state (tick 0); the retransmit timer would do it too, later."""
-        if self.lockstep and self.control_tick == 0 and self._last_seen_tick is None:
+        if self.lockstep and self.control_tick == 0 and self._last_seen_tick is None and self._subscribers_ready():
             self._publish_tick()
+
+    def _subscribers_ready(self):
+        """Lockstep start: true_state has the lockstep_start_subscribers matched subscribers it waits for."""
+        matched = self.state_pub.get_subscription_count()
+        if matched >= self.start_subscribers:
+            return True
+        if not self._waiting_logged:
+            self._waiting_logged = True
+            self.get_logger().info(f'lockstep: tick 0 waits for {self.start_subscribers} subscribers of '
+                                   f'{TRUE_STATE} ({matched} matched)')
+        return False
 
     def _publish_tick(self, retransmit=False):
         self._last_seen_tick = self.control_tick
@@ -205,7 +220,7 @@ class PlantSimulatorNode(Node):
     def _retransmit(self):
         """Steady-clock timer: publish the current tick again if the loop made no progress since the
         previous call (start-up before discovery, or a lost sample)."""
-        if self.done:
+        if self.done or (self._last_seen_tick is None and not self._subscribers_ready()):
             return
         if self._tick_at_last_check == self.control_tick or self._last_seen_tick is None:
             if self._last_seen_tick is not None:

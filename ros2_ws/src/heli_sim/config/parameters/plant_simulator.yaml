@@ -111,6 +111,16 @@ parameters:
     unit: s
     description: "lockstep: wall time without an answer before tick k is published again"
     validation: {bounds: [0.001, 60.0]}
+  lockstep_start_subscribers:
+    type: integer
+    default: 0
+    unit: subscribers
+    description: >-
+      lockstep: tick 0 goes out only once true_state has at least this many matched subscribers (the
+      noise node and a recorder that must hold the whole run: 2), checked every lockstep_retransmit_period;
+      0: at once
+    read_only: true
+    validation: {bounds: [0, 1000]}
   lockstep_clock_ticks:
     type: integer
     default: 1
