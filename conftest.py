@@ -84,3 +84,39 @@ class RealtimeFlight:
 @pytest.fixture
 def realtime_flight():
     return RealtimeFlight()
+
+
+# Spinning SCHED_FIFO children would starve the test that waits for them, and the whole suite with it:
+# the guard (heli_bringup.fifo_guard) kills them once they hold 80 % of the CPUs for 15 s, and the test
+# during which it did so fails with its line.
+_fifo_guard = []
+
+
+def pytest_sessionstart(session):
+    from heli_common.realtime import fifo_permitted
+    if fifo_permitted():
+        from heli_bringup.fifo_guard import FifoGuard
+        _fifo_guard.append(FifoGuard().start())
+
+
+def pytest_sessionfinish(session, exitstatus):
+    for guard in _fifo_guard:
+        guard.ran_to_the_end = guard.alive
+        guard.stop()
+
+
+def pytest_terminal_summary(terminalreporter):
+    for guard in _fifo_guard:
+        terminalreporter.write_line(
+            f'fifo guard: SCHED_FIFO children held at most {guard.saturation.peak_share:.0%} of the CPUs in a '
+            f'{guard.period_s:g} s interval; killed {len(guard.events)} time(s); '
+            f'{"ran to the end" if guard.ran_to_the_end else "STOPPED EARLY"}; sampling errors: {guard.errors or "none"}')
+
+
+@pytest.fixture(autouse=True)
+def _no_spinning_fifo_children():
+    seen = len(_fifo_guard[0].events) if _fifo_guard else 0
+    yield
+    if _fifo_guard and len(_fifo_guard[0].events) > seen:
+        pytest.fail('fifo guard: ' + '; '.join(_fifo_guard[0].events[seen:]))
+

@@ -5,6 +5,7 @@ the test's DDS domain: servo_command, rise_state, true_state, measured_state, /d
 nodes through heli_bringup.launcher.launch, injects one fault, and asserts its outcome; then it stops the
 recorder with SIGINT and checks that no data was lost from the bag: the recorder exited 0; on each of
 the probe's four stack topics the bag holds every message the probe received over the time both listened
+(a loss is a StallFailure of the recorder: it takes a stall as long as the publisher's history)
 (those the probe missed are counted; the last messages of a killed publisher and the first of a restarted
 one excepted: whichever subscribers the dying process or discovery served first get them); the plant's
 true_state never paused while the plant flew (it publishes on while the controller or the noise node is
@@ -78,7 +79,15 @@ from rclpy.serialization import serialize_message
 
 from heli_common import timeutil
 from heli_common.param_schema import declared_defaults
-from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
+from heli_common.topics import (
+    CONTROLLER_STATE,
+    MEASURED_STATE,
+    PUBLISH_QOS,
+    REFERENCE,
+    SERVO_COMMAND,
+    STREAM_QOS,
+    TRUE_STATE,
+)
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 from heli_bringup import bag_io
@@ -206,23 +215,25 @@ class UnservedRestart(AssertionError):
     defect, UNSERVED_AFTER_S): the attempt is flown again."""
 
 
-def unserved_restart(probe, name, key, t_restart):
+def unserved_restart(probe, name, keys, t_restart):
     """The evidence, or None: every /diagnostics report of the restarted `name` from UNSERVED_AFTER_S after
-    `t_restart` on (at least two) says `key` ('age of newest ... (s)') never."""
-    reports = [r for r in probe.diagnostics(name, since=t_restart + int(UNSERVED_AFTER_S * NS)) if key in r.values]
-    if len(reports) >= 2 and all(r.values[key] == 'never' for r in reports):
-        return (f'{name}, restarted, reports {key!r} never in all {len(reports)} /diagnostics reports from '
-                f'{UNSERVED_AFTER_S:g} s after its restart on')
+    `t_restart` on (at least two) says one of `keys` ('age of newest ... (s)') never."""
+    for key in keys:
+        reports = [r for r in probe.diagnostics(name, since=t_restart + int(UNSERVED_AFTER_S * NS))
+                   if key in r.values]
+        if len(reports) >= 2 and all(r.values[key] == 'never' for r in reports):
+            return (f'{name}, restarted, reports {key!r} never in all {len(reports)} /diagnostics reports from '
+                    f'{UNSERVED_AFTER_S:g} s after its restart on')
     return None
 
 
-def await_restarted_step(probe, n_rise, timeout_s, name, key, t_restart):
+def await_restarted_step(probe, n_rise, timeout_s, name, keys, t_restart):
     """Spin until the loop steps again (a rise_state past the first `n_rise`) or the plant crashes; True if
     either happened within `timeout_s`. When neither did, or the plant crashed, and the restarted `name`
-    shows the transport's defect (unserved_restart on `key`), raises UnservedRestart."""
+    shows the transport's defect (unserved_restart on one of `keys`), raises UnservedRestart."""
     done = probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), timeout_s)
     if not done or probe.crashed():
-        unserved = unserved_restart(probe, name, key, t_restart)
+        unserved = unserved_restart(probe, name, keys, t_restart)
         if unserved:
             raise UnservedRestart(unserved)
     return done
@@ -385,8 +396,10 @@ class Probe:
 # A restarted node that never receives from a live writer. In one flight in six here the controller, restarted
 # after a SIGKILL, received every measurement but no reference for the 20 s the test waited, while the
 # recorder received all 6560 references from the same writer (the controller's /diagnostics: 'age of
-# newest reference (s)' never, no refusal). Fast DDS has open reports of a reader restarted after a SIGKILL
-# that matches but receives nothing over shared memory (eProsima/Fast-DDS#5053, #2811). UDP alone avoids
+# newest reference (s)' never, no refusal); in another, no measurement for the 13 s until the plant,
+# holding the trim, crashed, while the recorder received every measurement. Fast DDS has open reports of a
+# reader restarted after a SIGKILL that matches but receives nothing over shared memory
+# (eProsima/Fast-DDS#5053, #2811). UDP alone avoids
 # that path, but a reliable reader then holds every later sample behind a lost datagram until its repair:
 # in the one CI run made with it, the noise-kill flight's 0.05 s input_timeout fired again after its
 # recovery (a 52 ms gap, no host stall in its window), and the loss test's drop count was off by 0.037.
@@ -680,9 +693,15 @@ def finish_and_check_bag(stack, segments):
         # The claim is that the bag loses nothing: every message the probe received is in it. Messages in
         # the bag that the probe lacks are the probe's own losses (ci run: 11 true states in a row, 44 ms,
         # at integration start, the probe's process at a lower priority than the nodes); they are reported.
-        assert not missing, (
-            f'{name}: over {(hi - lo) / NS:.1f} s the bag lacks {sum(missing.values())} of the '
-            f'{sum(in_probe.values())} messages the probe received (and has {sum(extra.values())} it did not)')
+        if missing:
+            # The recorder loses a sample it received too late: after its publisher's history (depth
+            # PUBLISH_QOS.depth) has moved on. That takes a stall of the recorder of that many periods
+            # within the publisher's history span after the sample.
+            history_s = PUBLISH_QOS.depth / CONTROL_RATE
+            raise StallFailure(
+                f'{name}: over {(hi - lo) / NS:.1f} s the bag lacks {sum(missing.values())} of the '
+                f'{sum(in_probe.values())} messages the probe received (and has {sum(extra.values())} it did not)',
+                min(missing), max(missing) + int((history_s + 0.1) * NS), history_s, ('heli_record',))
         if name in (TRUE_STATE, CONTROLLER_STATE):
             twice = [s for s, n in collections.Counter(bag_stamps).items() if n > 1]
             assert not twice, f'{name}: {len(twice)} messages recorded twice'
@@ -824,7 +843,8 @@ def _noise_node_killed(make_stack):
     first_neutral = next(c for c in probe.commands[n_commands:] if c.mode == ServoCommand.MODE_NEUTRAL)
     last_measurement = max(s.stamp for s in probe.measured if s.stamp < t_kill)
     latency = (first_neutral.stamp - last_measurement) / NS
-    recovered = await_restarted_step(probe, n_rise, 25.0, 'sensor_noise', 'age of newest true state (s)', t_restart)
+    recovered = await_restarted_step(probe, n_rise, 25.0, 'sensor_noise', ('age of newest true state (s)',),
+                                     t_restart)
     assert recovered, f'no recovery after the noise node was restarted\n{stack.log_tails()}'
     if probe.crashed():
         late_s = (probe.crash.stamp - t_restart) / NS - RESTART_MAX_S
@@ -1000,7 +1020,8 @@ def _controller_deactivated_killed_restarted(make_stack):
     assert probe.spin_until(lambda: probe.diagnostics('plant_simulator', since=t_kill + NS // 5), 2.0)
     t_restart = stack.restart('rise_controller')
     _assert_plant_held(probe, t_kill, last, t_restart)
-    stepped = await_restarted_step(probe, n_rise, 20.0, 'rise_controller', 'age of newest reference (s)', t_restart)
+    stepped = await_restarted_step(probe, n_rise, 20.0, 'rise_controller',
+                                   ('age of newest measurement (s)', 'age of newest reference (s)'), t_restart)
     assert stepped, f'the restarted controller does not step\n{stack.log_tails()}'
     if probe.crashed():
         what = (f'the plant crashed holding the hover trim {(probe.crash.stamp - t_restart) / NS:.2f} s after the '

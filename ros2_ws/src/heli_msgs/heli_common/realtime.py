@@ -59,15 +59,23 @@ def process_threads():
         return [0]
 
 
+# SCHED_FIFO, and normal scheduling for every child process (SCHED_RESET_ON_FORK): a process started from
+# a real-time thread would otherwise run its start-up (imports, DDS set-up) at that priority. Two node
+# processes started so from a test's FIFO 30 observer spun their Fast DDS writer thread through start-up
+# and held both CPUs from every other FIFO 30 thread, the observer's own included (docs/realtime.md).
+FIFO_POLICY = os.SCHED_FIFO | getattr(os, 'SCHED_RESET_ON_FORK', 0)
+
+
 def set_fifo_priority(priority, warn=print, name='rt_priority'):
-    """SCHED_FIFO at `priority` (1..99) for every thread of the process; 0 leaves normal scheduling."""
+    """SCHED_FIFO at `priority` (1..99) for every thread of the process (its children start on normal
+    scheduling); 0 leaves normal scheduling."""
     if not isinstance(priority, int) or isinstance(priority, bool) or not 0 <= priority <= 99:
         raise ValueError(f'{name}: expected an integer in 0..99 (0: normal scheduling), got {priority!r}')
     if priority == 0:
         return False
     try:
         for tid in process_threads():
-            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            os.sched_setscheduler(tid, FIFO_POLICY, os.sched_param(priority))
     except (PermissionError, OSError) as exc:
         warn(f'{name} {priority}: SCHED_FIFO refused by the OS ({exc.strerror or exc}); normal scheduling')
         return False
@@ -76,11 +84,12 @@ def set_fifo_priority(priority, warn=print, name='rt_priority'):
 
 @contextlib.contextmanager
 def fifo_thread(priority):
-    """The calling thread (and the threads it starts meanwhile) on SCHED_FIFO `priority` for the block,
-    then back to its former policy; yields False, with the policy unchanged, where the OS refuses."""
+    """The calling thread (and the threads it starts meanwhile, not the processes) on SCHED_FIFO `priority`
+    for the block, then back to its former policy; yields False, with the policy unchanged, where the OS
+    refuses."""
     policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        os.sched_setscheduler(0, FIFO_POLICY, os.sched_param(priority))
     except (PermissionError, OSError):
         yield False
         return

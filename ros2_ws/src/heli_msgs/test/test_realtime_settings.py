@@ -2,10 +2,21 @@
 
 import gc
 import os
+import subprocess
+import sys
 
 import pytest
 
-from heli_common.realtime import GcPolicy, lock_memory, parse_cpus, process_threads, set_affinity, set_fifo_priority
+from heli_common.realtime import (
+    GcPolicy,
+    fifo_permitted,
+    fifo_thread,
+    lock_memory,
+    parse_cpus,
+    process_threads,
+    set_affinity,
+    set_fifo_priority,
+)
 
 
 def test_parse_cpus():
@@ -77,3 +88,14 @@ def test_gc_freeze_keeps_collection_out_until_chosen():
     assert gc.isenabled() and auto.maybe_collect(1e9) is False
     with pytest.raises(ValueError, match="gc_mode: expected one of auto, freeze, got 'off'"):
         GcPolicy('off')
+
+
+@pytest.mark.skipif(not fifo_permitted(), reason='SCHED_FIFO is not permitted here')
+def test_children_of_a_fifo_thread_start_on_normal_scheduling():
+    script = 'import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)'
+    with fifo_thread(30) as on:
+        assert on
+        assert os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
+        child = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True, check=True)
+    assert child.stdout.split() == [str(os.SCHED_OTHER), '0']
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
