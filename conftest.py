@@ -110,7 +110,8 @@ def pytest_terminal_summary(terminalreporter):
         terminalreporter.write_line(
             f'fifo guard: SCHED_FIFO children held at most {guard.saturation.peak_share:.0%} of the CPUs in a '
             f'{guard.period_s:g} s interval; killed {len(guard.events)} time(s); '
-            f'{"ran to the end" if guard.ran_to_the_end else "STOPPED EARLY"}; sampling errors: {guard.errors or "none"}')
+            f'{"ran to the end" if guard.ran_to_the_end else "STOPPED EARLY"}; '
+            f'sampling errors: {guard.errors or "none"}')
 
 
 @pytest.fixture(autouse=True)
