@@ -125,11 +125,11 @@ def executable(package, name):
     return str(Path(get_package_prefix(package)) / 'lib' / package / name)
 
 
-def _fifo_starter(priority):
-    """A preexec_fn that puts the child on SCHED_FIFO `priority` (root: the script's precondition)."""
-    def start():
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    return start
+def _set_fifo(pid, priority):
+    """Every thread of the running process `pid` on SCHED_FIFO `priority` (root: the script's precondition),
+    once it is up: a process that starts on SCHED_FIFO runs its start-up (imports, DDS set-up) there."""
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        os.sched_setscheduler(int(tid), os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
 
 
 def node_commands(parameter_file, bag_dir, timing='realtime', stream_reliability='reliable'):
@@ -311,12 +311,13 @@ def run(args):
         for role, argv in node_commands(parameter_file, bag_dir, args.timing, args.stream_reliability):
             prefix = ['ip', 'netns', 'exec', spaces.name(role)] if across else []
             log = open(out / f'{role}.log', 'w')
-            # The recorder has no real-time parameters of its own: with --rt-priority it runs SCHED_FIFO
-            # below the nodes, so that it records rather than the loop waits.
-            start = _fifo_starter(args.rt_priority - 10) if role == 'rec' and args.rt_priority > 10 else None
-            children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                                    preexec_fn=start), log))
+            children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log, stderr=subprocess.STDOUT),
+                             log))
             _wait_for(role, READY[role], children, out, startup_end, args.startup_timeout)
+            if role == 'rec' and args.rt_priority > 10:
+                # The recorder has no real-time parameters of its own: with --rt-priority it runs
+                # SCHED_FIFO below the nodes once it records, so that it records rather than the loop waits.
+                _set_fifo(children[-1][1].pid, args.rt_priority - 10)
         # The run's --duration starts once the plant integrates (the controller answers it promptly).
         if not lockstep:
             _wait_for('ctrl', 'recovered from failsafe', children, out, startup_end, args.startup_timeout)

@@ -20,6 +20,7 @@ from pathlib import Path
 import yaml
 
 from heli_common.param_schema import declared
+from heli_common.realtime import normal_scheduling
 from heli_common.signing import create_key_file
 
 from heli_bringup.run_outputs import CliParser, guarded
@@ -59,7 +60,9 @@ class ProcessGroup:
 
     def start(self, name, argv, env=None, log_dir=None):
         out = open(Path(log_dir) / f'{name}.log', 'w') if log_dir else None
-        proc = subprocess.Popen(argv, env=env, stdout=out or None, stderr=subprocess.STDOUT if out else None)
+        # A node starts on normal scheduling and applies its own rt_priority once it is up.
+        proc = subprocess.Popen(argv, env=env, stdout=out or None, stderr=subprocess.STDOUT if out else None,
+                                preexec_fn=normal_scheduling)
         self.children.append((name, proc, out))
         return proc
 

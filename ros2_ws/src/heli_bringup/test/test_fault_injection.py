@@ -79,6 +79,7 @@ from rclpy.serialization import serialize_message
 
 from heli_common import timeutil
 from heli_common.param_schema import declared_defaults
+from heli_common.realtime import normal_scheduling
 from heli_common.topics import (
     CONTROLLER_STATE,
     MEASURED_STATE,
@@ -426,8 +427,17 @@ class FaultStack:
         self.recorder_log = open(tmp_path / 'recorder.log', 'w')
         self.recorder = subprocess.Popen(
             [str(executable_path('heli_bringup', 'heli_record')), '-o', str(self.bag_path), '--timing', 'realtime'],
-            env=self.env, stdout=self.recorder_log, stderr=subprocess.STDOUT)
+            env=self.env, stdout=self.recorder_log, stderr=subprocess.STDOUT, preexec_fn=normal_scheduling)
         self.probe = Probe(domain_id)
+        # The nodes start once the recorder subscribes, so that discovery and the matching of its readers
+        # are over before the loop flies: once, with the recorder still coming up 1 s into the flight, the
+        # measurements paused for 0.25 s (a failsafe in the warm-up) with no process short of CPU.
+        node = self.probe.node
+        recorder_up = self.probe.spin_until(
+            lambda: self.recorder.poll() is not None or node.count_subscribers('/' + CONTROLLER_STATE) >= 2,
+            STARTUP_TIMEOUT_S, check_every=0.1)
+        assert recorder_up and self.recorder.poll() is None, \
+            f'heli_record did not subscribe within {STARTUP_TIMEOUT_S:g} s (exit status {self.recorder.poll()})'
         self.group = launch(self.parameter_file, env=self.env, log_dir=tmp_path)
         self.killed = set()
         self.restarts = []              # (wall ns, topics the restarted node publishes)
@@ -446,8 +456,7 @@ class FaultStack:
 
     def wait_running(self, timeout=STARTUP_TIMEOUT_S):
         """Until the loop runs (the plant integrates: its start gate holds the initial state, tick 0, until
-        the controller answers it promptly) and the recorder subscribes (it starts first but may come up
-        last: its imports take seconds on a busy machine)."""
+        the controller answers it promptly) and the recorder, up before the nodes, still subscribes."""
         node = self.probe.node
         states = self.probe.true_states
         ok = self.probe.spin_until(lambda: self.failed() or self.recorder.poll() is not None or (

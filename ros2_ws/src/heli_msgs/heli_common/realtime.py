@@ -59,23 +59,26 @@ def process_threads():
         return [0]
 
 
-# SCHED_FIFO, and normal scheduling for every child process (SCHED_RESET_ON_FORK): a process started from
-# a real-time thread would otherwise run its start-up (imports, DDS set-up) at that priority. Two node
-# processes started so from a test's FIFO 30 observer spun their Fast DDS writer thread through start-up
-# and held both CPUs from every other FIFO 30 thread, the observer's own included (docs/realtime.md).
-FIFO_POLICY = os.SCHED_FIFO | getattr(os, 'SCHED_RESET_ON_FORK', 0)
+def normal_scheduling():
+    """A subprocess preexec_fn: the child leaves a real-time policy it inherited for normal scheduling before
+    it runs its program. Started from a real-time thread, a process would otherwise run its start-up
+    (imports, DDS set-up) at that priority: two node processes started so from a test's FIFO 30 observer
+    spun their Fast DDS writer thread through start-up and held both CPUs from every other FIFO 30
+    thread, the observer's own included (docs/realtime.md). (SCHED_RESET_ON_FORK would reset the
+    threads a real-time thread starts as well, and the DDS threads of a node must keep its priority.)"""
+    if os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR):
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
 def set_fifo_priority(priority, warn=print, name='rt_priority'):
-    """SCHED_FIFO at `priority` (1..99) for every thread of the process (its children start on normal
-    scheduling); 0 leaves normal scheduling."""
+    """SCHED_FIFO at `priority` (1..99) for every thread of the process; 0 leaves normal scheduling."""
     if not isinstance(priority, int) or isinstance(priority, bool) or not 0 <= priority <= 99:
         raise ValueError(f'{name}: expected an integer in 0..99 (0: normal scheduling), got {priority!r}')
     if priority == 0:
         return False
     try:
         for tid in process_threads():
-            os.sched_setscheduler(tid, FIFO_POLICY, os.sched_param(priority))
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
     except (PermissionError, OSError) as exc:
         warn(f'{name} {priority}: SCHED_FIFO refused by the OS ({exc.strerror or exc}); normal scheduling')
         return False
@@ -84,12 +87,12 @@ def set_fifo_priority(priority, warn=print, name='rt_priority'):
 
 @contextlib.contextmanager
 def fifo_thread(priority):
-    """The calling thread (and the threads it starts meanwhile, not the processes) on SCHED_FIFO `priority`
-    for the block, then back to its former policy; yields False, with the policy unchanged, where the OS
-    refuses."""
+    """The calling thread (and the threads it starts meanwhile) on SCHED_FIFO `priority` for the block,
+    then back to its former policy; yields False, with the policy unchanged, where the OS refuses. Start
+    processes from it with preexec_fn=normal_scheduling."""
     policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
     try:
-        os.sched_setscheduler(0, FIFO_POLICY, os.sched_param(priority))
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (PermissionError, OSError):
         yield False
         return

@@ -4,6 +4,7 @@ import gc
 import os
 import subprocess
 import sys
+import threading
 
 import pytest
 
@@ -12,6 +13,7 @@ from heli_common.realtime import (
     fifo_permitted,
     fifo_thread,
     lock_memory,
+    normal_scheduling,
     parse_cpus,
     process_threads,
     set_affinity,
@@ -91,11 +93,18 @@ def test_gc_freeze_keeps_collection_out_until_chosen():
 
 
 @pytest.mark.skipif(not fifo_permitted(), reason='SCHED_FIFO is not permitted here')
-def test_children_of_a_fifo_thread_start_on_normal_scheduling():
+def test_threads_of_a_fifo_thread_inherit_it_and_processes_started_with_normal_scheduling_do_not():
     script = 'import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)'
+    seen = []
     with fifo_thread(30) as on:
         assert on
-        assert os.sched_getscheduler(0) & ~os.SCHED_RESET_ON_FORK == os.SCHED_FIFO
-        child = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True, check=True)
+        thread = threading.Thread(target=lambda: seen.append((os.sched_getscheduler(0), os.sched_getparam(0))))
+        thread.start()
+        thread.join()
+        child = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True, check=True,
+                               preexec_fn=normal_scheduling)
+        inherited = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True, check=True)
+    assert seen == [(os.SCHED_FIFO, os.sched_param(30))]
     assert child.stdout.split() == [str(os.SCHED_OTHER), '0']
+    assert inherited.stdout.split() == [str(os.SCHED_FIFO), '30']
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
