@@ -75,6 +75,11 @@ class RealtimeFlight:
         """The same settings as arguments of heli_stack.launch.py."""
         return [f'rt_priority:={REALTIME_NODE_PRIORITY}', 'gc_mode:=freeze'] if self.fifo else []
 
+    @property
+    def observer_priority(self):
+        """The observers' SCHED_FIFO priority, 0 where SCHED_FIFO is not used."""
+        return REALTIME_OBSERVER_PRIORITY if self.fifo else 0
+
     def observer(self):
         """Context manager: the calling thread (and the threads it starts) on SCHED_FIFO below the nodes."""
         from heli_common.realtime import fifo_thread

@@ -125,13 +125,6 @@ def executable(package, name):
     return str(Path(get_package_prefix(package)) / 'lib' / package / name)
 
 
-def _set_fifo(pid, priority):
-    """Every thread of the running process `pid` on SCHED_FIFO `priority` (root: the script's precondition),
-    once it is up: a process that starts on SCHED_FIFO runs its start-up (imports, DDS set-up) there."""
-    for tid in os.listdir(f'/proc/{pid}/task'):
-        os.sched_setscheduler(int(tid), os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(priority))
-
-
 def node_commands(parameter_file, bag_dir, timing='realtime', stream_reliability='reliable'):
     """(role, argv) of the five processes, the plant last (it holds its state until commanded)."""
     params = ['--ros-args', '--params-file', str(parameter_file)]
@@ -276,7 +269,7 @@ def run(args):
     from heli_bringup.host_starvation import StarvationWatch
     from heli_bringup.scenario import load_scenario
     from heli_bringup.stack_parameters import as_ros_parameter_file, stack_parameters
-    from heli_common.realtime import normal_scheduling
+    from heli_common.realtime import normal_scheduling, set_process_fifo
     across = not args.same_host
     if across:
         reason = namespaces_unavailable()
@@ -320,7 +313,7 @@ def run(args):
             if role == 'rec' and args.rt_priority > 10:
                 # The recorder has no real-time parameters of its own: with --rt-priority it runs
                 # SCHED_FIFO below the nodes once it records, so that it records rather than the loop waits.
-                _set_fifo(children[-1][1].pid, args.rt_priority - 10)
+                set_process_fifo(children[-1][1].pid, args.rt_priority - 10)
         # The run's --duration starts once the plant integrates (the controller answers it promptly).
         if not lockstep:
             _wait_for('ctrl', 'recovered from failsafe', children, out, startup_end, args.startup_timeout)

@@ -20,7 +20,6 @@ from pathlib import Path
 import yaml
 
 from heli_common.param_schema import declared
-from heli_common.realtime import normal_scheduling
 from heli_common.signing import create_key_file
 
 from heli_bringup.run_outputs import CliParser, guarded
@@ -60,9 +59,9 @@ class ProcessGroup:
 
     def start(self, name, argv, env=None, log_dir=None):
         out = open(Path(log_dir) / f'{name}.log', 'w') if log_dir else None
-        # A node starts on normal scheduling and applies its own rt_priority once it is up.
-        proc = subprocess.Popen(argv, env=env, stdout=out or None, stderr=subprocess.STDOUT if out else None,
-                                preexec_fn=normal_scheduling)
+        # A child inherits the launcher's scheduling: started from a SCHED_FIFO thread it runs its start-up
+        # there too (docs/realtime.md: why this is kept, and the livelock it once showed).
+        proc = subprocess.Popen(argv, env=env, stdout=out or None, stderr=subprocess.STDOUT if out else None)
         self.children.append((name, proc, out))
         return proc
 

@@ -61,13 +61,18 @@ def process_threads():
 
 def normal_scheduling():
     """A subprocess preexec_fn: the child leaves a real-time policy it inherited for normal scheduling before
-    it runs its program. Started from a real-time thread, a process would otherwise run its start-up
-    (imports, DDS set-up) at that priority: two node processes started so from a test's FIFO 30 observer
-    spun their Fast DDS writer thread through start-up and held both CPUs from every other FIFO 30
-    thread, the observer's own included (docs/realtime.md). (SCHED_RESET_ON_FORK would reset the
-    threads a real-time thread starts as well, and the DDS threads of a node must keep its priority.)"""
+    it runs its program, so that its start-up (imports, DDS set-up) does not run at that priority
+    (docs/realtime.md). SCHED_RESET_ON_FORK would not do: Linux resets the threads a real-time thread
+    starts as well, and the DDS threads of a node must keep its priority."""
     if os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR):
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def set_process_fifo(pid, priority):
+    """Every thread of the running process `pid` on SCHED_FIFO `priority` (raises OSError where refused): for
+    a process that has no real-time setting of its own, once it is up."""
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
 
 
 def set_fifo_priority(priority, warn=print, name='rt_priority'):
@@ -88,8 +93,8 @@ def set_fifo_priority(priority, warn=print, name='rt_priority'):
 @contextlib.contextmanager
 def fifo_thread(priority):
     """The calling thread (and the threads it starts meanwhile) on SCHED_FIFO `priority` for the block,
-    then back to its former policy; yields False, with the policy unchanged, where the OS refuses. Start
-    processes from it with preexec_fn=normal_scheduling."""
+    then back to its former policy; yields False, with the policy unchanged, where the OS refuses. A process
+    started from it inherits the priority for its start-up unless started with preexec_fn=normal_scheduling."""
     policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
