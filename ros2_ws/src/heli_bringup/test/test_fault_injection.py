@@ -158,9 +158,10 @@ BAG_EDGE_S = 0.2                # bag vs probe: compared inside their common tim
 # The bag may lack a message the probe received now and then, with no stall of the recorder: 1 of 4442
 # true states (its worst wait 137 ms of the 360 ms a history overrun needs), 2 of 1357 servo commands (with
 # 3.4 s of host steal in the window), one each in two of about ten runs of this file; the probe lost 2 and
-# 11 in others. A reliable reader learns of a lost sample from the writer's heartbeat (Fast DDS: every 3 s)
-# while the writer's history holds 0.4 s (PUBLISH_QOS depth 100 at 250 Hz), so such a sample is not
-# repaired. Allowed: BAG_LOSS_MAX per topic or BAG_LOSS_MAX_SHARE of it, whichever is more.
+# 11 in others. A reliable reader asks for a lost sample once a heartbeat tells it of the gap (Fast DDS: a
+# periodic one every 3 s by default, others piggybacked on data), while the writer's history holds 0.4 s
+# (PUBLISH_QOS depth 100 at 250 Hz): the sample may be gone before it is asked for (not traced further).
+# Allowed: BAG_LOSS_MAX per topic or BAG_LOSS_MAX_SHARE of it, whichever is more.
 BAG_LOSS_MAX = 2
 BAG_LOSS_MAX_SHARE = 0.002
 
