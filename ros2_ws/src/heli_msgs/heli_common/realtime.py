@@ -49,10 +49,13 @@ def parse_cpus(text, name='cpu_affinity'):
     return tuple(sorted(cpus))
 
 
-def process_threads():
-    """Thread ids of this process. Linux applies a scheduling policy and an affinity per thread, and a
-    new thread inherits its creator's: set after start-up, they must be set on every thread (the DDS
-    receive and event threads exist by then), or the loop waits on threads left at normal priority."""
+def process_threads(pid=None):
+    """Thread ids of this process, or of the running process `pid` (OSError if it is gone). Linux applies a
+    scheduling policy and an affinity per thread, and a new thread inherits its creator's: set after
+    start-up, they must be set on every thread (the DDS receive and event threads exist by then), or the
+    loop waits on threads left at normal priority."""
+    if pid is not None:
+        return sorted(int(t) for t in os.listdir(f'/proc/{pid}/task'))
     try:
         return sorted(int(t) for t in os.listdir('/proc/self/task'))
     except OSError:
@@ -71,8 +74,8 @@ def normal_scheduling():
 def set_process_fifo(pid, priority):
     """Every thread of the running process `pid` on SCHED_FIFO `priority` (raises OSError where refused): for
     a process that has no real-time setting of its own, once it is up."""
-    for tid in os.listdir(f'/proc/{pid}/task'):
-        os.sched_setscheduler(int(tid), os.SCHED_FIFO, os.sched_param(priority))
+    for tid in process_threads(pid):
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
 
 
 def set_fifo_priority(priority, warn=print, name='rt_priority'):
