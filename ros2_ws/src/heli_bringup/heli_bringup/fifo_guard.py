@@ -12,8 +12,9 @@ SCHED_FIFO at or above a priority (`descendants`), and when together they have u
 all CPUs for `hold_s` seconds in a row (`Saturation`), it kills those among them that used a quarter of
 a CPU or more in the last interval (SIGKILL: a spinning process may never reach its signal handlers)
 and keeps a line that says which ones and why. A flight of the stack at 500 Hz uses about half of this
-2-core machine (at most 70 % in any one second of the realtime and fault tests); two spinning processes
-used 90-93 % of a CPU each, the rest of what throttling allows going to the processes below them.
+2-core machine (62-103 % in the worst one second of a run of the fault tests: a late wake-up of the guard
+inflates a one-second figure; never 80 % for 15 s); two spinning processes used 90-93 % of a CPU each,
+the rest of what throttling allows going to the processes below them.
 """
 
 import collections
@@ -73,6 +74,7 @@ class Saturation:
         self._previous = None     # (time s, {pid: cpu s})
         self._since = None        # start of the current saturated stretch
         self.last_share = 0.0
+        self.last_use = {}        # pid: CPUs it used over the last interval (pids seen in both samples)
         self.peak_share = 0.0     # the largest share of any one sample interval
 
     def sample(self, now_s, cpu_s_by_pid):
@@ -80,8 +82,10 @@ class Saturation:
         previous, self._previous = self._previous, (now_s, dict(cpu_s_by_pid))
         if previous is None or now_s <= previous[0]:
             return False
-        used = sum(cpu - previous[1][pid] for pid, cpu in cpu_s_by_pid.items() if pid in previous[1])
-        self.last_share = used / ((now_s - previous[0]) * self.cpus)
+        dt = now_s - previous[0]
+        self.last_use = {pid: (cpu - previous[1][pid]) / dt for pid, cpu in cpu_s_by_pid.items()
+                         if pid in previous[1]}
+        self.last_share = sum(self.last_use.values()) / self.cpus
         self.peak_share = max(self.peak_share, self.last_share)
         if self.last_share < self.share:
             self._since = None
@@ -89,6 +93,10 @@ class Saturation:
         if self._since is None:
             self._since = previous[0]
         return now_s - self._since >= self.hold_s
+
+    def restart(self):
+        """Forget the samples and the stretch (after the processes were dealt with); the peak stays."""
+        self._previous = self._since = None
 
 
 class FifoGuard:
@@ -123,22 +131,18 @@ class FifoGuard:
         return self._thread.is_alive()
 
     def _run(self):
-        previous = (0.0, {})
         while not self._stop.wait(self.period_s):
             try:
-                previous = self._check(previous)
+                self._check()
             except Exception as exc:   # noqa: BLE001 - a guard that stops guards nothing
                 self.errors.append(repr(exc))
 
-    def _check(self, previous):
-        now = time.monotonic()
+    def _check(self):
         watched = self._watched()
-        cpu = {p.pid: p.cpu_s for p in watched}
-        if not self.saturation.sample(now, cpu):
-            return (now, cpu)
-        last_t, last_cpu = previous
-        spinning = [p for p in watched if p.pid in last_cpu
-                    and (p.cpu_s - last_cpu[p.pid]) / (now - last_t) >= self.SPINNING_CPUS]
+        if not self.saturation.sample(time.monotonic(), {p.pid: p.cpu_s for p in watched}):
+            return
+        use = self.saturation.last_use
+        spinning = [p for p in watched if use.get(p.pid, 0.0) >= self.SPINNING_CPUS]
         for p in spinning:
             try:
                 os.kill(p.pid, signal.SIGKILL)
@@ -148,7 +152,4 @@ class FifoGuard:
             f'SCHED_FIFO processes {", ".join(f"{p.name} ({p.pid}, priority {p.priority})" for p in spinning)} '
             f'held {self.saturation.last_share:.0%} of the {self.saturation.cpus} CPUs for '
             f'{self.saturation.hold_s:g} s or more: killed')
-        peak, self.saturation = self.saturation.peak_share, Saturation(
-            self.saturation.cpus, self.saturation.share, self.saturation.hold_s)
-        self.saturation.peak_share = peak
-        return (now, cpu)
+        self.saturation.restart()

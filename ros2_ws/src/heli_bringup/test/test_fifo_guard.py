@@ -17,6 +17,7 @@ def test_saturation_needs_the_share_for_the_whole_hold():
     # 1.9 CPU s per second of the two processes: 95 % of 2 CPUs
     assert not s.sample(1.0, {1: 0.95, 2: 0.95})
     assert s.last_share == pytest.approx(0.95)
+    assert s.last_use == {1: pytest.approx(0.95), 2: pytest.approx(0.95)}
     assert not s.sample(2.0, {1: 1.9, 2: 1.9})
     assert s.sample(4.0, {1: 3.8, 2: 3.8})    # saturated from t = 0 to 4
 
@@ -97,3 +98,6 @@ def test_saturation_keeps_its_peak():
     s.sample(1.0, {1: 1.2})
     s.sample(2.0, {1: 1.5})
     assert (s.peak_share, s.last_share) == (pytest.approx(0.6), pytest.approx(0.15))
+    s.restart()
+    assert not s.sample(3.0, {1: 3.5})          # a first sample again: no interval yet
+    assert s.peak_share == pytest.approx(0.6)
