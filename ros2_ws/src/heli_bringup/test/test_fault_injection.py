@@ -712,9 +712,9 @@ def finish_and_check_bag(stack, segments):
         missing, extra = in_probe - in_bag, in_bag - in_probe
         missed = f' ({sum(extra.values())} the probe missed)' if extra else ''
         report.append(f'{name} {sum(in_bag.values())}{missed}')
-        # The claim is that the bag loses nothing: every message the probe received is in it. Messages in
-        # the bag that the probe lacks are the probe's own losses (ci run: 11 true states in a row, 44 ms,
-        # at integration start, the probe's process at a lower priority than the nodes); they are reported.
+        # The claim: every message the probe received is in the bag, but for the transport's rare unrepaired
+        # losses (BAG_LOSS_MAX). Messages in the bag that the probe lacks are the probe's own losses (ci run:
+        # 11 true states in a row, 44 ms, at integration start, the probe below the nodes); they are reported.
         lost = sum(missing.values())
         if lost > max(BAG_LOSS_MAX, BAG_LOSS_MAX_SHARE * sum(in_probe.values())):
             # More than the transport's own losses (BAG_LOSS_MAX): a recorder that took its samples after
