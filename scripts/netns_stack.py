@@ -269,7 +269,7 @@ def run(args):
     from heli_bringup.host_starvation import StarvationWatch
     from heli_bringup.scenario import load_scenario
     from heli_bringup.stack_parameters import as_ros_parameter_file, stack_parameters
-    from heli_common.realtime import normal_scheduling, set_process_fifo
+    from heli_common.realtime import set_process_fifo
     across = not args.same_host
     if across:
         reason = namespaces_unavailable()
@@ -305,10 +305,11 @@ def run(args):
         for role, argv in node_commands(parameter_file, bag_dir, args.timing, args.stream_reliability):
             prefix = ['ip', 'netns', 'exec', spaces.name(role)] if across else []
             log = open(out / f'{role}.log', 'w')
-            # Each starts on normal scheduling, also when the script runs on SCHED_FIFO (chrt), and the nodes
-            # apply their own rt_priority once up.
-            children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                                    preexec_fn=normal_scheduling), log))
+            # Each inherits the script's scheduling, as the launcher's children do (docs/realtime.md). With a
+            # preexec_fn here, a SIGTERM sent during start-up went unanswered once (the run went on to its
+            # end; cause not traced), which it had not before.
+            children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log, stderr=subprocess.STDOUT),
+                             log))
             _wait_for(role, READY[role], children, out, startup_end, args.startup_timeout)
             if role == 'rec' and args.rt_priority > 10:
                 # The recorder has no real-time parameters of its own: with --rt-priority it runs
