@@ -9,6 +9,7 @@ the same fixture, never share a domain. Discovery stays on this host.
 import contextlib
 import fcntl
 import os
+import signal
 from pathlib import Path
 
 import pytest
@@ -98,6 +99,12 @@ _fifo_guard = []
 
 
 def pytest_sessionstart(session):
+    # A session started in the background of a non-interactive shell inherits SIGINT as ignored, and so
+    # would every process the tests start: `ros2 launch` would then never hear the SIGINT the tests send it
+    # (what Ctrl-C in a terminal does). A Python handler here is reset to the default action in each child
+    # at exec, so the children get SIGINT as a terminal user's processes do.
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     from heli_common.realtime import fifo_permitted
     if fifo_permitted():
         from heli_bringup.fifo_guard import FifoGuard
