@@ -11,7 +11,6 @@ from heli_sim.config_schema import ConfigError
 
 from heli_bringup.key_paths import load_gains_file, parse_set_argument
 from heli_bringup.metrics import compute_metrics, summary_lines, write_metrics
-from heli_bringup.plots import write_figures
 from heli_bringup.scenario import VARIANTS, load_scenario
 
 
@@ -72,6 +71,8 @@ def write_run_outputs(traj, scenario, out_dir, units='deg', figures=True, extra=
                         extra={'run': run, **(extra or {})})
     traj.save_npz(out_dir / 'trajectory.npz')
     if figures:
+        # matplotlib takes about a second to import: a run without figures does not pay it.
+        from heli_bringup.plots import write_figures
         write_figures(traj, out_dir, units=units,
                       title=f'{scenario.name}, {scenario.variant}, {scenario.control_rate:g} Hz')
     return doc

@@ -4,7 +4,7 @@ heli_offline command line. Each 100 s scenario is simulated once (module-scoped 
 
 The rows of the figures table are pinned on the compiled core (heli_bringup.fast_simulation), the engine
 `./heli offline` runs and the table names; the pure-Python loop (`--engine python`) flies the paper's
-scenario at 500 Hz and 1 kHz here, and gives the compiled core's trajectory to 1e-9 rad
+scenario at 500 Hz (100 s) and 1 kHz (its first 20 s) here, and gives the compiled core's trajectory to 1e-9 rad
 (test_compiled_core_equals_the_python_loop_on_the_paper_scenario; other configurations:
 test_fast_simulation.py), so the Python loop is held to the same pinned figures through that equality
 at a fifth of the time the Python loop would take for every row."""
@@ -66,10 +66,15 @@ def paper_500():
     return _row_run('rise_500hz', 'python')
 
 
+PYTHON_1KHZ_S = 20.0
+
+
 @pytest.fixture(scope='module')
 def paper_1k():
-    """The same at 1 kHz control, pure Python."""
-    return _row_run('rise_1khz', 'python')
+    """The first PYTHON_1KHZ_S of the same at 1 kHz control, pure Python: the 100 s row is pinned on the
+    compiled core, which this run holds to the Python loop at 1 kHz (the 100 s Python run at 1 kHz would
+    cost 11-15 s of the suite)."""
+    return _run({**reference_figures.row('rise_1khz')['overrides'], 'duration': PYTHON_1KHZ_S}, 'python')
 
 
 @pytest.fixture(scope='module')
@@ -111,10 +116,11 @@ def test_paper_scenario_at_500_hz(paper_500):
     assert np.degrees(np.max(np.abs(traj.eta[:, 2]))) > 19.0
 
 
-def test_one_khz_is_better_than_500_hz(paper_500, paper_1k):
+def test_one_khz_is_better_than_500_hz(paper_500):
     rms_500 = _rms(paper_500[2])
-    rms_1k = _rms(paper_1k[2])
-    assert paper_1k[2]['diverged'] is False
+    metrics_1k = _row_run('rise_1khz')[2]
+    rms_1k = _rms(metrics_1k)
+    assert metrics_1k['diverged'] is False
     for axis in rms_500:
         assert rms_1k[axis] < rms_500[axis], axis
         # MODEL.md: "about half that at 1 kHz".
@@ -164,9 +170,10 @@ def test_smooth_step_is_tracked():
 
 @pytest.mark.parametrize('fixture', ['paper_500', 'paper_1k'])
 def test_compiled_core_equals_the_python_loop_on_the_paper_scenario(fixture, request):
-    """The paper scenario at 500 Hz and 1 kHz control, 100 s: not sensitive to rounding (a 2^-50 relative
-    change of the noise leaves the trajectory within 1e-15 rad; test_fast_simulation.py), so the two
-    implementations must agree to 1e-9 rad; the metrics are those of the Python run."""
+    """The paper scenario at 500 Hz (100 s) and 1 kHz control (its first PYTHON_1KHZ_S): not sensitive to
+    rounding (a 2^-50 relative change of the noise leaves the trajectory within 1e-15 rad;
+    test_fast_simulation.py), so the two implementations must agree to 1e-9 rad; the metrics are those of
+    the Python run."""
     from heli_bringup.fast_simulation import run_metrics
     scenario, traj, metrics = request.getfixturevalue(fixture)
     fast = run_fast(scenario)
