@@ -1093,16 +1093,15 @@ def test_controller_deactivated_killed_and_restarted_resumes(make_stack):
 LOSS_FRACTION = 0.3
 LOSS_WARM_UP_S = 5.0            # the paper's start-up transient (yaw) is down to about 0.1 deg by then
 LOSS_WINDOW_S = 4.0
-# RMS |e1| over the window, lossy / lossless, per axis, e1 from the true state against the reference at
-# its stamp. Measured with e1 from the measured state (12 runs): 0.98-1.42 roll, 0.98-1.72 pitch,
-# 0.93-1.42 yaw with the CPUs to ourselves (up to 1.76 / 1.62 / 2.44 on a machine another test session
-# starved). A lost measurement is a lost step: the plant holds the previous command a tick longer. With 30 %
-# loss the longest gap in the measured stream is a few ticks (10 ms) against the 0.25 s input_timeout: a
-# failsafe is a failure (the drop sequence is seeded: one the loss caused recurs on every attempt).
-# With the nodes on SCHED_FIFO the lossless figure is smaller and the factor larger: 3.99 / 1.76 / 1.32 in
-# one CI run (its lossless RMS 0.019 / 0.024 / 0.039 deg); 0.81-2.74 over 5 runs on an idle machine. Bound 5:
-# a loop that loses its footing under the loss degrades tenfold and more.
-LOSS_MAX_FACTOR = 5.0
+# RMS |e1| over the loss window of the lossy flight, per axis (e1 from the true state against the reference
+# at its stamp), in deg. Six runs of this file (SCHED_FIFO nodes): roll 0.015-0.032, pitch 0.043-0.071, yaw
+# 0.048-0.099. Bound: about three times the largest. A loop that loses its footing under the loss degrades
+# tenfold and more. The lossless flight's figure (0.012-0.024 / 0.020-0.037 / 0.036-0.063 in the same runs)
+# is printed beside it, not used as the yardstick: a ratio to so small a figure spread from 0.8 to 5.1.
+# A lost measurement is a lost step: the plant holds the previous command a tick longer. With 30 % loss the
+# longest gap in the measured stream is a few ticks (10 ms) against the 0.25 s input_timeout: a failsafe is
+# a failure (the drop sequence is seeded: one the loss caused recurs on every attempt).
+LOSS_RMS_BOUND_DEG = (0.1, 0.2, 0.3)
 
 
 def _loss_run(make_stack, drop_fraction, label, then=None):
@@ -1149,8 +1148,8 @@ def _loss_run(make_stack, drop_fraction, label, then=None):
 
 def test_measurement_loss_degrades_tracking_boundedly_and_a_flood_is_refused(make_stack):
     """drop_fraction 0.3 on the measured state (the noise node's fault option), the paper's scenario in
-    real time: no crash, no failsafe, and RMS |e1| (from the true state) after the start-up transient at
-    most LOSS_MAX_FACTOR times that of the same run without loss.
+    real time: no crash, no failsafe, and RMS |e1| (from the true state) after the start-up transient within
+    LOSS_RMS_BOUND_DEG.
 
     The flight without loss then takes the flood (`_flood`: the same scenario, after its loss window, so
     the figure the loss is measured against is the calm loop's): one flight fewer than a flight each,
@@ -1171,10 +1170,9 @@ def _measurement_loss(make_stack):
           f'{lossy["rise_rate"]:.0f} Hz, true_state {base["true_rate"]:.0f} / {lossy["true_rate"]:.0f} Hz')
     assert abs(lossy['forwarded'] - (1 - LOSS_FRACTION)) < 0.05
     assert abs(frac - LOSS_FRACTION) < 0.03, f'the noise node dropped {frac:.3f}'
-    if not np.all(factor <= LOSS_MAX_FACTOR):
-        # The lossy flight's window, with the loop delay its plant reported there (the lossless flight's
-        # stall would lower the factor, not raise it).
-        what = f'tracking degraded by {_fmt(factor)} > {LOSS_MAX_FACTOR}'
+    if not np.all(lossy['rms'] <= LOSS_RMS_BOUND_DEG):
+        # The lossy flight's window, with the loop delay its plant reported there.
+        what = f'RMS |e1| under the loss {_fmt(lossy["rms"])} deg > {_fmt(LOSS_RMS_BOUND_DEG)}'
         delay = lossy['loop_delay_s']
         text = f"{what} (the plant's largest loop delay over the lossy window: {1e3 * delay:.0f} ms)"
         assert loop_stall(what, *lossy['window'], delay) is not None, f'{text}: shorter than a stall that explains it'
