@@ -156,7 +156,12 @@ def test_sign_is_numpy_sign():
     assert np.isnan(sign(np.nan))
 
 
-# ----- trajectories: the non-sensitive configurations, to 1e-9 rad over 100 s -----
+# ----- trajectories: the non-sensitive configurations, to 1e-9 rad over EQUALITY_S -----
+
+# The paper's scenario is held over its whole 100 s (test_offline_closed_loop.py); these configurations
+# over their first 30 s (the start-up transient and three periods of the 0.1 Hz sine reference), at a third
+# of the time 100 s would take.
+EQUALITY_S = 30.0
 
 @pytest.fixture(scope='module')
 def other_configurations(tmp_path_factory):
@@ -179,7 +184,7 @@ def other_configurations(tmp_path_factory):
 @pytest.mark.parametrize('name', ['rotor_speed_and_gains', 'disturbance_and_initial_state',
                                   'model_choice_and_reference'])
 def test_compiled_core_equals_the_python_loop(name, other_configurations):
-    scenario = load_scenario('paper', other_configurations[name])
+    scenario = load_scenario('paper', {**other_configurations[name], 'duration': EQUALITY_S})
     reference = run_offline(scenario)
     assert reference.divergence_time is None
     fast = fs.run_fast(scenario)

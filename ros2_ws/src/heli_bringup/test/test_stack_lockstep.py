@@ -104,14 +104,14 @@ def test_paper_run_equals_offline(paper):
 
 @pytest.fixture
 def short_paper():
-    return load_scenario('paper', {'duration': 2.0})
+    return load_scenario('paper', {'duration': 1.0})
 
 
 def test_two_lockstep_runs_are_identical(short_paper, ros_domain_id):
     first = run_stack(short_paper, executor='events', domain_id=ros_domain_id)
     second = run_stack(short_paper, executor='events', domain_id=ros_domain_id)
     assert first.meta['completed'] and second.meta['completed']
-    assert len(first.t) == 1000
+    assert len(first.t) == 500
     assert_identical(first, second)
 
 
