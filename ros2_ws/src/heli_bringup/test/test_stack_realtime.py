@@ -27,6 +27,14 @@ Any other failure (exit codes, a slow stop, a traceback, a failure no starvation
 at once, with what the run-queue samples showed in its window. When every attempt was starved so, the
 test is reported as not judged (skipped, with the evidence).
 
+Losses of the monitor: the counts are the monitor's, and a monitor that falls behind the writers' history
+loses samples the stack published (seen in CI: every stream, the independent reference included, at
+486-487 Hz, with no stall counter of the reference generator rising and no process short of CPU). When
+the reference generator counted no overrun in the window, it published every reference of it, so a
+reference stream short at the monitor proves the monitor lost samples (`observer_loss`). The streams
+short by no more than the reference (plus the rate tolerance) are then not judged in that attempt, and an
+attempt whose only failures they are is flown again; a stream short by more is judged as above.
+
 Bounds:
 - rates: every stream 499.6-500.1 Hz of the declared 500 in the runs README reports: RATE_TOLERANCE 1 %
   (the grid publishers publish every period of their grid, so only a stall beyond 50 ms, counted as an
@@ -79,9 +87,10 @@ STOP_WITHIN_S = 5.0
 ATTEMPTS = 3
 # The shortest stall of the loop that explains a tracking failure (the figures: heli_bringup.host_starvation).
 TRACKING_STALL_S = SHORTEST_EXPLAINING_STALL_S
+OVERRUNS = 'overruns (backlog skipped)'
 STALL_COUNTERS = {    # node: /diagnostics values that count stalls of that node (printed with the figures)
-    'plant_simulator': ('overruns (backlog skipped)',),
-    'reference_generator': ('overruns (backlog skipped)',),
+    'plant_simulator': (OVERRUNS,),
+    'reference_generator': (OVERRUNS,),
     'rise_controller': ('measurements skipped to catch up (total)', 'own stalls (watchdog checks deferred)'),
 }
 # The chain each stream depends on: the processes whose stall can pause it.
@@ -302,7 +311,7 @@ def fly(params, domain_id, log_dir):
               for node in STALL_COUNTERS for key in counters_before[node]
               if counters_after[node][key] > counters_before[node][key]]
     duration_s = (window_end - window_start) / NS
-    rates = {}
+    rates, short = {}, []
     for topic, (_, declared) in STREAMS.items():
         rate = declared(params)
         stamps = np.array(monitor.stamps[topic])
@@ -310,10 +319,21 @@ def fly(params, domain_id, log_dir):
         if abs(rates[topic] - rate) > RATE_TOLERANCE * rate:
             what = f'{topic}: {rates[topic]:.1f} Hz, declared {rate:g} Hz'
             if rates[topic] < rate:    # the missing messages span this much of the window
-                failures.append(Failure(what, window_start, window_end, (rate - rates[topic]) * duration_s / rate,
-                                        CHAIN[topic]))
+                short.append((Failure(what, window_start, window_end, (rate - rates[topic]) * duration_s / rate,
+                                      CHAIN[topic]), (rate - rates[topic]) * duration_s))
             else:                      # more messages than the grid holds: no stall makes those
                 problems.append(what)
+    ref_before, ref_after = (c['reference_generator'].get(OVERRUNS) for c in (counters_before, counters_after))
+    observer_lost = None if None in (ref_before, ref_after) else observer_loss(
+        rates[REFERENCE], STREAMS[REFERENCE][1](params), duration_s, ref_after - ref_before)
+    excused = []
+    for failure, missing in short:
+        # A stream that lost no more than the reference did, give or take the rate tolerance, may have lost
+        # them at the monitor too; one that lost more is judged as usual.
+        if observer_lost and missing <= observer_lost[1] + RATE_TOLERANCE * STREAMS[REFERENCE][1](params) * duration_s:
+            excused.append(failure)
+        else:
+            failures.append(failure)
     neutral = [ns for ns, mode in monitor.modes if window_start <= ns < window_end and mode != 0]
     if neutral:
         failures.append(Failure(f'{len(neutral)} failsafe (MODE_NEUTRAL) commands in the window, the first '
@@ -354,18 +374,46 @@ def fly(params, domain_id, log_dir):
           f'steal {watch.steal_percent():.1f} %; most waited for a CPU within 0.35 s of the window: '
           f"{', '.join(f'{n} {1e3 * w:.0f} ms' for n, w in sorted(window.items()))}; stall counters: "
           f"{', '.join(stalls) or 'none rose'}")
+    lost = observer_lost[0] if excused else None
+    if lost:
+        print(f'{lost}; not judged in this attempt: ' + '; '.join(f.what for f in excused))
     if failures or problems:
         problems.append(_log_tails(log_dir))
-    return {'rates': rates, 'e1_deg': e1, 'stop_s': stop_s}, failures, problems, watch
+    return {'rates': rates, 'e1_deg': e1, 'stop_s': stop_s, 'observer_lost': lost}, failures, problems, watch
+
+
+def observer_loss(received_hz, declared_hz, duration_s, overruns):
+    """(why the monitor's count of the reference stream says nothing of the stack, how many references it
+    lost), or None.
+
+    The reference generator publishes every period of its grid: a stall of it shorter than its backlog
+    is caught up, stamps and all, and a longer one is counted as an overrun. With no overrun in the
+    window, every reference of the window went out; if the monitor received fewer, the monitor lost
+    them (its Fast DDS reader or its process fell behind the writers' history), and it lost the other
+    streams' samples in the same way. Its counts are then no measure of the publishers' rates."""
+    if overruns or received_hz >= declared_hz * (1 - RATE_TOLERANCE):
+        return None
+    missing = (declared_hz - received_hz) * duration_s
+    return (f'the monitor lost {missing:.0f} references that the reference generator published (no overrun in '
+            f'the window: {received_hz:.1f} Hz received of {declared_hz:g} Hz)'), missing
 
 
 def test_realtime_stack_rates_tracking_and_clean_stop(ros_domain_id, tmp_path, realtime_flight):
     params = realtime_flight.parameters(stack_parameters(load_scenario('paper'), 'realtime', 0.0))
     for attempt in range(1, ATTEMPTS + 1):
         with realtime_flight.observer():
-            _, failures, problems, watch = fly(params, ros_domain_id, tmp_path / f'attempt{attempt}')
+            figures, failures, problems, watch = fly(params, ros_domain_id, tmp_path / f'attempt{attempt}')
+        lost = figures and figures['observer_lost']
         if not failures and not problems:
-            return
+            if not lost:
+                return
+            # Every check but the rates passed, and the rates were measured by a monitor that lost samples
+            # the stack published (observer_loss): flown again, as a starved attempt is.
+            verdicts = lost
+            print(f'attempt {attempt}: {lost}; flown again')
+            if attempt < ATTEMPTS:
+                time.sleep(5.0)
+            continue
         explained, verdicts = watch.judge(failures)
         if problems[:-1] or not explained:
             pytest.fail('; '.join(problems[:-1] + ([verdicts] if verdicts else []))
@@ -376,3 +424,11 @@ def test_realtime_stack_rates_tracking_and_clean_stop(ros_domain_id, tmp_path, r
     # Every attempt failed, each failure explained by starvation in its window: the flight says nothing
     # about the code, so the test is reported as not judged (pytest -ra lists the reason), not passed.
     pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts; the last: {verdicts}')
+
+
+def test_observer_loss_needs_a_short_reference_with_no_overrun():
+    lost = observer_loss(487.0, 500.0, 10.0, 0)
+    assert lost == ('the monitor lost 130 references that the reference generator published (no overrun in the '
+                    'window: 487.0 Hz received of 500 Hz)', 130.0)
+    assert observer_loss(487.0, 500.0, 10.0, 1) is None       # the generator itself skipped periods
+    assert observer_loss(496.0, 500.0, 10.0, 0) is None       # within the rate tolerance
