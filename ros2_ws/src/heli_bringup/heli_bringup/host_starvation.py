@@ -15,7 +15,8 @@ that could have caused it (`Failure`):
 - of its size: `gap_s` is the pause of the loop that the failure needs (the failsafe's input_timeout,
   the time a stream's missing messages span, the loop delay the plant reported); some watched process
   must have waited for a CPU at least EXPLAINS_SHARE of `gap_s` within a span of `gap_s` plus two sample
-  intervals inside the window, or the host must have stolen that much of every CPU there.
+  intervals inside the window, or the host must have stolen that much of every CPU there, or, over a span
+  of a second or more, a quarter of every CPU (STEAL_STARVES_SHARE: more than the stack can spare).
 Waiting spread over a long window does not add up to a stall: it is counted only within such a span.
 """
 
@@ -40,6 +41,15 @@ EXPLAINS_SHARE = 0.9
 # 0.35 s: more than the flights that flew showed, less than each crashed one. (Waiting more than 15 % of a
 # 0.5 s interval, the evidence these tests took before, was in every one of the six flights.)
 NORMAL_WAIT_S = {0.15: 0.078, 0.35: 0.210, 1.0: 0.448}
+
+# Steal that starves the stack whatever its gap: the VM host taking at least this share of every CPU over
+# a span of a second or more. The stack at 500 Hz uses about 110 % of one core (plant 34, controller 40,
+# noise 20, reference 16: `./heli bench realtime`) and an observer about 40 %, three quarters of this
+# 2-core machine; with a quarter of each CPU gone to the host nothing is left for the stack to catch up
+# with, and its streams fall behind over the whole span. Flights here see 0.1-5 % steal; one CI attempt
+# that failed at 314 Hz saw 45 % over its two worst seconds and 30 % over 15 s.
+STEAL_STARVES_SHARE = 0.25
+STEAL_STARVES_SPAN_S = 1.0
 
 # A start gate (realtime_start_answers prompt answers in a row, about 0.1 s) that stays shut over a whole
 # window needs the host to hold the loop off throughout: some process waiting at least this share of the
@@ -139,6 +149,10 @@ def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s
     if stolen >= need:
         evidence.append(f'the VM host took {1e3 * stolen:.0f} ms of every CPU within {span / 1e9:.2f} s of the '
                         'window')
+    elif span >= STEAL_STARVES_SPAN_S * 1e9 and stolen >= STEAL_STARVES_SHARE * span / 1e9:
+        evidence.append(f'the VM host took {1e3 * stolen:.0f} ms of every CPU within {span / 1e9:.2f} s of the '
+                        f'window ({100 * stolen * 1e9 / span:.0f} %, at least {100 * STEAL_STARVES_SHARE:.0f} % '
+                        'starves the stack)')
     window = f'{(hi - lo) / 1e9:.2f} s window'
     if not waited and not steal_samples:
         seen = f'no run-queue samples in the {window}'

@@ -129,6 +129,23 @@ def test_host_steal_of_the_gap_size_in_the_window_explains():
     assert not explain(FAILSAFE._replace(start_ns=8_000 * MS, end_ns=8_260 * MS), [], steal).explained
 
 
+def test_host_steal_of_a_quarter_of_every_cpu_over_a_second_explains():
+    # 45 % of every 50 ms from 4 s to 6 s: 878 ms stolen within the 1.96 s span of a 1.86 s pause, which the
+    # gap rule alone (0.9 x 1.86 s) would not count; 20 % of every CPU is not enough.
+    rate = Failure('true_state at 314 Hz', 4_000 * MS, 6_000 * MS, 1.86)
+
+    def steal(per_interval_ms):
+        return [StealSample(i * INTERVAL_NS, (i + 1) * INTERVAL_NS, (per_interval_ms if 80 <= i < 120 else 0) * MS)
+                for i in range(200)]
+    verdict = explain(rate, [], steal(22.5))
+    assert verdict.explained and verdict.evidence == [
+        'the VM host took 878 ms of every CPU within 1.96 s of the window (45 %, at least 25 % starves the stack)']
+    assert not explain(rate, [], steal(10)).explained
+    # Over a span shorter than a second, only steal of the gap's size explains.
+    short = Failure('a failsafe', 4_000 * MS, 4_250 * MS, 0.25)
+    assert not explain(short, [], steal(22.5)).explained
+
+
 def test_an_attempt_is_the_hosts_only_when_every_failure_is_explained():
     stall = quiet_with_stall(4_750, 250)
     tracking = Failure('yaw: max |e1| 1.2 deg', 7_000 * MS, 9_000 * MS, 0.06)
