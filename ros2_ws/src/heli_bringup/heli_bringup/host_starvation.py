@@ -146,12 +146,11 @@ def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s
     stolen = _most_in_span(sorted(steal_samples), lo, hi, span) / 1e9
     evidence = [f'{name} waited for a CPU {1e3 * w:.0f} ms within {span / 1e9:.2f} s of the window'
                 for name, w in sorted(waited.items()) if w >= need]
+    took = f'the VM host took {1e3 * stolen:.0f} ms of every CPU within {span / 1e9:.2f} s of the window'
     if stolen >= need:
-        evidence.append(f'the VM host took {1e3 * stolen:.0f} ms of every CPU within {span / 1e9:.2f} s of the '
-                        'window')
+        evidence.append(took)
     elif span >= STEAL_STARVES_SPAN_S * 1e9 and stolen >= STEAL_STARVES_SHARE * span / 1e9:
-        evidence.append(f'the VM host took {1e3 * stolen:.0f} ms of every CPU within {span / 1e9:.2f} s of the '
-                        f'window ({100 * stolen * 1e9 / span:.0f} %, at least {100 * STEAL_STARVES_SHARE:.0f} % '
+        evidence.append(f'{took} ({100 * stolen * 1e9 / span:.0f} %, at least {100 * STEAL_STARVES_SHARE:.0f} % '
                         'starves the stack)')
     window = f'{(hi - lo) / 1e9:.2f} s window'
     if not waited and not steal_samples:
