@@ -305,9 +305,9 @@ def run(args):
         for role, argv in node_commands(parameter_file, bag_dir, args.timing, args.stream_reliability):
             prefix = ['ip', 'netns', 'exec', spaces.name(role)] if across else []
             log = open(out / f'{role}.log', 'w')
-            # Each inherits the script's scheduling, as the launcher's children do (docs/realtime.md). With a
-            # preexec_fn here, a SIGTERM sent during start-up went unanswered once (the run went on to its
-            # end; cause not traced), which it had not before.
+            # Each inherits the script's scheduling, as the launcher's children do (docs/realtime.md). No
+            # preexec_fn: with normal_scheduling as one, a SIGTERM sent to the script during start-up was
+            # once left unanswered (cause not traced).
             children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log, stderr=subprocess.STDOUT),
                              log))
             _wait_for(role, READY[role], children, out, startup_end, args.startup_timeout)

@@ -60,7 +60,8 @@ class ProcessGroup:
     def start(self, name, argv, env=None, log_dir=None):
         out = open(Path(log_dir) / f'{name}.log', 'w') if log_dir else None
         # A child inherits the launcher's scheduling: started from a SCHED_FIFO thread it runs its start-up
-        # there too (docs/realtime.md: why this is kept, and the livelock it once showed).
+        # there too (docs/realtime.md: why normal scheduling at start-up is not used, and the livelock
+        # inheriting allows, which the test session's fifo guard catches).
         proc = subprocess.Popen(argv, env=env, stdout=out or None, stderr=subprocess.STDOUT if out else None)
         self.children.append((name, proc, out))
         return proc

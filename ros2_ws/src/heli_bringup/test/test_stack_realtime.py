@@ -323,14 +323,15 @@ def fly(params, domain_id, log_dir):
                                       CHAIN[topic]), (rate - rates[topic]) * duration_s))
             else:                      # more messages than the grid holds: no stall makes those
                 problems.append(what)
+    ref_rate = STREAMS[REFERENCE][1](params)
     ref_before, ref_after = (c['reference_generator'].get(OVERRUNS) for c in (counters_before, counters_after))
     observer_lost = None if None in (ref_before, ref_after) else observer_loss(
-        rates[REFERENCE], STREAMS[REFERENCE][1](params), duration_s, ref_after - ref_before)
+        rates[REFERENCE], ref_rate, duration_s, ref_after - ref_before)
     excused = []
     for failure, missing in short:
         # A stream that lost no more than the reference did, give or take the rate tolerance, may have lost
         # them at the monitor too; one that lost more is judged as usual.
-        if observer_lost and missing <= observer_lost[1] + RATE_TOLERANCE * STREAMS[REFERENCE][1](params) * duration_s:
+        if observer_lost and missing <= observer_lost[1] + RATE_TOLERANCE * ref_rate * duration_s:
             excused.append(failure)
         else:
             failures.append(failure)
@@ -421,9 +422,11 @@ def test_realtime_stack_rates_tracking_and_clean_stop(ros_domain_id, tmp_path, r
         print(f'attempt {attempt} failed, every failure in a window where the host starved the stack:\n{verdicts}')
         if attempt < ATTEMPTS:
             time.sleep(5.0)
-    # Every attempt failed, each failure explained by starvation in its window: the flight says nothing
-    # about the code, so the test is reported as not judged (pytest -ra lists the reason), not passed.
-    pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts; the last: {verdicts}')
+    # Every attempt failed, each failure explained by starvation in its window or by the monitor's own
+    # losses: the flight says nothing about the code, so the test is reported as not judged (pytest -ra
+    # lists the reason), not passed.
+    pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts, or their monitor lost samples; the last: '
+                f'{verdicts}')
 
 
 def test_observer_loss_needs_a_short_reference_with_no_overrun():
