@@ -18,6 +18,16 @@ that could have caused it (`Failure`):
   intervals inside the window, or the host must have stolen that much of every CPU there, or, over a span
   of a second or more, a quarter of every CPU (STEAL_STARVES_SHARE: more than the stack can spare).
 Waiting spread over a long window does not add up to a stall: it is counted only within such a span.
+Some failures need no single pause (`Failure.kind`):
+- 'pause' (the default): one pause of `gap_s` causes it (a failsafe, a crash, tracking after a long stall);
+- 'pauses': one pause or many short ones over the window (`stream_short`: a stream short of messages; the
+  controller skips to the newest measurement after each stall of its own);
+- 'slow_host': no pause long enough to cause it was seen (`slow_host`: tracking beyond its bound with the
+  loop's stalls all short): only a host slow over the whole window explains it.
+For 'pauses' and 'slow_host', the host's steal over the whole window explains the failure when it is at
+least STEAL_SPREAD_SHARE of every CPU (twice the most a normal flight sees) and STEAL_SPREAD_GAPS times
+`gap_s`. Steal is the host's alone: no defect of the stack raises it; a run-queue wait it is not (the
+stack's own processes make that), so waiting counts for one pause only.
 """
 
 import collections
@@ -50,6 +60,16 @@ NORMAL_WAIT_S = {0.15: 0.078, 0.35: 0.210, 1.0: 0.448}
 # that failed at 314 Hz saw 45 % over its two worst seconds and 30 % over 15 s.
 STEAL_STARVES_SHARE = 0.25
 STEAL_STARVES_SPAN_S = 1.0
+# Steal that explains a failure of kind 'pauses' or 'slow_host': a tenth of every CPU over the whole
+# window (twice the 5 % of normal flights) and at least twice the failure's pause (`gap_s`). The attempts
+# that showed the need, in one hour: servo_command at 486.8-488.6 Hz over 10 s (114-132 commands missing;
+# the controller skipped to the newest measurement 134-176 times, after short stalls) with 15-30 % steal
+# over the window; then yaw 0.35 deg against 0.25 with 12 % steal and no loop stall over 34 ms. In the same
+# hour a bare timer thread at SCHED_FIFO 40 on the otherwise idle machine woke more than one 2 ms period
+# late 2.5-3.1 % of the time, and the bare-rclpy floor of `./heli bench realtime` had 8-15 % of its periods
+# over 2x (0.01-0.02 % in a normal hour).
+STEAL_SPREAD_SHARE = 0.10
+STEAL_SPREAD_GAPS = 2.0
 
 # A start gate (realtime_start_answers prompt answers in a row, about 0.1 s) that stays shut over a whole
 # window needs the host to hold the loop off throughout: some process waiting at least this share of the
@@ -74,24 +94,27 @@ SHORTEST_CRASH_STALL_S = 0.5
 Sample = collections.namedtuple('Sample', 'name start_ns end_ns wait_ns')      # one process, one interval
 StealSample = collections.namedtuple('StealSample', 'start_ns end_ns steal_ns')  # ns stolen of each CPU
 Verdict = collections.namedtuple('Verdict', 'explained evidence seen')
+KINDS = ('pause', 'pauses', 'slow_host')
 
 
-class Failure(collections.namedtuple('Failure', 'what start_ns end_ns gap_s processes span_s')):
+class Failure(collections.namedtuple('Failure', 'what start_ns end_ns gap_s processes span_s kind')):
     """A failed assertion as starvation would have to explain it: `what` (its message), the window
     [start_ns, end_ns) (wall-clock ns, the clock the realtime nodes stamp with) in which its event
     happened, `gap_s` the pause of the loop that causes it (None: no pause causes it, a node that exited,
     more messages than the grid holds), `processes` the names whose waiting counts (None: every watched
     process), `span_s` the span the waiting is summed over (None: `gap_s` and a sample either side; the
     window, for a failure that needs the host to hold the loop off throughout, such as a start gate that
-    never opened)."""
+    never opened), `kind` what may cause it (module docstring: 'pause', 'pauses', 'slow_host')."""
 
-    def __new__(cls, what, start_ns, end_ns, gap_s, processes=None, span_s=None):
+    def __new__(cls, what, start_ns, end_ns, gap_s, processes=None, span_s=None, kind='pause'):
         if not end_ns >= start_ns:
             raise ValueError(f'failure window: end_ns {end_ns} before start_ns {start_ns}')
         if gap_s is not None and not gap_s > 0:
             raise ValueError(f'failure gap_s must be > 0 s, got {gap_s}')
+        if kind not in KINDS:
+            raise ValueError(f"failure kind: expected one of {', '.join(KINDS)}, got {kind!r}")
         return super().__new__(cls, what, int(start_ns), int(end_ns), None if gap_s is None else float(gap_s),
-                               None if processes is None else tuple(processes), span_s)
+                               None if processes is None else tuple(processes), span_s, kind)
 
 
 def run_queue(pid):
@@ -128,6 +151,11 @@ def _most_in_span(intervals, start_ns, end_ns, span_ns):
     return best
 
 
+def _overlap(a, b, lo, hi):
+    """The length of [a, b) inside [lo, hi)."""
+    return max(0, min(b, hi) - max(a, lo))
+
+
 def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s=SAMPLE_S):
     """Verdict(explained, evidence, seen) of `failure` against the run-queue `samples` and `steal_samples`
     (module docstring). `evidence` names what explains the failure (empty when nothing does); `seen` names
@@ -144,14 +172,24 @@ def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s
             by_name[s.name].append((s.start_ns, s.end_ns, s.wait_ns))
     waited = {name: _most_in_span(sorted(v), lo, hi, span) / 1e9 for name, v in by_name.items()}
     stolen = _most_in_span(sorted(steal_samples), lo, hi, span) / 1e9
+    one_pause = failure.kind != 'slow_host'
     evidence = [f'{name} waited for a CPU {1e3 * w:.0f} ms within {span / 1e9:.2f} s of the window'
-                for name, w in sorted(waited.items()) if w >= need]
+                for name, w in sorted(waited.items()) if one_pause and w >= need]
     took = f'the VM host took {1e3 * stolen:.0f} ms of every CPU within {span / 1e9:.2f} s of the window'
-    if stolen >= need:
+    if one_pause and stolen >= need:
         evidence.append(took)
-    elif span >= STEAL_STARVES_SPAN_S * 1e9 and stolen >= STEAL_STARVES_SHARE * span / 1e9:
+    elif one_pause and span >= STEAL_STARVES_SPAN_S * 1e9 and stolen >= STEAL_STARVES_SHARE * span / 1e9:
         evidence.append(f'{took} ({100 * stolen * 1e9 / span:.0f} %, at least {100 * STEAL_STARVES_SHARE:.0f} % '
                         'starves the stack)')
+    elif failure.kind != 'pause':
+        window_s = (failure.end_ns - failure.start_ns) / 1e9
+        over = sum(v * _overlap(a, b, failure.start_ns, failure.end_ns) / (b - a)
+                   for a, b, v in steal_samples if b > a) / 1e9
+        if (window_s >= STEAL_STARVES_SPAN_S and over >= STEAL_SPREAD_SHARE * window_s
+                and over >= STEAL_SPREAD_GAPS * failure.gap_s):
+            evidence.append(f'the VM host took {1e3 * over:.0f} ms of every CPU over the {window_s:.2f} s window '
+                            f'({100 * over / window_s:.0f} %: at least {100 * STEAL_SPREAD_SHARE:.0f} % and '
+                            f'{STEAL_SPREAD_GAPS:g}x the {1e3 * failure.gap_s:.0f} ms pause)')
     window = f'{(hi - lo) / 1e9:.2f} s window'
     if not waited and not steal_samples:
         seen = f'no run-queue samples in the {window}'
@@ -170,6 +208,18 @@ def loop_stall(what, start_ns, end_ns, loop_delay_s, shortest_s=SHORTEST_EXPLAIN
     if loop_delay_s < shortest_s:
         return None
     return Failure(what, start_ns, end_ns, loop_delay_s)
+
+
+def stream_short(what, start_ns, end_ns, missing_s, processes=None):
+    """The Failure of a stream short of messages over [start, end): `missing_s` the span of its missing
+    messages, lost in one pause or in many over the window (kind 'pauses')."""
+    return Failure(what, start_ns, end_ns, missing_s, processes, kind='pauses')
+
+
+def slow_host(what, start_ns, end_ns, loop_delay_s):
+    """The Failure of a tracking failure over [start, end) whose longest loop stall, `loop_delay_s`, is too
+    short to cause it (kind 'slow_host'): only the host's steal over the whole window explains it."""
+    return Failure(what, start_ns, end_ns, loop_delay_s, kind='slow_host')
 
 
 def sustained(what, start_ns, end_ns, processes=None, share=SUSTAINED_SHARE):

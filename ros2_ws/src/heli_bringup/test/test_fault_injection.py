@@ -100,6 +100,7 @@ from heli_bringup.host_starvation import (
     cpu_steal,
     judge,
     loop_stall,
+    stream_short,
     sustained,
 )
 from heli_bringup.launcher import EXECUTABLES, executable_path, launch, write_parameter_file
@@ -625,7 +626,7 @@ def rate_failure(what, start_ns, end_ns, count, rate, processes):
     """A stream with `count` messages in [start, end) against `rate` a second: a StallFailure of the time its
     missing messages span, the stall of `processes` that could have caused it."""
     missing = max(rate * (end_ns - start_ns) / NS - count, 1.0)
-    return StallFailure(what, start_ns, end_ns, missing / rate, processes)
+    return StallFailure(what, failure=stream_short(what, start_ns, end_ns, missing / rate, processes))
 
 
 def failsafe_failure(what, neutral_stamp_ns, timeout_s):

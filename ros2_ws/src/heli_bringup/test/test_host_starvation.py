@@ -17,6 +17,8 @@ from heli_bringup.host_starvation import (
     explain,
     judge,
     run_queue,
+    slow_host,
+    stream_short,
     sustained,
 )
 
@@ -144,6 +146,46 @@ def test_host_steal_of_a_quarter_of_every_cpu_over_a_second_explains():
     # Over a span shorter than a second, only steal of the gap's size explains.
     short = Failure('a failsafe', 4_000 * MS, 4_250 * MS, 0.25)
     assert not explain(short, [], steal(22.5)).explained
+
+
+def test_host_steal_spread_over_the_window_explains_a_short_stream_only():
+    # servo_command 114 messages short over 10 s (a 0.229 s span), the host taking 15 % of every 50 ms:
+    # 1.5 s of every CPU over the window, never a quarter within a second nor 0.9 of the gap within 0.33 s.
+    def steal(per_interval_ms):
+        return [StealSample(i * INTERVAL_NS, (i + 1) * INTERVAL_NS, int(per_interval_ms * MS)) for i in range(200)]
+    short = stream_short('servo_command: 488.6 Hz', 0, 10_000 * MS, 0.229, ('rise_controller',))
+    assert short.kind == 'pauses' and short.gap_s == 0.229 and short.processes == ('rise_controller',)
+    verdict = explain(short, [], steal(7.5))
+    assert verdict.explained and verdict.evidence == [
+        'the VM host took 1500 ms of every CPU over the 10.00 s window (15 %: at least 10 % and 2x the 229 ms '
+        'pause)']
+    # The same failure as one pause is not explained by it.
+    assert not explain(short._replace(kind='pause'), [], steal(7.5)).explained
+    # Less than a tenth of every CPU, as normal flights see (0.1-5 %), explains nothing.
+    assert not explain(short, [], steal(4.5)).explained
+    # More missing than half the steal: not the host's.
+    assert not explain(short._replace(gap_s=0.8), [], steal(7.5)).explained
+    # An interval half inside the window counts half its steal: 15 ms there stand for the 7.5 ms inside.
+    half = [StealSample(-25 * MS, 25 * MS, 15 * MS)] + steal(7.5)[1:]
+    assert explain(short, [], half).evidence[0].startswith('the VM host took 1500 ms of every CPU')
+
+
+def test_a_slow_host_explains_tracking_only_by_its_steal_over_the_window():
+    # Tracking beyond its bound with the loop's longest stall 34 ms: a process waiting that long in one place
+    # is normal (NORMAL_WAIT_S) and explains nothing; 15 % steal over the window does, 5 % does not.
+    tracking = slow_host('yaw: max |e1| 0.35 deg', 0, 10_000 * MS, 0.034)
+    assert tracking.kind == 'slow_host' and tracking.processes is None
+    assert not explain(tracking, quiet_with_stall(5_000, 250, 'rise_controller')).explained
+    burst = [StealSample(i * INTERVAL_NS, (i + 1) * INTERVAL_NS, (48 if i == 100 else 0) * MS) for i in range(200)]
+    assert not explain(tracking, [], burst).explained      # 48 ms stolen at once: 0.9 of the stall, no more
+    steady = [StealSample(i * INTERVAL_NS, (i + 1) * INTERVAL_NS, int(7.5 * MS)) for i in range(200)]
+    assert explain(tracking, [], steady).evidence == [
+        'the VM host took 1500 ms of every CPU over the 10.00 s window (15 %: at least 10 % and 2x the 34 ms '
+        'pause)']
+    normal = [s._replace(steal_ns=int(2.5 * MS)) for s in steady]
+    assert not explain(tracking, [], normal).explained
+    with pytest.raises(ValueError, match="failure kind: expected one of pause, pauses, slow_host, got 'spread'"):
+        Failure('x', 0, 1, 0.1, kind='spread')
 
 
 def test_an_attempt_is_the_hosts_only_when_every_failure_is_explained():

@@ -40,7 +40,14 @@ from rclpy.serialization import deserialize_message
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
-from heli_bringup.host_starvation import SHORTEST_CRASH_STALL_S, Failure, StarvationWatch, loop_stall, sustained
+from heli_bringup.host_starvation import (
+    SHORTEST_CRASH_STALL_S,
+    Failure,
+    StarvationWatch,
+    loop_stall,
+    stream_short,
+    sustained,
+)
 
 # Measured in this file's runs on the 2-core machine shared with other jobs (load average 12-19): a stack
 # up 10-40 s after its start, one ros2 CLI call 4-20 s, lockstep at 0.08-0.45x real time, a stop 3-7 s.
@@ -377,8 +384,11 @@ def _fly_realtime_launch(probe, processes, name, rates, arguments=()):
         if abs(r - rates[t]) > RT_RATE_TOLERANCE * rates[t]:
             what = f'{t} at {r:.1f} Hz, declared {rates[t]} Hz'
             # Below: its missing messages span this long; above: no stall makes more than the grid holds.
-            gap_s = (rates[t] - r) * span_s / rates[t] if r < rates[t] else None
-            failures.append(Failure(what, window_start, window_end, gap_s, CHAIN[t]))
+            if r < rates[t]:
+                failures.append(stream_short(what, window_start, window_end, (rates[t] - r) * span_s / rates[t],
+                                             CHAIN[t]))
+            else:
+                failures.append(Failure(what, window_start, window_end, None, CHAIN[t]))
     log = processes.log(name)
     crash = re.search(r'\[(\d+\.\d+)\] \[plant_simulator\]: (crash at t = [^\n]*)', log)
     started = re.search(r'\[(\d+\.\d+)\] \[plant_simulator\]: realtime: integration starts', log)

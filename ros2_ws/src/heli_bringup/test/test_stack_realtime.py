@@ -18,8 +18,11 @@ process waited for a CPU, inside the window of the failure, about as long as the
 - a stream below its rate: the time its missing messages span, within the counting window;
 - a failsafe command: the controller's input_timeout, before the first neutral command's stamp;
 - tracking beyond the bound: the largest loop delay the plant reported over the window (its /diagnostics
-  'loop delay max (state periods)'), and only if that is at least TRACKING_STALL_S: a shorter pause of
-  the loop cannot move the error that far (offline figures: heli_bringup.host_starvation);
+  'loop delay max (state periods)'), if that is at least TRACKING_STALL_S; a shorter pause of the loop
+  cannot move the error that far (offline figures: heli_bringup.host_starvation), so with only shorter
+  ones only the host's steal over the whole window explains it (`slow_host`: a tenth of every CPU);
+- a stream short of messages may also have lost them in many short stalls (`stream_short`): the host's
+  steal over the whole window explains it too;
 - a crash: the plant's largest loop delay from its first integrated tick to the crash, at least
   SHORTEST_CRASH_STALL_S (offline, the flight survives a single hold of the command that long);
 - a start-up that did not happen (streams absent, the start gate shut for 30 s): half the window waited.
@@ -68,6 +71,8 @@ from heli_bringup.host_starvation import (
     SHORTEST_EXPLAINING_STALL_S,
     Failure,
     StarvationWatch,
+    slow_host,
+    stream_short,
     sustained,
 )
 from heli_bringup.launcher import EXECUTABLES, launch, write_parameter_file
@@ -319,8 +324,8 @@ def fly(params, domain_id, log_dir):
         if abs(rates[topic] - rate) > RATE_TOLERANCE * rate:
             what = f'{topic}: {rates[topic]:.1f} Hz, declared {rate:g} Hz'
             if rates[topic] < rate:    # the missing messages span this much of the window
-                short.append((Failure(what, window_start, window_end, (rate - rates[topic]) * duration_s / rate,
-                                      CHAIN[topic]), (rate - rates[topic]) * duration_s))
+                short.append((stream_short(what, window_start, window_end, (rate - rates[topic]) * duration_s / rate,
+                                           CHAIN[topic]), (rate - rates[topic]) * duration_s))
             else:                      # more messages than the grid holds: no stall makes those
                 problems.append(what)
     ref_rate = STREAMS[REFERENCE][1](params)
@@ -360,7 +365,9 @@ def fly(params, domain_id, log_dir):
             if delay_s >= TRACKING_STALL_S:
                 failures.append(Failure(what, window_start, window_end, delay_s))
             else:
-                problems.append(what + f': a stall shorter than {1e3 * TRACKING_STALL_S:.0f} ms does not explain it')
+                # No stall long enough to cause it: only a host slow over the whole window explains it.
+                failures.append(slow_host(what + f': every stall shorter than {1e3 * TRACKING_STALL_S:.0f} ms',
+                                          window_start, window_end, max(delay_s, period_s)))
     if codes != {name: 0 for _, _, name in EXECUTABLES}:
         problems.append(f'exit codes {codes}')
     if stop_s >= STOP_WITHIN_S:
