@@ -54,8 +54,10 @@ tests):
   beyond a bound, a crash, a pause of true_state) raises a `StallFailure`: the window of its event and the
   pause that causes it (heli_bringup.host_starvation.Failure). The attempt is flown again (ATTEMPTS in
   all) only when starvation inside that window, as long as that pause, explains it
-  (host_starvation.explain); otherwise, and for every other failed assertion, the test fails at once with
-  what the run-queue samples showed.
+  (host_starvation.explain), or, for a stream below its rate and for tracking with only short loop stalls,
+  when the host stole a tenth of every CPU over the whole window (host_starvation: 'pauses', 'slow_host');
+  otherwise, and for every other failed assertion, the test fails at once with what the run-queue samples
+  showed.
 
 Figures and bounds: the constants below, each with what was measured.
 """
@@ -100,6 +102,7 @@ from heli_bringup.host_starvation import (
     cpu_steal,
     judge,
     loop_stall,
+    slow_host,
     stream_short,
     sustained,
 )
@@ -612,14 +615,18 @@ def plant_loop_delay_s(probe, start_ns, end_ns, clean=False):
 def tracking_failure(probe, what, start_ns, end_ns, clean=False, tails='', crash=False):
     """Tracking beyond a bound, or a crash (`crash`), over [start, end): a StallFailure of the loop delay the
     plant reported there (plant_loop_delay_s) when that is long enough to explain it (host_starvation:
-    SHORTEST_EXPLAINING_STALL_S, SHORTEST_CRASH_STALL_S), else a plain AssertionError (no stall explains it:
-    a defect). `tails`: the logs, printed after."""
+    SHORTEST_EXPLAINING_STALL_S, SHORTEST_CRASH_STALL_S); else, for tracking, one that only a host slow over
+    the whole window explains (host_starvation.slow_host), and for a crash a plain AssertionError (no stall
+    explains it: a defect). `tails`: the logs, printed after."""
     delay = plant_loop_delay_s(probe, start_ns, end_ns, clean)
     text = f"{what} (the plant's largest loop delay over it: {1e3 * delay:.0f} ms){tails and chr(10) + tails}"
     shortest = SHORTEST_CRASH_STALL_S if crash else SHORTEST_EXPLAINING_STALL_S
-    if loop_stall(what, start_ns, end_ns, delay, shortest) is None:
+    if loop_stall(what, start_ns, end_ns, delay, shortest) is not None:
+        return StallFailure(text, start_ns, end_ns, delay)
+    if crash:
         return AssertionError(f'{text}: shorter than a stall that explains it')
-    return StallFailure(text, start_ns, end_ns, delay)
+    text += f': every stall shorter than {1e3 * shortest:.0f} ms'
+    return StallFailure(text, failure=slow_host(text, start_ns, end_ns, max(delay, TICK_S)))
 
 
 def rate_failure(what, start_ns, end_ns, count, rate, processes):
