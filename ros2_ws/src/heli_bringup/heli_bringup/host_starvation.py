@@ -91,7 +91,9 @@ SHORTEST_EXPLAINING_STALL_S = 0.05
 # shorter stall than this is not the host's.
 SHORTEST_CRASH_STALL_S = 0.5
 
-Sample = collections.namedtuple('Sample', 'name start_ns end_ns wait_ns')      # one process, one interval
+# One process, one interval: the main thread's run-queue wait and time on a CPU over it, and the kernel
+# function it was sleeping in when the interval ended ('' running or unknown: /proc/<pid>/task/<pid>/wchan).
+Sample = collections.namedtuple('Sample', 'name start_ns end_ns wait_ns run_ns wchan', defaults=(None, ''))
 StealSample = collections.namedtuple('StealSample', 'start_ns end_ns steal_ns')  # ns stolen of each CPU
 Verdict = collections.namedtuple('Verdict', 'explained evidence seen')
 KINDS = ('pause', 'pauses', 'slow_host')
@@ -125,6 +127,16 @@ def run_queue(pid):
         return int(fields[0]), int(fields[1])
     except (OSError, ValueError, IndexError):
         return None
+
+
+def sleeping_in(pid):
+    """The kernel function the main thread of `pid` sleeps in ('' when it runs, is gone or unreadable)."""
+    try:
+        with open(f'/proc/{pid}/task/{pid}/wchan') as fh:
+            where = fh.read().strip()
+    except OSError:
+        return ''
+    return '' if where == '0' else where
 
 
 def cpu_steal():
@@ -198,7 +210,33 @@ def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s
                 + (', '.join(f'{name} {1e3 * w:.0f} ms' for name, w in sorted(waited.items())) or 'no process')
                 + f'; host steal {1e3 * stolen:.0f} ms; a {1e3 * failure.gap_s:.0f} ms pause needs '
                 f'{1e3 * need:.0f} ms')
+    if not evidence:
+        doing = activity(samples, lo, hi, failure.processes)
+        if doing:
+            seen += f'; over the window {doing}'
     return Verdict(bool(evidence), evidence, seen)
+
+
+def activity(samples, start_ns, end_ns, processes=None):
+    """What each process's main thread did over [start, end), from the samples that lie inside it: time
+    on a CPU, waiting for one, and the rest off the CPU (asleep: blocked on a lock, I/O or a timer), with
+    the kernel functions it was found sleeping in. A pause that the host did not cause shows here as
+    running (its own work: a compile, a collection) or as sleeping (blocked). '' without such samples."""
+    parts = []
+    by_name = collections.defaultdict(list)
+    for smp in samples:
+        if smp.run_ns is not None and smp.start_ns >= start_ns and smp.end_ns <= end_ns and (
+                processes is None or smp.name in processes):
+            by_name[smp.name].append(smp)
+    for name, found in sorted(by_name.items()):
+        span = sum(x.end_ns - x.start_ns for x in found)
+        run, wait = sum(x.run_ns for x in found), sum(x.wait_ns for x in found)
+        where = collections.Counter(x.wchan for x in found if x.wchan)
+        asleep = ', '.join(f'{w} {n}x' for w, n in where.most_common(3))
+        parts.append(f'{name} ran {1e3 * run / 1e9:.0f} ms, waited {1e3 * wait / 1e9:.0f} ms, was off the CPU '
+                     f'{1e3 * max(0, span - run - wait) / 1e9:.0f} ms of {1e3 * span / 1e9:.0f} ms'
+                     + (f' (asleep in {asleep} of {len(found)} samples)' if asleep else ''))
+    return '; '.join(parts)
 
 
 def loop_stall(what, start_ns, end_ns, loop_delay_s, shortest_s=SHORTEST_EXPLAINING_STALL_S):
@@ -257,7 +295,7 @@ class StarvationWatch:
         self.samples = []
         self.steal_samples = []
         self._cpus = os.cpu_count() or 1
-        self._last = {}                 # name: (pid, wall ns, wait ns)
+        self._last = {}                 # name: (pid, wall ns, wait ns, ns on a CPU)
         self._steal0 = self._steal_last = (time.time_ns(), *cpu_steal())
         self._steal1 = None
         self._next = 0.0
@@ -287,11 +325,11 @@ class StarvationWatch:
                 continue
             last = self._last.get(name)
             if last is not None and last[0] == pid and now > last[1]:
-                wait = stat[1] - last[2]
+                wait, run = stat[1] - last[2], stat[0] - last[3]
                 if 0 <= wait <= now - last[1]:      # beyond the interval: a counter discontinuity
-                    self.samples.append(Sample(name, last[1], now, wait))
+                    self.samples.append(Sample(name, last[1], now, wait, max(0, run), sleeping_in(pid)))
                     self.worst[name] = max(self.worst.get(name, 0.0), wait / (now - last[1]))
-            self._last[name] = (pid, now, stat[1])
+            self._last[name] = (pid, now, stat[1], stat[0])
         now = time.time_ns()
         steal, total = cpu_steal()
         then, steal0, total0 = self._steal_last

@@ -3,6 +3,9 @@ synthetic samples (a stall inside the failure's window and of its size explains 
 smaller does not)."""
 
 import os
+import re
+import subprocess
+import sys
 import time
 
 import pytest
@@ -13,6 +16,7 @@ from heli_bringup.host_starvation import (
     Sample,
     StarvationWatch,
     StealSample,
+    activity,
     cpu_steal,
     explain,
     judge,
@@ -238,3 +242,46 @@ def test_a_tracking_failure_needs_a_loop_stall_of_the_shortest_explaining_length
     assert loop_stall('yaw 1.2 deg', 0, MS, 0.044) is None            # the longest loop delay of normal flights
     failure = loop_stall('yaw 1.2 deg', 0, MS, SHORTEST_EXPLAINING_STALL_S)
     assert failure == Failure('yaw 1.2 deg', 0, MS, 0.05)
+
+
+def test_watch_tells_a_process_asleep_from_one_running_its_own_code():
+    # A pause that neither run-queue wait nor steal explains: the samples show whether the process ran (its
+    # own work) or slept (blocked), and where in the kernel it slept.
+    asleep = subprocess.Popen(['sleep', '5'])
+    busy = subprocess.Popen([sys.executable, '-c', 'while True: pass'])
+    try:
+        time.sleep(0.3)             # both past their start-up
+        watch = StarvationWatch(lambda: {'asleep': asleep.pid, 'busy': busy.pid}, interval=0.05, thread=False)
+        deadline = time.monotonic() + 0.6
+        while time.monotonic() < deadline:
+            watch.sample_due()
+            time.sleep(0.005)
+        watch.stop()
+    finally:
+        for proc in (asleep, busy):
+            proc.kill()
+            proc.wait()
+    slept = [s for s in watch.samples if s.name == 'asleep']
+    ran = [s for s in watch.samples if s.name == 'busy']
+    assert len(slept) >= 5 and len(ran) >= 5
+    if not any(s.wchan for s in slept):
+        pytest.skip('this kernel shows no wchan (/proc/<pid>/task/<pid>/wchan reads 0 for a sleeping process)')
+    assert all(s.run_ns < 0.1 * (s.end_ns - s.start_ns) and s.wchan for s in slept)
+    assert sum(s.run_ns + s.wait_ns for s in ran) > 0.8 * sum(s.end_ns - s.start_ns for s in ran)
+    first, last = watch.samples[0].start_ns, watch.samples[-1].end_ns
+    verdict = watch.explain(Failure('true_state paused for 0.6 s', first, last, 0.6, ('asleep',)))
+    assert not verdict.explained
+    doing = verdict.seen.split('; over the window ')[1]
+    assert re.fullmatch(rf'asleep ran 0 ms, waited \d+ ms, was off the CPU \d+ ms of \d+ ms \(asleep in '
+                        rf'{re.escape(slept[-1].wchan)} {len(slept)}x of {len(slept)} samples\)', doing), doing
+
+
+def test_activity_sums_the_samples_inside_the_window_per_process():
+    inside = [Sample('plant_simulator', i * INTERVAL_NS, (i + 1) * INTERVAL_NS, 5 * MS, 40 * MS,
+                     'futex_wait_queue' if i % 2 else '') for i in range(10)]
+    outside = [Sample('plant_simulator', 20 * INTERVAL_NS, 21 * INTERVAL_NS, 50 * MS, 0, 'do_epoll_wait')]
+    old = [Sample('sensor_noise', 0, INTERVAL_NS, 5 * MS)]     # taken without run time: not described
+    text = activity(inside + outside + old, 0, 10 * INTERVAL_NS)
+    assert text == ('plant_simulator ran 400 ms, waited 50 ms, was off the CPU 50 ms of 500 ms (asleep in '
+                    'futex_wait_queue 5x of 10 samples)')
+    assert activity(inside, 0, 10 * INTERVAL_NS, processes=('sensor_noise',)) == ''
