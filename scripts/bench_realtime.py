@@ -13,7 +13,9 @@ not asserted).
    real-time settings, and no computation: a plant publishing true_state from a timer (and taking
    servo_command), a noise node forwarding it as measured_state, a reference publisher, a controller
    answering each measured_state with a ServoCommand stamped now that carries the measurement stamp.
-   The same probe records them.
+   The same probe records them. The floor's plant stamps each state with the time its timer call was
+   due, as the stack's plant stamps each state with its grid time: the latency of both counts from the
+   state's time, the timer's wake-up lateness included.
 
 Per stream: the fraction of receive periods over 1.5x and 2x nominal and the largest gap; the servo
 command's stamp minus its measurement stamp (p50/p99/max); CPU per node (psutil, % of one core over the
@@ -64,11 +66,14 @@ def _ros_node(role, args):
 
                 def on_timer():
                     msg = AttitudeState()
-                    msg.header.stamp = timeutil.to_msg(now())
+                    # The time this call was due: the next one's less a period (rcl keeps the timer's phase).
+                    due = now() + (timer.time_until_next_call() or 0) - period_ns
+                    msg.header.stamp = timeutil.to_msg(due)
                     msg.tick = tick[0]
                     tick[0] += 1
                     pub.publish(msg)
-                self.create_timer(period, on_timer)
+                period_ns = timeutil.period_ns(args.rate)
+                timer = self.create_timer(period, on_timer)
             elif role == 'floor_noise':
                 pub = self.create_publisher(AttitudeState, 'measured_state', PUBLISH_QOS)
                 self.create_subscription(AttitudeState, 'true_state', pub.publish, STREAM_QOS)
