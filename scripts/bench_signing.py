@@ -5,10 +5,15 @@
 1. sign + verify of one ServoCommand (heli_common.signing), CPU time per command, median of batches;
 2. the one-process lockstep stack (heli_bringup.harness), CPU time of this process per control tick,
    with signing (the default: a key per run) and without (command_key_file ''), runs interleaved in
-   this invocation so that both see the same machine load.
+   this invocation so that both see the same machine load;
+3. in the signed runs, the time spent inside the signer's and the verifier's calls (perf_counter around
+   each call; the process's only thread runs them, so that is its CPU time but for preemption): what
+   signing costs in the loop, where the other nodes' work between two calls has evicted its code and data
+   from the caches, a few times the cost of 1. measured alone.
 
-Prints the ratio sign+verify / unsigned loop CPU per tick (the goal: under 5 %), and the measured
-difference between the signed and the unsigned runs (noisier: it includes the load's variation).
+Prints the ratios sign+verify / unsigned loop CPU per tick, alone and in the loop (the goal: under 5 %),
+and the measured difference between the signed and the unsigned runs (noisier: it includes the load's
+variation).
 """
 
 import argparse
@@ -38,15 +43,37 @@ def sign_verify_cost(n=20000, batches=5):
 
 
 def loop_cost(duration, signed, domain_id):
+    """(CPU s of this process per control tick, s per tick inside sign() and check()) of one lockstep run."""
     from heli_bringup.harness import run_stack
     from heli_bringup.scenario import load_scenario
+    from heli_common.signing import CommandSigner, CommandVerifier
     scenario = load_scenario('paper')
-    started = time.process_time()
-    traj = run_stack(scenario, duration=duration, domain_id=domain_id, command_key_file=None if signed else '')
-    cpu = time.process_time() - started
+    inside = [0]
+    real = {cls: {name: getattr(cls, name) for name in ('sign', 'check') if name in cls.__dict__}
+            for cls in (CommandSigner, CommandVerifier)}
+
+    def timed(fn):
+        def call(self, msg):
+            started = time.perf_counter_ns()
+            try:
+                return fn(self, msg)
+            finally:
+                inside[0] += time.perf_counter_ns() - started
+        return call
+    for cls, methods in real.items():
+        for name, fn in methods.items():
+            setattr(cls, name, timed(fn))
+    try:
+        started = time.process_time()
+        traj = run_stack(scenario, duration=duration, domain_id=domain_id, command_key_file=None if signed else '')
+        cpu = time.process_time() - started
+    finally:
+        for cls, methods in real.items():
+            for name, fn in methods.items():
+                setattr(cls, name, fn)
     if not traj.meta['completed']:
         raise RuntimeError('the lockstep run did not complete')
-    return cpu / len(traj.t)
+    return cpu / len(traj.t), inside[0] * 1e-9 / len(traj.t)
 
 
 def main(argv=None):
@@ -56,17 +83,22 @@ def main(argv=None):
     parser.add_argument('--domain-id', type=int, default=int(os.environ.get('ROS_DOMAIN_ID', '0')))
     args = parser.parse_args(argv)
     per_command = sign_verify_cost()
-    signed, unsigned = [], []
+    signed, unsigned, in_loop = [], [], []
     for _ in range(args.repeats):
-        unsigned.append(loop_cost(args.duration, False, args.domain_id))
-        signed.append(loop_cost(args.duration, True, args.domain_id))
-    u, s = statistics.median(unsigned), statistics.median(signed)
+        unsigned.append(loop_cost(args.duration, False, args.domain_id)[0])
+        cost, inside = loop_cost(args.duration, True, args.domain_id)
+        signed.append(cost)
+        in_loop.append(inside)
+    u, s, i = statistics.median(unsigned), statistics.median(signed), statistics.median(in_loop)
     print(f'sign + verify of one ServoCommand: {per_command * 1e6:.1f} us CPU (median of 5 batches)')
     print(f'lockstep loop, unsigned: {u * 1e6:.0f} us CPU per control tick (median of {args.repeats}: '
           + ', '.join(f'{v * 1e6:.0f}' for v in unsigned) + ')')
     print(f'lockstep loop, signed:   {s * 1e6:.0f} us CPU per control tick (median of {args.repeats}: '
           + ', '.join(f'{v * 1e6:.0f}' for v in signed) + ')')
-    print(f'sign + verify / unsigned loop CPU per tick: {100 * per_command / u:.2f} % (goal < 5 %)')
+    print(f'sign + verify in the loop: {i * 1e6:.1f} us per control tick (median of {args.repeats}: '
+          + ', '.join(f'{v * 1e6:.1f}' for v in in_loop) + ')')
+    print(f'sign + verify / unsigned loop CPU per tick: {100 * per_command / u:.2f} % alone, '
+          f'{100 * i / u:.2f} % in the loop (goal < 5 %)')
     print(f'measured signed - unsigned: {100 * (s - u) / u:+.2f} % (includes the machine load\'s variation)')
     return 0
 
