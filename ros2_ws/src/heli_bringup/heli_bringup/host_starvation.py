@@ -71,6 +71,13 @@ STEAL_STARVES_SPAN_S = 1.0
 STEAL_SPREAD_SHARE = 0.10
 STEAL_SPREAD_GAPS = 2.0
 
+# The watch's own sampling is evidence about the process it runs in, a test's observer: when it took fewer
+# than this share of its samples over a window, that process was held off, and the stream counts its
+# probe made there say nothing of the stack (`StarvationWatch.observer_starved`). Seen in CI: every stream
+# counted at 20-58 Hz of 500 by a probe whose watch sampled 4 times in 3.8 s, while the nodes ran as
+# usual (the plant on a CPU 31 % of the window, waiting 3 %).
+OBSERVER_STARVED_SHARE = 0.25
+
 # A start gate (realtime_start_answers prompt answers in a row, about 0.1 s) that stays shut over a whole
 # window needs the host to hold the loop off throughout: some process waiting at least this share of the
 # window (the flights that flew, above, waited at most 45 % of their worst second).
@@ -217,6 +224,31 @@ def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s
     return Verdict(bool(evidence), evidence, seen)
 
 
+# A process counts as blocked over a window when its main thread ran less than this share of the sampled
+# time there and waited for a CPU less than it too: asleep in the kernel (on a lock, I/O), not starved and
+# not working. A realtime node at 500 Hz is on a CPU about 20-50 % of the time. Seen in the fault tests:
+# the plant's true_state paused 0.67 s while its main thread ran 5 ms of 736 ms, waited 11 ms, and slept
+# in futex_do_wait in every sample (a new participant had just joined the domain each time; the lock was
+# not identified).
+BLOCKED_RUN_SHARE = 0.05
+
+
+def blocked(samples, start_ns, end_ns, processes=None, share=BLOCKED_RUN_SHARE):
+    """The processes (of `processes`, or all) whose main thread was blocked over [start, end) (see
+    BLOCKED_RUN_SHARE), with what it did there (`activity`); '' if none was, or no sample says."""
+    by_name = collections.defaultdict(list)
+    for smp in samples:
+        if smp.run_ns is not None and smp.start_ns >= start_ns and smp.end_ns <= end_ns and (
+                processes is None or smp.name in processes):
+            by_name[smp.name].append(smp)
+    found = []
+    for name, inside in sorted(by_name.items()):
+        span = sum(x.end_ns - x.start_ns for x in inside)
+        if span and sum(x.run_ns for x in inside) < share * span and sum(x.wait_ns for x in inside) < share * span:
+            found.append(name)
+    return activity(samples, start_ns, end_ns, found) if found else ''
+
+
 def activity(samples, start_ns, end_ns, processes=None):
     """What each process's main thread did over [start, end), from the samples that lie inside it: time
     on a CPU, waiting for one, and the rest off the CPU (asleep: blocked on a lock, I/O or a timer), with
@@ -343,6 +375,17 @@ class StarvationWatch:
         if self._thread is not None:
             self._thread.join(timeout=5)
         self._steal1 = cpu_steal()
+
+    def observer_starved(self, start_ns, end_ns, share=OBSERVER_STARVED_SHARE):
+        """Why the process this watch runs in was held off over [start, end), or None: its sampler ran
+        fewer than `share` of the times its interval allows there (one steal sample a run)."""
+        runs = sum(1 for x in self.steal_samples if start_ns <= x.end_ns < end_ns)
+        expected = (end_ns - start_ns) / 1e9 / self.interval
+        if expected < 1 or runs >= share * expected:
+            return None
+        return (f"the observer was held off: its sampler ran {runs} times in the {(end_ns - start_ns) / 1e9:.2f} s "
+                f'window, where it runs every {self.interval:g} s ({expected:.0f}); the streams it counted say '
+                'nothing of the stack')
 
     def steal_percent(self):
         (_, s0, t0), (s1, t1) = self._steal0, self._steal1 or cpu_steal()

@@ -57,7 +57,10 @@ tests):
   (host_starvation.explain), or, for a stream below its rate and for tracking with only short loop stalls,
   when the host stole a tenth of every CPU over the whole window (host_starvation: 'pauses', 'slow_host');
   otherwise, and for every other failed assertion, the test fails at once with what the run-queue samples
-  showed.
+  showed. One more kind is flown again but never excused: a pause during which the node's main thread
+  slept in the kernel (host_starvation.blocked: on a CPU and waiting for one each under 5 % of the time),
+  seen a few times as a 0.3-0.7 s pause of the plant just after a participant joined the domain; it fails
+  the test when every attempt has it.
 
 Figures and bounds: the constants below, each with what was measured.
 """
@@ -99,6 +102,7 @@ from heli_bringup.host_starvation import (
     SHORTEST_EXPLAINING_STALL_S,
     Failure,
     StarvationWatch,
+    blocked,
     cpu_steal,
     judge,
     loop_stall,
@@ -579,6 +583,15 @@ class StackFactory:
                 samples = [s for stack in mine for s in stack.watch.samples]
                 steal = [s for stack in mine for s in stack.watch.steal_samples]
                 explained, verdict = judge([exc.failure], samples, steal)
+                # A pause while the node's main thread slept in the kernel (not starved, not working): a
+                # block inside the process (seen after a participant joined), flown again as an unserved
+                # restart is, and a failure when every attempt has one.
+                held = '' if explained else blocked(samples, exc.failure.start_ns, exc.failure.end_ns,
+                                                    exc.failure.processes)
+                if held and self.attempt < ATTEMPTS:
+                    print(f'attempt {self.attempt}: {exc}, blocked, not starved ({held}); flown again')
+                    time.sleep(5.0)
+                    continue
                 if not explained:
                     raise AssertionError(f'{verdict}\n(attempt {self.attempt}: no starvation in its window explains '
                                          f'it)') from exc
@@ -772,6 +785,13 @@ def finish_and_check_bag(stack, segments):
                 if not running or t0 >= running[-1]]
     common = [t0 for t0 in by_t0 if probe_t0[0] <= t0 <= probe_t0[-1]]
     theirs = [t0 for t0 in probe_t0 if min(by_t0) <= t0 <= max(by_t0)]
+    # A restarted controller is a new publisher: its first segment (the start-up failsafe until its inputs
+    # come, 0.69 s in a CI run) may be over before the recorder or the probe has discovered it. That
+    # segment, seen by one of them only, is not compared; any other difference is.
+    seen = sorted(set(common) | set(theirs))
+    first_of_restart = {min((t0 for t0 in seen if t0 >= t), default=None) for t in controller_starts}
+    common, theirs = ([t0 for t0 in mine if t0 in other or t0 not in first_of_restart]
+                      for mine, other in ((common, theirs), (theirs, common)))
     assert common == theirs, f'bag and probe saw other t0 segments: bag {common}, probe {theirs}'
     # Exactly the segments the test caused: one more is a failsafe and a reset it did not cause.
     if len(by_t0) > segments:

@@ -17,6 +17,7 @@ from heli_bringup.host_starvation import (
     StarvationWatch,
     StealSample,
     activity,
+    blocked,
     cpu_steal,
     explain,
     judge,
@@ -285,3 +286,33 @@ def test_activity_sums_the_samples_inside_the_window_per_process():
     assert text == ('plant_simulator ran 400 ms, waited 50 ms, was off the CPU 50 ms of 500 ms (asleep in '
                     'futex_wait_queue 5x of 10 samples)')
     assert activity(inside, 0, 10 * INTERVAL_NS, processes=('sensor_noise',)) == ''
+
+
+def test_a_watch_that_could_not_sample_says_its_own_process_was_held_off():
+    watch = StarvationWatch(lambda: {}, interval=0.05, thread=False)
+    # One sample a 50 ms over 5 s: the observer ran.
+    watch.steal_samples = [StealSample(i * INTERVAL_NS, (i + 1) * INTERVAL_NS, 0) for i in range(100)]
+    assert watch.observer_starved(0, 5_000 * MS) is None
+    # 4 samples of about a second each over the same window (seen in CI): it was held off.
+    watch.steal_samples = [StealSample(i * 950 * MS, (i + 1) * 950 * MS, 0) for i in range(5)]
+    assert watch.observer_starved(0, 5_000 * MS) == (
+        'the observer was held off: its sampler ran 5 times in the 5.00 s window, where it runs every 0.05 s '
+        '(100); the streams it counted say nothing of the stack')
+    # A quarter of its samples is enough; a window shorter than one interval says nothing.
+    watch.steal_samples = [StealSample(i * 200 * MS, (i + 1) * 200 * MS - 1, 0) for i in range(25)]
+    assert watch.observer_starved(0, 5_000 * MS) is None
+    assert watch.observer_starved(0, 40 * MS) is None
+
+
+def test_a_process_asleep_through_the_window_is_blocked_one_at_work_is_not():
+    # The fault tests' plant pause: 3 samples over 736 ms, 5 ms on a CPU, 11 ms waiting, asleep in a futex.
+    asleep = [Sample('plant_simulator', i * 245 * MS, (i + 1) * 245 * MS, 4 * MS, 2 * MS, 'futex_do_wait')
+              for i in range(3)]
+    working = [Sample('sensor_noise', i * 245 * MS, (i + 1) * 245 * MS, 4 * MS, 60 * MS, 'futex_do_wait')
+               for i in range(3)]
+    starved = [Sample('rise_controller', i * 245 * MS, (i + 1) * 245 * MS, 200 * MS, 2 * MS) for i in range(3)]
+    found = blocked(asleep + working + starved, 0, 735 * MS)
+    assert found == ('plant_simulator ran 6 ms, waited 12 ms, was off the CPU 717 ms of 735 ms (asleep in '
+                     'futex_do_wait 3x of 3 samples)')
+    assert blocked(asleep, 0, 735 * MS, processes=('sensor_noise',)) == ''
+    assert blocked(working + starved, 0, 735 * MS) == ''

@@ -359,7 +359,8 @@ CHAIN = {'true_state': ('plant_simulator',), 'measured_state': ('plant_simulator
 def _fly_realtime_launch(probe, processes, name, rates, arguments=()):
     """One attempt: `ros2 launch` the realtime stack, count every stream over RT_WINDOW_S. Returns (the
     launch process, the failures found (host_starvation.Failure: those a stall of the host can cause), the
-    watch of the nodes' run-queue wait)."""
+    watch of the nodes' run-queue wait, why this process (the probe's) was held off in the window or
+    None)."""
     for stamps in (*probe.stamps.values(), probe.commands.raw, probe.states.raw):
         stamps.clear()
     launch = processes.start(name, ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py', 'timing:=realtime',
@@ -413,7 +414,7 @@ def _fly_realtime_launch(probe, processes, name, rates, arguments=()):
           f'{watch.describe()}; steal {watch.steal_percent():.1f} %; most waited for a CPU within 0.35 s of the '
           'window: ' + ', '.join(f'{n} {1e3 * w:.0f} ms' for n, w in
                                  sorted(watch.most_waited(0.35, window_start, window_end).items())))
-    return launch, failures, watch
+    return launch, failures, watch, watch.observer_starved(window_start, window_end)
 
 
 def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes, realtime_flight):
@@ -422,7 +423,9 @@ def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes, realti
     where the OS permits SCHED_FIFO (conftest.py realtime_flight). An attempt that fails is flown again
     (RT_ATTEMPTS in all) only when it shows that the host starved the nodes (heli_bringup.host_starvation);
     if every attempt was starved the test is not judged (skipped with the evidence); any other failure
-    fails it."""
+    fails it. The probe counts in this process: when this process was held off in the window
+    (StarvationWatch.observer_starved), its rate failures say nothing of the stack and the attempt is
+    flown again too (a node that exited still fails the test)."""
     arguments = realtime_flight.launch_arguments()
     declared = yaml.safe_load(_config('stack_realtime.yaml').read_text())
     rates = {'true_state': declared['plant_simulator']['ros__parameters']['state_rate'],
@@ -431,15 +434,18 @@ def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes, realti
              'servo_command': declared['rise_controller']['ros__parameters']['rate'],
              'rise_state': declared['rise_controller']['ros__parameters']['rate']}
     for attempt in range(1, RT_ATTEMPTS + 1):
-        launch, failures, watch = _fly_realtime_launch(probe, processes, f'launch{attempt}', rates, arguments)
+        launch, failures, watch, held_off = _fly_realtime_launch(probe, processes, f'launch{attempt}', rates,
+                                                                 arguments)
         if not failures:
             stop_launch(launch, processes, f'launch{attempt}')
             return
         explained, verdict = watch.judge(failures)
+        if held_off and all(f.gap_s is not None for f in failures):
+            explained, verdict = True, f'{held_off}:\n{verdict}'
         if not explained:
             pytest.fail(f'{verdict}\n(attempt {attempt}: no starvation in the window explains it)\n'
                         f'{processes.tails()}')
-        print(f'attempt {attempt} failed, every failure in a window where the host starved the nodes:\n{verdict}')
+        print(f'attempt {attempt} failed, every failure explained (a starved host, or the probe held off):\n{verdict}')
         processes.kill_all()
         processes.started.clear()
         time.sleep(5.0)
