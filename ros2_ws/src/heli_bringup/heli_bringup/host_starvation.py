@@ -224,6 +224,17 @@ def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s
     return Verdict(bool(evidence), evidence, seen)
 
 
+def _main_thread_samples(samples, start_ns, end_ns, processes=None):
+    """[(name, its samples)] by name, of the samples inside [start, end) that carry time on a CPU, of
+    `processes` (None: all)."""
+    by_name = collections.defaultdict(list)
+    for smp in samples:
+        if smp.run_ns is not None and smp.start_ns >= start_ns and smp.end_ns <= end_ns and (
+                processes is None or smp.name in processes):
+            by_name[smp.name].append(smp)
+    return sorted(by_name.items())
+
+
 # A process counts as blocked over a window when its main thread ran less than this share of the sampled
 # time there and waited for a CPU less than it too: asleep in the kernel (on a lock, I/O), not starved and
 # not working. A realtime node at 500 Hz is on a CPU about 20-50 % of the time. Seen in the fault tests:
@@ -236,13 +247,8 @@ BLOCKED_RUN_SHARE = 0.05
 def blocked(samples, start_ns, end_ns, processes=None, share=BLOCKED_RUN_SHARE):
     """The processes (of `processes`, or all) whose main thread was blocked over [start, end) (see
     BLOCKED_RUN_SHARE), with what it did there (`activity`); '' if none was, or no sample says."""
-    by_name = collections.defaultdict(list)
-    for smp in samples:
-        if smp.run_ns is not None and smp.start_ns >= start_ns and smp.end_ns <= end_ns and (
-                processes is None or smp.name in processes):
-            by_name[smp.name].append(smp)
     found = []
-    for name, inside in sorted(by_name.items()):
+    for name, inside in _main_thread_samples(samples, start_ns, end_ns, processes):
         span = sum(x.end_ns - x.start_ns for x in inside)
         if span and sum(x.run_ns for x in inside) < share * span and sum(x.wait_ns for x in inside) < share * span:
             found.append(name)
@@ -255,12 +261,7 @@ def activity(samples, start_ns, end_ns, processes=None):
     the kernel functions it was found sleeping in. A pause that the host did not cause shows here as
     running (its own work: a compile, a collection) or as sleeping (blocked). '' without such samples."""
     parts = []
-    by_name = collections.defaultdict(list)
-    for smp in samples:
-        if smp.run_ns is not None and smp.start_ns >= start_ns and smp.end_ns <= end_ns and (
-                processes is None or smp.name in processes):
-            by_name[smp.name].append(smp)
-    for name, found in sorted(by_name.items()):
+    for name, found in _main_thread_samples(samples, start_ns, end_ns, processes):
         span = sum(x.end_ns - x.start_ns for x in found)
         run, wait = sum(x.run_ns for x in found), sum(x.wait_ns for x in found)
         where = collections.Counter(x.wchan for x in found if x.wchan)
