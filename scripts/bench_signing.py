@@ -49,8 +49,7 @@ def loop_cost(duration, signed, domain_id):
     from heli_common.signing import CommandSigner, CommandVerifier
     scenario = load_scenario('paper')
     inside = [0]
-    real = {cls: {name: getattr(cls, name) for name in ('sign', 'check') if name in cls.__dict__}
-            for cls in (CommandSigner, CommandVerifier)}
+    real = [(CommandSigner, 'sign', CommandSigner.sign), (CommandVerifier, 'check', CommandVerifier.check)]
 
     def timed(fn):
         def call(self, msg):
@@ -60,17 +59,15 @@ def loop_cost(duration, signed, domain_id):
             finally:
                 inside[0] += time.perf_counter_ns() - started
         return call
-    for cls, methods in real.items():
-        for name, fn in methods.items():
-            setattr(cls, name, timed(fn))
+    for cls, name, fn in real:
+        setattr(cls, name, timed(fn))
     try:
         started = time.process_time()
         traj = run_stack(scenario, duration=duration, domain_id=domain_id, command_key_file=None if signed else '')
         cpu = time.process_time() - started
     finally:
-        for cls, methods in real.items():
-            for name, fn in methods.items():
-                setattr(cls, name, fn)
+        for cls, name, fn in real:
+            setattr(cls, name, fn)
     if not traj.meta['completed']:
         raise RuntimeError('the lockstep run did not complete')
     return cpu / len(traj.t), inside[0] * 1e-9 / len(traj.t)

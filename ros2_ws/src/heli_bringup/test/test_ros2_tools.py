@@ -445,23 +445,21 @@ def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes, realti
         if not failures:
             try:
                 stop_launch(launch, processes, f'launch{attempt}')
+                return
             except UncleanStop as exc:
                 # Flown again, as an unserved restart is in the fault tests; a failure on every attempt.
                 if attempt == RT_ATTEMPTS:
                     raise
                 print(f'attempt {attempt}: {str(exc).splitlines()[0]}; flown again')
-                processes.kill_all()
-                processes.started.clear()
-                time.sleep(5.0)
-                continue
-            return
-        explained, verdict = watch.judge(failures)
-        if held_off and all(f.gap_s is not None for f in failures):
-            explained, verdict = True, f'{held_off}:\n{verdict}'
-        if not explained:
-            pytest.fail(f'{verdict}\n(attempt {attempt}: no starvation in the window explains it)\n'
-                        f'{processes.tails()}')
-        print(f'attempt {attempt} failed, every failure explained (a starved host, or the probe held off):\n{verdict}')
+        else:
+            explained, verdict = watch.judge(failures)
+            if held_off and all(f.gap_s is not None for f in failures):
+                explained, verdict = True, f'{held_off}:\n{verdict}'
+            if not explained:
+                pytest.fail(f'{verdict}\n(attempt {attempt}: no starvation in the window explains it)\n'
+                            f'{processes.tails()}')
+            print(f'attempt {attempt} failed, every failure explained (a starved host, or the probe held off):'
+                  f'\n{verdict}')
         processes.kill_all()
         processes.started.clear()
         time.sleep(5.0)
