@@ -631,7 +631,11 @@ def tracking_failure(probe, what, start_ns, end_ns, clean=False, tails='', crash
     SHORTEST_EXPLAINING_STALL_S, SHORTEST_CRASH_STALL_S); else, for tracking, one that only a host slow over
     the whole window explains (host_starvation.slow_host), and for a crash a plain AssertionError (no stall
     explains it: a defect). `tails`: the logs, printed after."""
-    delay = plant_loop_delay_s(probe, start_ns, end_ns, clean)
+    return stall_of_delay(what, start_ns, end_ns, plant_loop_delay_s(probe, start_ns, end_ns, clean), tails, crash)
+
+
+def stall_of_delay(what, start_ns, end_ns, delay, tails='', crash=False):
+    """tracking_failure given the largest loop delay, s, the plant reported over [start, end)."""
     text = f"{what} (the plant's largest loop delay over it: {1e3 * delay:.0f} ms){tails and chr(10) + tails}"
     shortest = SHORTEST_CRASH_STALL_S if crash else SHORTEST_EXPLAINING_STALL_S
     if loop_stall(what, start_ns, end_ns, delay, shortest) is not None:
@@ -1126,6 +1130,9 @@ LOSS_WINDOW_S = 4.0
 # 0.048-0.099. Bound: about three times the largest. A loop that loses its footing under the loss degrades
 # tenfold and more. The lossless flight's figure (0.012-0.024 / 0.020-0.037 / 0.036-0.063 in the same runs)
 # is printed beside it, not used as the yardstick: a ratio to so small a figure spread from 0.8 to 5.1.
+# One CI run gave 0.138 / 0.030 / 0.267 with no loop stall over 36 ms, where three runs beside it on the
+# same day gave roll 0.021-0.038: beyond the bound with only short stalls, the host's steal over the
+# window is what may explain it (host_starvation.slow_host), as for every tracking bound here.
 # A lost measurement is a lost step: the plant holds the previous command a tick longer. With 30 % loss the
 # longest gap in the measured stream is a few ticks (10 ms) against the 0.25 s input_timeout: a failsafe is
 # a failure (the drop sequence is seeded: one the loss caused recurs on every attempt).
@@ -1199,12 +1206,10 @@ def _measurement_loss(make_stack):
     assert abs(lossy['forwarded'] - (1 - LOSS_FRACTION)) < 0.05
     assert abs(frac - LOSS_FRACTION) < 0.03, f'the noise node dropped {frac:.3f}'
     if not np.all(lossy['rms'] <= LOSS_RMS_BOUND_DEG):
-        # The lossy flight's window, with the loop delay its plant reported there.
+        # The lossy flight's window, with the loop delay its plant reported there: a stall long enough
+        # explains it, and with only short stalls the host's steal over the whole window does.
         what = f'RMS |e1| under the loss {_fmt(lossy["rms"])} deg > {_fmt(LOSS_RMS_BOUND_DEG)}'
-        delay = lossy['loop_delay_s']
-        text = f"{what} (the plant's largest loop delay over the lossy window: {1e3 * delay:.0f} ms)"
-        assert loop_stall(what, *lossy['window'], delay) is not None, f'{text}: shorter than a stall that explains it'
-        raise StallFailure(text, *lossy['window'], delay)
+        raise stall_of_delay(what, *lossy['window'], lossy['loop_delay_s'])
 
 
 # ----- flood of bad messages ---------------------------------------------------------------------------
