@@ -37,6 +37,8 @@ DEFAULT_LINK_ID = 1
 _TAG = b'heli/ServoCommand/v1\0'
 # stamp sec, nanosec; delta x3; measurement stamp sec, nanosec; measurement tick; mode; link id; timestamp
 _LAYOUT = struct.Struct('<iI3diIQBBQ')
+_pack = _LAYOUT.pack
+_SIGNATURE_BYTES = SIGNATURE_BITS // 8
 
 REFUSAL_REASONS = ('unsigned', 'forged', 'replayed', 'clock_skew')
 
@@ -54,10 +56,11 @@ def command_layout(msg):
 
 
 def _fields(msg):
-    """The layout after the tag, up to the frame id."""
+    """The layout after the tag, up to the frame id (the MAC below packs the same fields itself, reading
+    each message attribute once)."""
     stamp, measured = msg.header.stamp, msg.measurement_stamp
-    return _LAYOUT.pack(stamp.sec, stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped, measured.sec,
-                        measured.nanosec, msg.measurement_tick, msg.mode, msg.link_id, msg.signature_timestamp)
+    return _pack(stamp.sec, stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped, measured.sec,
+                 measured.nanosec, msg.measurement_tick, msg.mode, msg.link_id, msg.signature_timestamp)
 
 
 def _frame_bytes(frame_id):
@@ -92,15 +95,23 @@ class _Mac:
         self._outer = hashlib.sha256(bytes(b ^ 0x5C for b in key))
         self._frame = (None, None)      # (frame id, _frame_bytes of it)
 
-    def signature(self, msg):
-        frame_id = msg.header.frame_id
+    def digest(self, msg, link_id, timestamp):
+        """The signature of `msg` signed as `link_id` at `timestamp`, as its 8 big-endian bytes."""
+        header = msg.header
+        frame_id = header.frame_id
         if frame_id != self._frame[0]:
             self._frame = (frame_id, _frame_bytes(frame_id))
+        stamp, measured = header.stamp, msg.measurement_stamp
         inner = self._inner.copy()
-        inner.update(_fields(msg) + self._frame[1])
+        inner.update(_pack(stamp.sec, stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped, measured.sec,
+                           measured.nanosec, msg.measurement_tick, msg.mode, link_id, timestamp) + self._frame[1])
         outer = self._outer.copy()
         outer.update(inner.digest())
-        return int.from_bytes(outer.digest()[:SIGNATURE_BITS // 8], 'big')
+        return outer.digest()[:_SIGNATURE_BYTES]
+
+    def signature(self, msg):
+        """`signature_of(key, msg)`."""
+        return int.from_bytes(self.digest(msg, msg.link_id, msg.signature_timestamp), 'big')
 
 
 def wall_timestamp(now_ns=None):
@@ -190,13 +201,17 @@ class CommandSigner:
         self.last_timestamp = -1
 
     def sign(self, msg):
-        timestamp = max(wall_timestamp(self.clock_ns()), self.last_timestamp + 1)
+        # wall_timestamp, clamped from below by the next unit after the last one (so never under 0).
+        timestamp = (self.clock_ns() - EPOCH_2015_NS) // TIMESTAMP_UNIT_NS
+        if timestamp <= self.last_timestamp:
+            timestamp = self.last_timestamp + 1
         if timestamp > TIMESTAMP_MAX:
             raise OverflowError('signature timestamp beyond 48 bits')
         self.last_timestamp = timestamp
-        msg.link_id = self.link_id
+        link_id = self.link_id
+        msg.link_id = link_id
         msg.signature_timestamp = timestamp
-        msg.signature = self._mac.signature(msg)
+        msg.signature = int.from_bytes(self._mac.digest(msg, link_id, timestamp), 'big')
         return msg
 
 
@@ -227,23 +242,23 @@ class CommandVerifier:
         return reason
 
     def check(self, msg):
-        if msg.signature == 0 and msg.signature_timestamp == 0:
-            return self._refuse('unsigned', f'unsigned command (link {msg.link_id})')
-        expected = self._mac.signature(msg)
-        if not hmac.compare_digest(expected.to_bytes(8, 'big'), int(msg.signature).to_bytes(8, 'big')):
-            return self._refuse('forged', f'signature does not verify (link {msg.link_id}, timestamp '
-                                f'{msg.signature_timestamp}): wrong key or altered command')
-        last = self.links.get(msg.link_id)
+        signature, timestamp, link_id = msg.signature, msg.signature_timestamp, msg.link_id
+        if signature == 0 and timestamp == 0:
+            return self._refuse('unsigned', f'unsigned command (link {link_id})')
+        if not hmac.compare_digest(self._mac.digest(msg, link_id, timestamp), signature.to_bytes(8, 'big')):
+            return self._refuse('forged', f'signature does not verify (link {link_id}, timestamp '
+                                f'{timestamp}): wrong key or altered command')
+        last = self.links.get(link_id)
         if last is None:
             now = wall_timestamp(self.clock_ns())
-            if abs(msg.signature_timestamp - now) > self.max_skew_units:
-                return self._refuse('clock_skew', f'first command of link {msg.link_id} has timestamp '
-                                    f'{msg.signature_timestamp}, {(msg.signature_timestamp - now) * 1e-5:+.3f} s '
+            if abs(timestamp - now) > self.max_skew_units:
+                return self._refuse('clock_skew', f'first command of link {link_id} has timestamp '
+                                    f'{timestamp}, {(timestamp - now) * 1e-5:+.3f} s '
                                     f'from this clock (limit {self.max_skew_units * 1e-5:g} s): a replay?')
-        elif msg.signature_timestamp <= last:
-            return self._refuse('replayed', f'timestamp {msg.signature_timestamp} of link {msg.link_id} is not '
+        elif timestamp <= last:
+            return self._refuse('replayed', f'timestamp {timestamp} of link {link_id} is not '
                                 f'newer than the last accepted {last}: replayed or reordered')
-        self.links[msg.link_id] = msg.signature_timestamp
+        self.links[link_id] = timestamp
         self.accepted += 1
         return None
 
