@@ -315,7 +315,8 @@ def assert_lockstep_ticks(probe, period_ns, sim_window_s=0.5, timeout=60.0):
 class UncleanStop(AssertionError):
     """A node of `ros2 launch` that did not finish cleanly after SIGINT (seen once in CI: the controller
     answered neither SIGINT nor SIGTERM, and its own 3 s stop timer, a Python thread, never ran either, as
-    if its main thread were blocked in C holding the GIL; not traced further)."""
+    if its main thread were blocked in C holding the GIL). The node's stack, which its stall watchdog
+    (heli_common.node_main.StallDump) writes to stderr, is in the launch log the message holds."""
 
 
 def stop_launch(launch, processes, name='launch'):

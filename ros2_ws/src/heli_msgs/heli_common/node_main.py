@@ -1,5 +1,6 @@
 """The `main()` of every heli executable: init, construct, spin, clean shutdown on Ctrl-C or SIGTERM."""
 
+import faulthandler
 import os
 import signal
 import sys
@@ -16,6 +17,34 @@ REALTIME_PARAMETERS = ('rt_priority', 'cpu_affinity', 'lock_memory', 'gc_mode')
 # A stopping node still running this long after SIGINT or SIGTERM exits (watch_stop_signals); below
 # the 5 s after which `ros2 launch` and heli_launch escalate to the next signal.
 STOP_GRACE_S = 3.0
+# A main thread that has not come back to the spin loop for STALL_DUMP_S (a callback or an executor call
+# stuck, perhaps in C holding the GIL, where no Python thread runs either) gets every thread's Python stack
+# written to stderr by faulthandler's own C thread: the evidence a stuck node otherwise takes with it when
+# it is killed. Under the 5 s after which the launchers escalate; in the clean-up after a stop signal,
+# STOP_DUMP_S, before watch_stop_signals gives up on the process.
+STALL_DUMP_S = 4.0
+STOP_DUMP_S = 2.0
+
+
+class StallDump:
+    """faulthandler.dump_traceback_later as a watchdog of the main thread: `alive(now)` (monotonic s) pushes
+    the dump `after_s` into the future, re-arming at most every `rearm_s` (each re-arm wakes faulthandler's
+    thread); `stopping()` arms it for the clean-up; `cancel()` ends it."""
+
+    def __init__(self, after_s=STALL_DUMP_S, rearm_s=1.0, stop_after_s=STOP_DUMP_S):
+        self.after_s, self.rearm_s, self.stop_after_s = after_s, rearm_s, stop_after_s
+        self._next = None
+
+    def alive(self, now):
+        if self._next is None or now >= self._next:
+            faulthandler.dump_traceback_later(self.after_s, exit=False)
+            self._next = now + self.rearm_s
+
+    def stopping(self):
+        faulthandler.dump_traceback_later(self.stop_after_s, exit=False)
+
+    def cancel(self):
+        faulthandler.cancel_dump_traceback_later()
 
 
 def middleware_defaults():
@@ -93,13 +122,16 @@ def run_node(node_class, name, args=None):
         node.destroy_node()
         rclpy.try_shutdown()
         return 2
+    watchdog = StallDump()
     try:
         # spin_once in a loop, not spin(): the loop sees the stop flag within 0.1 s (the EventsExecutor's
         # spin() would not return on a signal at all). Between two callbacks the GC policy may collect.
         stage[0] = 'spinning'
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
-            gc_policy.maybe_collect(time.monotonic())
+            now = time.monotonic()
+            gc_policy.maybe_collect(now)
+            watchdog.alive(now)
     except ExternalShutdownException:
         pass
     finally:
@@ -107,12 +139,14 @@ def run_node(node_class, name, args=None):
         # its clean-up or the interpreter's teardown, where Python restores the default handlers.
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
+        watchdog.stopping()
         stage[0] = 'executor shutdown'
         executor.shutdown()
         stage[0] = 'node destruction'
         node.destroy_node()
         stage[0] = 'rclpy shutdown'
         rclpy.try_shutdown()
+        watchdog.cancel()
         stage[0] = 'interpreter exit'
     return 0
 

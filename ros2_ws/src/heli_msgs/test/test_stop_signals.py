@@ -32,3 +32,40 @@ def test_a_stuck_main_thread_exits_within_the_grace_time_of_sigint():
     assert 0.4 <= took < 5.0, took
     assert 'probe: still in a blocking call 0.5 s after the stop signal; exiting' in err, err
     assert 'Traceback' not in err, err
+
+
+STALLED = '''
+import re, sys, time
+from heli_common.node_main import StallDump
+watchdog = StallDump(after_s=0.5, rearm_s=0.1)
+for _ in range(15):                # a loop that comes back every 0.1 s for 1.5 s: no dump
+    watchdog.alive(time.monotonic())
+    time.sleep(0.1)
+print('stalling', flush=True)
+
+def stuck_in_c_holding_the_gil():
+    # A backtracking regular expression: the match runs in C for minutes and never releases the GIL.
+    re.match(r'(a+)+$', 'a' * 40 + 'b')
+
+stuck_in_c_holding_the_gil()
+'''
+
+
+def test_a_main_thread_stuck_in_c_holding_the_gil_gets_its_stack_dumped():
+    """StallDump (the spin loop's watchdog): nothing while the loop comes back; once it stays away longer than
+    `after_s`, faulthandler's own thread writes the stuck thread's Python stack to stderr, although that
+    thread holds the GIL (where the Python stop timer of watch_stop_signals cannot run)."""
+    proc = subprocess.Popen([sys.executable, '-c', STALLED], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout.readline().strip() == 'stalling'
+        stalled = time.monotonic()
+        time.sleep(1.5)
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    err = proc.stderr.read()
+    assert time.monotonic() - stalled >= 1.5
+    assert err.count('Timeout (0:00:00.500000)!') == 1, err
+    assert 'in stuck_in_c_holding_the_gil' in err, err
+    assert 'Traceback' not in err, err
