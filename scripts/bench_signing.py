@@ -11,9 +11,10 @@
    signing costs in the loop, where the other nodes' work between two calls has evicted its code and data
    from the caches, a few times the cost of 1. measured alone.
 
-Prints the ratios sign+verify / unsigned loop CPU per tick, alone and in the loop (the goal: under 5 %),
-and the measured difference between the signed and the unsigned runs (noisier: it includes the load's
-variation).
+Prints the ratios sign+verify / unsigned loop CPU per tick, alone and in the loop (the goal: under 5 %);
+the same within each signed run, its signatures' time against the rest of its own CPU per tick (both from
+one run: the load's drift between runs stays out); and the measured difference between the signed and the
+unsigned runs (noisier: it includes the load's variation).
 """
 
 import argparse
@@ -96,6 +97,11 @@ def main(argv=None):
           + ', '.join(f'{v * 1e6:.1f}' for v in in_loop) + ')')
     print(f'sign + verify / unsigned loop CPU per tick: {100 * per_command / u:.2f} % alone, '
           f'{100 * i / u:.2f} % in the loop (goal < 5 %)')
+    # Within each signed run: the signatures' time against the rest of that run's own CPU per tick, so the
+    # load's drift between runs does not enter the ratio.
+    added = [inside / (cost - inside) for cost, inside in zip(signed, in_loop)]
+    print(f'sign + verify added to the rest of the same signed run\'s loop CPU: {100 * statistics.median(added):.2f} % '
+          f'(median of {args.repeats}: ' + ', '.join(f'{100 * a:.2f}' for a in added) + '; goal < 5 %)')
     print(f'measured signed - unsigned: {100 * (s - u) / u:+.2f} % (includes the machine load\'s variation)')
     return 0
 

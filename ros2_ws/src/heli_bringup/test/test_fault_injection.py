@@ -156,7 +156,10 @@ PRE_FAULT_BOUND_DEG = (0.5, 1.0, 2.0)
 # The controller deactivated (the plant holds the hover trim), killed and restarted: max |e1| 5-6 s after
 # the resume, 4 runs on an idle machine, restarts of 2.7-3.5 s: roll 0.013-0.044, pitch 0.005-0.014, yaw
 # 0.024-0.061 deg. The residual grows with the time the trim held the helicopter (see RECOVERY_BOUND_DEG:
-# up to 0.6 / 0.03 / 0.69 deg after 3.6 s), so the bound is about 6x the largest.
+# up to 0.6 / 0.03 / 0.69 deg after 3.6 s), so the bound is about 6x the largest. Holds made longer on
+# purpose (kill to t0 3.8 and 7.0 s; |eta| at the resume up to 5.1 and 7.7 deg) still gave 0.010 / 0.012 /
+# 0.145 and 0.049 / 0.018 / 0.057 deg. One CI run gave 0.617 / 0.008 / 0.071 deg after the plant had gone on
+# applying the dead controller's command past the new t0 (commands_undelivered): that is the transport's.
 RESUME_WITHIN_S = 5.0
 RESUME_BOUND_DEG = (0.25, 0.1, 0.4)
 # The plant publishes at CONTROL_RATE: no pause longer than this while it flies (the faults last 1-3 s; a
@@ -229,8 +232,10 @@ class StallFailure(AssertionError):
 
 
 class UnservedRestart(AssertionError):
-    """A node restarted after a SIGKILL that never received a stream its live peer publishes (the transport's
-    defect, UNSERVED_AFTER_S): the attempt is flown again."""
+    """A stream between a node restarted after a SIGKILL and a live peer that the transport did not deliver:
+    the restarted node never received a stream its live peer publishes (UNSERVED_AFTER_S), or the live
+    plant went on applying the dead controller's last command after the restarted one had started
+    stepping (commands_undelivered). The attempt is flown again; every attempt with it fails the test."""
 
 
 def unserved_restart(probe, name, keys, t_restart):
@@ -243,6 +248,46 @@ def unserved_restart(probe, name, keys, t_restart):
             return (f'{name}, restarted, reports {key!r} never in all {len(reports)} /diagnostics reports from '
                     f'{UNSERVED_AFTER_S:g} s after its restart on')
     return None
+
+
+def commands_undelivered(probe, last, t0_ns, end_ns):
+    """The evidence, or None, that the plant still applied `last`, the dead controller's final command, after
+    the restarted controller's t0 (`t0_ns`) + 0.1 s: the plant's loop delay over [t0, end)
+    (plant_loop_delay_s, `clean`: from the report that covers nothing before t0 + 0.1 s) reaching back to
+    `last`. The restarted controller then stepped, its integrators running, on commands the plant never
+    applied (its writer not yet matched by the plant's reader, or the plant held up), and took the plant
+    over from a state its law had not seen."""
+    delay_s = plant_loop_delay_s(probe, t0_ns, end_ns, clean=True)
+    back_s = (t0_ns - last.stamp) / NS
+    if delay_s < back_s:
+        return None
+    return (f"the plant applied the dead controller's last command after the restarted controller's t0 + 0.1 s "
+            f"(loop delay {delay_s:.3f} s, that command stamped {back_s:.3f} s before t0)")
+
+
+class _Reports:
+    """A probe with only the plant's /diagnostics reports: (stamp ns, loop delay max in state periods)."""
+
+    def __init__(self, delays):
+        self.reports = [Report(0, stamp, 'plant_simulator', 0, '', {'loop delay max (state periods)': str(d)})
+                        for stamp, d in delays]
+
+    def diagnostics(self, name):
+        return self.reports
+
+
+def test_commands_undelivered_only_when_the_plant_held_the_dead_command_past_t0():
+    """The plant's reports after t0 + 1.1 s cover its ticks from t0 + 0.1 s on: a loop delay there that reaches
+    back to the dead controller's last command is the evidence; the hold before t0 (in the report stamped
+    t0 + 0.5 s) is not."""
+    t0 = 100 * NS
+    last = Command(0, t0 - 5 * NS, ServoCommand.MODE_NEUTRAL, (0.0, 0.0, 0.0), 0)
+    hold = int(5.2 * CONTROL_RATE)          # state periods from `last` to just after t0
+    end = t0 + 6 * NS
+    assert commands_undelivered(_Reports([(t0 + NS // 2, hold), (t0 + 3 * NS // 2, 2)]), last, t0, end) is None
+    found = commands_undelivered(_Reports([(t0 + NS // 2, hold), (t0 + 3 * NS // 2, hold + 250)]), last, t0, end)
+    assert found == ("the plant applied the dead controller's last command after the restarted controller's t0 + "
+                     "0.1 s (loop delay 6.200 s, that command stamped 5.000 s before t0)"), found
 
 
 def await_restarted_step(probe, n_rise, timeout_s, name, keys, t_restart):
@@ -1107,8 +1152,11 @@ def _controller_deactivated_killed_restarted(make_stack):
           f'restart; |eta| max before {_fmt(pre)} deg, {RESUME_WITHIN_S:g}-{RESUME_WITHIN_S + 1:g} s after the '
           f'resume {_fmt(after)} deg')
     if not np.all(after <= RESUME_BOUND_DEG):
-        raise tracking_failure(probe, f'tracking not back after the controller restart: {_fmt(after)} deg', t0,
-                               t0 + int((RESUME_WITHIN_S + 1.0) * NS), clean=True)
+        what = f'tracking not back after the controller restart: {_fmt(after)} deg'
+        undelivered = commands_undelivered(probe, last, t0, t0 + int((RESUME_WITHIN_S + 1.0) * NS))
+        if undelivered:
+            raise UnservedRestart(f'{what}: {undelivered}')
+        raise tracking_failure(probe, what, t0, t0 + int((RESUME_WITHIN_S + 1.0) * NS), clean=True)
     finish_and_check_bag(stack, segments=2)
 
 
