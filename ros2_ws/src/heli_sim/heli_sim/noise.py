@@ -57,6 +57,11 @@ class SensorNoise:
             raise ValueError(f'noise sigma: expected finite non-negative values, got {self.sigma.tolist()}')
         self.seed = seed
         self.reset()
+        # `measure_into` compiled (or loaded from numba's cache) now, for the float64 arrays of a message and
+        # the read-only block: a node's first measurement must not stop the loop to compile (0.2 s and
+        # more here, numba's lazy imports included).
+        scratch = np.zeros(3)
+        _measure(scratch, scratch, self._readonly(np.zeros((1, 6))), 0, np.zeros(3), np.zeros(3))
 
     @classmethod
     def from_snr(cls, snr_db, rms_eta, rms_eta_dot, seed=0):

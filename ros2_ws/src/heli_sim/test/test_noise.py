@@ -1,6 +1,8 @@
 """Sensor noise (docs/model.md, "Sensor noise") and the disturbance torque f_d(t) of eq. (51)."""
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -200,3 +202,20 @@ def test_none_is_zero():
 def test_bad_coefficients(coefficients, word):
     with pytest.raises(ValueError, match=word):
         Disturbance(coefficients)
+
+
+def test_the_measurement_is_compiled_when_the_noise_is_made():
+    """A realtime noise node must not stop at its first measurement to compile: in a fresh process the
+    compiled measurement exists right after construction, and a measurement into a message's arrays
+    (float64, as rosidl gives them) adds no other compilation."""
+    code = ('import numpy as np\n'
+            'from heli_sim.noise import SensorNoise, _measure\n'
+            'assert not _measure.signatures\n'
+            'noise = SensorNoise([0.1] * 3, [0.2] * 3, seed=1)\n'
+            'made = len(_measure.signatures)\n'
+            'out = np.zeros(3), np.zeros(3)\n'
+            'assert noise.measure_into(np.array([0.1, 0.2, 0.3]), np.zeros(3), *out)\n'
+            'print(made, len(_measure.signatures))\n')
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == '1 1'
