@@ -192,3 +192,13 @@ def test_heli_launch_options_reach_every_node_parameter():
     args.rt_priority = 100
     with pytest.raises(ValueError, match='rt_priority'):
         with_realtime_settings(stack_parameters(load_scenario('paper'), 'realtime', 0.0), args)
+
+
+@pytest.mark.parametrize('package,executable,name', EXECUTABLES, ids=[e[1] for e in EXECUTABLES])
+def test_a_bad_stall_delay_in_the_environment_exits_with_one_line(package, executable, name):
+    """HELI_STALL_DUMP_S (heli_common.node_main.stall_dump_s) that is not a number of seconds > 0: every node
+    exits with status 2 and one line naming the variable and the value, before it starts ROS."""
+    done = subprocess.run([str(_installed(package, executable))], env={**os.environ, 'HELI_STALL_DUMP_S': 'soon'},
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip() == f"{name}: HELI_STALL_DUMP_S: expected a number of seconds > 0, got 'soon'"

@@ -22,8 +22,25 @@ STOP_GRACE_S = 3.0
 # written to stderr by faulthandler's own C thread: the evidence a stuck node otherwise takes with it when
 # it is killed. Under the 5 s after which the launchers escalate; in the clean-up after a stop signal,
 # STOP_DUMP_S, before watch_stop_signals gives up on the process.
+# HELI_STALL_DUMP_S in the environment sets the first (a smaller value finds shorter stalls: 0.2 s shows
+# where a loop of 250-500 Hz stops).
 STALL_DUMP_S = 4.0
 STOP_DUMP_S = 2.0
+STALL_DUMP_ENV = 'HELI_STALL_DUMP_S'
+
+
+def stall_dump_s(environ=os.environ):
+    """The stall watchdog's delay, s: HELI_STALL_DUMP_S if set (a number > 0), else STALL_DUMP_S."""
+    text = environ.get(STALL_DUMP_ENV)
+    if text is None:
+        return STALL_DUMP_S
+    try:
+        value = float(text)
+    except ValueError:
+        value = None
+    if value is None or not 0.0 < value < float('inf'):
+        raise ValueError(f'{STALL_DUMP_ENV}: expected a number of seconds > 0, got {text!r}')
+    return value
 
 
 class StallDump:
@@ -31,8 +48,9 @@ class StallDump:
     the dump `after_s` into the future, re-arming at most every `rearm_s` (each re-arm wakes faulthandler's
     thread); `stopping()` arms it for the clean-up; `cancel()` ends it."""
 
-    def __init__(self, after_s=STALL_DUMP_S, rearm_s=1.0, stop_after_s=STOP_DUMP_S):
-        self.after_s, self.rearm_s, self.stop_after_s = after_s, rearm_s, stop_after_s
+    def __init__(self, after_s=STALL_DUMP_S, rearm_s=None, stop_after_s=STOP_DUMP_S):
+        self.after_s, self.stop_after_s = after_s, stop_after_s
+        self.rearm_s = min(1.0, after_s / 4) if rearm_s is None else rearm_s
         self._next = None
 
     def alive(self, now):
@@ -95,6 +113,11 @@ def run_node(node_class, name, args=None):
     parameter) prints one line naming it and exits with status 2.
     """
     middleware_defaults()
+    try:
+        watchdog = StallDump(stall_dump_s())
+    except ValueError as exc:
+        print(f'{name}: {exc}', file=sys.stderr)
+        return 2
     stop, stage = [], ['start-up']
     watch_stop_signals(name, stop, stage)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -122,7 +145,6 @@ def run_node(node_class, name, args=None):
         node.destroy_node()
         rclpy.try_shutdown()
         return 2
-    watchdog = StallDump()
     try:
         # spin_once in a loop, not spin(): the loop sees the stop flag within 0.1 s (the EventsExecutor's
         # spin() would not return on a signal at all). Between two callbacks the GC policy may collect.

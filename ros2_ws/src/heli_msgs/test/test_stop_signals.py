@@ -6,6 +6,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 PROGRAM = '''
 import threading
 from heli_common.node_main import watch_stop_signals
@@ -69,3 +71,15 @@ def test_a_main_thread_stuck_in_c_holding_the_gil_gets_its_stack_dumped():
     assert err.count('Timeout (0:00:00.500000)!') == 1, err
     assert 'in stuck_in_c_holding_the_gil' in err, err
     assert 'Traceback' not in err, err
+
+
+def test_the_stall_delay_comes_from_the_environment_or_is_refused_by_name():
+    from heli_common.node_main import STALL_DUMP_S, StallDump, stall_dump_s
+    assert stall_dump_s({}) == STALL_DUMP_S == 4.0
+    assert stall_dump_s({'HELI_STALL_DUMP_S': '0.2'}) == 0.2
+    for bad in ('0', '-1', 'soon', 'inf', 'nan'):
+        with pytest.raises(ValueError) as err:
+            stall_dump_s({'HELI_STALL_DUMP_S': bad})
+        assert str(err.value) == f"HELI_STALL_DUMP_S: expected a number of seconds > 0, got {bad!r}"
+    assert StallDump(0.2).rearm_s == 0.05 and StallDump(4.0).rearm_s == 1.0
+
