@@ -35,6 +35,7 @@ axis), 1 otherwise,
 """
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -152,6 +153,37 @@ def dds_environment(discovery, domain_id, across):
         else:
             env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
     return env
+
+
+class StopSignals:
+    """The script's SIGINT / SIGTERM handler: SystemExit(128 + signal), which unwinds through run()'s finally
+    (processes and namespaces go). Inside `deferred()` the exit waits for the block's end: a signal that came
+    while subprocess.Popen was starting a child would otherwise lose the Popen object, and with it the
+    child, which then ran on, orphaned, after the namespaces were gone."""
+
+    def __init__(self):
+        self._deferring = False
+        self._pending = None
+
+    def __call__(self, signum, _frame):
+        if self._deferring:
+            self._pending = signum
+            return
+        raise SystemExit(128 + signum)
+
+    @contextlib.contextmanager
+    def deferred(self):
+        self._deferring = True
+        try:
+            yield
+        finally:
+            self._deferring = False
+            if self._pending is not None:
+                signum, self._pending = self._pending, None
+                raise SystemExit(128 + signum)
+
+
+STOP_SIGNALS = StopSignals()
 
 
 def stop(children, grace=5.0):
@@ -308,8 +340,9 @@ def run(args):
             # Each inherits the script's scheduling, as the launcher's children do (docs/realtime.md). No
             # preexec_fn: with normal_scheduling as one, a SIGTERM sent to the script during start-up was
             # once left unanswered (cause not traced).
-            children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log, stderr=subprocess.STDOUT),
-                             log))
+            with STOP_SIGNALS.deferred():     # a child started is a child in `children`, stopped below
+                children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log,
+                                                        stderr=subprocess.STDOUT), log))
             _wait_for(role, READY[role], children, out, startup_end, args.startup_timeout)
             if role == 'rec' and args.rt_priority > 10:
                 # The recorder has no real-time parameters of its own: with --rt-priority it runs
@@ -373,10 +406,8 @@ def main(argv=None):
     if args.tag is not None and not (args.tag.isalnum() and 1 <= len(args.tag) <= 8):
         parser.error(f'--tag {args.tag!r}: expected 1 to 8 letters or digits')
 
-    def terminate(signum, _frame):
-        raise SystemExit(128 + signum)   # unwinds through run()'s finally: processes and namespaces go
-    signal.signal(signal.SIGTERM, terminate)
-    signal.signal(signal.SIGINT, terminate)
+    signal.signal(signal.SIGTERM, STOP_SIGNALS)
+    signal.signal(signal.SIGINT, STOP_SIGNALS)
     return run(args)
 
 

@@ -25,6 +25,7 @@ import sys
 import time
 from pathlib import Path
 
+import psutil
 import pytest
 
 SCRIPT = Path(__file__).resolve().parents[4] / 'scripts' / 'netns_stack.py'
@@ -151,7 +152,34 @@ def test_sigterm_removes_every_namespace(ros_domain_id, tmp_path):
     assert len(made) == 6, made   # the switch and five nodes
     while not (tmp_path / 'rec.log').exists() and time.monotonic() < deadline:
         time.sleep(0.1)
+    # SIGTERM as soon as the recorder's log exists: while the script may still be starting the recorder.
     proc.send_signal(signal.SIGTERM)
     proc.wait(timeout=60)
     assert proc.returncode != 0
     assert _namespaces_of(tag) == []
+    # No process of the run is left: a child that the signal caught being started is stopped too.
+    left = [p.info for p in psutil.process_iter(['pid', 'cmdline'])
+            if str(tmp_path) in ' '.join(p.info['cmdline'] or ())]
+    assert left == [], left
+
+
+def test_a_stop_signal_while_a_child_is_started_exits_once_it_is_recorded():
+    """netns_stack.StopSignals: outside `deferred()` the handler exits at once; inside, the exit waits for
+    the block's end, so the child being started is in the list that the clean-up stops."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location('netns_stack_under_test', SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    signals = module.StopSignals()
+    with pytest.raises(SystemExit) as now:
+        signals(signal.SIGINT, None)
+    assert now.value.code == 128 + signal.SIGINT
+    children = []
+    with pytest.raises(SystemExit) as later:
+        with signals.deferred():
+            signals(signal.SIGTERM, None)
+            children.append('rec')
+    assert later.value.code == 128 + signal.SIGTERM and children == ['rec']
+    with signals.deferred():       # nothing pending: no exit
+        children.append('plant')
+    assert children == ['rec', 'plant']
