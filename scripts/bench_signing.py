@@ -22,6 +22,7 @@ import os
 import statistics
 import sys
 import time
+from pathlib import Path
 
 
 def sign_verify_cost(n=20000, batches=5):
@@ -74,11 +75,87 @@ def loop_cost(duration, signed, domain_id):
     return cpu / len(traj.t), inside[0] * 1e-9 / len(traj.t)
 
 
+# The nodes' totals of time inside the signer and the verifier, on their /diagnostics.
+SIGNING_TOTALS = {'rise_controller': 'command signing time (s, total)',
+                  'plant_simulator': 'command verification time (s, total)'}
+LAUNCH = Path(__file__).resolve().parents[1] / 'ros2_ws/install/heli_bringup/lib/heli_bringup/heli_launch'
+
+
+def separate_cost(duration, warmup, domain_id, rt_priority=0):
+    """The stack as separate processes (heli_launch, real time, signed with a key of its own): (time inside
+    sign() and check() a second, CPU of the four node processes a second), both over the same span after
+    `warmup` s; the totals are read from the nodes' /diagnostics, the CPU from /proc at each report."""
+    import signal
+    import subprocess
+
+    import psutil
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    argv = [str(LAUNCH)] + (['--rt-priority', str(rt_priority)] if rt_priority else [])
+    launch = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = rclpy.create_node('signing_cost_probe', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    nodes = []
+    marks = {name: [] for name in SIGNING_TOTALS}     # (monotonic s, node's total s, CPU s of all nodes)
+
+    def cpu_s():
+        return sum(sum(p.cpu_times()[:2]) for p in nodes)
+
+    def on_diagnostics(msg):
+        for status in msg.status:
+            key = SIGNING_TOTALS.get(status.name)
+            values = {kv.key: kv.value for kv in status.values}
+            if key in values and nodes and time.monotonic() >= started + warmup:
+                marks[status.name].append((time.monotonic(), float(values[key]), cpu_s()))
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+    started = time.monotonic()
+    try:
+        deadline = started + 60
+        while len(nodes) < 4 and time.monotonic() < deadline:
+            nodes = psutil.Process(launch.pid).children()
+            executor.spin_once(timeout_sec=0.1)
+        if len(nodes) < 4:
+            raise RuntimeError(f'heli_launch started {len(nodes)} node processes within 60 s, expected 4')
+        end = started + warmup + duration
+        while time.monotonic() < end:
+            if launch.poll() is not None:
+                raise RuntimeError(f'heli_launch exited with status {launch.returncode} during the run')
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        launch.send_signal(signal.SIGINT)
+        try:
+            launch.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            launch.kill()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    inside = cpu = 0.0
+    for name, rows in marks.items():
+        if len(rows) < 3:
+            raise RuntimeError(f'{name}: {len(rows)} /diagnostics reports with {SIGNING_TOTALS[name]!r} after the '
+                               f'warm-up, expected 3 or more')
+        (t0, total0, cpu0), (t1, total1, cpu1) = rows[0], rows[-1]
+        inside += (total1 - total0) / (t1 - t0)
+        cpu += (cpu1 - cpu0) / (t1 - t0) / len(marks)
+    return inside, cpu
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--duration', type=float, default=5.0, help='simulated seconds per lockstep run')
     parser.add_argument('--repeats', type=int, default=3, help='signed/unsigned run pairs')
     parser.add_argument('--domain-id', type=int, default=int(os.environ.get('ROS_DOMAIN_ID', '0')))
+    parser.add_argument('--separate-duration', type=float, default=20.0,
+                        help='seconds of the separate-process stack measured (after a 5 s warm-up); 0: skip it')
+    parser.add_argument('--rt-priority', type=int, default=0,
+                        help='SCHED_FIFO priority of the separate-process stack (heli_launch --rt-priority)')
     args = parser.parse_args(argv)
     per_command = sign_verify_cost()
     signed, unsigned, in_loop = [], [], []
@@ -103,6 +180,11 @@ def main(argv=None):
     print(f'sign + verify added to the rest of the same signed run\'s loop CPU: {100 * statistics.median(added):.2f} % '
           f'(median of {args.repeats}: ' + ', '.join(f'{100 * a:.2f}' for a in added) + '; goal < 5 %)')
     print(f'measured signed - unsigned: {100 * (s - u) / u:+.2f} % (includes the machine load\'s variation)')
+    if args.separate_duration > 0:
+        inside, cpu = separate_cost(args.separate_duration, 5.0, args.domain_id, args.rt_priority)
+        print(f'separate processes (heli_launch, real time, {args.separate_duration:g} s): sign + verify '
+              f'{1e3 * inside:.1f} ms a second against {1e3 * cpu:.0f} ms a second of the four nodes\' CPU: '
+              f'{100 * inside / (cpu - inside):.2f} % added to the rest (goal < 5 %)')
     return 0
 
 

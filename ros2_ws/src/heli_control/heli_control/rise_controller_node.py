@@ -35,6 +35,7 @@ same key refuses unsigned, forged and replayed commands).
 """
 
 import sys
+import time
 
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_srvs.srv import Trigger
@@ -94,6 +95,7 @@ class RiseControllerNode(LifecycleNode):
         self._in_force = (0.0, 0.0, 0.0)    # the newest command published (what the servos hold)
         key_file = p['command_key_file']
         self.signer = CommandSigner(load_key_parameter(key_file), p['link_id']) if key_file else None
+        self.signing_ns = 0              # time inside the signer (its cost, on /diagnostics)
         self.measurement = None             # newest accepted measurement and reference (messages)
         self.reference = None
         self.ticks = 0
@@ -358,7 +360,9 @@ class RiseControllerNode(LifecycleNode):
     def _publish_command(self, command):
         self._in_force = (command.delta_lon, command.delta_lat, command.delta_ped)
         if self.signer is not None:
+            started = time.perf_counter_ns()
             self.signer.sign(command)
+            self.signing_ns += time.perf_counter_ns() - started
         self.command_pub.publish(command)
 
     def _compute(self, stamp_ns, meas, ref):
@@ -426,6 +430,8 @@ class RiseControllerNode(LifecycleNode):
             values['measurements skipped to catch up (total)'] = self.schedule.skipped_behind
             values['own stalls (watchdog checks deferred)'] = self.supervisor.own_stalls
         values['command signing'] = f'on, link {self.signer.link_id}' if self.signer else 'off (no command_key_file)'
+        if self.signer is not None:
+            values['command signing time (s, total)'] = f'{self.signing_ns * 1e-9:.6f}'
         values['neutral mode'] = self.neutral.mode
         values['lifecycle'] = 'active' if self.active else ('inactive' if self.controller else 'unconfigured')
         if self.supervisor.engaged:

@@ -22,6 +22,7 @@ per tick.
 
 import math
 import sys
+import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -93,6 +94,7 @@ class PlantSimulatorNode(Node):
         self.stale_commands = 0
         key_file = p['command_key_file']
         self.verifier = CommandVerifier(load_key_parameter(key_file), p['command_max_skew']) if key_file else None
+        self.verifying_ns = 0            # time inside the verifier (its cost, on /diagnostics)
         self._refused_reported = 0       # verifier refusals up to the previous diagnostics report
         self.command_links = set()       # link ids of the applied commands
         self.command_writers = 0         # publishers on servo_command, at the last diagnostics report
@@ -235,7 +237,9 @@ class PlantSimulatorNode(Node):
         if self.verifier is None:
             self.command_links.add(msg.link_id)
             return True
+        started = time.perf_counter_ns()
         reason = self.verifier.check(msg)
+        self.verifying_ns += time.perf_counter_ns() - started
         if reason is None:
             self.command_links.add(msg.link_id)
             return True
@@ -338,6 +342,7 @@ class PlantSimulatorNode(Node):
             return '; '.join(problems) or None
         values['command authentication'] = 'on (HMAC-SHA256)'
         values['accepted signed commands'] = self.verifier.accepted
+        values['command verification time (s, total)'] = f'{self.verifying_ns * 1e-9:.6f}'
         for reason, n in self.verifier.refused.items():
             values[f'refused commands: {reason}'] = n
         new = self.verifier.refused_total - self._refused_reported
