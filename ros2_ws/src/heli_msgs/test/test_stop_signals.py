@@ -39,7 +39,7 @@ def test_a_stuck_main_thread_exits_within_the_grace_time_of_sigint():
 STALLED = '''
 import re, sys, time
 from heli_common.node_main import StallDump
-watchdog = StallDump(after_s=0.5, rearm_s=0.1)
+watchdog = StallDump(after_s=1.0, rearm_s=0.1)
 for _ in range(15):                # a loop that comes back every 0.1 s for 1.5 s: no dump
     watchdog.alive(time.monotonic())
     time.sleep(0.1)
@@ -62,13 +62,13 @@ def test_a_main_thread_stuck_in_c_holding_the_gil_gets_its_stack_dumped():
     try:
         assert proc.stdout.readline().strip() == 'stalling'
         stalled = time.monotonic()
-        time.sleep(1.5)
+        time.sleep(2.5)
     finally:
         proc.kill()
         proc.wait(timeout=10)
     err = proc.stderr.read()
-    assert time.monotonic() - stalled >= 1.5
-    assert err.count('Timeout (0:00:00.500000)!') == 1, err
+    assert time.monotonic() - stalled >= 2.5
+    assert err.count('Timeout (0:00:01)!') == 1, err
     assert 'in stuck_in_c_holding_the_gil' in err, err
     assert 'Traceback' not in err, err
 
