@@ -88,6 +88,20 @@ class ProcessGroup:
         return {name: proc.returncode for name, proc, _ in self.children}
 
 
+def stuck_in_clean_up(codes, log_dir):
+    """The nodes of `codes` ({name: exit status}) that ended themselves because their clean-up after the
+    stop signal was stuck: status 1, and the stack heli_common.node_main.StallDump wrote in their log
+    (`log_dir`/<name>.log) headed as its clean-up dump is."""
+    from heli_common.node_main import STOP_DUMP_S, dump_header
+    header = dump_header(STOP_DUMP_S)
+    stuck = []
+    for name, code in codes.items():
+        log = Path(log_dir) / f'{name}.log'
+        if code == 1 and log.exists() and header in log.read_text(errors='replace'):
+            stuck.append(name)
+    return sorted(stuck)
+
+
 def launch(parameter_file, env=None, log_dir=None, executables=EXECUTABLES):
     group = ProcessGroup()
     for package, executable, name in executables:
@@ -170,6 +184,10 @@ def main(argv=None):
             print(f'heli_launch: {signal.Signals(stopping[0]).name}: stopping the stack', file=sys.stderr)
         codes = group.stop()
     print('heli_launch: stopped; exit status ' + ', '.join(f'{n} {c}' for n, c in codes.items()), file=sys.stderr)
+    if args.log_dir:
+        for name in stuck_in_clean_up(codes, args.log_dir):
+            print(f'heli_launch: {name} was stuck in its clean-up and ended itself; its stack is in '
+                  f'{Path(args.log_dir) / (name + ".log")}', file=sys.stderr)
     return 0 if all(c in (0, -signal.SIGINT) for c in codes.values()) else 1
 
 

@@ -110,7 +110,7 @@ from heli_bringup.host_starvation import (
     stream_short,
     sustained,
 )
-from heli_bringup.launcher import EXECUTABLES, executable_path, launch, write_parameter_file
+from heli_bringup.launcher import EXECUTABLES, executable_path, launch, stuck_in_clean_up, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
@@ -248,6 +248,12 @@ def unserved_restart(probe, name, keys, t_restart):
             return (f'{name}, restarted, reports {key!r} never in all {len(reports)} /diagnostics reports from '
                     f'{UNSERVED_AFTER_S:g} s after its restart on')
     return None
+
+
+class StuckCleanUp(AssertionError):
+    """A node whose clean-up after SIGINT was stuck (rclpy's destroy_node seen blocked there, in C) and that
+    ended itself, status 1 (launcher.stuck_in_clean_up): the attempt is flown again, and fails the test
+    when every attempt has it."""
 
 
 def commands_undelivered(probe, last, t0_ns, end_ns):
@@ -614,7 +620,7 @@ class StackFactory:
             try:
                 with self.realtime_flight.observer():
                     return body()
-            except UnservedRestart as exc:
+            except (UnservedRestart, StuckCleanUp) as exc:
                 for stack in self.stacks[first:]:
                     stack.close()
                 if self.attempt == ATTEMPTS:
@@ -741,6 +747,10 @@ def finish_and_check_bag(stack, segments):
     codes = stack.close()
     assert code == 0, f'heli_record exited with {code}\n{stack.log_tails()}'
     unexpected = {n: c for n, c in codes.items() if c != 0 and n not in stack.killed}
+    stuck = stuck_in_clean_up(unexpected, stack.tmp)
+    if stuck and len(stuck) == len(unexpected):
+        raise StuckCleanUp(f'{", ".join(stuck)} stuck in its clean-up after SIGINT, ended with status 1 (its '
+                           f'stack in its log)\n{stack.log_tails()}')
     assert not unexpected, f'exit codes {codes}\n{stack.log_tails()}'
 
     names = (TRUE_STATE, MEASURED_STATE, SERVO_COMMAND, CONTROLLER_STATE)

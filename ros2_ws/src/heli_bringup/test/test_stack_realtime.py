@@ -62,6 +62,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from heli_common import timeutil
+from heli_common.node_main import STOP_DUMP_S
 from heli_common.param_schema import declared_defaults
 from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
@@ -75,7 +76,7 @@ from heli_bringup.host_starvation import (
     stream_short,
     sustained,
 )
-from heli_bringup.launcher import EXECUTABLES, launch, write_parameter_file
+from heli_bringup.launcher import EXECUTABLES, launch, stuck_in_clean_up, write_parameter_file
 from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
@@ -368,10 +369,17 @@ def fly(params, domain_id, log_dir):
                 # No stall long enough to cause it: only a host slow over the whole window explains it.
                 failures.append(slow_host(what + f': every stall shorter than {1e3 * TRACKING_STALL_S:.0f} ms',
                                           window_start, window_end, max(delay_s, period_s)))
-    if codes != {name: 0 for _, _, name in EXECUTABLES}:
+    # A node whose clean-up was still running STOP_DUMP_S after SIGINT wrote its stack and ended itself
+    # (status 1; heli_common.node_main.StallDump): rclpy's destroy_node was seen blocked there for good,
+    # in C. Such an attempt is flown again, as an unclean stop under `ros2 launch` is, and fails the test
+    # when every attempt has one; any other exit code, or a slow stop without it, fails it at once.
+    stuck = stuck_in_clean_up(codes, log_dir)
+    if any(code != 0 and name not in stuck for name, code in codes.items()):
         problems.append(f'exit codes {codes}')
-    if stop_s >= STOP_WITHIN_S:
+    if stop_s >= STOP_WITHIN_S and not stuck:
         problems.append(f'the stack took {stop_s:.1f} s to stop after SIGINT')
+    stuck_clean_up = (f'{", ".join(stuck)} stuck in its clean-up {STOP_DUMP_S:g} s after SIGINT, ended with '
+                      f'status 1 (its stack in its log)') if stuck else None
     for _, _, name in EXECUTABLES:
         if 'Traceback' in (log_dir / f'{name}.log').read_text():
             problems.append(f'{name}: a traceback in its output')
@@ -385,9 +393,10 @@ def fly(params, domain_id, log_dir):
     lost = observer_lost[0] if excused else None
     if lost:
         print(f'{lost}; not judged in this attempt: ' + '; '.join(f.what for f in excused))
-    if failures or problems:
+    if failures or problems or stuck_clean_up:
         problems.append(_log_tails(log_dir))
-    return {'rates': rates, 'e1_deg': e1, 'stop_s': stop_s, 'observer_lost': lost}, failures, problems, watch
+    return ({'rates': rates, 'e1_deg': e1, 'stop_s': stop_s, 'observer_lost': lost, 'stuck_clean_up': stuck_clean_up},
+            failures, problems, watch)
 
 
 def observer_loss(received_hz, declared_hz, duration_s, overruns):
@@ -412,6 +421,13 @@ def test_realtime_stack_rates_tracking_and_clean_stop(ros_domain_id, tmp_path, r
         with realtime_flight.observer():
             figures, failures, problems, watch = fly(params, ros_domain_id, tmp_path / f'attempt{attempt}')
         lost = figures and figures['observer_lost']
+        stuck = figures and figures['stuck_clean_up']
+        if stuck and not failures and len(problems) == 1:
+            if attempt == ATTEMPTS:
+                pytest.fail(f'{stuck} (on all {ATTEMPTS} attempts)\n{problems[-1]}')
+            print(f'attempt {attempt}: {stuck}; flown again')
+            time.sleep(5.0)
+            continue
         if not failures and not problems:
             if not lost:
                 return

@@ -1,5 +1,6 @@
 """The `main()` of every heli executable: init, construct, spin, clean shutdown on Ctrl-C or SIGTERM."""
 
+import datetime
 import faulthandler
 import os
 import signal
@@ -20,13 +21,20 @@ STOP_GRACE_S = 3.0
 # A main thread that has not come back to the spin loop for STALL_DUMP_S (a callback or an executor call
 # stuck, perhaps in C holding the GIL, where no Python thread runs either) gets every thread's Python stack
 # written to stderr by faulthandler's own C thread: the evidence a stuck node otherwise takes with it when
-# it is killed. Under the 5 s after which the launchers escalate; in the clean-up after a stop signal,
-# STOP_DUMP_S, before watch_stop_signals gives up on the process.
+# it is killed. Under the 5 s after which the launchers escalate. A clean-up after a stop signal still
+# running after STOP_DUMP_S gets its stack written and the process ended, status 1, from that C thread:
+# rclpy's destroy_node was seen blocked there for good, in C with the GIL held, so that no Python timer
+# (watch_stop_signals) could end it and only the launchers' SIGKILL did, 10 s later.
 # HELI_STALL_DUMP_S in the environment sets the first (a smaller value finds shorter stalls: 0.2 s shows
 # where a loop of 250-500 Hz stops).
 STALL_DUMP_S = 4.0
 STOP_DUMP_S = 2.0
 STALL_DUMP_ENV = 'HELI_STALL_DUMP_S'
+
+
+def dump_header(after_s):
+    """The line faulthandler writes first in a dump `after_s` s after it was armed ('Timeout (0:00:02)!')."""
+    return f'Timeout ({datetime.timedelta(seconds=after_s)})!'
 
 
 def stall_dump_s(environ=os.environ):
@@ -46,7 +54,8 @@ def stall_dump_s(environ=os.environ):
 class StallDump:
     """faulthandler.dump_traceback_later as a watchdog of the main thread: `alive(now)` (monotonic s) pushes
     the dump `after_s` into the future, re-arming at most every `rearm_s` (each re-arm wakes faulthandler's
-    thread); `stopping()` arms it for the clean-up; `cancel()` ends it."""
+    thread); `stopping()` arms it for the clean-up, where it also ends the process (status 1); `cancel()`
+    ends it."""
 
     def __init__(self, after_s=STALL_DUMP_S, rearm_s=None, stop_after_s=STOP_DUMP_S):
         self.after_s, self.stop_after_s = after_s, stop_after_s
@@ -59,7 +68,7 @@ class StallDump:
             self._next = now + self.rearm_s
 
     def stopping(self):
-        faulthandler.dump_traceback_later(self.stop_after_s, exit=False)
+        faulthandler.dump_traceback_later(self.stop_after_s, exit=True)
 
     def cancel(self):
         faulthandler.cancel_dump_traceback_later()

@@ -83,3 +83,37 @@ def test_the_stall_delay_comes_from_the_environment_or_is_refused_by_name():
         assert str(err.value) == f"HELI_STALL_DUMP_S: expected a number of seconds > 0, got {bad!r}"
     assert StallDump(0.2).rearm_s == 0.05 and StallDump(4.0).rearm_s == 1.0
 
+
+
+STUCK_CLEAN_UP = '''
+import re
+from heli_common.node_main import StallDump
+StallDump(stop_after_s=0.5).stopping()
+print('cleaning up', flush=True)
+
+def stuck_in_clean_up_holding_the_gil():
+    re.match(r'(a+)+$', 'a' * 40 + 'b')
+
+stuck_in_clean_up_holding_the_gil()
+'''
+
+
+def test_a_clean_up_stuck_in_c_holding_the_gil_ends_with_its_stack_and_status_1():
+    """StallDump.stopping(): a clean-up still running `stop_after_s` later gets its stack written and the
+    process ended (status 1) by faulthandler's own thread, although the stuck thread holds the GIL."""
+    from heli_common.node_main import dump_header
+    proc = subprocess.Popen([sys.executable, '-c', STUCK_CLEAN_UP], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout.readline().strip() == 'cleaning up'
+        started = time.monotonic()
+        status = proc.wait(timeout=30)
+        took = time.monotonic() - started
+    finally:
+        proc.kill()
+    err = proc.stderr.read()
+    assert status == 1, err
+    assert took < 10.0, took
+    assert dump_header(0.5) == 'Timeout (0:00:00.500000)!' and dump_header(2.0) == 'Timeout (0:00:02)!'
+    assert err.startswith(dump_header(0.5)), err
+    assert 'in stuck_in_clean_up_holding_the_gil' in err, err
