@@ -104,9 +104,10 @@ def test_stuck_in_clean_up_names_the_nodes_that_ended_themselves(tmp_path):
     """launcher.stuck_in_clean_up: status 1 and the clean-up dump's header in the node's log; another
     status, another dump (the spin loop's) or no log is not it."""
     from heli_bringup.launcher import stuck_in_clean_up
-    (tmp_path / 'plant_simulator.log').write_text('[INFO] started\nTimeout (0:00:02)!\nThread 0x1 (most recent call '
-                                                  'first):\n  File "rclpy/node.py", line 1965 in destroy_node\n')
+    (tmp_path / 'plant_simulator.log').write_text('[INFO] started\nTimeout (0:00:03.500000)!\nThread 0x1 (most '
+                                                  'recent call first):\n  File "rclpy/node.py", line 1965 in '
+                                                  'destroy_node\n')
     (tmp_path / 'sensor_noise.log').write_text('Timeout (0:00:04)!\nThread 0x1 (most recent call first):\n')
-    (tmp_path / 'rise_controller.log').write_text('Timeout (0:00:02)!\n')
+    (tmp_path / 'rise_controller.log').write_text('Timeout (0:00:03.500000)!\n')
     codes = {'plant_simulator': 1, 'sensor_noise': 1, 'rise_controller': -9, 'reference_generator': 1}
     assert stuck_in_clean_up(codes, tmp_path) == ['plant_simulator']

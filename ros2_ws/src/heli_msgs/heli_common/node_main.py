@@ -24,11 +24,12 @@ STOP_GRACE_S = 3.0
 # it is killed. Under the 5 s after which the launchers escalate. A clean-up after a stop signal still
 # running after STOP_DUMP_S gets its stack written and the process ended, status 1, from that C thread:
 # rclpy's destroy_node was seen blocked there for good, in C with the GIL held, so that no Python timer
-# (watch_stop_signals) could end it and only the launchers' SIGKILL did, 10 s later.
+# could end it and only the launchers' SIGKILL did, 10 s later. STOP_DUMP_S is longer than STOP_GRACE_S:
+# where Python still runs, watch_stop_signals ends the process first (status 0, its stack written too).
 # HELI_STALL_DUMP_S in the environment sets the first (a smaller value finds shorter stalls: 0.2 s shows
 # where a loop of 250-500 Hz stops).
 STALL_DUMP_S = 4.0
-STOP_DUMP_S = 2.0
+STOP_DUMP_S = 3.5
 STALL_DUMP_ENV = 'HELI_STALL_DUMP_S'
 
 
@@ -198,6 +199,7 @@ def watch_stop_signals(name, stop, stage, grace_s=STOP_GRACE_S):
     def stuck():
         print(f'{name}: still in {stage[0]} {grace_s:g} s after the stop signal; exiting', file=sys.stderr,
               flush=True)
+        faulthandler.dump_traceback(all_threads=True)
         os._exit(0)
 
     def take():
