@@ -1315,6 +1315,9 @@ class Flooder:
         self.timer = self.node.create_timer(1.0 / FLOOD_RATE, self._publish)
 
     def stop(self):
+        # What is due by the clock up to now goes out first: a timer call the probe's process was held off
+        # from (0.4 s in one CI run) would otherwise leave the flood short of its rate at its end.
+        self._publish()
         self.node.destroy_timer(self.timer)
 
     def _publish(self):

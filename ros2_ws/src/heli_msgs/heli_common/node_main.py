@@ -20,12 +20,13 @@ REALTIME_PARAMETERS = ('rt_priority', 'cpu_affinity', 'lock_memory', 'gc_mode')
 STOP_GRACE_S = 3.0
 # A main thread that has not come back to the spin loop for STALL_DUMP_S (a callback or an executor call
 # stuck, perhaps in C holding the GIL, where no Python thread runs either) gets every thread's Python stack
-# written to stderr by faulthandler's own C thread: the evidence a stuck node otherwise takes with it when
-# it is killed. Under the 5 s after which the launchers escalate. A clean-up after a stop signal still
-# running after STOP_DUMP_S gets its stack written and the process ended, status 1, from that C thread:
-# rclpy's destroy_node was seen blocked there for good, in C with the GIL held, so that no Python timer
-# could end it and only the launchers' SIGKILL did, 10 s later. STOP_DUMP_S is longer than STOP_GRACE_S:
-# where Python still runs, watch_stop_signals ends the process first (status 0, its stack written too).
+# written to stderr by faulthandler's C code (StallDump): the evidence a stuck node otherwise takes with it
+# when it is killed. Under the 5 s after which the launchers escalate. A clean-up after a stop signal still
+# running after STOP_DUMP_S gets its stack written and the process ended, status 1, by faulthandler's own
+# C thread: rclpy's destroy_node was seen blocked there for good, in C with the GIL held, so that no Python
+# timer could end it and only the launchers' SIGKILL did, 10 s later. STOP_DUMP_S is longer than
+# STOP_GRACE_S: where Python still runs, watch_stop_signals ends the process first (status 0, its stack
+# written too).
 # HELI_STALL_DUMP_S in the environment sets the first (a smaller value finds shorter stalls: 0.2 s shows
 # where a loop of 250-500 Hz stops).
 STALL_DUMP_S = 4.0
@@ -53,25 +54,39 @@ def stall_dump_s(environ=os.environ):
 
 
 class StallDump:
-    """faulthandler.dump_traceback_later as a watchdog of the main thread: `alive(now)` (monotonic s) pushes
-    the dump `after_s` into the future, re-arming at most every `rearm_s` (each re-arm wakes faulthandler's
-    thread); `stopping()` arms it for the clean-up, where it also ends the process (status 1); `cancel()`
-    ends it."""
+    """A watchdog of the main thread. `alive(now)` (monotonic s) pushes a SIGALRM `after_s` into the future
+    (setitimer, at most every `rearm_s`); faulthandler's C handler of SIGALRM writes every thread's stack
+    when it comes, GIL or not, and the process goes on. A syscall a thread is in restarts after it. No
+    thread is made per re-arm: faulthandler.dump_traceback_later starts a thread each time, a hiccup of
+    0.1-1 ms in a 500 Hz loop. `stopping()` arms dump_traceback_later once for the clean-up, where it also
+    ends the process (status 1); `cancel()` ends both."""
 
     def __init__(self, after_s=STALL_DUMP_S, rearm_s=None, stop_after_s=STOP_DUMP_S):
         self.after_s, self.stop_after_s = after_s, stop_after_s
         self.rearm_s = min(1.0, after_s / 4) if rearm_s is None else rearm_s
         self._next = None
+        self._registered = False
 
     def alive(self, now):
         if self._next is None or now >= self._next:
-            faulthandler.dump_traceback_later(self.after_s, exit=False)
+            if not self._registered:
+                faulthandler.register(signal.SIGALRM, all_threads=True)
+                self._registered = True
+            signal.setitimer(signal.ITIMER_REAL, self.after_s)
             self._next = now + self.rearm_s
 
+    def _disarm(self):
+        if self._registered:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            faulthandler.unregister(signal.SIGALRM)
+            self._registered = False
+
     def stopping(self):
+        self._disarm()
         faulthandler.dump_traceback_later(self.stop_after_s, exit=True)
 
     def cancel(self):
+        self._disarm()
         faulthandler.cancel_dump_traceback_later()
 
 

@@ -55,7 +55,7 @@ stuck_in_c_holding_the_gil()
 
 def test_a_main_thread_stuck_in_c_holding_the_gil_gets_its_stack_dumped():
     """StallDump (the spin loop's watchdog): nothing while the loop comes back; once it stays away longer than
-    `after_s`, faulthandler's own thread writes the stuck thread's Python stack to stderr, although that
+    `after_s`, faulthandler's SIGALRM handler writes the stuck thread's Python stack to stderr, although that
     thread holds the GIL (where the Python stop timer of watch_stop_signals cannot run)."""
     proc = subprocess.Popen([sys.executable, '-c', STALLED], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
@@ -68,7 +68,7 @@ def test_a_main_thread_stuck_in_c_holding_the_gil_gets_its_stack_dumped():
         proc.wait(timeout=10)
     err = proc.stderr.read()
     assert time.monotonic() - stalled >= 2.5
-    assert err.count('Timeout (0:00:01)!') == 1, err
+    assert err.count('(most recent call first)') == 1, err     # one dump, of the one thread
     assert 'in stuck_in_c_holding_the_gil' in err, err
     assert 'Traceback' not in err, err
 
