@@ -52,15 +52,16 @@ def command_layout(msg):
 
     Little-endian, fixed widths; the frame id follows as UTF-8 with a 2-byte length prefix, so no two
     different commands have the same layout."""
-    return _TAG + _fields(msg) + _frame_bytes(msg.header.frame_id)
+    header = msg.header
+    return _TAG + _fields(msg, header, msg.link_id, msg.signature_timestamp) + _frame_bytes(header.frame_id)
 
 
-def _fields(msg):
-    """The layout after the tag, up to the frame id (the MAC below packs the same fields itself, reading
-    each message attribute once)."""
-    stamp, measured = msg.header.stamp, msg.measurement_stamp
+def _fields(msg, header, link_id, timestamp):
+    """The layout after the tag, up to the frame id: `msg`'s fields with its `header`, signed as `link_id`
+    at `timestamp` (a signer or verifier that holds these already does not read them again)."""
+    stamp, measured = header.stamp, msg.measurement_stamp
     return _pack(stamp.sec, stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped, measured.sec,
-                 measured.nanosec, msg.measurement_tick, msg.mode, msg.link_id, msg.signature_timestamp)
+                 measured.nanosec, msg.measurement_tick, msg.mode, link_id, timestamp)
 
 
 def _frame_bytes(frame_id):
@@ -101,10 +102,8 @@ class _Mac:
         frame_id = header.frame_id
         if frame_id != self._frame[0]:
             self._frame = (frame_id, _frame_bytes(frame_id))
-        stamp, measured = header.stamp, msg.measurement_stamp
         inner = self._inner.copy()
-        inner.update(_pack(stamp.sec, stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped, measured.sec,
-                           measured.nanosec, msg.measurement_tick, msg.mode, link_id, timestamp) + self._frame[1])
+        inner.update(_fields(msg, header, link_id, timestamp) + self._frame[1])
         outer = self._outer.copy()
         outer.update(inner.digest())
         return outer.digest()[:_SIGNATURE_BYTES]
