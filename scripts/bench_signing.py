@@ -7,9 +7,9 @@
    with signing (the default: a key per run) and without (command_key_file ''), runs interleaved in
    this invocation so that both see the same machine load;
 3. in the signed runs, the time spent inside the signer's and the verifier's calls (perf_counter around
-   each call; the process's only thread runs them, so that is its CPU time but for preemption): what
-   signing costs in the loop, where the other nodes' work between two calls has evicted its code and data
-   from the caches, a few times the cost of 1. measured alone.
+   each call, kept by the controller and the plant; the process's only thread runs them, so that is its
+   CPU time but for preemption): what signing costs in the loop, where the other nodes' work between two
+   calls has evicted its code and data from the caches, a few times the cost of 1. measured alone.
 
 Prints the ratios sign+verify / unsigned loop CPU per tick, alone and in the loop (the goal: under 5 %);
 the same within each signed run, its signatures' time against the rest of its own CPU per tick (both from
@@ -45,34 +45,17 @@ def sign_verify_cost(n=20000, batches=5):
 
 
 def loop_cost(duration, signed, domain_id):
-    """(CPU s of this process per control tick, s per tick inside sign() and check()) of one lockstep run."""
+    """(CPU s of this process per control tick, s per tick inside sign() and check()) of one lockstep run;
+    the second from the totals the controller and the plant keep of their signer's and verifier's calls."""
     from heli_bringup.harness import run_stack
     from heli_bringup.scenario import load_scenario
-    from heli_common.signing import CommandSigner, CommandVerifier
     scenario = load_scenario('paper')
-    inside = [0]
-    real = [(CommandSigner, 'sign', CommandSigner.sign), (CommandVerifier, 'check', CommandVerifier.check)]
-
-    def timed(fn):
-        def call(self, msg):
-            started = time.perf_counter_ns()
-            try:
-                return fn(self, msg)
-            finally:
-                inside[0] += time.perf_counter_ns() - started
-        return call
-    for cls, name, fn in real:
-        setattr(cls, name, timed(fn))
-    try:
-        started = time.process_time()
-        traj = run_stack(scenario, duration=duration, domain_id=domain_id, command_key_file=None if signed else '')
-        cpu = time.process_time() - started
-    finally:
-        for cls, name, fn in real:
-            setattr(cls, name, fn)
+    started = time.process_time()
+    traj = run_stack(scenario, duration=duration, domain_id=domain_id, command_key_file=None if signed else '')
+    cpu = time.process_time() - started
     if not traj.meta['completed']:
         raise RuntimeError('the lockstep run did not complete')
-    return cpu / len(traj.t), inside[0] * 1e-9 / len(traj.t)
+    return cpu / len(traj.t), traj.meta['command_auth_s'] / len(traj.t)
 
 
 # The nodes' totals of time inside the signer and the verifier, on their /diagnostics.

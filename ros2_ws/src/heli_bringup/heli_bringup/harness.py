@@ -229,6 +229,9 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
                 'refused_commands': stack.plant.refused_commands,
                 'refused_unauthenticated_commands': (dict(stack.plant.verifier.refused)
                                                      if stack.plant.verifier else None),
+                # Time inside the controller's signer and the plant's verifier (what they report on
+                # /diagnostics), s.
+                'command_auth_s': (stack.controller.signing_ns + stack.plant.verifying_ns) * 1e-9,
                 'steady_ticks_per_s': steady.ticks_per_s(), 'steady_ticks_per_cpu_s': steady.ticks_per_cpu_s()}
         traj = collector.trajectory(meta)
     if timing == 'realtime' and len(traj.t):
