@@ -11,7 +11,8 @@ when it
   `jump_limit` [rad, rad/s] (`reference_jump`): a C^3 reference sampled at the control rate stays
   orders of magnitude below the limit, a jump means a fault upstream,
 - is a measurement of a crashed plant (`crashed`): the plant stopped integrating, there is no
-  helicopter left to control.
+  helicopter left to control,
+- cannot be read as a message of its type (`malformed`, `malformed(what, text)`).
 
 Stamps are integer nanoseconds; the vectors are 3 values each (numpy arrays, lists or tuples). The accepted
 stamp is returned, so the caller's hot path is one call. A numpy array is read by index or converted to a
@@ -22,7 +23,7 @@ from math import isfinite
 
 import numpy as np
 
-REFUSAL_KINDS = ('non_finite', 'out_of_order', 'duplicate', 'reference_jump', 'crashed')
+REFUSAL_KINDS = ('non_finite', 'out_of_order', 'duplicate', 'reference_jump', 'crashed', 'malformed')
 REPEAT = 'repeat'
 
 
@@ -96,6 +97,10 @@ class InputChecker:
                              f'(limit {limit:g})')
                 return True
         return False
+
+    def malformed(self, what, text):
+        """Refuse a `what` ('measurement', 'reference') that could not be read; `text` says why."""
+        self._refuse('malformed', f'dropped a {what} that is not a message of its type: {text}')
 
     def _refuse(self, kind, text):
         """Count and report a refusal; the caller returns its None."""

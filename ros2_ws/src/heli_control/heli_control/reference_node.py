@@ -25,6 +25,7 @@ from heli_common.params import NodeParameters, declared
 from heli_common.schedule import TickSchedule
 from heli_common.timeutil import NodeClock
 from heli_common.topics import CLOCK, CLOCK_QOS, REFERENCE, stream_qos
+from heli_common.wire import reference_bytes
 from heli_msgs.msg import AttitudeReference
 
 from heli_control.reference import ConstantReference, SineReference, SmoothStepReference
@@ -48,8 +49,8 @@ class ReferenceGeneratorNode(Node):
         self.reference = reference_from_parameters(p)
         self.period_ns = timeutil.period_ns(p['rate'])
         self._node_clock = NodeClock(self)
-        # Refilled for every sample, its arrays in place: publish() serialises at once.
-        self._msg = AttitudeReference()
+        # Published serialized (heli_common.wire: a fraction of the cost of rclpy's message objects).
+        self.frame_id = ''
         self.pub = self.create_publisher(AttitudeReference, REFERENCE, stream_qos(p['stream_reliability'])[0])
         self.published = 0
         self.monitor = CycleMonitor(p['rate'])
@@ -74,10 +75,9 @@ class ReferenceGeneratorNode(Node):
     def _publish(self, stamp_ns, t):
         started = self.monitor.begin()
         eta_r, eta_r_dot, eta_r_ddot, _ = self.reference.evaluate(t)
-        msg = self._msg
-        timeutil.set_stamp(msg.header.stamp, stamp_ns)
-        msg.eta_r[:], msg.eta_r_dot[:], msg.eta_r_ddot[:] = eta_r, eta_r_dot, eta_r_ddot
-        self.pub.publish(msg)
+        sec, nanosec = divmod(int(stamp_ns), timeutil.NS_PER_S)
+        self.pub.publish(reference_bytes(self.frame_id, sec, nanosec,
+                                         np.concatenate((eta_r, eta_r_dot, eta_r_ddot)).tolist()))
         self.published += 1
         self.monitor.end(started)
 
@@ -86,12 +86,11 @@ class ReferenceGeneratorNode(Node):
         gives each time's evaluate values, bit for bit) and published in order."""
         started = self.monitor.begin()
         eta_r, eta_r_dot, eta_r_ddot, _ = self.reference.evaluate_many(np.array(stamps_ns) / timeutil.NS_PER_S)
-        msg = self._msg
-        stamp, angle, rate, acceleration = msg.header.stamp, msg.eta_r, msg.eta_r_dot, msg.eta_r_ddot
-        for i, stamp_ns in enumerate(stamps_ns):
-            timeutil.set_stamp(stamp, stamp_ns)
-            angle[:], rate[:], acceleration[:] = eta_r[i], eta_r_dot[i], eta_r_ddot[i]
-            self.pub.publish(msg)
+        rows = np.hstack((eta_r, eta_r_dot, eta_r_ddot)).tolist()
+        publish, frame_id = self.pub.publish, self.frame_id
+        for row, stamp_ns in zip(rows, stamps_ns):
+            sec, nanosec = divmod(stamp_ns, timeutil.NS_PER_S)
+            publish(reference_bytes(frame_id, sec, nanosec, row))
         self.published += len(stamps_ns)
         self.monitor.end(started, len(stamps_ns))
 

@@ -54,6 +54,7 @@ from heli_common.topics import (
     SERVO_COMMAND,
     stream_qos,
 )
+from heli_common.wire import WireFormatError, decode_reference, decode_state, encode_command
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 from heli_control.compiled_rise import CompiledRiseController
@@ -128,8 +129,12 @@ class RiseControllerNode(LifecycleNode):
             on_measurement, on_reference = self._on_lockstep_measurement, self._on_lockstep_reference
         else:
             on_measurement, on_reference = self._on_realtime_measurement, self._on_realtime_reference
-        self.create_subscription(AttitudeState, MEASURED_STATE, on_measurement, subscribe_qos)
-        self.create_subscription(AttitudeReference, REFERENCE, on_reference, subscribe_qos)
+        # Both streams are taken serialized and read by heli_common.wire, which costs a fraction of
+        # rclpy's conversion into message objects; the handlers read the samples as they would messages.
+        self.create_subscription(AttitudeState, MEASURED_STATE,
+                                 self._reader(decode_state, 'measurement', on_measurement), subscribe_qos, raw=True)
+        self.create_subscription(AttitudeReference, REFERENCE,
+                                 self._reader(decode_reference, 'reference', on_reference), subscribe_qos, raw=True)
         if not self.lockstep:
             self.create_timer(1.0 / self.rate, self._on_watchdog)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
@@ -251,6 +256,20 @@ class RiseControllerNode(LifecycleNode):
         response.message = 'reset: t0, e2(t0), the integral of e2 and Pi restart at the next step'
         return response
 
+    def _reader(self, decode, what, handler):
+        """The raw subscription callback: `handler` of the decoded sample; one that cannot be read is
+        refused (counted as `malformed`)."""
+        malformed = self.checks.malformed
+
+        def on_data(data):
+            try:
+                sample = decode(data)
+            except WireFormatError as exc:
+                malformed(what, str(exc))
+                return
+            handler(sample)
+        return on_data
+
     # ----- lockstep -----
 
     def _on_lockstep_measurement(self, msg):
@@ -352,7 +371,7 @@ class RiseControllerNode(LifecycleNode):
         set_stamp(command.header.stamp, self._node_clock.now_ns() if stamp_ns is None else stamp_ns)
         command.delta_lon, command.delta_lat, command.delta_ped = self.neutral.value().tolist()
         if self.measurement is not None:
-            command.measurement_stamp = self.measurement.header.stamp
+            _copy_stamp(command.measurement_stamp, self.measurement.header.stamp)
             command.measurement_tick = self.measurement.tick
         self._publish_command(command)
         self.neutral_commands += 1
@@ -363,7 +382,7 @@ class RiseControllerNode(LifecycleNode):
             started = time.perf_counter_ns()
             self.signer.sign(command)
             self.signing_ns += time.perf_counter_ns() - started
-        self.command_pub.publish(command)
+        self.command_pub.publish(encode_command(command))
 
     def _compute(self, stamp_ns, meas, ref):
         started = self.monitor.begin()
@@ -378,7 +397,7 @@ class RiseControllerNode(LifecycleNode):
         command = self._command
         set_stamp(command.header.stamp, stamp_ns)
         command.delta_lon, command.delta_lat, command.delta_ped = delta
-        command.measurement_stamp = meas.header.stamp
+        _copy_stamp(command.measurement_stamp, meas.header.stamp)
         command.measurement_tick = meas.tick
         self._publish_command(command)
         self.neutral.observe(delta, controller.period)
@@ -439,6 +458,11 @@ class RiseControllerNode(LifecycleNode):
         if not self.active:
             return OK, values['lifecycle'], values
         return OK, 'tracking', values
+
+
+def _copy_stamp(stamp, source):
+    """`source`'s time (a message's or a decoded sample's stamp) into the Time message `stamp`."""
+    stamp.sec, stamp.nanosec = source.sec, source.nanosec
 
 
 def main(args=None):

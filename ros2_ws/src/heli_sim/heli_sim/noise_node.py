@@ -19,6 +19,7 @@ from heli_common.param_schema import declared_defaults
 from heli_common.params import NodeParameters, declared
 from heli_common.timeutil import NodeClock
 from heli_common.topics import MEASURED_STATE, TRUE_STATE, stream_qos
+from heli_common.wire import StateSample, WireFormatError, decode_state, encode_state
 from heli_msgs.msg import AttitudeState
 
 from heli_sim.noise import SensorNoise
@@ -55,23 +56,37 @@ class SensorNoiseNode(Node):
         self.forwarded = 0
         self.forwarded_initial = 0   # of them, the plant's held initial state (tick 0), never dropped
         self.dropped = 0
-        self.refused_inputs = 0
+        self.refused_inputs = 0      # non-finite true states
+        self.malformed_inputs = 0    # samples that are not an AttitudeState
         self._warnings = ThrottledWarnings(self.get_logger())
         self.received_ns = None
         # Event-driven: a cycle (one measurement) taking longer than the true state's period is a
         # deadline miss; that period is the plant's state rate.
         self.monitor = CycleMonitor(p['expected_rate'])
         self._node_clock = NodeClock(self)
-        # One measurement message, refilled for every new tick (publish() serialises at once; the noise is
-        # added straight into its arrays); it is also what a retransmitted tick is answered with.
-        self._out = AttitudeState()
+        # The true state is taken serialized and the measurement published serialized (heli_common.wire:
+        # a fraction of the cost of rclpy's message objects). One measurement sample, refilled for every
+        # new tick (the noise is added straight into its arrays); its bytes are also what a retransmitted
+        # tick is answered with.
+        self._out = StateSample()
+        self._out.eta, self._out.eta_dot = np.zeros(3), np.zeros(3)
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
         self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, publish_qos)
-        self.create_subscription(AttitudeState, TRUE_STATE, self._on_true_state, subscribe_qos)
+        self.create_subscription(AttitudeState, TRUE_STATE, self._on_true_state_data, subscribe_qos, raw=True)
         # Stamped with the node's clock: this node has no timing mode of its own (it forwards whatever
         # the plant publishes), so under the lockstep stack's `peer_clock: stamps` that is system time.
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         self.get_logger().info(f"noise {p['noise_mode']}: {self.noise.describe()}")
+
+    def _on_true_state_data(self, data):
+        try:
+            sample = decode_state(data)
+        except WireFormatError as exc:
+            self.malformed_inputs += 1
+            self._warnings.warn('malformed', f'dropped a true state that is not a message of its type: {exc} '
+                                f'({self.malformed_inputs} so far)')
+            return
+        self._on_true_state(sample)
 
     def _on_true_state(self, msg):
         stamp = msg.header.stamp
@@ -91,7 +106,8 @@ class SensorNoiseNode(Node):
         out.header = msg.header
         out.tick = msg.tick
         out.status = msg.status
-        self._last = (key, out)
+        data = encode_state(out)
+        self._last = (key, data)
         # The plant's held initial state (tick 0: lockstep's first tick, realtime's states before the start
         # gate opens) is never dropped: the loss models the flight's link, and a realtime plant's gate
         # waits for a run of prompt answers, which a 30 % loss would hold shut for seconds.
@@ -100,7 +116,7 @@ class SensorNoiseNode(Node):
         else:
             self.forwarded += 1
             self.forwarded_initial += msg.tick == 0
-            self.pub.publish(out)
+            self.pub.publish(data)
         self.monitor.end(started)
 
     def _diagnostics(self, elapsed):
@@ -109,6 +125,7 @@ class SensorNoiseNode(Node):
         values['forwarded initial states (tick 0)'] = self.forwarded_initial
         values['dropped on purpose (drop_fraction)'] = self.dropped
         values['refused inputs: non_finite'] = self.refused_inputs
+        values['refused inputs: malformed'] = self.malformed_inputs
         if self.received_ns is None:
             values['age of newest true state (s)'] = 'never'
             return WARN, 'no true state received yet', values

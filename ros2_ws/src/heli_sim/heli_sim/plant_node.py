@@ -36,6 +36,7 @@ from heli_common.schedule import TickSchedule
 from heli_common.signing import CommandVerifier, load_key_parameter
 from heli_common.timeutil import NodeClock
 from heli_common.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, TRUE_STATE, stream_qos
+from heli_common.wire import Header, Stamp, StateSample, WireFormatError, decode_command, encode_state
 from heli_msgs.msg import AttitudeState, ServoCommand
 
 from heli_sim.closed_loop import LoopDelay, StartGate
@@ -90,7 +91,8 @@ class PlantSimulatorNode(Node):
         self.crashed = False
         self.crash_time = None
         self.done = False
-        self.refused_commands = 0
+        self.refused_commands = 0        # non-finite
+        self.malformed_commands = 0      # samples that are not a ServoCommand
         self.stale_commands = 0
         key_file = p['command_key_file']
         self.verifier = CommandVerifier(load_key_parameter(key_file), p['command_max_skew']) if key_file else None
@@ -106,16 +108,16 @@ class PlantSimulatorNode(Node):
         self.state_listeners = []        # in-process observers (the one-process harness)
         self.done_listeners = []         # called once when the run completes or crashes
 
-        # One state and one /clock message, refilled for every tick: publish() serialises at once, and
-        # building a message costs as much as a tick's RK4 steps. (In-process listeners that keep a
-        # state must copy it.) The /clock message holds the state's stamp object itself.
+        # The state goes out serialized and the commands are taken serialized (heli_common.wire: a
+        # fraction of the cost of rclpy's message objects). One state sample and one /clock message,
+        # refilled for every tick. (In-process listeners that keep a state must copy it.)
         self._node_clock = NodeClock(self)
-        self._state = AttitudeState()
-        self._state.header.frame_id = self.frame_id
-        self._clock_msg = ClockMsg(clock=self._state.header.stamp)
+        self._state = StateSample()
+        self._state.header = Header(Stamp(), self.frame_id)
+        self._clock_msg = ClockMsg()
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
         self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, publish_qos)
-        self.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command, subscribe_qos)
+        self.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command_data, subscribe_qos, raw=True)
         if self.lockstep:
             self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
             self._answered_tick = -1
@@ -147,12 +149,13 @@ class PlantSimulatorNode(Node):
     # ----- common -----
 
     def _state_msg(self, stamp_ns):
-        """The state message of the current tick, stamped `stamp_ns` (the node's one state message)."""
+        """The state of the current tick, stamped `stamp_ns` (the node's one StateSample; eta and eta_dot
+        are tuples)."""
         msg = self._state
         timeutil.set_stamp(msg.header.stamp, stamp_ns)
         x = self.plant.x
-        msg.eta[:] = x[0:3]
-        msg.eta_dot[:] = x[3:6]
+        msg.eta = x[0:3]
+        msg.eta_dot = x[3:6]
         msg.tick = self.control_tick
         msg.status = AttitudeState.STATUS_CRASHED if self.crashed else AttitudeState.STATUS_OK
         return msg
@@ -164,8 +167,9 @@ class PlantSimulatorNode(Node):
         self._clock_ns = stamp_ns
         msg = self._state_msg(stamp_ns)
         if self.lockstep and clock:
-            self.clock_pub.publish(self._clock_msg)   # its stamp is the state's
-        self.state_pub.publish(msg)
+            timeutil.set_stamp(self._clock_msg.clock, stamp_ns)   # the state's stamp
+            self.clock_pub.publish(self._clock_msg)
+        self.state_pub.publish(encode_state(msg))
         for listener in self.state_listeners:
             listener(msg)
 
@@ -246,6 +250,16 @@ class PlantSimulatorNode(Node):
         self._warnings.warn(reason, f'refused a servo command: {self.verifier.last_refusal} '
                             f'({self.verifier.refused[reason]} {reason} so far)')
         return False
+
+    def _on_command_data(self, data):
+        try:
+            sample = decode_command(data)
+        except WireFormatError as exc:
+            self.malformed_commands += 1
+            self._warnings.warn('malformed', f'refused a servo command that is not a message of its type: {exc} '
+                                f'({self.malformed_commands} so far)')
+            return
+        self._on_command(sample)
 
     def _on_command(self, msg):
         command = self._valid_command(msg)
@@ -365,6 +379,7 @@ class PlantSimulatorNode(Node):
         else:
             values['age of held command (s)'] = (self.get_clock().now().nanoseconds - self.command_received_ns) * 1e-9
         values['refused commands (non-finite)'] = self.refused_commands
+        values['refused commands (malformed)'] = self.malformed_commands
         values['stale commands (lockstep)'] = self.stale_commands
         if self.lockstep:
             values['retransmitted ticks (lockstep)'] = self.retransmits
