@@ -67,6 +67,7 @@ from heli_bringup.recorder_node import BagRecording  # noqa: E402
 from heli_bringup.scenario import load_scenario  # noqa: E402
 from heli_common import timeutil  # noqa: E402
 from heli_common.topics import MEASURED_STATE, STREAM_QOS  # noqa: E402
+from heli_common.wire import decode_command, decode_state  # noqa: E402
 from heli_msgs.msg import AttitudeState  # noqa: E402
 
 FLOOR_GOAL = 0.80           # the stack reaches 80 % of the floor of its graph
@@ -179,6 +180,7 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
     timing)."""
     from rclpy.context import Context
     from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock as ClockMsg
 
     from heli_bringup.harness import make_run_key
@@ -235,20 +237,21 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
                 ref.header.stamp = timeutil.to_msg(k * period)
                 ref.eta_r, ref.eta_r_dot, ref.eta_r_ddot, _ = scenario.reference.evaluate(k / scenario.control_rate)
                 refs.append(ref)
-            timed('sensor_noise: true state -> measurement', noise._on_true_state, states)
+            # The nodes take the loop's streams serialized (heli_common.wire): the callbacks get bytes.
+            states, refs = [serialize_message(m) for m in states], [serialize_message(m) for m in refs]
+            timed('sensor_noise: true state -> measurement', noise._on_true_state_data, states)
             timed('reference_generator: /clock -> reference', reference._on_clock, clocks)
             timed('rise_controller: reference + measurement -> command, state',
-                  lambda pair: (controller._on_lockstep_reference(pair[0]),
-                                controller._on_lockstep_measurement(pair[1])),
+                  lambda pair: (controller.on_reference_data(pair[0]), controller.on_measurement_data(pair[1])),
                   list(zip(refs, states)))
             commands = []
             for i in range(calls):
                 command = ServoCommand(delta_lon=-0.31, delta_lat=-0.08, delta_ped=-2.4,
                                        measurement_tick=plant.control_tick + i)
-                commands.append(signer.sign(command))
+                commands.append(serialize_message(signer.sign(command)))
 
             def step(command):
-                plant._on_command(command)
+                plant._on_command_data(command)
                 if plant.control_tick % 100 == 0:
                     plant.plant.reset()      # a held command would crash the airframe within a second
             plant.end_tick = None
@@ -341,15 +344,17 @@ class Probe:
     def attach(self, stack):
         noise_publish = stack.noise.pub.publish
 
-        def timed_noise_publish(msg):
+        def timed_noise_publish(data):
+            msg = decode_state(data)     # the nodes publish the loop's streams serialized
             self.meas_pub.setdefault((msg.tick, timeutil.from_msg(msg.header.stamp)), time.perf_counter_ns())
-            noise_publish(msg)
+            noise_publish(data)
         stack.noise.pub.publish = timed_noise_publish
 
         command_publish = stack.controller.command_pub.publish
 
-        def timed_command_publish(msg):
-            command_publish(msg)
+        def timed_command_publish(data):
+            command_publish(data)
+            msg = decode_command(data)
             key = (msg.measurement_tick, timeutil.from_msg(msg.measurement_stamp))
             self.cmd_pub.setdefault(key, time.perf_counter_ns())
         stack.controller.command_pub.publish = timed_command_publish

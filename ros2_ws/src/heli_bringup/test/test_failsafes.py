@@ -249,7 +249,8 @@ def test_controller_refuses_bad_input_and_never_commands_it(bench):
     assert [s.tick for s in bench.rise_states] == [0, 1, 2, 3, 4, 5]
     # The jump was refused: e1 never carries it (|e1| stays at the size of the reference, < 0.3 rad).
     assert max(abs(v) for s in bench.rise_states for v in s.e1) < 0.3
-    expected = {'non_finite': 4, 'out_of_order': 2, 'duplicate': 0, 'reference_jump': 1, 'crashed': 0}
+    expected = {'non_finite': 4, 'out_of_order': 2, 'duplicate': 0, 'reference_jump': 1, 'crashed': 0,
+                'malformed': 0}
     assert ctl.refused_inputs == expected
 
     # The same counts on /diagnostics.

@@ -18,6 +18,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from heli_common.timeutil import NodeClock, from_msg, set_stamp
+from heli_common.wire import decode_reference
 from heli_control.reference_node import ReferenceGeneratorNode
 
 from heli_bringup.harness import Stack, run_stack
@@ -44,7 +45,7 @@ def _lean_run(scenario, domain_id):
     clocks, references = [], []
     with Stack(scenario, 'lockstep', 'events', domain_id, scenario.duration, peer_clock='lean') as stack:
         for pub, stamps, stamp_of in ((stack.plant.clock_pub, clocks, lambda m: m.clock),
-                                      (stack.reference.pub, references, lambda m: m.header.stamp)):
+                                      (stack.reference.pub, references, lambda m: decode_reference(m).header.stamp)):
             def counting(msg, _publish=pub.publish, _stamps=stamps, _stamp_of=stamp_of):
                 _stamps.append(round(from_msg(_stamp_of(msg)) * 1e-9 / period))
                 _publish(msg)
@@ -90,7 +91,7 @@ def test_reference_lookahead_answers_each_clock_with_the_ticks_ahead(ros_domain_
                 Parameter('timing_mode', value='lockstep'), Parameter('rate', value=rate),
                 Parameter('lockstep_lookahead_ticks', value=3)])
             out = []
-            node.pub.publish = lambda msg: out.append(from_msg(msg.header.stamp) // 2_000_000)
+            node.pub.publish = lambda data: out.append(from_msg(decode_reference(data).header.stamp) // 2_000_000)
             for k in clock_ticks_of_2ms:
                 msg = Clock()
                 set_stamp(msg.clock, k * 2_000_000)

@@ -131,10 +131,10 @@ class RiseControllerNode(LifecycleNode):
             on_measurement, on_reference = self._on_realtime_measurement, self._on_realtime_reference
         # Both streams are taken serialized and read by heli_common.wire, which costs a fraction of
         # rclpy's conversion into message objects; the handlers read the samples as they would messages.
-        self.create_subscription(AttitudeState, MEASURED_STATE,
-                                 self._reader(decode_state, 'measurement', on_measurement), subscribe_qos, raw=True)
-        self.create_subscription(AttitudeReference, REFERENCE,
-                                 self._reader(decode_reference, 'reference', on_reference), subscribe_qos, raw=True)
+        self.on_measurement_data = self._reader(decode_state, 'measurement', on_measurement)
+        self.on_reference_data = self._reader(decode_reference, 'reference', on_reference)
+        self.create_subscription(AttitudeState, MEASURED_STATE, self.on_measurement_data, subscribe_qos, raw=True)
+        self.create_subscription(AttitudeReference, REFERENCE, self.on_reference_data, subscribe_qos, raw=True)
         if not self.lockstep:
             self.create_timer(1.0 / self.rate, self._on_watchdog)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)

@@ -68,6 +68,14 @@ def test_out_of_order_and_duplicate_stamps():
     assert c.measurement_ns == 10 * PERIOD
 
 
+def test_malformed_input_is_counted_and_reported_with_its_reason():
+    c, log = checker()
+    c.malformed('reference', 'heli_msgs/msg/AttitudeReference: 10 bytes, too short for a header')
+    assert c.refused['malformed'] == 1 and sum(c.refused.values()) == 1
+    assert log == [('malformed', 'dropped a reference that is not a message of its type: heli_msgs/msg/'
+                    'AttitudeReference: 10 bytes, too short for a header (1 malformed so far)')]
+
+
 def test_lockstep_repeat_is_handed_back_not_counted():
     c, log = checker(repeats_allowed=True)
     assert c.measurement(PERIOD, ZERO, ZERO) == PERIOD
@@ -80,7 +88,8 @@ def test_lockstep_repeat_is_handed_back_not_counted():
 def test_crashed_plant_measurement_is_refused_before_anything_else():
     c, log = checker()
     assert c.measurement(PERIOD, (math.nan,) * 3, ZERO, crashed=True, tick=42) is None
-    assert c.refused == {'non_finite': 0, 'out_of_order': 0, 'duplicate': 0, 'reference_jump': 0, 'crashed': 1}
+    assert c.refused == {'non_finite': 0, 'out_of_order': 0, 'duplicate': 0, 'reference_jump': 0, 'crashed': 1,
+                         'malformed': 0}
     assert 'crashed plant (tick 42)' in log[0][1]
 
 
