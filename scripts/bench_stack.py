@@ -105,26 +105,28 @@ def _stack_once(scenario, graph, recorder, executor, domain_id):
     return traj.meta['steady_ticks_per_s'], traj.meta['steady_ticks_per_cpu_s']
 
 
-def _floor_once(ticks, graph, recorder, executor, domain_id):
-    r = run_floor(ticks, graph=graph, recorder=recorder, executor=executor, domain_id=domain_id)
+def _floor_once(ticks, graph, recorder, executor, domain_id, transport='serialized'):
+    r = run_floor(ticks, graph=graph, recorder=recorder, executor=executor, domain_id=domain_id, transport=transport)
     if not r['completed']:
         print(f'warning: floor run ({graph}, recorder {recorder}) did not complete', file=sys.stderr)
     return r['ticks_per_s'], r['ticks_per_cpu_s']
 
 
 def bench_lockstep(duration, graphs, recorders, repeat, executor, domain_id):
-    """{(graph, recorder): {'stack': [(wall rate, cpu rate)...], 'floor': [...]}}: stack and floor
-    alternated, every configuration once per round, `repeat` rounds."""
+    """{(graph, recorder): {'stack': [(wall rate, cpu rate)...], 'floor': [...], 'typed floor': [...]}}:
+    the stack, its floor (the serialized transport, the stack's) and the typed floor (rclpy's message
+    objects) alternated, every configuration once per round, `repeat` rounds."""
     scenario = load_scenario('paper', {'duration': duration})
     ticks = scenario.control_ticks
-    rows = {(g, r): {'stack': [], 'floor': []} for g in graphs for r in recorders}
+    rows = {(g, r): {'stack': [], 'floor': [], 'typed floor': []} for g in graphs for r in recorders}
     for round_ in range(repeat):
         for (graph, recorder), row in rows.items():
             row['stack'].append(_stack_once(scenario, graph, recorder, executor, domain_id))
             row['floor'].append(_floor_once(ticks, graph, recorder, executor, domain_id))
+            row['typed floor'].append(_floor_once(ticks, graph, recorder, executor, domain_id, 'typed'))
             print(f'   round {round_ + 1}/{repeat} {graph:<9} recorder {"yes" if recorder else "no ":<4}'
-                  f"stack {row['stack'][-1][0]:7.0f} ticks/s  floor {row['floor'][-1][0]:7.0f} ticks/s",
-                  file=sys.stderr, flush=True)
+                  f"stack {row['stack'][-1][0]:7.0f} ticks/s  floor {row['floor'][-1][0]:7.0f} ticks/s  "
+                  f"typed floor {row['typed floor'][-1][0]:7.0f} ticks/s", file=sys.stderr, flush=True)
     return rows
 
 
@@ -152,6 +154,12 @@ def print_lockstep(rows, duration, rate, repeat, w):
               f"{stack[2]:>7.0f}{wall_ratio:>15.2f}{cpu_ratio:>7.2f}{best_ratio:>7.2f}     {met}")
         print(f"   {'':<10}{'':<10}{'floor':<7}{floor[0]:>9.0f}{floor[0] / rate:>7.2f}x{floor[1]:>13.0f}"
               f"{floor[2]:>7.0f}")
+        typed = (_median(row['typed floor'], 0), _median(row['typed floor'], 1), max(p[1] for p in row['typed floor']))
+        print(f"   {'':<10}{'':<10}{'typed':<7}{typed[0]:>9.0f}{typed[0] / rate:>7.2f}x{typed[1]:>13.0f}"
+              f"{typed[2]:>7.0f}{stack[0] / typed[0]:>15.2f}{stack[1] / typed[1]:>7.2f}{stack[2] / typed[2]:>7.2f}"
+              "     (stack/typed floor)")
+    print('   (floor: the same graph in bare rclpy with the stack\'s serialized transport, no computation;')
+    print('    typed: the same with rclpy\'s message objects, as plain rclpy nodes pass them)')
     print('   (best: the highest ticks/CPU-s of the rounds, the run least disturbed by other jobs)')
     print('   (ticks/CPU-s / ' + f'{rate:g}: the real-time factor the loop would have with a core of its own)')
     print('-' * w)

@@ -26,6 +26,12 @@ Three graphs (`GRAPHS`), matching heli_bringup.stack_parameters' lockstep layout
 `recorder=True` adds a node with the in-process recorder's subscriptions (raw, depth 1000, on the six
 stack topics, /parameter_events and /diagnostics), which only counts what it receives.
 
+Two transports (`TRANSPORTS`): 'serialized', the stack's, where the four streams of the loop and
+rise_state travel as bytes (raw subscriptions, publication of bytes) read and written by
+heli_common.wire, the stack's codec; and 'typed', where every node publishes and takes rclpy's message
+objects, the way a plain rclpy node passes them. The floor of the stack is the serialized one; the typed
+one shows what the stack saves by its transport.
+
 No ROS work is done at import; `run_floor` builds, runs and tears down one graph.
 """
 
@@ -56,19 +62,37 @@ from heli_common.topics import (
     STREAM_QOS,
     TRUE_STATE,
 )
+from heli_common.wire import (
+    CommandSample,
+    Header,
+    Stamp,
+    StateSample,
+    controller_state_bytes,
+    decode_command,
+    decode_reference,
+    decode_state,
+    encode_command,
+    encode_state,
+    reference_bytes,
+)
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 from heli_bringup.harness import SteadyRate
 from heli_bringup.stack_parameters import LEAN_CLOCK_TICKS
 
 GRAPHS = {'sim_time': True, 'stamps': False, 'lean': False}   # graph -> use_sim_time of the plant's peers
+TRANSPORTS = ('serialized', 'typed')
+_ZEROS3 = (0.0, 0.0, 0.0)
+_ZEROS9 = (0.0,) * 9
+_ZEROS30 = (0.0,) * 30
 RECORD_DEPTH = 1000                               # heli_bringup.recorder_node.RECORD_DEPTH
 RETRANSMIT_PERIOD = 0.2                           # s, the plant's lockstep_retransmit_period default
 
 
 class _Plant(Node):
-    def __init__(self, rate, end_tick, clock_ticks=1, **kw):
+    def __init__(self, rate, end_tick, clock_ticks=1, serialized=True, **kw):
         super().__init__('plant_simulator', **kw)
+        self.serialized = serialized
         self.period_ns = timeutil.period_ns(rate)
         self.end_tick = end_tick
         self.clock_ticks = clock_ticks
@@ -76,11 +100,20 @@ class _Plant(Node):
         self.tick = 0
         self.done = Future()
         self.tick_listeners = []
-        self.state = AttitudeState()
+        if serialized:
+            self.state = StateSample()
+            self.state.header, self.state.eta, self.state.eta_dot = Header(Stamp(), ''), _ZEROS3, _ZEROS3
+            self.state.status = 0
+        else:
+            self.state = AttitudeState()
         self.clock = ClockMsg()
         self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, PUBLISH_QOS)
-        self.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command, STREAM_QOS)
+        if serialized:
+            self.create_subscription(ServoCommand, SERVO_COMMAND, lambda data: self._on_command(decode_command(data)),
+                                     STREAM_QOS, raw=True)
+        else:
+            self.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command, STREAM_QOS)
         self._checked = None
         self.create_timer(RETRANSMIT_PERIOD, self._retransmit, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -89,11 +122,11 @@ class _Plant(Node):
         stamp = self.state.header.stamp
         stamp.sec, stamp.nanosec = ns // timeutil.NS_PER_S, ns % timeutil.NS_PER_S
         self.state.tick = self.tick
-        self.clock.clock = stamp
         if retransmit or self.tick % self.clock_ticks == 0:
+            self.clock.clock.sec, self.clock.clock.nanosec = stamp.sec, stamp.nanosec
             self.clock_pub.publish(self.clock)
             self.clocks += 1
-        self.state_pub.publish(self.state)
+        self.state_pub.publish(encode_state(self.state) if self.serialized else self.state)
         for listener in self.tick_listeners:
             listener(self.tick)
 
@@ -112,23 +145,31 @@ class _Plant(Node):
 
 
 class _Noise(Node):
-    def __init__(self, **kw):
+    def __init__(self, serialized=True, **kw):
         super().__init__('sensor_noise', **kw)
-        self.out = AttitudeState()
+        self.serialized = serialized
         self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, PUBLISH_QOS)
-        self.create_subscription(AttitudeState, TRUE_STATE, self._on_state, STREAM_QOS)
+        if serialized:
+            self.out = StateSample()
+            self.out.eta, self.out.eta_dot, self.out.status = _ZEROS3, _ZEROS3, 0
+            self.create_subscription(AttitudeState, TRUE_STATE, lambda data: self._on_state(decode_state(data)),
+                                     STREAM_QOS, raw=True)
+        else:
+            self.out = AttitudeState()
+            self.create_subscription(AttitudeState, TRUE_STATE, self._on_state, STREAM_QOS)
 
     def _on_state(self, msg):
         self.out.header = msg.header
         self.out.tick = msg.tick
-        self.pub.publish(self.out)
+        self.pub.publish(encode_state(self.out) if self.serialized else self.out)
 
 
 class _Reference(Node):
     """On each /clock at time t: the references of the ticks in [t, t + ahead ticks) not published yet."""
 
-    def __init__(self, rate, ahead=1, **kw):
+    def __init__(self, rate, ahead=1, serialized=True, **kw):
         super().__init__('reference_generator', **kw)
+        self.serialized = serialized
         self.period_ns = timeutil.period_ns(rate)
         self.ahead = ahead
         self.next_ns = 0
@@ -140,29 +181,45 @@ class _Reference(Node):
     def _on_clock(self, msg):
         ns = timeutil.from_msg(msg.clock)
         if ns < self.next_ns:           # a retransmitted tick: its reference again
-            self.out.header.stamp = msg.clock
-            self.pub.publish(self.out)
+            self._publish(ns)
             self.published += 1
             return
-        stamp = self.out.header.stamp
         for k in range(self.ahead):
-            timeutil.set_stamp(stamp, ns + k * self.period_ns)
-            self.pub.publish(self.out)
+            self._publish(ns + k * self.period_ns)
         self.published += self.ahead
         self.next_ns = ns + self.ahead * self.period_ns
 
+    def _publish(self, ns):
+        if self.serialized:
+            sec, nanosec = divmod(ns, timeutil.NS_PER_S)
+            self.pub.publish(reference_bytes('', sec, nanosec, _ZEROS9))
+        else:
+            timeutil.set_stamp(self.out.header.stamp, ns)
+            self.pub.publish(self.out)
+
 
 class _Controller(Node):
-    def __init__(self, **kw):
+    def __init__(self, serialized=True, **kw):
         super().__init__('rise_controller', **kw)
-        self.command = ServoCommand()
+        self.serialized = serialized
         self.state = RiseControllerState()
         self.measurement = None
         self.references = set()     # stamps (ns) of the references received and not yet answered
         self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, PUBLISH_QOS)
         self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, PUBLISH_QOS)
-        self.create_subscription(AttitudeState, MEASURED_STATE, self._on_measurement, STREAM_QOS)
-        self.create_subscription(AttitudeReference, REFERENCE, self._on_reference, STREAM_QOS)
+        if serialized:
+            self.command = CommandSample()
+            c = self.command
+            c.header, c.delta_lon, c.delta_lat, c.delta_ped = Header(Stamp(), ''), 0.0, 0.0, 0.0
+            c.mode, c.link_id, c.signature_timestamp, c.signature = 0, 0, 0, 0
+            self.create_subscription(AttitudeState, MEASURED_STATE,
+                                     lambda data: self._on_measurement(decode_state(data)), STREAM_QOS, raw=True)
+            self.create_subscription(AttitudeReference, REFERENCE,
+                                     lambda data: self._on_reference(decode_reference(data)), STREAM_QOS, raw=True)
+        else:
+            self.command = ServoCommand()
+            self.create_subscription(AttitudeState, MEASURED_STATE, self._on_measurement, STREAM_QOS)
+            self.create_subscription(AttitudeReference, REFERENCE, self._on_reference, STREAM_QOS)
 
     def _on_measurement(self, msg):
         self.measurement = msg
@@ -182,6 +239,14 @@ class _Controller(Node):
             return
         self.references.discard(ns)
         self.measurement = None
+        if self.serialized:
+            self.command.header.stamp = self.command.measurement_stamp = stamp
+            self.command.measurement_tick = meas.tick
+            self.command_pub.publish(encode_command(self.command))
+            if self.state_pub.get_subscription_count():
+                self.state_pub.publish(controller_state_bytes('', stamp.sec, stamp.nanosec, meas.tick, 0, 0,
+                                                              _ZEROS30))
+            return
         self.command.header.stamp = stamp
         self.command.measurement_stamp = stamp
         self.command.measurement_tick = meas.tick
@@ -223,23 +288,27 @@ def wait_for_matches(executor, publishers, timeout):
 
 
 def run_floor(ticks, graph='sim_time', recorder=False, executor='events', rate=500.0, domain_id=None,
-              warmup=200, wall_timeout=120.0):
+              warmup=200, wall_timeout=120.0, transport='serialized'):
     """Run the floor graph for `ticks` lockstep ticks; {'ticks', 'ticks_per_s', 'wall_s', 'completed'}.
 
     ticks_per_s is the steady rate (SteadyRate, from tick `warmup`); wall_s the whole loop from tick 0.
     """
     if graph not in GRAPHS:
         raise ValueError(f"graph: expected one of {', '.join(GRAPHS)}, got {graph!r}")
+    if transport not in TRANSPORTS:
+        raise ValueError(f"transport: expected one of {', '.join(TRANSPORTS)}, got {transport!r}")
+    serialized = transport == 'serialized'
     middleware_defaults()
     context = Context()
     if domain_id is None:
         domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
     rclpy.init(context=context, domain_id=domain_id)
-    peers = {'context': context, 'parameter_overrides': [Parameter('use_sim_time', value=GRAPHS[graph])]}
+    peers = {'context': context, 'parameter_overrides': [Parameter('use_sim_time', value=GRAPHS[graph])],
+             'serialized': serialized}
     nodes = []
     clock_ticks = LEAN_CLOCK_TICKS if graph == 'lean' else 1
     try:
-        plant = _Plant(rate, ticks, clock_ticks, context=context)
+        plant = _Plant(rate, ticks, clock_ticks, serialized, context=context)
         noise, reference, controller = _Noise(**peers), _Reference(rate, clock_ticks, **peers), _Controller(**peers)
         nodes = [plant, noise, reference, controller]
         if recorder:

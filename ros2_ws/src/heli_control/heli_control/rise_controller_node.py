@@ -37,6 +37,7 @@ same key refuses unsigned, forged and replayed commands).
 import sys
 import time
 
+import numpy as np
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
@@ -54,7 +55,13 @@ from heli_common.topics import (
     SERVO_COMMAND,
     stream_qos,
 )
-from heli_common.wire import WireFormatError, decode_reference, decode_state, encode_command
+from heli_common.wire import (
+    WireFormatError,
+    controller_state_bytes,
+    decode_reference,
+    decode_state,
+    encode_command,
+)
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 from heli_control.compiled_rise import CompiledRiseController
@@ -121,6 +128,8 @@ class RiseControllerNode(LifecycleNode):
         self._state = RiseControllerState()
         self._state.header.frame_id = self.frame_id
         self._state_gains = None            # the RiseGains whose values _state holds
+        self._wire_gains = None             # the RiseGains whose values _wire_gain_values lists
+        self._wire_gain_values = None
 
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
         self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, publish_qos)
@@ -404,23 +413,34 @@ class RiseControllerNode(LifecycleNode):
         # rise_state goes out while someone subscribes to it (a recorder, a tool): with nobody matched, its
         # publication (the largest message of the loop) would cost time for nothing. The count is DDS's matched
         # subscriptions, remote ones included, read at every step, so a subscriber gets every step from
-        # its match on.
+        # its match on. It goes out serialized; the message object is filled only for step listeners.
         subscribed = self.state_pub.get_subscription_count() > 0
         state = self._state
         if subscribed or self.step_listeners:
+            e1, e2, e2_initial, integral_e2, pi, delta_ = controller.internals()
+            g = controller.gains
+            t0_ns = int(round(controller.t0 * NS_PER_S))
+        if subscribed:
+            if g is not self._wire_gains:    # a RiseGains is immutable: its values are listed on change only
+                self._wire_gains = g
+                self._wire_gain_values = [float(v) for row in (g.d, g.k, g.beta, g.alpha) for v in row]
+            sec, nanosec = divmod(stamp_ns, NS_PER_S)
+            t0_sec, t0_nanosec = divmod(t0_ns, NS_PER_S)
+            values = np.concatenate((e1, e2, e2_initial, integral_e2, pi)).tolist()
+            values += self._wire_gain_values
+            values += delta_.tolist()
+            self.state_pub.publish(controller_state_bytes(self.frame_id, sec, nanosec, controller.tick - 1,
+                                                          t0_sec, t0_nanosec, values))
+        if self.step_listeners:
             set_stamp(state.header.stamp, stamp_ns)
             state.tick = controller.tick - 1
-            set_stamp(state.t0, int(round(controller.t0 * NS_PER_S)))
+            set_stamp(state.t0, t0_ns)
             # Written into the message's own float64[3] arrays (a setter would make a new array each).
-            e1, e2, e2_initial, integral_e2, pi, delta_ = controller.internals()
             state.e1[:], state.e2[:], state.e2_initial[:] = e1, e2, e2_initial
             state.integral_e2[:], state.pi[:], state.delta[:] = integral_e2, pi, delta_
-            g = controller.gains
-            if g is not self._state_gains:  # a RiseGains is immutable: copied into the message on change only
+            if g is not self._state_gains:  # copied into the message on change only
                 state.d, state.k, state.beta, state.alpha = g.d, g.k, g.beta, g.alpha
                 self._state_gains = g
-        if subscribed:
-            self.state_pub.publish(state)
         self.ticks += 1
         self.monitor.end(started)
         for listener in self.command_listeners:

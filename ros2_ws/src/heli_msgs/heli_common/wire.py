@@ -155,6 +155,7 @@ class _Codec:
 
 _STATE = _Codec('heli_msgs/msg/AttitudeState', [('d', 6), ('Q', 1), ('B', 1)])
 _REFERENCE = _Codec('heli_msgs/msg/AttitudeReference', [('d', 9)])
+_CONTROLLER_STATE = _Codec('heli_msgs/msg/RiseControllerState', [('Q', 1), ('i', 1), ('I', 1), ('d', 30)])
 _COMMAND = _Codec('heli_msgs/msg/ServoCommand', [('d', 3), ('i', 1), ('I', 1), ('Q', 1), ('B', 2), ('Q', 2)])
 
 
@@ -216,6 +217,13 @@ def reference_bytes(frame_id, sec, nanosec, values):
     """The serialized AttitudeReference stamped (sec, nanosec) whose eta_r, eta_r_dot and eta_r_ddot are
     the 9 floats of `values`, in that order."""
     return _REFERENCE.pack(frame_id, sec, nanosec, *values)
+
+
+def controller_state_bytes(frame_id, sec, nanosec, tick, t0_sec, t0_nanosec, values):
+    """The serialized RiseControllerState stamped (sec, nanosec), of `tick`, with t0 (t0_sec, t0_nanosec);
+    `values`: its 30 floats in the message's order (e1, e2, e2_initial, integral_e2, pi, d, k, beta,
+    alpha, delta; 3 each)."""
+    return _CONTROLLER_STATE.pack(frame_id, sec, nanosec, tick, t0_sec, t0_nanosec, *values)
 
 
 def encode_command(msg):
