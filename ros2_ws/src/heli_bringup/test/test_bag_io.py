@@ -174,3 +174,46 @@ def test_channel_metadata_parses_the_mcap_map_and_names_a_truncation():
         channel_metadata(raw[:23])
     with pytest.raises(ValueError, match='truncated at byte 19 of 21'):
         channel_metadata(raw[:21])
+
+
+def test_message_writes_give_the_bytes_of_rosbags_own_write_path(tmp_path, monkeypatch):
+    """BagWriter packs each MCAP message record itself; the file is byte for byte the one rosbags' own
+    Writer.write and McapWriter.write make of the same messages (two topics, timestamps out of order,
+    chunks closed by size)."""
+    import time
+
+    from rosbags.rosbag2.storage_mcap import McapWriter
+
+    from heli_bringup.bag_io import writer as writer_module
+
+    rng = np.random.default_rng(4)
+    messages = [(int(rng.integers(0, 2)), int(rng.integers(0, 10**12)), int(rng.integers(0, 10**6)))
+                for _ in range(1500)]
+
+    def write(path):
+        writer = BagWriter(path, custom_data={'scenario': '{}'}, chunk_size=4096)
+        conns = [writer.add_connection('/true_state', STATE_TYPE, [qos_reliable_volatile()]),
+                 writer.add_connection('/clock', CLOCK_TYPE, [qos_reliable_volatile()])]
+        for topic, stamp, tick in messages:
+            writer.write(conns[topic], stamp, _state_cdr(tick, stamp) if topic == 0 else bytes(12 + tick % 7))
+        writer.close()
+        return (path / 'bag.mcap').read_bytes(), writer.message_counts()
+
+    ours = write(tmp_path / 'fast' / 'bag')   # folder names of one length: the metadata holds the path
+
+    def rosbags_storage_write(self, connection, timestamp, data):
+        if self.chunk_opened is None:
+            self.chunk_opened = time.monotonic()
+        McapWriter.write(self, connection, timestamp, data)
+        if self.chunk.bio.tell() >= self.chunk_size:
+            self.close_chunk()
+
+    def rosbags_bag_write(self, connection, timestamp_ns, data):
+        self._writer.write(connection, int(timestamp_ns), data)
+
+    monkeypatch.setattr(writer_module._ChunkedMcapWriter, 'write', rosbags_storage_write)
+    monkeypatch.setattr(writer_module.BagWriter, 'write', rosbags_bag_write)
+    theirs = write(tmp_path / 'slow' / 'bag')
+    assert ours[1] == theirs[1] == {'/true_state': sum(1 for m in messages if m[0] == 0),
+                                    '/clock': sum(1 for m in messages if m[0] == 1)}
+    assert len(ours[0]) > 100_000 and ours[0] == theirs[0]

@@ -17,6 +17,7 @@ as rosbag2_storage_mcap writes them.
 
 import json
 import os
+import struct
 import time
 from collections import defaultdict
 from io import BytesIO
@@ -37,6 +38,11 @@ DEFAULT_MAX_CHUNK_AGE = 0.5          # s (wall): the recorder closes a chunk old
 # per chunk (a 100 s paper run writes a few hundred chunks), metadata.yaml a few kB.
 RESERVE_BYTES = 256 * 1024
 RESERVE_NAME = '.space_reserve'
+# An MCAP Message record's opcode, record length, channel id, sequence, log time and publish time.
+_MESSAGE_RECORD = struct.Struct('<BQHIQQ')
+_MESSAGE_OPCODE = 0x05
+_MESSAGE_FIELDS = 22                 # bytes of the record after its length, before the data
+_ROSBAGS_CHUNK_LIMIT = 2 ** 20       # rosbags closes a chunk beyond this size whatever chunk_size says
 
 
 class BagWriteFailed(BagError):
@@ -120,10 +126,28 @@ class _ChunkedMcapWriter(McapWriter):
             raise
 
     def write(self, connection, timestamp, data):
+        """rosbags' McapWriter.write with the record's header packed by one struct (rosbags writes each
+        field through its own BytesIO call, which in a lockstep recording costs more than the rest of the
+        message's path): the same bytes, statistics and message index (tested)."""
         if self.chunk_opened is None:
             self.chunk_opened = time.monotonic()
-        super().write(connection, timestamp, data)
-        if self.chunk.bio.tell() >= self.chunk_size:
+        cid = connection.id
+        chunk = self.chunk
+        if timestamp < self.message_start_time:
+            self.message_start_time = timestamp
+        if timestamp > self.message_end_time:
+            self.message_end_time = timestamp
+        self.channel_stats[cid] += 1
+        if timestamp < chunk.message_start_time:
+            chunk.message_start_time = timestamp
+        if timestamp > chunk.message_end_time:
+            chunk.message_end_time = timestamp
+        bio = chunk.bio
+        chunk.msgs[cid].append((timestamp, bio.tell()))
+        bio.write(_MESSAGE_RECORD.pack(_MESSAGE_OPCODE, _MESSAGE_FIELDS + len(data), cid, 0, timestamp, timestamp))
+        bio.write(data)
+        size = bio.tell()
+        if size >= self.chunk_size or size > _ROSBAGS_CHUNK_LIMIT:
             self.close_chunk()
 
     def close_chunk(self):
@@ -196,10 +220,20 @@ class BagWriter:
         at the write that fails."""
         if self.failure is not None:
             return
+        # rosbags' Writer.write with its checks left out: the connection is one of ours (add_connection)
+        # and messages are not compressed one by one; its search of the connection list costs as much
+        # as the write.
+        timestamp = int(timestamp_ns)
         try:
-            self._writer.write(connection, int(timestamp_ns), data)
+            self.storage.write(connection, timestamp, data)
         except OSError as exc:
             self._fail(exc, 'a chunk')
+        writer = self._writer
+        writer.counts[connection.id] += 1
+        if timestamp < writer.min_timestamp:
+            writer.min_timestamp = timestamp
+        if timestamp > writer.max_timestamp:
+            writer.max_timestamp = timestamp
 
     def close_chunk_if_older(self, max_age):
         """Close the pending chunk if its first message is older than max_age s (wall)."""
