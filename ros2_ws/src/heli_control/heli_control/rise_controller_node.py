@@ -56,6 +56,7 @@ from heli_common.topics import (
     stream_qos,
 )
 from heli_common.wire import (
+    CommandSample,
     WireFormatError,
     controller_state_bytes,
     decode_reference,
@@ -116,15 +117,12 @@ class RiseControllerNode(LifecycleNode):
         self.step_listeners = []
         self._node_clock = NodeClock(self)  # the node's clock as integer ns, use_sim_time honoured
 
-        # One active command, one neutral command and one controller state message, refilled at every
-        # step: rclpy's Publisher.publish converts the message to its C form and hands it to the
-        # middleware before it returns (nothing keeps the Python object), and building these messages
-        # costs more than the law's step. In-process listeners that keep a value past
-        # the call must copy it.
-        self._command = ServoCommand(mode=ServoCommand.MODE_ACTIVE)
-        self._command.header.frame_id = self.frame_id
-        self._neutral_command = ServoCommand(mode=ServoCommand.MODE_NEUTRAL)
-        self._neutral_command.header.frame_id = self.frame_id
+        # One active and one neutral command (heli_common.wire samples, published as their bytes) and one
+        # controller state message (filled for step listeners only), refilled at every step: building
+        # them anew would cost more than the law's step. In-process listeners that keep a value past the
+        # call must copy it.
+        self._command = CommandSample.blank(self.frame_id, ServoCommand.MODE_ACTIVE)
+        self._neutral_command = CommandSample.blank(self.frame_id, ServoCommand.MODE_NEUTRAL)
         self._state = RiseControllerState()
         self._state.header.frame_id = self.frame_id
         self._state_gains = None            # the RiseGains whose values _state holds

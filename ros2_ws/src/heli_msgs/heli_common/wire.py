@@ -77,6 +77,18 @@ class CommandSample:
     __slots__ = ('header', 'delta_lon', 'delta_lat', 'delta_ped', 'measurement_stamp', 'measurement_tick', 'mode',
                  'link_id', 'signature_timestamp', 'signature')
 
+    @classmethod
+    def blank(cls, frame_id='', mode=0):
+        """A command of `mode` in `frame_id` with every other field zero: one for a writer to refill
+        (its fields are plain attributes, cheaper to set than a message's checking setters)."""
+        sample = cls()
+        sample.header = Header(Stamp(), frame_id)
+        sample.delta_lon = sample.delta_lat = sample.delta_ped = 0.0
+        sample.measurement_stamp = Stamp()
+        sample.measurement_tick = sample.link_id = sample.signature_timestamp = sample.signature = 0
+        sample.mode = mode
+        return sample
+
 
 def _align(offset, size, largest):
     step = min(size, largest)
@@ -111,7 +123,26 @@ class _Codec:
         self._writers = {}
 
     def fields(self, data):
-        """(Header, the body's values as a flat tuple) of the serialized `data`."""
+        """(Header, values) of the serialized `data`: values is a flat tuple of sec, nanosec and then the
+        body's values."""
+        # A stream's samples share their encapsulation and frame id length: those 6 bytes pick the struct.
+        reader = self._readers.get(data[0:2] + data[12:16])
+        if reader is None:
+            reader = self._reader(data)
+        try:
+            values = reader[0].unpack_from(data)
+        except struct.error:
+            raise WireFormatError(f'{self.type_name}: {len(data)} bytes, expected at least {reader[0].size} for a '
+                                  f'frame_id of {reader[1] - 16} bytes') from None
+        try:
+            frame_id = data[16:reader[1]].decode('utf-8')
+        except UnicodeDecodeError:
+            raise WireFormatError(f'{self.type_name}: frame_id is not UTF-8: {bytes(data[16:reader[1]])!r}') from None
+        return Header(Stamp(values[0], values[1]), frame_id), values
+
+    def _reader(self, data):
+        """The (struct, end of the frame id) that reads samples laid out as `data`, made and kept; or a
+        WireFormatError naming what `data` lacks."""
         try:
             kind = (data[0] << 8) | data[1]
             order, largest = _ENCAPSULATIONS[kind]
@@ -122,25 +153,15 @@ class _Codec:
             raise WireFormatError(f'{self.type_name}: unknown encapsulation 0x{kind:04x} (expected one of '
                                   f"{', '.join(f'0x{k:04x}' for k in _ENCAPSULATIONS)})") from None
         try:
-            sec, nanosec, length = struct.unpack_from(order + 'iII', data, _HEADER)
+            (length,) = struct.unpack_from(order + 'I', data, _HEADER + 8)
         except struct.error:
             raise WireFormatError(f'{self.type_name}: {len(data)} bytes, too short for a header') from None
-        key = (order, largest, length)
-        reader = self._readers.get(key)
-        if reader is None:
-            if length == 0 or length > len(data):
-                raise WireFormatError(f'{self.type_name}: frame_id length {length} in {len(data)} bytes')
-            body, end = _body_format(largest, length, self.body)
-            reader = self._readers[key] = (struct.Struct(f'{order}{_HEADER + 12 + length}x{body}'), end)
-        if len(data) < reader[1]:
-            raise WireFormatError(f'{self.type_name}: {len(data)} bytes, expected at least {reader[1]} for a '
-                                  f'frame_id of {length - 1} bytes')
-        frame = data[_HEADER + 12:_HEADER + 11 + length]
-        try:
-            frame_id = frame.decode('utf-8')
-        except UnicodeDecodeError:
-            raise WireFormatError(f'{self.type_name}: frame_id is not UTF-8: {bytes(frame)!r}') from None
-        return Header(Stamp(sec, nanosec), frame_id), reader[0].unpack_from(data)
+        if length == 0 or length > len(data):
+            raise WireFormatError(f'{self.type_name}: frame_id length {length} in {len(data)} bytes')
+        body, _ = _body_format(largest, length, self.body)
+        reader = (struct.Struct(f'{order}{_HEADER}xiI{4 + length}x{body}'), _HEADER + 11 + length)
+        self._readers[bytes(data[0:2] + data[12:16])] = reader
+        return reader
 
     def pack(self, frame_id, sec, nanosec, *values):
         """The little-endian XCDR1 bytes of a message with this header and the body's `values`."""
@@ -164,11 +185,11 @@ def decode_state(data):
     header, v = _STATE.fields(data)
     sample = StateSample()
     sample.header = header
-    vectors = np.array(v[0:6])       # one array, two views: a new array costs more than a view
+    vectors = np.array(v[2:8])       # one array, two views: a new array costs more than a view
     sample.eta = vectors[0:3]
     sample.eta_dot = vectors[3:6]
-    sample.tick = v[6]
-    sample.status = v[7]
+    sample.tick = v[8]
+    sample.status = v[9]
     return sample
 
 
@@ -177,7 +198,7 @@ def decode_reference(data):
     header, v = _REFERENCE.fields(data)
     sample = ReferenceSample()
     sample.header = header
-    vectors = np.array(v[0:9])
+    vectors = np.array(v[2:11])
     sample.eta_r = vectors[0:3]
     sample.eta_r_dot = vectors[3:6]
     sample.eta_r_ddot = vectors[6:9]
@@ -189,13 +210,13 @@ def decode_command(data):
     header, v = _COMMAND.fields(data)
     sample = CommandSample()
     sample.header = header
-    sample.delta_lon, sample.delta_lat, sample.delta_ped = v[0], v[1], v[2]
-    sample.measurement_stamp = Stamp(v[3], v[4])
-    sample.measurement_tick = v[5]
-    sample.mode = v[6]
-    sample.link_id = v[7]
-    sample.signature_timestamp = v[8]
-    sample.signature = v[9]
+    sample.delta_lon, sample.delta_lat, sample.delta_ped = v[2], v[3], v[4]
+    sample.measurement_stamp = Stamp(v[5], v[6])
+    sample.measurement_tick = v[7]
+    sample.mode = v[8]
+    sample.link_id = v[9]
+    sample.signature_timestamp = v[10]
+    sample.signature = v[11]
     return sample
 
 
