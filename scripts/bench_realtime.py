@@ -4,7 +4,7 @@ not asserted).
 
     ./heli bench realtime [--duration 60] [--scenario paper|PATH] [--rate HZ] [--rt-priority N] [--cpu-affinity CPUS]
                           [--lock-memory] [--gc-mode freeze] [--executor events|single]
-                          [--only stack|floor] [--json PATH] [--png PATH]
+                          [--only stack|floor] [--floor-transport serialized|typed] [--json PATH] [--png PATH]
 
 1. The stack: heli_launch (the four nodes as separate processes, realtime) and a probe in a process of
    its own that subscribes to true_state, measured_state, reference and servo_command with the stack's
@@ -13,7 +13,9 @@ not asserted).
    real-time settings, and no computation: a plant publishing true_state from a timer (and taking
    servo_command), a noise node forwarding it as measured_state, a reference publisher, a controller
    answering each measured_state with a ServoCommand stamped now that carries the measurement stamp.
-   The same probe records them. The floor's plant stamps each state with the time its timer call was
+   Its transport is the stack's by default: the streams travel serialized (heli_common.wire, raw
+   subscriptions); `--floor-transport typed` passes rclpy's message objects instead. The same probe
+   (typed subscriptions) records both phases. The floor's plant stamps each state with the time its timer call was
    due, as the stack's plant stamps each state with its grid time: the latency of both counts from the
    state's time, the timer's wake-up lateness included.
 
@@ -49,6 +51,16 @@ def _ros_node(role, args):
 
     from heli_common import timeutil
     from heli_common.topics import PUBLISH_QOS, STREAM_QOS
+    from heli_common.wire import (
+        CommandSample,
+        Header,
+        Stamp,
+        StateSample,
+        decode_state,
+        encode_command,
+        encode_state,
+        reference_bytes,
+    )
     from heli_msgs.msg import AttitudeReference, AttitudeState, ServoCommand
 
     class Floor(Node):
@@ -59,43 +71,63 @@ def _ros_node(role, args):
                 self.declare_parameter(name, default)
             period = 1.0 / args.rate
             now = lambda: self.get_clock().now().nanoseconds  # noqa: E731
+            serialized = args.floor_transport == 'serialized'
             if role == 'floor_plant':
                 pub = self.create_publisher(AttitudeState, 'true_state', PUBLISH_QOS)
-                self.create_subscription(ServoCommand, 'servo_command', lambda m: None, STREAM_QOS)
+                self.create_subscription(ServoCommand, 'servo_command', lambda m: None, STREAM_QOS, raw=serialized)
                 tick = [0]
+                state = StateSample()
+                state.header, state.eta, state.eta_dot, state.status = Header(Stamp(), ''), (0.0,) * 3, (0.0,) * 3, 0
 
                 def on_timer():
-                    msg = AttitudeState()
                     # The time this call was due: the next one's less a period (rcl keeps the timer's phase).
                     due = now() + (timer.time_until_next_call() or 0) - period_ns
-                    msg.header.stamp = timeutil.to_msg(due)
-                    msg.tick = tick[0]
+                    if serialized:
+                        timeutil.set_stamp(state.header.stamp, due)
+                        state.tick = tick[0]
+                        pub.publish(encode_state(state))
+                    else:
+                        msg = AttitudeState()
+                        msg.header.stamp = timeutil.to_msg(due)
+                        msg.tick = tick[0]
+                        pub.publish(msg)
                     tick[0] += 1
-                    pub.publish(msg)
                 period_ns = timeutil.period_ns(args.rate)
                 timer = self.create_timer(period, on_timer)
             elif role == 'floor_noise':
                 pub = self.create_publisher(AttitudeState, 'measured_state', PUBLISH_QOS)
-                self.create_subscription(AttitudeState, 'true_state', pub.publish, STREAM_QOS)
+                self.create_subscription(AttitudeState, 'true_state', pub.publish, STREAM_QOS, raw=serialized)
             elif role == 'floor_reference':
                 pub = self.create_publisher(AttitudeReference, 'reference', PUBLISH_QOS)
 
                 def on_timer():
-                    msg = AttitudeReference()
-                    msg.header.stamp = timeutil.to_msg(now())
-                    pub.publish(msg)
+                    if serialized:
+                        sec, nanosec = divmod(now(), timeutil.NS_PER_S)
+                        pub.publish(reference_bytes('', sec, nanosec, (0.0,) * 9))
+                    else:
+                        msg = AttitudeReference()
+                        msg.header.stamp = timeutil.to_msg(now())
+                        pub.publish(msg)
                 self.create_timer(period, on_timer)
             elif role == 'floor_controller':
                 pub = self.create_publisher(ServoCommand, 'servo_command', PUBLISH_QOS)
-                self.create_subscription(AttitudeReference, 'reference', lambda m: None, STREAM_QOS)
+                self.create_subscription(AttitudeReference, 'reference', lambda m: None, STREAM_QOS, raw=serialized)
+                command = CommandSample.blank()
 
                 def on_measurement(m):
+                    if serialized:
+                        m = decode_state(m)
+                        timeutil.set_stamp(command.header.stamp, now())
+                        command.measurement_stamp = m.header.stamp
+                        command.measurement_tick = m.tick
+                        pub.publish(encode_command(command))
+                        return
                     cmd = ServoCommand()
                     cmd.header.stamp = timeutil.to_msg(now())
                     cmd.measurement_stamp = m.header.stamp
                     cmd.measurement_tick = m.tick
                     pub.publish(cmd)
-                self.create_subscription(AttitudeState, 'measured_state', on_measurement, STREAM_QOS)
+                self.create_subscription(AttitudeState, 'measured_state', on_measurement, STREAM_QOS, raw=serialized)
 
     class Probe(Floor):
         """Records receive times (steady clock, ns) and stamps of every stream for `duration` seconds
@@ -219,7 +251,8 @@ def run_phase(phase, args, tmp):
     out.unlink(missing_ok=True)
     shutil.rmtree(Path(tmp) / 'nodes', ignore_errors=True)
     me = [sys.executable, str(Path(__file__).resolve())]
-    common = ['--rate', str(args.rate), '--duration', str(args.duration), '--warmup', str(args.warmup)]
+    common = ['--rate', str(args.rate), '--duration', str(args.duration), '--warmup', str(args.warmup),
+              '--floor-transport', args.floor_transport]
     children, probe, nodes = [], None, []
     log = open(Path(tmp) / f'{phase}.log', 'w')
     try:
@@ -358,6 +391,9 @@ def main(argv=None):
     parser.add_argument('--gc-mode', choices=('auto', 'freeze'), default='auto')
     parser.add_argument('--executor', choices=('events', 'single'))
     parser.add_argument('--only', choices=('stack', 'floor'))
+    parser.add_argument('--floor-transport', choices=('serialized', 'typed'), default='serialized',
+                        help="the floor's transport: serialized, the stack's (bytes, raw subscriptions; the "
+                        "default), or typed (rclpy's message objects)")
     parser.add_argument('--json', help='write the figures (without the raw samples) to this file')
     parser.add_argument('--png', default='out/bench_realtime.png', help='the histograms (default %(default)s)')
     args, ros_args = parser.parse_known_args(argv)
