@@ -3,6 +3,8 @@ declarations of the four nodes: the recorder joins before them), channel metadat
 as rosbag2_storage_mcap writes it, and /diagnostics stamped with each node's ROS clock (simulated time
 in lockstep, the plant's included)."""
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.serialization import deserialize_message
@@ -11,19 +13,23 @@ from rosbags.rosbag2.storage_mcap import McapReader
 from heli_bringup.bag_io.metadata import channel_metadata
 from heli_bringup.bag_io.msgtypes import type_hash
 from heli_bringup.bag_io.reader import open_bag
-from heli_bringup.harness import run_stack
+from heli_bringup.harness import Stack
 from heli_bringup.recorder_node import BagRecording
 from heli_bringup.scenario import load_scenario
 
-DURATION = 2.2   # simulated s: two diagnostics reports of the sim-time nodes
+DURATION = 2.2   # simulated s, run at about real time: two diagnostics reports of the sim-time nodes
 
 
 def test_lockstep_bag_holds_parameter_events_type_hashes_and_sim_time_diagnostics(ros_domain_id, tmp_path):
     scenario = load_scenario('paper')
     recording = BagRecording(tmp_path / 'bag', scenario, 'lockstep')
-    traj = run_stack(scenario, duration=DURATION, domain_id=ros_domain_id, extra_nodes=recording.extra_nodes())
+    with Stack(scenario, 'lockstep', 'events', ros_domain_id, DURATION, extra_nodes=recording.extra_nodes()) as stack:
+        # Paced to about real time: the nodes' diagnostics timers run on the wall clock at 1 Hz, and an
+        # unpaced lockstep run of DURATION simulated s can end before the controller's first report.
+        stack.controller.command_listeners.append(lambda *_: time.sleep(stack.scenario.control_period))
+        completed = stack.spin_until_done(60.0)
     recording.close()
-    assert traj.meta['completed'] and recording.failure is None
+    assert completed and recording.failure is None
 
     with open_bag(tmp_path / 'bag') as bag:
         assert '/parameter_events' in bag.topics
