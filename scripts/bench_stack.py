@@ -247,7 +247,7 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
                 refs.append(ref)
             # The nodes take the loop's streams serialized (heli_common.wire): the callbacks get bytes.
             states, refs = [serialize_message(m) for m in states], [serialize_message(m) for m in refs]
-            timed('sensor_noise: true state -> measurement', noise._on_true_state_data, states)
+            timed('sensor_noise: true state -> measurement', noise.on_true_state_data, states)
             timed('reference_generator: /clock -> reference', reference._on_clock, clocks)
             timed('rise_controller: reference + measurement -> command, state',
                   lambda pair: (controller.on_reference_data(pair[0]), controller.on_measurement_data(pair[1])),
@@ -259,7 +259,7 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
                 commands.append(serialize_message(signer.sign(command)))
 
             def step(command):
-                plant._on_command_data(command)
+                plant.on_command_data(command)
                 if plant.control_tick % 100 == 0:
                     plant.plant.reset()      # a held command would crash the airframe within a second
             plant.end_tick = None

@@ -49,6 +49,7 @@ from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 
 from heli_common import timeutil
 from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
@@ -242,15 +243,20 @@ def test_controller_refuses_bad_input_and_never_commands_it(bench):
     bench.ref_pub.publish(reference_msg(9 * TICK_NS, bad_field=('eta_r_ddot', -math.inf)))
     bench.meas_pub.publish(measurement_msg(10 * TICK_NS, 10, eta_dot=(0.0, 0.0, -math.inf)))
     good(11)
+    # Bytes that are no message of the type, published raw: a truncated measurement (a good one's first 40
+    # bytes), a reference with an unknown encapsulation.
+    bench.meas_pub.publish(serialize_message(measurement_msg(12 * TICK_NS, 12))[:40])
+    bench.ref_pub.publish(b'\x01\x00\x00\x00' + serialize_message(reference_msg(12 * TICK_NS))[4:])
+    good(13)
     bench.spin_for(0.1)
 
-    assert [c.measurement_tick for c in bench.commands] == [1, 2, 3, 5, 7, 11]
+    assert [c.measurement_tick for c in bench.commands] == [1, 2, 3, 5, 7, 11, 13]
     assert all(_finite(c) and c.mode == ServoCommand.MODE_ACTIVE for c in bench.commands)
-    assert [s.tick for s in bench.rise_states] == [0, 1, 2, 3, 4, 5]
+    assert [s.tick for s in bench.rise_states] == [0, 1, 2, 3, 4, 5, 6]
     # The jump was refused: e1 never carries it (|e1| stays at the size of the reference, < 0.3 rad).
     assert max(abs(v) for s in bench.rise_states for v in s.e1) < 0.3
     expected = {'non_finite': 4, 'out_of_order': 2, 'duplicate': 0, 'reference_jump': 1, 'crashed': 0,
-                'malformed': 0}
+                'malformed': 2}
     assert ctl.refused_inputs == expected
 
     # The same counts on /diagnostics.
@@ -597,12 +603,17 @@ def test_plant_refuses_non_finite_commands(bench):
     for bad in ([0.0, math.inf, 0.0], [0.0, 0.0, -math.inf], [math.nan] * 3):
         bench.cmd_pub.publish(command_msg(bad))
     assert bench.spin_until(lambda: plant.refused_commands == 4, 2.0), plant.refused_commands
+    # A command cut short (published raw): not a ServoCommand, refused as malformed.
+    bench.cmd_pub.publish(serialize_message(command_msg([0.1, 0.1, 0.1]))[:30])
+    assert bench.spin_until(lambda: plant.malformed_commands == 1, 2.0), plant.malformed_commands
     assert list(plant.command) == trim, 'a refused command replaced the held one'
     assert all(math.isfinite(v) for v in plant.plant.x)
     assert not plant.crashed
-    assert bench.spin_until(lambda: bench.statuses('plant_simulator'), 2.0)
+    n = len(bench.statuses('plant_simulator'))
+    assert bench.spin_until(lambda: len(bench.statuses('plant_simulator')) > n, 2.0)
     values = {kv.key: kv.value for kv in bench.statuses('plant_simulator')[-1][1].values}
     assert values['refused commands (non-finite)'] == '4', values
+    assert values['refused commands (malformed)'] == '1', values
 
 
 @pytest.mark.parametrize('case', ['attitude_limit', 'blow_up'])

@@ -57,11 +57,11 @@ from heli_common.topics import (
 )
 from heli_common.wire import (
     CommandSample,
-    WireFormatError,
     controller_state_bytes,
     decode_reference,
     decode_state,
     encode_command,
+    reader,
 )
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
@@ -138,8 +138,10 @@ class RiseControllerNode(LifecycleNode):
             on_measurement, on_reference = self._on_realtime_measurement, self._on_realtime_reference
         # Both streams are taken serialized and read by heli_common.wire, which costs a fraction of
         # rclpy's conversion into message objects; the handlers read the samples as they would messages.
-        self.on_measurement_data = self._reader(decode_state, 'measurement', on_measurement)
-        self.on_reference_data = self._reader(decode_reference, 'reference', on_reference)
+        self.on_measurement_data = reader(decode_state, on_measurement,
+                                          lambda reason: self.checks.malformed('measurement', reason))
+        self.on_reference_data = reader(decode_reference, on_reference,
+                                        lambda reason: self.checks.malformed('reference', reason))
         self.create_subscription(AttitudeState, MEASURED_STATE, self.on_measurement_data, subscribe_qos, raw=True)
         self.create_subscription(AttitudeReference, REFERENCE, self.on_reference_data, subscribe_qos, raw=True)
         if not self.lockstep:
@@ -262,20 +264,6 @@ class RiseControllerNode(LifecycleNode):
         response.success = True
         response.message = 'reset: t0, e2(t0), the integral of e2 and Pi restart at the next step'
         return response
-
-    def _reader(self, decode, what, handler):
-        """The raw subscription callback: `handler` of the decoded sample; one that cannot be read is
-        refused (counted as `malformed`)."""
-        malformed = self.checks.malformed
-
-        def on_data(data):
-            try:
-                sample = decode(data)
-            except WireFormatError as exc:
-                malformed(what, str(exc))
-                return
-            handler(sample)
-        return on_data
 
     # ----- lockstep -----
 

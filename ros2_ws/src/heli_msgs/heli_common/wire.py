@@ -180,6 +180,19 @@ _CONTROLLER_STATE = _Codec('heli_msgs/msg/RiseControllerState', [('Q', 1), ('i',
 _COMMAND = _Codec('heli_msgs/msg/ServoCommand', [('d', 3), ('i', 1), ('I', 1), ('Q', 1), ('B', 2), ('Q', 2)])
 
 
+def reader(decode, handler, refuse):
+    """A raw subscription's callback: `handler(decode(data))`, or `refuse(text)` with the reason when
+    `decode` refuses the sample (WireFormatError)."""
+    def on_data(data):
+        try:
+            sample = decode(data)
+        except WireFormatError as exc:
+            refuse(str(exc))
+            return
+        handler(sample)
+    return on_data
+
+
 def decode_state(data):
     """A StateSample of the serialized AttitudeState `data`."""
     header, v = _STATE.fields(data)

@@ -169,3 +169,12 @@ def test_controller_state_bytes_is_the_message_rclpy_serializes():
     data = wire.controller_state_bytes('body', 12, 345, 2**40 + 1, 3, 999_999_999, values)
     assert len(data) == len(serialize_message(msg))
     assert deserialize_message(data, RiseControllerState) == msg
+
+
+def test_reader_hands_samples_on_and_refusals_with_their_reason():
+    samples, refusals = [], []
+    on_data = wire.reader(wire.decode_state, samples.append, refusals.append)
+    on_data(serialize_message(_state(np.random.default_rng(2), 'body')))
+    on_data(b'\x00\x01')
+    assert len(samples) == 1 and samples[0].header.frame_id == 'body'
+    assert refusals == ['heli_msgs/msg/AttitudeState: 2 bytes, too short for a header']

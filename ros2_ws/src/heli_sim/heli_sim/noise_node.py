@@ -19,7 +19,7 @@ from heli_common.param_schema import declared_defaults
 from heli_common.params import NodeParameters, declared
 from heli_common.timeutil import NodeClock
 from heli_common.topics import MEASURED_STATE, TRUE_STATE, stream_qos
-from heli_common.wire import StateSample, WireFormatError, decode_state, encode_state
+from heli_common.wire import StateSample, decode_state, encode_state, reader
 from heli_msgs.msg import AttitudeState
 
 from heli_sim.noise import SensorNoise
@@ -72,21 +72,17 @@ class SensorNoiseNode(Node):
         self._out.eta, self._out.eta_dot = np.zeros(3), np.zeros(3)
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
         self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, publish_qos)
-        self.create_subscription(AttitudeState, TRUE_STATE, self._on_true_state_data, subscribe_qos, raw=True)
+        self.on_true_state_data = reader(decode_state, self._on_true_state, self._refuse_malformed)
+        self.create_subscription(AttitudeState, TRUE_STATE, self.on_true_state_data, subscribe_qos, raw=True)
         # Stamped with the node's clock: this node has no timing mode of its own (it forwards whatever
         # the plant publishes), so under the lockstep stack's `peer_clock: stamps` that is system time.
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)
         self.get_logger().info(f"noise {p['noise_mode']}: {self.noise.describe()}")
 
-    def _on_true_state_data(self, data):
-        try:
-            sample = decode_state(data)
-        except WireFormatError as exc:
-            self.malformed_inputs += 1
-            self._warnings.warn('malformed', f'dropped a true state that is not a message of its type: {exc} '
-                                f'({self.malformed_inputs} so far)')
-            return
-        self._on_true_state(sample)
+    def _refuse_malformed(self, reason):
+        self.malformed_inputs += 1
+        self._warnings.warn('malformed', f'dropped a true state that is not a message of its type: {reason} '
+                            f'({self.malformed_inputs} so far)')
 
     def _on_true_state(self, msg):
         stamp = msg.header.stamp

@@ -36,7 +36,7 @@ from heli_common.schedule import TickSchedule
 from heli_common.signing import CommandVerifier, load_key_parameter
 from heli_common.timeutil import NodeClock
 from heli_common.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, TRUE_STATE, stream_qos
-from heli_common.wire import Header, Stamp, StateSample, WireFormatError, decode_command, encode_state
+from heli_common.wire import Header, Stamp, StateSample, decode_command, encode_state, reader
 from heli_msgs.msg import AttitudeState, ServoCommand
 
 from heli_sim.closed_loop import LoopDelay, StartGate
@@ -117,7 +117,8 @@ class PlantSimulatorNode(Node):
         self._clock_msg = ClockMsg()
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
         self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, publish_qos)
-        self.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command_data, subscribe_qos, raw=True)
+        self.on_command_data = reader(decode_command, self._on_command, self._refuse_malformed)
+        self.create_subscription(ServoCommand, SERVO_COMMAND, self.on_command_data, subscribe_qos, raw=True)
         if self.lockstep:
             self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
             self._answered_tick = -1
@@ -251,15 +252,10 @@ class PlantSimulatorNode(Node):
                             f'({self.verifier.refused[reason]} {reason} so far)')
         return False
 
-    def _on_command_data(self, data):
-        try:
-            sample = decode_command(data)
-        except WireFormatError as exc:
-            self.malformed_commands += 1
-            self._warnings.warn('malformed', f'refused a servo command that is not a message of its type: {exc} '
-                                f'({self.malformed_commands} so far)')
-            return
-        self._on_command(sample)
+    def _refuse_malformed(self, reason):
+        self.malformed_commands += 1
+        self._warnings.warn('malformed', f'refused a servo command that is not a message of its type: {reason} '
+                            f'({self.malformed_commands} so far)')
 
     def _on_command(self, msg):
         command = self._valid_command(msg)
