@@ -147,7 +147,9 @@ def print_lockstep(rows, duration, rate, repeat, w):
         floor = (_median(row['floor'], 0), _median(row['floor'], 1), max(p[1] for p in row['floor']))
         wall_ratio, cpu_ratio, best_ratio = stack[0] / floor[0], stack[1] / floor[1], stack[2] / floor[2]
         goal = RTF_GOAL_RECORDER if recorder else RTF_GOAL
-        met = (f"floor {'yes' if wall_ratio >= FLOOR_GOAL else 'NO'}, "
+        typed_ratio = stack[0] / _median(row['typed floor'], 0)
+        met = (f"floor {'yes' if wall_ratio >= FLOOR_GOAL else 'NO'} "
+               f"(typed {'yes' if typed_ratio >= FLOOR_GOAL else 'NO'}), "
                f"speed {'yes' if stack[0] / rate >= goal else 'NO'}")
         rec = 'yes' if recorder else 'no'
         print(f"   {graph:<10}{rec:<10}{'stack':<7}{stack[0]:>9.0f}{stack[0] / rate:>7.2f}x{stack[1]:>13.0f}"
