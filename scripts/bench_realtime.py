@@ -53,8 +53,6 @@ def _ros_node(role, args):
     from heli_common.topics import PUBLISH_QOS, STREAM_QOS
     from heli_common.wire import (
         CommandSample,
-        Header,
-        Stamp,
         StateSample,
         decode_state,
         encode_command,
@@ -76,8 +74,7 @@ def _ros_node(role, args):
                 pub = self.create_publisher(AttitudeState, 'true_state', PUBLISH_QOS)
                 self.create_subscription(ServoCommand, 'servo_command', lambda m: None, STREAM_QOS, raw=serialized)
                 tick = [0]
-                state = StateSample()
-                state.header, state.eta, state.eta_dot, state.status = Header(Stamp(), ''), (0.0,) * 3, (0.0,) * 3, 0
+                state = StateSample.blank()
 
                 def on_timer():
                     # The time this call was due: the next one's less a period (rcl keeps the timer's phase).
@@ -102,8 +99,7 @@ def _ros_node(role, args):
 
                 def on_timer():
                     if serialized:
-                        sec, nanosec = divmod(now(), timeutil.NS_PER_S)
-                        pub.publish(reference_bytes('', sec, nanosec, (0.0,) * 9))
+                        pub.publish(reference_bytes('', now(), (0.0,) * 9))
                     else:
                         msg = AttitudeReference()
                         msg.header.stamp = timeutil.to_msg(now())

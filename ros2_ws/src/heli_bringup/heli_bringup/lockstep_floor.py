@@ -64,8 +64,6 @@ from heli_common.topics import (
 )
 from heli_common.wire import (
     CommandSample,
-    Header,
-    Stamp,
     StateSample,
     controller_state_bytes,
     decode_command,
@@ -82,7 +80,6 @@ from heli_bringup.stack_parameters import LEAN_CLOCK_TICKS
 
 GRAPHS = {'sim_time': True, 'stamps': False, 'lean': False}   # graph -> use_sim_time of the plant's peers
 TRANSPORTS = ('serialized', 'typed')
-_ZEROS3 = (0.0, 0.0, 0.0)
 _ZEROS9 = (0.0,) * 9
 _ZEROS30 = (0.0,) * 30
 RECORD_DEPTH = 1000                               # heli_bringup.recorder_node.RECORD_DEPTH
@@ -101,9 +98,7 @@ class _Plant(Node):
         self.done = Future()
         self.tick_listeners = []
         if serialized:
-            self.state = StateSample()
-            self.state.header, self.state.eta, self.state.eta_dot = Header(Stamp(), ''), _ZEROS3, _ZEROS3
-            self.state.status = 0
+            self.state = StateSample.blank()
         else:
             self.state = AttitudeState()
         self.clock = ClockMsg()
@@ -150,8 +145,7 @@ class _Noise(Node):
         self.serialized = serialized
         self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, PUBLISH_QOS)
         if serialized:
-            self.out = StateSample()
-            self.out.eta, self.out.eta_dot, self.out.status = _ZEROS3, _ZEROS3, 0
+            self.out = StateSample.blank()
             self.create_subscription(AttitudeState, TRUE_STATE, lambda data: self._on_state(decode_state(data)),
                                      STREAM_QOS, raw=True)
         else:
@@ -191,8 +185,7 @@ class _Reference(Node):
 
     def _publish(self, ns):
         if self.serialized:
-            sec, nanosec = divmod(ns, timeutil.NS_PER_S)
-            self.pub.publish(reference_bytes('', sec, nanosec, _ZEROS9))
+            self.pub.publish(reference_bytes('', ns, _ZEROS9))
         else:
             timeutil.set_stamp(self.out.header.stamp, ns)
             self.pub.publish(self.out)
@@ -208,10 +201,7 @@ class _Controller(Node):
         self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, PUBLISH_QOS)
         self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, PUBLISH_QOS)
         if serialized:
-            self.command = CommandSample()
-            c = self.command
-            c.header, c.delta_lon, c.delta_lat, c.delta_ped = Header(Stamp(), ''), 0.0, 0.0, 0.0
-            c.mode, c.link_id, c.signature_timestamp, c.signature = 0, 0, 0, 0
+            self.command = CommandSample.blank()
             self.create_subscription(AttitudeState, MEASURED_STATE,
                                      lambda data: self._on_measurement(decode_state(data)), STREAM_QOS, raw=True)
             self.create_subscription(AttitudeReference, REFERENCE,
@@ -244,8 +234,7 @@ class _Controller(Node):
             self.command.measurement_tick = meas.tick
             self.command_pub.publish(encode_command(self.command))
             if self.state_pub.get_subscription_count():
-                self.state_pub.publish(controller_state_bytes('', stamp.sec, stamp.nanosec, meas.tick, 0, 0,
-                                                              _ZEROS30))
+                self.state_pub.publish(controller_state_bytes('', ns, meas.tick, 0, _ZEROS30))
             return
         self.command.header.stamp = stamp
         self.command.measurement_stamp = stamp

@@ -75,8 +75,7 @@ class ReferenceGeneratorNode(Node):
     def _publish(self, stamp_ns, t):
         started = self.monitor.begin()
         eta_r, eta_r_dot, eta_r_ddot, _ = self.reference.evaluate(t)
-        sec, nanosec = divmod(int(stamp_ns), timeutil.NS_PER_S)
-        self.pub.publish(reference_bytes(self.frame_id, sec, nanosec,
+        self.pub.publish(reference_bytes(self.frame_id, int(stamp_ns),
                                          np.concatenate((eta_r, eta_r_dot, eta_r_ddot)).tolist()))
         self.published += 1
         self.monitor.end(started)
@@ -89,8 +88,7 @@ class ReferenceGeneratorNode(Node):
         rows = np.hstack((eta_r, eta_r_dot, eta_r_ddot)).tolist()
         publish, frame_id = self.pub.publish, self.frame_id
         for row, stamp_ns in zip(rows, stamps_ns):
-            sec, nanosec = divmod(stamp_ns, timeutil.NS_PER_S)
-            publish(reference_bytes(frame_id, sec, nanosec, row))
+            publish(reference_bytes(frame_id, stamp_ns, row))
         self.published += len(stamps_ns)
         self.monitor.end(started, len(stamps_ns))
 

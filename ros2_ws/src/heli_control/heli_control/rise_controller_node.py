@@ -366,7 +366,7 @@ class RiseControllerNode(LifecycleNode):
         set_stamp(command.header.stamp, self._node_clock.now_ns() if stamp_ns is None else stamp_ns)
         command.delta_lon, command.delta_lat, command.delta_ped = self.neutral.value().tolist()
         if self.measurement is not None:
-            _copy_stamp(command.measurement_stamp, self.measurement.header.stamp)
+            command.measurement_stamp = self.measurement.header.stamp
             command.measurement_tick = self.measurement.tick
         self._publish_command(command)
         self.neutral_commands += 1
@@ -392,7 +392,7 @@ class RiseControllerNode(LifecycleNode):
         command = self._command
         set_stamp(command.header.stamp, stamp_ns)
         command.delta_lon, command.delta_lat, command.delta_ped = delta
-        _copy_stamp(command.measurement_stamp, meas.header.stamp)
+        command.measurement_stamp = meas.header.stamp   # a sample's stamp, never refilled
         command.measurement_tick = meas.tick
         self._publish_command(command)
         self.neutral.observe(delta, controller.period)
@@ -410,13 +410,11 @@ class RiseControllerNode(LifecycleNode):
             if g is not self._wire_gains:    # a RiseGains is immutable: its values are listed on change only
                 self._wire_gains = g
                 self._wire_gain_values = [float(v) for row in (g.d, g.k, g.beta, g.alpha) for v in row]
-            sec, nanosec = divmod(stamp_ns, NS_PER_S)
-            t0_sec, t0_nanosec = divmod(t0_ns, NS_PER_S)
             values = np.concatenate((e1, e2, e2_initial, integral_e2, pi)).tolist()
             values += self._wire_gain_values
             values += delta_.tolist()
-            self.state_pub.publish(controller_state_bytes(self.frame_id, sec, nanosec, controller.tick - 1,
-                                                          t0_sec, t0_nanosec, values))
+            self.state_pub.publish(controller_state_bytes(self.frame_id, stamp_ns, controller.tick - 1, t0_ns,
+                                                          values))
         if self.step_listeners:
             set_stamp(state.header.stamp, stamp_ns)
             state.tick = controller.tick - 1
@@ -464,11 +462,6 @@ class RiseControllerNode(LifecycleNode):
         if not self.active:
             return OK, values['lifecycle'], values
         return OK, 'tracking', values
-
-
-def _copy_stamp(stamp, source):
-    """`source`'s time (a message's or a decoded sample's stamp) into the Time message `stamp`."""
-    stamp.sec, stamp.nanosec = source.sec, source.nanosec
 
 
 def main(args=None):

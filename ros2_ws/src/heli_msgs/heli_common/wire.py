@@ -32,6 +32,7 @@ _ENCAPSULATIONS = {   # encapsulation identifier (big-endian uint16) -> (struct 
     0x0007: ('<', 4),   # PLAIN_CDR2 little-endian (XCDR2)
 }
 _HEADER = 4                   # encapsulation identifier and options
+_NS_PER_S = 1_000_000_000
 _LE_XCDR1 = b'\x00\x01\x00\x00'
 
 
@@ -63,6 +64,16 @@ class StateSample:
     """heli_msgs/AttitudeState's fields."""
 
     __slots__ = ('header', 'eta', 'eta_dot', 'tick', 'status')
+
+    @classmethod
+    def blank(cls, frame_id=''):
+        """A state in `frame_id` with every other field zero (eta and eta_dot tuples): one for a writer to
+        refill."""
+        sample = cls()
+        sample.header = Header(Stamp(), frame_id)
+        sample.eta = sample.eta_dot = (0.0, 0.0, 0.0)
+        sample.tick = sample.status = 0
+        return sample
 
 
 class ReferenceSample:
@@ -247,17 +258,19 @@ def encode_reference(msg):
                            a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
 
 
-def reference_bytes(frame_id, sec, nanosec, values):
-    """The serialized AttitudeReference stamped (sec, nanosec) whose eta_r, eta_r_dot and eta_r_ddot are
-    the 9 floats of `values`, in that order."""
+def reference_bytes(frame_id, stamp_ns, values):
+    """The serialized AttitudeReference stamped `stamp_ns` (integer ns) whose eta_r, eta_r_dot and
+    eta_r_ddot are the 9 floats of `values`, in that order."""
+    sec, nanosec = divmod(stamp_ns, _NS_PER_S)
     return _REFERENCE.pack(frame_id, sec, nanosec, *values)
 
 
-def controller_state_bytes(frame_id, sec, nanosec, tick, t0_sec, t0_nanosec, values):
-    """The serialized RiseControllerState stamped (sec, nanosec), of `tick`, with t0 (t0_sec, t0_nanosec);
+def controller_state_bytes(frame_id, stamp_ns, tick, t0_ns, values):
+    """The serialized RiseControllerState stamped `stamp_ns`, of `tick`, with t0 `t0_ns` (integer ns);
     `values`: its 30 floats in the message's order (e1, e2, e2_initial, integral_e2, pi, d, k, beta,
     alpha, delta; 3 each)."""
-    return _CONTROLLER_STATE.pack(frame_id, sec, nanosec, tick, t0_sec, t0_nanosec, *values)
+    sec, nanosec = divmod(stamp_ns, _NS_PER_S)
+    return _CONTROLLER_STATE.pack(frame_id, sec, nanosec, tick, *divmod(t0_ns, _NS_PER_S), *values)
 
 
 def encode_command(msg):

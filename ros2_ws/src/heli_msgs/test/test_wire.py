@@ -97,7 +97,7 @@ def test_reference_bytes_is_encode_reference_of_those_values():
     msg = _reference(np.random.default_rng(5), '')
     values = [*msg.eta_r, *msg.eta_r_dot, *msg.eta_r_ddot]
     stamp = msg.header.stamp
-    assert wire.reference_bytes('', stamp.sec, stamp.nanosec, values) == wire.encode_reference(msg)
+    assert wire.reference_bytes('', stamp.sec * 10**9 + stamp.nanosec, values) == wire.encode_reference(msg)
 
 
 def _state_bytes(encapsulation, order, frame, pad, eta, eta_dot, tick, status, sec=7, nanosec=9):
@@ -166,7 +166,7 @@ def test_controller_state_bytes_is_the_message_rclpy_serializes():
     values = rng.normal(size=30).tolist()
     for i, name in enumerate(names):
         getattr(msg, name)[:] = values[3 * i:3 * i + 3]
-    data = wire.controller_state_bytes('body', 12, 345, 2**40 + 1, 3, 999_999_999, values)
+    data = wire.controller_state_bytes('body', 12 * 10**9 + 345, 2**40 + 1, 3 * 10**9 + 999_999_999, values)
     assert len(data) == len(serialize_message(msg))
     assert deserialize_message(data, RiseControllerState) == msg
 

@@ -36,7 +36,7 @@ from heli_common.schedule import TickSchedule
 from heli_common.signing import CommandVerifier, load_key_parameter
 from heli_common.timeutil import NodeClock
 from heli_common.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, TRUE_STATE, stream_qos
-from heli_common.wire import Header, Stamp, StateSample, decode_command, encode_state, reader
+from heli_common.wire import StateSample, decode_command, encode_state, reader
 from heli_msgs.msg import AttitudeState, ServoCommand
 
 from heli_sim.closed_loop import LoopDelay, StartGate
@@ -112,8 +112,7 @@ class PlantSimulatorNode(Node):
         # fraction of the cost of rclpy's message objects). One state sample and one /clock message,
         # refilled for every tick. (In-process listeners that keep a state must copy it.)
         self._node_clock = NodeClock(self)
-        self._state = StateSample()
-        self._state.header = Header(Stamp(), self.frame_id)
+        self._state = StateSample.blank(self.frame_id)
         self._clock_msg = ClockMsg()
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
         self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, publish_qos)
