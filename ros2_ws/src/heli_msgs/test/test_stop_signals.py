@@ -18,18 +18,25 @@ threading.Event().wait()        # the main thread never returns to the spin loop
 '''
 
 
-def test_a_stuck_main_thread_exits_within_the_grace_time_of_sigint():
-    proc = subprocess.Popen([sys.executable, '-c', PROGRAM], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+def _run_to_its_end(program, ready, timeout, send=None):
+    """Run `program` in a child Python until it exits by itself, after it printed `ready` (and after
+    `send`, a signal sent at that line); (exit status, s from that line to the exit, its stderr)."""
+    proc = subprocess.Popen([sys.executable, '-c', program], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     try:
-        assert proc.stdout.readline().strip() == 'ready'
-        sent = time.monotonic()
-        proc.send_signal(signal.SIGINT)
-        status = proc.wait(timeout=10)
-        took = time.monotonic() - sent
+        assert proc.stdout.readline().strip() == ready
+        started = time.monotonic()
+        if send is not None:
+            proc.send_signal(send)
+        status = proc.wait(timeout=timeout)
+        took = time.monotonic() - started
     finally:
         proc.kill()
-    err = proc.stderr.read()
+    return status, took, proc.stderr.read()
+
+
+def test_a_stuck_main_thread_exits_within_the_grace_time_of_sigint():
+    status, took, err = _run_to_its_end(PROGRAM, 'ready', 10, send=signal.SIGINT)
     assert status == 0, err
     assert 0.4 <= took < 5.0, took
     assert 'probe: still in a blocking call 0.5 s after the stop signal; exiting' in err, err
@@ -102,16 +109,7 @@ def test_a_clean_up_stuck_in_c_holding_the_gil_ends_with_its_stack_and_status_1(
     """StallDump.stopping(): a clean-up still running `stop_after_s` later gets its stack written and the
     process ended (status 1) by faulthandler's own thread, although the stuck thread holds the GIL."""
     from heli_common.node_main import dump_header
-    proc = subprocess.Popen([sys.executable, '-c', STUCK_CLEAN_UP], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
-    try:
-        assert proc.stdout.readline().strip() == 'cleaning up'
-        started = time.monotonic()
-        status = proc.wait(timeout=30)
-        took = time.monotonic() - started
-    finally:
-        proc.kill()
-    err = proc.stderr.read()
+    status, took, err = _run_to_its_end(STUCK_CLEAN_UP, 'cleaning up', 30)
     assert status == 1, err
     assert took < 10.0, took
     assert dump_header(0.5) == 'Timeout (0:00:00.500000)!' and dump_header(2.0) == 'Timeout (0:00:02)!'
