@@ -206,7 +206,8 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
     lockstep runs until the plant has simulated the scenario's duration (or crashed); realtime runs for
     the duration in wall-clock seconds. `wall_timeout` bounds the wall time either way. `progress`, if
     given, is called with the simulated seconds so far every `progress_period` s of wall time (a steady
-    clock timer on the plant node: nothing is added to the per-tick path).
+    clock timer on the plant node: nothing is added to the per-tick path), and once more when the run ends,
+    so a run shorter than one period still reports where it ended.
     """
     sim_duration = scenario.duration if duration is None else duration
     if wall_timeout is None:
@@ -223,6 +224,8 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
         started = time.perf_counter()
         completed = stack.spin_until_done(wall_timeout)
         wall = time.perf_counter() - started
+        if progress is not None:
+            progress(stack.plant.control_tick / scenario.control_rate)
         meta = {'source': f'ros2-{timing}', 'executor': executor, 'wall_time_s': wall, 'completed': completed,
                 'plant_ticks': stack.plant.control_tick,
                 'refused_inputs': dict(stack.controller.refused_inputs),

@@ -52,6 +52,17 @@ def test_progress_line_is_silent_in_a_pipe_or_quiet(stream, quiet):
     assert stream.getvalue() == ''
 
 
+def test_run_stack_reports_progress_until_the_end_of_the_run(ros_domain_id):
+    # Whatever the machine's speed, the periodic reports climb and the last one is the run's end.
+    from heli_bringup.harness import run_stack
+    from heli_bringup.scenario import load_scenario
+    seen = []
+    run_stack(load_scenario('paper', {'duration': 1.0}), domain_id=ros_domain_id, progress=seen.append,
+              progress_period=0.05)
+    assert seen and seen == sorted(seen), seen
+    assert seen[-1] == pytest.approx(1.0, abs=1e-9), seen
+
+
 def _heli_run():
     from ament_index_python.packages import get_package_prefix
     return str(Path(get_package_prefix('heli_bringup')) / 'lib' / 'heli_bringup' / 'heli_run')
@@ -85,12 +96,14 @@ def _on_a_terminal(argv):
 
 
 def test_heli_run_shows_progress_on_a_terminal_only(ros_domain_id, tmp_path):
-    # On a terminal: progress lines with the simulated time, the speed and the time left, then the report.
+    # On a terminal: progress lines with the simulated time, the speed and the time left, the last one at
+    # the end of the run however fast it went, then the report.
     code, text = _on_a_terminal(_args(tmp_path, ros_domain_id))
     assert code == 0, text
-    updates = [u for u in text.split('\r') if u.startswith('sim ')]
+    updates = [u.strip() for u in text.split('\r') if u.startswith('sim ')]
     assert updates, text
     assert all(' / 4.0 s  ' in u and 'x real time  ' in u and ('ETA' in u or 'done' in u) for u in updates), updates
+    assert updates[-1].startswith('sim 4.0 / 4.0 s  '), updates
     assert 'ROS 2 lockstep run' in text and 'RMS |e1|' in text
 
     # On a terminal with --quiet, and through a pipe: the report only.
