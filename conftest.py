@@ -60,7 +60,7 @@ REALTIME_OBSERVER_PRIORITY = 30
 
 class RealtimeFlight:
     def __init__(self):
-        from heli_common.realtime import fifo_permitted
+        from heli_runtime.realtime import fifo_permitted
         # HELI_TEST_FIFO=0 flies them on normal scheduling (to compare).
         self.fifo = os.environ.get('HELI_TEST_FIFO', '1') != '0' and fifo_permitted()
 
@@ -83,7 +83,7 @@ class RealtimeFlight:
 
     def observer(self):
         """Context manager: the calling thread (and the threads it starts) on SCHED_FIFO below the nodes."""
-        from heli_common.realtime import fifo_thread
+        from heli_runtime.realtime import fifo_thread
         return fifo_thread(REALTIME_OBSERVER_PRIORITY) if self.fifo else contextlib.nullcontext(False)
 
 
@@ -93,7 +93,7 @@ def realtime_flight():
 
 
 # Spinning SCHED_FIFO children would starve the test that waits for them, and the whole suite with it:
-# the guard (heli_bringup.fifo_guard) kills them once they hold 80 % of the CPUs for 15 s, and the test
+# the guard (heli_testing.fifo_guard) kills them once they hold 80 % of the CPUs for 15 s, and the test
 # during which it did so fails with its line.
 _fifo_guard = []
 
@@ -105,9 +105,9 @@ def pytest_sessionstart(session):
     # at exec, so the children get SIGINT as a terminal user's processes do.
     if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
         signal.signal(signal.SIGINT, signal.default_int_handler)
-    from heli_common.realtime import fifo_permitted
+    from heli_runtime.realtime import fifo_permitted
     if fifo_permitted():
-        from heli_bringup.fifo_guard import FifoGuard
+        from heli_testing.fifo_guard import FifoGuard
         _fifo_guard.append(FifoGuard().start())
 
 

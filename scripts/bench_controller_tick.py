@@ -5,7 +5,7 @@ subscribers), so the figure is the node's own work per tick: checks, pairing, th
 
     python scripts/bench_controller_tick.py [--ticks 5000] [--baseline REV]
 
---baseline REV also measures the controller and heli_common of git revision REV (exported to a temporary
+--baseline REV also measures the controller and heli_runtime of git revision REV (exported to a temporary
 folder), alternating with the working tree over three rounds in this one invocation, and prints the
 ratio of the medians: on a shared machine only such a ratio is meaningful.
 """
@@ -26,7 +26,7 @@ import sys, time
 import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
-from heli_common import timeutil
+from heli_runtime import timeutil
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_msgs.msg import AttitudeReference, AttitudeState
 ticks = int(sys.argv[1])
@@ -54,6 +54,11 @@ rclpy.try_shutdown(context=ctx)
 '''
 
 
+def package_path(src):
+    """PYTHONPATH of every package folder under `src` (the layout of any revision of the workspace)."""
+    return os.pathsep.join(str(d) for d in sorted(src.iterdir()) if (d / 'package.xml').exists())
+
+
 def measure(pythonpath, ticks):
     env = dict(os.environ)
     env['PYTHONPATH'] = pythonpath + os.pathsep + env.get('PYTHONPATH', '')
@@ -67,17 +72,16 @@ def main():
     parser.add_argument('--ticks', type=int, default=5000)
     parser.add_argument('--baseline', help='git revision to compare against')
     opts = parser.parse_args()
-    here = os.pathsep.join(str(SRC / p) for p in ('heli_msgs', 'heli_control', 'heli_sim'))
+    here = package_path(SRC)
     if not opts.baseline:
         print(f'controller lockstep step path: {measure(here, opts.ticks):.1f} us per tick')
         return 0
     with tempfile.TemporaryDirectory() as tmp:
-        archive = subprocess.run(['git', '-C', str(ROOT), 'archive', opts.baseline, 'ros2_ws/src/heli_msgs/heli_common',
-                                  'ros2_ws/src/heli_control', 'ros2_ws/src/heli_sim'], check=True,
+        archive = subprocess.run(['git', '-C', str(ROOT), 'archive', opts.baseline, 'ros2_ws/src'], check=True,
                                  capture_output=True).stdout
         subprocess.run(['tar', '-x', '-C', tmp], input=archive, check=True)
         base_src = Path(tmp) / 'ros2_ws' / 'src'
-        there = os.pathsep.join(str(base_src / p) for p in ('heli_msgs', 'heli_control', 'heli_sim'))
+        there = package_path(base_src)
         rounds = {'working tree': [], opts.baseline: []}
         for _ in range(3):
             rounds['working tree'].append(measure(here, opts.ticks))

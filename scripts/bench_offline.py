@@ -11,8 +11,8 @@ a ratio of two measurements taken one after the other in this invocation (the ho
 import argparse
 import time
 
-from heli_bringup.scenario import load_scenario
-from heli_bringup.simulation import run_offline
+from heli_offline.scenario import load_scenario
+from heli_offline.simulation import run_offline
 
 
 def _measure(label, run, scenario, repeat):
@@ -40,7 +40,7 @@ def main():
               f'wall, {scenario.duration / best["python"]:.1f}x real time (goal: <= 10 s, >= 10x) -> '
               f'{"met" if best["python"] <= 10.0 else "NOT met"}')
     if args.engine in ('numba', 'both'):
-        from heli_bringup.fast_simulation import run_fast, warm_up
+        from heli_offline.fast_simulation import run_fast, warm_up
         print(f'compiled core warm-up (compile or cache load): {warm_up():.2f} s')
         best['numba'] = _measure('numba', run_fast, scenario, args.repeat)
         print(f'compiled core, same scenario: best {best["numba"] * 1e3:.1f} ms wall, '

@@ -13,7 +13,7 @@ not asserted).
    real-time settings, and no computation: a plant publishing true_state from a timer (and taking
    servo_command), a noise node forwarding it as measured_state, a reference publisher, a controller
    answering each measured_state with a ServoCommand stamped now that carries the measurement stamp.
-   Its transport is the stack's by default: the streams travel serialized (heli_common.wire, raw
+   Its transport is the stack's by default: the streams travel serialized (heli_runtime.wire, raw
    subscriptions); `--floor-transport typed` passes rclpy's message objects instead. The same probe
    (typed subscriptions) records both phases. The floor's plant stamps each state with the time its timer call was
    due, as the stack's plant stamps each state with its grid time: the latency of both counts from the
@@ -49,9 +49,10 @@ STARTUP_TIMEOUT = 60.0
 def _ros_node(role, args):
     from rclpy.node import Node
 
-    from heli_common import timeutil
-    from heli_common.topics import PUBLISH_QOS, STREAM_QOS
-    from heli_common.wire import (
+    from heli_msgs.msg import AttitudeReference, AttitudeState, ServoCommand
+    from heli_runtime import timeutil
+    from heli_runtime.topics import PUBLISH_QOS, STREAM_QOS
+    from heli_runtime.wire import (
         CommandSample,
         StateSample,
         decode_state,
@@ -59,7 +60,6 @@ def _ros_node(role, args):
         encode_state,
         reference_bytes,
     )
-    from heli_msgs.msg import AttitudeReference, AttitudeState, ServoCommand
 
     class Floor(Node):
         def __init__(self):
@@ -179,7 +179,7 @@ def _ros_node(role, args):
             os.kill(os.getpid(), signal.SIGINT)
 
     cls = Probe if role == 'probe' else Floor
-    from heli_common.node_main import run_node
+    from heli_runtime.node_main import run_node
     return run_node(cls, role, args=None)
 
 
@@ -296,7 +296,7 @@ def run_phase(phase, args, tmp):
                 c.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 c.kill()
-        # A node whose clean-up hangs ignores SIGINT and SIGTERM by then (heli_common.node_main); killed
+        # A node whose clean-up hangs ignores SIGINT and SIGTERM by then (heli_runtime.node_main); killed
         # with its launcher, it would be left spinning as an orphan (seen here: a plant, 25 minutes).
         for proc in psutil.wait_procs(nodes, timeout=5)[1]:
             try:
@@ -319,7 +319,7 @@ def run_phase(phase, args, tmp):
 
 
 def analyse(data, rate, cpu, load):
-    from heli_bringup.rt_stats import latency_stats, period_stats
+    from heli_testing.rt_stats import latency_stats, period_stats
     streams = {s: period_stats(data[f'{s}_rx'], 1.0 / rate) for s in STREAMS}
     lat = latency_stats(data['servo_command_stamp'], data['servo_command_source'])
     return {'streams': streams, 'latency': lat, 'cpu_percent': cpu, 'load_average': list(load),
@@ -398,7 +398,7 @@ def main(argv=None):
         return _ros_node(args.role, args)
     sys.path.insert(0, str(ROOT / 'ros2_ws/src/heli_bringup'))
     if args.rate is None:
-        from heli_bringup.scenario import load_scenario
+        from heli_offline.scenario import load_scenario
         args.rate = load_scenario(args.scenario).control_rate
     phases = [args.only] if args.only else ['stack', 'floor']
     with tempfile.TemporaryDirectory(prefix='bench_realtime_') as tmp:

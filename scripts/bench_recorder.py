@@ -32,8 +32,8 @@ def payloads():
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
-    from heli_common import timeutil
     from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+    from heli_runtime import timeutil
     stamp = timeutil.to_msg(123_456_000)
     state = AttitudeState(eta=[0.1, 0.2, 0.3], eta_dot=[0.01, 0.02, 0.03], tick=61728)
     state.header.stamp, state.header.frame_id = stamp, 'world'
@@ -52,7 +52,7 @@ def payloads():
 
 def exe(name):
     from ament_index_python.packages import get_package_prefix
-    return str(Path(get_package_prefix('heli_bringup')) / 'lib' / 'heli_bringup' / name)
+    return str(Path(get_package_prefix('heli_bags')) / 'lib' / 'heli_bags' / name)
 
 
 def burst(rate, seconds, domain, workdir):
@@ -61,8 +61,8 @@ def burst(rate, seconds, domain, workdir):
     from rclpy.context import Context
     from rclpy.node import Node
 
-    from heli_bringup import bag_io
-    from heli_common.topics import CLOCK_QOS, STREAM_QOS
+    import heli_bags as bag_io
+    from heli_runtime.topics import CLOCK_QOS, STREAM_QOS
     bag = Path(workdir) / f'bag_{rate}'
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     rec = subprocess.Popen([exe('heli_record'), '-o', str(bag)], env=env, stdout=subprocess.DEVNULL,
@@ -108,9 +108,9 @@ def burst(rate, seconds, domain, workdir):
 
 
 def lockstep_cost(seconds, domain, workdir):
+    from heli_bags.recorder import BagRecording
     from heli_bringup.harness import run_stack
-    from heli_bringup.recorder_node import BagRecording
-    from heli_bringup.scenario import load_scenario
+    from heli_offline.scenario import load_scenario
     scenario = load_scenario('paper', {'duration': seconds})
     out = {}
     for label in ('without recording', 'with recording', 'without recording ', 'with recording '):

@@ -14,6 +14,7 @@ import resource
 import time
 
 import pandas as pd
+
 from heli_studies.engine import DaskEngine, SerialEngine
 from heli_studies.runner import core_name
 from heli_studies.spec import load_study, plan_runs

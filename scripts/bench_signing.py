@@ -2,7 +2,7 @@
 
     ./heli bench signing [--duration 5] [--repeats 3]
 
-1. sign + verify of one ServoCommand (heli_common.signing), CPU time per command, median of batches;
+1. sign + verify of one ServoCommand (heli_runtime.signing), CPU time per command, median of batches;
 2. the one-process lockstep stack (heli_bringup.harness), CPU time of this process per control tick,
    with signing (the default: a key per run) and without (command_key_file ''), runs interleaved in
    this invocation so that both see the same machine load;
@@ -26,8 +26,8 @@ from pathlib import Path
 
 
 def sign_verify_cost(n=20000, batches=5):
-    from heli_common.signing import CommandSigner, CommandVerifier
     from heli_msgs.msg import ServoCommand
+    from heli_runtime.signing import CommandSigner, CommandVerifier
     key = os.urandom(32)
     signer, verifier = CommandSigner(key), CommandVerifier(key)
     msg = ServoCommand(delta_lon=-0.31, delta_lat=-0.08, delta_ped=-2.4, measurement_tick=12345,
@@ -48,7 +48,7 @@ def loop_cost(duration, signed, domain_id):
     """(CPU s of this process per control tick, s per tick inside sign() and check()) of one lockstep run;
     the second from the totals the controller and the plant keep of their signer's and verifier's calls."""
     from heli_bringup.harness import run_stack
-    from heli_bringup.scenario import load_scenario
+    from heli_offline.scenario import load_scenario
     scenario = load_scenario('paper')
     started = time.process_time()
     traj = run_stack(scenario, duration=duration, domain_id=domain_id, command_key_file=None if signed else '')

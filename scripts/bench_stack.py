@@ -7,7 +7,7 @@
 
 1. Lockstep speed against the floor of its graph: the paper scenario (10 simulated s by default) through
    the four nodes in one process on the EventsExecutor, alternated run by run with
-   heli_bringup.lockstep_floor, the same graph in bare rclpy with no computation, `--repeat` times each;
+   heli_testing.lockstep_floor, the same graph in bare rclpy with no computation, `--repeat` times each;
    medians. Per lockstep graph (`--graphs`: 'stamps', the peers taking time from message stamps, the
    stack's default; 'sim_time', their clocks following /clock as well; 'lean', /clock every tenth tick
    and the references sent ten ticks ahead, heli_bringup.stack_parameters) and with and without the
@@ -49,7 +49,7 @@ import numpy as np
 def _setup_paths():
     here = os.path.dirname(os.path.realpath(__file__))
     src = os.path.join(here, '..', 'ros2_ws', 'src')
-    for pkg in ('heli_sim', 'heli_control', 'heli_bringup'):
+    for pkg in ('heli_runtime', 'heli_sim', 'heli_control', 'heli_offline', 'heli_bags', 'heli_bringup', 'heli_testing'):
         path = os.path.normpath(os.path.join(src, pkg))
         if path not in sys.path:
             sys.path.insert(0, path)
@@ -61,14 +61,14 @@ import rclpy  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 
+from heli_bags.recorder import BagRecording  # noqa: E402
 from heli_bringup.harness import Stack, run_stack  # noqa: E402
-from heli_bringup.lockstep_floor import GRAPHS, run_floor  # noqa: E402
-from heli_bringup.recorder_node import BagRecording  # noqa: E402
-from heli_bringup.scenario import load_scenario  # noqa: E402
-from heli_common import timeutil  # noqa: E402
-from heli_common.topics import MEASURED_STATE, STREAM_QOS  # noqa: E402
-from heli_common.wire import decode_command, decode_state  # noqa: E402
 from heli_msgs.msg import AttitudeState  # noqa: E402
+from heli_offline.scenario import load_scenario  # noqa: E402
+from heli_runtime import timeutil  # noqa: E402
+from heli_runtime.topics import MEASURED_STATE, STREAM_QOS  # noqa: E402
+from heli_runtime.wire import decode_command, decode_state  # noqa: E402
+from heli_testing.lockstep_floor import GRAPHS, run_floor  # noqa: E402
 
 FLOOR_GOAL = 0.80           # the stack reaches 80 % of the floor of its graph
 RTF_GOAL = 5.0              # lockstep, no recorder: 5x real time
@@ -195,10 +195,10 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
 
     from heli_bringup.harness import make_run_key
     from heli_bringup.stack_parameters import stack_parameters
-    from heli_common.signing import CommandSigner, load_key
     from heli_control.reference_node import ReferenceGeneratorNode
     from heli_control.rise_controller_node import RiseControllerNode
     from heli_msgs.msg import AttitudeReference, ServoCommand
+    from heli_runtime.signing import CommandSigner, load_key
     from heli_sim.noise_node import SensorNoiseNode
     from heli_sim.plant_node import PlantSimulatorNode
 
@@ -247,7 +247,7 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
                 ref.header.stamp = timeutil.to_msg(k * period)
                 ref.eta_r, ref.eta_r_dot, ref.eta_r_ddot, _ = scenario.reference.evaluate(k / scenario.control_rate)
                 refs.append(ref)
-            # The nodes take the loop's streams serialized (heli_common.wire): the callbacks get bytes.
+            # The nodes take the loop's streams serialized (heli_runtime.wire): the callbacks get bytes.
             states, refs = [serialize_message(m) for m in states], [serialize_message(m) for m in refs]
             timed('sensor_noise: true state -> measurement', noise.on_true_state_data, states)
             timed('reference_generator: /clock -> reference', reference._on_clock, clocks)

@@ -40,7 +40,7 @@ RSS_GOAL = 2.0e9           # bytes
 def _setup_paths():
     here = os.path.dirname(os.path.realpath(__file__))
     src = os.path.join(here, '..', 'ros2_ws', 'src')
-    for pkg in ('heli_sim', 'heli_control', 'heli_bringup'):
+    for pkg in ('heli_runtime', 'heli_sim', 'heli_control', 'heli_offline', 'heli_bags', 'heli_bringup', 'heli_testing'):
         path = os.path.normpath(os.path.join(src, pkg))
         if path not in sys.path:
             sys.path.insert(0, path)
@@ -50,9 +50,9 @@ _setup_paths()
 
 import psutil  # noqa: E402
 
-from heli_bringup.fast_simulation import run_fast, run_metrics, warm_up  # noqa: E402
-from heli_bringup.scenario import load_scenario  # noqa: E402
-from heli_bringup.simulation import run_offline  # noqa: E402
+from heli_offline.fast_simulation import run_fast, run_metrics, warm_up  # noqa: E402
+from heli_offline.scenario import load_scenario  # noqa: E402
+from heli_offline.simulation import run_offline  # noqa: E402
 from heli_sim.disturbance import Disturbance  # noqa: E402
 from heli_sim.noise import SensorNoise  # noqa: E402
 
@@ -81,7 +81,7 @@ def runs_of_batch(indices, duration=100.0):
 
 def fresh_process_warm_up():
     """(first compile, cached load) seconds, each measured by warm_up() in a new Python process."""
-    code = 'from heli_bringup.fast_simulation import warm_up; print(warm_up())'
+    code = 'from heli_offline.fast_simulation import warm_up; print(warm_up())'
     with tempfile.TemporaryDirectory(prefix='heli-bench-numba-') as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=os.pathsep.join(sys.path))
         seconds = []

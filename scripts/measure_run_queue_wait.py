@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Run-queue wait and loop delay of normal real-time flights: the figures that calibrate
-heli_bringup.host_starvation (EXPLAINS_SHARE, NORMAL_WAIT_S) and the tests' loop-delay bars.
+heli_testing.host_starvation (EXPLAINS_SHARE, NORMAL_WAIT_S) and the tests' loop-delay bars.
 
 Flies the paper's scenario in real time as four processes (heli_bringup.launcher, as `./heli launch`)
 `--flights` times for `--duration` s each (from the first integrated tick), samples the run-queue wait of
@@ -26,10 +26,10 @@ def fly(args, out):
     from rclpy.context import Context
     from rclpy.node import Node
 
-    from heli_bringup.host_starvation import StarvationWatch
     from heli_bringup.launcher import launch, write_parameter_file
-    from heli_bringup.scenario import load_scenario
     from heli_bringup.stack_parameters import stack_parameters
+    from heli_offline.scenario import load_scenario
+    from heli_testing.host_starvation import StarvationWatch
 
     params = stack_parameters(load_scenario('paper', {'control_rate': args.control_rate}), 'realtime', 0.0)
     out.mkdir(parents=True)

@@ -27,7 +27,7 @@ from skip_s (0.5 s) after the plant's first integrated tick: the plant holds its
 controller answers it promptly (heli_sim.closed_loop.StartGate), while the reference already moves. The
 run's --duration starts when the plant logs that its integration started. Beside the figures,
 `starved` names what shows that the host starved the processes during the run (run-queue wait of their
-main threads, CPU steal: heli_bringup.host_starvation), empty when nothing did.
+main threads, CPU steal: heli_testing.host_starvation), empty when nothing did.
 --same-host runs the same processes without namespaces (loopback, default transports) for comparison.
 Exit status: 0 if every stream arrived and the loop tracked (RMS |e1| over the second half < 1 deg per
 axis), 1 otherwise,
@@ -50,7 +50,7 @@ import yaml
 
 SUBNET = '10.213.0'
 ROLES = ('plant', 'noise', 'ref', 'ctrl', 'rec')
-STREAMS = ('true_state', 'measured_state', 'reference', 'servo_command', 'rise_state')   # heli_common.topics
+STREAMS = ('true_state', 'measured_state', 'reference', 'servo_command', 'rise_state')   # heli_runtime.topics
 TRACK_LIMIT_DEG = 1.0
 
 
@@ -130,7 +130,7 @@ def node_commands(parameter_file, bag_dir, timing='realtime', stream_reliability
     """(role, argv) of the five processes, the plant last (it holds its state until commanded)."""
     params = ['--ros-args', '--params-file', str(parameter_file)]
     return [
-        ('rec', [executable('heli_bringup', 'heli_record'), '--ros-args', '-p', f'output:={bag_dir}',
+        ('rec', [executable('heli_bags', 'heli_record'), '--ros-args', '-p', f'output:={bag_dir}',
                  '-p', f'stream_reliability:={stream_reliability}',
                  '-p', f'timing:={timing}', '-p', 'stamp_source:=' + ('clock' if timing == 'lockstep' else 'system')]),
         ('noise', [executable('heli_sim', 'sensor_noise'), *params]),
@@ -207,9 +207,9 @@ def percentile(values, q):
 def figures(bag_dir, skip_s=0.5):
     """Rates, latency and tracking from the recorded bag, from skip_s after the first true state the plant
     integrated (tick 1; before it the plant holds its initial state)."""
-    from heli_bringup.bag_io.reader import open_bag
-    from heli_bringup.bag_io.stack import read_stack_messages, stamp_ns
-    from heli_bringup.metrics import AXES
+    from heli_bags.reader import open_bag
+    from heli_bags.stack import read_stack_messages, stamp_ns
+    from heli_offline.metrics import AXES
     bag = open_bag(bag_dir, recover=True)
     times = {}
     for topic, t, _ in bag.messages():
@@ -271,9 +271,9 @@ def _wait_for(role, marker, children, out, end, timeout):
 
 def lockstep_check(bag_dir, scenario, out, tol=1e-9, extra=None):
     """Lockstep across the namespaces must equal the offline simulation: compare the recorded ticks."""
-    from heli_bringup.bag_io.reader import open_bag
-    from heli_bringup.bag_io.stack import read_trajectory
-    from heli_bringup.simulation import run_offline
+    from heli_bags.reader import open_bag
+    from heli_bags.stack import read_trajectory
+    from heli_offline.simulation import run_offline
     traj = read_trajectory(open_bag(bag_dir, recover=True))
     offline = run_offline(scenario)
     # Each recorded tick against the offline tick of the same time (the recorder may miss a tick).
@@ -298,10 +298,10 @@ def _check_alive(children, out):
 
 
 def run(args):
-    from heli_bringup.host_starvation import StarvationWatch
-    from heli_bringup.scenario import load_scenario
     from heli_bringup.stack_parameters import as_ros_parameter_file, stack_parameters
-    from heli_common.realtime import set_process_fifo
+    from heli_offline.scenario import load_scenario
+    from heli_runtime.realtime import set_process_fifo
+    from heli_testing.host_starvation import StarvationWatch
     across = not args.same_host
     if across:
         reason = namespaces_unavailable()
@@ -390,7 +390,7 @@ def main(argv=None):
     parser.add_argument('--drop-percent', type=int, default=0,
                         help='namespaces: drop this percentage of received UDP datagrams (nftables)')
     parser.add_argument('--discovery', choices=('subnet', 'static'), default='subnet')
-    from heli_common.param_schema import declared
+    from heli_runtime.param_schema import declared
     reliability = declared('heli_sim', 'plant_simulator')['stream_reliability']
     parser.add_argument('--stream-reliability', choices=reliability.choices, default=reliability.default,
                         help='QoS reliability of the data streams of every node')

@@ -11,9 +11,9 @@ ticks. The figures go into docs/across_hosts.md.
 import argparse
 import sys
 
-from heli_bringup.metrics import AXES, compute_metrics
-from heli_bringup.scenario import load_scenario
-from heli_bringup.simulation import run_offline
+from heli_offline.metrics import AXES, compute_metrics
+from heli_offline.scenario import load_scenario
+from heli_offline.simulation import run_offline
 
 
 def run(duration, ticks):

@@ -70,11 +70,11 @@ def one_run(domain_id, rate, executor_name, start_answers, seconds):
     from rclpy.parameter import Parameter
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from heli_common import timeutil
-    from heli_common.topics import SERVO_COMMAND
     from heli_control.reference_node import ReferenceGeneratorNode
     from heli_control.rise_controller_node import RiseControllerNode
     from heli_msgs.msg import ServoCommand
+    from heli_runtime import timeutil
+    from heli_runtime.topics import SERVO_COMMAND
     from heli_sim.model import load_model
     from heli_sim.noise_node import SensorNoiseNode
     from heli_sim.plant_node import PlantSimulatorNode

@@ -9,7 +9,7 @@
    command equals the command in force) against the law restarting from zero;
 3. the servo step at the tick a run-time gain change (K x 1.5) takes effect, bumpless and not.
 
-Every figure comes from heli_bringup.safety_study (the offline loop; the scenario's seeds).
+Every figure comes from heli_studies.safety (the offline loop; the scenario's seeds).
 """
 
 import argparse
@@ -18,8 +18,8 @@ import sys
 
 import numpy as np
 
-from heli_bringup import safety_study as study
-from heli_bringup.scenario import load_scenario
+from heli_offline.scenario import load_scenario
+from heli_studies import safety as study
 
 
 def _fmt_survival(value, horizon):

@@ -3,7 +3,7 @@
 <package format="3">
   <name>heli_bringup</name>
   <version>0.1.0</version>
-  <description>Bring-up of the heli project: launch files, run configurations, the job runner and result plotting.</description>
+  <description>Bring-up of the heli project: the launch file, the stack parameter files, the process launcher (heli_launch) and the one-process harness (heli_run).</description>
   <maintainer email="heli@example.com">heli developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,6 +12,9 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>heli_msgs</exec_depend>
+  <exec_depend>heli_runtime</exec_depend>
+  <exec_depend>heli_offline</exec_depend>
+  <exec_depend>heli_bags</exec_depend>
   <exec_depend>heli_sim</exec_depend>
   <exec_depend>heli_control</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

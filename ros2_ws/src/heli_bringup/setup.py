@@ -32,20 +32,15 @@ setup(
     zip_safe=True,
     maintainer='heli developers',
     maintainer_email='heli@example.com',
-    description='Bring-up of the heli project: launch files, configurations, job runner.',
+    description='Bring-up of the heli project: launch file, stack parameter files, launcher, one-process harness.',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             # ---- executables of heli_bringup: add 'name = heli_bringup.module:main' lines here ----
             'heli_check_install = heli_bringup.check_install:main',
-            'heli_offline = heli_bringup.offline:main',
             'heli_run = heli_bringup.run:main',
             'heli_launch = heli_bringup.launcher:main',
-            'heli_record = heli_bringup.recorder_node:main',
-            'heli_replay = heli_bringup.replay_node:main',
-            'heli_regression = heli_bringup.regression:main',
-            'heli_report = heli_bringup.bag_report:main',
             # ---- end of executables ----
         ],
     },

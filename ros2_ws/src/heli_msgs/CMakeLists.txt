@@ -2,7 +2,6 @@ cmake_minimum_required(VERSION 3.8)
 project(heli_msgs)
 
 find_package(ament_cmake REQUIRED)
-find_package(ament_cmake_python REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(builtin_interfaces REQUIRED)
@@ -19,10 +18,6 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   ${msg_files}
   DEPENDENCIES std_msgs builtin_interfaces
 )
-
-# heli_common: the stack's wiring contract (topic names, QoS, time helpers), plain Python installed
-# beside the generated heli_msgs Python package.
-ament_python_install_package(heli_common)
 
 ament_export_dependencies(rosidl_default_runtime)
 

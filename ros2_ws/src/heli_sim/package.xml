@@ -12,6 +12,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>heli_msgs</exec_depend>
+  <exec_depend>heli_runtime</exec_depend>
   <!-- sensor_noise's default signal RMS is that of reference_generator's declared default sine. -->
   <exec_depend>heli_control</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>

@@ -12,7 +12,7 @@
 
   <exec_depend>heli_sim</exec_depend>
   <exec_depend>heli_control</exec_depend>
-  <exec_depend>heli_bringup</exec_depend>
+  <exec_depend>heli_offline</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -13,13 +13,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from heli_common.param_schema import declared
+from heli_runtime.param_schema import declared
 
 from heli_bringup.stack_parameters import STACK_NODES, parameter_file_text
 
 BRINGUP = Path(__file__).resolve().parent.parent
 REPO = BRINGUP.parents[2]
-ALL_NODES = STACK_NODES + (('heli_bringup', 'heli_recorder'),)
+ALL_NODES = STACK_NODES + (('heli_bags', 'heli_recorder'),)
 TIMINGS = ('realtime', 'lockstep')
 
 STACK_FILE_HEADER = """\
@@ -34,7 +34,7 @@ def stack_file_path(timing):
 
 
 def stack_file_text(timing):
-    from heli_bringup.scenario import load_scenario
+    from heli_offline.scenario import load_scenario
     return STACK_FILE_HEADER.format(timing=timing) + parameter_file_text(load_scenario('paper'), timing)
 
 

@@ -18,15 +18,15 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 
-from heli_common.node_main import make_executor, middleware_defaults
-from heli_common.signing import create_key_file
 from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.rise_controller_node import RiseControllerNode
+from heli_offline.trajectory import Trajectory
+from heli_runtime.node_main import make_executor, middleware_defaults
+from heli_runtime.signing import create_key_file
 from heli_sim.noise_node import SensorNoiseNode
 from heli_sim.plant_node import PlantSimulatorNode
 
 from heli_bringup.stack_parameters import stack_parameters
-from heli_bringup.trajectory import Trajectory
 
 EXECUTORS = ('single', 'events')
 
@@ -51,7 +51,7 @@ class Stack:
     (`command_key_file`: None, the default, makes one; '' runs unauthenticated; a path uses that file).
     `peer_clock` (lockstep): 'stamps', the plant's peers on system time, taking time from the stamps
     they answer, or 'sim_time', their clocks following /clock (heli_bringup.stack_parameters).
-    `stream_reliability`: every node's QoS reliability of the data streams (heli_common.topics)."""
+    `stream_reliability`: every node's QoS reliability of the data streams (heli_runtime.topics)."""
 
     def __init__(self, scenario, timing='lockstep', executor='events', domain_id=None, duration=None,
                  extra_nodes=(), command_key_file=None, peer_clock='stamps', stream_reliability='reliable'):

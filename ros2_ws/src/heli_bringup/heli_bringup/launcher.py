@@ -19,11 +19,11 @@ from pathlib import Path
 
 import yaml
 
-from heli_common.param_schema import declared
-from heli_common.signing import create_key_file
+from heli_offline.run_outputs import CliParser, guarded
+from heli_offline.scenario import load_scenario
+from heli_runtime.param_schema import declared
+from heli_runtime.signing import create_key_file
 
-from heli_bringup.run_outputs import CliParser, guarded
-from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import STACK_NODES, as_ros_parameter_file, stack_parameters
 
 # (package, executable, node name), in start order: the plant last, so that its first lockstep tick
@@ -90,9 +90,9 @@ class ProcessGroup:
 
 def stuck_in_clean_up(codes, log_dir):
     """The nodes of `codes` ({name: exit status}) that ended themselves because their clean-up after the
-    stop signal was stuck: status 1, and the stack heli_common.node_main.StallDump wrote in their log
+    stop signal was stuck: status 1, and the stack heli_runtime.node_main.StallDump wrote in their log
     (`log_dir`/<name>.log) headed as its clean-up dump is."""
-    from heli_common.node_main import STOP_DUMP_S, dump_header
+    from heli_runtime.node_main import STOP_DUMP_S, dump_header
     header = dump_header(STOP_DUMP_S)
     stuck = []
     for name, code in codes.items():

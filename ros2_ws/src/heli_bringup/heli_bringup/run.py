@@ -12,10 +12,9 @@ On a terminal, a progress line on stderr shows the simulated time, the speed and
 import sys
 from pathlib import Path
 
-from heli_bringup.harness import EXECUTORS, run_stack
-from heli_bringup.progress import ProgressLine
-from heli_bringup.recorder_node import BagRecording
-from heli_bringup.run_outputs import (
+from heli_bags.recorder import BagRecording
+from heli_offline.progress import ProgressLine
+from heli_offline.run_outputs import (
     CliParser,
     add_scenario_arguments,
     default_out_dir,
@@ -24,6 +23,8 @@ from heli_bringup.run_outputs import (
     scenario_from_args,
     write_run_outputs,
 )
+
+from heli_bringup.harness import EXECUTORS, run_stack
 
 
 @guarded

@@ -8,8 +8,8 @@ a node's start-up. No ROS import.
 
 import math
 
-from heli_common.param_schema import declared
 from heli_control.reference import ConstantReference, SineReference, SmoothStepReference
+from heli_runtime.param_schema import declared
 
 # (package, node) of the stack's nodes, in start order.
 STACK_NODES = (('heli_sim', 'plant_simulator'), ('heli_sim', 'sensor_noise'),
@@ -101,7 +101,7 @@ def main(argv=None):
     """Print the ROS parameter file of a scenario: python -m heli_bringup.stack_parameters [scenario] [timing]."""
     import sys
 
-    from heli_bringup.scenario import load_scenario
+    from heli_offline.scenario import load_scenario
     argv = sys.argv[1:] if argv is None else argv
     scenario = load_scenario(argv[0] if argv else 'paper')
     sys.stdout.write(parameter_file_text(scenario, argv[1] if len(argv) > 1 else 'realtime'))

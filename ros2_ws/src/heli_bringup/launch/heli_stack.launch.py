@@ -18,7 +18,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from heli_common.param_schema import declared
+from heli_runtime.param_schema import declared
 from launch import LaunchDescription
 
 # Launch arguments that set one parameter on every node, over the parameter file: (name, description).

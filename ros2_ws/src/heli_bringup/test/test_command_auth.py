@@ -16,12 +16,12 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 
-from heli_common.signing import CommandSigner, create_key_file
-from heli_common.topics import PUBLISH_QOS, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
 from heli_msgs.msg import AttitudeState, ServoCommand
+from heli_offline.scenario import load_scenario
+from heli_runtime.signing import CommandSigner, create_key_file
+from heli_runtime.topics import PUBLISH_QOS, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
 
 from heli_bringup.harness import Stack, TrajectoryCollector
-from heli_bringup.scenario import load_scenario
 
 DURATION = 0.6     # simulated s: the unauthenticated rogue crashes the plant well within it
 

@@ -16,8 +16,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from heli_offline.scenario import load_scenario
+
 from heli_bringup.launcher import EXECUTABLES
-from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import NODE_NAMES, as_ros_parameter_file, stack_parameters
 
 WS = Path(__file__).resolve().parents[3]          # ros2_ws
@@ -123,14 +124,16 @@ def test_every_console_script_is_installed():
     for setup_py in sorted(SRC.glob('*/setup.py')):
         package = setup_py.parent.name
         scripts = _console_scripts(setup_py)
-        assert scripts, f'{setup_py}: no console_scripts'
         for exe in scripts:
             path = _installed(package, exe)
             assert path.exists() and os.access(path, os.X_OK), f'{package}/{exe} not installed at {path}'
         found[package] = scripts
     assert {'plant_simulator', 'sensor_noise'} <= set(found['heli_sim'])
     assert {'reference_generator', 'rise_controller'} <= set(found['heli_control'])
-    assert {'heli_run', 'heli_offline', 'heli_launch'} <= set(found['heli_bringup'])
+    assert {'heli_run', 'heli_launch'} <= set(found['heli_bringup'])
+    assert found['heli_offline'] == ['heli_offline']
+    assert {'heli_record', 'heli_replay', 'heli_regression', 'heli_report'} == set(found['heli_bags'])
+    assert found['heli_runtime'] == found['heli_testing'] == []
 
 
 # ----- package manifests -----
@@ -179,8 +182,9 @@ def test_heli_launch_options_reach_every_node_parameter():
     """heli_launch's stack-wide options land in every node's parameters, checked against the declarations."""
     import argparse
 
+    from heli_offline.scenario import load_scenario
+
     from heli_bringup.launcher import add_realtime_options, with_realtime_settings
-    from heli_bringup.scenario import load_scenario
     from heli_bringup.stack_parameters import stack_parameters
     parser = argparse.ArgumentParser()
     add_realtime_options(parser)
@@ -196,7 +200,7 @@ def test_heli_launch_options_reach_every_node_parameter():
 
 @pytest.mark.parametrize('package,executable,name', EXECUTABLES, ids=[e[1] for e in EXECUTABLES])
 def test_a_bad_stall_delay_in_the_environment_exits_with_one_line(package, executable, name):
-    """HELI_STALL_DUMP_S (heli_common.node_main.stall_dump_s) that is not a number of seconds > 0: every node
+    """HELI_STALL_DUMP_S (heli_runtime.node_main.stall_dump_s) that is not a number of seconds > 0: every node
     exits with status 2 and one line naming the variable and the value, before it starts ROS."""
     done = subprocess.run([str(_installed(package, executable))], env={**os.environ, 'HELI_STALL_DUMP_S': 'soon'},
                           capture_output=True, text=True, timeout=120)

@@ -24,10 +24,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from heli_common import timeutil
-from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, STREAM_QOS
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+from heli_runtime import timeutil
+from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, STREAM_QOS
 
 TICK_S = 0.002                  # the controller's default 500 Hz
 TIMEOUT_S = 0.2

@@ -51,12 +51,12 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
-from heli_common import timeutil
-from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
 from heli_control.neutral import NeutralCommand
 from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+from heli_runtime import timeutil
+from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
 from heli_sim.model import load_model
 from heli_sim.noise_node import SensorNoiseNode
 from heli_sim.plant_node import PlantSimulatorNode

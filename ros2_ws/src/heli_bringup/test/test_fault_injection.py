@@ -52,7 +52,7 @@ tests):
   others run on (the VM's vCPUs are shared: /proc/stat shows steal time). A failed assertion whose event
   a stall of the host can cause (a failsafe the test did not cause, a stream below its rate, tracking
   beyond a bound, a crash, a pause of true_state) raises a `StallFailure`: the window of its event and the
-  pause that causes it (heli_bringup.host_starvation.Failure). The attempt is flown again (ATTEMPTS in
+  pause that causes it (heli_testing.host_starvation.Failure). The attempt is flown again (ATTEMPTS in
   all) only when starvation inside that window, as long as that pause, explains it
   (host_starvation.explain), or, for a stream below its rate and for tracking with only short loop stalls,
   when the host stole a tenth of every CPU over the whole window (host_starvation: 'pauses', 'slow_host');
@@ -82,10 +82,13 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
-from heli_common import timeutil
-from heli_common.param_schema import declared_defaults
-from heli_common.realtime import normal_scheduling, set_process_fifo
-from heli_common.topics import (
+import heli_bags as bag_io
+from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+from heli_offline.scenario import load_scenario
+from heli_runtime import timeutil
+from heli_runtime.param_schema import declared_defaults
+from heli_runtime.realtime import normal_scheduling, set_process_fifo
+from heli_runtime.topics import (
     CONTROLLER_STATE,
     MEASURED_STATE,
     PUBLISH_QOS,
@@ -94,10 +97,7 @@ from heli_common.topics import (
     STREAM_QOS,
     TRUE_STATE,
 )
-from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
-
-from heli_bringup import bag_io
-from heli_bringup.host_starvation import (
+from heli_testing.host_starvation import (
     SHORTEST_CRASH_STALL_S,
     SHORTEST_EXPLAINING_STALL_S,
     Failure,
@@ -110,8 +110,8 @@ from heli_bringup.host_starvation import (
     stream_short,
     sustained,
 )
+
 from heli_bringup.launcher import EXECUTABLES, executable_path, launch, stuck_in_clean_up, write_parameter_file
-from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
 # Separate processes on two cores: an attempt whose StallFailure starvation in its window explains is flown
@@ -495,7 +495,7 @@ class FaultStack:
         self.bag_path = tmp_path / 'bag'
         self.recorder_log = open(tmp_path / 'recorder.log', 'w')
         self.recorder = subprocess.Popen(
-            [str(executable_path('heli_bringup', 'heli_record')), '-o', str(self.bag_path), '--timing', 'realtime'],
+            [str(executable_path('heli_bags', 'heli_record')), '-o', str(self.bag_path), '--timing', 'realtime'],
             env=self.env, stdout=self.recorder_log, stderr=subprocess.STDOUT, preexec_fn=normal_scheduling)
         self.probe = Probe(domain_id)
         # The nodes start once the recorder subscribes, so that discovery and the matching of its readers

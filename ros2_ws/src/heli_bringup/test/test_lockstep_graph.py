@@ -17,13 +17,13 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
-from heli_common.timeutil import NodeClock, from_msg, set_stamp
-from heli_common.wire import decode_reference
 from heli_control.reference_node import ReferenceGeneratorNode
+from heli_offline.scenario import load_scenario
+from heli_runtime.timeutil import NodeClock, from_msg, set_stamp
+from heli_runtime.wire import decode_reference
+from heli_testing.lockstep_floor import run_floor
 
 from heli_bringup.harness import Stack, run_stack
-from heli_bringup.lockstep_floor import run_floor
-from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import LEAN_CLOCK_TICKS, stack_parameters
 
 

@@ -8,10 +8,10 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from heli_control.reference_node import ReferenceGeneratorNode
+from heli_offline.scenario import load_scenario
 from heli_sim.disturbance import Disturbance
 from heli_sim.plant_node import PlantSimulatorNode
 
-from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
 

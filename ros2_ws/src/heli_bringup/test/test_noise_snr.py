@@ -17,12 +17,11 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from heli_common.topics import MEASURED_STATE, STREAM_QOS, TRUE_STATE
 from heli_msgs.msg import AttitudeState
+from heli_offline.scenario import load_scenario
+from heli_offline.simulation import run_offline
+from heli_runtime.topics import MEASURED_STATE, STREAM_QOS, TRUE_STATE
 from heli_sim.noise_node import SensorNoiseNode
-
-from heli_bringup.scenario import load_scenario
-from heli_bringup.simulation import run_offline
 
 SNR_DB = 50.0
 AMPLITUDE = np.radians([10.0, 15.0, 20.0])     # the paper's sine

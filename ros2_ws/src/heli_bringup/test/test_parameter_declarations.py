@@ -18,18 +18,18 @@ import rclpy
 from rclpy.context import Context
 from rclpy.parameter import Parameter
 
-from heli_common.param_schema import RCLPY_BUILTIN, declared, declared_defaults
+import heli_bags as bag_io
+from heli_bags.recorder import RecorderNode
 from heli_control.reference import SineReference, SmoothStepReference
 from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.rise import RiseGains
 from heli_control.rise_controller_node import RiseControllerNode
+from heli_offline.scenario import load_scenario, scenario_from_mapping
+from heli_runtime.param_schema import RCLPY_BUILTIN, declared, declared_defaults
 from heli_sim.noise_node import SensorNoiseNode, default_signal_rms
 from heli_sim.plant_node import PlantSimulatorNode
 
-from heli_bringup import bag_io
 from heli_bringup.generate_parameters import ALL_NODES, outputs
-from heli_bringup.recorder_node import RecorderNode
-from heli_bringup.scenario import load_scenario, scenario_from_mapping
 from heli_bringup.stack_parameters import stack_parameters
 
 NODE_CLASSES = {'plant_simulator': PlantSimulatorNode, 'sensor_noise': SensorNoiseNode,
@@ -133,7 +133,7 @@ def test_math_classes_take_the_declared_defaults():
     rms_eta, rms_rate = default_signal_rms()
     np.testing.assert_array_equal(rms_eta, sine.rms()[0])
     np.testing.assert_allclose(rms_rate, sine.rms()[1], rtol=1e-15)
-    recorder = declared_defaults('heli_bringup', 'heli_recorder')
+    recorder = declared_defaults('heli_bags', 'heli_recorder')
     assert (recorder['chunk_size'], recorder['max_chunk_age']) == (bag_io.DEFAULT_CHUNK_SIZE,
                                                                    bag_io.DEFAULT_MAX_CHUNK_AGE)
 

@@ -1,5 +1,5 @@
 """The realtime reference generator's tick grid sits on its timer's phase: every timer call publishes
-exactly the tick of its own scheduled time, whatever the lateness of the first call (heli_common.schedule
+exactly the tick of its own scheduled time, whatever the lateness of the first call (heli_runtime.schedule
 TickSchedule.start_on_timer). The node is driven call by call with a fake clock and timer, no spinning."""
 
 import random
@@ -10,8 +10,8 @@ from rclpy.context import Context
 from rclpy.parameter import Parameter
 
 from heli_control.reference_node import ReferenceGeneratorNode
+from heli_offline.scenario import load_scenario
 
-from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
 

@@ -39,8 +39,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
-
-from heli_bringup.host_starvation import (
+from heli_testing.host_starvation import (
     SHORTEST_CRASH_STALL_S,
     Failure,
     StarvationWatch,
@@ -316,7 +315,7 @@ class UncleanStop(AssertionError):
     """A node of `ros2 launch` that did not finish cleanly after SIGINT (seen once in CI: the controller
     answered neither SIGINT nor SIGTERM, and its own 3 s stop timer, a Python thread, never ran either, as
     if its main thread were blocked in C holding the GIL). The node's stack, which its stall watchdog
-    (heli_common.node_main.StallDump) writes to stderr, is in the launch log the message holds."""
+    (heli_runtime.node_main.StallDump) writes to stderr, is in the launch log the message holds."""
 
 
 def stop_launch(launch, processes, name='launch'):
@@ -428,7 +427,7 @@ def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes, realti
     """Every stream at its declared rate, the plant integrating (its start gate opened) and not crashed,
     with the settings README says to run with as launch arguments (`rt_priority:=40 gc_mode:=freeze`)
     where the OS permits SCHED_FIFO (conftest.py realtime_flight). An attempt that fails is flown again
-    (RT_ATTEMPTS in all) only when it shows that the host starved the nodes (heli_bringup.host_starvation);
+    (RT_ATTEMPTS in all) only when it shows that the host starved the nodes (heli_testing.host_starvation);
     if every attempt was starved the test is not judged (skipped with the evidence); any other failure
     fails it. The probe counts in this process: when this process was held off in the window
     (StarvationWatch.observer_starved), its rate failures say nothing of the stack and the attempt is
@@ -503,8 +502,9 @@ def test_ros2_launch_params_file_then_param_and_reset(probe, processes, tmp_path
     """params_file:= a lockstep file at 250 Hz that runs forever (the default files are 500 Hz): every
     stream at 250 Hz shows the file is the one used. Then `ros2 param describe/set` and the reset service
     on the running controller, their effect seen in its published state."""
+    from heli_offline.scenario import load_scenario
+
     from heli_bringup.launcher import write_parameter_file
-    from heli_bringup.scenario import load_scenario
     from heli_bringup.stack_parameters import stack_parameters
     params = stack_parameters(load_scenario('paper', {'control_rate': 250.0}), 'lockstep', 0.0)
     params_file = write_parameter_file(params, tmp_path)

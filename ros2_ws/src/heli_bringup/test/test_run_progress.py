@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from heli_bringup.progress import ProgressLine, format_progress
+from heli_offline.progress import ProgressLine, format_progress
 
 
 class FakeTerminal(io.StringIO):
@@ -54,8 +54,9 @@ def test_progress_line_is_silent_in_a_pipe_or_quiet(stream, quiet):
 
 def test_run_stack_reports_progress_until_the_end_of_the_run(ros_domain_id):
     # Whatever the machine's speed, the periodic reports climb and the last one is the run's end.
+    from heli_offline.scenario import load_scenario
+
     from heli_bringup.harness import run_stack
-    from heli_bringup.scenario import load_scenario
     seen = []
     run_stack(load_scenario('paper', {'duration': 1.0}), domain_id=ros_domain_id, progress=seen.append,
               progress_period=0.05)

@@ -16,12 +16,13 @@ import math
 import numpy as np
 import pytest
 
-from heli_bringup import reference_figures
-from heli_bringup.fast_simulation import run_fast
+from heli_offline.fast_simulation import run_fast
+from heli_offline.metrics import compute_metrics
+from heli_offline.scenario import load_scenario
+from heli_offline.simulation import run_offline
+from heli_testing import reference_figures
+
 from heli_bringup.harness import Stack, TrajectoryCollector, run_stack
-from heli_bringup.metrics import compute_metrics
-from heli_bringup.scenario import load_scenario
-from heli_bringup.simulation import run_offline
 
 TOL_RAD = 1e-9            # lockstep vs offline, attitude and rates (the issue's figure)
 TOL_DELTA = 1e-9          # lockstep vs offline, servo command (servo units)
@@ -146,9 +147,9 @@ def test_best_effort_streams_equal_offline_and_are_recorded(ros_domain_id, tmp_p
     """stream_reliability best_effort on every node and the recorder: in one process no sample is lost, the
     run is the offline one (a lost sample would only wait for the plant's retransmit), and the bag holds
     every tick of every stream."""
-    from heli_bringup.bag_io.reader import open_bag
-    from heli_bringup.bag_io.stack import read_trajectory
-    from heli_bringup.recorder_node import BagRecording
+    from heli_bags.reader import open_bag
+    from heli_bags.recorder import BagRecording
+    from heli_bags.stack import read_trajectory
     scenario = load_scenario('paper', {'duration': 1.0})
     recording = BagRecording(tmp_path / 'bag', scenario, 'lockstep', stream_reliability='best_effort')
     stack = run_stack(scenario, executor='events', domain_id=ros_domain_id, stream_reliability='best_effort',

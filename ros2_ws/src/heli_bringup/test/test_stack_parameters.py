@@ -21,8 +21,13 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
-from heli_common import timeutil
-from heli_common.topics import (
+from heli_control.reference_node import ReferenceGeneratorNode
+from heli_control.rise import RiseController
+from heli_control.rise_controller_node import RiseControllerNode
+from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+from heli_offline.scenario import load_scenario
+from heli_runtime import timeutil
+from heli_runtime.topics import (
     CLOCK,
     CLOCK_QOS,
     CONTROLLER_STATE,
@@ -32,15 +37,10 @@ from heli_common.topics import (
     STREAM_QOS,
     TRUE_STATE,
 )
-from heli_control.reference_node import ReferenceGeneratorNode
-from heli_control.rise import RiseController
-from heli_control.rise_controller_node import RiseControllerNode
-from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 from heli_sim.noise_node import SensorNoiseNode
 from heli_sim.plant_node import PlantSimulatorNode
 
 from heli_bringup.harness import Stack
-from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
 PERIOD_NS = 2_000_000          # 500 Hz

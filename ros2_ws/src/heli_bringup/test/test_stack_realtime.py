@@ -12,14 +12,14 @@ integrated tick by a monitor node in a context of its own on the test's DDS doma
 
 Starvation and reruns: a 500 Hz Python stack on two shared cores can be starved by the host (other jobs,
 or the VM's host: /proc/stat steal). The test flies a failed attempt again, up to ATTEMPTS in all, only
-when starvation explains every failure of the attempt (heli_bringup.host_starvation.explain): a node
+when starvation explains every failure of the attempt (heli_testing.host_starvation.explain): a node
 process waited for a CPU, inside the window of the failure, about as long as the pause that causes it
 (EXPLAINS_SHARE of it):
 - a stream below its rate: the time its missing messages span, within the counting window;
 - a failsafe command: the controller's input_timeout, before the first neutral command's stamp;
 - tracking beyond the bound: the largest loop delay the plant reported over the window (its /diagnostics
   'loop delay max (state periods)'), if that is at least TRACKING_STALL_S; a shorter pause of the loop
-  cannot move the error that far (offline figures: heli_bringup.host_starvation), so with only shorter
+  cannot move the error that far (offline figures: heli_testing.host_starvation), so with only shorter
   ones only the host's steal over the whole window explains it (`slow_host`: a tenth of every CPU);
 - a stream short of messages may also have lost them in many short stalls (`stream_short`): the host's
   steal over the whole window explains it too;
@@ -61,13 +61,13 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from heli_common import timeutil
-from heli_common.node_main import STOP_DUMP_S
-from heli_common.param_schema import declared_defaults
-from heli_common.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
-
-from heli_bringup.host_starvation import (
+from heli_offline.scenario import load_scenario
+from heli_runtime import timeutil
+from heli_runtime.node_main import STOP_DUMP_S
+from heli_runtime.param_schema import declared_defaults
+from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
+from heli_testing.host_starvation import (
     SHORTEST_CRASH_STALL_S,
     SHORTEST_EXPLAINING_STALL_S,
     Failure,
@@ -76,8 +76,8 @@ from heli_bringup.host_starvation import (
     stream_short,
     sustained,
 )
+
 from heli_bringup.launcher import EXECUTABLES, launch, stuck_in_clean_up, write_parameter_file
-from heli_bringup.scenario import load_scenario
 from heli_bringup.stack_parameters import stack_parameters
 
 NS = timeutil.NS_PER_S
@@ -91,7 +91,7 @@ RATE_TOLERANCE = 0.01
 RT_E1_BOUND_DEG = (0.1, 0.15, 0.25)
 STOP_WITHIN_S = 5.0
 ATTEMPTS = 3
-# The shortest stall of the loop that explains a tracking failure (the figures: heli_bringup.host_starvation).
+# The shortest stall of the loop that explains a tracking failure (the figures: heli_testing.host_starvation).
 TRACKING_STALL_S = SHORTEST_EXPLAINING_STALL_S
 OVERRUNS = 'overruns (backlog skipped)'
 STALL_COUNTERS = {    # node: /diagnostics values that count stalls of that node (printed with the figures)
@@ -370,7 +370,7 @@ def fly(params, domain_id, log_dir):
                 failures.append(slow_host(what + f': every stall shorter than {1e3 * TRACKING_STALL_S:.0f} ms',
                                           window_start, window_end, max(delay_s, period_s)))
     # A node whose clean-up was still running STOP_DUMP_S after SIGINT wrote its stack and ended itself
-    # (status 1; heli_common.node_main.StallDump): rclpy's destroy_node was seen blocked there for good,
+    # (status 1; heli_runtime.node_main.StallDump): rclpy's destroy_node was seen blocked there for good,
     # in C. Such an attempt is flown again, as an unclean stop under `ros2 launch` is, and fails the test
     # when every attempt has one; any other exit code, or a slow stop without it, fails it at once.
     stuck = stuck_in_clean_up(codes, log_dir)

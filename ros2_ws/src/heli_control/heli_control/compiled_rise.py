@@ -5,12 +5,12 @@ same order, so the same commands and internals to the last bit (test_compiled_ri
 tick) runs `_rise_tick` on arrays it owns instead of building about twenty numpy temporaries and a
 RiseStep per tick; `step` returns the same RiseStep as the reference class. The rare paths, a pending
 bumpless gain change and the reset, run the reference class's code on the same state. The machine code
-is cached (heli_common.jit).
+is cached (heli_runtime.jit).
 """
 
 import numpy as np
 
-from heli_common.jit import numba_for
+from heli_runtime.jit import numba_for
 
 from heli_control.rise import RiseController, RiseStep
 
@@ -25,7 +25,7 @@ K, BETA, ALPHA, D = range(4)
 @njit(cache=True, nogil=True, inline='always')
 def sign(x):
     """np.sign of a float in compiled code: 1, -1, 0 for either zero, NaN for NaN (the offline kernel,
-    heli_bringup.fast_simulation, uses it too)."""
+    heli_offline.fast_simulation, uses it too)."""
     if x > 0.0:
         return 1.0
     if x < 0.0:

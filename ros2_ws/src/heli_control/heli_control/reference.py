@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from heli_common.param_schema import declared_defaults
+from heli_runtime.param_schema import declared_defaults
 
 DEG = math.pi / 180.0
 

@@ -2,7 +2,7 @@
 heli_control.reference).
 
 realtime: a timer at `rate` publishes every tick of a fixed grid that came due (a late timer call
-catches up, heli_common.schedule), stamped with the tick's grid time; t counts from the first tick (so
+catches up, heli_runtime.schedule), stamped with the tick's grid time; t counts from the first tick (so
 the sine starts at zero whatever the clock's epoch). lockstep: acts on every /clock tick that is a
 multiple of its period, with t = the clock time, stamped exactly with that tick: the controller matches
 reference and measurement by stamp. With `lockstep_lookahead_ticks` n > 1 a /clock at time t also
@@ -18,15 +18,15 @@ import numpy as np
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from heli_common import timeutil
-from heli_common.diagnostics import OK, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
-from heli_common.node_main import run_node
-from heli_common.params import NodeParameters, declared
-from heli_common.schedule import TickSchedule
-from heli_common.timeutil import NodeClock
-from heli_common.topics import CLOCK, CLOCK_QOS, REFERENCE, stream_qos
-from heli_common.wire import reference_bytes
 from heli_msgs.msg import AttitudeReference
+from heli_runtime import timeutil
+from heli_runtime.diagnostics import OK, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
+from heli_runtime.node_main import run_node
+from heli_runtime.params import NodeParameters, declared
+from heli_runtime.schedule import TickSchedule
+from heli_runtime.timeutil import NodeClock
+from heli_runtime.topics import CLOCK, CLOCK_QOS, REFERENCE, stream_qos
+from heli_runtime.wire import reference_bytes
 
 from heli_control.reference import ConstantReference, SineReference, SmoothStepReference
 
@@ -49,7 +49,7 @@ class ReferenceGeneratorNode(Node):
         self.reference = reference_from_parameters(p)
         self.period_ns = timeutil.period_ns(p['rate'])
         self._node_clock = NodeClock(self)
-        # Published serialized (heli_common.wire: a fraction of the cost of rclpy's message objects).
+        # Published serialized (heli_runtime.wire: a fraction of the cost of rclpy's message objects).
         self.frame_id = ''
         self.pub = self.create_publisher(AttitudeReference, REFERENCE, stream_qos(p['stream_reliability'])[0])
         self.published = 0

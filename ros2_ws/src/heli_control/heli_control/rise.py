@@ -77,7 +77,7 @@ class RiseGains:
         """The paper's gains, alpha = I, K = diag(2.8, 1.3, 4.75), beta = diag(3.6, 1.5, 4.2), and
         D = diag(1, -1, -1): the rise_controller node's declared defaults
         (config/parameters/rise_controller.yaml), written there only."""
-        from heli_common.param_schema import declared_defaults
+        from heli_runtime.param_schema import declared_defaults
         g = declared_defaults('heli_control', 'rise_controller')
         return cls.create(k=g['k'], beta=g['beta'], alpha=g['alpha'], d=g['d'] if d is None else d)
 

@@ -30,7 +30,7 @@ bumpless too: its first command equals the command in force, the newest one publ
 The failsafe's and deactivation's command is `neutral_mode` (heli_control.neutral): by default the
 low-pass filtered recent active commands (model-free), or servo centre, or explicit trim values.
 
-Every command is signed when `command_key_file` names a key (heli_common.signing; a plant holding the
+Every command is signed when `command_key_file` names a key (heli_runtime.signing; a plant holding the
 same key refuses unsigned, forged and replayed commands).
 """
 
@@ -41,13 +41,14 @@ import numpy as np
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
-from heli_common import timeutil
-from heli_common.diagnostics import ERROR, OK, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
-from heli_common.node_main import run_node
-from heli_common.params import NodeParameters, declared
-from heli_common.signing import CommandSigner, load_key_parameter
-from heli_common.timeutil import NodeClock, set_stamp
-from heli_common.topics import (
+from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+from heli_runtime import timeutil
+from heli_runtime.diagnostics import ERROR, OK, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
+from heli_runtime.node_main import run_node
+from heli_runtime.params import NodeParameters, declared
+from heli_runtime.signing import CommandSigner, load_key_parameter
+from heli_runtime.timeutil import NodeClock, set_stamp
+from heli_runtime.topics import (
     CONTROLLER_STATE,
     MEASURED_STATE,
     REFERENCE,
@@ -55,7 +56,7 @@ from heli_common.topics import (
     SERVO_COMMAND,
     stream_qos,
 )
-from heli_common.wire import (
+from heli_runtime.wire import (
     CommandSample,
     controller_state_bytes,
     decode_reference,
@@ -63,7 +64,6 @@ from heli_common.wire import (
     encode_command,
     reader,
 )
-from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 from heli_control.compiled_rise import CompiledRiseController
 from heli_control.failsafe import ENGAGE, RECOVER, Failsafe
@@ -117,7 +117,7 @@ class RiseControllerNode(LifecycleNode):
         self.step_listeners = []
         self._node_clock = NodeClock(self)  # the node's clock as integer ns, use_sim_time honoured
 
-        # One active and one neutral command (heli_common.wire samples, published as their bytes) and one
+        # One active and one neutral command (heli_runtime.wire samples, published as their bytes) and one
         # controller state message (filled for step listeners only), refilled at every step: building
         # them anew would cost more than the law's step. In-process listeners that keep a value past the
         # call must copy it.
@@ -136,7 +136,7 @@ class RiseControllerNode(LifecycleNode):
             on_measurement, on_reference = self._on_lockstep_measurement, self._on_lockstep_reference
         else:
             on_measurement, on_reference = self._on_realtime_measurement, self._on_realtime_reference
-        # Both streams are taken serialized and read by heli_common.wire, which costs a fraction of
+        # Both streams are taken serialized and read by heli_runtime.wire, which costs a fraction of
         # rclpy's conversion into message objects; the handlers read the samples as they would messages.
         self.on_measurement_data = reader(decode_state, on_measurement,
                                           lambda reason: self.checks.malformed('measurement', reason))

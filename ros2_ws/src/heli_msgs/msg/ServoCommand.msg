@@ -17,7 +17,7 @@ builtin_interfaces/Time measurement_stamp
 uint64 measurement_tick
 uint8 mode
 
-# Authentication (heli_common.signing, modelled on MAVLink 2 message signing). signature is the
+# Authentication (heli_runtime.signing, modelled on MAVLink 2 message signing). signature is the
 # HMAC-SHA256, truncated to its first 64 bits (big-endian), of the canonical byte layout of the fields
 # above and of link_id and signature_timestamp, under the 32-byte key of the command_key_file parameter.
 # signature_timestamp: 48 bits, units of 10 us, strictly increasing per link (replay protection).

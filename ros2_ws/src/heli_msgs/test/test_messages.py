@@ -5,9 +5,8 @@ import math
 
 import pytest
 from builtin_interfaces.msg import Time
-from rclpy.serialization import deserialize_message, serialize_message
-
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+from rclpy.serialization import deserialize_message, serialize_message
 
 
 def _stamp(sec, nanosec):

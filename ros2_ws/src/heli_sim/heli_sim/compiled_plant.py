@@ -4,9 +4,9 @@ small fraction of the Python step's time. No ROS import.
 
 `CompiledPlant` is a `Plant` whose `step` runs the compiled function; the plant node uses it when numba
 is installed (`make_plant`). `_rhs` and `model_arguments` are also the right-hand side of the offline
-simulation's compiled loop (heli_bringup.fast_simulation): one compiled copy of the model.
+simulation's compiled loop (heli_offline.fast_simulation): one compiled copy of the model.
 
-The machine code is cached (`cache=True`) beside this file (`__pycache__`), or where heli_common.jit finds a
+The machine code is cached (`cache=True`) beside this file (`__pycache__`), or where heli_runtime.jit finds a
 writable folder.
 """
 
@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from heli_common.jit import numba_for
+from heli_runtime.jit import numba_for
 
 from heli_sim.plant import Plant
 

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from heli_common.jit import numba_for
+from heli_runtime.jit import numba_for
 
 njit = numba_for(__file__).njit
 

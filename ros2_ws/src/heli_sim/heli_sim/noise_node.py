@@ -13,14 +13,14 @@ import sys
 import numpy as np
 from rclpy.node import Node
 
-from heli_common.diagnostics import OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
-from heli_common.node_main import run_node
-from heli_common.param_schema import declared_defaults
-from heli_common.params import NodeParameters, declared
-from heli_common.timeutil import NodeClock
-from heli_common.topics import MEASURED_STATE, TRUE_STATE, stream_qos
-from heli_common.wire import StateSample, decode_state, encode_state, reader
 from heli_msgs.msg import AttitudeState
+from heli_runtime.diagnostics import OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
+from heli_runtime.node_main import run_node
+from heli_runtime.param_schema import declared_defaults
+from heli_runtime.params import NodeParameters, declared
+from heli_runtime.timeutil import NodeClock
+from heli_runtime.topics import MEASURED_STATE, TRUE_STATE, stream_qos
+from heli_runtime.wire import StateSample, decode_state, encode_state, reader
 
 from heli_sim.noise import SensorNoise
 
@@ -64,7 +64,7 @@ class SensorNoiseNode(Node):
         # deadline miss; that period is the plant's state rate.
         self.monitor = CycleMonitor(p['expected_rate'])
         self._node_clock = NodeClock(self)
-        # The true state is taken serialized and the measurement published serialized (heli_common.wire:
+        # The true state is taken serialized and the measurement published serialized (heli_runtime.wire:
         # a fraction of the cost of rclpy's message objects). One measurement sample, refilled for every
         # new tick (the noise is added straight into its arrays); its bytes are also what a retransmitted
         # tick is answered with.

@@ -28,16 +28,16 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from heli_common import timeutil
-from heli_common.diagnostics import ERROR, OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
-from heli_common.node_main import run_node
-from heli_common.params import NodeParameters, declared
-from heli_common.schedule import TickSchedule
-from heli_common.signing import CommandVerifier, load_key_parameter
-from heli_common.timeutil import NodeClock
-from heli_common.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, TRUE_STATE, stream_qos
-from heli_common.wire import StateSample, decode_command, encode_state, reader
 from heli_msgs.msg import AttitudeState, ServoCommand
+from heli_runtime import timeutil
+from heli_runtime.diagnostics import ERROR, OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
+from heli_runtime.node_main import run_node
+from heli_runtime.params import NodeParameters, declared
+from heli_runtime.schedule import TickSchedule
+from heli_runtime.signing import CommandVerifier, load_key_parameter
+from heli_runtime.timeutil import NodeClock
+from heli_runtime.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, TRUE_STATE, stream_qos
+from heli_runtime.wire import StateSample, decode_command, encode_state, reader
 
 from heli_sim.closed_loop import LoopDelay, StartGate
 from heli_sim.compiled_plant import make_plant
@@ -108,7 +108,7 @@ class PlantSimulatorNode(Node):
         self.state_listeners = []        # in-process observers (the one-process harness)
         self.done_listeners = []         # called once when the run completes or crashes
 
-        # The state goes out serialized and the commands are taken serialized (heli_common.wire: a
+        # The state goes out serialized and the commands are taken serialized (heli_runtime.wire: a
         # fraction of the cost of rclpy's message objects). One state sample and one /clock message,
         # refilled for every tick. (In-process listeners that keep a state must copy it.)
         self._node_clock = NodeClock(self)

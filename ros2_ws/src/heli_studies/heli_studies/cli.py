@@ -12,7 +12,7 @@ Any run replays with `./heli offline <scenario> --set KEY=VALUE ...` (the summar
 import argparse
 import sys
 
-from heli_bringup.key_paths import parse_set_argument
+from heli_offline.key_paths import parse_set_argument
 from heli_sim.config_schema import ConfigError
 
 from heli_studies.engine import ENGINES

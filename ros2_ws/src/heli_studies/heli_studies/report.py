@@ -21,7 +21,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from heli_bringup.metrics import AXES  # noqa: E402
+from heli_offline.metrics import AXES  # noqa: E402
 
 COLOURS = {'roll': 'C0', 'pitch': 'C1', 'yaw': 'C2'}
 

@@ -1,7 +1,7 @@
 """One study run: scenario from the base mapping and the run's overrides, simulation, one table row.
 No ROS import.
 
-`simulate` is the one door to the simulation: the compiled core `heli_bringup.fast_simulation.run_metrics`
+`simulate` is the one door to the simulation: the compiled core `heli_offline.fast_simulation.run_metrics`
 when it is installed, else the pure-Python loop `run_offline` and `compute_metrics` on its trajectory.
 A row holds only what the run determines (no wall times), so a table is the same whatever process or
 engine computed it.
@@ -11,12 +11,12 @@ import math
 
 import numpy as np
 
-from heli_bringup.key_paths import format_override
-from heli_bringup.metrics import AXES, SERVOS, compute_metrics
-from heli_bringup.scenario import apply_overrides, scenario_from_mapping
+from heli_offline.key_paths import format_override
+from heli_offline.metrics import AXES, SERVOS, compute_metrics
+from heli_offline.scenario import apply_overrides, scenario_from_mapping
 
 try:
-    from heli_bringup.fast_simulation import run_metrics as _fast_run_metrics
+    from heli_offline.fast_simulation import run_metrics as _fast_run_metrics
 except ImportError:
     _fast_run_metrics = None
 
@@ -26,14 +26,14 @@ METRIC_COLUMNS = (['diverged', 'divergence_time_s']
 
 
 def core_name():
-    return 'numba (heli_bringup.fast_simulation)' if _fast_run_metrics is not None else 'python (run_offline)'
+    return 'numba (heli_offline.fast_simulation)' if _fast_run_metrics is not None else 'python (run_offline)'
 
 
 def simulate(scenario):
     """compute_metrics' dict for `scenario`, with per-servo `rms` over the metrics window."""
     if _fast_run_metrics is not None:
         return _fast_run_metrics(scenario)
-    from heli_bringup.simulation import run_offline
+    from heli_offline.simulation import run_offline
     traj = run_offline(scenario)
     metrics = compute_metrics(traj, scenario.metrics_window)
     steady = traj.t >= traj.t[-1] - scenario.metrics_window

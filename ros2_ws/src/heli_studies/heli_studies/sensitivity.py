@@ -15,7 +15,7 @@ by the study seed.
 
 import numpy as np
 
-from heli_bringup.metrics import AXES
+from heli_offline.metrics import AXES
 from heli_sim.config_schema import ConfigError
 
 from heli_studies.spec import read_draws

@@ -34,9 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_bringup.key_paths import format_override, load_gains_file, nominal_value, parse_key_path
-from heli_bringup.scenario import apply_overrides, resolve_scenario_path, scenario_from_mapping
 from heli_control.rise import GainError
+from heli_offline.key_paths import format_override, load_gains_file, nominal_value, parse_key_path
+from heli_offline.scenario import apply_overrides, resolve_scenario_path, scenario_from_mapping
 from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping
 from heli_sim.model import MODEL_KEYS
 

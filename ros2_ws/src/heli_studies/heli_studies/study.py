@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_bringup.metrics import AXES, SERVOS
+from heli_offline.metrics import AXES, SERVOS
 
 from heli_studies import runner
 from heli_studies.engine import Progress, make_engine

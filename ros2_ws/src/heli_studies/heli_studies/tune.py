@@ -23,9 +23,9 @@ import re
 import numpy as np
 import yaml
 
-from heli_bringup.key_paths import nominal_value
-from heli_bringup.metrics import AXES
-from heli_bringup.scenario import apply_overrides, scenario_from_mapping
+from heli_offline.key_paths import nominal_value
+from heli_offline.metrics import AXES
+from heli_offline.scenario import apply_overrides, scenario_from_mapping
 from heli_sim.config_schema import ConfigError, check_number, check_vector
 
 from heli_studies import runner

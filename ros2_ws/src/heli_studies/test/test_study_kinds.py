@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import yaml
 
-from heli_bringup import offline
-from heli_bringup.key_paths import load_gains_file
-from heli_bringup.scenario import load_scenario
 from heli_control.rise import RiseGains
+from heli_offline import offline
+from heli_offline.key_paths import load_gains_file
+from heli_offline.scenario import load_scenario
 
 from heli_studies.cli import main as cli_main
 from heli_studies.study import run_study

@@ -1,4 +1,4 @@
-# Parameters of the reference_generator node, each declared once (format: heli_common/param_schema.py).
+# Parameters of the reference_generator node, each declared once (format: heli_runtime/param_schema.py).
 # The defaults are the paper's section 7 reference; heli_control.reference and the scenarios read them.
 node: reference_generator
 executable: reference_generator
@@ -114,7 +114,7 @@ parameters:
     default: 0
     description: >-
       SCHED_FIFO priority of the node's process (1-99); 0: normal scheduling. Where the OS refuses (no
-      CAP_SYS_NICE) one warning and normal scheduling (heli_common.realtime)
+      CAP_SYS_NICE) one warning and normal scheduling (heli_runtime.realtime)
     read_only: true
     validation: {bounds: [0, 99]}
   cpu_affinity:

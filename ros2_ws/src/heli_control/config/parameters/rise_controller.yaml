@@ -1,4 +1,4 @@
-# Parameters of the rise_controller node, each declared once (format: heli_common/param_schema.py).
+# Parameters of the rise_controller node, each declared once (format: heli_runtime/param_schema.py).
 # The node's descriptors and checks, the stack parameter files and docs/parameters.md come from here.
 node: rise_controller
 executable: rise_controller
@@ -99,7 +99,7 @@ parameters:
     default: ""
     description: >-
       file of the 32-byte key (mode 0600; ./heli keygen PATH) with which every servo command is signed
-      (HMAC-SHA256, heli_common.signing); empty: commands go unsigned, and a plant that holds a key
+      (HMAC-SHA256, heli_runtime.signing); empty: commands go unsigned, and a plant that holds a key
       refuses them
     read_only: true
   link_id:
@@ -133,7 +133,7 @@ parameters:
     default: 0
     description: >-
       SCHED_FIFO priority of the node's process (1-99); 0: normal scheduling. Where the OS refuses (no
-      CAP_SYS_NICE) one warning and normal scheduling (heli_common.realtime)
+      CAP_SYS_NICE) one warning and normal scheduling (heli_runtime.realtime)
     read_only: true
     validation: {bounds: [0, 99]}
   cpu_affinity:

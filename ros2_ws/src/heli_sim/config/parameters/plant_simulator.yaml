@@ -1,4 +1,4 @@
-# Parameters of the plant_simulator node, each declared once (format: heli_common/param_schema.py).
+# Parameters of the plant_simulator node, each declared once (format: heli_runtime/param_schema.py).
 node: plant_simulator
 executable: plant_simulator
 description: integrates the helicopter's attitude model (RK4) and publishes the true state
@@ -140,7 +140,7 @@ parameters:
     default: ""
     description: >-
       file of the 32-byte key (mode 0600; ./heli keygen PATH): only servo commands signed with it, with a
-      timestamp newer than the last accepted one, are applied (heli_common.signing); empty: every finite
+      timestamp newer than the last accepted one, are applied (heli_runtime.signing); empty: every finite
       command is applied, unauthenticated
     read_only: true
   command_max_skew:
@@ -167,7 +167,7 @@ parameters:
     default: 0
     description: >-
       SCHED_FIFO priority of the node's process (1-99); 0: normal scheduling. Where the OS refuses (no
-      CAP_SYS_NICE) one warning and normal scheduling (heli_common.realtime)
+      CAP_SYS_NICE) one warning and normal scheduling (heli_runtime.realtime)
     read_only: true
     validation: {bounds: [0, 99]}
   cpu_affinity:

@@ -1,4 +1,4 @@
-# Parameters of the sensor_noise node, each declared once (format: heli_common/param_schema.py).
+# Parameters of the sensor_noise node, each declared once (format: heli_runtime/param_schema.py).
 node: sensor_noise
 executable: sensor_noise
 description: turns the plant's true state into the measured state (white Gaussian noise, seeded)
@@ -94,7 +94,7 @@ parameters:
     default: 0
     description: >-
       SCHED_FIFO priority of the node's process (1-99); 0: normal scheduling. Where the OS refuses (no
-      CAP_SYS_NICE) one warning and normal scheduling (heli_common.realtime)
+      CAP_SYS_NICE) one warning and normal scheduling (heli_runtime.realtime)
     read_only: true
     validation: {bounds: [0, 99]}
   cpu_affinity:

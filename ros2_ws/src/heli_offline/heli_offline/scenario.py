@@ -1,0 +1,293 @@
+"""Scenario files: everything that defines one closed-loop run, read strictly. No ROS import.
+
+A scenario names the model, the rates, the reference, the noise, the disturbance and the controller
+gains; the offline simulation, the ROS harness and the bag tools all take their configuration from it,
+so the three agree by construction.
+"""
+
+import copy
+import hashlib
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from heli_control.reference import DEG, ConstantReference, SineReference, SmoothStepReference
+from heli_control.rise import GainError, RiseGains
+from heli_control.sdu import SDUError, sdu
+from heli_runtime.param_schema import declared, declared_defaults
+from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping, resolve_named_file
+from heli_sim.disturbance import Disturbance
+from heli_sim.model import load_model, resolve_model_path
+from heli_sim.noise import SensorNoise
+
+from heli_offline.key_paths import set_key_path
+
+SCENARIOS_DIR = Path(__file__).resolve().parent.parent / 'config' / 'scenarios'
+VARIANTS = ('rise', 'd_identity', 'pid')
+
+
+def node_defaults(node):
+    """A key a scenario leaves out takes the default the node declares for the same quantity
+    (config/parameters/<node>.yaml), so that each default is written once."""
+    package = 'heli_control' if node in ('rise_controller', 'reference_generator') else 'heli_sim'
+    return declared_defaults(package, node)
+
+
+def _angles(sec, key_deg, default_rad):
+    """A vector of angles the scenario writes in degrees (`key_deg`), as radians; the node's declared
+    radians when the key is left out (no round trip through degrees)."""
+    return np.array(sec.vector(key_deg)) * DEG if sec.has(key_deg) else np.array(default_rad, dtype=float)
+
+
+@dataclass
+class Scenario:
+    name: str
+    duration: float
+    physics_rate: float
+    control_rate: float
+    model: object
+    model_path: str
+    initial_state: np.ndarray
+    variant: str
+    gains: RiseGains
+    d_source: str
+    reference: object
+    noise: SensorNoise
+    noise_config: dict
+    disturbance: Disturbance
+    metrics_window: float
+    divergence_limit_deg: float
+    transport_delay_ticks: int = 0
+    source: dict = field(default_factory=dict)
+    # Single model constants replaced over the model file (scenario key `model: {base: ..., c8: ...}`).
+    model_overrides: dict = field(default_factory=dict)
+
+    @property
+    def substeps(self):
+        return int(round(self.physics_rate / self.control_rate))
+
+    @property
+    def control_period(self):
+        return 1.0 / self.control_rate
+
+    @property
+    def control_ticks(self):
+        return int(round(self.duration * self.control_rate))
+
+    def model_file(self):
+        """The model as the plant node's `model` parameter: the model file's name or path, or, with
+        model overrides, the path of a YAML file holding the overridden model (written once per content,
+        in the temp directory, so that a node started in another process loads the same constants)."""
+        if not self.model_overrides:
+            return self.model_path
+        return write_model_file(self.model)
+
+    def describe(self):
+        """Every parameter and seed of the run, for the metrics JSON and the bag metadata."""
+        return {
+            'name': self.name, 'duration': self.duration, 'physics_rate': self.physics_rate,
+            'control_rate': self.control_rate, 'model': self.model.name, 'model_path': self.model_path,
+            'model_parameters': {k: v for k, v in vars(self.model.p).items()},
+            'model_overrides': dict(self.model_overrides),
+            'initial_state': self.initial_state.tolist(), 'variant': self.variant,
+            'gains': self.gains.describe(), 'd_source': self.d_source,
+            'reference': self.reference.describe(), 'noise': {**self.noise_config, **self.noise.describe()},
+            'disturbance': self.disturbance.describe(), 'metrics_window': self.metrics_window,
+            'divergence_limit_deg': self.divergence_limit_deg,
+            'transport_delay_ticks': self.transport_delay_ticks,
+        }
+
+
+def resolve_scenario_path(name_or_path):
+    return resolve_named_file(name_or_path, SCENARIOS_DIR, 'scenario')
+
+
+def load_scenario(name_or_path='paper', overrides=None):
+    """Read a scenario file and apply `overrides` ({'controller.variant': 'pid', ...}) before checking."""
+    path = resolve_scenario_path(name_or_path)
+    data = load_yaml_mapping(path)
+    data = apply_overrides(data, overrides or {})
+    try:
+        return scenario_from_mapping(data, default_name=path.stem)
+    except ConfigError as exc:
+        raise ConfigError(f'{path}: {exc}') from None
+
+
+def apply_overrides(data, overrides):
+    """A copy of `data` with each key path ({'controller.k[2]': 5.0, 'model.c8': 3.1, ...}) set; see
+    heli_offline.key_paths for the grammar."""
+    data = copy.deepcopy(data)
+    for path, value in overrides.items():
+        set_key_path(data, path, value)
+    return data
+
+
+def scenario_from_mapping(data, default_name='scenario'):
+    plant, controller = node_defaults('plant_simulator'), node_defaults('rise_controller')
+    top = Section(data, '')
+    name = top.string('name', default_name)
+    duration = top.number('duration', 100.0, minimum=0.0, strict_minimum=True)
+    physics_rate = top.number('physics_rate', plant['physics_rate'], minimum=0.0, strict_minimum=True)
+    control_rate = top.number('control_rate', controller['rate'], minimum=0.0, strict_minimum=True)
+    ratio = physics_rate / control_rate
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+        raise ConfigError(f"key 'physics_rate' ({physics_rate:g}) must be an integer multiple of key "
+                          f"'control_rate' ({control_rate:g}): the plant takes whole steps between ticks")
+    model_name, model_overrides = _model_choice(top.raw('model', plant['model']))
+    model = load_model(model_name, model_overrides)
+    # A shipped model stays a name (portable parameter files); a user's file becomes an absolute path,
+    # so that nodes started from another directory find it.
+    model_path = model_name if model_name == model.name and '/' not in model_name and not model_name.endswith(
+        ('.yaml', '.yml')) else str(resolve_model_path(model_name).resolve())
+    initial_state = np.array(top.vector('initial_state', plant['initial_state'], length=6))
+    # Control ticks between the controller's command and its application by the plant.
+    transport_delay = top.integer('transport_delay_ticks', plant['command_delay_ticks'], minimum=0)
+
+    ctrl = top.section('controller', {})
+    variant = ctrl.choice('variant', VARIANTS, 'rise')
+    k = ctrl.vector('k', controller['k'])
+    beta = ctrl.vector('beta', controller['beta'])
+    alpha = ctrl.vector('alpha', controller['alpha'])
+    d_value = ctrl.raw('d', 'auto')
+
+    reference = _reference(top.section('reference', {}))
+    if variant == 'd_identity':
+        d, d_source = (1.0, 1.0, 1.0), 'variant d_identity'
+    elif d_value == 'auto':
+        d, d_source = d_from_model(model, reference), 'sdu of the model input gain at eta_r(0)'
+    else:
+        d, d_source = Section({'d': d_value}, 'controller').vector('d'), 'scenario file'
+    if variant == 'pid':
+        beta = (0.0, 0.0, 0.0)
+    try:
+        gains = RiseGains.create(k=k, beta=beta, alpha=alpha, d=d)
+    except GainError as exc:
+        raise ConfigError(f'controller: {exc}') from None
+    ctrl.finish()
+
+    noise, noise_config = _noise(top.section('noise', {}), reference, duration)
+    disturbance = _disturbance(top.section('disturbance', {}))
+    met = top.section('metrics', {})
+    window = met.number('window', 20.0, minimum=0.0, strict_minimum=True)
+    plant_limit = declared('heli_sim', 'plant_simulator')['attitude_limit'].default   # written in degrees
+    limit = met.number('divergence_limit_deg', plant_limit.degrees, minimum=0.0, maximum=89.0, strict_minimum=True)
+    met.finish()
+    top.finish()
+    return Scenario(name=name, duration=duration, physics_rate=physics_rate, control_rate=control_rate,
+                    model=model, model_path=model_path, initial_state=initial_state, variant=variant, gains=gains,
+                    d_source=d_source, reference=reference, noise=noise, noise_config=noise_config,
+                    disturbance=disturbance, metrics_window=window, divergence_limit_deg=limit,
+                    transport_delay_ticks=transport_delay, source=data, model_overrides=model_overrides)
+
+
+def _model_choice(value):
+    """`model:` is a model name or path, or a mapping {base: <name or path>, <constant>: value, ...}."""
+    if isinstance(value, str):
+        return value, {}
+    if not isinstance(value, dict):
+        raise ConfigError(f"key 'model': expected a model name, a path or a mapping with 'base', got {value!r}")
+    base = value.get('base', 'default')
+    if not isinstance(base, str):
+        raise ConfigError(f"key 'model.base': expected a model name or path, got {base!r}")
+    return base, {k: v for k, v in value.items() if k != 'base'}
+
+
+def write_model_file(model):
+    """Write `model`'s constants to <tmp>/heli-models/<hash>.yaml (once per content); returns the path."""
+    values = {k: v for k, v in vars(model.p).items()}
+    text = yaml.safe_dump(values, sort_keys=False)
+    folder = Path(tempfile.gettempdir()) / 'heli-models'
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{values['name']}-{hashlib.sha256(text.encode()).hexdigest()[:16]}.yaml"
+    if not path.exists():
+        partial = path.with_suffix(f'.{os.getpid()}.part')
+        partial.write_text(text, encoding='utf-8')
+        os.replace(partial, path)
+    return str(path)
+
+
+def d_from_model(model, reference):
+    """D of the SDU decomposition of g at the reference's starting point (MODEL.md: diag(1, -1, -1))."""
+    eta_r, eta_r_dot = reference.evaluate(0.0)[:2]
+    try:
+        return tuple(sdu(model.input_gain(eta_r, eta_r_dot)).d_diagonal)
+    except SDUError as exc:
+        raise ConfigError(f"controller.d 'auto': the model's input gain g at eta_r(0) has no SDU "
+                          f'decomposition: {exc}') from None
+
+
+def _reference(sec):
+    d = node_defaults('reference_generator')
+    shape = sec.choice('shape', declared('heli_control', 'reference_generator')['shape'].choices, d['shape'])
+    if shape == 'sine':
+        ref = SineReference(amplitude=_angles(sec, 'amplitude_deg', d['amplitude']),
+                            frequency=sec.number('frequency', d['frequency'], minimum=0.0, strict_minimum=True),
+                            phase=sec.number('phase', d['phase']),
+                            offset=_angles(sec, 'offset_deg', d['offset']))
+    elif shape == 'smooth_step':
+        ref = SmoothStepReference(final=_angles(sec, 'final_deg', d['final']),
+                                  start=sec.number('start', d['start']),
+                                  duration=sec.number('duration', d['step_duration'], minimum=0.0,
+                                                      strict_minimum=True),
+                                  initial=_angles(sec, 'initial_deg', d['initial']))
+    else:
+        ref = ConstantReference(value=_angles(sec, 'value_deg', d['value']))
+    sec.finish()
+    return ref
+
+
+def _noise(sec, reference, duration):
+    d = node_defaults('sensor_noise')
+    seed = sec.integer('seed', d['seed'], minimum=0)
+    # Message loss (fault injection) is a property of the ROS noise node; the offline loop has no
+    # messages to lose and ignores it.
+    loss = {'drop_fraction': sec.number('drop_fraction', d['drop_fraction'], minimum=0.0, maximum=1.0),
+            'drop_seed': sec.integer('drop_seed', d['drop_seed'], minimum=0)}
+    enabled = sec.raw('enabled', True)
+    if not isinstance(enabled, bool):
+        raise ConfigError(f"key 'noise.enabled': expected true or false, got {enabled!r}")
+    if not enabled:
+        sec.ignore_rest()   # the other keys keep their values for when noise is switched on again
+        return SensorNoise(np.zeros(3), np.zeros(3), seed), {'enabled': False, **loss}
+    if sec.has('sigma_eta_deg') or sec.has('sigma_eta_dot_deg'):
+        if sec.has('snr_db'):
+            raise ConfigError("keys 'noise.snr_db' and 'noise.sigma_*_deg' exclude each other: give one")
+        s_eta = np.array(sec.vector('sigma_eta_deg', minimum=0.0)) * DEG
+        s_rate = np.array(sec.vector('sigma_eta_dot_deg', minimum=0.0)) * DEG
+        sec.finish()
+        return SensorNoise(s_eta, s_rate, seed), {'enabled': True, 'mode': 'sigma', **loss}
+    snr = sec.number('snr_db', d['snr_db'])
+    sec.finish()
+    rms_eta, rms_rate = reference.rms(duration)
+    return (SensorNoise.from_snr(snr, rms_eta, rms_rate, seed),
+            {'enabled': True, 'mode': 'snr', 'snr_db': snr, **loss})
+
+
+def _disturbance(sec):
+    d = node_defaults('plant_simulator')
+    frequency = sec.number('frequency', d['disturbance_frequency'])
+    if sec.has('coefficients'):
+        if sec.has('seed'):
+            raise ConfigError("keys 'disturbance.seed' and 'disturbance.coefficients' exclude each other")
+        raw = sec.raw('coefficients')
+        if not isinstance(raw, list) or len(raw) != 3:
+            raise ConfigError(f"key 'disturbance.coefficients': expected 3 rows of 2 numbers, got {raw!r}")
+        rows = [Section({'row': r}, 'disturbance.coefficients').vector('row', length=2) for r in raw]
+        sec.finish()
+        return Disturbance(rows, frequency=frequency)
+    enabled = sec.raw('enabled', True)
+    if not isinstance(enabled, bool):
+        raise ConfigError(f"key 'disturbance.enabled': expected true or false, got {enabled!r}")
+    if not enabled:
+        sec.ignore_rest()
+        return Disturbance.none()
+    seed = sec.integer('seed', d['disturbance_seed'], minimum=0)
+    sec.finish()
+    if not math.isfinite(frequency):
+        raise ConfigError(f"key 'disturbance.frequency': expected a finite number, got {frequency!r}")
+    return Disturbance.from_seed(seed, frequency=frequency)
