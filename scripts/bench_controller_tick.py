@@ -1,6 +1,6 @@
 """Cost of the rise_controller node's lockstep step path per tick, without DDS traffic.
 
-Calls the node's measurement and reference callbacks directly for N ticks (publishers without
+Calls the node's raw measurement and reference callbacks directly (serialized samples) for N ticks (publishers without
 subscribers), so the figure is the node's own work per tick: checks, pairing, the law, the messages.
 
     python scripts/bench_controller_tick.py [--ticks 5000] [--baseline REV]
@@ -21,37 +21,40 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 SRC = ROOT / 'ros2_ws' / 'src'
 
-MEASURE = r'''
-import sys, time
-import rclpy
-from rclpy.context import Context
-from rclpy.parameter import Parameter
-from heli_runtime import timeutil
-from heli_control.rise_controller_node import RiseControllerNode
-from heli_msgs.msg import AttitudeReference, AttitudeState
-ticks = int(sys.argv[1])
-ctx = Context()
-rclpy.init(context=ctx, domain_id=int(sys.argv[2]))
-node = RiseControllerNode(context=ctx, parameter_overrides=[Parameter('timing_mode', value='lockstep')])
-on_meas = getattr(node, '_on_lockstep_measurement', None) or node._on_measurement
-on_ref = getattr(node, '_on_lockstep_reference', None) or node._on_reference
-msgs = []
-for k in range(1, ticks + 1):
-    m = AttitudeState(tick=k, eta=[0.001, -0.002, 0.003], eta_dot=[0.0, 0.0, 0.0])
-    m.header.stamp = timeutil.to_msg(k * 2_000_000)
-    r = AttitudeReference(eta_r=[0.0, 0.0, 0.0], eta_r_dot=[0.0, 0.0, 0.0], eta_r_ddot=[0.0, 0.0, 0.0])
-    r.header.stamp = m.header.stamp
-    msgs.append((m, r))
-start = time.perf_counter()
-for m, r in msgs:
-    on_ref(r)
-    on_meas(m)
-elapsed = time.perf_counter() - start
-assert node.ticks == ticks, (node.ticks, ticks)
-print(elapsed / ticks * 1e6)
-node.destroy_node()
-rclpy.try_shutdown(context=ctx)
-'''
+def measure_here(ticks, domain):
+    """Run in a child process (`--measure`): the step path's cost per tick, in us, of the code on PYTHONPATH.
+    The node's raw subscription callbacks are fed serialized samples, as DDS hands them over."""
+    import time
+
+    import rclpy
+    from builtin_interfaces.msg import Time
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import serialize_message
+
+    from heli_control.rise_controller_node import RiseControllerNode
+    from heli_msgs.msg import AttitudeReference, AttitudeState
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = RiseControllerNode(context=ctx, parameter_overrides=[Parameter('timing_mode', value='lockstep')])
+    samples = []
+    for k in range(1, ticks + 1):
+        stamp = Time(sec=k * 2_000_000 // 1_000_000_000, nanosec=k * 2_000_000 % 1_000_000_000)
+        m = AttitudeState(tick=k, eta=[0.001, -0.002, 0.003], eta_dot=[0.0, 0.0, 0.0])
+        m.header.stamp = stamp
+        r = AttitudeReference(eta_r=[0.0, 0.0, 0.0], eta_r_dot=[0.0, 0.0, 0.0], eta_r_ddot=[0.0, 0.0, 0.0])
+        r.header.stamp = stamp
+        samples.append((serialize_message(m), serialize_message(r)))
+    start = time.perf_counter()
+    for m, r in samples:
+        node.on_reference_data(r)
+        node.on_measurement_data(m)
+    elapsed = time.perf_counter() - start
+    steps = getattr(node, 'loop', node).ticks
+    assert steps == ticks, (steps, ticks)
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+    return elapsed / ticks * 1e6
 
 
 def package_path(src):
@@ -62,12 +65,15 @@ def package_path(src):
 def measure(pythonpath, ticks):
     env = dict(os.environ)
     env['PYTHONPATH'] = pythonpath + os.pathsep + env.get('PYTHONPATH', '')
-    out = subprocess.run([sys.executable, '-c', MEASURE, str(ticks), str(200 + os.getpid() % 30)], env=env,
+    out = subprocess.run([sys.executable, __file__, '--measure', str(ticks), str(200 + os.getpid() % 30)], env=env,
                          check=True, capture_output=True, text=True).stdout
     return float(out.strip().splitlines()[-1])
 
 
 def main():
+    if len(sys.argv) == 4 and sys.argv[1] == '--measure':
+        print(measure_here(int(sys.argv[2]), int(sys.argv[3])))
+        return 0
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--ticks', type=int, default=5000)
     parser.add_argument('--baseline', help='git revision to compare against')

@@ -49,7 +49,8 @@ import numpy as np
 def _setup_paths():
     here = os.path.dirname(os.path.realpath(__file__))
     src = os.path.join(here, '..', 'ros2_ws', 'src')
-    for pkg in ('heli_runtime', 'heli_sim', 'heli_control', 'heli_offline', 'heli_bags', 'heli_bringup', 'heli_testing'):
+    for pkg in ('heli_runtime', 'heli_sim', 'heli_control', 'heli_offline', 'heli_bags', 'heli_bringup',
+                'heli_testing'):
         path = os.path.normpath(os.path.join(src, pkg))
         if path not in sys.path:
             sys.path.insert(0, path)
@@ -368,7 +369,7 @@ class Probe:
             key = (msg.measurement_tick, timeutil.from_msg(msg.measurement_stamp))
             self.cmd_pub.setdefault(key, time.perf_counter_ns())
         stack.controller.command_pub.publish = timed_command_publish
-        stack.controller.command_listeners.append(
+        stack.controller.loop.command_listeners.append(
             lambda command, meas, ref: self.tick_ns.append(timeutil.from_msg(command.header.stamp)))
 
     def period_errors(self, stamps_ns, skip_s):

@@ -40,7 +40,8 @@ RSS_GOAL = 2.0e9           # bytes
 def _setup_paths():
     here = os.path.dirname(os.path.realpath(__file__))
     src = os.path.join(here, '..', 'ros2_ws', 'src')
-    for pkg in ('heli_runtime', 'heli_sim', 'heli_control', 'heli_offline', 'heli_bags', 'heli_bringup', 'heli_testing'):
+    for pkg in ('heli_runtime', 'heli_sim', 'heli_control', 'heli_offline', 'heli_bags', 'heli_bringup',
+                'heli_testing'):
         path = os.path.normpath(os.path.join(src, pkg))
         if path not in sys.path:
             sys.path.insert(0, path)

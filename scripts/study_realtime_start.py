@@ -115,7 +115,7 @@ def one_run(domain_id, rate, executor_name, start_answers, seconds):
             opened = time.monotonic() - built
     result = {'crashed': plant.crashed, 'crash_t': plant.crash_time, 'simulated_s': plant.plant.t,
               'gate_open_ms': None if opened is None else 1e3 * opened, 'gate': plant.start_gate.describe(),
-              'steps': controller.ticks, 'missed': controller.missed_ticks,
+              'steps': controller.loop.ticks, 'missed': controller.loop.driver.schedule.missed_ticks,
               'latency_ms': (float(np.percentile(latency_ms, 50)), float(np.percentile(latency_ms, 90)))
               if latency_ms else None}
     executor.shutdown()

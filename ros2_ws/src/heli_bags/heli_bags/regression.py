@@ -184,7 +184,7 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
                     if tries > TICK_RETRIES:
                         raise RuntimeError(f'the fresh controller did not answer tick {m.tick} '
                                            f'(t = {key[1] / 1e9:.3f} s); refused inputs so far: '
-                                           f'{controller.refused_inputs}')
+                                           f'{controller.loop.refused_inputs}')
                     ref_pub.publish(cdr(r, REFERENCE_TYPE))
                     meas_pub.publish(meas_bytes)
                     sent = time.monotonic()
@@ -199,7 +199,7 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
             if progress and i % 5000 == 0 and i:
                 progress(i, len(ticks))
         wall = time.perf_counter() - started
-        refused = dict(controller.refused_inputs)
+        refused = dict(controller.loop.refused_inputs)
     finally:
         rclpy.try_shutdown(context=context)
     first_state = ticks[0]['state']

@@ -27,7 +27,7 @@ def test_lockstep_bag_holds_parameter_events_type_hashes_and_sim_time_diagnostic
     with Stack(scenario, 'lockstep', 'events', ros_domain_id, DURATION, extra_nodes=recording.extra_nodes()) as stack:
         # Paced to about real time: the nodes' diagnostics timers run on the wall clock at 1 Hz, and an
         # unpaced lockstep run of DURATION simulated s can end before the controller's first report.
-        stack.controller.command_listeners.append(lambda *_: time.sleep(stack.scenario.control_period))
+        stack.controller.loop.command_listeners.append(lambda *_: time.sleep(stack.scenario.control_period))
         completed = stack.spin_until_done(60.0)
     recording.close()
     assert completed and recording.failure is None

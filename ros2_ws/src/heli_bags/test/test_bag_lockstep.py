@@ -69,7 +69,7 @@ def counted_run(ros_domain_id, tmp_path_factory):
                         published[_topic] = published.get(_topic, 0) + 1
                         _publish(msg)
                     pub.publish = counting
-            k = stack.controller.controller.gains.k
+            k = stack.controller.loop.law.gains.k
 
             def change_gains(command, state, meas, ref):
                 if state.tick == 600:
@@ -77,7 +77,7 @@ def counted_run(ros_domain_id, tmp_path_factory):
             stack.controller.step_listeners.append(change_gains)
             assert stack.spin_until_done(wall_timeout=120.0)
             recording.close()
-            info = {'plant_ticks': stack.plant.control_tick, 'controller_ticks': stack.controller.ticks,
+            info = {'plant_ticks': stack.plant.control_tick, 'controller_ticks': stack.controller.loop.ticks,
                     'recorded': recording.counts(), 'published': published, 'k': k.tolist()}
         _CACHE['counted'] = (path, info)
     return _CACHE['counted']

@@ -175,7 +175,7 @@ class TrajectoryCollector:
     def __init__(self, stack, capacity):
         self.plant = stack.plant
         self.rows = []
-        stack.controller.command_listeners.append(self._on_step)
+        stack.controller.loop.command_listeners.append(self._on_step)
 
     def _on_step(self, command, meas, ref):
         # The plant's state is a tuple (a new one per step); the measurement and reference arrays belong
@@ -228,7 +228,7 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
             progress(stack.plant.control_tick / scenario.control_rate)
         meta = {'source': f'ros2-{timing}', 'executor': executor, 'wall_time_s': wall, 'completed': completed,
                 'plant_ticks': stack.plant.control_tick,
-                'refused_inputs': dict(stack.controller.refused_inputs),
+                'refused_inputs': dict(stack.controller.loop.refused_inputs),
                 'refused_commands': stack.plant.refused_commands,
                 'refused_unauthenticated_commands': (dict(stack.plant.verifier.refused)
                                                      if stack.plant.verifier else None),

@@ -257,7 +257,7 @@ def test_controller_refuses_bad_input_and_never_commands_it(bench):
     assert max(abs(v) for s in bench.rise_states for v in s.e1) < 0.3
     expected = {'non_finite': 4, 'out_of_order': 2, 'duplicate': 0, 'reference_jump': 1, 'crashed': 0,
                 'malformed': 2}
-    assert ctl.refused_inputs == expected
+    assert ctl.loop.refused_inputs == expected
 
     # The same counts on /diagnostics.
     assert bench.spin_until(lambda: bench.statuses('rise_controller'), 2.0), 'no /diagnostics from the controller'
@@ -309,8 +309,8 @@ def test_realtime_controller_refuses_duplicate_stamps(bench):
     bench.spin_for(0.1)
     stream.stop()
 
-    assert ctl.refused_inputs['duplicate'] == 10, ctl.refused_inputs
-    assert ctl.refused_inputs['non_finite'] == 1, ctl.refused_inputs
+    assert ctl.loop.refused_inputs['duplicate'] == 10, ctl.loop.refused_inputs
+    assert ctl.loop.refused_inputs['non_finite'] == 1, ctl.loop.refused_inputs
     assert all(c.measurement_tick not in bad_ticks for c in bench.commands)
     assert all(_finite(c) for c in bench.commands)
     # The inputs used are the stream's: e1 moves with the slow reference only (a few 0.01 rad over the
@@ -363,7 +363,7 @@ def test_failsafe_on_stale_measurement_and_recovery(bench):
     # One per controller tick; the one executor of this test (controller, input stream, recorders) on a
     # shared machine reaches 300-500 Hz of the nominal 500, hence the loose floor.
     assert rate > 200, f'failsafe commands at {rate:.0f} Hz, expected one per (nominally 500 Hz) tick'
-    assert ctl.neutral_commands >= len(failsafe_commands)
+    assert ctl.loop.neutral_commands >= len(failsafe_commands)
     rise_states_in_failsafe = len(bench.rise_states)
 
     # Fresh data: recovery with a reset at the first fresh tick.
@@ -440,7 +440,7 @@ def test_controller_refuses_measurements_of_a_crashed_plant(bench):
         bench.spin_until(lambda: any(c.measurement_tick == k for c in bench.commands), 1.0 if k != 2 else 0.2)
     bench.spin_for(0.1)
     assert [c.measurement_tick for c in bench.commands] == [1, 3]
-    assert ctl.refused_inputs['crashed'] == 1
+    assert ctl.loop.refused_inputs['crashed'] == 1
 
 
 # ----- controller: realtime stepping on arrival -----
@@ -457,9 +457,10 @@ def test_realtime_controller_decimates_a_faster_measurement_stream(bench):
     bench.spin_for(0.05)
     stepped = {s.tick for s in bench.rise_states}
     used = [c.measurement_tick for c in bench.commands]
-    print(f'decimation: {len(used)} steps, {ctl.decimated} decimated of {stream.tick} measurements')
+    decimated = ctl.loop.driver.schedule.decimated
+    print(f'decimation: {len(used)} steps, {decimated} decimated of {stream.tick} measurements')
     assert len(stepped) == len(used) > 0
-    assert abs(ctl.decimated - len(used)) <= 0.1 * stream.tick, (ctl.decimated, len(used))
+    assert abs(decimated - len(used)) <= 0.1 * stream.tick, (decimated, len(used))
     # The steps keep to the 100 Hz grid: two steps can come closer than 10 ms (a quarter period of slack
     # for the stamps' jitter; measured down to 6.4 ms with this timer-stamped stream), never three within
     # one period.
@@ -488,11 +489,12 @@ def test_realtime_controller_behind_the_stream_skips_to_the_newest_measurement(b
     bench.spin_for(0.05)
     assert all(c.mode == ServoCommand.MODE_ACTIVE for c in bench.commands)
     ticks = [c.measurement_tick for c in bench.commands]
-    print(f'backlog of 20: stepped on {ticks}; skipped {ctl.skipped_behind}; refused {ctl.refused_inputs}')
+    skipped = ctl.loop.driver.schedule.skipped_behind
+    print(f'backlog of 20: stepped on {ticks}; skipped {skipped}; refused {ctl.loop.refused_inputs}')
     assert ticks[-1] == 20
     assert len(ticks) <= 3, f'stepped on {ticks}: worked through the backlog'
-    assert ctl.skipped_behind >= 20 - len(ticks) - 1
-    assert ctl.refused_inputs['non_finite'] == 1, 'a queued measurement escaped the checks'
+    assert skipped >= 20 - len(ticks) - 1
+    assert ctl.loop.refused_inputs['non_finite'] == 1, 'a queued measurement escaped the checks'
     assert 7 not in ticks
 
 
@@ -505,14 +507,14 @@ def test_watchdog_waits_one_tick_after_a_stall_of_its_own_process(bench):
     bench.wait_matched([(ctl.command_pub, 1)])
     bench.executor.remove_node(ctl)          # its timer must not run: the test calls the watchdog itself
     now = ctl.get_clock().now().nanoseconds
-    ctl.supervisor.activate(now - 2 * timeutil.NS_PER_S)
+    ctl.loop.supervisor.activate(now - 2 * timeutil.NS_PER_S)
     for name in ('measurement', 'reference'):
-        ctl.supervisor.received(name, now - 500_000_000)
-    ctl.supervisor.watchdog(now - 500_000_000)   # its previous call: 0.5 s ago, a stall of the process
+        ctl.loop.supervisor.received(name, now - 500_000_000)
+    ctl.loop.supervisor.watchdog(now - 500_000_000)   # its previous call: 0.5 s ago, a stall of the process
     ctl._on_watchdog()
-    assert (ctl.failsafe, ctl.own_stalls, ctl.neutral_commands) == (False, 1, 0)
+    assert (ctl.loop.failsafe, ctl.loop.supervisor.own_stalls, ctl.loop.neutral_commands) == (False, 1, 0)
     ctl._on_watchdog()                        # one tick later, nothing arrived: the inputs are stale
-    assert ctl.failsafe and ctl.own_stalls == 1 and ctl.neutral_commands == 1
+    assert ctl.loop.failsafe and ctl.loop.supervisor.own_stalls == 1 and ctl.loop.neutral_commands == 1
     assert bench.spin_until(lambda: any(c.mode == ServoCommand.MODE_NEUTRAL for c in bench.commands), 2.0)
 
 
@@ -553,7 +555,7 @@ def test_lifecycle_configure_activate_deactivate(bench):
     # commands the controller published, replayed here from the ones received.
     filtered = NeutralCommand('hold_filtered', time_constant=ctl.params['neutral_time_constant'])
     for c in bench.commands[:n]:
-        filtered.observe((c.delta_lon, c.delta_lat, c.delta_ped), 1.0 / ctl.rate)
+        filtered.observe((c.delta_lon, c.delta_lat, c.delta_ped), 1.0 / ctl.loop.rate)
     held = [neutral[0].delta_lon, neutral[0].delta_lat, neutral[0].delta_ped]
     assert held == pytest.approx(filtered.value().tolist(), abs=1e-12), (held, filtered.value())
     assert held != [0.0, 0.0, 0.0]
@@ -574,7 +576,7 @@ def test_lifecycle_invalid_gains(bench, capfd):
     ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(
         timing_mode='realtime', autostart=False, d=[0.5, -1.0, -1.0])))
     assert ctl.trigger_configure() == TransitionCallbackReturn.FAILURE
-    assert _state(ctl) == 'unconfigured' and ctl.controller is None
+    assert _state(ctl) == 'unconfigured' and ctl.loop.law is None
     assert 'configure refused: parameter d[0]' in capfd.readouterr().err
 
     # Unconfigured, a gain set is accepted (configure checks it); configured, the set is checked at once.

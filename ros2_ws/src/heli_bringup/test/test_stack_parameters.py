@@ -470,27 +470,27 @@ def test_every_node_honours_use_sim_time(ros_domain_id):
 def test_bad_measurements_are_dropped_and_counted(rig):
     rig.run(range(4))
     n_states, n_commands = len(rig.states), len(rig.commands)
-    assert not any(rig.controller.refused_inputs.values()), rig.controller.refused_inputs
+    assert not any(rig.controller.loop.refused_inputs.values()), rig.controller.loop.refused_inputs
 
     # A non-finite field, at a new tick with its reference.
     rig.ref_pub.publish(rig.reference(4))
     rig.meas_pub.publish(rig.measurement(4, eta=(0.0, float('nan'), 0.0)))
-    assert _spin_until(rig.executor, lambda: rig.controller.refused_inputs['non_finite'] == 1)
+    assert _spin_until(rig.executor, lambda: rig.controller.loop.refused_inputs['non_finite'] == 1)
     rig.meas_pub.publish(rig.measurement(4, eta_dot=(float('inf'), 0.0, 0.0)))
-    assert _spin_until(rig.executor, lambda: rig.controller.refused_inputs['non_finite'] == 2)
+    assert _spin_until(rig.executor, lambda: rig.controller.loop.refused_inputs['non_finite'] == 2)
     # A stamp from the past (tick 1's time, after tick 3 was accepted).
     rig.meas_pub.publish(rig.measurement(9, stamp_ns=1 * PERIOD_NS))
-    assert _spin_until(rig.executor, lambda: rig.controller.refused_inputs['out_of_order'] == 1)
+    assert _spin_until(rig.executor, lambda: rig.controller.loop.refused_inputs['out_of_order'] == 1)
     _spin_for(rig.executor, 0.2)
 
     assert len(rig.states) == n_states, 'the controller computed a tick from a refused measurement'
     assert not any(c.measurement_tick in (4, 9) for c in rig.commands[n_commands:]), \
         'a command was published for a refused measurement'
-    assert rig.controller.ticks == 4
+    assert rig.controller.loop.ticks == 4
     # The loop goes on with the next good measurement.
     s4 = rig.tick(4)
     assert s4.tick == 4 and all(math.isfinite(v) for v in s4.delta)
-    refused = rig.controller.refused_inputs
+    refused = rig.controller.loop.refused_inputs
     assert (refused['non_finite'], refused['out_of_order']) == (2, 1), refused
     assert sum(refused.values()) == 3, refused
 
@@ -500,9 +500,9 @@ def test_bad_references_are_dropped_and_counted(rig):
     n_states = len(rig.states)
     rig.ref_pub.publish(rig.reference(3, eta_r=(float('nan'), 0.0, 0.0)))
     rig.meas_pub.publish(rig.measurement(3))
-    assert _spin_until(rig.executor, lambda: rig.controller.refused_inputs['non_finite'] == 1)
+    assert _spin_until(rig.executor, lambda: rig.controller.loop.refused_inputs['non_finite'] == 1)
     rig.ref_pub.publish(rig.reference(3, stamp_ns=0))   # older than the newest accepted reference
-    assert _spin_until(rig.executor, lambda: rig.controller.refused_inputs['out_of_order'] == 1)
+    assert _spin_until(rig.executor, lambda: rig.controller.loop.refused_inputs['out_of_order'] == 1)
     _spin_for(rig.executor, 0.2)
     assert len(rig.states) == n_states
     assert not any(c.measurement_tick == 3 for c in rig.commands)

@@ -1,6 +1,5 @@
-"""The stack's wiring contract, shared by every heli node: topic names, QoS profiles, time helpers, and
-the parameter declarations' loader (param_schema, no ROS) with its rclpy side (params).
-
-Installed by heli_msgs beside its generated message modules, because the topic names and their QoS are
-as much a part of the interface as the message types are.
+"""The runtime every heli node shares: the node main loop and its stop path (node_main), real-time settings
+(realtime), the numba cache folder (jit), parameters declared from one YAML file per node (param_schema, no
+ROS, and its rclpy side params), diagnostics, the CDR codec of the stream messages (wire), servo-command
+signing (signing), topic names and QoS (topics), time helpers (timeutil) and schedules (schedule).
 """

@@ -83,8 +83,8 @@ def test_worker_killed_mid_study_gives_the_same_table(local_cluster):
 
 def test_separate_scheduler_and_worker_processes(serial_table, tmp_path):
     env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([str(SRC / p) for p in ('heli_runtime', 'heli_sim', 'heli_control',
-                                                                 'heli_offline', 'heli_studies')] + [env.get('PYTHONPATH', '')])
+    packages = ('heli_runtime', 'heli_sim', 'heli_control', 'heli_offline', 'heli_studies')
+    env['PYTHONPATH'] = os.pathsep.join([str(SRC / p) for p in packages] + [env.get('PYTHONPATH', '')])
     dask = [sys.executable, '-m', 'distributed.cli.dask_scheduler']
     sched_file = tmp_path / 'scheduler.json'
     procs = [subprocess.Popen(dask + ['--host', '127.0.0.1', '--port', '0', '--no-dashboard',

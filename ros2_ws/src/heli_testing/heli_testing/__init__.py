@@ -1,0 +1,1 @@
+"""heli_testing: support for the tests and benchmarks (never imported by the product)."""
