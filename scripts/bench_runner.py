@@ -15,10 +15,10 @@ import time
 
 import pandas as pd
 
+from heli_studies.batch import execute
 from heli_studies.engine import DaskEngine, SerialEngine
 from heli_studies.runner import core_name
 from heli_studies.spec import load_study, plan_runs
-from heli_studies.study import execute
 
 
 def main():

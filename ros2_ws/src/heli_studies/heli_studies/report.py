@@ -23,6 +23,8 @@ import numpy as np  # noqa: E402
 
 from heli_offline.metrics import AXES  # noqa: E402
 
+from heli_studies.summary import group_summary  # noqa: E402
+
 COLOURS = {'roll': 'C0', 'pitch': 'C1', 'yaw': 'C2'}
 
 
@@ -351,8 +353,6 @@ def write_report(study, table, summary, out_dir):
 
 
 def _tune_group(table, name, study):
-    from heli_studies.study import group_summary
-
     return group_summary(table[table['variant'] == name], study.success_rms_deg)
 
 

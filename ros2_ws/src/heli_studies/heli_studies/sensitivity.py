@@ -18,7 +18,7 @@ import numpy as np
 from heli_offline.metrics import AXES
 from heli_sim.config_schema import ConfigError
 
-from heli_studies.spec import read_draws
+from heli_studies.plans import read_draws
 
 
 def read_sensitivity_options(top, base_data):

@@ -28,90 +28,32 @@ and the printed-but-unused A_lat, B_lon) unless the key is also given on its own
 """
 
 import itertools
-import shlex
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from heli_control.rise import GainError
-from heli_offline.key_paths import format_override, load_gains_file, nominal_value, parse_key_path
+from heli_offline.key_paths import load_gains_file
 from heli_offline.scenario import apply_overrides, resolve_scenario_path, scenario_from_mapping
 from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping
-from heli_sim.model import MODEL_KEYS
 
-from heli_studies.distributions import RunSeed, grid_values, parse_distribution
+from heli_studies import sensitivity, tune
+from heli_studies.distributions import grid_values
+from heli_studies.plans import (  # noqa: F401  (RunPlan, check_value, draw_values, read_draws: this module's API too)
+    SCENARIO_ERRORS,
+    RunPlan,
+    Study,
+    _check_path,
+    check_value,
+    draw_values,
+    read_draws,
+    run_seed_sequence,
+)
+
+# The options each kind reads beside the common keys.
+OPTION_READERS = {'tune': tune.read_tune_options, 'sensitivity': sensitivity.read_sensitivity_options}
 
 KINDS = ('monte_carlo', 'sweep', 'compare', 'tune', 'sensitivity')
 STUDIES_DIR = Path(__file__).resolve().parent / 'studies'
-# Model constants a `model.*` draw covers: every numeric constant entering the equations of motion.
-_CHOICES = ('rotor_speed_source', 'a33', 'm22', 'c_delta')
-WILDCARD_MODEL_KEYS = tuple(k for k in MODEL_KEYS if k not in _CHOICES + ('rotor_speed', 'A_lat', 'B_lon'))
-SCENARIO_ERRORS = (ConfigError, GainError, ValueError)
-
-
-@dataclass
-class RunPlan:
-    """One run: its index in the table, its seed, the values it draws (by key path) and every key
-    path it sets over the study's base scenario."""
-    index: int
-    seed: int
-    values: dict
-    overrides: dict
-    variant: str = None
-    group: int = None
-
-    def set_arguments(self):
-        """The run's overrides in `--set KEY=VALUE` form (with the study's fixed ones, a replay)."""
-        return ' '.join(f'--set {shlex.quote(format_override(k, v))}' for k, v in self.overrides.items())
-
-
-@dataclass
-class Study:
-    kind: str
-    name: str
-    path: str
-    scenario: str
-    seed: int
-    fixed: dict
-    base_data: dict
-    draws: dict = field(default_factory=dict)
-    runs: int = 1
-    grid: dict = field(default_factory=dict)
-    variants: dict = field(default_factory=dict)
-    success_rms_deg: float = 1.0
-    chunk: int = None
-    options: dict = field(default_factory=dict)   # kind-specific (tune, sensitivity)
-    description: str = ''
-
-    def replay_prefix(self):
-        """`./heli offline <scenario> --set ...` with the study's fixed overrides."""
-        fixed = ' '.join(f'--set {shlex.quote(format_override(k, v))}' for k, v in self.fixed.items())
-        return f'./heli offline {self.scenario} {fixed}'.rstrip()
-
-    @property
-    def value_keys(self):
-        if self.kind == 'sweep':
-            return list(self.grid) + list(self.draws)
-        if self.kind == 'sensitivity':
-            return list(self.options['parameters'])
-        return list(self.draws)
-
-
-def run_seed_sequence(study_seed, *key):
-    return np.random.SeedSequence(study_seed, spawn_key=tuple(key))
-
-
-def draw_values(draws, study_seed, *key):
-    """(run seed, {key: value}) of the run with spawn key `key`: the run seed is the first word of its
-    SeedSequence; the values come, in the study's key order, from a generator seeded by that sequence."""
-    sequence = run_seed_sequence(study_seed, *key)
-    seed = int(sequence.generate_state(1, dtype=np.uint32)[0])
-    rng = np.random.default_rng(sequence)
-    values = {}
-    for name, dist in draws.items():
-        values[name] = seed if isinstance(dist, RunSeed) else dist.draw(rng)
-    return seed, values
 
 
 def resolve_relative(path_text, study_dir):
@@ -195,12 +137,8 @@ def _read(data, path, study_dir, default_name, extra_set):
         study.grid = _read_grid(top.raw('grid'), base_data)
     if kind == 'compare':
         study.variants = _read_variants(top.raw('variants'), base_data, study_dir)
-    if kind == 'tune':
-        from heli_studies.tune import read_tune_options
-        study.options = read_tune_options(top, base_data)
-    if kind == 'sensitivity':
-        from heli_studies.sensitivity import read_sensitivity_options
-        study.options = read_sensitivity_options(top, base_data)
+    if kind in OPTION_READERS:
+        study.options = OPTION_READERS[kind](top, base_data)
     top.finish()
     for key in study.draws:
         if key in study.grid:
@@ -215,54 +153,6 @@ def _count(top, key, default):
     if value < 1:
         raise ConfigError(f"key '{key}': must be >= 1, got {value!r}")
     return value
-
-
-def _check_path(key, where):
-    try:
-        parse_key_path(key)
-    except ConfigError as exc:
-        raise ConfigError(f"key '{where}.{key}': {exc}") from None
-
-
-def check_value(base_data, key, value, where, what):
-    """Build the scenario with `key` at `value`; a refusal names the study field and the value."""
-    try:
-        scenario_from_mapping(apply_overrides(base_data, {key: value}))
-    except SCENARIO_ERRORS as exc:
-        raise ConfigError(f"key '{where}': {what} {value!r} is refused by the scenario: {exc}") from None
-
-
-def read_draws(raw, where, base_data, allow=None):
-    """{key path: Distribution}, with `model.*` expanded, each checked at the edges of its support."""
-    if not isinstance(raw, dict):
-        raise ConfigError(f"key '{where}': expected a mapping of key paths to distributions, got {raw!r}")
-    draws = {}
-    for key, spec in raw.items():
-        if key == 'model.*':
-            for constant in WILDCARD_MODEL_KEYS:
-                name = f'model.{constant}'
-                if name not in raw:
-                    draws[name] = (spec, f'{where}.model.*')
-            continue
-        _check_path(key, where)
-        draws[key] = (spec, f'{where}.{key}')
-    result = {}
-    for key, (spec, field_name) in draws.items():
-        dist = parse_distribution(spec, f"key '{field_name}'", nominal=lambda k=key: _nominal(base_data, k, field_name))
-        if allow is not None and not allow(dist):
-            raise ConfigError(f"key '{field_name}': a {dist.name} distribution cannot be used here")
-        for point in dist.support_points():
-            check_value(base_data, key, point, field_name if field_name.endswith(key) else f'{field_name} ({key})',
-                        f'the edge of its support ({dist.describe()}),')
-        result[key] = dist
-    return result
-
-
-def _nominal(base_data, key, field_name):
-    try:
-        return nominal_value(base_data, key)
-    except ConfigError as exc:
-        raise ConfigError(f"key '{field_name}': {exc}") from None
 
 
 def _read_grid(raw, base_data):
@@ -324,9 +214,8 @@ def plan_runs(study):
                 plans.append(RunPlan(index=len(plans), seed=seed, values={**grid_point, **values},
                                      overrides={**grid_point, **values}, group=g))
     elif study.kind == 'sensitivity':
-        from heli_studies.sensitivity import sample_matrix
         keys = list(study.options['parameters'])
-        for i, row in enumerate(sample_matrix(study)):
+        for i, row in enumerate(sensitivity.sample_matrix(study)):
             seed = int(run_seed_sequence(study.seed, i).generate_state(1, dtype=np.uint32)[0])
             values = {k: float(v) for k, v in zip(keys, row)}
             plans.append(RunPlan(index=i, seed=seed, values=values, overrides=dict(values)))

@@ -16,13 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_offline.metrics import AXES, SERVOS
+from heli_offline.metrics import AXES
 
-from heli_studies import runner
+from heli_studies import runner, sensitivity, tune
+from heli_studies.batch import execute
 from heli_studies.engine import Progress, make_engine
+from heli_studies.report import write_report
 from heli_studies.spec import load_study, plan_runs
+from heli_studies.summary import group_summary, percentiles  # noqa: F401  (percentiles: this module's API too)
 
-PERCENTILES = (5, 25, 50, 75, 95, 99)
 WORST = 10
 
 
@@ -32,34 +34,6 @@ class StudyResult:
     table: object
     summary: dict
     out_dir: Path
-
-
-def chunked(plans, chunk):
-    return [plans[i:i + chunk] for i in range(0, len(plans), chunk)]
-
-
-def default_chunk(n_runs, workers):
-    """About eight tasks per worker (load balance, and a lost worker costs little), at most 50 runs each."""
-    return max(1, min(50, math.ceil(n_runs / (8 * max(1, workers)))))
-
-
-def execute(study, plans, engine, progress=None):
-    """Rows of `plans` on `engine`, in plan order."""
-    chunk = study.chunk or default_chunk(len(plans), engine.workers)
-    tasks = chunked(plans, chunk)
-    base, limit = study.base_data, study.success_rms_deg
-    results = engine.map(_ChunkTask(base, limit), tasks, sizes=[len(t) for t in tasks], on_done=progress)
-    return [row for rows in results for row in rows]
-
-
-class _ChunkTask:
-    """A picklable callable: the rows of one chunk of runs (shipped to the workers once per task)."""
-
-    def __init__(self, base_data, success_rms_deg):
-        self.base_data, self.success_rms_deg = base_data, success_rms_deg
-
-    def __call__(self, plans):
-        return runner.run_chunk(self.base_data, plans, self.success_rms_deg)
 
 
 def run_study(spec, engine='dask', workers=None, scheduler=None, out=None, runs=None, extra_set=None,
@@ -76,8 +50,7 @@ def run_study(spec, engine='dask', workers=None, scheduler=None, out=None, runs=
     started = time.perf_counter()
     try:
         if study.kind == 'tune':
-            from heli_studies.tune import run_tune
-            rows, extra = run_tune(study, eng, out_dir, progress=progress)
+            rows, extra = tune.run_tune(study, eng, out_dir, progress=progress)
         else:
             bar = Progress(len(plans), study.name, enabled=progress)
             try:
@@ -93,8 +66,7 @@ def run_study(spec, engine='dask', workers=None, scheduler=None, out=None, runs=
     table = pd.DataFrame(rows)
     summary = summarise(study, table)
     if study.kind == 'sensitivity':
-        from heli_studies.sensitivity import analyse
-        summary['sobol'] = analyse(study, table)
+        summary['sobol'] = sensitivity.analyse(study, table)
     summary.update(extra)
     summary['engine'] = engine_text
     summary['core'] = runner.core_name()
@@ -106,7 +78,6 @@ def run_study(spec, engine='dask', workers=None, scheduler=None, out=None, runs=
         json.dump(summary, fh, indent=2, default=_json_default, allow_nan=False)
         fh.write('\n')
     if report:
-        from heli_studies.report import write_report
         write_report(study, table, summary, out_dir)
     return StudyResult(study=study, table=table, summary=summary, out_dir=out_dir)
 
@@ -122,37 +93,6 @@ def _json_default(obj):
 def _finite(x):
     x = float(x)
     return x if math.isfinite(x) else None
-
-
-def percentiles(values):
-    """{p5: .., p50: .., ...} over the finite values (None when there are none)."""
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
-    if len(v) == 0:
-        return {f'p{p}': None for p in PERCENTILES}
-    return {f'p{p}': float(np.percentile(v, p)) for p in PERCENTILES}
-
-
-def group_summary(table, success_rms_deg):
-    """Success rate, divergences and percentiles of one set of rows."""
-    n = len(table)
-    diverged = int(table['diverged'].sum())
-    out = {'runs': n, 'successes': int(table['success'].sum()),
-           'success_rate': float(table['success'].mean()) if n else None,
-           'success_rule': f'no divergence and RMS |e1| <= {success_rms_deg:g} deg on every axis',
-           'diverged': diverged, 'divergence_rate': diverged / n if n else None, 'axes': {}, 'servos': {}}
-    if diverged:
-        out['divergence_time_s'] = percentiles(table.loc[table['diverged'], 'divergence_time_s'])
-    # Percentiles over the runs that completed: a diverged run's window ends at its divergence.
-    done = table[~table['diverged'].astype(bool)]
-    out['percentiles_over'] = f'the {len(done)} runs that did not diverge'
-    for a in AXES:
-        out['axes'][a] = {'rms_e1_deg': percentiles(done[f'rms_e1_deg_{a}']),
-                          'max_abs_e1_deg': percentiles(done[f'max_abs_e1_deg_{a}'])}
-    for s in SERVOS:
-        out['servos'][s] = {'rms': percentiles(done[f'rms_{s}']), 'peak_abs': percentiles(done[f'peak_abs_{s}'])}
-    out['effort'] = percentiles(done['effort'])
-    return out
 
 
 def badness(table):

@@ -29,8 +29,9 @@ from heli_offline.scenario import apply_overrides, scenario_from_mapping
 from heli_sim.config_schema import ConfigError, check_number, check_vector
 
 from heli_studies import runner
+from heli_studies.batch import execute
 from heli_studies.engine import Progress
-from heli_studies.spec import RunPlan, check_value, draw_values
+from heli_studies.plans import RunPlan, check_value, draw_values
 
 SEARCH_KEY = re.compile(r'controller\.(k|beta|alpha)\[([0-2])\]$')
 
@@ -170,7 +171,6 @@ def run_tune(study, engine, out_dir, progress=None):
         for name, gains in (('nominal', {}), ('tuned', tuned)):
             plans.append(RunPlan(index=len(plans), seed=plan.seed, values=dict(plan.values),
                                  overrides={**plan.overrides, **gains}, variant=name, group=plan.index))
-    from heli_studies.study import execute
     vbar = Progress(len(plans), f'{study.name} (validation)', enabled=progress)
     try:
         rows = execute(study, plans, engine, progress=vbar)

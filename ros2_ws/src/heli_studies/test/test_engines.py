@@ -12,9 +12,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from heli_studies.batch import execute
 from heli_studies.engine import DaskEngine, SerialEngine
 from heli_studies.spec import load_study, plan_runs
-from heli_studies.study import execute, run_study
+from heli_studies.study import run_study
 
 SRC = Path(__file__).resolve().parents[2]
 STUDY = {'kind': 'monte_carlo', 'seed': 17, 'runs': 6, 'chunk': 2,

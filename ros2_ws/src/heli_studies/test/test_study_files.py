@@ -6,7 +6,8 @@ import yaml
 
 from heli_sim.config_schema import ConfigError
 
-from heli_studies.spec import STUDIES_DIR, WILDCARD_MODEL_KEYS, draw_values, load_study, plan_runs
+from heli_studies.plans import WILDCARD_MODEL_KEYS, draw_values
+from heli_studies.spec import STUDIES_DIR, load_study, plan_runs
 from heli_studies.study import run_study
 
 BASE = {'kind': 'monte_carlo', 'seed': 5, 'runs': 4, 'set': {'duration': 1.0, 'metrics.window': 0.5}}

@@ -1,0 +1,137 @@
+"""A checked study and its runs: the Study, the plan of one run, its seed and draws, and the checks of a
+drawn or given value against the scenario. No ROS import.
+
+Every run has its own seed, derived from the study seed and the run's spawn key with numpy's
+SeedSequence; its values come from a generator of that seed, so a run's values and results do not
+depend on which process computes it or in which order.
+"""
+
+import shlex
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from heli_control.rise import GainError
+from heli_offline.key_paths import format_override, nominal_value, parse_key_path
+from heli_offline.scenario import apply_overrides, scenario_from_mapping
+from heli_sim.config_schema import ConfigError
+from heli_sim.model import MODEL_KEYS
+
+from heli_studies.distributions import RunSeed, parse_distribution
+
+# Model constants a `model.*` draw covers: every numeric constant entering the equations of motion.
+_CHOICES = ('rotor_speed_source', 'a33', 'm22', 'c_delta')
+WILDCARD_MODEL_KEYS = tuple(k for k in MODEL_KEYS if k not in _CHOICES + ('rotor_speed', 'A_lat', 'B_lon'))
+SCENARIO_ERRORS = (ConfigError, GainError, ValueError)
+
+
+@dataclass
+class RunPlan:
+    """One run: its index in the table, its seed, the values it draws (by key path) and every key
+    path it sets over the study's base scenario."""
+    index: int
+    seed: int
+    values: dict
+    overrides: dict
+    variant: str = None
+    group: int = None
+
+    def set_arguments(self):
+        """The run's overrides in `--set KEY=VALUE` form (with the study's fixed ones, a replay)."""
+        return ' '.join(f'--set {shlex.quote(format_override(k, v))}' for k, v in self.overrides.items())
+
+
+@dataclass
+class Study:
+    kind: str
+    name: str
+    path: str
+    scenario: str
+    seed: int
+    fixed: dict
+    base_data: dict
+    draws: dict = field(default_factory=dict)
+    runs: int = 1
+    grid: dict = field(default_factory=dict)
+    variants: dict = field(default_factory=dict)
+    success_rms_deg: float = 1.0
+    chunk: int = None
+    options: dict = field(default_factory=dict)   # kind-specific (tune, sensitivity)
+    description: str = ''
+
+    def replay_prefix(self):
+        """`./heli offline <scenario> --set ...` with the study's fixed overrides."""
+        fixed = ' '.join(f'--set {shlex.quote(format_override(k, v))}' for k, v in self.fixed.items())
+        return f'./heli offline {self.scenario} {fixed}'.rstrip()
+
+    @property
+    def value_keys(self):
+        if self.kind == 'sweep':
+            return list(self.grid) + list(self.draws)
+        if self.kind == 'sensitivity':
+            return list(self.options['parameters'])
+        return list(self.draws)
+
+
+def run_seed_sequence(study_seed, *key):
+    return np.random.SeedSequence(study_seed, spawn_key=tuple(key))
+
+
+def draw_values(draws, study_seed, *key):
+    """(run seed, {key: value}) of the run with spawn key `key`: the run seed is the first word of its
+    SeedSequence; the values come, in the study's key order, from a generator seeded by that sequence."""
+    sequence = run_seed_sequence(study_seed, *key)
+    seed = int(sequence.generate_state(1, dtype=np.uint32)[0])
+    rng = np.random.default_rng(sequence)
+    values = {}
+    for name, dist in draws.items():
+        values[name] = seed if isinstance(dist, RunSeed) else dist.draw(rng)
+    return seed, values
+
+
+def _check_path(key, where):
+    try:
+        parse_key_path(key)
+    except ConfigError as exc:
+        raise ConfigError(f"key '{where}.{key}': {exc}") from None
+
+
+def check_value(base_data, key, value, where, what):
+    """Build the scenario with `key` at `value`; a refusal names the study field and the value."""
+    try:
+        scenario_from_mapping(apply_overrides(base_data, {key: value}))
+    except SCENARIO_ERRORS as exc:
+        raise ConfigError(f"key '{where}': {what} {value!r} is refused by the scenario: {exc}") from None
+
+
+def read_draws(raw, where, base_data, allow=None):
+    """{key path: Distribution}, with `model.*` expanded, each checked at the edges of its support."""
+    if not isinstance(raw, dict):
+        raise ConfigError(f"key '{where}': expected a mapping of key paths to distributions, got {raw!r}")
+    draws = {}
+    for key, spec in raw.items():
+        if key == 'model.*':
+            for constant in WILDCARD_MODEL_KEYS:
+                name = f'model.{constant}'
+                if name not in raw:
+                    draws[name] = (spec, f'{where}.model.*')
+            continue
+        _check_path(key, where)
+        draws[key] = (spec, f'{where}.{key}')
+    result = {}
+    for key, (spec, field_name) in draws.items():
+        dist = parse_distribution(spec, f"key '{field_name}'", nominal=lambda k=key: _nominal(base_data, k, field_name))
+        if allow is not None and not allow(dist):
+            raise ConfigError(f"key '{field_name}': a {dist.name} distribution cannot be used here")
+        for point in dist.support_points():
+            check_value(base_data, key, point, field_name if field_name.endswith(key) else f'{field_name} ({key})',
+                        f'the edge of its support ({dist.describe()}),')
+        result[key] = dist
+    return result
+
+
+def _nominal(base_data, key, field_name):
+    try:
+        return nominal_value(base_data, key)
+    except ConfigError as exc:
+        raise ConfigError(f"key '{field_name}': {exc}") from None
