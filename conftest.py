@@ -7,37 +7,14 @@ the same fixture, never share a domain. Discovery stays on this host.
 """
 
 import contextlib
-import fcntl
 import os
 import signal
-from pathlib import Path
 
 import pytest
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
-# Fast DDS maps a domain id to UDP ports 7400 + 250 * id: ids above 232 overflow the port range. Id 0 (the
-# default of every ROS tool) is left to people.
-DOMAIN_IDS = range(1, 233)
-LOCK_DIR = Path('/tmp/heli-ros-domains')
-_next = [os.getpid() % len(DOMAIN_IDS)]
-
-
-def claim_domain():
-    """(domain id, open lock file) of a domain no other holder has claimed."""
-    LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    for _ in range(len(DOMAIN_IDS)):
-        domain = DOMAIN_IDS[_next[0] % len(DOMAIN_IDS)]
-        _next[0] += 1
-        handle = open(LOCK_DIR / f'{domain}.lock', 'w')
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.close()
-            continue
-        return domain, handle
-    raise RuntimeError(f'no free ROS domain id: all of {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} are claimed '
-                       f'(lock files in {LOCK_DIR})')
+from heli_testing.domains import claim_domain  # noqa: E402
 
 
 @pytest.fixture

@@ -186,8 +186,7 @@ def _ros_node(role, args):
 # ----- the benchmark -----
 
 def _claim_domain():
-    sys.path.insert(0, str(ROOT))
-    from conftest import claim_domain
+    from heli_testing.domains import claim_domain
     return claim_domain()
 
 

@@ -346,8 +346,7 @@ def main(args=None):
 
     from rclpy.signals import SignalHandlerOptions
 
-    from heli_bringup.harness import make_executor
-    from heli_runtime.node_main import middleware_defaults
+    from heli_runtime.node_main import make_executor, middleware_defaults
 
     argv = sys.argv if args is None else args
     _, opts = _parse_cli(rclpy.utilities.remove_ros_args(argv)[1:])

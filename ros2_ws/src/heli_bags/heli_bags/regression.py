@@ -98,10 +98,9 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
     from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
 
-    from heli_bringup.harness import make_executor
     from heli_control.rise_controller_node import RiseControllerNode
     from heli_msgs.msg import AttitudeReference, AttitudeState
-    from heli_runtime.node_main import middleware_defaults
+    from heli_runtime.node_main import make_executor, middleware_defaults
     from heli_runtime.topics import RESET_SERVICE, STREAM_QOS
 
     overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
