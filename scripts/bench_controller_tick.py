@@ -1,7 +1,7 @@
 """Cost of the rise_controller node's lockstep step path per tick, without DDS traffic.
 
-Calls the node's raw measurement and reference callbacks directly (serialized samples) for N ticks (publishers without
-subscribers), so the figure is the node's own work per tick: checks, pairing, the law, the messages.
+Calls the node's raw measurement and reference callbacks directly (serialized samples) for N ticks
+(publishers without subscribers), so the figure is the node's own work per tick: checks, pairing, the law, the messages.
 
     python scripts/bench_controller_tick.py [--ticks 5000] [--baseline REV]
 
@@ -16,10 +16,9 @@ import statistics
 import subprocess
 import sys
 import tempfile
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-SRC = ROOT / 'ros2_ws' / 'src'
+from baseline import SRC, export_sources, package_path, with_path
+
 
 def measure_here(ticks, domain):
     """Run in a child process (`--measure`): the step path's cost per tick, in us, of the code on PYTHONPATH.
@@ -57,14 +56,8 @@ def measure_here(ticks, domain):
     return elapsed / ticks * 1e6
 
 
-def package_path(src):
-    """PYTHONPATH of every package folder under `src` (the layout of any revision of the workspace)."""
-    return os.pathsep.join(str(d) for d in sorted(src.iterdir()) if (d / 'package.xml').exists())
-
-
 def measure(pythonpath, ticks):
-    env = dict(os.environ)
-    env['PYTHONPATH'] = pythonpath + os.pathsep + env.get('PYTHONPATH', '')
+    env = with_path(pythonpath)
     out = subprocess.run([sys.executable, __file__, '--measure', str(ticks), str(200 + os.getpid() % 30)], env=env,
                          check=True, capture_output=True, text=True).stdout
     return float(out.strip().splitlines()[-1])
@@ -83,11 +76,7 @@ def main():
         print(f'controller lockstep step path: {measure(here, opts.ticks):.1f} us per tick')
         return 0
     with tempfile.TemporaryDirectory() as tmp:
-        archive = subprocess.run(['git', '-C', str(ROOT), 'archive', opts.baseline, 'ros2_ws/src'], check=True,
-                                 capture_output=True).stdout
-        subprocess.run(['tar', '-x', '-C', tmp], input=archive, check=True)
-        base_src = Path(tmp) / 'ros2_ws' / 'src'
-        there = package_path(base_src)
+        there = package_path(export_sources(opts.baseline, tmp))
         rounds = {'working tree': [], opts.baseline: []}
         for _ in range(3):
             rounds['working tree'].append(measure(here, opts.ticks))

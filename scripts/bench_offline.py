@@ -1,14 +1,22 @@
 """Offline simulation speed: the paper's 100 s scenario (RK4 at 1 kHz, control at 500 Hz, no ROS).
 
-    ./heli bench offline [--repeat N] [--control-rate R] [--engine numba|python|both]
+    ./heli bench offline [--repeat N] [--control-rate R] [--engine numba|python|both] [--baseline REV]
 
 Prints the wall time of each run and the real-time factor of the pure-Python reference loop
 (`run_offline`, goal <= 10 s wall, >= 10x real time) and of the compiled core that `./heli offline` uses
 by default (`run_fast`, after its warm-up, which is printed apart), and with both engines the speed-up,
 a ratio of two measurements taken one after the other in this invocation (the host's load moves both).
+
+--baseline REV times the compiled core of git revision REV (its sources exported to a temporary folder)
+and of the working tree in alternating child processes, three rounds each, and prints the ratio of the
+medians of their best runs.
 """
 
 import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
 import time
 
 from heli_offline.scenario import load_scenario
@@ -26,12 +34,48 @@ def _measure(label, run, scenario, repeat):
     return min(walls)
 
 
+def _child_best(pythonpath, repeat, control_rate):
+    from baseline import with_path
+    code = ('import sys, time\n'
+            'from heli_offline.scenario import load_scenario\n'
+            'from heli_offline.fast_simulation import run_fast, warm_up\n'
+            'warm_up()\n'
+            f"scenario = load_scenario('paper', {{'control_rate': {control_rate!r}}})\n"
+            'walls = []\n'
+            f'for _ in range({repeat}):\n'
+            '    t = time.perf_counter(); run_fast(scenario); walls.append(time.perf_counter() - t)\n'
+            'print(min(walls))\n')
+    out = subprocess.run([sys.executable, '-c', code], env=with_path(pythonpath), check=True, capture_output=True,
+                         text=True).stdout
+    return float(out.strip().splitlines()[-1])
+
+
+def compare_with(revision, repeat, control_rate):
+    from baseline import SRC, export_sources, package_path
+    with tempfile.TemporaryDirectory() as tmp:
+        there = package_path(export_sources(revision, tmp))
+        here = package_path(SRC)
+        rounds = {'working tree': [], revision: []}
+        for _ in range(3):
+            rounds['working tree'].append(_child_best(here, repeat, control_rate))
+            rounds[revision].append(_child_best(there, repeat, control_rate))
+    for name, values in rounds.items():
+        print(f'compiled core, {name}: best of {repeat} per round: ' + ', '.join(f'{v * 1e3:.1f}' for v in values)
+              + ' ms')
+    ratio = statistics.median(rounds['working tree']) / statistics.median(rounds[revision])
+    print(f'ratio working tree / {revision} (medians): {ratio:.3f}')
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--repeat', type=int, default=3)
     parser.add_argument('--control-rate', type=float, default=500.0)
     parser.add_argument('--engine', choices=('numba', 'python', 'both'), default='both')
+    parser.add_argument('--baseline', help='git revision whose compiled core to time beside the working tree')
     args = parser.parse_args()
+    if args.baseline:
+        compare_with(args.baseline, args.repeat, args.control_rate)
+        return
     scenario = load_scenario('paper', {'control_rate': args.control_rate})
     best = {}
     if args.engine in ('python', 'both'):

@@ -24,8 +24,7 @@ K, BETA, ALPHA, D = range(4)
 
 @njit(cache=True, nogil=True, inline='always')
 def sign(x):
-    """np.sign of a float in compiled code: 1, -1, 0 for either zero, NaN for NaN (the offline kernel,
-    heli_offline.fast_simulation, uses it too)."""
+    """np.sign of a float in compiled code: 1, -1, 0 for either zero, NaN for NaN."""
     if x > 0.0:
         return 1.0
     if x < 0.0:
@@ -33,6 +32,16 @@ def sign(x):
     if x == 0.0:
         return 0.0
     return x
+
+
+@njit(cache=True, nogil=True, inline='always')
+def rise_axis(e2, e2_initial, integral, pi, k, beta, alpha, d, period):
+    """The law on one axis at one tick (RiseController.step's operations, in its order): the command
+    delta = D (K (e2 - e2(t0) + alpha I) + Pi) from I and Pi of this tick, and I, Pi of the next tick.
+    Returns (delta, next I, next Pi). The compiled controller and the offline compiled core
+    (heli_offline.fast_simulation) both step the law through this one function."""
+    delta = d * (k * (e2 - e2_initial + alpha * integral)) + d * pi
+    return delta, integral + e2 * period, pi + beta * sign(e2) * period
 
 
 @njit(cache=True, nogil=True)
@@ -46,15 +55,15 @@ def _rise_tick(eta, eta_dot, eta_r, eta_r_dot, g, period, first, s):
             s[E2_INITIAL, i] = e2
         integral = s[NEXT_INTEGRAL, i]
         pi = s[NEXT_PI, i]
-        d = g[D, i]
-        delta = d * (g[K, i] * (e2 - s[E2_INITIAL, i] + g[ALPHA, i] * integral)) + d * pi
+        delta, next_integral, next_pi = rise_axis(e2, s[E2_INITIAL, i], integral, pi, g[K, i], g[BETA, i],
+                                                  g[ALPHA, i], g[D, i], period)
         s[E1, i] = e1
         s[E2, i] = e2
         s[INTEGRAL, i] = integral
         s[PI, i] = pi
         s[DELTA, i] = delta
-        s[NEXT_INTEGRAL, i] = integral + e2 * period
-        s[NEXT_PI, i] = pi + g[BETA, i] * sign(e2) * period
+        s[NEXT_INTEGRAL, i] = next_integral
+        s[NEXT_PI, i] = next_pi
     return s[DELTA, 0], s[DELTA, 1], s[DELTA, 2]
 
 

@@ -92,3 +92,14 @@ def test_lists_and_tuples_are_taken_as_the_reference_takes_them():
     compiled, python = CompiledRiseController(RiseGains.published(), TC), RiseController(RiseGains.published(), TC)
     args = ([0.1, 0.2, 0.3], (0.0, 0.1, 0.0), [0.0, 0.0, 0.0], np.array([1, 2, 3]))
     _assert_same(compiled.step(0.0, *args), python.step(0.0, *args), 0)
+
+
+def test_rise_axis_by_hand():
+    """delta = D (K (e2 - e2(t0) + alpha I) + Pi); I += e2 T; Pi += beta sgn(e2) T."""
+    from heli_control.compiled_rise import rise_axis
+    # e2 = 0.5, e2(t0) = 0.1, I = 2.0, Pi = -0.25; K = 3, beta = 4, alpha = 0.75, D = -1, T = 0.002
+    delta, integral, pi = rise_axis(0.5, 0.1, 2.0, -0.25, 3.0, 4.0, 0.75, -1.0, 0.002)
+    assert delta == -1.0 * (3.0 * (0.5 - 0.1 + 0.75 * 2.0)) + -1.0 * -0.25
+    assert abs(delta - (-5.45)) < 1e-12
+    assert integral == 2.0 + 0.5 * 0.002 and pi == -0.25 + 4.0 * 0.002
+    assert rise_axis(-0.5, 0.0, 0.0, 0.0, 1.0, 4.0, 0.5, 1.0, 0.002)[2] == -4.0 * 0.002

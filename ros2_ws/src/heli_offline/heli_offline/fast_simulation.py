@@ -3,9 +3,10 @@ same order, 60 to 100 times as fast on this machine (`./heli bench study`). No R
 
 Per control tick k (plant time t_k = (k substeps) h): the measurement is the true state plus the tick's
 noise row, the reference is evaluated at t_k, the RISE law gives delta_k, and the plant takes `substeps`
-RK4 steps of h with delta_k held, checking for divergence after each step. The compiled kernel holds
-only the plant's right-hand side and the discrete law; everything else comes from the project's one
-implementation of it:
+RK4 steps of h with delta_k held, checking for divergence after each step. The kernel is the loop only:
+it steps the law with heli_control.compiled_rise.rise_axis and the plant with
+heli_sim.compiled_plant.advance_steps, the compiled functions of the controller node and the plant node,
+and everything else comes from the project's one implementation of it:
 
 - the reference from the scenario's reference class (`evaluate_many` over the chunk's tick times, whose
   formulas are those of its `evaluate(t)`);
@@ -15,17 +16,16 @@ implementation of it:
 - the metrics from `metrics.metrics_from_window`, the function `compute_metrics` ends in.
 
 The right-hand side (`HelicopterModel.acceleration`, `Plant.step`) and the law (`RiseController.step`)
-exist twice, the pure-Python classes as the readable reference and `_rhs` / `_run_chunk` here for speed;
-test_fast_simulation.py holds the two together (equal trajectories to 1e-9 rad over 100 s, equal
-divergence times).
+exist as the pure-Python classes, the readable reference, and once compiled beside them;
+test_fast_simulation.py holds the loop to the reference (equal trajectories to 1e-9 rad over 100 s,
+equal divergence times).
 
 API: `run_fast(scenario) -> Trajectory`, `run_metrics(scenario) -> dict` (the metrics of the run without
 keeping its trajectory), `warm_up() -> seconds`.
 
-The kernel is compiled with `cache=True`, in the cache folder that heli_sim.compiled_plant chooses.
-numba keys a cached function on its own file only: after an edit of `_rhs` in compiled_plant.py or of
-`sign` in heli_control/compiled_rise.py, delete this module's cached `_run_chunk*` files in
-`__pycache__` (or touch this file) so that the kernel is compiled again with it.
+The kernel is compiled with `cache=True`. numba keys a cached function on its own file only, so the
+kernel's cache folder is named after the contents of this file and of the two it inlines
+(heli_runtime.jit.kernel_cache): an edit of either compiles the kernel again, with no cache to delete.
 """
 
 import math
@@ -34,8 +34,11 @@ from collections import OrderedDict, deque
 
 import numpy as np
 
-from heli_control.compiled_rise import sign
-from heli_sim.compiled_plant import _rhs, model_arguments, njit
+from heli_control import compiled_rise
+from heli_control.compiled_rise import rise_axis
+from heli_runtime.jit import kernel_cache
+from heli_sim import compiled_plant
+from heli_sim.compiled_plant import advance_steps, model_arguments, njit
 
 from heli_offline.metrics import compute_metrics, metrics_from_window
 from heli_offline.simulation import fast_path_refusal, run_offline
@@ -47,9 +50,14 @@ __all__ = ['model_arguments', 'run_fast', 'run_metrics', 'warm_up']
 METRICS_CHUNK_TICKS = 4096
 
 
+# The kernel inlines the law's and the plant's compiled functions, whose source files numba's cache does not
+# watch: its cache folder is named after the sources it is compiled from (heli_runtime.jit.kernel_cache).
 # error_model='numpy': a division by zero gives inf/NaN (IEEE, the divergence check then stops the run)
 # instead of a Python ZeroDivisionError; the check numba otherwise puts before every division costs a
 # third of the kernel's time (measured) and no result changes.
+KERNEL_CACHE = kernel_cache(__file__, (compiled_plant.__file__, compiled_rise.__file__))
+
+
 @njit(cache=True, nogil=True, error_model='numpy')
 def _run_chunk(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, substeps, period, limit,
                out_eta, out_eta_dot, out_delta, out_eta_m, out_eta_dot_m):
@@ -59,12 +67,9 @@ def _run_chunk(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, subs
     Pi and e2(t0); ticks (3,) int64: plant tick, law started (0/1), diverged (0/1, the plant tick of the
     divergence then in ticks[0]). Inputs per tick j: ref[j] = (eta_r, eta_r_dot), noise[j] (6 channels).
     Outputs per tick j: the true state before the tick's substeps, delta_j, the measurement."""
-    yaw_rate, a33_w2, m22_cos = flags[0] != 0, flags[1] != 0, flags[2] != 0
     m = ref.shape[0]
-    half = 0.5 * h
-    sixth = h / 6.0
     for j in range(m):
-        # Measure, then the RISE law (RiseController.step), axis by axis.
+        # Measure, then the RISE law (compiled_rise.rise_axis), axis by axis.
         for i in range(3):
             out_eta[j, i] = x[i]
             out_eta_dot[j, i] = x[3 + i]
@@ -78,41 +83,19 @@ def _run_chunk(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, subs
         for i in range(3):
             e1 = ref[j, i] - out_eta_m[j, i]
             e2 = (ref[j, 3 + i] - out_eta_dot_m[j, i]) + e1
-            k, beta, alpha, d = gains[0, i], gains[1, i], gains[2, i], gains[3, i]
-            out_delta[j, i] = d * (k * (e2 - ctrl[6 + i] + alpha * ctrl[i])) + d * ctrl[3 + i]
-            ctrl[i] = ctrl[i] + e2 * period
-            ctrl[3 + i] = ctrl[3 + i] + beta * sign(e2) * period
-        d0, d1, d2 = out_delta[j, 0], out_delta[j, 1], out_delta[j, 2]
-        # The plant: RK4 steps with delta held (Plant.step), the divergence check after each.
-        for _ in range(substeps):
-            t = ticks[0] * h
-            s_start = math.sin(freq * t)
-            s_mid = math.sin(freq * (t + half))
-            s_end = math.sin(freq * (t + h))
-            a0, a1, a2, a3, a4, a5 = x[0], x[1], x[2], x[3], x[4], x[5]
-            k1 = _rhs(a0, a1, a2, a3, a4, a5, s_start, d0, d1, d2, mp, yaw_rate, a33_w2, m22_cos, dist)
-            k2 = _rhs(a0 + half * k1[0], a1 + half * k1[1], a2 + half * k1[2], a3 + half * k1[3],
-                      a4 + half * k1[4], a5 + half * k1[5], s_mid, d0, d1, d2, mp, yaw_rate, a33_w2,
-                      m22_cos, dist)
-            k3 = _rhs(a0 + half * k2[0], a1 + half * k2[1], a2 + half * k2[2], a3 + half * k2[3],
-                      a4 + half * k2[4], a5 + half * k2[5], s_mid, d0, d1, d2, mp, yaw_rate, a33_w2,
-                      m22_cos, dist)
-            k4 = _rhs(a0 + h * k3[0], a1 + h * k3[1], a2 + h * k3[2], a3 + h * k3[3], a4 + h * k3[4],
-                      a5 + h * k3[5], s_end, d0, d1, d2, mp, yaw_rate, a33_w2, m22_cos, dist)
-            x[0] = a0 + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-            x[1] = a1 + sixth * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-            x[2] = a2 + sixth * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-            x[3] = a3 + sixth * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
-            x[4] = a4 + sixth * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
-            x[5] = a5 + sixth * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5])
-            ticks[0] += 1
-            finite = True
-            for i in range(6):
-                if not math.isfinite(x[i]):
-                    finite = False
-            if not (finite and abs(x[0]) < limit and abs(x[1]) < limit and abs(x[2]) < limit):
-                ticks[2] = 1
-                return j + 1
+            out_delta[j, i], ctrl[i], ctrl[3 + i] = rise_axis(e2, ctrl[6 + i], ctrl[i], ctrl[3 + i], gains[0, i],
+                                                              gains[1, i], gains[2, i], gains[3, i], period)
+        # The plant: `substeps` RK4 steps with delta held (compiled_plant.advance_steps), stopping at the
+        # first beyond the attitude limit or not finite.
+        state, taken, within = advance_steps(x[0], x[1], x[2], x[3], x[4], x[5], ticks[0], substeps, h,
+                                             out_delta[j, 0], out_delta[j, 1], out_delta[j, 2], limit, mp,
+                                             flags, dist, freq)
+        for i in range(6):
+            x[i] = state[i]
+        ticks[0] += taken
+        if not within:
+            ticks[2] = 1
+            return j + 1
     return m
 
 

@@ -120,7 +120,8 @@ def _model_variants():
 @pytest.mark.parametrize('model', _model_variants(),
                          ids=lambda m: f'{m.p.rotor_speed_source}-{m.p.a33}-{m.p.m22}-{m.p.c_delta}')
 def test_compiled_right_hand_side_equals_the_model(model):
-    """_rhs against HelicopterModel.acceleration plus Disturbance, bit for bit, for every model choice."""
+    """The compiled right-hand side (compiled_plant._rhs, which the kernel's RK4 steps through) against
+    HelicopterModel.acceleration plus Disturbance, bit for bit, for every model choice."""
     disturbance = Disturbance([[0.3, 0.9], [0.1, 0.5], [0.7, 0.2]], frequency=3.0)
     rng = np.random.default_rng(3)
     mp, flags = fs.model_arguments(model)
@@ -129,7 +130,7 @@ def test_compiled_right_hand_side_equals_the_model(model):
         x = rng.uniform(-1.0, 1.0, 6) * [0.5, 0.5, 3.0, 2.0, 2.0, 40.0]
         d = rng.uniform(-5.0, 5.0, 3)
         t = float(rng.uniform(0.0, 100.0))
-        got = fs._rhs(*x, math.sin(3.0 * t), *d, mp, *(bool(f) for f in flags), dist)
+        got = compiled_plant._rhs(*x, math.sin(3.0 * t), *d, mp, *(bool(f) for f in flags), dist)
         fd = disturbance(t)
         want = model.acceleration(*x, *d, *fd)
         assert got[:3] == tuple(x[3:])
@@ -147,10 +148,18 @@ def test_loop_reads_every_model_choice(tmp_path_factory):
     np.testing.assert_array_equal(fs._Loop(load_scenario('paper')).flags, [0, 0, 0])
 
 
+def test_the_kernel_steps_the_compiled_law_and_plant_of_the_nodes():
+    """One compiled copy of each: the kernel calls the controller's rise_axis and the plant's advance_steps,
+    and its cache folder is named after the sources of all three files."""
+    from heli_control import compiled_rise
+    from heli_runtime.jit import kernel_cache_dirs
+    assert fs.rise_axis is compiled_rise.rise_axis and fs.advance_steps is compiled_plant.advance_steps
+    assert fs._run_chunk._cache._cache_path == fs.KERNEL_CACHE
+    assert fs.KERNEL_CACHE in kernel_cache_dirs(fs.__file__, (compiled_plant.__file__, compiled_rise.__file__))
+
+
 def test_sign_is_numpy_sign():
-    """The kernel's sign, shared with the compiled controller tick."""
     from heli_control.compiled_rise import sign
-    assert fs.sign is sign
     values = [-2.5, -1e-300, -0.0, 0.0, 1e-300, 3.0, np.inf, -np.inf]
     assert [sign(v) for v in values] == [float(np.sign(v)) for v in values]
     assert np.isnan(sign(np.nan))

@@ -3,8 +3,8 @@ disturbance, operation for operation, so the same state to the last bit (test_co
 small fraction of the Python step's time. No ROS import.
 
 `CompiledPlant` is a `Plant` whose `step` runs the compiled function; the plant node uses it when numba
-is installed (`make_plant`). `_rhs` and `model_arguments` are also the right-hand side of the offline
-simulation's compiled loop (heli_offline.fast_simulation): one compiled copy of the model.
+is installed (`make_plant`). `advance_steps` and `model_arguments` are also the plant of the offline
+simulation's compiled loop (heli_offline.fast_simulation): one compiled copy of the model and of RK4.
 
 The machine code is cached (`cache=True`) beside this file (`__pycache__`), or where heli_runtime.jit finds a
 writable folder.
@@ -60,8 +60,8 @@ def _rhs(x0, x1, x2, x3, x4, x5, s_d, d_lon, d_lat, d_ped, mp, yaw_rate, a33_w2,
     return (x3, x4, x5, r1 / c0, (c5 * r2 - c4 * r3) / det, (m22 * r3 - c4 * r2) / det)
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
-def _rk4_step(x0, x1, x2, x3, x4, x5, t, h, d0, d1, d2, mp, flags, dist, freq):
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def rk4_step(x0, x1, x2, x3, x4, x5, t, h, d0, d1, d2, mp, flags, dist, freq):
     """One RK4 step of h from state x at time t with the command held: `Plant.step`'s operations."""
     yaw_rate, a33_w2, m22_cos = flags[0] != 0, flags[1] != 0, flags[2] != 0
     half = 0.5 * h
@@ -84,12 +84,12 @@ def _rk4_step(x0, x1, x2, x3, x4, x5, t, h, d0, d1, d2, mp, flags, dist, freq):
             x5 + sixth * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]))
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
-def _advance(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, limit, mp, flags, dist, freq):
-    """Up to `steps` RK4 steps (`_rk4_step` at t = tick h), stopping after the first whose state is beyond
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def advance_steps(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, limit, mp, flags, dist, freq):
+    """Up to `steps` RK4 steps (`rk4_step` at t = tick h), stopping after the first whose state is beyond
     the attitude limit or has a rate that is not finite (`Plant.advance`). (state, steps taken, within)."""
     for n in range(steps):
-        x0, x1, x2, x3, x4, x5 = _rk4_step(x0, x1, x2, x3, x4, x5, (tick + n) * h, h, d0, d1, d2, mp, flags,
+        x0, x1, x2, x3, x4, x5 = rk4_step(x0, x1, x2, x3, x4, x5, (tick + n) * h, h, d0, d1, d2, mp, flags,
                                            dist, freq)
         if not (abs(x0) < limit and abs(x1) < limit and abs(x2) < limit and math.isfinite(x3)
                 and math.isfinite(x4) and math.isfinite(x5)):
@@ -123,7 +123,7 @@ def compilable(model, disturbance):
 
 
 class CompiledPlant(Plant):
-    """A Plant whose step is the compiled `_rk4_step` (same state, bit for bit)."""
+    """A Plant whose step is the compiled `rk4_step` (same state, bit for bit)."""
 
     def __init__(self, model, disturbance, physics_rate=1000.0, initial_state=None):
         refusal = compilable(model, disturbance)
@@ -137,23 +137,23 @@ class CompiledPlant(Plant):
         # Compile (or load from the cache) now, not at the first step: that takes from half a second to
         # tens of seconds, and a realtime plant would stop publishing for as long in the middle of a flight.
         x = self.x
-        _rk4_step(x[0], x[1], x[2], x[3], x[4], x[5], 0.0, self.h, 0.0, 0.0, 0.0, self._mp, self._flags,
+        rk4_step(x[0], x[1], x[2], x[3], x[4], x[5], 0.0, self.h, 0.0, 0.0, 0.0, self._mp, self._flags,
                   self._dist, self._freq)
-        _advance(x[0], x[1], x[2], x[3], x[4], x[5], 0, 1, self.h, 0.0, 0.0, 0.0, 1.0, self._mp, self._flags,
+        advance_steps(x[0], x[1], x[2], x[3], x[4], x[5], 0, 1, self.h, 0.0, 0.0, 0.0, 1.0, self._mp, self._flags,
                  self._dist, self._freq)
 
     def step(self, delta):
         """Advance one physics step of h seconds with the servo command `delta` held."""
         x = self.x
-        self.x = _rk4_step(x[0], x[1], x[2], x[3], x[4], x[5], self.tick * self.h, self.h, float(delta[0]),
+        self.x = rk4_step(x[0], x[1], x[2], x[3], x[4], x[5], self.tick * self.h, self.h, float(delta[0]),
                            float(delta[1]), float(delta[2]), self._mp, self._flags, self._dist, self._freq)
         self.tick += 1
         return self.x
 
     def advance(self, delta, steps, attitude_limit):
-        """`Plant.advance` in one compiled call (the same states: each step is `_rk4_step`)."""
+        """`Plant.advance` in one compiled call (the same states: each step is `rk4_step`)."""
         x = self.x
-        self.x, taken, within = _advance(x[0], x[1], x[2], x[3], x[4], x[5], self.tick, steps, self.h,
+        self.x, taken, within = advance_steps(x[0], x[1], x[2], x[3], x[4], x[5], self.tick, steps, self.h,
                                          float(delta[0]), float(delta[1]), float(delta[2]), float(attitude_limit),
                                          self._mp, self._flags, self._dist, self._freq)
         self.tick += taken

@@ -56,12 +56,12 @@ def test_make_plant_takes_the_compiled_step_where_it_can():
 def test_the_step_is_compiled_when_the_plant_is_made():
     """A realtime plant must not stop in flight to compile: in a fresh process, the compiled step exists
     right after construction, before any step."""
-    code = ('from heli_sim.compiled_plant import CompiledPlant, _advance, _rk4_step\n'
+    code = ('from heli_sim.compiled_plant import CompiledPlant, advance_steps, rk4_step\n'
             'from heli_sim.disturbance import Disturbance\n'
             'from heli_sim.model import load_model\n'
-            'assert not _rk4_step.signatures and not _advance.signatures\n'
+            'assert not rk4_step.signatures and not advance_steps.signatures\n'
             "CompiledPlant(load_model('default'), Disturbance.none(), 1000.0)\n"
-            'print(len(_rk4_step.signatures), len(_advance.signatures))\n')
+            'print(len(rk4_step.signatures), len(advance_steps.signatures))\n')
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == '1 1'
