@@ -8,7 +8,7 @@ a node's start-up. No ROS import.
 
 import math
 
-from heli_control.reference import ConstantReference, SineReference, SmoothStepReference
+from heli_control.reference import reference_parameters
 from heli_runtime.param_schema import declared
 
 # (package, node) of the stack's nodes, in start order.
@@ -26,18 +26,6 @@ NODE_NAMES = tuple(node for _, node in STACK_NODES)
 # again, tick for tick; tools see /clock in steps of LEAN_CLOCK_TICKS control periods.
 PEER_CLOCKS = ('stamps', 'sim_time', 'lean')
 LEAN_CLOCK_TICKS = 10
-
-
-def reference_parameters(ref):
-    if isinstance(ref, SineReference):
-        return {'shape': 'sine', 'amplitude': ref.amplitude.tolist(), 'frequency': ref.frequency,
-                'phase': ref.phase, 'offset': ref.offset.tolist()}
-    if isinstance(ref, SmoothStepReference):
-        return {'shape': 'smooth_step', 'initial': ref.initial.tolist(), 'final': ref.final.tolist(),
-                'start': ref.start, 'step_duration': ref.duration}
-    if isinstance(ref, ConstantReference):
-        return {'shape': 'constant', 'value': ref.value.tolist()}
-    raise ValueError(f'reference of type {type(ref).__name__} has no ROS parameter form')
 
 
 def stack_parameters(scenario, timing='lockstep', duration=None, peer_clock='stamps'):

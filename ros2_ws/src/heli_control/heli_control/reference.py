@@ -145,6 +145,31 @@ class ConstantReference:
         return {'shape': self.shape, 'value_deg': _in_degrees(self.value)}
 
 
+def reference_from_parameters(p):
+    """The reference of reference_generator's parameters (`shape` and the shape's own, in rad, s and rad/s):
+    the one builder of a reference, for the node and for a scenario file."""
+    if p['shape'] == 'sine':
+        return SineReference(p['amplitude'], p['frequency'], p['phase'], p['offset'])
+    if p['shape'] == 'smooth_step':
+        return SmoothStepReference(p['final'], p['start'], p['step_duration'], p['initial'])
+    if p['shape'] == 'constant':
+        return ConstantReference(p['value'])
+    raise ValueError(f"parameter shape: expected sine, smooth_step or constant, got {p['shape']!r}")
+
+
+def reference_parameters(ref):
+    """reference_generator's parameters of `ref`: the inverse of reference_from_parameters."""
+    if isinstance(ref, SineReference):
+        return {'shape': 'sine', 'amplitude': ref.amplitude.tolist(), 'frequency': ref.frequency,
+                'phase': ref.phase, 'offset': ref.offset.tolist()}
+    if isinstance(ref, SmoothStepReference):
+        return {'shape': 'smooth_step', 'initial': ref.initial.tolist(), 'final': ref.final.tolist(),
+                'start': ref.start, 'step_duration': ref.duration}
+    if isinstance(ref, ConstantReference):
+        return {'shape': 'constant', 'value': ref.value.tolist()}
+    raise ValueError(f'reference of type {type(ref).__name__} has no ROS parameter form')
+
+
 def _in_degrees(values_rad):
     """Angles in degrees for a description, to 12 significant digits: a scenario's 15 deg, stored as
     15 * pi / 180 rad, reads back as 15.0 and not as 14.999999999999998."""

@@ -28,17 +28,9 @@ from heli_runtime.timeutil import NodeClock
 from heli_runtime.topics import CLOCK, CLOCK_QOS, REFERENCE, stream_qos
 from heli_runtime.wire import reference_bytes
 
-from heli_control.reference import ConstantReference, SineReference, SmoothStepReference
+from heli_control.reference import reference_from_parameters
 
 PARAMETERS = declared('heli_control', 'reference_generator')   # config/parameters/reference_generator.yaml
-
-
-def reference_from_parameters(p):
-    if p['shape'] == 'sine':
-        return SineReference(p['amplitude'], p['frequency'], p['phase'], p['offset'])
-    if p['shape'] == 'smooth_step':
-        return SmoothStepReference(p['final'], p['start'], p['step_duration'], p['initial'])
-    return ConstantReference(p['value'])
 
 
 class ReferenceGeneratorNode(Node):

@@ -211,3 +211,24 @@ def test_bad_input_names_the_field(factory, field):
     with pytest.raises(ValueError) as info:
         factory()
     assert str(info.value).startswith(field + ':'), str(info.value)
+
+
+@pytest.mark.parametrize('reference', [SineReference(amplitude=[0.1, -0.2, 0.3], frequency=0.5, phase=0.25,
+                                                     offset=[0.0, 0.01, -0.02]),
+                                       SmoothStepReference(final=[0.1, 0.2, 0.3], start=1.5, duration=2.0,
+                                                           initial=[0.0, -0.1, 0.05]),
+                                       ConstantReference(value=[0.05, -0.05, 0.5])], ids=lambda r: r.shape)
+def test_reference_parameters_round_trip(reference):
+    """The node's parameters of a reference build the same reference (the one builder, both ways)."""
+    from heli_control.reference import reference_from_parameters, reference_parameters
+    rebuilt = reference_from_parameters(reference_parameters(reference))
+    assert type(rebuilt) is type(reference) and rebuilt.describe() == reference.describe()
+    times = np.linspace(0.0, 5.0, 11)
+    for a, b in zip(rebuilt.evaluate_many(times), reference.evaluate_many(times)):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_an_unknown_shape_is_refused_by_name():
+    from heli_control.reference import reference_from_parameters
+    with pytest.raises(ValueError, match="parameter shape: expected sine, smooth_step or constant, got 'square'"):
+        reference_from_parameters({'shape': 'square'})

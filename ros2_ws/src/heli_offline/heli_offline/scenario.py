@@ -16,14 +16,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from heli_control.reference import DEG, ConstantReference, SineReference, SmoothStepReference
+from heli_control.reference import DEG, reference_from_parameters
 from heli_control.rise import GainError, RiseGains
 from heli_control.sdu import SDUError, sdu
 from heli_runtime.param_schema import declared, declared_defaults
 from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping, resolve_named_file
-from heli_sim.disturbance import Disturbance
+from heli_sim.disturbance import Disturbance, disturbance_from_parameters
 from heli_sim.model import load_model, resolve_model_path
-from heli_sim.noise import SensorNoise
+from heli_sim.noise import SensorNoise, noise_from_parameters
 
 from heli_offline.key_paths import set_key_path
 
@@ -222,23 +222,23 @@ def d_from_model(model, reference):
 
 
 def _reference(sec):
+    """The scenario's `reference:` section (angles in degrees) as reference_generator's parameters, built
+    by the node's own builder."""
     d = node_defaults('reference_generator')
     shape = sec.choice('shape', declared('heli_control', 'reference_generator')['shape'].choices, d['shape'])
+    p = {'shape': shape}
     if shape == 'sine':
-        ref = SineReference(amplitude=_angles(sec, 'amplitude_deg', d['amplitude']),
-                            frequency=sec.number('frequency', d['frequency'], minimum=0.0, strict_minimum=True),
-                            phase=sec.number('phase', d['phase']),
-                            offset=_angles(sec, 'offset_deg', d['offset']))
+        p.update(amplitude=_angles(sec, 'amplitude_deg', d['amplitude']),
+                 frequency=sec.number('frequency', d['frequency'], minimum=0.0, strict_minimum=True),
+                 phase=sec.number('phase', d['phase']), offset=_angles(sec, 'offset_deg', d['offset']))
     elif shape == 'smooth_step':
-        ref = SmoothStepReference(final=_angles(sec, 'final_deg', d['final']),
-                                  start=sec.number('start', d['start']),
-                                  duration=sec.number('duration', d['step_duration'], minimum=0.0,
-                                                      strict_minimum=True),
-                                  initial=_angles(sec, 'initial_deg', d['initial']))
+        p.update(final=_angles(sec, 'final_deg', d['final']), start=sec.number('start', d['start']),
+                 step_duration=sec.number('duration', d['step_duration'], minimum=0.0, strict_minimum=True),
+                 initial=_angles(sec, 'initial_deg', d['initial']))
     else:
-        ref = ConstantReference(value=_angles(sec, 'value_deg', d['value']))
+        p.update(value=_angles(sec, 'value_deg', d['value']))
     sec.finish()
-    return ref
+    return reference_from_parameters(p)
 
 
 def _noise(sec, reference, duration):
@@ -253,18 +253,18 @@ def _noise(sec, reference, duration):
         raise ConfigError(f"key 'noise.enabled': expected true or false, got {enabled!r}")
     if not enabled:
         sec.ignore_rest()   # the other keys keep their values for when noise is switched on again
-        return SensorNoise(np.zeros(3), np.zeros(3), seed), {'enabled': False, **loss}
+        return noise_from_parameters('off', seed), {'enabled': False, **loss}
     if sec.has('sigma_eta_deg') or sec.has('sigma_eta_dot_deg'):
         if sec.has('snr_db'):
             raise ConfigError("keys 'noise.snr_db' and 'noise.sigma_*_deg' exclude each other: give one")
         s_eta = np.array(sec.vector('sigma_eta_deg', minimum=0.0)) * DEG
         s_rate = np.array(sec.vector('sigma_eta_dot_deg', minimum=0.0)) * DEG
         sec.finish()
-        return SensorNoise(s_eta, s_rate, seed), {'enabled': True, 'mode': 'sigma', **loss}
+        return (noise_from_parameters('sigma', seed, sigma_eta=s_eta, sigma_eta_dot=s_rate),
+                {'enabled': True, 'mode': 'sigma', **loss})
     snr = sec.number('snr_db', d['snr_db'])
     sec.finish()
-    rms_eta, rms_rate = reference.rms(duration)
-    return (SensorNoise.from_snr(snr, rms_eta, rms_rate, seed),
+    return (noise_from_parameters('snr', seed, snr, reference.rms(duration)),
             {'enabled': True, 'mode': 'snr', 'snr_db': snr, **loss})
 
 
@@ -279,15 +279,15 @@ def _disturbance(sec):
             raise ConfigError(f"key 'disturbance.coefficients': expected 3 rows of 2 numbers, got {raw!r}")
         rows = [Section({'row': r}, 'disturbance.coefficients').vector('row', length=2) for r in raw]
         sec.finish()
-        return Disturbance(rows, frequency=frequency)
+        return disturbance_from_parameters([c for row in rows for c in row], -1, frequency)
     enabled = sec.raw('enabled', True)
     if not isinstance(enabled, bool):
         raise ConfigError(f"key 'disturbance.enabled': expected true or false, got {enabled!r}")
     if not enabled:
         sec.ignore_rest()
-        return Disturbance.none()
+        return disturbance_from_parameters([0.0], -1, frequency)
     seed = sec.integer('seed', d['disturbance_seed'], minimum=0)
     sec.finish()
     if not math.isfinite(frequency):
         raise ConfigError(f"key 'disturbance.frequency': expected a finite number, got {frequency!r}")
-    return Disturbance.from_seed(seed, frequency=frequency)
+    return disturbance_from_parameters([0.0], seed, frequency)

@@ -40,3 +40,19 @@ class Disturbance:
 
     def describe(self):
         return {'seed': self.seed, 'frequency': self.frequency, 'coefficients': self.coefficients.tolist()}
+
+
+def disturbance_from_parameters(coefficients, seed, frequency):
+    """The disturbance of plant_simulator's parameters: six `coefficients` (d11, d12, d21, ... row by row)
+    rule, and `seed` names them only when they are its draw; one coefficient (`[0.0]`) means the draw of
+    `seed`, or none when `seed` < 0. The one builder of the disturbance, for the node and for a scenario."""
+    coefficients = list(coefficients)
+    if len(coefficients) == 6:
+        drawn = seed >= 0 and Disturbance.from_seed(seed).coefficients.reshape(-1).tolist() == coefficients
+        return Disturbance([coefficients[0:2], coefficients[2:4], coefficients[4:6]], frequency,
+                           seed=seed if drawn else None)
+    if len(coefficients) == 1 and seed >= 0:
+        return Disturbance.from_seed(seed, frequency)
+    if len(coefficients) == 1:
+        return Disturbance.none()
+    raise ValueError(f'parameter disturbance_coefficients: expected 6 values (or [0.0]), got {coefficients!r}')

@@ -123,3 +123,19 @@ class SensorNoise:
 
     def describe(self):
         return {'seed': self.seed, 'sigma_eta': self.sigma[:3].tolist(), 'sigma_eta_dot': self.sigma[3:].tolist()}
+
+
+NOISE_MODES = ('snr', 'sigma', 'off')
+
+
+def noise_from_parameters(mode, seed, snr_db=None, signal_rms=None, sigma_eta=None, sigma_eta_dot=None):
+    """The sensor noise of sensor_noise's parameters: `snr` against `signal_rms` ((rms of the angles, rms of
+    the rates), 3 values each), `sigma` with explicit standard deviations, or `off`. The one builder of the
+    noise, for the node and for a scenario file."""
+    if mode == 'snr':
+        return SensorNoise.from_snr(snr_db, signal_rms[0], signal_rms[1], seed)
+    if mode == 'sigma':
+        return SensorNoise(sigma_eta, sigma_eta_dot, seed)
+    if mode == 'off':
+        return SensorNoise(np.zeros(3), np.zeros(3), seed)
+    raise ValueError(f"parameter noise_mode: expected one of {', '.join(NOISE_MODES)}, got {mode!r}")

@@ -7,12 +7,12 @@ heli_sim.noise.SensorNoise: a retransmitted tick gets the same measurement again
 keeps lockstep runs identical to the offline simulation.
 """
 
-import math
 import sys
 
 import numpy as np
 from rclpy.node import Node
 
+from heli_control.reference import reference_from_parameters
 from heli_msgs.msg import AttitudeState
 from heli_runtime.diagnostics import OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_runtime.node_main import run_node
@@ -22,16 +22,16 @@ from heli_runtime.timeutil import NodeClock
 from heli_runtime.topics import MEASURED_STATE, TRUE_STATE, stream_qos
 from heli_runtime.wire import StateSample, decode_state, encode_state, reader
 
-from heli_sim.noise import SensorNoise
+from heli_sim.noise import noise_from_parameters
 
 PARAMETERS = declared('heli_sim', 'sensor_noise')   # config/parameters/sensor_noise.yaml
 
 
 def default_signal_rms():
-    """RMS of angle and rate of reference_generator's default sine: A / sqrt(2) and w A / sqrt(2)."""
-    ref = declared_defaults('heli_control', 'reference_generator')
-    amplitude = [abs(a) / math.sqrt(2.0) for a in ref['amplitude']]
-    return amplitude, [ref['frequency'] * a for a in amplitude]
+    """RMS of angle and rate of reference_generator's default reference (the paper's sine), by the rule the
+    scenario files use (the reference's own `rms`)."""
+    rms_eta, rms_rate = reference_from_parameters(declared_defaults('heli_control', 'reference_generator')).rms()
+    return rms_eta.tolist(), rms_rate.tolist()
 
 
 class SensorNoiseNode(Node):
@@ -39,17 +39,13 @@ class SensorNoiseNode(Node):
         super().__init__('sensor_noise', **kwargs)
         self.params = NodeParameters(self, PARAMETERS)
         p = self.params.values()
-        if p['noise_mode'] == 'snr':
-            rms_eta, rms_rate = default_signal_rms()
-            if len(p['signal_rms_eta']) == 3:
-                rms_eta = p['signal_rms_eta']
-            if len(p['signal_rms_eta_dot']) == 3:
-                rms_rate = p['signal_rms_eta_dot']
-            self.noise = SensorNoise.from_snr(p['snr_db'], rms_eta, rms_rate, p['seed'])
-        elif p['noise_mode'] == 'sigma':
-            self.noise = SensorNoise(p['sigma_eta'], p['sigma_eta_dot'], p['seed'])
-        else:
-            self.noise = SensorNoise(np.zeros(3), np.zeros(3), p['seed'])
+        rms_eta, rms_rate = default_signal_rms()
+        if len(p['signal_rms_eta']) == 3:
+            rms_eta = p['signal_rms_eta']
+        if len(p['signal_rms_eta_dot']) == 3:
+            rms_rate = p['signal_rms_eta_dot']
+        self.noise = noise_from_parameters(p['noise_mode'], p['seed'], p['snr_db'], (rms_eta, rms_rate),
+                                           p['sigma_eta'], p['sigma_eta_dot'])
         self.drop_fraction = p['drop_fraction']
         self._drop_rng = np.random.default_rng(p['drop_seed'])
         self._last = None            # (tick, stamp, measured message) of the newest tick

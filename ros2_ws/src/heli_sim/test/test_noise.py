@@ -219,3 +219,38 @@ def test_the_measurement_is_compiled_when_the_noise_is_made():
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == '1 1'
+
+
+def test_noise_from_parameters_in_each_mode():
+    """The one builder of the noise, for the node and the scenario files: snr against the given signal RMS,
+    explicit sigmas, or off; an unknown mode is refused by name."""
+    from heli_sim.noise import noise_from_parameters, sigma_from_snr
+    rms = ([0.1, 0.2, 0.3], [0.01, 0.02, 0.03])
+    snr = noise_from_parameters('snr', 4, 50.0, rms)
+    np.testing.assert_array_equal(snr.sigma, np.concatenate([sigma_from_snr(rms[0], 50.0),
+                                                             sigma_from_snr(rms[1], 50.0)]))
+    assert snr.seed == 4
+    sigma = noise_from_parameters('sigma', 5, sigma_eta=[1e-4, 2e-4, 3e-4], sigma_eta_dot=[1e-3, 2e-3, 3e-3])
+    assert sigma.sigma.tolist() == [1e-4, 2e-4, 3e-4, 1e-3, 2e-3, 3e-3]
+    assert noise_from_parameters('off', 6).sigma.tolist() == [0.0] * 6
+    with pytest.raises(ValueError, match="parameter noise_mode: expected one of snr, sigma, off, got 'loud'"):
+        noise_from_parameters('loud', 0)
+
+
+def test_disturbance_from_parameters_in_each_form():
+    """Six coefficients rule (the seed kept only when they are its draw); [0.0] with a seed is its draw,
+    without one no disturbance; any other length is refused naming the parameter."""
+    from heli_sim.disturbance import Disturbance, disturbance_from_parameters
+    drawn = Disturbance.from_seed(3, 7.0)
+    given = disturbance_from_parameters(drawn.coefficients.reshape(-1).tolist(), 3, 7.0)
+    assert given.seed == 3 and given.frequency == 7.0
+    np.testing.assert_array_equal(given.coefficients, drawn.coefficients)
+    other = disturbance_from_parameters([0.1, 0.2, 0.3, 0.4, 0.5, 0.6], 3, 10.0)
+    assert other.seed is None and other.coefficients.tolist() == [[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]]
+    seeded = disturbance_from_parameters([0.0], 3, 7.0)
+    np.testing.assert_array_equal(seeded.coefficients, drawn.coefficients)
+    assert seeded.seed == 3
+    assert disturbance_from_parameters([0.0], -1, 10.0).coefficients.tolist() == [[0.0, 0.0]] * 3
+    with pytest.raises(ValueError, match=r'parameter disturbance_coefficients: expected 6 values \(or \[0.0\]\), '
+                                         r'got \[0.1, 0.2\]'):
+        disturbance_from_parameters([0.1, 0.2], -1, 10.0)
