@@ -7,7 +7,7 @@ result (an unknown key or a value breaking its rule is refused with its name). T
 - `model.<constant>` turns `model: <name>` into `model: {base: <name>, <constant>: value}`, the
   scenario form that overrides single constants of a model file;
 - indexing a list the scenario does not write (`controller.k[2]` when `controller.k` is absent) starts
-  from the list's default value (DEFAULT_LISTS; a test keeps it equal to the scenario reader's defaults).
+  from the list's default value (heli_offline.scenario_defaults, which the scenario reader reads too).
 
 The command-line form of an override is `KEY=VALUE` (`--set model.c8=3.1`), VALUE read as YAML with
 numbers in any Python float syntax (`1e-05`); `format_override` writes it back so that reading it gives
@@ -21,22 +21,12 @@ import yaml
 
 from heli_sim.config_schema import ConfigError, load_yaml_mapping
 
-# Lists the scenario reader fills in when a scenario omits them.
-DEFAULT_LISTS = {
-    'initial_state': [0.0] * 6,
-    'controller.k': [2.8, 1.3, 4.75],
-    'controller.beta': [3.6, 1.5, 4.2],
-    'controller.alpha': [1.0, 1.0, 1.0],
-    'reference.amplitude_deg': [10.0, 15.0, 20.0],
-    'reference.offset_deg': [0.0, 0.0, 0.0],
-}
-# Scalars the scenario reader fills in (nominal values for relative draws).
-DEFAULT_SCALARS = {
-    'duration': 100.0, 'physics_rate': 1000.0, 'control_rate': 500.0,
-    'noise.snr_db': 50.0, 'noise.seed': 1, 'disturbance.seed': 7, 'disturbance.frequency': 10.0,
-    'reference.frequency': 0.1, 'reference.phase': 0.0,
-    'metrics.window': 20.0, 'metrics.divergence_limit_deg': 80.0,
-}
+from heli_offline.scenario_defaults import scenario_defaults
+
+# Lists the scenario reader fills in when a scenario omits them, and its scalars (nominal values for
+# relative draws): views of heli_offline.scenario_defaults, the one table of a scenario's defaults.
+DEFAULT_LISTS = {k: v for k, v in scenario_defaults().items() if isinstance(v, list)}
+DEFAULT_SCALARS = {k: v for k, v in scenario_defaults().items() if not isinstance(v, list)}
 
 _SEGMENT = re.compile(r'([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$')
 

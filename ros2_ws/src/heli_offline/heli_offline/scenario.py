@@ -19,23 +19,17 @@ import yaml
 from heli_control.reference import DEG, reference_from_parameters
 from heli_control.rise import GainError, RiseGains
 from heli_control.sdu import SDUError, sdu
-from heli_runtime.param_schema import declared, declared_defaults
+from heli_runtime.param_schema import declared
 from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping, resolve_named_file
 from heli_sim.disturbance import Disturbance, disturbance_from_parameters
 from heli_sim.model import load_model, resolve_model_path
 from heli_sim.noise import SensorNoise, noise_from_parameters
 
 from heli_offline.key_paths import set_key_path
+from heli_offline.scenario_defaults import node_defaults, scenario_defaults
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / 'config' / 'scenarios'
 VARIANTS = ('rise', 'd_identity', 'pid')
-
-
-def node_defaults(node):
-    """A key a scenario leaves out takes the default the node declares for the same quantity
-    (config/parameters/<node>.yaml), so that each default is written once."""
-    package = 'heli_control' if node in ('rise_controller', 'reference_generator') else 'heli_sim'
-    return declared_defaults(package, node)
 
 
 def _angles(sec, key_deg, default_rad):
@@ -131,7 +125,8 @@ def scenario_from_mapping(data, default_name='scenario'):
     plant, controller = node_defaults('plant_simulator'), node_defaults('rise_controller')
     top = Section(data, '')
     name = top.string('name', default_name)
-    duration = top.number('duration', 100.0, minimum=0.0, strict_minimum=True)
+    defaults = scenario_defaults()
+    duration = top.number('duration', defaults['duration'], minimum=0.0, strict_minimum=True)
     physics_rate = top.number('physics_rate', plant['physics_rate'], minimum=0.0, strict_minimum=True)
     control_rate = top.number('control_rate', controller['rate'], minimum=0.0, strict_minimum=True)
     ratio = physics_rate / control_rate
@@ -173,9 +168,9 @@ def scenario_from_mapping(data, default_name='scenario'):
     noise, noise_config = _noise(top.section('noise', {}), reference, duration)
     disturbance = _disturbance(top.section('disturbance', {}))
     met = top.section('metrics', {})
-    window = met.number('window', 20.0, minimum=0.0, strict_minimum=True)
-    plant_limit = declared('heli_sim', 'plant_simulator')['attitude_limit'].default   # written in degrees
-    limit = met.number('divergence_limit_deg', plant_limit.degrees, minimum=0.0, maximum=89.0, strict_minimum=True)
+    window = met.number('window', defaults['metrics.window'], minimum=0.0, strict_minimum=True)
+    limit = met.number('divergence_limit_deg', defaults['metrics.divergence_limit_deg'], minimum=0.0, maximum=89.0,
+                       strict_minimum=True)
     met.finish()
     top.finish()
     return Scenario(name=name, duration=duration, physics_rate=physics_rate, control_rate=control_rate,

@@ -1,0 +1,47 @@
+"""What a scenario file that leaves a key out gets, by key path. No ROS import.
+
+A key a scenario leaves out takes the default its node declares for the same quantity
+(config/parameters/<node>.yaml of the node's package), read here; the two defaults no node declares (the
+run's duration and the metrics window) are written here. The scenario reader (heli_offline.scenario) and
+the key paths (heli_offline.key_paths: indexing an omitted list, the nominal value of a relative draw)
+both read this table, so each default is written once.
+"""
+
+from functools import cache
+
+from heli_runtime.param_schema import declared, declared_defaults
+
+NODE_PACKAGES = {'plant_simulator': 'heli_sim', 'sensor_noise': 'heli_sim', 'reference_generator': 'heli_control',
+                 'rise_controller': 'heli_control'}
+DURATION_S = 100.0          # the paper's run
+METRICS_WINDOW_S = 20.0     # the steady state: the last 20 s
+
+
+def node_defaults(node):
+    """The declared defaults of one of the stack's nodes, by parameter name."""
+    return declared_defaults(NODE_PACKAGES[node], node)
+
+
+def _degrees(node, name):
+    """The degrees the default of parameter `name` of `node` is written in (`!degrees`)."""
+    degrees = declared(NODE_PACKAGES[node], node)[name].default.degrees
+    return list(degrees) if isinstance(degrees, list) else degrees
+
+
+@cache
+def scenario_defaults():
+    """{key path: default} of every list and scalar key a study or an override may address by default."""
+    plant, noise = node_defaults('plant_simulator'), node_defaults('sensor_noise')
+    reference, controller = node_defaults('reference_generator'), node_defaults('rise_controller')
+    return {
+        'initial_state': list(plant['initial_state']),
+        'controller.k': list(controller['k']), 'controller.beta': list(controller['beta']),
+        'controller.alpha': list(controller['alpha']),
+        'reference.amplitude_deg': _degrees('reference_generator', 'amplitude'),
+        'reference.offset_deg': [float(v) for v in reference['offset']],
+        'duration': DURATION_S, 'physics_rate': plant['physics_rate'], 'control_rate': controller['rate'],
+        'noise.snr_db': noise['snr_db'], 'noise.seed': noise['seed'], 'disturbance.seed': plant['disturbance_seed'],
+        'disturbance.frequency': plant['disturbance_frequency'], 'reference.frequency': reference['frequency'],
+        'reference.phase': reference['phase'], 'metrics.window': METRICS_WINDOW_S,
+        'metrics.divergence_limit_deg': _degrees('plant_simulator', 'attitude_limit'),
+    }
