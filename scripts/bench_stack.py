@@ -258,16 +258,16 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
             commands = []
             for i in range(calls):
                 command = ServoCommand(delta_lon=-0.31, delta_lat=-0.08, delta_ped=-2.4,
-                                       measurement_tick=plant.control_tick + i)
+                                       measurement_tick=plant.loop.control_tick + i)
                 commands.append(serialize_message(signer.sign(command)))
 
             def step(command):
                 plant.on_command_data(command)
-                if plant.control_tick % 100 == 0:
-                    plant.plant.reset()      # a held command would crash the airframe within a second
-            plant.end_tick = None
+                if plant.loop.control_tick % 100 == 0:
+                    plant.loop.plant.reset()      # a held command would crash the airframe within a second
+            plant.loop.end_tick = None
             timed('plant_simulator: command -> 2 RK4 steps, /clock + state', step, commands)
-        assert plant.verifier.accepted == 2 * rounds * calls, plant.verifier.refused
+        assert plant.loop.verifier.accepted == 2 * rounds * calls, plant.loop.verifier.refused
         labels = [label for label, stubbed in best if not stubbed]
         return {label: (best[(label, False)], best[(label, True)]) for label in labels}
     finally:
@@ -388,7 +388,7 @@ def bench_realtime(seconds, executor, domain_id, skip_s=1.0):
         probe.attach(stack)
         never = Future()
         stack.executor.spin_until_future_complete(never, timeout_sec=seconds)
-        plant_ticks = stack.plant.control_tick
+        plant_ticks = stack.plant.loop.control_tick
     # The latency dicts: drop the warm-up by publication order (keys are plant ticks).
     first_tick = int(skip_s * scenario.control_rate)
     meas_pub = {k: v for k, v in probe.meas_pub.items() if k[0] >= first_tick}

@@ -109,12 +109,12 @@ def one_run(domain_id, rate, executor_name, start_answers, seconds):
     plant, controller = nodes[0], nodes[3]
     opened = None
     deadline = time.monotonic() + seconds
-    while time.monotonic() < deadline and not plant.crashed:
+    while time.monotonic() < deadline and not plant.loop.crashed:
         executor.spin_once(timeout_sec=0.005)
-        if opened is None and plant.commanded:
+        if opened is None and plant.loop.driver.commanded:
             opened = time.monotonic() - built
-    result = {'crashed': plant.crashed, 'crash_t': plant.crash_time, 'simulated_s': plant.plant.t,
-              'gate_open_ms': None if opened is None else 1e3 * opened, 'gate': plant.start_gate.describe(),
+    result = {'crashed': plant.loop.crashed, 'crash_t': plant.loop.crash_time, 'simulated_s': plant.loop.plant.t,
+              'gate_open_ms': None if opened is None else 1e3 * opened, 'gate': plant.loop.driver.start_gate.describe(),
               'steps': controller.loop.ticks, 'missed': controller.loop.driver.schedule.missed_ticks,
               'latency_ms': (float(np.percentile(latency_ms, 50)), float(np.percentile(latency_ms, 90)))
               if latency_ms else None}

@@ -77,7 +77,7 @@ def counted_run(ros_domain_id, tmp_path_factory):
             stack.controller.step_listeners.append(change_gains)
             assert stack.spin_until_done(wall_timeout=120.0)
             recording.close()
-            info = {'plant_ticks': stack.plant.control_tick, 'controller_ticks': stack.controller.loop.ticks,
+            info = {'plant_ticks': stack.plant.loop.control_tick, 'controller_ticks': stack.controller.loop.ticks,
                     'recorded': recording.counts(), 'published': published, 'k': k.tolist()}
         _CACHE['counted'] = (path, info)
     return _CACHE['counted']

@@ -182,7 +182,7 @@ class TrajectoryCollector:
         # to messages the executor delivered, never refilled, so they are kept as they are. The command
         # message is refilled at every step: its values are copied.
         stamp = command.header.stamp
-        self.rows.append((stamp.sec + stamp.nanosec * 1e-9, self.plant.plant.x, meas.eta, meas.eta_dot,
+        self.rows.append((stamp.sec + stamp.nanosec * 1e-9, self.plant.loop.plant.x, meas.eta, meas.eta_dot,
                           ref.eta_r, (command.delta_lon, command.delta_lat, command.delta_ped)))
 
     def trajectory(self, meta):
@@ -195,7 +195,7 @@ class TrajectoryCollector:
                           delta=np.array([r[5] for r in self.rows]),
                           eta_measured=np.array([r[2] for r in self.rows]),
                           eta_dot_measured=np.array([r[3] for r in self.rows]),
-                          divergence_time=self.plant.crash_time, meta=meta)
+                          divergence_time=self.plant.loop.crash_time, meta=meta)
 
 
 def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wall_timeout=None,
@@ -217,7 +217,7 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
         collector = TrajectoryCollector(stack, int(sim_duration * scenario.control_rate) + 1)
         if progress is not None:
             plant = stack.plant
-            plant.create_timer(progress_period, lambda: progress(plant.control_tick / scenario.control_rate),
+            plant.create_timer(progress_period, lambda: progress(plant.loop.control_tick / scenario.control_rate),
                                clock=Clock(clock_type=ClockType.STEADY_TIME))
         steady = SteadyRate(min(200, int(sim_duration * scenario.control_rate) // 2))
         stack.plant.state_listeners.append(lambda msg: steady(msg.tick))
@@ -225,23 +225,23 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
         completed = stack.spin_until_done(wall_timeout)
         wall = time.perf_counter() - started
         if progress is not None:
-            progress(stack.plant.control_tick / scenario.control_rate)
+            progress(stack.plant.loop.control_tick / scenario.control_rate)
         meta = {'source': f'ros2-{timing}', 'executor': executor, 'wall_time_s': wall, 'completed': completed,
-                'plant_ticks': stack.plant.control_tick,
+                'plant_ticks': stack.plant.loop.control_tick,
                 'refused_inputs': dict(stack.controller.loop.refused_inputs),
-                'refused_commands': stack.plant.refused_commands,
-                'refused_unauthenticated_commands': (dict(stack.plant.verifier.refused)
-                                                     if stack.plant.verifier else None),
+                'refused_commands': stack.plant.loop.refused_commands,
+                'refused_unauthenticated_commands': (dict(stack.plant.loop.verifier.refused)
+                                                     if stack.plant.loop.verifier else None),
                 # Time inside the controller's signer and the plant's verifier (what they report on
                 # /diagnostics), s.
-                'command_auth_s': (stack.controller.signing_ns + stack.plant.verifying_ns) * 1e-9,
+                'command_auth_s': (stack.controller.signing_ns + stack.plant.loop.verifying_ns) * 1e-9,
                 'steady_ticks_per_s': steady.ticks_per_s(), 'steady_ticks_per_cpu_s': steady.ticks_per_cpu_s()}
         traj = collector.trajectory(meta)
     if timing == 'realtime' and len(traj.t):
         traj.meta['clock_start_s'] = float(traj.t[0])
         traj.t = traj.t - traj.t[0]   # stamps are clock times; figures and windows want time since start
     # Ticks whose command the plant applied: every completed tick, plus the one it crashed in (as offline).
-    applied = stack.plant.control_tick + (1 if stack.plant.crashed else 0)
+    applied = stack.plant.loop.control_tick + (1 if stack.plant.loop.crashed else 0)
     if timing == 'lockstep' and len(traj.t) > applied:
         # The controller also answers the final published state; the run ends before it is applied.
         traj = traj.window(end=traj.t[applied - 1]) if applied else traj

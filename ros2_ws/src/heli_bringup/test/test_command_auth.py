@@ -83,10 +83,10 @@ def fly(domain_id, key_file=None, extra=None, scenario=None):
         collector = TrajectoryCollector(stack, 0)
         assert stack.spin_until_done(60.0)
         status = stack.plant.diagnostics.publish()
-        verifier = stack.plant.verifier
-        crashed = stack.plant.crashed
+        verifier = stack.plant.loop.verifier
+        crashed = stack.plant.loop.crashed
         traj = collector.trajectory({})
-        plant_true = np.array(stack.plant.plant.x)
+        plant_true = np.array(stack.plant.loop.plant.x)
     return traj, status, verifier, made.get('node'), crashed, plant_true
 
 

@@ -597,20 +597,20 @@ def test_plant_refuses_non_finite_commands(bench):
     bench.wait_matched([(bench.cmd_pub, 1), (plant.state_pub, 1)])
     trim = load_model('default').trim_command().tolist()
     bench.cmd_pub.publish(command_msg([math.nan, 0.0, 0.0]))
-    assert bench.spin_until(lambda: plant.refused_commands == 1, 2.0)
+    assert bench.spin_until(lambda: plant.loop.refused_commands == 1, 2.0)
     bench.spin_for(0.05)
-    assert not plant.commanded and plant.control_tick == 0, 'a refused command started the integration'
+    assert not plant.loop.driver.commanded and plant.loop.control_tick == 0, 'a refused command started the integration'
     bench.cmd_pub.publish(command_msg(trim))
-    assert bench.spin_until(lambda: plant.control_tick > 10, 2.0), 'a good command did not start the plant'
+    assert bench.spin_until(lambda: plant.loop.control_tick > 10, 2.0), 'a good command did not start the plant'
     for bad in ([0.0, math.inf, 0.0], [0.0, 0.0, -math.inf], [math.nan] * 3):
         bench.cmd_pub.publish(command_msg(bad))
-    assert bench.spin_until(lambda: plant.refused_commands == 4, 2.0), plant.refused_commands
+    assert bench.spin_until(lambda: plant.loop.refused_commands == 4, 2.0), plant.loop.refused_commands
     # A command cut short (published raw): not a ServoCommand, refused as malformed.
     bench.cmd_pub.publish(serialize_message(command_msg([0.1, 0.1, 0.1]))[:30])
-    assert bench.spin_until(lambda: plant.malformed_commands == 1, 2.0), plant.malformed_commands
-    assert list(plant.command) == trim, 'a refused command replaced the held one'
-    assert all(math.isfinite(v) for v in plant.plant.x)
-    assert not plant.crashed
+    assert bench.spin_until(lambda: plant.loop.malformed_commands == 1, 2.0), plant.loop.malformed_commands
+    assert list(plant.loop.command) == trim, 'a refused command replaced the held one'
+    assert all(math.isfinite(v) for v in plant.loop.plant.x)
+    assert not plant.loop.crashed
     n = len(bench.statuses('plant_simulator'))
     assert bench.spin_until(lambda: len(bench.statuses('plant_simulator')) > n, 2.0)
     values = {kv.key: kv.value for kv in bench.statuses('plant_simulator')[-1][1].values}
@@ -630,14 +630,14 @@ def test_plant_crash_stops_integration(bench, capfd, case):
     plant = bench.add(PlantSimulatorNode(context=bench.context, parameter_overrides=overrides))
     bench.wait_matched([(bench.cmd_pub, 1), (plant.state_pub, 1)])
     bench.cmd_pub.publish(command_msg(command))
-    assert bench.spin_until(lambda: plant.crashed, 3.0), 'no crash'
+    assert bench.spin_until(lambda: plant.loop.crashed, 3.0), 'no crash'
     assert bench.spin_until(lambda: any(s.status == AttitudeState.STATUS_CRASHED for s in bench.true_states), 1.0)
-    x, tick, n_states = plant.plant.x, plant.plant.tick, len(bench.true_states)
+    x, tick, n_states = plant.loop.plant.x, plant.loop.plant.tick, len(bench.true_states)
     bench.spin_for(0.3)
     crashed = [s for s in bench.true_states if s.status == AttitudeState.STATUS_CRASHED]
     assert len(crashed) == 1, f'{len(crashed)} crashed states'
     assert bench.true_states[-1] is crashed[0], 'states after the crash'
-    assert plant.plant.x == x and plant.plant.tick == tick, 'the plant still integrates after the crash'
+    assert plant.loop.plant.x == x and plant.loop.plant.tick == tick, 'the plant still integrates after the crash'
     assert len(bench.true_states) == n_states
     if case == 'attitude_limit':
         assert max(abs(v) for v in crashed[0].eta) >= 0.05

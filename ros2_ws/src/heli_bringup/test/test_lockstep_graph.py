@@ -51,7 +51,7 @@ def _lean_run(scenario, domain_id):
                 _publish(msg)
             pub.publish = counting
         assert stack.spin_until_done(60.0)
-        assert stack.plant.control_tick == 200
+        assert stack.plant.loop.control_tick == 200
     return clocks, references
 
 

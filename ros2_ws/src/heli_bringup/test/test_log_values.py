@@ -33,8 +33,8 @@ def test_plant_logs_the_scenarios_disturbance_seed(context, capfd, overrides, se
     assert params['disturbance_seed'] == seed and len(params['disturbance_coefficients']) == 6
     node = _node(PlantSimulatorNode, params, context)
     try:
-        assert node.plant.disturbance.describe()['seed'] == seed
-        assert node.plant.disturbance.coefficients.reshape(-1).tolist() == params['disturbance_coefficients']
+        assert node.loop.plant.disturbance.describe()['seed'] == seed
+        assert node.loop.plant.disturbance.coefficients.reshape(-1).tolist() == params['disturbance_coefficients']
     finally:
         node.destroy_node()
     err = capfd.readouterr().err
@@ -46,8 +46,8 @@ def test_plant_does_not_name_a_seed_for_coefficients_that_are_not_its_draw(conte
     assert Disturbance.from_seed(7).coefficients.reshape(-1).tolist() != coefficients
     node = _node(PlantSimulatorNode, {'disturbance_seed': 7, 'disturbance_coefficients': coefficients}, context)
     try:
-        assert node.plant.disturbance.describe()['seed'] is None
-        assert node.plant.disturbance.coefficients.reshape(-1).tolist() == coefficients
+        assert node.loop.plant.disturbance.describe()['seed'] is None
+        assert node.loop.plant.disturbance.coefficients.reshape(-1).tolist() == coefficients
     finally:
         node.destroy_node()
     assert "disturbance {'seed': None, 'frequency': 10.0, 'coefficients': [[0.1, 0.2]," in capfd.readouterr().err

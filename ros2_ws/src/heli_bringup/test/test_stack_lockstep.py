@@ -216,7 +216,8 @@ def test_a_dropped_tick_is_retransmitted_with_the_same_measurement(ros_domain_id
     with Stack(scenario, 'lockstep', 'events', ros_domain_id, scenario.duration) as stack:
         collector = TrajectoryCollector(stack, scenario.control_ticks + 1)
         assert stack.spin_until_done(120.0), 'the lockstep run did not complete'
-        dropped, forwarded, retransmits = stack.noise.dropped, stack.noise.forwarded, stack.plant.retransmits
+        dropped, forwarded = stack.noise.dropped, stack.noise.forwarded
+        retransmits = stack.plant.loop.driver.retransmits
         traj = collector.trajectory({'completed': True})
     assert dropped >= 2, f'{dropped} measurements dropped: the test needs some'
     # One retransmit per drop; more only if the process stalled for a retransmit period (0.2 s) on a tick.

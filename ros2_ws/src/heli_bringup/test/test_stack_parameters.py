@@ -522,14 +522,14 @@ def test_plant_refuses_a_non_finite_command(context):
         assert _spin_until(executor, lambda: pub.get_subscription_count() >= 1, timeout=10.0)
         bad = ServoCommand(delta_lon=float('nan'), measurement_tick=0)
         pub.publish(bad)
-        assert _spin_until(executor, lambda: plant.refused_commands == 1)
-        assert plant.control_tick == 0 and plant.plant.tick == 0
+        assert _spin_until(executor, lambda: plant.loop.refused_commands == 1)
+        assert plant.loop.control_tick == 0 and plant.loop.plant.tick == 0
         good = ServoCommand(delta_lon=0.1, measurement_tick=0)
         pub.publish(good)
-        assert _spin_until(executor, lambda: plant.control_tick == 1)
+        assert _spin_until(executor, lambda: plant.loop.control_tick == 1)
         pub.publish(good)                      # an answer for a tick already advanced: stale, ignored
-        assert _spin_until(executor, lambda: plant.stale_commands >= 1)
-        assert plant.control_tick == 1
+        assert _spin_until(executor, lambda: plant.loop.stale_commands >= 1)
+        assert plant.loop.control_tick == 1
     finally:
         executor.shutdown()
         plant.destroy_node()

@@ -5,8 +5,9 @@ import math
 
 import pytest
 from builtin_interfaces.msg import Time
-from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 from rclpy.serialization import deserialize_message, serialize_message
+
+from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
 
 def _stamp(sec, nanosec):

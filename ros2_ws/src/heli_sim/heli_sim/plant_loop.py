@@ -1,0 +1,423 @@
+"""The plant simulator's loop: every decision of the plant_simulator node, without ROS.
+
+`PlantLoop` owns the plant (heli_sim.compiled_plant.make_plant: the compiled RK4 where numba is there),
+the transport delay line (heli_sim.delay), the held command, the crash, the end of the run, the counts of
+refused and stale commands, and the command authentication (heli_runtime.signing.CommandVerifier when
+`command_key_file` names a key; the link ids of the applied commands either way).
+
+Inputs are decoded samples (heli_runtime.wire: the attribute names of heli_msgs' messages), times in
+integer nanoseconds and the subscriber count the lockstep start waits for; each call returns what to
+publish: a `Publication` (the state of one tick, its stamp, whether /clock goes out with it, whether the
+run ends with it), None, or several in order. The caller (the node) publishes each as it gets it, reports
+the end of the run after its final publication and fills /diagnostics from `diagnostic_values` and
+`status`.
+
+One driver per timing mode answers the inputs:
+- `LockstepDriver`: the state of tick k goes out, then the command that answers it (measurement_tick k)
+  integrates the plant to tick k + 1, whose state goes out; any other command is stale, counted and
+  dropped. Tick 0 goes out once true_state has `lockstep_start_subscribers` matched subscribers. A steady
+  timer's call retransmits the current tick if the loop made no progress since its previous call. /clock
+  goes out with every `lockstep_clock_ticks`-th tick, with a retransmitted tick, the crash and the final
+  tick.
+- `RealtimeDriver`: a timer at the state rate. Until the start gate (heli_sim.closed_loop.StartGate)
+  opens, the initial state is held and published at each call; then every state tick due on the grid
+  (heli_runtime.schedule.TickSchedule) is integrated with the held command and published, a late call
+  catching up; the loop delay (the age of the applied command, heli_sim.closed_loop.LoopDelay) is counted
+  at each integrated tick.
+"""
+
+import math
+import time
+from typing import NamedTuple
+
+from heli_runtime.schedule import TickSchedule
+from heli_runtime.signing import CommandVerifier, load_key_parameter
+
+from heli_sim.closed_loop import LoopDelay, StartGate
+from heli_sim.compiled_plant import make_plant
+from heli_sim.delay import DelayLine
+from heli_sim.disturbance import disturbance_from_parameters
+from heli_sim.model import load_model
+
+NS_PER_S = 1_000_000_000
+MODE_ACTIVE = 0                 # heli_msgs/ServoCommand.MODE_ACTIVE
+STALE_COMMAND_NS = NS_PER_S // 10   # realtime: a held command older than this is stale (WARN)
+OK, WARN, ERROR = 'ok', 'warn', 'error'   # the levels `status` returns (the node maps them onto /diagnostics')
+
+
+def stamp_ns(stamp):
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+class Publication(NamedTuple):
+    """The state of one tick to publish on true_state."""
+    stamp_ns: int
+    tick: int                   # the state's tick, in state periods
+    x: tuple                    # the plant state (phi, theta, psi, phi_dot, theta_dot, psi_dot)
+    crashed: bool
+    clock: bool                 # /clock goes out with it (lockstep), stamped stamp_ns
+    final: bool                 # the run ends with it (completed or crashed): report the end once it is out
+
+
+class _Untimed:
+    """The cycle monitor of a loop that is not timed."""
+
+    def begin(self):
+        return 0.0
+
+    def end(self, started):
+        pass
+
+
+class PlantLoop:
+    """The plant's decisions for one timing mode (`lockstep` true or false).
+
+    `settings` holds the node's parameter values by name. `monitor` (begin() -> started, end(started))
+    times the integration cycles, as the node's CycleMonitor; `warn(kind, text)` reports a refused command
+    (the node throttles per kind) and `log(level, text)` what the loop decides ('error', 'info' or
+    'debug'); `state_topic` names true_state in the log."""
+
+    def __init__(self, lockstep, settings, monitor=None, warn=None, log=None, state_topic='true_state'):
+        ratio = settings['physics_rate'] / settings['state_rate']
+        if ratio < 1 or abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError(f"parameter physics_rate ({settings['physics_rate']:g}) must be an integer multiple "
+                             f"of state_rate ({settings['state_rate']:g})")
+        self.lockstep = lockstep
+        self.substeps = int(round(ratio))
+        self.attitude_limit = settings['attitude_limit']
+        self.disturbance = disturbance_from_parameters(settings['disturbance_coefficients'],
+                                                       settings['disturbance_seed'],
+                                                       settings['disturbance_frequency'])
+        self.plant, self.integrator = make_plant(load_model(settings['model']), self.disturbance,
+                                                 settings['physics_rate'], settings['initial_state'])
+        self.state_period_ns = int(round(NS_PER_S / settings['state_rate']))
+        duration = settings['duration']
+        self.end_tick = int(round(duration * settings['state_rate'])) if duration > 0 else None
+
+        self.command = (0.0, 0.0, 0.0)   # neutral until the first command arrives
+        # The transport delay: each integrated tick applies the command held n ticks before.
+        self.delay = DelayLine(settings['command_delay_ticks'], self.command)
+        self.applied_command = self.command
+        self.stamp_ns = 0                # stamp of the newest publication (lockstep: the /clock)
+        self.command_stamp_ns = None
+        self.command_received_ns = None  # arrival time of the newest accepted command
+        self.control_tick = 0            # index of the published state, in state periods
+        self.crashed = False
+        self.crash_time = None
+        self.done = False
+        self.refused_commands = 0        # non-finite
+        self.malformed_commands = 0      # samples that are not a ServoCommand
+        self.stale_commands = 0
+        key_file = settings['command_key_file']
+        self.verifier = (CommandVerifier(load_key_parameter(key_file), settings['command_max_skew'])
+                         if key_file else None)
+        self.verifying_ns = 0            # time inside the verifier (its cost, on /diagnostics)
+        self._refused_reported = 0       # verifier refusals up to the previous diagnostics report
+        self.command_links = set()       # link ids of the applied commands
+        self.command_writers = 0         # publishers on servo_command, at the last diagnostics report
+        self.security = None             # the security problem of the last diagnostics report, or None
+        self.monitor = monitor or _Untimed()
+        self.warn = warn or (lambda kind, text: None)
+        self.log = log or (lambda level, text: None)
+        self.driver = (LockstepDriver if lockstep else RealtimeDriver)(self, settings, state_topic)
+
+    # ----- inputs -----
+
+    def start(self, subscribers):
+        """Lockstep: the publication of tick 0 if it is not out yet and true_state has the `subscribers`
+        it waits for (the retransmit timer would publish it too, later); else None."""
+        return self.driver.start(subscribers)
+
+    def on_command(self, msg, now_ns):
+        """A decoded servo command that arrived at `now_ns`: refused and counted (non-finite, stale in
+        lockstep, not authentic), or held. Returns the publication of the tick it completes (lockstep)."""
+        values = (msg.delta_lon, msg.delta_lat, msg.delta_ped)
+        if not (math.isfinite(values[0]) and math.isfinite(values[1]) and math.isfinite(values[2])):
+            self.refused_commands += 1
+            self.warn('non_finite', f'refused a non-finite servo command {values} ({self.refused_commands} so far)')
+            return None
+        return self.driver.on_command(msg, values, now_ns)
+
+    def on_retransmit_timer(self, subscribers):
+        """Lockstep, a steady timer: the current tick again if the loop made no progress since the previous
+        call (start-up before discovery, or a lost sample), or None. `subscribers`: those true_state has."""
+        return self.driver.on_retransmit_timer(subscribers)
+
+    def on_timer(self, now_ns, time_until_next_call):
+        """Realtime, the timer at the state rate: an iterator of the ticks to publish, each integrated just
+        before it is handed out, so publish each before taking the next. `time_until_next_call()`: ns to
+        the timer's next call (or None), read once, to put the tick grid on the timer's phase."""
+        return self.driver.on_timer(now_ns, time_until_next_call)
+
+    def malformed(self, reason):
+        """A sample on servo_command that is not a ServoCommand (heli_runtime.wire's reason)."""
+        self.malformed_commands += 1
+        self.warn('malformed', f'refused a servo command that is not a message of its type: {reason} '
+                  f'({self.malformed_commands} so far)')
+
+    # ----- steps -----
+
+    def authentic(self, msg):
+        """True if the command may be applied: signed with the key and newer than the last accepted one
+        of its link (always true without a key). A refusal is counted and reported (throttled)."""
+        verifier = self.verifier
+        if verifier is None:
+            self.command_links.add(msg.link_id)
+            return True
+        started = time.perf_counter_ns()
+        reason = verifier.check(msg)
+        self.verifying_ns += time.perf_counter_ns() - started
+        if reason is None:
+            self.command_links.add(msg.link_id)
+            return True
+        self.warn(reason, f'refused a servo command: {verifier.last_refusal} '
+                  f'({verifier.refused[reason]} {reason} so far)')
+        return False
+
+    def hold(self, msg, command, now_ns):
+        """Hold the accepted `command` (its values) of `msg`, received at `now_ns`."""
+        self.command = command
+        self.command_stamp_ns = stamp_ns(msg.header.stamp)
+        self.command_received_ns = now_ns
+
+    def integrate(self):
+        """Advance one state tick (`substeps` physics steps) with the held command as it leaves the
+        transport delay line; False once crashed."""
+        self.applied_command = command = self.delay.push(self.command)
+        plant = self.plant
+        if plant.advance(command, self.substeps, self.attitude_limit):
+            return True
+        self.crashed = True
+        self.crash_time = plant.t
+        self.log('error', f'crash at t = {plant.t:.4f} s: state {tuple(round(v, 4) for v in plant.x)} beyond the '
+                 f'attitude limit {self.attitude_limit:.4f} rad or not finite; integration stopped')
+        return False
+
+    def reached_end(self):
+        return self.end_tick is not None and self.control_tick >= self.end_tick
+
+    def publication(self, stamp, clock=False, final=False):
+        """The current state, stamped `stamp` (ns), to publish; `final` ends the run with it."""
+        self.stamp_ns = stamp
+        if final:
+            self.done = True
+        return Publication(stamp, self.control_tick, self.plant.x, self.crashed, clock, final)
+
+    def describe_end(self):
+        """The log line of the run's end."""
+        return (f'run complete at tick {self.control_tick} '
+                f'(t = {self.plant.t:.3f} s{", crashed" if self.crashed else ""})')
+
+    # ----- diagnostics -----
+
+    def diagnostic_values(self, now_ns, command_writers=0):
+        """The loop's figures for /diagnostics at `now_ns` (the node's clock), with `command_writers`
+        publishers on servo_command. Decides the security problem `status` reports until the next call:
+        commands refused since the previous call, a second writer or a second link."""
+        values = {'simulated time (s)': self.plant.t,
+                  'command (delta_lon, delta_lat, delta_ped)': ', '.join(f'{v:.6g}' for v in self.command)}
+        if self.delay.ticks:
+            values['transport delay (ticks)'] = self.delay.ticks
+            values['applied command (delayed)'] = ', '.join(f'{v:.6g}' for v in self.applied_command)
+        if self.command_received_ns is None:
+            values['age of held command (s)'] = 'never received: neutral'
+        else:
+            values['age of held command (s)'] = (now_ns - self.command_received_ns) * 1e-9
+        values['refused commands (non-finite)'] = self.refused_commands
+        values['refused commands (malformed)'] = self.malformed_commands
+        values['stale commands (lockstep)'] = self.stale_commands
+        values.update(self.driver.diagnostic_values())
+        self.security = self._security_report(values, command_writers)
+        return values
+
+    def _security_report(self, values, command_writers):
+        """Adds the command-authentication figures to `values`; the problem if commands were refused since
+        the previous report or a second writer is on servo_command, else None."""
+        self.command_writers = command_writers
+        links = ', '.join(map(str, sorted(self.command_links)))
+        values['servo_command writers'] = command_writers
+        values['command links seen'] = links or 'none'
+        problems = []
+        if command_writers > 1:
+            problems.append(f'{command_writers} writers on servo_command (expected one controller)')
+        if len(self.command_links) > 1:
+            problems.append(f'commands from {len(self.command_links)} links ({links})')
+        verifier = self.verifier
+        if verifier is None:
+            values['command authentication'] = 'off (no command_key_file): any writer is obeyed'
+            return '; '.join(problems) or None
+        values['command authentication'] = 'on (HMAC-SHA256)'
+        values['accepted signed commands'] = verifier.accepted
+        values['command verification time (s, total)'] = f'{self.verifying_ns * 1e-9:.6f}'
+        for reason, n in verifier.refused.items():
+            values[f'refused commands: {reason}'] = n
+        new = verifier.refused_total - self._refused_reported
+        self._refused_reported = verifier.refused_total
+        if new:
+            problems.insert(0, f'{new} servo commands refused since the last report (last: {verifier.last_refusal})')
+        return '; '.join(problems) or None
+
+    def status(self, now_ns):
+        """(level, message) of the loop at `now_ns`, after `diagnostic_values`: level OK, WARN or ERROR."""
+        if self.crashed:
+            return ERROR, f'crashed at t = {self.crash_time:.4f} s: integration stopped'
+        if self.security:
+            return ERROR, self.security
+        if self.done:
+            return OK, 'run complete'
+        return self.driver.status(now_ns)
+
+
+class LockstepDriver:
+    """Lockstep: the plant advances one tick per answer to its newest published tick."""
+
+    def __init__(self, loop, settings, state_topic):
+        self.loop = loop
+        self.clock_ticks = settings['lockstep_clock_ticks']
+        self.start_subscribers = settings['lockstep_start_subscribers']
+        self.state_topic = state_topic
+        self.last_seen_tick = None       # tick of the newest publication (None: tick 0 is not out yet)
+        self.tick_at_last_check = None   # control tick at the previous retransmit check
+        self.retransmits = 0
+        self._waiting_logged = False
+
+    def start(self, subscribers):
+        if self.loop.control_tick == 0 and self.last_seen_tick is None and self._subscribers_ready(subscribers):
+            return self._tick()
+        return None
+
+    def _subscribers_ready(self, subscribers):
+        """Lockstep start: true_state has the lockstep_start_subscribers matched subscribers it waits for."""
+        if subscribers >= self.start_subscribers:
+            return True
+        if not self._waiting_logged:
+            self._waiting_logged = True
+            self.loop.log('info', f'lockstep: tick 0 waits for {self.start_subscribers} subscribers of '
+                                  f'{self.state_topic} ({subscribers} matched)')
+        return False
+
+    def _tick(self, retransmit=False, final=False):
+        """The publication of the current tick (of the crash, once crashed)."""
+        loop = self.loop
+        tick = self.last_seen_tick = loop.control_tick
+        if loop.crashed:
+            return loop.publication(int(round(loop.crash_time * NS_PER_S)), True, final)
+        clock = retransmit or tick % self.clock_ticks == 0 or loop.reached_end()
+        return loop.publication(tick * loop.state_period_ns, clock, final)
+
+    def on_retransmit_timer(self, subscribers):
+        loop = self.loop
+        if loop.done or (self.last_seen_tick is None and not self._subscribers_ready(subscribers)):
+            return None
+        publication = None
+        if self.tick_at_last_check == loop.control_tick or self.last_seen_tick is None:
+            if self.last_seen_tick is not None:
+                self.retransmits += 1
+                loop.log('debug', f'lockstep: no answer for tick {loop.control_tick}; publishing it again')
+            publication = self._tick(retransmit=True)
+        self.tick_at_last_check = loop.control_tick
+        return publication
+
+    def on_command(self, msg, command, now_ns):
+        loop = self.loop
+        if loop.done or loop.crashed or msg.measurement_tick != loop.control_tick:
+            loop.stale_commands += 1   # a retransmitted answer for a tick already advanced
+            return None
+        if not loop.authentic(msg):
+            return None
+        loop.hold(msg, command, now_ns)
+        started = loop.monitor.begin()
+        ok = loop.integrate()
+        loop.monitor.end(started)
+        if ok:
+            loop.control_tick += 1
+        return self._tick(final=not ok or loop.reached_end())
+
+    def on_timer(self, now_ns, time_until_next_call):
+        return ()
+
+    def diagnostic_values(self):
+        return {'retransmitted ticks (lockstep)': self.retransmits}
+
+    def status(self, now_ns):
+        return OK, 'integrating'
+
+
+class RealtimeDriver:
+    """Realtime: the held initial state until the start gate opens, then every tick due on the grid."""
+
+    def __init__(self, loop, settings, state_topic):
+        self.loop = loop
+        backlog = max(1, int(settings['realtime_max_backlog'] * settings['state_rate'] + 1e-9))
+        self.schedule = TickSchedule(loop.state_period_ns, backlog)
+        self.start_gate = StartGate(settings['realtime_start_answers'])
+        self.loop_delay = LoopDelay()
+        self.commanded = False           # the start gate opened (integration started)
+        self.command_tick = 0            # the state tick the held command answers
+
+    def start(self, subscribers):
+        return None
+
+    def on_retransmit_timer(self, subscribers):
+        return None
+
+    def on_command(self, msg, command, now_ns):
+        if not self.loop.authentic(msg):
+            return None
+        self.loop.hold(msg, command, now_ns)
+        self.command_tick = msg.measurement_tick
+        if not self.commanded and msg.mode == MODE_ACTIVE:
+            self.commanded = self.start_gate.answered(stamp_ns(msg.measurement_stamp))
+            if self.commanded:
+                self.loop.log('info', f'realtime: integration starts; {self.start_gate.describe()}')
+        return None
+
+    def on_timer(self, now_ns, time_until_next_call):
+        """Every state tick due by the clock since integration began is integrated (`substeps` RK4 steps
+        with the held command) and handed out, stamped with its grid time origin + k / state_rate. A late
+        timer call thus catches up instead of losing periods, so the stream keeps its declared rate and
+        simulated time keeps up with the clock. A backlog beyond `realtime_max_backlog` is skipped, counted
+        as an overrun, rather than integrated open-loop or let the node fall ever further behind."""
+        loop = self.loop
+        if loop.crashed or loop.done:
+            return
+        if not self.commanded:
+            # Until the start gate opens (peers still starting, DDS discovery, a controller still working
+            # through a queue of old states), hold the initial state and keep publishing it: integrated
+            # open-loop on the first command, the model's bias G diverges within about 0.5 s.
+            self.start_gate.published(now_ns)
+            yield loop.publication(now_ns)
+            return
+        started = loop.monitor.begin()
+        schedule = self.schedule
+        if not schedule.started:
+            # The grid on the timer's own phase (TickSchedule.start_on_timer): each call publishes the
+            # tick of its scheduled time, not the previous one.
+            schedule.start_on_timer(now_ns + (time_until_next_call() or 0), loop.control_tick + 1)
+        for tick in schedule.due(now_ns):
+            self.loop_delay.integrated(loop.control_tick, self.command_tick)
+            ok = loop.integrate()
+            if ok:
+                loop.control_tick = tick
+            final = not ok or loop.reached_end()
+            yield loop.publication(schedule.stamp_ns(tick), final=final)
+            if final:
+                break
+        loop.monitor.end(started)
+
+    def diagnostic_values(self):
+        values = {'overruns (backlog skipped)': self.schedule.overruns}
+        largest, late = self.loop_delay.report()
+        values['loop delay max (state periods)'] = 'none integrated' if largest is None else largest
+        values['ticks integrated with a command 2+ periods old (total)'] = late
+        if not self.commanded:
+            values['start gate'] = self.start_gate.describe()
+        return values
+
+    def status(self, now_ns):
+        received = self.loop.command_received_ns
+        if received is not None and now_ns - received > STALE_COMMAND_NS:
+            return WARN, 'holding a stale servo command'
+        if not self.commanded:
+            return OK, 'holding the initial state until the controller answers promptly'
+        return OK, 'integrating'
