@@ -5,13 +5,13 @@ The typestore is ROS 2 Jazzy's (from rosbags) plus heli_msgs, registered from th
 found through the ament index (or this source tree), so the hashes equal the ones rosidl generates.
 """
 
-import struct
 from functools import lru_cache
 from pathlib import Path
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from heli_runtime.topics import CLOCK, CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
+from heli_runtime.wire import serialized_stamp_ns
 
 from heli_bags.errors import BagError
 
@@ -95,6 +95,6 @@ def type_hash(msgtype):
 
 
 def clock_stamp_ns(cdr):
-    """Time of a serialized rosgraph_msgs/Clock (CDR: 4-byte encapsulation, int32 sec, uint32 nanosec)."""
-    sec, nanosec = struct.unpack_from('<iI' if cdr[1] == 1 else '>iI', cdr, 4)
-    return sec * 1_000_000_000 + nanosec
+    """Time of a serialized rosgraph_msgs/Clock, integer ns (its one field, a builtin_interfaces/Time, read by
+    heli_runtime.wire: either byte order, XCDR1 or 2; WireFormatError if `cdr` is none)."""
+    return serialized_stamp_ns(cdr, CLOCK_TYPE)

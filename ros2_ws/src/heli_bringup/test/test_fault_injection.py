@@ -69,7 +69,6 @@ import collections
 import math
 import os
 import signal
-import struct
 import subprocess
 import time
 
@@ -80,12 +79,11 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
 
 import heli_bags as bag_io
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 from heli_offline.scenario import load_scenario
-from heli_runtime import timeutil
+from heli_runtime import timeutil, wire
 from heli_runtime.param_schema import declared_defaults
 from heli_runtime.realtime import normal_scheduling, set_process_fifo
 from heli_runtime.topics import (
@@ -317,31 +315,23 @@ State = collections.namedtuple('State', 'recv stamp tick status eta finite')
 Report = collections.namedtuple('Report', 'recv stamp name level message values')
 
 
-def _header_end(data):
-    """Offset, in a CDR message whose first field is std_msgs/Header, of the 8-aligned field after it."""
-    pos = 16 + struct.unpack_from('<I', data, 12)[0]      # encapsulation 4, stamp 8, frame_id length 4 + chars
-    return 4 + ((pos - 4 + 7) & ~7)
-
-
 def parse_state(data):
-    """(stamp ns, eta, eta_dot, tick, status) of a CDR heli_msgs/AttitudeState (little endian)."""
-    sec, nanosec = struct.unpack_from('<iI', data, 4)
-    v = struct.unpack_from('<6dQB', data, _header_end(data))
-    return sec * NS + nanosec, v[0:3], v[3:6], v[6], v[7]
+    """(stamp ns, eta, eta_dot, tick, status) of a serialized heli_msgs/AttitudeState (eta, eta_dot: tuples)."""
+    s = wire.decode_state(data)
+    return timeutil.from_msg(s.header.stamp), tuple(s.eta.tolist()), tuple(s.eta_dot.tolist()), s.tick, s.status
 
 
 def parse_command(data):
-    """(stamp ns, (delta_lon, delta_lat, delta_ped), measurement_tick, mode) of a CDR heli_msgs/ServoCommand."""
-    sec, nanosec = struct.unpack_from('<iI', data, 4)
-    lon, lat, ped, _, _, tick, mode = struct.unpack_from('<3diIQB', data, _header_end(data))
-    return sec * NS + nanosec, (lon, lat, ped), tick, mode
+    """(stamp ns, (delta_lon, delta_lat, delta_ped), measurement_tick, mode) of a serialized heli_msgs/ServoCommand."""
+    c = wire.decode_command(data)
+    return timeutil.from_msg(c.header.stamp), (c.delta_lon, c.delta_lat, c.delta_ped), c.measurement_tick, c.mode
 
 
 class Probe:
     """Subscribes the stack's outputs in a Context of its own (EventsExecutor) and stores compact tuples.
-    The three busiest streams are taken as CDR bytes and unpacked with struct (1 us a message against
-    24 us for rclpy's deserialisation): the probe shares two cores with the stack it measures. Windows
-    are taken on header stamps, not on receive times: a starved probe lags, stamps do not."""
+    The busiest streams are taken as CDR bytes and read with heli_runtime.wire's decoders (2-4 us a message
+    against 24 us for rclpy's deserialisation): the probe shares two cores with the stack it measures.
+    Windows are taken on header stamps, not on receive times: a starved probe lags, stamps do not."""
 
     def __init__(self, domain_id):
         self.context = Context()
@@ -369,10 +359,9 @@ class Probe:
     def _on_reference(self, data):
         # Only a stamp newer than the newest kept: a foreign publisher's old-stamped references (the
         # flood test) are not the reference the controller tracks.
-        sec, nanosec = struct.unpack_from('<iI', data, 4)
-        stamp = sec * NS + nanosec
+        stamp = wire.serialized_stamp_ns(data)
         if not self.references or stamp > self.references[-1][0]:
-            self.references.append((stamp, struct.unpack_from('<3d', data, _header_end(data))))
+            self.references.append((stamp, tuple(wire.decode_reference(data).eta_r.tolist())))
 
     def true_e1(self, start_ns, end_ns):
         """(n, 3) array of e1 = eta_r - eta, rad, for the true states stamped in [start, end): the truth
@@ -1295,16 +1284,17 @@ FLOOD_TICK = 10 ** 9            # the tick the flood's measurements carry
 
 class Flooder:
     """A foreign publisher in the probe's context: FLOOD_RATE a second of measured_state with a NaN and as
-    many references stamped 10 s in the past, as CDR bytes made once with the stamp patched in. A 1 kHz
-    timer publishes what is due by the clock, so that a late timer call does not lower the rate."""
+    many references stamped 10 s in the past, as CDR bytes (heli_runtime.wire) of one sample each, restamped
+    for each. A 1 kHz timer publishes what is due by the clock, so that a late timer call does not lower the
+    rate."""
 
     def __init__(self, probe):
         self.node = Node('foreign_flooder', context=probe.context)
         self.meas_pub = self.node.create_publisher(AttitudeState, MEASURED_STATE, STREAM_QOS)
         self.ref_pub = self.node.create_publisher(AttitudeReference, REFERENCE, STREAM_QOS)
-        nan = AttitudeState(eta=[0.0, math.nan, 0.0], tick=FLOOD_TICK)
-        self.nan = bytearray(serialize_message(nan))
-        self.old = bytearray(serialize_message(AttitudeReference(eta_r=[0.5, 0.5, 0.5])))
+        self.nan = wire.StateSample.blank()
+        self.nan.eta, self.nan.tick = (0.0, math.nan, 0.0), FLOOD_TICK
+        self.old_values = (0.5, 0.5, 0.5) + (0.0,) * 6       # eta_r, eta_r_dot, eta_r_ddot
         self.sent_nan = self.sent_old = 0
         self.timer = None
         self.started = None
@@ -1324,12 +1314,10 @@ class Flooder:
         due = int((time.monotonic() - self.started) * FLOOD_RATE) + 1 - self.sent_nan
         for _ in range(due):
             now = now_ns()
-            struct.pack_into('<iI', self.nan, 4, now // NS, now % NS)
-            self.meas_pub.publish(bytes(self.nan))
+            timeutil.set_stamp(self.nan.header.stamp, now)
+            self.meas_pub.publish(wire.encode_state(self.nan))
             self.sent_nan += 1
-            old = now - 10 * NS
-            struct.pack_into('<iI', self.old, 4, old // NS, old % NS)
-            self.ref_pub.publish(bytes(self.old))
+            self.ref_pub.publish(wire.reference_bytes('', now - 10 * NS, self.old_values))
             self.sent_old += 1
 
 

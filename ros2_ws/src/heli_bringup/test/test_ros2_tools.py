@@ -22,7 +22,6 @@ import os
 import re
 import shutil
 import signal
-import struct
 import subprocess
 import threading
 import time
@@ -36,9 +35,9 @@ from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+from heli_runtime import wire
 from heli_testing.host_starvation import (
     SHORTEST_CRASH_STALL_S,
     Failure,
@@ -188,11 +187,12 @@ def ros2_on_node(*args, spin_times=(1.0, 3.0, 8.0)):
 # ----- observation -----
 
 class _Decoded:
-    """A list-like view of serialised messages, each deserialised only when read, as `fields(msg)`."""
+    """A list-like view of serialised messages, each decoded (`decode`, heli_runtime.wire) only when read,
+    as `fields(sample)`."""
 
-    def __init__(self, msg_type, fields):
+    def __init__(self, decode, fields):
         self.raw = []
-        self._type = msg_type
+        self._decode = decode
         self._fields = fields
 
     def __len__(self):
@@ -200,8 +200,8 @@ class _Decoded:
 
     def __getitem__(self, index):
         if isinstance(index, slice):
-            return [self._fields(deserialize_message(data, self._type)) for data in self.raw[index]]
-        return self._fields(deserialize_message(self.raw[index], self._type))
+            return [self._fields(self._decode(data)) for data in self.raw[index]]
+        return self._fields(self._decode(self.raw[index]))
 
 
 def _ns(stamp):
@@ -211,15 +211,15 @@ def _ns(stamp):
 class Probe:
     """Subscribes to the stack's streams on one DDS domain; spun in a thread of its own. Every stream is
     taken as CDR bytes (its stamp read from them), to keep the observer's CPU away from the stack it
-    observes; servo commands and controller states are deserialised when the test reads them."""
+    observes; servo commands and controller states are decoded (heli_runtime.wire) when the test reads them."""
 
     def __init__(self, domain_id):
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
         self.node = Node('test_ros2_tools_probe', context=self.context)
         self.stamps = {topic: [] for topic in STREAMS}
-        self.commands = _Decoded(ServoCommand, lambda m: (_ns(m.header.stamp), m.mode))
-        self.states = _Decoded(RiseControllerState,
+        self.commands = _Decoded(wire.decode_command, lambda m: (_ns(m.header.stamp), m.mode))
+        self.states = _Decoded(wire.decode_controller_state,
                                lambda m: (_ns(m.header.stamp), _ns(m.t0), tuple(m.k), tuple(m.alpha)))
         keep = {'servo_command': self.commands.raw, 'rise_state': self.states.raw}
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
@@ -237,12 +237,11 @@ class Probe:
     @staticmethod
     def _on_bytes(stamps, keep):
         def on_bytes(data):
-            # CDR: a 4-byte encapsulation header (byte 1: 1 little-endian, 0 big-endian), then the message,
-            # whose first field is std_msgs/Header, whose first field is the stamp (int32 sec, uint32 nanosec).
-            sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+            # The header's stamp (heli_runtime.wire: the first field of every stream is a std_msgs/Header).
+            stamp = wire.serialized_stamp_ns(data)
             if keep is not None:
                 keep.append(data)
-            stamps.append(sec * 1_000_000_000 + nanosec)
+            stamps.append(stamp)
         return on_bytes
 
     def _spin(self):

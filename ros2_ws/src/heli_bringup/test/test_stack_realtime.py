@@ -50,7 +50,6 @@ Bounds:
 """
 
 import os
-import struct
 import time
 
 import numpy as np
@@ -63,7 +62,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 from heli_offline.scenario import load_scenario
-from heli_runtime import timeutil
+from heli_runtime import timeutil, wire
 from heli_runtime.node_main import STOP_DUMP_S
 from heli_runtime.param_schema import declared_defaults
 from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
@@ -122,22 +121,10 @@ def input_timeout_s(params):
                                          ['input_timeout'])
 
 
-def _header_end(data):
-    """Offset, in a CDR message whose first field is std_msgs/Header, of the 8-aligned field after it."""
-    pos = 16 + struct.unpack_from('<I', data, 12)[0]      # encapsulation 4, stamp 8, frame_id length 4 + chars
-    return 4 + ((pos - 4 + 7) & ~7)
-
-
-def _stamp(data):
-    # CDR: 4-byte encapsulation header (byte 1: 1 little-endian), then std_msgs/Header, whose first field
-    # is the stamp (int32 sec, uint32 nanosec).
-    sec, nanosec = struct.unpack_from('<iI', data, 4)
-    return sec * NS + nanosec
-
-
 class Monitor:
-    """Every stream as CDR bytes (stamps, and the few fields the test reads, unpacked with struct: the
-    monitor shares two cores with the stack it measures), /diagnostics deserialised (4 messages a second)."""
+    """Every stream as CDR bytes (stamps, and the few fields the test reads, through heli_runtime.wire's
+    decoders: the monitor shares two cores with the stack it measures), /diagnostics deserialised (4
+    messages a second)."""
 
     def __init__(self, domain_id):
         self.context = Context()
@@ -161,25 +148,32 @@ class Monitor:
 
     def _callback(self, topic):
         stamps = self.stamps[topic]
-        angles = {TRUE_STATE: self.true_eta, REFERENCE: self.reference}.get(topic)   # eta, eta_r: the first field
-        modes = self.modes if topic == SERVO_COMMAND else None
 
         def on_bytes(data):
-            ns = _stamp(data)
+            stamps.append(wire.serialized_stamp_ns(data))
+
+        def on_true_state(data):
+            state = wire.decode_state(data)
+            ns = timeutil.from_msg(state.header.stamp)
             stamps.append(ns)
-            if angles is not None:
-                angles.append((ns, struct.unpack_from('<3d', data, _header_end(data))))
-                # eta x3, eta_dot x3, tick (uint64), status (uint8)
-                if topic == TRUE_STATE:
-                    tick, status = struct.unpack_from('<QB', data, _header_end(data) + 48)
-                    if self.first_integrated is None and tick >= 1:
-                        self.first_integrated = ns
-                    if status == AttitudeState.STATUS_CRASHED and self.crash is None:
-                        self.crash = ns
-            elif modes is not None:
-                # delta x3, measurement_stamp (int32, uint32), measurement_tick (uint64), mode (uint8)
-                modes.append((ns, struct.unpack_from('<3diIQB', data, _header_end(data))[6]))
-        return on_bytes
+            self.true_eta.append((ns, tuple(state.eta.tolist())))
+            if self.first_integrated is None and state.tick >= 1:
+                self.first_integrated = ns
+            if state.status == AttitudeState.STATUS_CRASHED and self.crash is None:
+                self.crash = ns
+
+        def on_reference(data):
+            reference = wire.decode_reference(data)
+            ns = timeutil.from_msg(reference.header.stamp)
+            stamps.append(ns)
+            self.reference.append((ns, tuple(reference.eta_r.tolist())))
+
+        def on_command(data):
+            command = wire.decode_command(data)
+            ns = timeutil.from_msg(command.header.stamp)
+            stamps.append(ns)
+            self.modes.append((ns, command.mode))
+        return {TRUE_STATE: on_true_state, REFERENCE: on_reference, SERVO_COMMAND: on_command}.get(topic, on_bytes)
 
     def _on_diagnostics(self, msg):
         for s in msg.status:

@@ -18,7 +18,6 @@ t0 at the next step; gains change at run time as a whole, bumpless.
 import sys
 import time
 
-import numpy as np
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
@@ -28,11 +27,10 @@ from heli_runtime.diagnostics import ERROR, OK, CycleMonitor, DiagnosticsPublish
 from heli_runtime.node_main import run_node
 from heli_runtime.params import NodeParameters, declared
 from heli_runtime.signing import CommandSigner, load_key_parameter
-from heli_runtime.timeutil import NodeClock, set_stamp
+from heli_runtime.timeutil import NodeClock
 from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, RESET_SERVICE, SERVO_COMMAND, stream_qos
 from heli_runtime.wire import (
     CommandSample,
-    controller_state_bytes,
     decode_reference,
     decode_state,
     encode_command,
@@ -40,6 +38,7 @@ from heli_runtime.wire import (
 )
 
 from heli_control.controller_loop import ControllerLoop
+from heli_control.controller_state import ControllerStatePublisher
 from heli_control.rise import GainError, RiseGains
 
 GAIN_PARAMETERS = ('k', 'beta', 'alpha', 'd')
@@ -65,19 +64,13 @@ class RiseControllerNode(LifecycleNode):
         self.signing_ns = 0                 # time inside the signer (its cost, on /diagnostics)
         self.monitor = CycleMonitor(p['rate'])
         self._node_clock = NodeClock(self)  # the node's clock as integer ns, use_sim_time honoured
-        # In-process observers of every step with the controller state message (command, state,
-        # measurement, reference): the message is filled for them even while nobody subscribes to
-        # rise_state. Observers of the commands alone subscribe to the loop (loop.command_listeners).
-        self.step_listeners = []
-        self._state = RiseControllerState()
-        self._state.header.frame_id = self.frame_id
-        self._state_gains = None            # the RiseGains whose values _state holds
-        self._wire_gains = None             # the RiseGains whose values _wire_gain_values lists
-        self._wire_gain_values = None
-
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
         self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, publish_qos)
         self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, publish_qos)
+        self.internals = ControllerStatePublisher(self.state_pub, self.frame_id)
+        # In-process observers of every step with the controller state message (command, state,
+        # measurement, reference); observers of the commands alone subscribe to the loop.
+        self.step_listeners = self.internals.listeners
         loop = self.loop
         self.on_measurement_data = reader(decode_state, lambda sample: self._answer(loop.on_measurement, sample),
                                           lambda reason: loop.malformed('measurement', reason))
@@ -169,7 +162,7 @@ class RiseControllerNode(LifecycleNode):
         if command is not None:
             self._publish(command)
             if self.loop.ticks != ticks:
-                self._publish_state(command)
+                self.internals.publish(command, self.loop.law, self.loop.stepped_on)
             self.monitor.end(started)
 
     def _on_watchdog(self):
@@ -179,7 +172,7 @@ class RiseControllerNode(LifecycleNode):
         for command in commands:
             self._publish(command)
             if command.mode == ServoCommand.MODE_ACTIVE and self.loop.ticks != ticks:
-                self._publish_state(command)
+                self.internals.publish(command, self.loop.law, self.loop.stepped_on)
         if commands:
             self.monitor.end(started)
 
@@ -191,42 +184,6 @@ class RiseControllerNode(LifecycleNode):
             self.signer.sign(command)
             self.signing_ns += time.perf_counter_ns() - started
         self.command_pub.publish(encode_command(command))
-
-    def _publish_state(self, command):
-        """rise_state after a step, while someone subscribes to it (a recorder, a tool): with nobody matched,
-        its publication (the largest message of the loop) would cost time for nothing. The count is DDS's
-        matched subscriptions, remote ones included, read at every step. It goes out serialized; the message
-        object is filled only for step listeners."""
-        subscribed = self.state_pub.get_subscription_count() > 0
-        if not (subscribed or self.step_listeners):
-            return
-        law = self.loop.law
-        stamp_ns = timeutil.from_msg(command.header.stamp)
-        e1, e2, e2_initial, integral_e2, pi, delta = law.internals()
-        g = law.gains
-        t0_ns = int(round(law.t0 * NS_PER_S))
-        if subscribed:
-            if g is not self._wire_gains:    # a RiseGains is immutable: its values are listed on change only
-                self._wire_gains = g
-                self._wire_gain_values = [float(v) for row in (g.d, g.k, g.beta, g.alpha) for v in row]
-            values = np.concatenate((e1, e2, e2_initial, integral_e2, pi)).tolist()
-            values += self._wire_gain_values
-            values += delta.tolist()
-            self.state_pub.publish(controller_state_bytes(self.frame_id, stamp_ns, law.tick - 1, t0_ns, values))
-        if self.step_listeners:
-            state = self._state
-            set_stamp(state.header.stamp, stamp_ns)
-            state.tick = law.tick - 1
-            set_stamp(state.t0, t0_ns)
-            # Written into the message's own float64[3] arrays (a setter would make a new array each).
-            state.e1[:], state.e2[:], state.e2_initial[:] = e1, e2, e2_initial
-            state.integral_e2[:], state.pi[:], state.delta[:] = integral_e2, pi, delta
-            if g is not self._state_gains:  # copied into the message on change only
-                state.d, state.k, state.beta, state.alpha = g.d, g.k, g.beta, g.alpha
-                self._state_gains = g
-            meas, ref = self.loop.stepped_on
-            for listener in self.step_listeners:
-                listener(command, state, meas, ref)
 
     # ----- diagnostics -----
 

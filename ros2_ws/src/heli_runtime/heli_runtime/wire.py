@@ -13,14 +13,19 @@ plain encoding (8-byte fields aligned to 4) is read too, so a sample from any co
 What this module writes is little-endian XCDR1, what rmw_fastrtps writes, byte for byte except for the
 padding, which is zero here (rmw leaves it unset).
 
+The layouts are heli_msgs' .msg files, read at import (heli_runtime.msg_layout): each message's fields
+after its std_msgs/Header, in order, with their struct codes. The decoders and encoders are made from
+those layouts at import, as straight-line functions, so a field added to a .msg is read and written
+without an edit here.
+
 Decoding gives small objects with the attribute names of the message classes (`sample.header.stamp.sec`,
-`sample.eta`, ...), so code written against a message reads a sample the same way. Their float64[3]
+`sample.eta`, ...), so code written against a message reads a sample the same way. Their float64[N]
 fields are writable C-contiguous numpy float64 arrays (views of one array per sample), new for each
-sample. A sample that cannot be a message of
-the type (too short, an unknown encapsulation) raises WireFormatError, with the topic's type and the
-reason. No ROS import.
+sample. A sample that cannot be a message of the type (too short, an unknown encapsulation) raises
+WireFormatError, with the topic's type and the reason. No ROS import.
 """
 
+import linecache
 import struct
 
 import numpy as np
@@ -34,11 +39,16 @@ _ENCAPSULATIONS = {   # encapsulation identifier (big-endian uint16) -> (struct 
 _HEADER = 4                   # encapsulation identifier and options
 _NS_PER_S = 1_000_000_000
 _LE_XCDR1 = b'\x00\x01\x00\x00'
+_MSG_PACKAGE = 'heli_msgs'
 
 
 class WireFormatError(ValueError):
     """A serialized sample that is not a message of the expected type; the text names type and reason."""
 
+
+from heli_runtime.msg_layout import LAYOUTS, TIME_CODES  # noqa: E402
+
+# ----- samples -------------------------------------------------------------------------------------------
 
 class Stamp:
     """builtin_interfaces/Time's fields."""
@@ -60,46 +70,68 @@ class Header:
         self.frame_id = frame_id
 
 
-class StateSample:
+class _Sample:
+    """A message's fields as plain attributes (a subclass's __slots__: its layout's field names)."""
+
+    __slots__ = ()
+    _layout = None
+
+    @classmethod
+    def _zeroed(cls, frame_id):
+        sample = cls()
+        sample.header = Header(Stamp(), frame_id)
+        for field in cls._layout.body:
+            setattr(sample, field.name, field.zero(Stamp))
+        return sample
+
+
+def _names(type_name):
+    return tuple(field.name for field in LAYOUTS[type_name].fields)
+
+
+class StateSample(_Sample):
     """heli_msgs/AttitudeState's fields."""
 
-    __slots__ = ('header', 'eta', 'eta_dot', 'tick', 'status')
+    _layout = LAYOUTS['heli_msgs/msg/AttitudeState']
+    __slots__ = _names(_layout.type_name)
 
     @classmethod
     def blank(cls, frame_id=''):
         """A state in `frame_id` with every other field zero (eta and eta_dot tuples): one for a writer to
         refill."""
-        sample = cls()
-        sample.header = Header(Stamp(), frame_id)
-        sample.eta = sample.eta_dot = (0.0, 0.0, 0.0)
-        sample.tick = sample.status = 0
-        return sample
+        return cls._zeroed(frame_id)
 
 
-class ReferenceSample:
+class ReferenceSample(_Sample):
     """heli_msgs/AttitudeReference's fields."""
 
-    __slots__ = ('header', 'eta_r', 'eta_r_dot', 'eta_r_ddot')
+    _layout = LAYOUTS['heli_msgs/msg/AttitudeReference']
+    __slots__ = _names(_layout.type_name)
 
 
-class CommandSample:
+class ControllerStateSample(_Sample):
+    """heli_msgs/RiseControllerState's fields."""
+
+    _layout = LAYOUTS['heli_msgs/msg/RiseControllerState']
+    __slots__ = _names(_layout.type_name)
+
+
+class CommandSample(_Sample):
     """heli_msgs/ServoCommand's fields."""
 
-    __slots__ = ('header', 'delta_lon', 'delta_lat', 'delta_ped', 'measurement_stamp', 'measurement_tick', 'mode',
-                 'link_id', 'signature_timestamp', 'signature')
+    _layout = LAYOUTS['heli_msgs/msg/ServoCommand']
+    __slots__ = _names(_layout.type_name)
 
     @classmethod
     def blank(cls, frame_id='', mode=0):
         """A command of `mode` in `frame_id` with every other field zero: one for a writer to refill
         (its fields are plain attributes, cheaper to set than a message's checking setters)."""
-        sample = cls()
-        sample.header = Header(Stamp(), frame_id)
-        sample.delta_lon = sample.delta_lat = sample.delta_ped = 0.0
-        sample.measurement_stamp = Stamp()
-        sample.measurement_tick = sample.link_id = sample.signature_timestamp = sample.signature = 0
+        sample = cls._zeroed(frame_id)
         sample.mode = mode
         return sample
 
+
+# ----- codec ---------------------------------------------------------------------------------------------
 
 def _align(offset, size, largest):
     step = min(size, largest)
@@ -122,14 +154,28 @@ def _body_format(largest, frame_bytes, body):
     return ''.join(fmt), _HEADER + offset
 
 
-class _Codec:
-    """Reads and writes one message type: a std_msgs/Header, then `body`, a list of (struct code, count)
-    in declaration order. The structs are made once per byte order, alignment rule and frame id length
-    (a stream's frame id seldom changes)."""
+def _encapsulation(type_name, data):
+    """(struct byte order, largest alignment) of the serialized `data`, or a WireFormatError naming what
+    its encapsulation header lacks."""
+    try:
+        kind = (data[0] << 8) | data[1]
+        return _ENCAPSULATIONS[kind]
+    except IndexError:
+        raise WireFormatError(f'{type_name}: {len(data)} bytes, shorter than the encapsulation '
+                              f'header') from None
+    except KeyError:
+        raise WireFormatError(f'{type_name}: unknown encapsulation 0x{kind:04x} (expected one of '
+                              f"{', '.join(f'0x{k:04x}' for k in _ENCAPSULATIONS)})") from None
 
-    def __init__(self, type_name, body):
-        self.type_name = type_name
-        self.body = body
+
+class _Codec:
+    """Reads and writes one message type: a std_msgs/Header, then its layout's body, a list of (struct
+    code, count) in declaration order. The structs are made once per byte order, alignment rule and frame
+    id length (a stream's frame id seldom changes)."""
+
+    def __init__(self, layout):
+        self.type_name = layout.type_name
+        self.body = layout.codes()
         self._readers = {}
         self._writers = {}
 
@@ -154,15 +200,7 @@ class _Codec:
     def _reader(self, data):
         """The (struct, end of the frame id) that reads samples laid out as `data`, made and kept; or a
         WireFormatError naming what `data` lacks."""
-        try:
-            kind = (data[0] << 8) | data[1]
-            order, largest = _ENCAPSULATIONS[kind]
-        except IndexError:
-            raise WireFormatError(f'{self.type_name}: {len(data)} bytes, shorter than the encapsulation '
-                                  f'header') from None
-        except KeyError:
-            raise WireFormatError(f'{self.type_name}: unknown encapsulation 0x{kind:04x} (expected one of '
-                                  f"{', '.join(f'0x{k:04x}' for k in _ENCAPSULATIONS)})") from None
+        order, largest = _encapsulation(self.type_name, data)
         try:
             (length,) = struct.unpack_from(order + 'I', data, _HEADER + 8)
         except struct.error:
@@ -185,10 +223,89 @@ class _Codec:
         return writer[0].pack(_LE_XCDR1, sec, nanosec, writer[1], *values)
 
 
-_STATE = _Codec('heli_msgs/msg/AttitudeState', [('d', 6), ('Q', 1), ('B', 1)])
-_REFERENCE = _Codec('heli_msgs/msg/AttitudeReference', [('d', 9)])
-_CONTROLLER_STATE = _Codec('heli_msgs/msg/RiseControllerState', [('Q', 1), ('i', 1), ('I', 1), ('d', 30)])
-_COMMAND = _Codec('heli_msgs/msg/ServoCommand', [('d', 3), ('i', 1), ('I', 1), ('Q', 1), ('B', 2), ('Q', 2)])
+_STATE = _Codec(LAYOUTS['heli_msgs/msg/AttitudeState'])
+_REFERENCE = _Codec(LAYOUTS['heli_msgs/msg/AttitudeReference'])
+_CONTROLLER_STATE = _Codec(LAYOUTS['heli_msgs/msg/RiseControllerState'])
+_COMMAND = _Codec(LAYOUTS['heli_msgs/msg/ServoCommand'])
+
+
+# ----- decoders and encoders, made from the layouts ----------------------------------------------------
+# Straight-line code, as one would write it by hand for the layout: a loop over the layout's fields per
+# sample costs about 40 % more (encode + decode of an AttitudeState: 3.1 us against 2.2 us, this machine).
+
+def _compile(name, lines, namespace, doc):
+    """The function `name` defined by the source `lines`, its globals `namespace`; its source is kept in
+    linecache, so that a traceback through it shows the line."""
+    source = '\n'.join(lines) + '\n'
+    filename = f'<heli_runtime.wire {name}>'
+    exec(compile(source, filename, 'exec'), namespace)   # the source: checked field names, indices
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+    function = namespace[name]
+    function.__doc__, function.__module__ = doc, __name__
+    return function
+
+
+def _decoder(name, codec, layout, sample_type, doc):
+    """`name(data)`: the `sample_type` of the serialized `data`, `codec.fields` read into `layout`'s
+    attributes (float64 arrays: views of one numpy array per sample)."""
+    lines = [f'def {name}(data):', '    header, v = fields(data)', '    sample = new()', '    sample.header = header']
+    runs, assignments, index, offset = [], [], 2, 0     # v[0:2]: the header's stamp
+    for field in layout.body:
+        size = field.size
+        if field.kind == 'array':
+            if runs and runs[-1][1] == index:
+                runs[-1][1] += size
+            else:
+                runs.append([index, index + size])
+            assignments.append(f'    sample.{field.name} = arrays[{offset}:{offset + size}]')
+            offset += size
+        elif field.kind == 'time':
+            assignments.append(f'    sample.{field.name} = Stamp(v[{index}], v[{index + 1}])')
+        else:
+            assignments.append(f'    sample.{field.name} = v[{index}]')
+        index += size
+    if runs:   # one array, views of it: a new array per field costs more than a view
+        lines.append(f"    arrays = array({' + '.join(f'v[{a}:{b}]' for a, b in runs)})")
+    lines += assignments + ['    return sample']
+    return _compile(name, lines, {'fields': codec.fields, 'new': sample_type, 'array': np.array,
+                                  'Stamp': Stamp}, doc)
+
+
+def _encoder(name, codec, layout, doc):
+    """`name(msg)`: `codec.pack` of the attributes of `msg` that `layout` names."""
+    lines = [f'def {name}(msg):', '    header = msg.header', '    stamp = header.stamp']
+    values = ['header.frame_id', 'stamp.sec', 'stamp.nanosec']
+    for i, field in enumerate(layout.body):
+        if field.kind == 'scalar':
+            values.append(f'msg.{field.name}')
+            continue
+        lines.append(f'    f{i} = msg.{field.name}')
+        if field.kind == 'time':
+            values += [f'f{i}.sec', f'f{i}.nanosec']
+        else:
+            values += [f'f{i}[{j}]' for j in range(field.size)]
+    lines.append(f"    return pack({', '.join(values)})")
+    return _compile(name, lines, {'pack': codec.pack}, doc)
+
+
+decode_state = _decoder('decode_state', _STATE, StateSample._layout, StateSample,
+                        'A StateSample of the serialized AttitudeState `data`.')
+decode_reference = _decoder('decode_reference', _REFERENCE, ReferenceSample._layout, ReferenceSample,
+                            'A ReferenceSample of the serialized AttitudeReference `data`.')
+decode_controller_state = _decoder(
+    'decode_controller_state', _CONTROLLER_STATE, ControllerStateSample._layout, ControllerStateSample,
+    'A ControllerStateSample of the serialized RiseControllerState `data`.')
+decode_command = _decoder('decode_command', _COMMAND, CommandSample._layout, CommandSample,
+                          'A CommandSample of the serialized ServoCommand `data`.')
+encode_state = _encoder('encode_state', _STATE, StateSample._layout,
+                        'The serialized bytes of an AttitudeState (or StateSample) `msg`.')
+encode_reference = _encoder('encode_reference', _REFERENCE, ReferenceSample._layout,
+                            'The serialized bytes of an AttitudeReference (or ReferenceSample) `msg`.')
+encode_controller_state = _encoder(
+    'encode_controller_state', _CONTROLLER_STATE, ControllerStateSample._layout,
+    'The serialized bytes of a RiseControllerState (or ControllerStateSample) `msg`.')
+encode_command = _encoder('encode_command', _COMMAND, CommandSample._layout,
+                          'The serialized bytes of a ServoCommand (or CommandSample) `msg`.')
 
 
 def reader(decode, handler, refuse):
@@ -204,58 +321,23 @@ def reader(decode, handler, refuse):
     return on_data
 
 
-def decode_state(data):
-    """A StateSample of the serialized AttitudeState `data`."""
-    header, v = _STATE.fields(data)
-    sample = StateSample()
-    sample.header = header
-    vectors = np.array(v[2:8])       # one array, two views: a new array costs more than a view
-    sample.eta = vectors[0:3]
-    sample.eta_dot = vectors[3:6]
-    sample.tick = v[8]
-    sample.status = v[9]
-    return sample
+_TIME_FORMAT = ''.join(f'{count}{code}' for code, count in TIME_CODES)
+_TIME_READERS = {kind.to_bytes(2, 'big'): struct.Struct(order + _TIME_FORMAT)
+                 for kind, (order, _) in _ENCAPSULATIONS.items()}
 
 
-def decode_reference(data):
-    """A ReferenceSample of the serialized AttitudeReference `data`."""
-    header, v = _REFERENCE.fields(data)
-    sample = ReferenceSample()
-    sample.header = header
-    vectors = np.array(v[2:11])
-    sample.eta_r = vectors[0:3]
-    sample.eta_r_dot = vectors[3:6]
-    sample.eta_r_ddot = vectors[6:9]
-    return sample
-
-
-def decode_command(data):
-    """A CommandSample of the serialized ServoCommand `data`."""
-    header, v = _COMMAND.fields(data)
-    sample = CommandSample()
-    sample.header = header
-    sample.delta_lon, sample.delta_lat, sample.delta_ped = v[2], v[3], v[4]
-    sample.measurement_stamp = Stamp(v[5], v[6])
-    sample.measurement_tick = v[7]
-    sample.mode = v[8]
-    sample.link_id = v[9]
-    sample.signature_timestamp = v[10]
-    sample.signature = v[11]
-    return sample
-
-
-def encode_state(msg):
-    """The serialized bytes of an AttitudeState (or StateSample) `msg`."""
-    stamp, eta, eta_dot = msg.header.stamp, msg.eta, msg.eta_dot
-    return _STATE.pack(msg.header.frame_id, stamp.sec, stamp.nanosec, eta[0], eta[1], eta[2],
-                       eta_dot[0], eta_dot[1], eta_dot[2], msg.tick, msg.status)
-
-
-def encode_reference(msg):
-    """The serialized bytes of an AttitudeReference (or ReferenceSample) `msg`."""
-    stamp, a, b, c = msg.header.stamp, msg.eta_r, msg.eta_r_dot, msg.eta_r_ddot
-    return _REFERENCE.pack(msg.header.frame_id, stamp.sec, stamp.nanosec,
-                           a[0], a[1], a[2], b[0], b[1], b[2], c[0], c[1], c[2])
+def serialized_stamp_ns(data, type_name='serialized message'):
+    """The builtin_interfaces/Time that the serialized `data` begins with, in integer ns: header.stamp of a
+    message whose first field is a std_msgs/Header (the four above), the clock of a rosgraph_msgs/Clock.
+    Either byte order, XCDR1 or 2; WireFormatError (its text begins with `type_name`) when `data` has none."""
+    try:
+        sec, nanosec = _TIME_READERS[data[0:2]].unpack_from(data, _HEADER)
+    except KeyError:
+        _encapsulation(type_name, data)
+        raise   # not reached: a known encapsulation has a reader
+    except struct.error:
+        raise WireFormatError(f'{type_name}: {len(data)} bytes, too short for a stamp') from None
+    return sec * _NS_PER_S + nanosec
 
 
 def reference_bytes(frame_id, stamp_ns, values):
@@ -271,11 +353,3 @@ def controller_state_bytes(frame_id, stamp_ns, tick, t0_ns, values):
     alpha, delta; 3 each)."""
     sec, nanosec = divmod(stamp_ns, _NS_PER_S)
     return _CONTROLLER_STATE.pack(frame_id, sec, nanosec, tick, *divmod(t0_ns, _NS_PER_S), *values)
-
-
-def encode_command(msg):
-    """The serialized bytes of a ServoCommand (or CommandSample) `msg`."""
-    stamp, measured = msg.header.stamp, msg.measurement_stamp
-    return _COMMAND.pack(msg.header.frame_id, stamp.sec, stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped,
-                         measured.sec, measured.nanosec, msg.measurement_tick, msg.mode, msg.link_id,
-                         msg.signature_timestamp, msg.signature)

@@ -1,15 +1,17 @@
 """heli_runtime.wire: the loop's messages read and written as CDR bytes, checked against rclpy's own
-serialization (the bytes Fast DDS carries), both byte orders, XCDR2's alignment, and refusals."""
+serialization (the bytes Fast DDS carries), both byte orders, XCDR2's alignment, and refusals; the layouts
+it reads from the .msg files, checked against rclpy's generated classes."""
 
 import struct
 
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
+from std_msgs.msg import Header
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 
-from heli_runtime import wire
+from heli_runtime import msg_layout, wire
 from heli_runtime.wire import WireFormatError
 
 # Frame ids of every length modulo 8 (the padding before the first 8-byte field differs), and UTF-8.
@@ -33,6 +35,20 @@ def _reference(rng, frame):
     return m
 
 
+def _controller_state(rng, frame):
+    m = RiseControllerState()
+    m.header.frame_id = frame
+    m.header.stamp.sec, m.header.stamp.nanosec = int(rng.integers(0, 2**31)), int(rng.integers(0, 10**9))
+    m.tick = int(rng.integers(0, 2**63))
+    m.t0.sec, m.t0.nanosec = int(rng.integers(-2**31, 2**31)), int(rng.integers(0, 10**9))
+    for name in CONTROLLER_ARRAYS:
+        getattr(m, name)[:] = rng.normal(size=3)
+    return m
+
+
+CONTROLLER_ARRAYS = ('e1', 'e2', 'e2_initial', 'integral_e2', 'pi', 'd', 'k', 'beta', 'alpha', 'delta')
+
+
 def _command(rng, frame):
     m = ServoCommand()
     m.header.frame_id = frame
@@ -49,6 +65,8 @@ CASES = [
     (AttitudeState, _state, wire.decode_state, wire.encode_state, ('eta', 'eta_dot'), ('tick', 'status')),
     (AttitudeReference, _reference, wire.decode_reference, wire.encode_reference,
      ('eta_r', 'eta_r_dot', 'eta_r_ddot'), ()),
+    (RiseControllerState, _controller_state, wire.decode_controller_state, wire.encode_controller_state,
+     CONTROLLER_ARRAYS, ('tick',)),
     (ServoCommand, _command, wire.decode_command, wire.encode_command, (),
      ('delta_lon', 'delta_lat', 'delta_ped', 'measurement_tick', 'mode', 'link_id', 'signature_timestamp',
       'signature')),
@@ -62,9 +80,10 @@ def _same_fields(sample, msg, arrays, scalars):
         np.testing.assert_array_equal(getattr(sample, name), getattr(msg, name), err_msg=name)
     for name in scalars:
         assert getattr(sample, name) == getattr(msg, name), name
-    if hasattr(msg, 'measurement_stamp'):
-        assert (sample.measurement_stamp.sec, sample.measurement_stamp.nanosec) == \
-            (msg.measurement_stamp.sec, msg.measurement_stamp.nanosec)
+    for name in ('measurement_stamp', 't0'):
+        if hasattr(msg, name):
+            assert (getattr(sample, name).sec, getattr(sample, name).nanosec) == \
+                (getattr(msg, name).sec, getattr(msg, name).nanosec), name
 
 
 @pytest.mark.parametrize('msg_type, make, decode, encode, arrays, scalars', CASES,
@@ -162,13 +181,13 @@ def test_controller_state_bytes_is_the_message_rclpy_serializes():
     msg.header.frame_id = 'body'
     msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
     msg.tick, msg.t0.sec, msg.t0.nanosec = 2**40 + 1, 3, 999_999_999
-    names = ('e1', 'e2', 'e2_initial', 'integral_e2', 'pi', 'd', 'k', 'beta', 'alpha', 'delta')
     values = rng.normal(size=30).tolist()
-    for i, name in enumerate(names):
+    for i, name in enumerate(CONTROLLER_ARRAYS):
         getattr(msg, name)[:] = values[3 * i:3 * i + 3]
     data = wire.controller_state_bytes('body', 12 * 10**9 + 345, 2**40 + 1, 3 * 10**9 + 999_999_999, values)
     assert len(data) == len(serialize_message(msg))
     assert deserialize_message(data, RiseControllerState) == msg
+    assert data == wire.encode_controller_state(msg)
 
 
 def test_reader_hands_samples_on_and_refusals_with_their_reason():
@@ -178,3 +197,98 @@ def test_reader_hands_samples_on_and_refusals_with_their_reason():
     on_data(b'\x00\x01')
     assert len(samples) == 1 and samples[0].header.frame_id == 'body'
     assert refusals == ['heli_msgs/msg/AttitudeState: 2 bytes, too short for a header']
+
+
+def test_serialized_stamp_ns_reads_the_first_stamp_in_either_byte_order():
+    msg = _command(np.random.default_rng(4), 'body')
+    stamp = msg.header.stamp
+    assert wire.serialized_stamp_ns(serialize_message(msg)) == stamp.sec * 10**9 + stamp.nanosec
+    for encapsulation, order in ((b'\x00\x00\x00\x00', '>'), (b'\x00\x07\x00\x00', '<'), (b'\x00\x06\x00\x00', '>')):
+        data = _state_bytes(encapsulation, order, 'ab', 1, (0.0,) * 3, (0.0,) * 3, 0, 0, sec=-3, nanosec=999_999_999)
+        assert wire.serialized_stamp_ns(data) == -3 * 10**9 + 999_999_999
+    with pytest.raises(WireFormatError, match=r'^rosgraph_msgs/msg/Clock: unknown encapsulation 0x0100'):
+        wire.serialized_stamp_ns(b'\x01\x00\x00\x00' + bytes(8), 'rosgraph_msgs/msg/Clock')
+    with pytest.raises(WireFormatError, match=r'^serialized message: 1 bytes, shorter than the encapsulation'):
+        wire.serialized_stamp_ns(b'\x00')
+    with pytest.raises(WireFormatError, match=r'^serialized message: 10 bytes, too short for a stamp$'):
+        wire.serialized_stamp_ns(b'\x00\x01\x00\x00' + bytes(6))
+
+
+def test_blank_samples_are_the_default_messages():
+    header = Header(frame_id='body')
+    assert deserialize_message(wire.encode_state(wire.StateSample.blank('body')), AttitudeState) == \
+        AttitudeState(header=header)
+    assert deserialize_message(wire.encode_command(wire.CommandSample.blank('body', ServoCommand.MODE_NEUTRAL)),
+                               ServoCommand) == ServoCommand(header=header, mode=ServoCommand.MODE_NEUTRAL)
+
+
+# ----- layouts, from the .msg files -----
+
+MESSAGES = [AttitudeState, AttitudeReference, RiseControllerState, ServoCommand]
+SAMPLES = {AttitudeState: wire.StateSample, AttitudeReference: wire.ReferenceSample,
+           RiseControllerState: wire.ControllerStateSample, ServoCommand: wire.CommandSample}
+# rosidl's names of the .msg types the four files use, and their CDR codes (struct), written out here
+# independently of wire's table.
+IDL_NAMES = {'float64': 'double', 'float32': 'float', 'bool': 'boolean'}
+IDL_CODES = {'double': 'd', 'uint64': 'Q', 'uint32': 'I', 'int32': 'i', 'uint8': 'B',
+             'builtin_interfaces/Time': (('i', 1), ('I', 1)), 'std_msgs/Header': ()}
+
+
+def _idl(msg_type):
+    base, bracket, rest = msg_type.partition('[')
+    return IDL_NAMES.get(base, base) + bracket + rest
+
+
+def _codes(idl_type):
+    base, _, count = idl_type.partition('[')
+    codes = IDL_CODES[base]
+    return codes if isinstance(codes, tuple) else ((codes, int(count.rstrip(']')) if count else 1),)
+
+
+@pytest.mark.parametrize('msg_type', MESSAGES, ids=[m.__name__ for m in MESSAGES])
+def test_layouts_are_the_fields_of_rclpy_generated_classes(msg_type):
+    layout = msg_layout.LAYOUTS[f'heli_msgs/msg/{msg_type.__name__}']
+    assert layout.path.name == f'{msg_type.__name__}.msg'
+    generated = msg_type.get_fields_and_field_types()      # in declaration order
+    assert [(f.name, _idl(f.type), f.codes) for f in layout.fields] == \
+        [(name, idl_type, _codes(idl_type)) for name, idl_type in generated.items()]
+    assert SAMPLES[msg_type].__slots__ == tuple(generated)
+
+
+def test_the_layouts_come_from_heli_msgs_msg_files():
+    assert {layout.path.parent for layout in msg_layout.LAYOUTS.values()} == {msg_layout.msg_dir()}
+    assert sorted(msg_layout.LAYOUTS) == sorted(f'heli_msgs/msg/{m.__name__}' for m in MESSAGES)
+
+
+def test_read_layout_skips_comments_and_constants(tmp_path):
+    path = tmp_path / 'Probe.msg'
+    path.write_text('# a comment\nuint8 LIMIT = 3  # a constant\n\nstd_msgs/Header header\n'
+                    'float64[2] v # trailing comment\nbuiltin_interfaces/Time t\nint32 n 7\n', encoding='utf-8')
+    layout = msg_layout.read_layout(path)
+    assert layout.type_name == 'heli_msgs/msg/Probe'
+    assert [(f.name, f.type, f.codes) for f in layout.body] == [
+        ('v', 'float64[2]', (('d', 2),)), ('t', 'builtin_interfaces/Time', (('i', 1), ('I', 1))),
+        ('n', 'int32', (('i', 1),))]
+    assert layout.codes() == [('d', 2), ('i', 1), ('I', 1), ('i', 1)]
+
+
+@pytest.mark.parametrize('line, type_', [
+    ('geometry_msgs/Quaternion q', 'geometry_msgs/Quaternion'),
+    ('string name', 'string'),
+    ('float64[] values', 'float64[]'),
+    ('uint8[4] bytes', 'uint8[4]'),
+])
+def test_a_msg_file_with_a_type_wire_cannot_lay_out_is_refused(tmp_path, line, type_):
+    path = tmp_path / 'Odd.msg'
+    path.write_text(f'# Odd\nuint8 MODE = 1\nstd_msgs/Header header\nfloat64 x\n{line}\n', encoding='utf-8')
+    with pytest.raises(msg_layout.MsgFileError) as exc:
+        msg_layout.read_layout(path)
+    assert str(exc.value).startswith(f"{path}:5: field type '{type_}' is not one heli_runtime.wire reads (it reads ")
+
+
+def test_a_msg_file_without_its_header_first_is_refused(tmp_path):
+    path = tmp_path / 'Late.msg'
+    path.write_text('float64 x\nstd_msgs/Header header\n', encoding='utf-8')
+    with pytest.raises(msg_layout.MsgFileError, match=r':1: float64 x: heli_runtime.wire reads messages whose first '
+                                                r'field, and only that, is std_msgs/Header header$'):
+        msg_layout.read_layout(path)
