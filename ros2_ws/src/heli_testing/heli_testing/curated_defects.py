@@ -1,0 +1,165 @@
+"""Behavioural defects that no mutation library writes, each with the tests that must catch it.
+
+Each defect replaces one exact snippet of one file (it must occur exactly once) in a scratch copy of the
+repository, and names the test files or node ids that are to fail on it. `./heli mutants --curated`
+applies them one at a time (heli_testing.mutants). Tests that start installed executables run the
+installed code, not the scratch copy, so every defect here is caught, if at all, by tests that import the
+code in the pytest process.
+"""
+
+from typing import NamedTuple
+
+
+class Defect(NamedTuple):
+    name: str
+    path: str           # relative to the repository root
+    old: str            # the exact snippet replaced
+    new: str
+    tests: tuple        # pytest arguments (files or node ids) that must fail
+    what: str
+
+
+SRC = 'ros2_ws/src/'
+SIM, CONTROL, RUNTIME = SRC + 'heli_sim/', SRC + 'heli_control/', SRC + 'heli_runtime/'
+OFFLINE, BAGS, STUDIES = SRC + 'heli_offline/', SRC + 'heli_bags/', SRC + 'heli_studies/'
+BRINGUP_TEST = SRC + 'heli_bringup/test/'
+
+DEFECTS = (
+    Defect('command_one_tick_late', SIM + 'heli_sim/plant_loop.py',
+           "DelayLine(settings['command_delay_ticks'], self.command)",
+           "DelayLine(settings['command_delay_ticks'] + 1, self.command)",
+           (BRINGUP_TEST + 'test_stack_lockstep.py',),
+           'the plant applies each servo command one tick after it should'),
+    Defect('stall_300ms_in_measurement_handler', CONTROL + 'heli_control/controller_loop.py',
+           '    def on_measurement(self, sample, now_ns):\n        return self.driver.on_measurement(sample, now_ns)',
+           '    def on_measurement(self, sample, now_ns):\n        if sample.tick == 1500:\n'
+           '            import time\n            time.sleep(0.3)\n'
+           '        return self.driver.on_measurement(sample, now_ns)',
+           (BRINGUP_TEST + 'test_failsafes.py',),
+           "one 300 ms stall in the controller's measurement handler"),
+    Defect('realtime_period_10_percent_long', SIM + 'heli_sim/plant_loop.py',
+           'self.schedule = TickSchedule(loop.state_period_ns, backlog)',
+           'self.schedule = TickSchedule(loop.state_period_ns * 11 // 10, backlog)',
+           (SRC + 'heli_sim/test/test_plant_loop.py',),
+           "the realtime plant's tick grid 10 % longer than its period"),
+    Defect('failsafe_never_engages', CONTROL + 'heli_control/failsafe.py',
+           '        self.engaged = True\n        return ENGAGE',
+           '        return None',
+           (CONTROL + 'test/test_controller_logic.py', BRINGUP_TEST + 'test_failsafes.py'),
+           'stale inputs never engage the failsafe'),
+    Defect('noise_sigma_wrong_in_node_only', SIM + 'heli_sim/noise_node.py',
+           "noise_from_parameters(p['noise_mode'], p['seed'], p['snr_db'],",
+           "noise_from_parameters(p['noise_mode'], p['seed'], p['snr_db'] - 6.0,",
+           (BRINGUP_TEST + 'test_noise_snr.py',),
+           "the noise node's SNR 6 dB off while the offline loop's is right"),
+    Defect('bag_message_dropped', BAGS + 'heli_bags/writer.py',
+           '        timestamp = int(timestamp_ns)\n        try:',
+           '        timestamp = int(timestamp_ns)\n        if timestamp % 997 == 3:\n            return\n        try:',
+           (BAGS + 'test/test_bag_io.py', BAGS + 'test/test_bag_lockstep.py'),
+           'the bag writer drops an occasional message'),
+    Defect('refused_alpha_accepted', CONTROL + 'heli_control/rise.py',
+           'if not alpha[i] >= ALPHA_MIN:', 'if not alpha[i] >= 0.0:',
+           (CONTROL + 'test/test_rise.py',),
+           'alpha below 1/2 (condition (44)) accepted by the law'),
+    Defect('replayed_timestamp_accepted', RUNTIME + 'heli_runtime/signing.py',
+           'elif timestamp <= last:', 'elif timestamp < last:',
+           (RUNTIME + 'test/test_signing.py',),
+           'a replayed signature timestamp accepted by the plant'),
+    Defect('sdu_sign_of_the_wrong_pivot', CONTROL + 'heli_control/sdu.py',
+           'd = np.diag(np.sign(pivots))', 'd = np.diag(np.sign(pivots[::-1]))',
+           (CONTROL + 'test/test_sdu.py',),
+           'the SDU sign matrix taken from the pivots in reverse order'),
+    Defect('integral_without_alpha', CONTROL + 'heli_control/rise.py',
+           'delta = g.d * (g.k * (e2 - self._e2_initial + g.alpha * integral)) + g.d * pi',
+           'delta = g.d * (g.k * (e2 - self._e2_initial + integral)) + g.d * pi',
+           (CONTROL + 'test/test_rise.py',),
+           'the Python law forgets alpha on the integral of e2'),
+    Defect('compiled_law_linear_not_sign', CONTROL + 'heli_control/compiled_rise.py',
+           'pi + beta * sign(e2) * period', 'pi + beta * e2 * period',
+           (CONTROL + 'test/test_compiled_rise.py',),
+           'the compiled law integrates beta e2 instead of beta sgn(e2)'),
+    Defect('compiled_rk4_weight', SIM + 'heli_sim/compiled_plant.py',
+           'return (x0 + sixth * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),',
+           'return (x0 + sixth * (k1[0] + k2[0] + 2.0 * k3[0] + k4[0]),',
+           (SRC + 'heli_sim/test/test_compiled_plant.py',),
+           "a wrong RK4 weight on roll in the compiled plant"),
+    Defect('python_rk4_half_step', SIM + 'heli_sim/plant.py',
+           'k3 = self._f(tuple(x[i] + 0.5 * h * k2[i] for i in range(6)), t + 0.5 * h, d)',
+           'k3 = self._f(tuple(x[i] + 0.5 * h * k1[i] for i in range(6)), t + 0.5 * h, d)',
+           (SRC + 'heli_sim/test/test_plant.py',),
+           "the Python plant's third RK4 stage from k1 instead of k2"),
+    Defect('non_finite_measurement_accepted', CONTROL + 'heli_control/input_checks.py',
+           "        if not finite:\n            return self._refuse('non_finite',",
+           "        if False:\n            return self._refuse('non_finite',",
+           (CONTROL + 'test/test_controller_logic.py',),
+           'a measurement or reference with a NaN reaches the law'),
+    Defect('reference_jump_check_off', CONTROL + 'heli_control/input_checks.py',
+           'if abs(eta_r[i] - angle) > limit or abs(eta_r_dot[i] - rate) > limit:',
+           'if abs(eta_r[i] - angle) > 1e9 * limit or abs(eta_r_dot[i] - rate) > 1e9 * limit:',
+           (CONTROL + 'test/test_controller_logic.py',),
+           'a jumping reference is no longer refused'),
+    Defect('out_of_order_accepted', CONTROL + 'heli_control/input_checks.py',
+           '            if ns < last_ns:\n                return self._refuse(',
+           '            if ns < last_ns - 10**12:\n                return self._refuse(',
+           (CONTROL + 'test/test_controller_logic.py',),
+           'an older measurement accepted after a newer one'),
+    Defect('lockstep_pairs_the_newest_reference', CONTROL + 'heli_control/step_schedule.py',
+           'reference = self._references.get(key[1])',
+           'reference = next(reversed(self._references.values()), None)',
+           (CONTROL + 'test/test_controller_logic.py',),
+           'a lockstep measurement paired with the newest reference, not the one of its stamp'),
+    Defect('no_decimation', CONTROL + 'heli_control/step_schedule.py',
+           '            if stamp_ns < next_due - period // 4:\n                self.decimated += 1\n'
+           '                return False',
+           '            if stamp_ns < next_due - 4 * period:\n                self.decimated += 1\n'
+           '                return False',
+           (CONTROL + 'test/test_controller_logic.py',),
+           'a faster measurement stream stepped on at every sample'),
+    Defect('neutral_filter_not_updated', CONTROL + 'heli_control/neutral.py',
+           'f[0], f[1], f[2] = f0 + a * (u0 - f0), f1 + a * (u1 - f1), f2 + a * (u2 - f2)',
+           'f[0], f[1], f[2] = f0, f1, f2',
+           (CONTROL + 'test/test_bumpless_neutral.py',),
+           'the hold_filtered neutral command stays at the first command'),
+    Defect('reset_not_bumpless', CONTROL + 'heli_control/controller_loop.py',
+           '        if self.pending_reset:\n            law.reset(self.in_force)',
+           '        if self.pending_reset:\n            law.reset(None)',
+           (BRINGUP_TEST + 'test_stack_parameters.py',),
+           'a reset restarts the law from zero instead of the command in force'),
+    Defect('unknown_encapsulation_read_as_little_endian', RUNTIME + 'heli_runtime/wire.py',
+           "        return _ENCAPSULATIONS[kind]\n",
+           "        return _ENCAPSULATIONS.get(kind, ('<', 8))\n",
+           (RUNTIME + 'test/test_wire.py',),
+           'a sample with an unknown encapsulation decoded instead of refused'),
+    Defect('reference_rate_sign', CONTROL + 'heli_control/reference.py',
+           'return (self.offset + a * s, a * (w * c), a * (-w * w * s), a * (-w ** 3 * c))',
+           'return (self.offset + a * s, a * (-w * c), a * (-w * w * s), a * (-w ** 3 * c))',
+           (CONTROL + 'test/test_reference.py',),
+           "the sine reference's rate of the wrong sign"),
+    Defect('disturbance_frequency_ignored', SIM + 'heli_sim/disturbance.py',
+           's = math.sin(self.frequency * t)', 's = math.sin(10.0 * t)',
+           (SRC + 'heli_sim/test/test_plant.py', OFFLINE + 'test/test_fast_simulation.py'),
+           "the disturbance's frequency parameter ignored by the Python plant"),
+    Defect('metrics_window_from_the_start', OFFLINE + 'heli_offline/metrics.py',
+           'steady = traj.t >= t_end - window', 'steady = traj.t <= window',
+           (OFFLINE + 'test/test_metrics.py',),
+           'the steady-state window taken at the start of the run'),
+    Defect('transport_delay_key_ignored', OFFLINE + 'heli_offline/scenario.py',
+           'transport_delay_ticks=transport_delay, source=data,', 'transport_delay_ticks=0, source=data,',
+           (OFFLINE + 'test/test_transport_delay.py',),
+           "the scenario's transport_delay_ticks read and dropped"),
+    Defect('stale_command_applied', SIM + 'heli_sim/plant_loop.py',
+           'if loop.done or loop.crashed or msg.measurement_tick != loop.control_tick:',
+           'if loop.done or loop.crashed or msg.measurement_tick > loop.control_tick:',
+           (SRC + 'heli_sim/test/test_plant_loop.py',),
+           'a lockstep plant applies an answer to a tick it already advanced'),
+    Defect('run_seed_ignores_the_index', STUDIES + 'heli_studies/plans.py',
+           'seed = int(sequence.generate_state(1, dtype=np.uint32)[0])',
+           'seed = int(np.random.SeedSequence(study_seed).generate_state(1, dtype=np.uint32)[0])',
+           (STUDIES + 'test/test_study_files.py',),
+           "every run of a study gets the study's seed instead of its own"),
+    Defect('regression_reports_no_difference', BAGS + 'heli_bags/regression.py',
+           "'first_difference_s': first_diff, 'identical': all(w == 0.0 for w in worst),",
+           "'first_difference_s': first_diff, 'identical': True,",
+           (BAGS + 'test/test_bag_lockstep.py',),
+           'the regression replay calls every bag identical'),
+)
