@@ -88,13 +88,30 @@ def pytest_sessionstart(session):
         _fifo_guard.append(FifoGuard().start())
 
 
+# The real-time tests record every retry and every ending not judged (heli_testing.verdicts): the summary
+# lists them, and the session fails when more than verdicts.MAX_NOT_JUDGED of them ended not judged.
+def pytest_runtest_logreport(report):
+    from heli_testing import verdicts
+    if report.when == 'call' or report.outcome != 'passed':
+        verdicts.REGISTRY.finished(report.nodeid, report.outcome)
+
+
 def pytest_sessionfinish(session, exitstatus):
     for guard in _fifo_guard:
         guard.ran_to_the_end = guard.alive
         guard.stop()
+    from heli_testing import verdicts
+    if verdicts.REGISTRY.session_failure() and session.exitstatus == pytest.ExitCode.OK:
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 def pytest_terminal_summary(terminalreporter):
+    from heli_testing import verdicts
+    for line in verdicts.REGISTRY.summary_lines():
+        terminalreporter.write_line(line)
+    why = verdicts.REGISTRY.session_failure()
+    if why:
+        terminalreporter.write_line(why, red=True, bold=True)
     for guard in _fifo_guard:
         terminalreporter.write_line(
             f'fifo guard: SCHED_FIFO children held at most {guard.saturation.peak_share:.0%} of the CPUs in a '

@@ -53,14 +53,22 @@ tests):
   a stall of the host can cause (a failsafe the test did not cause, a stream below its rate, tracking
   beyond a bound, a crash, a pause of true_state) raises a `StallFailure`: the window of its event and the
   pause that causes it (heli_testing.host_starvation.Failure). The attempt is flown again (ATTEMPTS in
-  all) only when starvation inside that window, as long as that pause, explains it
-  (host_starvation.explain), or, for a stream below its rate and for tracking with only short loop stalls,
-  when the host stole a tenth of every CPU over the whole window (host_starvation: 'pauses', 'slow_host');
-  otherwise, and for every other failed assertion, the test fails at once with what the run-queue samples
-  showed. One more kind is flown again but never excused: a pause during which the node's main thread
-  slept in the kernel (host_starvation.blocked: on a CPU and waiting for one each under 5 % of the time),
-  seen a few times as a 0.3-0.7 s pause of the plant just after a participant joined the domain; it fails
-  the test when every attempt has it.
+  all, heli_testing.fault_stack) only when heli_testing.retry_policy allows it: starvation of the stack's
+  own processes inside that window, as long as that pause, explains it (host_starvation.explain), or, for
+  a stream below its rate and for tracking with only short loop stalls, the host's steal over the whole
+  window, in proportion: a steal share explains a shortfall of at most that share (the share of a stream's
+  messages missing, of a tracking error beyond its bound; host_starvation: 'pauses', 'slow_host'). The
+  recorder and the probe are the test's observers: their waiting is sampled apart and is never evidence.
+  Otherwise, and for every other failed assertion, the test fails at once with what the run-queue samples
+  showed. A pause during which the node's main thread slept in the kernel (host_starvation.blocked: on a
+  CPU and waiting for one each under 5 % of the time), seen a few times as a 0.3-0.7 s pause of the plant
+  just after a participant joined the domain, is no starvation: it fails at once, the block named. An
+  unserved restart and a stuck clean-up are flown again only with the stack's own evidence of them
+  (UnservedRestart, StuckCleanUp) and fail the test when every attempt has them. Every retry and every
+  test not judged is counted (heli_testing.verdicts) and listed at the end of the pytest run.
+
+The framework (the probe and its CDR helpers, the stack and its recorder, the retry policy, the flooder)
+is in heli_testing (probe, fault_stack, retry_policy, flooder); this file holds the tests and their checks.
 
 Figures and bounds: the constants below, each with what was measured.
 """
@@ -68,53 +76,41 @@ Figures and bounds: the constants below, each with what was measured.
 import collections
 import math
 import os
-import signal
-import subprocess
-import time
 
 import numpy as np
 import pytest
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rclpy.context import Context
-from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from diagnostic_msgs.msg import DiagnosticStatus
 
 import heli_bags as bag_io
-from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+from heli_msgs.msg import AttitudeState, ServoCommand
 from heli_offline.scenario import load_scenario
-from heli_runtime import timeutil, wire
+from heli_runtime import timeutil
+from heli_runtime.node_main import STOP_DUMP_S
 from heli_runtime.param_schema import declared_defaults
-from heli_runtime.realtime import normal_scheduling, set_process_fifo
-from heli_runtime.topics import (
-    CONTROLLER_STATE,
-    MEASURED_STATE,
-    PUBLISH_QOS,
-    REFERENCE,
-    SERVO_COMMAND,
-    STREAM_QOS,
-    TRUE_STATE,
+from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, PUBLISH_QOS, SERVO_COMMAND, TRUE_STATE
+from heli_testing.fault_stack import (
+    StackFactory,
+    StallFailure,
+    StuckCleanUp,
+    UnservedRestart,
+    await_restarted_step,
 )
+from heli_testing.flooder import Flooder
 from heli_testing.host_starvation import (
     SHORTEST_CRASH_STALL_S,
     SHORTEST_EXPLAINING_STALL_S,
     Failure,
-    StarvationWatch,
-    blocked,
     cpu_steal,
-    judge,
+    excess_share,
     loop_stall,
     slow_host,
     stream_short,
-    sustained,
 )
+from heli_testing.probe import Command, Report, now_ns
 
-from heli_bringup.launcher import EXECUTABLES, executable_path, launch, stuck_in_clean_up, write_parameter_file
+from heli_bringup.launcher import stuck_in_clean_up
 from heli_bringup.stack_parameters import stack_parameters
 
-# Separate processes on two cores: an attempt whose StallFailure starvation in its window explains is flown
-# again, 5 s later, up to ATTEMPTS in all (module docstring).
-ATTEMPTS = 3
 # From a node's restart to its first output: 0.7-3.3 s measured (module docstring). A crash in the hold
 # later than this after the restart is the restart's delay, which the host's stalls make longer.
 RESTART_MAX_S = 3.3
@@ -127,7 +123,6 @@ CONTROL_RATE = 250.0
 TICK_S = 1.0 / CONTROL_RATE
 KILL_INPUT_TIMEOUT_S = 0.05     # the controller's failsafe timeout in the noise-kill test (module docstring)
 KILL_WATCHDOG_S = TICK_S         # the controller's watchdog checks its inputs every tick
-STARTUP_TIMEOUT_S = 40.0        # launch -> loop running and recorder subscribed (a busy machine: 5-10 s)
 WARM_UP_S = 3.0                 # loop running -> fault
 # Failsafe latency: first NEUTRAL command after the newest measurement, at most input_timeout + one
 # watchdog period (KILL_WATCHDOG_S);
@@ -210,48 +205,10 @@ def fault_parameters(**controller):
     return realtime_parameters(fault_scenario(), neutral_mode='trim', neutral_command=hover_trim(), **controller)
 
 
-def now_ns():
-    return time.time_ns()
-
-
 def steal_since(mark):
     """Percent of CPU time the host took since `mark` (a cpu_steal() value)."""
     steal, total = cpu_steal()
     return 100.0 * (steal - mark[0]) / (total - mark[1]) if total > mark[1] else 0.0
-
-
-class StallFailure(AssertionError):
-    """A failed assertion whose event a stall of the host can cause: `failure` (host_starvation.Failure)
-    holds its window and the pause that causes it (module docstring); or give `failure` itself."""
-
-    def __init__(self, what, start_ns=None, end_ns=None, gap_s=None, processes=None, failure=None):
-        super().__init__(what)
-        self.failure = failure or Failure(what, start_ns, end_ns, gap_s, processes)
-
-
-class UnservedRestart(AssertionError):
-    """A stream between a node restarted after a SIGKILL and a live peer that the transport did not deliver:
-    the restarted node never received a stream its live peer publishes (UNSERVED_AFTER_S), or the live
-    plant went on applying the dead controller's last command after the restarted one had started
-    stepping (commands_undelivered). The attempt is flown again; every attempt with it fails the test."""
-
-
-def unserved_restart(probe, name, keys, t_restart):
-    """The evidence, or None: every /diagnostics report of the restarted `name` from UNSERVED_AFTER_S after
-    `t_restart` on (at least two) says one of `keys` ('age of newest ... (s)') never."""
-    for key in keys:
-        reports = [r for r in probe.diagnostics(name, since=t_restart + int(UNSERVED_AFTER_S * NS))
-                   if key in r.values]
-        if len(reports) >= 2 and all(r.values[key] == 'never' for r in reports):
-            return (f'{name}, restarted, reports {key!r} never in all {len(reports)} /diagnostics reports from '
-                    f'{UNSERVED_AFTER_S:g} s after its restart on')
-    return None
-
-
-class StuckCleanUp(AssertionError):
-    """A node whose clean-up after SIGINT was stuck (rclpy's destroy_node seen blocked there, in C) and that
-    ended itself, status 1 (launcher.stuck_in_clean_up): the attempt is flown again, and fails the test
-    when every attempt has it."""
 
 
 def commands_undelivered(probe, last, t0_ns, end_ns):
@@ -294,356 +251,6 @@ def test_commands_undelivered_only_when_the_plant_held_the_dead_command_past_t0(
                      "0.1 s (loop delay 6.200 s, that command stamped 5.000 s before t0)"), found
 
 
-def await_restarted_step(probe, n_rise, timeout_s, name, keys, t_restart):
-    """Spin until the loop steps again (a rise_state past the first `n_rise`) or the plant crashes; True if
-    either happened within `timeout_s`. When neither did, or the plant crashed, and the restarted `name`
-    shows the transport's defect (unserved_restart on one of `keys`), raises UnservedRestart."""
-    done = probe.spin_until(lambda: len(probe.rise_states) > n_rise or probe.crashed(), timeout_s)
-    if not done or probe.crashed():
-        unserved = unserved_restart(probe, name, keys, t_restart)
-        if unserved:
-            raise UnservedRestart(unserved)
-    return done
-
-
-# ----- probe -------------------------------------------------------------------------------------------
-
-# recv: receive time, system clock ns (the clock the realtime nodes stamp with); stamp: header stamp.
-Command = collections.namedtuple('Command', 'recv stamp mode delta measurement_tick')
-RiseState = collections.namedtuple('RiseState', 'recv stamp tick t0 e1 integral pi')
-State = collections.namedtuple('State', 'recv stamp tick status eta finite')
-Report = collections.namedtuple('Report', 'recv stamp name level message values')
-
-
-def parse_state(data):
-    """(stamp ns, eta, eta_dot, tick, status) of a serialized heli_msgs/AttitudeState (eta, eta_dot: tuples)."""
-    s = wire.decode_state(data)
-    return timeutil.from_msg(s.header.stamp), tuple(s.eta.tolist()), tuple(s.eta_dot.tolist()), s.tick, s.status
-
-
-def parse_command(data):
-    """(stamp ns, (delta_lon, delta_lat, delta_ped), measurement_tick, mode) of a serialized heli_msgs/ServoCommand."""
-    c = wire.decode_command(data)
-    return timeutil.from_msg(c.header.stamp), (c.delta_lon, c.delta_lat, c.delta_ped), c.measurement_tick, c.mode
-
-
-class Probe:
-    """Subscribes the stack's outputs in a Context of its own (EventsExecutor) and stores compact tuples.
-    The busiest streams are taken as CDR bytes and read with heli_runtime.wire's decoders (2-4 us a message
-    against 24 us for rclpy's deserialisation): the probe shares two cores with the stack it measures.
-    Windows are taken on header stamps, not on receive times: a starved probe lags, stamps do not."""
-
-    def __init__(self, domain_id):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node('fault_probe', context=self.context)
-        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-        self.commands, self.rise_states, self.true_states, self.measured = [], [], [], []
-        self.references = []            # (stamp ns, eta_r) of the reference generator's stream, in stamp order
-        self.reports = []
-        self.neutral_count = 0          # O(1) state for the predicates of spin_until
-        self.crash = None
-        self.node.create_subscription(ServoCommand, SERVO_COMMAND, self._on_command, qos, raw=True)
-        self.node.create_subscription(RiseControllerState, CONTROLLER_STATE, self._on_rise_state, qos)
-        self.node.create_subscription(AttitudeState, TRUE_STATE, self._on_state(self.true_states), qos, raw=True)
-        self.node.create_subscription(AttitudeState, MEASURED_STATE, self._on_state(self.measured), qos, raw=True)
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, qos)
-        self.node.create_subscription(AttitudeReference, REFERENCE, self._on_reference, qos, raw=True)
-        from rclpy.experimental import EventsExecutor
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self.closed = False
-        self.started_ns = now_ns()
-        self.sampler = None             # called at every spin (FaultStack: the StarvationWatch's sample_due)
-
-    def _on_reference(self, data):
-        # Only a stamp newer than the newest kept: a foreign publisher's old-stamped references (the
-        # flood test) are not the reference the controller tracks.
-        stamp = wire.serialized_stamp_ns(data)
-        if not self.references or stamp > self.references[-1][0]:
-            self.references.append((stamp, tuple(wire.decode_reference(data).eta_r.tolist())))
-
-    def true_e1(self, start_ns, end_ns):
-        """(n, 3) array of e1 = eta_r - eta, rad, for the true states stamped in [start, end): the truth
-        against the reference interpolated at the true state's stamp (linearly, from samples a tick apart)."""
-        ref_t = np.array([t for t, _ in self.references], dtype=np.int64)
-        ref_v = np.array([v for _, v in self.references])
-        states = [s for s in self.true_states if start_ns <= s.stamp < end_ns and len(ref_t)
-                  and ref_t[0] <= s.stamp <= ref_t[-1]]
-        assert states, (f'no true state with a reference around it in the {(end_ns - start_ns) / NS:.2f} s window '
-                        f'({len(self.true_states)} true states, {len(ref_t)} references in all)')
-        t = np.array([s.stamp for s in states], dtype=np.int64) - ref_t[0]
-        eta_r = np.column_stack([np.interp(t, ref_t - ref_t[0], ref_v[:, i]) for i in range(3)])
-        return eta_r - np.array([s.eta for s in states])
-
-    def _on_command(self, data):
-        stamp, delta, tick, mode = parse_command(data)
-        if mode == ServoCommand.MODE_NEUTRAL:
-            self.neutral_count += 1
-        self.commands.append(Command(now_ns(), stamp, mode, delta, tick))
-
-    def _on_rise_state(self, m):
-        self.rise_states.append(RiseState(now_ns(), timeutil.from_msg(m.header.stamp), m.tick,
-                                          timeutil.from_msg(m.t0), tuple(m.e1), tuple(m.integral_e2),
-                                          tuple(m.pi)))
-
-    def _on_state(self, store):
-        def on_message(data):
-            stamp, eta, eta_dot, tick, status = parse_state(data)
-            state = State(now_ns(), stamp, tick, status, eta, all(map(math.isfinite, eta + eta_dot)))
-            store.append(state)
-            if status == AttitudeState.STATUS_CRASHED and self.crash is None and store is self.true_states:
-                self.crash = state
-        return on_message
-
-    def _on_diagnostics(self, m):
-        for s in m.status:
-            self.reports.append(Report(now_ns(), timeutil.from_msg(m.header.stamp), s.name,
-                                       s.level, s.message, {kv.key: kv.value for kv in s.values}))
-
-    def _spin_once(self):
-        self.executor.spin_once(timeout_sec=0.005)
-        if self.sampler is not None:
-            self.sampler()
-
-    def spin_for(self, seconds):
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self._spin_once()
-
-    def spin_until(self, predicate, timeout, check_every=0.01):
-        """Spin until `predicate()` holds (checked every `check_every` s, not per message: the probe must
-        keep up with the stack) or `timeout` s have passed; returns the predicate's last value."""
-        deadline = time.monotonic() + timeout
-        next_check = 0.0
-        while True:
-            now = time.monotonic()
-            if now >= next_check:
-                if predicate():
-                    return True
-                next_check = now + check_every
-            if now >= deadline:
-                return predicate()
-            self._spin_once()
-
-    def spin_past(self, stamp_ns, timeout=10.0):
-        """Spin until the probe holds every true state stamped before `stamp_ns` (or the plant crashed)."""
-        return self.spin_until(lambda: self.crash is not None or (
-            self.true_states and self.true_states[-1].stamp >= stamp_ns), timeout)
-
-    def diagnostics(self, name, since=None):
-        return [r for r in self.reports if r.name == name and (since is None or r.stamp >= since)]
-
-    def crashed(self):
-        return self.crash is not None
-
-    def lag(self):
-        """Largest delay, s, from a true state's stamp to its reception by the probe."""
-        return max((s.recv - s.stamp) / NS for s in self.true_states) if self.true_states else 0.0
-
-    def close(self):
-        if not self.closed:
-            self.closed = True
-            self.executor.shutdown()
-            self.node.destroy_node()
-            rclpy.try_shutdown(context=self.context)
-
-
-# ----- the stack, the recorder -------------------------------------------------------------------------
-
-# A restarted node that never receives from a live writer. In one flight in six here the controller, restarted
-# after a SIGKILL, received every measurement but no reference for the 20 s the test waited, while the
-# recorder received all 6560 references from the same writer (the controller's /diagnostics: 'age of
-# newest reference (s)' never, no refusal); in another, no measurement for the 13 s until the plant,
-# holding the trim, crashed, while the recorder received every measurement. Fast DDS has open reports of a
-# reader restarted after a SIGKILL that matches but receives nothing over shared memory
-# (eProsima/Fast-DDS#5053, #2811). UDP alone avoids
-# that path, but a reliable reader then holds every later sample behind a lost datagram until its repair:
-# in the one CI run made with it, the noise-kill flight's 0.05 s input_timeout fired again after its
-# recovery (a 52 ms gap, no host stall in its window), and the loss test's drop count was off by 0.037.
-# So the stack keeps the default transports, and an attempt whose restarted node says, in every
-# /diagnostics report from UNSERVED_AFTER_S after its restart on, that it never received a stream its live
-# peer publishes is flown again (UnservedRestart), with that evidence printed.
-UNSERVED_AFTER_S = 2.0
-PACKAGES = {name: (package, executable) for package, executable, name in EXECUTABLES}
-PUBLISHES = {'sensor_noise': (MEASURED_STATE,), 'rise_controller': (SERVO_COMMAND, CONTROLLER_STATE)}
-
-
-class FaultStack:
-    """Recorder subprocess, probe and the four node processes; `kill` and `restart` one node. The recorder
-    records on SCHED_FIFO `recorder_priority` (0: normal scheduling), like the probe, below the nodes."""
-
-    def __init__(self, params, domain_id, tmp_path, label='stack', recorder_priority=0):
-        tmp_path = tmp_path / label
-        tmp_path.mkdir()
-        self.tmp = tmp_path
-        self.env = os.environ.copy()
-        assert self.env['ROS_DOMAIN_ID'] == str(domain_id)
-        self.parameter_file = write_parameter_file(params, tmp_path)
-        self.params = params
-        self.bag_path = tmp_path / 'bag'
-        self.recorder_log = open(tmp_path / 'recorder.log', 'w')
-        self.recorder = subprocess.Popen(
-            [str(executable_path('heli_bags', 'heli_record')), '-o', str(self.bag_path), '--timing', 'realtime'],
-            env=self.env, stdout=self.recorder_log, stderr=subprocess.STDOUT, preexec_fn=normal_scheduling)
-        self.probe = Probe(domain_id)
-        # The nodes start once the recorder subscribes, so that discovery and the matching of its readers
-        # are over before the loop flies: once, with the recorder still coming up 1 s into the flight, the
-        # measurements paused for 0.25 s (a failsafe in the warm-up) with no process short of CPU.
-        node = self.probe.node
-        recorder_up = self.probe.spin_until(
-            lambda: self.recorder.poll() is not None or node.count_subscribers('/' + CONTROLLER_STATE) >= 2,
-            STARTUP_TIMEOUT_S, check_every=0.1)
-        assert recorder_up and self.recorder.poll() is None, \
-            f'heli_record did not subscribe within {STARTUP_TIMEOUT_S:g} s (exit status {self.recorder.poll()})'
-        if recorder_priority:   # started on normal scheduling, it records at the observers' priority once up
-            set_process_fifo(self.recorder.pid, recorder_priority)
-        self.group = launch(self.parameter_file, env=self.env, log_dir=tmp_path)
-        self.killed = set()
-        self.restarts = []              # (wall ns, topics the restarted node publishes)
-        self.skips = []                 # [topics, from ns, restart ns or None]: the bag check skips these
-        self.recorder_code = None
-        self.codes = None
-        self.started_ns = now_ns()
-        self.running = False
-        # Run-queue wait of every process of the stack, sampled while the probe spins (host_starvation).
-        self.watch = StarvationWatch(self._processes, thread=False)
-        self.probe.sampler = self.watch.sample_due
-
-    def _processes(self):
-        procs = {name: proc.pid for name, proc, _ in self.group.children}
-        return {**procs, 'heli_record': self.recorder.pid, 'probe (this test)': os.getpid()}
-
-    def wait_running(self, timeout=STARTUP_TIMEOUT_S):
-        """Until the loop runs (the plant integrates: its start gate holds the initial state, tick 0, until
-        the controller answers it promptly) and the recorder, up before the nodes, still subscribes."""
-        node = self.probe.node
-        states = self.probe.true_states
-        ok = self.probe.spin_until(lambda: self.failed() or self.recorder.poll() is not None or (
-            len(self.probe.rise_states) > 10 and states and states[-1].tick >= 1
-            and node.count_subscribers('/' + CONTROLLER_STATE) >= 2), timeout, check_every=0.1)
-        assert not self.failed(), f'a node exited: {self.failed()}\n{self.log_tails()}'
-        assert self.recorder.poll() is None, f'heli_record exited: {self.recorder.returncode}\n{self.log_tails()}'
-        if not ok:
-            # The start gate opens on realtime_start_answers prompt answers in a row (0.1 s), and imports take
-            # a few seconds: failing for the whole timeout needs the host to hold the stack off throughout.
-            what = f'no rise_state, no integrating plant or no recorder within {timeout:g} s\n{self.log_tails()}'
-            raise StallFailure(what, failure=sustained(what, self.started_ns, now_ns()))
-        self.running = True
-
-    def failed(self):
-        return [(n, c) for n, c in self.group.poll_failed() if n not in self.killed]
-
-    def kill(self, name):
-        proc = next(proc for n, proc, _ in reversed(self.group.children) if n == name)
-        t = now_ns()
-        proc.kill()
-        proc.wait(timeout=5.0)
-        self.killed.add(name)
-        self.skips.append([PUBLISHES.get(name, ()), t - NS // 10, None])
-        return t
-
-    def restart(self, name):
-        package, executable = PACKAGES[name]
-        argv = [str(executable_path(package, executable)), '--ros-args', '--params-file', str(self.parameter_file)]
-        t = now_ns()
-        self.group.start(f'{name}_restarted', argv, env=self.env, log_dir=self.tmp)
-        self.restarts.append((t, PUBLISHES.get(name, ())))
-        open_skip = [k for k in self.skips if k[0] == PUBLISHES.get(name, ()) and k[2] is None]
-        if open_skip:
-            open_skip[-1][2] = t
-        else:
-            self.skips.append([PUBLISHES.get(name, ()), t, t])
-        return t
-
-    def stop_recorder(self, timeout=10.0):
-        self.recorder.send_signal(signal.SIGINT)
-        try:
-            self.recorder_code = self.recorder.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.recorder.kill()
-            self.recorder_code = self.recorder.wait()
-        self.recorder_log.close()
-        return self.recorder_code
-
-    def close(self):
-        if self.codes is None:
-            self.watch.stop()
-            if self.recorder_code is None:
-                self.stop_recorder()
-            self.codes = self.group.stop(grace=3.0)
-            self.probe.close()
-        return self.codes
-
-    def log_tails(self, lines=8):
-        out = []
-        for path in sorted(self.tmp.glob('*.log')):
-            out.append(f'--- {path.name}\n' + '\n'.join(path.read_text(errors='replace').splitlines()[-lines:]))
-        return '\n'.join(out)
-
-
-class StackFactory:
-    """make_stack(params, label): a FaultStack of this test; `attempts(body)` runs the test body again
-    when, and only when, a failed attempt was starved (module docstring)."""
-
-    def __init__(self, domain_id, tmp_path, realtime_flight):
-        self.domain_id, self.tmp_path = domain_id, tmp_path
-        self.realtime_flight = realtime_flight      # SCHED_FIFO for the nodes and the probe (conftest.py)
-        self.stacks = []
-        self.attempt = 1
-
-    def __call__(self, params, label='stack'):
-        params = self.realtime_flight.parameters(params)
-        stack = FaultStack(params, self.domain_id, self.tmp_path, f'{label}_attempt{self.attempt}',
-                           self.realtime_flight.observer_priority)
-        self.stacks.append(stack)
-        return stack
-
-    def close(self):
-        for stack in self.stacks:
-            stack.close()
-
-    def attempts(self, body):
-        for self.attempt in range(1, ATTEMPTS + 1):
-            first = len(self.stacks)
-            try:
-                with self.realtime_flight.observer():
-                    return body()
-            except (UnservedRestart, StuckCleanUp) as exc:
-                for stack in self.stacks[first:]:
-                    stack.close()
-                if self.attempt == ATTEMPTS:
-                    raise AssertionError(f'{exc} (on all {ATTEMPTS} attempts)') from exc
-                print(f'attempt {self.attempt}: {exc}; flown again')
-                time.sleep(5.0)
-            except StallFailure as exc:
-                mine = self.stacks[first:]
-                for stack in mine:
-                    stack.close()
-                samples = [s for stack in mine for s in stack.watch.samples]
-                steal = [s for stack in mine for s in stack.watch.steal_samples]
-                explained, verdict = judge([exc.failure], samples, steal)
-                # A pause while the node's main thread slept in the kernel (not starved, not working): a
-                # block inside the process (seen after a participant joined), flown again as an unserved
-                # restart is, and a failure when every attempt has one.
-                held = '' if explained else blocked(samples, exc.failure.start_ns, exc.failure.end_ns,
-                                                    exc.failure.processes)
-                if held and self.attempt < ATTEMPTS:
-                    print(f'attempt {self.attempt}: {exc}, blocked, not starved ({held}); flown again')
-                    time.sleep(5.0)
-                    continue
-                if not explained:
-                    raise AssertionError(f'{verdict}\n(attempt {self.attempt}: no starvation in its window explains '
-                                         f'it)') from exc
-                if self.attempt == ATTEMPTS:
-                    # Starvation in the failure's window, as long as its pause, on every attempt: not judged
-                    # (pytest -ra lists the reason), neither passed nor failed.
-                    pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts; the last: {verdict}')
-                print(f'attempt {self.attempt} failed in a window where the host starved the stack: {verdict}; '
-                      f'flown again')
-                time.sleep(5.0)
-
-
 @pytest.fixture
 def make_stack(ros_domain_id, tmp_path, realtime_flight):
     factory = StackFactory(ros_domain_id, tmp_path, realtime_flight)
@@ -665,17 +272,20 @@ def plant_loop_delay_s(probe, start_ns, end_ns, clean=False):
     return max(delays, default=0) * TICK_S
 
 
-def tracking_failure(probe, what, start_ns, end_ns, clean=False, tails='', crash=False):
+def tracking_failure(probe, what, start_ns, end_ns, clean=False, tails='', crash=False, shortfall=1.0):
     """Tracking beyond a bound, or a crash (`crash`), over [start, end): a StallFailure of the loop delay the
     plant reported there (plant_loop_delay_s) when that is long enough to explain it (host_starvation:
     SHORTEST_EXPLAINING_STALL_S, SHORTEST_CRASH_STALL_S); else, for tracking, one that only a host slow over
     the whole window explains (host_starvation.slow_host), and for a crash a plain AssertionError (no stall
     explains it: a defect). `tails`: the logs, printed after."""
-    return stall_of_delay(what, start_ns, end_ns, plant_loop_delay_s(probe, start_ns, end_ns, clean), tails, crash)
+    return stall_of_delay(what, start_ns, end_ns, plant_loop_delay_s(probe, start_ns, end_ns, clean), tails, crash,
+                          shortfall)
 
 
-def stall_of_delay(what, start_ns, end_ns, delay, tails='', crash=False):
-    """tracking_failure given the largest loop delay, s, the plant reported over [start, end)."""
+def stall_of_delay(what, start_ns, end_ns, delay, tails='', crash=False, shortfall=1.0):
+    """tracking_failure given the largest loop delay, s, the plant reported over [start, end). `shortfall`:
+    the share of the error beyond its bound (host_starvation.excess_share), which steal over the window
+    must at least match to explain it."""
     text = f"{what} (the plant's largest loop delay over it: {1e3 * delay:.0f} ms){tails and chr(10) + tails}"
     shortest = SHORTEST_CRASH_STALL_S if crash else SHORTEST_EXPLAINING_STALL_S
     if loop_stall(what, start_ns, end_ns, delay, shortest) is not None:
@@ -683,7 +293,7 @@ def stall_of_delay(what, start_ns, end_ns, delay, tails='', crash=False):
     if crash:
         return AssertionError(f'{text}: shorter than a stall that explains it')
     text += f': every stall shorter than {1e3 * shortest:.0f} ms'
-    return StallFailure(text, failure=slow_host(text, start_ns, end_ns, max(delay, TICK_S)))
+    return StallFailure(text, failure=slow_host(text, start_ns, end_ns, max(delay, TICK_S), shortfall))
 
 
 def rate_failure(what, start_ns, end_ns, count, rate, processes):
@@ -738,8 +348,11 @@ def finish_and_check_bag(stack, segments):
     unexpected = {n: c for n, c in codes.items() if c != 0 and n not in stack.killed}
     stuck = stuck_in_clean_up(unexpected, stack.tmp)
     if stuck and len(stuck) == len(unexpected):
+        # The evidence of the kind (retry_policy 'stuck_clean_up'): each node's own clean-up dump.
         raise StuckCleanUp(f'{", ".join(stuck)} stuck in its clean-up after SIGINT, ended with status 1 (its '
-                           f'stack in its log)\n{stack.log_tails()}')
+                           f'stack in its log)\n{stack.log_tails()}',
+                           '; '.join(f'{name}.log holds the clean-up dump its watchdog writes {STOP_DUMP_S:g} s after '
+                                     'the stop signal' for name in stuck))
     assert not unexpected, f'exit codes {codes}\n{stack.log_tails()}'
 
     names = (TRUE_STATE, MEASURED_STATE, SERVO_COMMAND, CONTROLLER_STATE)
@@ -787,12 +400,14 @@ def finish_and_check_bag(stack, segments):
         lost = sum(missing.values())
         if lost > max(BAG_LOSS_MAX, BAG_LOSS_MAX_SHARE * sum(in_probe.values())):
             # More than the transport's own losses (BAG_LOSS_MAX): a recorder that took its samples after
-            # its publisher's history (depth PUBLISH_QOS.depth) had moved on, a stall that long.
+            # its publisher's history (depth PUBLISH_QOS.depth) had moved on, a stall that long. The recorder is
+            # an observer of the stack: its own waiting is no evidence (host_starvation), so only the host's
+            # steal in the window can explain it (processes ()).
             history_s = PUBLISH_QOS.depth / CONTROL_RATE
             raise StallFailure(
                 f'{name}: over {(hi - lo) / NS:.1f} s the bag lacks {lost} of the '
                 f'{sum(in_probe.values())} messages the probe received (and has {sum(extra.values())} it did not)',
-                min(missing), max(missing) + int((history_s + 0.1) * NS), history_s, ('heli_record',))
+                min(missing), max(missing) + int((history_s + 0.1) * NS), history_s, ())
         if lost:
             report[-1] += f' (lacks {lost} the probe has)'
         if name in (TRUE_STATE, CONTROLLER_STATE):
@@ -915,7 +530,8 @@ def warm_up(stack):
                                f'commands)', late[0].stamp if late else end,
                                input_timeout_s(stack.params))
     if not np.all(pre <= PRE_FAULT_BOUND_DEG):
-        raise tracking_failure(probe, f'not tracking before the fault: {_fmt(pre)} deg', end - NS, end)
+        raise tracking_failure(probe, f'not tracking before the fault: {_fmt(pre)} deg', end - NS, end,
+                               shortfall=excess_share(pre, PRE_FAULT_BOUND_DEG))
     return pre
 
 
@@ -996,7 +612,8 @@ def _noise_node_killed(make_stack):
     if not np.all(after <= RECOVERY_BOUND_DEG):
         raise tracking_failure(probe, f'tracking not back {RECOVERY_WITHIN_S:g} s after recovery: max |e1| '
                                f'{_fmt(after)} deg > {RECOVERY_BOUND_DEG}', t_rec,
-                               t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS), clean=True)
+                               t_rec + int((RECOVERY_WITHIN_S + 1.0) * NS), clean=True,
+                               shortfall=excess_share(after, RECOVERY_BOUND_DEG))
     assert not probe.crashed()
     finish_and_check_bag(stack, segments=2)
 
@@ -1154,8 +771,9 @@ def _controller_deactivated_killed_restarted(make_stack):
         what = f'tracking not back after the controller restart: {_fmt(after)} deg'
         undelivered = commands_undelivered(probe, last, t0, t0 + int((RESUME_WITHIN_S + 1.0) * NS))
         if undelivered:
-            raise UnservedRestart(f'{what}: {undelivered}')
-        raise tracking_failure(probe, what, t0, t0 + int((RESUME_WITHIN_S + 1.0) * NS), clean=True)
+            raise UnservedRestart(f'{what}: {undelivered}', undelivered)
+        raise tracking_failure(probe, what, t0, t0 + int((RESUME_WITHIN_S + 1.0) * NS), clean=True,
+                               shortfall=excess_share(after, RESUME_BOUND_DEG))
     finish_and_check_bag(stack, segments=2)
 
 
@@ -1256,7 +874,8 @@ def _measurement_loss(make_stack):
         # The lossy flight's window, with the loop delay its plant reported there: a stall long enough
         # explains it, and with only short stalls the host's steal over the whole window does.
         what = f'RMS |e1| under the loss {_fmt(lossy["rms"])} deg > {_fmt(LOSS_RMS_BOUND_DEG)}'
-        raise stall_of_delay(what, *lossy['window'], lossy['loop_delay_s'])
+        raise stall_of_delay(what, *lossy['window'], lossy['loop_delay_s'],
+                             shortfall=excess_share(lossy['rms'], LOSS_RMS_BOUND_DEG))
 
 
 # ----- flood of bad messages ---------------------------------------------------------------------------
@@ -1282,45 +901,6 @@ FLOOD_COUNTED = 0.95
 FLOOD_TICK = 10 ** 9            # the tick the flood's measurements carry
 
 
-class Flooder:
-    """A foreign publisher in the probe's context: FLOOD_RATE a second of measured_state with a NaN and as
-    many references stamped 10 s in the past, as CDR bytes (heli_runtime.wire) of one sample each, restamped
-    for each. A 1 kHz timer publishes what is due by the clock, so that a late timer call does not lower the
-    rate."""
-
-    def __init__(self, probe):
-        self.node = Node('foreign_flooder', context=probe.context)
-        self.meas_pub = self.node.create_publisher(AttitudeState, MEASURED_STATE, STREAM_QOS)
-        self.ref_pub = self.node.create_publisher(AttitudeReference, REFERENCE, STREAM_QOS)
-        self.nan = wire.StateSample.blank()
-        self.nan.eta, self.nan.tick = (0.0, math.nan, 0.0), FLOOD_TICK
-        self.old_values = (0.5, 0.5, 0.5) + (0.0,) * 6       # eta_r, eta_r_dot, eta_r_ddot
-        self.sent_nan = self.sent_old = 0
-        self.timer = None
-        self.started = None
-        probe.executor.add_node(self.node)
-
-    def start(self):
-        self.started = time.monotonic()
-        self.timer = self.node.create_timer(1.0 / FLOOD_RATE, self._publish)
-
-    def stop(self):
-        # What is due by the clock up to now goes out first: a timer call the probe's process was held off
-        # from (0.4 s in one CI run) would otherwise leave the flood short of its rate at its end.
-        self._publish()
-        self.node.destroy_timer(self.timer)
-
-    def _publish(self):
-        due = int((time.monotonic() - self.started) * FLOOD_RATE) + 1 - self.sent_nan
-        for _ in range(due):
-            now = now_ns()
-            timeutil.set_stamp(self.nan.header.stamp, now)
-            self.meas_pub.publish(wire.encode_state(self.nan))
-            self.sent_nan += 1
-            self.ref_pub.publish(wire.reference_bytes('', now - 10 * NS, self.old_values))
-            self.sent_old += 1
-
-
 def _flood(stack):
     """The paper's scenario in real time, the loop running for some seconds; a foreign publisher sends, for
     FLOOD_S, FLOOD_RATE a second of NaN measurements and as many references stamped 10 s back (1 kHz of
@@ -1328,7 +908,7 @@ def _flood(stack):
     sent, FLOOD_COUNTED at least), never commands from them, never fails safe, and keeps its rate and its
     tracking."""
     probe = stack.probe
-    flooder = Flooder(probe)
+    flooder = Flooder(probe, FLOOD_RATE, FLOOD_TICK)
     # Controller, probe and recorder on measured_state; controller and recorder on reference.
     assert probe.spin_until(lambda: flooder.meas_pub.get_subscription_count() >= 3
                             and flooder.ref_pub.get_subscription_count() >= 2, 10.0, check_every=0.1)
@@ -1394,6 +974,7 @@ def _flood(stack):
                                f'(host CPU steal {steal:.1f} % meanwhile)', t_start + NS // 5, t_end,
                                len(flood_commands), floor, CHAIN['servo_command'])
     if not np.all(e1 <= FLOOD_BOUND_DEG):
-        raise tracking_failure(probe, f'max |e1| {_fmt(e1)} deg during the flood', t_start, t_end)
+        raise tracking_failure(probe, f'max |e1| {_fmt(e1)} deg during the flood', t_start, t_end,
+                               shortfall=excess_share(e1, FLOOD_BOUND_DEG))
     probe.executor.remove_node(flooder.node)
     flooder.node.destroy_node()

@@ -31,6 +31,7 @@ import psutil
 import pytest
 import rclpy
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -38,6 +39,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 from heli_runtime import wire
+from heli_runtime.node_main import STOP_DUMP_S, dump_header
+from heli_testing import verdicts
 from heli_testing.host_starvation import (
     SHORTEST_CRASH_STALL_S,
     Failure,
@@ -46,6 +49,7 @@ from heli_testing.host_starvation import (
     stream_short,
     sustained,
 )
+from heli_testing.retry_policy import decide, decide_starved, observer_loss, published_between
 
 # Measured in this file's runs on the 2-core machine shared with other jobs (load average 12-19): a stack
 # up 10-40 s after its start, one ros2 CLI call 4-20 s, lockstep at 0.08-0.45x real time, a stop 3-7 s.
@@ -58,9 +62,10 @@ RT_WINDOW_S = 5.0
 # stream counts 500 Hz to within a few messages per window (test_stack_realtime.py measures 499.6-500.1 Hz
 # for the same four processes under heli_launch). 2 % is 10 messages of a 5 s window. A starved stack
 # fails it (at load average 4-8 here the nodes' main threads waited for a CPU 77-93 % of 0.5 s intervals,
-# the plant fell to 90-310 Hz or crashed): an attempt is flown again only when starvation inside the
-# window of each failure, as long as the pause that causes it, explains it (host_starvation.explain), and
-# is reported as not judged when every attempt was (RT_ATTEMPTS).
+# the plant fell to 90-310 Hz or crashed): an attempt is flown again only with evidence of its failure's
+# kind (heli_testing.retry_policy): starvation of the nodes or the host inside the window of each failure,
+# as long as the pause that causes it (host_starvation.explain), and is reported as not judged when every
+# attempt was (RT_ATTEMPTS); every retry and not judged is counted (heli_testing.verdicts).
 RT_RATE_TOLERANCE = 0.02
 RT_ATTEMPTS = 3
 
@@ -222,12 +227,16 @@ class Probe:
         self.states = _Decoded(wire.decode_controller_state,
                                lambda m: (_ns(m.header.stamp), _ns(m.t0), tuple(m.k), tuple(m.alpha)))
         keep = {'servo_command': self.commands.raw, 'rise_state': self.states.raw}
+        # (stamp ns, node name, {key: value}) of the reference generator's /diagnostics: its count of the
+        # references it published (retry_policy.observer_loss).
+        self.reports = []
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         for topic, msg_type in (('true_state', AttitudeState), ('measured_state', AttitudeState),
                                 ('reference', AttitudeReference), ('servo_command', ServoCommand),
                                 ('rise_state', RiseControllerState)):
             self.node.create_subscription(msg_type, topic, self._on_bytes(self.stamps[topic], keep.get(topic)),
                                           qos, raw=True)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, qos)
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
@@ -243,6 +252,11 @@ class Probe:
                 keep.append(data)
             stamps.append(stamp)
         return on_bytes
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name == 'reference_generator':
+                self.reports.append((_ns(msg.header.stamp), status.name, {kv.key: kv.value for kv in status.values}))
 
     def _spin(self):
         while not self._stop.is_set():
@@ -314,7 +328,22 @@ class UncleanStop(AssertionError):
     """A node of `ros2 launch` that did not finish cleanly after SIGINT (seen once in CI: the controller
     answered neither SIGINT nor SIGTERM, and its own 3 s stop timer, a Python thread, never ran either, as
     if its main thread were blocked in C holding the GIL). The node's stack, which its stall watchdog
-    (heli_runtime.node_main.StallDump) writes to stderr, is in the launch log the message holds."""
+    (heli_runtime.node_main.StallDump) writes to stderr, is in the launch log the message holds.
+    `evidence`: the node's own clean-up dump in that log ('' without one: then no retry, retry_policy kind
+    'stuck_clean_up')."""
+
+    def __init__(self, what, evidence):
+        super().__init__(what)
+        self.evidence = evidence
+
+
+def clean_up_dump(log, name):
+    """The evidence, or '': the launch `log` holds node `name`'s clean-up dump (the header its watchdog
+    writes STOP_DUMP_S after the stop signal, on a line of that node)."""
+    header = dump_header(STOP_DUMP_S)
+    if re.search(rf'^\[{re.escape(name)}-\d+\] {re.escape(header)}', log, re.MULTILINE):
+        return f'the launch log holds the clean-up dump {name} writes {STOP_DUMP_S:g} s after the stop signal'
+    return ''
 
 
 def stop_launch(launch, processes, name='launch'):
@@ -333,7 +362,7 @@ def stop_launch(launch, processes, name='launch'):
     assert status == 0, f'ros2 launch exit status {status}\n{log}'
     for name in NODES:
         if not re.search(rf'^\[INFO\] \[{name}-\d+\]: process has finished cleanly', log, re.MULTILINE):
-            raise UncleanStop(f'{name} did not finish cleanly\n{log}')
+            raise UncleanStop(f'{name} did not finish cleanly\n{log}', clean_up_dump(log, name))
     assert 'Traceback' not in log, log
 
 
@@ -364,9 +393,10 @@ CHAIN = {'true_state': ('plant_simulator',), 'measured_state': ('plant_simulator
 def _fly_realtime_launch(probe, processes, name, rates, arguments=()):
     """One attempt: `ros2 launch` the realtime stack, count every stream over RT_WINDOW_S. Returns (the
     launch process, the failures found (host_starvation.Failure: those a stall of the host can cause), the
-    watch of the nodes' run-queue wait, why this process (the probe's) was held off in the window or
-    None)."""
-    for stamps in (*probe.stamps.values(), probe.commands.raw, probe.states.raw):
+    watch of the nodes' run-queue wait, why this process (the probe's) was held off in the window or None
+    (context, never evidence), the evidence that the probe lost references the generator published or None,
+    the rate failures that loss leaves not judged in this attempt)."""
+    for stamps in (*probe.stamps.values(), probe.commands.raw, probe.states.raw, probe.reports):
         stamps.clear()
     launch = processes.start(name, ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py', 'timing:=realtime',
                                     *arguments])
@@ -386,15 +416,36 @@ def _fly_realtime_launch(probe, processes, name, rates, arguments=()):
     span_s = (window_end - window_start) / 1e9
     measured = {topic: sum(window_start <= ns < window_end for ns in list(probe.stamps[topic])) / span_s
                 for topic in STREAMS}
+    short = []
     for t, r in measured.items():
         if abs(r - rates[t]) > RT_RATE_TOLERANCE * rates[t]:
             what = f'{t} at {r:.1f} Hz, declared {rates[t]} Hz'
             # Below: its missing messages span this long; above: no stall makes more than the grid holds.
             if r < rates[t]:
-                failures.append(stream_short(what, window_start, window_end, (rates[t] - r) * span_s / rates[t],
-                                             CHAIN[t]))
+                short.append(stream_short(what, window_start, window_end, (rates[t] - r) * span_s / rates[t],
+                                          CHAIN[t]))
             else:
                 failures.append(Failure(what, window_start, window_end, None, CHAIN[t]))
+    # The probe's own losses: the reference generator counts what it publishes ('published (total)' on
+    # /diagnostics, 1 Hz); fewer references received between its reports around the window than that count
+    # rose by are references the probe lost, and a stream short by no larger a share may have lost its
+    # messages at the probe too: not judged in this attempt (retry_policy kind 'observer_loss').
+    observer_lost, excused = None, []
+    if short:
+        report_by = time.monotonic() + 2.5
+        while time.monotonic() < report_by and not any(r[0] >= window_end for r in list(probe.reports)):
+            time.sleep(0.05)
+        counted = published_between(list(probe.reports), 'reference_generator', 'published (total)', window_start,
+                                    window_end)
+        if counted is not None:
+            first, last, published = counted
+            received = sum(1 for ns in list(probe.stamps['reference']) if first < ns <= last)
+            observer_lost = observer_loss(received, published, RT_RATE_TOLERANCE, 'references', 'the probe')
+    for failure in short:
+        if observer_lost and failure.shortfall_share() <= observer_lost[1] + RT_RATE_TOLERANCE:
+            excused.append(failure)
+        else:
+            failures.append(failure)
     log = processes.log(name)
     crash = re.search(r'\[(\d+\.\d+)\] \[plant_simulator\]: (crash at t = [^\n]*)', log)
     started = re.search(r'\[(\d+\.\d+)\] \[plant_simulator\]: realtime: integration starts', log)
@@ -419,18 +470,23 @@ def _fly_realtime_launch(probe, processes, name, rates, arguments=()):
           f'{watch.describe()}; steal {watch.steal_percent():.1f} %; most waited for a CPU within 0.35 s of the '
           'window: ' + ', '.join(f'{n} {1e3 * w:.0f} ms' for n, w in
                                  sorted(watch.most_waited(0.35, window_start, window_end).items())))
-    return launch, failures, watch, watch.observer_starved(window_start, window_end)
+    if excused:
+        print(f'{name}: {observer_lost[0]}; not judged in this attempt: ' + '; '.join(f.what for f in excused))
+    return (launch, failures, watch, watch.observer_starved(window_start, window_end),
+            observer_lost[0] if excused else None, excused)
 
 
 def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes, realtime_flight):
     """Every stream at its declared rate, the plant integrating (its start gate opened) and not crashed,
     with the settings README says to run with as launch arguments (`rt_priority:=40 gc_mode:=freeze`)
     where the OS permits SCHED_FIFO (conftest.py realtime_flight). An attempt that fails is flown again
-    (RT_ATTEMPTS in all) only when it shows that the host starved the nodes (heli_testing.host_starvation);
-    if every attempt was starved the test is not judged (skipped with the evidence); any other failure
-    fails it. The probe counts in this process: when this process was held off in the window
-    (StarvationWatch.observer_starved), its rate failures say nothing of the stack and the attempt is
-    flown again too (a node that exited still fails the test)."""
+    (RT_ATTEMPTS in all) only with evidence of its failure's kind (heli_testing.retry_policy): that the host
+    starved the nodes (heli_testing.host_starvation); if every attempt was starved the test is not judged
+    (skipped with the evidence, and counted); any other failure fails it. The probe counts in this process:
+    its own hold-off (StarvationWatch.observer_starved) is printed beside a failure, never evidence for it;
+    the streams short by no more than the share of references the probe demonstrably lost (the generator's
+    own count of what it published) are not judged in that attempt, which is flown again. An unclean stop is
+    flown again only with the node's clean-up dump in the launch log."""
     arguments = realtime_flight.launch_arguments()
     declared = yaml.safe_load(_config('stack_realtime.yaml').read_text())
     rates = {'true_state': declared['plant_simulator']['ros__parameters']['state_rate'],
@@ -438,31 +494,30 @@ def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes, realti
              'reference': declared['reference_generator']['ros__parameters']['rate'],
              'servo_command': declared['rise_controller']['ros__parameters']['rate'],
              'rise_state': declared['rise_controller']['ros__parameters']['rate']}
+    verdicts.flying()
     for attempt in range(1, RT_ATTEMPTS + 1):
-        launch, failures, watch, held_off = _fly_realtime_launch(probe, processes, f'launch{attempt}', rates,
-                                                                 arguments)
-        if not failures:
+        launch, failures, watch, held_off, lost, excused = _fly_realtime_launch(
+            probe, processes, f'launch{attempt}', rates, arguments)
+        cause, tails = None, ''
+        if failures:
+            decision = decide_starved(failures, watch.samples, watch.steal_samples, attempt, RT_ATTEMPTS)
+            if held_off:
+                decision = decision._replace(text=f'{decision.text}\n(context, not evidence: {held_off})')
+            tails = processes.tails()
+        elif excused:
+            decision = decide('observer_loss', lost, attempt, RT_ATTEMPTS,
+                              'not judged in this attempt: ' + '; '.join(f.what for f in excused))
+        else:
             try:
                 stop_launch(launch, processes, f'launch{attempt}')
                 return
             except UncleanStop as exc:
-                # Flown again, as an unserved restart is in the fault tests; a failure on every attempt.
-                if attempt == RT_ATTEMPTS:
-                    raise
-                print(f'attempt {attempt}: {str(exc).splitlines()[0]}; flown again')
-        else:
-            explained, verdict = watch.judge(failures)
-            if held_off and all(f.gap_s is not None for f in failures):
-                explained, verdict = True, f'{held_off}:\n{verdict}'
-            if not explained:
-                pytest.fail(f'{verdict}\n(attempt {attempt}: no starvation in the window explains it)\n'
-                            f'{processes.tails()}')
-            print(f'attempt {attempt} failed, every failure explained (a starved host, or the probe held off):'
-                  f'\n{verdict}')
+                cause, tails = exc, str(exc)
+                decision = decide('stuck_clean_up', exc.evidence, attempt, RT_ATTEMPTS, str(exc).splitlines()[0])
+        verdicts.apply(decision, cause, tails=tails)
         processes.kill_all()
         processes.started.clear()
         time.sleep(5.0)
-    pytest.skip(f'not judged: the host starved all {RT_ATTEMPTS} attempts; the last: {verdict}')
 
 
 def test_ros2_launch_lockstep_ticks_and_lifecycle(probe, processes):

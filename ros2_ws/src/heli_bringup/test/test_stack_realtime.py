@@ -12,31 +12,39 @@ integrated tick by a monitor node in a context of its own on the test's DDS doma
 
 Starvation and reruns: a 500 Hz Python stack on two shared cores can be starved by the host (other jobs,
 or the VM's host: /proc/stat steal). The test flies a failed attempt again, up to ATTEMPTS in all, only
-when starvation explains every failure of the attempt (heli_testing.host_starvation.explain): a node
-process waited for a CPU, inside the window of the failure, about as long as the pause that causes it
-(EXPLAINS_SHARE of it):
+with evidence of the failure's kind (heli_testing.retry_policy); for the failures below, only when
+starvation explains every failure of the attempt (heli_testing.host_starvation.explain): a node process
+of the stack (never the monitor) waited for a CPU, inside the window of the failure, about as long as the
+pause that causes it (EXPLAINS_SHARE of it), each run-queue sample counted by the part of it inside the
+window:
 - a stream below its rate: the time its missing messages span, within the counting window;
 - a failsafe command: the controller's input_timeout, before the first neutral command's stamp;
 - tracking beyond the bound: the largest loop delay the plant reported over the window (its /diagnostics
   'loop delay max (state periods)'), if that is at least TRACKING_STALL_S; a shorter pause of the loop
   cannot move the error that far (offline figures: heli_testing.host_starvation), so with only shorter
-  ones only the host's steal over the whole window explains it (`slow_host`: a tenth of every CPU);
+  ones only the host's steal over the whole window explains it (`slow_host`), and in proportion: a steal
+  share explains an error whose share beyond its bound is at most that share;
 - a stream short of messages may also have lost them in many short stalls (`stream_short`): the host's
-  steal over the whole window explains it too;
+  steal over the whole window explains it too, when its share is at least the share of messages missing;
 - a crash: the plant's largest loop delay from its first integrated tick to the crash, at least
   SHORTEST_CRASH_STALL_S (offline, the flight survives a single hold of the command that long);
 - a start-up that did not happen (streams absent, the start gate shut for 30 s): half the window waited.
 Any other failure (exit codes, a slow stop, a traceback, a failure no starvation explains) fails the test
-at once, with what the run-queue samples showed in its window. When every attempt was starved so, the
-test is reported as not judged (skipped, with the evidence).
+at once, with what the run-queue samples showed in its window. A node stuck in its clean-up is flown again
+only with its own clean-up dump in its log, and fails the test when every attempt has one. When every
+attempt was starved so, the test is reported as not judged (skipped, with the evidence). Every retry and
+every test not judged is counted (heli_testing.verdicts): the session fails when more than one real-time
+test ends not judged.
 
 Losses of the monitor: the counts are the monitor's, and a monitor that falls behind the writers' history
 loses samples the stack published (seen in CI: every stream, the independent reference included, at
-486-487 Hz, with no stall counter of the reference generator rising and no process short of CPU). When
-the reference generator counted no overrun in the window, it published every reference of it, so a
-reference stream short at the monitor proves the monitor lost samples (`observer_loss`). The streams
-short by no more than the reference (plus the rate tolerance) are then not judged in that attempt, and an
-attempt whose only failures they are is flown again; a stream short by more is judged as above.
+486-487 Hz, with no stall counter of the reference generator rising and no process short of CPU). The
+reference generator counts what it publishes ('published (total)' on /diagnostics): when the monitor
+received fewer references than that count rose by between the generator's reports around the window (by
+more than RATE_TOLERANCE of them), the monitor lost them (retry_policy.observer_loss). The streams short by
+no larger a share than the monitor lost of the references (plus the rate tolerance) are then not judged in
+that attempt, and an attempt whose only failures they are is flown again; a stream short by more is judged
+as above.
 
 Bounds:
 - rates: every stream 499.6-500.1 Hz of the declared 500 in the runs README reports: RATE_TOLERANCE 1 %
@@ -66,15 +74,18 @@ from heli_runtime import timeutil, wire
 from heli_runtime.node_main import STOP_DUMP_S
 from heli_runtime.param_schema import declared_defaults
 from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
+from heli_testing import verdicts
 from heli_testing.host_starvation import (
     SHORTEST_CRASH_STALL_S,
     SHORTEST_EXPLAINING_STALL_S,
     Failure,
     StarvationWatch,
+    excess_share,
     slow_host,
     stream_short,
     sustained,
 )
+from heli_testing.retry_policy import decide, decide_starved, observer_loss, published_between
 
 from heli_bringup.launcher import EXECUTABLES, launch, stuck_in_clean_up, write_parameter_file
 from heli_bringup.stack_parameters import stack_parameters
@@ -93,6 +104,7 @@ ATTEMPTS = 3
 # The shortest stall of the loop that explains a tracking failure (the figures: heli_testing.host_starvation).
 TRACKING_STALL_S = SHORTEST_EXPLAINING_STALL_S
 OVERRUNS = 'overruns (backlog skipped)'
+PUBLISHED = 'published (total)'      # the reference generator's count of the references it published
 STALL_COUNTERS = {    # node: /diagnostics values that count stalls of that node (printed with the figures)
     'plant_simulator': (OVERRUNS,),
     'reference_generator': (OVERRUNS,),
@@ -311,7 +323,7 @@ def fly(params, domain_id, log_dir):
               for node in STALL_COUNTERS for key in counters_before[node]
               if counters_after[node][key] > counters_before[node][key]]
     duration_s = (window_end - window_start) / NS
-    rates, short = {}, []
+    rates, short = {}, []     # short: stream_short failures
     for topic, (_, declared) in STREAMS.items():
         rate = declared(params)
         stamps = np.array(monitor.stamps[topic])
@@ -319,19 +331,25 @@ def fly(params, domain_id, log_dir):
         if abs(rates[topic] - rate) > RATE_TOLERANCE * rate:
             what = f'{topic}: {rates[topic]:.1f} Hz, declared {rate:g} Hz'
             if rates[topic] < rate:    # the missing messages span this much of the window
-                short.append((stream_short(what, window_start, window_end, (rate - rates[topic]) * duration_s / rate,
-                                           CHAIN[topic]), (rate - rates[topic]) * duration_s))
+                short.append(stream_short(what, window_start, window_end, (rate - rates[topic]) * duration_s / rate,
+                                          CHAIN[topic]))
             else:                      # more messages than the grid holds: no stall makes those
                 problems.append(what)
-    ref_rate = STREAMS[REFERENCE][1](params)
-    ref_before, ref_after = (c['reference_generator'].get(OVERRUNS) for c in (counters_before, counters_after))
-    observer_lost = None if None in (ref_before, ref_after) else observer_loss(
-        rates[REFERENCE], ref_rate, duration_s, ref_after - ref_before)
+    # The monitor's own losses, from the reference generator's count of what it published between its
+    # reports around the window against the references the monitor received stamped between them.
+    observer_lost, monitor_count = None, 'no report of the reference generator around the window'
+    counted = published_between(monitor.reports, 'reference_generator', PUBLISHED, window_start, window_end)
+    if counted is not None:
+        first, last, published = counted
+        received = sum(1 for t in monitor.stamps[REFERENCE] if first < t <= last)
+        observer_lost = observer_loss(received, published, RATE_TOLERANCE, 'references', 'the monitor')
+        monitor_count = (f'the monitor received {received} of the {published} references the generator counted '
+                         f'over {(last - first) / NS:.1f} s')
     excused = []
-    for failure, missing in short:
-        # A stream that lost no more than the reference did, give or take the rate tolerance, may have lost
-        # them at the monitor too; one that lost more is judged as usual.
-        if observer_lost and missing <= observer_lost[1] + RATE_TOLERANCE * ref_rate * duration_s:
+    for failure in short:
+        # A stream short by no larger a share than the monitor lost of the references, give or take the rate
+        # tolerance, may have lost them at the monitor too; one short by more is judged as usual.
+        if observer_lost and failure.shortfall_share() <= observer_lost[1] + RATE_TOLERANCE:
             excused.append(failure)
         else:
             failures.append(failure)
@@ -362,11 +380,13 @@ def fly(params, domain_id, log_dir):
             else:
                 # No stall long enough to cause it: only a host slow over the whole window explains it.
                 failures.append(slow_host(what + f': every stall shorter than {1e3 * TRACKING_STALL_S:.0f} ms',
-                                          window_start, window_end, max(delay_s, period_s)))
+                                          window_start, window_end, max(delay_s, period_s),
+                                          excess_share((value,), (bound,))))
     # A node whose clean-up was still running STOP_DUMP_S after SIGINT wrote its stack and ended itself
     # (status 1; heli_runtime.node_main.StallDump): rclpy's destroy_node was seen blocked there for good,
-    # in C. Such an attempt is flown again, as an unclean stop under `ros2 launch` is, and fails the test
-    # when every attempt has one; any other exit code, or a slow stop without it, fails it at once.
+    # in C. Such an attempt is flown again with that dump as its evidence, as an unclean stop under `ros2
+    # launch` is, and fails the test when every attempt has one; any other exit code, or a slow stop without
+    # it, fails it at once.
     stuck = stuck_in_clean_up(codes, log_dir)
     if any(code != 0 and name not in stuck for name, code in codes.items()):
         problems.append(f'exit codes {codes}')
@@ -374,6 +394,9 @@ def fly(params, domain_id, log_dir):
         problems.append(f'the stack took {stop_s:.1f} s to stop after SIGINT')
     stuck_clean_up = (f'{", ".join(stuck)} stuck in its clean-up {STOP_DUMP_S:g} s after SIGINT, ended with '
                       f'status 1 (its stack in its log)') if stuck else None
+    # The evidence of the kind (retry_policy 'stuck_clean_up'): each node's own clean-up dump in its log.
+    stuck_evidence = '; '.join(f'{name}.log holds the clean-up dump its watchdog writes {STOP_DUMP_S:g} s after the '
+                               'stop signal' for name in stuck)
     for _, _, name in EXECUTABLES:
         if 'Traceback' in (log_dir / f'{name}.log').read_text():
             problems.append(f'{name}: a traceback in its output')
@@ -383,72 +406,39 @@ def fly(params, domain_id, log_dir):
           f'(bound {RT_E1_BOUND_DEG}); loop delay max {1e3 * delay_s:.0f} ms; stopped in {stop_s:.2f} s; host '
           f'steal {watch.steal_percent():.1f} %; most waited for a CPU within 0.35 s of the window: '
           f"{', '.join(f'{n} {1e3 * w:.0f} ms' for n, w in sorted(window.items()))}; stall counters: "
-          f"{', '.join(stalls) or 'none rose'}")
+          f"{', '.join(stalls) or 'none rose'}; {monitor_count}")
     lost = observer_lost[0] if excused else None
     if lost:
         print(f'{lost}; not judged in this attempt: ' + '; '.join(f.what for f in excused))
     if failures or problems or stuck_clean_up:
         problems.append(_log_tails(log_dir))
-    return ({'rates': rates, 'e1_deg': e1, 'stop_s': stop_s, 'observer_lost': lost, 'stuck_clean_up': stuck_clean_up},
-            failures, problems, watch)
-
-
-def observer_loss(received_hz, declared_hz, duration_s, overruns):
-    """(why the monitor's count of the reference stream says nothing of the stack, how many references it
-    lost), or None.
-
-    The reference generator publishes every period of its grid: a stall of it shorter than its backlog
-    is caught up, stamps and all, and a longer one is counted as an overrun. With no overrun in the
-    window, every reference of the window went out; if the monitor received fewer, the monitor lost
-    them (its Fast DDS reader or its process fell behind the writers' history), and it lost the other
-    streams' samples in the same way. Its counts are then no measure of the publishers' rates."""
-    if overruns or received_hz >= declared_hz * (1 - RATE_TOLERANCE):
-        return None
-    missing = (declared_hz - received_hz) * duration_s
-    return (f'the monitor lost {missing:.0f} references that the reference generator published (no overrun in '
-            f'the window: {received_hz:.1f} Hz received of {declared_hz:g} Hz)'), missing
+    return ({'rates': rates, 'e1_deg': e1, 'stop_s': stop_s, 'observer_lost': lost, 'stuck_clean_up': stuck_clean_up,
+             'stuck_evidence': stuck_evidence, 'excused': [f.what for f in excused]}, failures, problems, watch)
 
 
 def test_realtime_stack_rates_tracking_and_clean_stop(ros_domain_id, tmp_path, realtime_flight):
     params = realtime_flight.parameters(stack_parameters(load_scenario('paper'), 'realtime', 0.0))
+    verdicts.flying()
     for attempt in range(1, ATTEMPTS + 1):
         with realtime_flight.observer():
             figures, failures, problems, watch = fly(params, ros_domain_id, tmp_path / f'attempt{attempt}')
         lost = figures and figures['observer_lost']
         stuck = figures and figures['stuck_clean_up']
-        if stuck and not failures and len(problems) == 1:
-            if attempt == ATTEMPTS:
-                pytest.fail(f'{stuck} (on all {ATTEMPTS} attempts)\n{problems[-1]}')
-            print(f'attempt {attempt}: {stuck}; flown again')
-            time.sleep(5.0)
-            continue
-        if not failures and not problems:
-            if not lost:
-                return
+        tails = problems[-1] if problems else ''
+        if problems[:-1]:
+            # A failure nothing but the code can cause: at once, whatever else happened.
+            pytest.fail('; '.join(problems[:-1] + ([watch.judge(failures)[1]] if failures else []))
+                        + f'\n(attempt {attempt}: not a starved host)\n{tails}')
+        if failures:
+            decision = decide_starved(failures, watch.samples, watch.steal_samples, attempt, ATTEMPTS)
+        elif stuck:
+            decision = decide('stuck_clean_up', figures['stuck_evidence'], attempt, ATTEMPTS, stuck)
+        elif lost:
             # Every check but the rates passed, and the rates were measured by a monitor that lost samples
-            # the stack published (observer_loss): flown again, as a starved attempt is.
-            verdicts = lost
-            print(f'attempt {attempt}: {lost}; flown again')
-            if attempt < ATTEMPTS:
-                time.sleep(5.0)
-            continue
-        explained, verdicts = watch.judge(failures)
-        if problems[:-1] or not explained:
-            pytest.fail('; '.join(problems[:-1] + ([verdicts] if verdicts else []))
-                        + f'\n(attempt {attempt}: not a starved host)\n{problems[-1]}')
-        print(f'attempt {attempt} failed, every failure in a window where the host starved the stack:\n{verdicts}')
-        if attempt < ATTEMPTS:
-            time.sleep(5.0)
-    # Every attempt failed, each failure explained by starvation in its window or by the monitor's own
-    # losses: the flight says nothing about the code, so the test is reported as not judged (pytest -ra
-    # lists the reason), not passed.
-    pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts, or their monitor lost samples; the last: '
-                f'{verdicts}')
-
-
-def test_observer_loss_needs_a_short_reference_with_no_overrun():
-    lost = observer_loss(487.0, 500.0, 10.0, 0)
-    assert lost == ('the monitor lost 130 references that the reference generator published (no overrun in the '
-                    'window: 487.0 Hz received of 500 Hz)', 130.0)
-    assert observer_loss(487.0, 500.0, 10.0, 1) is None       # the generator itself skipped periods
-    assert observer_loss(496.0, 500.0, 10.0, 0) is None       # within the rate tolerance
+            # the stack published.
+            decision = decide('observer_loss', lost, attempt, ATTEMPTS,
+                              'not judged in this attempt: ' + '; '.join(figures['excused']))
+        else:
+            return
+        verdicts.apply(decision, tails=tails)
+        time.sleep(5.0)

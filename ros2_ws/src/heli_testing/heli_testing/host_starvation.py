@@ -6,17 +6,22 @@ thread was ready to run and got no CPU (/proc/<pid>/task/<tid>/schedstat, field 
 steal time (/proc/stat). `StarvationWatch` samples both over short intervals (SAMPLE_S) and keeps every
 sample with its wall-clock interval, so that the waiting can be placed in time.
 
+Only the stack's processes and the host are evidence. A test's observers (its probe or monitor, the bag
+recorder) are sampled apart (`StarvationWatch(observers=...)`, `observer_samples`) and never enter
+`explain`: an observer held off says that its own counts may be wrong, not that the stack starved.
+
 Waiting is normal on two shared cores: in flights that passed, some process of the stack waited for a CPU
 more than 15 % of a 0.5 s interval in nearly every flight. Such waiting is spread thin (a few ms at a
 time) and does not stop the loop. So a failure counts as the host's only when `explain` finds starvation
 that could have caused it (`Failure`):
 - in its window: the interval in which the failed assertion's event happened (the unexpected failsafe's
   stamp back to its input_timeout before it, the tracking window that broke, the pause of a stream);
+  a sample that lies partly outside counts pro rata, by the part of it inside (a 0.5 s sample that
+  overlaps the window by 0.1 s counts a fifth of its waiting), and so does one longer than the span;
 - of its size: `gap_s` is the pause of the loop that the failure needs (the failsafe's input_timeout,
   the time a stream's missing messages span, the loop delay the plant reported); some watched process
   must have waited for a CPU at least EXPLAINS_SHARE of `gap_s` within a span of `gap_s` plus two sample
-  intervals inside the window, or the host must have stolen that much of every CPU there, or, over a span
-  of a second or more, a quarter of every CPU (STEAL_STARVES_SHARE: more than the stack can spare).
+  intervals inside the window, or the host must have stolen that much of every CPU there.
 Waiting spread over a long window does not add up to a stall: it is counted only within such a span.
 Some failures need no single pause (`Failure.kind`):
 - 'pause' (the default): one pause of `gap_s` causes it (a failsafe, a crash, tracking after a long stall);
@@ -24,13 +29,17 @@ Some failures need no single pause (`Failure.kind`):
   controller skips to the newest measurement after each stall of its own);
 - 'slow_host': no pause long enough to cause it was seen (`slow_host`: tracking beyond its bound with the
   loop's stalls all short): only a host slow over the whole window explains it.
-For 'pauses' and 'slow_host', the host's steal over the whole window explains the failure when it is at
-least STEAL_SPREAD_SHARE of every CPU (twice the most a normal flight sees) and STEAL_SPREAD_GAPS times
-`gap_s`. Steal is the host's alone: no defect of the stack raises it; a run-queue wait it is not (the
-stack's own processes make that), so waiting counts for one pause only.
+For 'pauses' and 'slow_host', the host's steal over the whole window (of a second or more) explains the
+failure in proportion only: a steal share explains a shortfall of at most that share (`Failure.shortfall`:
+the share of a stream's messages missing, the share of a tracking error beyond its bound), and only from
+STEAL_FLOOR_SHARE of every CPU on (twice the most a normal flight sees). 10 % steal explains a stream 5 %
+short, not one 12 % short. Steal is the host's alone: no defect of the stack raises it; a run-queue wait
+it is not (the stack's own processes make that), so waiting counts for one pause only.
 """
 
+import bisect
 import collections
+import math
 import os
 import threading
 import time
@@ -52,30 +61,27 @@ EXPLAINS_SHARE = 0.9
 # 0.5 s interval, the evidence these tests took before, was in every one of the six flights.)
 NORMAL_WAIT_S = {0.15: 0.078, 0.35: 0.210, 1.0: 0.448}
 
-# Steal that starves the stack whatever its gap: the VM host taking at least this share of every CPU over
-# a span of a second or more. The stack at 500 Hz uses about 110 % of one core (plant 34, controller 40,
-# noise 20, reference 16: `./heli bench realtime`) and an observer about 40 %, three quarters of this
-# 2-core machine; with a quarter of each CPU gone to the host nothing is left for the stack to catch up
-# with, and its streams fall behind over the whole span. Flights here see 0.1-5 % steal; one CI attempt
-# that failed at 314 Hz saw 45 % over its two worst seconds and 30 % over 15 s.
-STEAL_STARVES_SHARE = 0.25
-STEAL_STARVES_SPAN_S = 1.0
-# Steal that explains a failure of kind 'pauses' or 'slow_host': a tenth of every CPU over the whole
-# window (twice the 5 % of normal flights) and at least twice the failure's pause (`gap_s`). The attempts
-# that showed the need, in one hour: servo_command at 486.8-488.6 Hz over 10 s (114-132 commands missing;
-# the controller skipped to the newest measurement 134-176 times, after short stalls) with 15-30 % steal
-# over the window; then yaw 0.35 deg against 0.25 with 12 % steal and no loop stall over 34 ms. In the same
-# hour a bare timer thread at SCHED_FIFO 40 on the otherwise idle machine woke more than one 2 ms period
-# late 2.5-3.1 % of the time, and the bare-rclpy floor of `./heli bench realtime` had 8-15 % of its periods
-# over 2x (0.01-0.02 % in a normal hour).
-STEAL_SPREAD_SHARE = 0.10
-STEAL_SPREAD_GAPS = 2.0
+# Steal over a whole window explains a failure of kind 'pauses' or 'slow_host' only when the window lasts
+# STEAL_WINDOW_S or more, the host took at least STEAL_FLOOR_SHARE of every CPU there (twice the 5 % of
+# normal flights: less is no evidence at all), and that share is at least the failure's shortfall
+# (`Failure.shortfall`): the host that took a share of the CPUs can have cost the stack that share of its
+# messages, or that share of a tracking error, and no more. Flights here see 0.1-5 % steal. The attempts
+# that showed the need, in one hour: servo_command at 486.8-488.6 Hz over 10 s (2.3-2.6 % short; the
+# controller skipped to the newest measurement 134-176 times, after short stalls) with 15-30 % steal over
+# the window; then yaw 0.35 deg against 0.25 (29 % of the error beyond the bound) with 12 % steal and no
+# loop stall over 34 ms, which this rule no longer explains. In the same hour a bare timer thread at
+# SCHED_FIFO 40 on the otherwise idle machine woke more than one 2 ms period late 2.5-3.1 % of the time, and
+# the bare-rclpy floor of `./heli bench realtime` had 8-15 % of its periods over 2x (0.01-0.02 % in a
+# normal hour). (Before, a tenth of every CPU excused any shortfall of a tracking bound, whatever its size,
+# and a quarter of every CPU over a second any pause: neither was in proportion to the failure.)
+STEAL_FLOOR_SHARE = 0.10
+STEAL_WINDOW_S = 1.0
 
 # The watch's own sampling is evidence about the process it runs in, a test's observer: when it took fewer
-# than this share of its samples over a window, that process was held off, and the stream counts its
-# probe made there say nothing of the stack (`StarvationWatch.observer_starved`). Seen in CI: every stream
-# counted at 20-58 Hz of 500 by a probe whose watch sampled 4 times in 3.8 s, while the nodes ran as
-# usual (the plant on a CPU 31 % of the window, waiting 3 %).
+# than this share of its samples over a window, that process was held off (`StarvationWatch.
+# observer_starved`). Seen in CI: every stream counted at 20-58 Hz of 500 by a probe whose watch sampled 4
+# times in 3.8 s, while the nodes ran as usual (the plant on a CPU 31 % of the window, waiting 3 %). It is
+# printed beside a failure, never evidence for it: the observer is not the stack (module docstring).
 OBSERVER_STARVED_SHARE = 0.25
 
 # A start gate (realtime_start_answers prompt answers in a row, about 0.1 s) that stays shut over a whole
@@ -106,24 +112,55 @@ Verdict = collections.namedtuple('Verdict', 'explained evidence seen')
 KINDS = ('pause', 'pauses', 'slow_host')
 
 
-class Failure(collections.namedtuple('Failure', 'what start_ns end_ns gap_s processes span_s kind')):
+class Failure(collections.namedtuple('Failure', 'what start_ns end_ns gap_s processes span_s kind shortfall')):
     """A failed assertion as starvation would have to explain it: `what` (its message), the window
     [start_ns, end_ns) (wall-clock ns, the clock the realtime nodes stamp with) in which its event
     happened, `gap_s` the pause of the loop that causes it (None: no pause causes it, a node that exited,
-    more messages than the grid holds), `processes` the names whose waiting counts (None: every watched
-    process), `span_s` the span the waiting is summed over (None: `gap_s` and a sample either side; the
-    window, for a failure that needs the host to hold the loop off throughout, such as a start gate that
-    never opened), `kind` what may cause it (module docstring: 'pause', 'pauses', 'slow_host')."""
+    more messages than the grid holds), `processes` the names of the stack's processes whose waiting counts
+    (None: every watched process of the stack; (): none, only the host's steal), `span_s` the span the
+    waiting is summed over (None: `gap_s` and a sample either side; the window, for a failure that needs
+    the host to hold the loop off throughout, such as a start gate that never opened), `kind` what may
+    cause it (module docstring: 'pause', 'pauses', 'slow_host'), `shortfall` the share of the failure that
+    the host's steal over the window must account for (kinds 'pauses' and 'slow_host'; None: the share of
+    the window that `gap_s` spans, a stream's missing messages; required for 'slow_host')."""
 
-    def __new__(cls, what, start_ns, end_ns, gap_s, processes=None, span_s=None, kind='pause'):
+    def __new__(cls, what, start_ns, end_ns, gap_s, processes=None, span_s=None, kind='pause', shortfall=None):
         if not end_ns >= start_ns:
             raise ValueError(f'failure window: end_ns {end_ns} before start_ns {start_ns}')
         if gap_s is not None and not gap_s > 0:
             raise ValueError(f'failure gap_s must be > 0 s, got {gap_s}')
         if kind not in KINDS:
             raise ValueError(f"failure kind: expected one of {', '.join(KINDS)}, got {kind!r}")
+        if shortfall is not None and not 0 < shortfall <= 1:
+            raise ValueError(f'failure shortfall: expected a share in (0, 1], got {shortfall}')
+        if kind == 'slow_host' and shortfall is None:
+            raise ValueError('failure of kind slow_host: its shortfall (the share of the error beyond its bound) '
+                             'is needed')
         return super().__new__(cls, what, int(start_ns), int(end_ns), None if gap_s is None else float(gap_s),
-                               None if processes is None else tuple(processes), span_s, kind)
+                               None if processes is None else tuple(processes), span_s, kind,
+                               None if shortfall is None else float(shortfall))
+
+    def shortfall_share(self):
+        """The share of the failure that steal over its window must account for (`shortfall`, or the share
+        of the window that `gap_s` spans, at most 1)."""
+        if self.shortfall is not None:
+            return self.shortfall
+        window_s = (self.end_ns - self.start_ns) / 1e9
+        if self.gap_s is None or not window_s > 0:
+            return 1.0
+        return min(1.0, self.gap_s / window_s)
+
+
+def excess_share(values, bounds):
+    """The share of the largest error beyond its bound, over the axes: max of (value - bound) / value where
+    a value exceeds its bound (1 where it is not finite), 0 where none does. The part of a tracking error
+    that something beyond the stack's normal running must account for."""
+    worst = 0.0
+    for value, bound in zip(values, bounds):
+        if value <= bound:
+            continue
+        worst = max(worst, 1.0 if not math.isfinite(value) else min(1.0, (value - bound) / value))
+    return worst
 
 
 def run_queue(pid):
@@ -156,29 +193,48 @@ def cpu_steal():
         return 0, 0
 
 
-def _most_in_span(intervals, start_ns, end_ns, span_ns):
-    """Largest sum of values of consecutive (start, end, value) intervals (sorted by start) that overlap
-    [start_ns, end_ns] and cover at most `span_ns` together (one interval alone always counts)."""
-    inside = [(a, b, v) for a, b, v in intervals if b > start_ns and a < end_ns]
-    best, total, first = 0, 0, 0
-    for a, b, v in inside:
-        total += v
-        while first < len(inside) and b - inside[first][0] > span_ns and inside[first][0] < a:
-            total -= inside[first][2]
-            first += 1
-        best = max(best, total)
-    return best
-
-
 def _overlap(a, b, lo, hi):
     """The length of [a, b) inside [lo, hi)."""
     return max(0, min(b, hi) - max(a, lo))
 
 
+def _weighed(intervals, lo, hi):
+    """The sum of the values of (start, end, value) intervals, each weighed by the share of it that lies
+    inside [lo, hi) (pro rata: a 0.5 s interval overlapping it by 0.1 s counts a fifth of its value)."""
+    return sum(v * _overlap(a, b, lo, hi) / (b - a) for a, b, v in intervals if b > a)
+
+
+def _most_in_span(intervals, start_ns, end_ns, span_ns):
+    """The largest weighed sum (`_weighed`) of the (start, end, value) intervals over any span of `span_ns`
+    inside [start_ns, end_ns] (the whole of it when it is shorter than the span). An interval counts by
+    the part of it inside the span, however long it is."""
+    inside = sorted((a, b, v) for a, b, v in intervals if b > a and b > start_ns and a < end_ns)
+    if not inside:
+        return 0
+    if end_ns - start_ns <= span_ns:
+        return _weighed(inside, start_ns, end_ns)
+    last = end_ns - span_ns
+    # The weighed sum is piecewise linear in the span's start, so it is largest where an edge of the span
+    # meets an edge of an interval, or at either end.
+    starts = {start_ns, last}
+    for a, b, _ in inside:
+        starts.update(t for t in (a, b, a - span_ns, b - span_ns) if start_ns < t < last)
+    firsts = [a for a, _, _ in inside]
+    ends = [b for _, b, _ in inside]
+    ordered = all(x <= y for x, y in zip(ends, ends[1:]))   # consecutive samples (one process, or steal)
+    best = 0
+    for t in starts:
+        i = bisect.bisect_right(ends, t) if ordered else 0
+        j = bisect.bisect_left(firsts, t + span_ns)
+        best = max(best, _weighed(inside[i:j], t, t + span_ns))
+    return best
+
+
 def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s=SAMPLE_S):
-    """Verdict(explained, evidence, seen) of `failure` against the run-queue `samples` and `steal_samples`
-    (module docstring). `evidence` names what explains the failure (empty when nothing does); `seen` names
-    the most each process waited for a CPU in such a span of the window, and the steal, in any case."""
+    """Verdict(explained, evidence, seen) of `failure` against the run-queue `samples` of the stack's
+    processes and the host's `steal_samples` (module docstring). `evidence` names what explains the
+    failure (empty when nothing does); `seen` names the most each process waited for a CPU in such a span
+    of the window, and the steal, in any case."""
     if failure.gap_s is None:
         return Verdict(False, [], 'no stall of the host causes this')
     pad = int(interval_s * 1e9)
@@ -189,26 +245,27 @@ def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s
     for s in samples:
         if failure.processes is None or s.name in failure.processes:
             by_name[s.name].append((s.start_ns, s.end_ns, s.wait_ns))
-    waited = {name: _most_in_span(sorted(v), lo, hi, span) / 1e9 for name, v in by_name.items()}
-    stolen = _most_in_span(sorted(steal_samples), lo, hi, span) / 1e9
+    waited = {name: _most_in_span(v, lo, hi, span) / 1e9 for name, v in by_name.items()}
+    stolen = _most_in_span(steal_samples, lo, hi, span) / 1e9
     one_pause = failure.kind != 'slow_host'
     evidence = [f'{name} waited for a CPU {1e3 * w:.0f} ms within {span / 1e9:.2f} s of the window'
                 for name, w in sorted(waited.items()) if one_pause and w >= need]
-    took = f'the VM host took {1e3 * stolen:.0f} ms of every CPU within {span / 1e9:.2f} s of the window'
     if one_pause and stolen >= need:
-        evidence.append(took)
-    elif one_pause and span >= STEAL_STARVES_SPAN_S * 1e9 and stolen >= STEAL_STARVES_SHARE * span / 1e9:
-        evidence.append(f'{took} ({100 * stolen * 1e9 / span:.0f} %, at least {100 * STEAL_STARVES_SHARE:.0f} % '
-                        'starves the stack)')
-    elif failure.kind != 'pause':
+        evidence.append(f'the VM host took {1e3 * stolen:.0f} ms of every CPU within {span / 1e9:.2f} s of the '
+                        'window')
+    spread = ''
+    if failure.kind != 'pause':
+        # Steal over the whole window, each sample pro rata: explains a shortfall of at most its share.
         window_s = (failure.end_ns - failure.start_ns) / 1e9
-        over = sum(v * _overlap(a, b, failure.start_ns, failure.end_ns) / (b - a)
-                   for a, b, v in steal_samples if b > a) / 1e9
-        if (window_s >= STEAL_STARVES_SPAN_S and over >= STEAL_SPREAD_SHARE * window_s
-                and over >= STEAL_SPREAD_GAPS * failure.gap_s):
+        over = _weighed(steal_samples, failure.start_ns, failure.end_ns) / 1e9
+        taken = over / window_s if window_s > 0 else 0.0
+        short = failure.shortfall_share()
+        spread = (f'; host steal over the {window_s:.2f} s window {100 * taken:.1f} % against a shortfall of '
+                  f'{100 * short:.1f} %')
+        if window_s >= STEAL_WINDOW_S and taken >= STEAL_FLOOR_SHARE and taken >= short:
             evidence.append(f'the VM host took {1e3 * over:.0f} ms of every CPU over the {window_s:.2f} s window '
-                            f'({100 * over / window_s:.0f} %: at least {100 * STEAL_SPREAD_SHARE:.0f} % and '
-                            f'{STEAL_SPREAD_GAPS:g}x the {1e3 * failure.gap_s:.0f} ms pause)')
+                            f'({100 * taken:.1f} %: at least {100 * STEAL_FLOOR_SHARE:.0f} % and the failure\'s '
+                            f'{100 * short:.1f} % shortfall)')
     window = f'{(hi - lo) / 1e9:.2f} s window'
     if not waited and not steal_samples:
         seen = f'no run-queue samples in the {window}'
@@ -216,7 +273,7 @@ def explain(failure, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s
         seen = (f'the most waited for a CPU within {span / 1e9:.2f} s of the {window}: '
                 + (', '.join(f'{name} {1e3 * w:.0f} ms' for name, w in sorted(waited.items())) or 'no process')
                 + f'; host steal {1e3 * stolen:.0f} ms; a {1e3 * failure.gap_s:.0f} ms pause needs '
-                f'{1e3 * need:.0f} ms')
+                f'{1e3 * need:.0f} ms' + spread)
     if not evidence:
         doing = activity(samples, lo, hi, failure.processes)
         if doing:
@@ -287,10 +344,11 @@ def stream_short(what, start_ns, end_ns, missing_s, processes=None):
     return Failure(what, start_ns, end_ns, missing_s, processes, kind='pauses')
 
 
-def slow_host(what, start_ns, end_ns, loop_delay_s):
+def slow_host(what, start_ns, end_ns, loop_delay_s, shortfall):
     """The Failure of a tracking failure over [start, end) whose longest loop stall, `loop_delay_s`, is too
-    short to cause it (kind 'slow_host'): only the host's steal over the whole window explains it."""
-    return Failure(what, start_ns, end_ns, loop_delay_s, kind='slow_host')
+    short to cause it (kind 'slow_host'): only the host's steal over the whole window explains it, and only
+    when its share is at least `shortfall`, the share of the error beyond its bound (`excess_share`)."""
+    return Failure(what, start_ns, end_ns, loop_delay_s, kind='slow_host', shortfall=max(shortfall, 1e-9))
 
 
 def sustained(what, start_ns, end_ns, processes=None, share=SUSTAINED_SHARE):
@@ -301,9 +359,9 @@ def sustained(what, start_ns, end_ns, processes=None, share=SUSTAINED_SHARE):
 
 
 def judge(failures, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s=SAMPLE_S):
-    """(explained, text) for the failures of one attempt: explained only when every failure is, since one
-    the host did not cause is a defect whatever else the host did; `text` names each failure with its
-    verdict."""
+    """(explained, text) for the failures of one attempt against the stack's run-queue `samples` and the
+    host's `steal_samples`: explained only when every failure is, since one the host did not cause is a
+    defect whatever else the host did; `text` names each failure with its verdict."""
     lines, explained = [], bool(failures)
     for f in failures:
         v = explain(f, samples, steal_samples, share, interval_s)
@@ -315,12 +373,17 @@ def judge(failures, samples, steal_samples=(), share=EXPLAINS_SHARE, interval_s=
 
 class StarvationWatch:
     """Samples the run-queue wait of the main thread (where the executor spins) of each of `processes()`
-    ({name: pid}, asked at every sample, so processes that start later are watched from then on) and the
-    host's steal every `interval` seconds: in a thread of its own (`thread=True`, until `stop()`), or at
-    each call of `sample()`. Every sample is kept (`samples`, `steal_samples`) for `explain`."""
+    ({name: pid} of the stack's processes, asked at every sample, so processes that start later are watched
+    from then on) and the host's steal every `interval` seconds: in a thread of its own (`thread=True`,
+    until `stop()`), or at each call of `sample()`. Every sample is kept (`samples`, `steal_samples`) for
+    `explain`. The test's observers (`observers()`, {name: pid}: a probe, a recorder) are sampled into
+    `observer_samples`, which describe them and never explain a failure of the stack."""
 
-    def __init__(self, processes, interval=SAMPLE_S, threshold=0.15, steal_threshold_percent=10.0, thread=True):
+    def __init__(self, processes, interval=SAMPLE_S, threshold=0.15, steal_threshold_percent=10.0, thread=True,
+                 observers=None):
         self.processes = processes
+        self.observers = observers      # () -> {name: pid} of the test's observers, sampled apart
+        self.observer_samples = []      # never evidence (module docstring)
         self.interval = interval
         self.threshold = threshold
         self.steal_threshold_percent = steal_threshold_percent
@@ -349,7 +412,9 @@ class StarvationWatch:
             self.sample()
 
     def sample(self):
-        for name, pid in dict(self.processes()).items():
+        observers = dict(self.observers()) if self.observers is not None else {}
+        for name, pid in [*dict(self.processes()).items(), *observers.items()]:
+            observer = name in observers
             # The clock is read after the file: this thread may itself be held off between the two, and
             # the interval then comes out longer, never the wait larger than it was.
             stat = run_queue(pid)
@@ -360,8 +425,12 @@ class StarvationWatch:
             if last is not None and last[0] == pid and now > last[1]:
                 wait, run = stat[1] - last[2], stat[0] - last[3]
                 if 0 <= wait <= now - last[1]:      # beyond the interval: a counter discontinuity
-                    self.samples.append(Sample(name, last[1], now, wait, max(0, run), sleeping_in(pid)))
-                    self.worst[name] = max(self.worst.get(name, 0.0), wait / (now - last[1]))
+                    smp = Sample(name, last[1], now, wait, max(0, run), sleeping_in(pid))
+                    if observer:
+                        self.observer_samples.append(smp)
+                    else:
+                        self.samples.append(smp)
+                        self.worst[name] = max(self.worst.get(name, 0.0), wait / (now - last[1]))
             self._last[name] = (pid, now, stat[1], stat[0])
         now = time.time_ns()
         steal, total = cpu_steal()
