@@ -10,9 +10,10 @@ The scratch copy holds the working tree's files (git's tracked and untracked-but
 what is tried is what is in the checkout, and the checkout is never written. Tests run in it with the
 project's pytest.ini, whose pythonpath puts the scratch sources ahead of the installed ones. A curated
 defect is caught when its tests fail (pytest exit status 1) and survives when they pass; any other
-status (a snippet no longer in its file, a collection error) is reported as broken, so a stale defect
-cannot pass for a caught one. Prints one line per defect or module and the totals; exit status 0 when the
-goals are met (95 % of the curated defects caught; 90 % of each module's library mutants killed).
+status (a snippet no longer in its file, a collection error), and a defect whose tests fail in the
+copy without it too, is reported as broken, so a stale defect cannot pass for a caught one. Prints one
+line per defect or module and the totals; exit status 0 when the goals are met (95 % of the curated
+defects caught; 90 % of each module's library mutants killed).
 Outside CI's time: a full run takes tens of minutes.
 """
 
@@ -94,7 +95,15 @@ def curated(root, names, timeout):
     if unknown:
         raise SystemExit(f"mutants: no curated defect named {', '.join(sorted(unknown))} (see --list)")
     results = []
+    baselines = {}
     for defect in chosen:
+        if defect.tests not in baselines:
+            baselines[defect.tests] = run_tests(root, defect.tests, timeout)[0]
+        if baselines[defect.tests] != 0:
+            print(f'broken    {defect.name}: its tests fail without the defect too '
+                  f'(pytest status {baselines[defect.tests]})', flush=True)
+            results.append('broken')
+            continue
         try:
             original = apply(defect, root)
         except ValueError as exc:
