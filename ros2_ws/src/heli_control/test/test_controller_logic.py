@@ -334,3 +334,61 @@ def test_only_the_held_initial_state_restarts_t0():
     from heli_control.step_schedule import restarts_t0
     assert restarts_t0(0)
     assert not any(restarts_t0(tick) for tick in (1, 2, 500, 2**40))
+
+
+# ----- the failsafe at its boundaries (each rule one nanosecond either side) -----
+
+def _fresh(f, now):
+    f.received('measurement', now)
+    f.received('reference', now)
+
+
+def test_a_new_failsafe_is_disengaged_and_counts_nothing():
+    f = Failsafe(PERIOD, TIMEOUT)
+    assert (f.engaged, f.own_stalls, f.received_ns) == (False, 0, {'measurement': None, 'reference': None})
+    assert f.watchdog(0) is None and not f.engaged     # not activated: never engages
+
+
+def test_an_input_is_stale_one_nanosecond_after_the_timeout():
+    f = Failsafe(PERIOD, TIMEOUT)
+    _fresh(f, 0)
+    assert f.stale(TIMEOUT) == {}
+    assert f.stale(TIMEOUT + 1) == {'measurement': TIMEOUT + 1, 'reference': TIMEOUT + 1}
+    assert f.on_measurement(TIMEOUT) is STEP             # the reference exactly input_timeout old: usable
+    f.received('reference', 0)
+    assert f.on_measurement(TIMEOUT + 1) is None         # one nanosecond older: stale
+
+
+def test_no_failsafe_before_input_timeout_has_passed_since_activation():
+    f = Failsafe(PERIOD, TIMEOUT)
+    f.activate(0)                                        # nothing ever received: stale at once
+    for now in range(PERIOD, TIMEOUT + 1, PERIOD):
+        assert f.watchdog(now) is None, now
+    assert f.watchdog(TIMEOUT + 1) is ENGAGE and f.engaged
+    assert f.watchdog(TIMEOUT + 1 + PERIOD) is NEUTRAL
+    f.deactivate()
+    assert not f.engaged
+
+
+@pytest.mark.parametrize('timeout', [TIMEOUT, 4 * MS], ids=['half_timeout', 'five_periods'])
+def test_a_stall_of_its_own_is_a_gap_longer_than_five_periods_or_half_the_timeout(timeout):
+    """The watchdog's own stall threshold is max(5 periods, timeout / 2): a gap of exactly that is a
+    normal (late) call, one nanosecond more a stall of its own process (counted; no failsafe then)."""
+    threshold = max(5 * PERIOD, timeout // 2)
+    f = Failsafe(PERIOD, timeout)
+    f.activate(0)
+    assert f.watchdog(10 * timeout) is ENGAGE          # first call: no previous call to stall from
+    start = 20 * timeout
+    g = Failsafe(PERIOD, timeout)
+    g.activate(0)
+    _fresh(g, start + threshold)
+    g.watchdog(start)
+    assert g.watchdog(start + threshold) is None and g.own_stalls == 0
+    h = Failsafe(PERIOD, timeout)
+    h.activate(0)
+    _fresh(h, start)
+    assert h.watchdog(start) is None
+    stalled = start + threshold + 1
+    assert h.watchdog(stalled) is None and h.own_stalls == 1 and not h.engaged
+    # The next call, on time, judges the inputs again: stale by then, so the failsafe engages.
+    assert h.watchdog(max(stalled + PERIOD, start + timeout + 1)) is ENGAGE and h.own_stalls == 1
