@@ -1,4 +1,4 @@
-"""Bad input, stale data, lifecycle and diagnostics of the nodes, in one process (issue parts 1 and 2).
+"""Bad input, stale data, lifecycle and diagnostics of the nodes, in one process.
 
 Each test constructs the node under test directly (RiseControllerNode, PlantSimulatorNode,
 SensorNoiseNode, ReferenceGeneratorNode) with parameter_overrides in a fresh rclpy Context on the test's
@@ -667,7 +667,7 @@ NODE_NAMES = ('plant_simulator', 'sensor_noise', 'reference_generator', 'rise_co
 @pytest.fixture
 def diagnostics_of_a_running_stack(ros_domain_id):
     """The four nodes closed in a loop (realtime, hover) until each has published two reports: /diagnostics
-    as the bench received them. 100 Hz control and state (stable for this model, MODEL.md), so that one
+    as the bench received them. 100 Hz control and state (stable for this model, docs/model.md), so that one
     executor keeps up with the loop. The executor is the EventsExecutor every node executable spins:
     with the SingleThreadedExecutor the loop's round trip here is 14 ms (median) against a 10 ms period,
     and at 100 Hz a command one period late already turns the helicopter over (docs/realtime.md); the

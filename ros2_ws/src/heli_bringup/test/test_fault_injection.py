@@ -1,4 +1,4 @@
-"""Fault injection into the stack running as separate processes in real time (issue part 3).
+"""Fault injection into the stack running as separate processes in real time.
 
 Each test starts a `heli_record` subprocess (the bag), an in-test probe node (a Context of its own on
 the test's DDS domain: servo_command, rise_state, true_state, measured_state, /diagnostics) and the four

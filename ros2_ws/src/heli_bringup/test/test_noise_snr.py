@@ -2,7 +2,7 @@
 noise) and from the noise node in its default mode (`noise_mode: snr`, every parameter at its default).
 
 Measured SNR of a channel: 20 log10(signal RMS / RMS of (measured - true)), the signal RMS being the one
-the noise is defined against (MODEL.md section 6: the paper's sine, A/sqrt(2) on angles, 0.1 A/sqrt(2) on
+the noise is defined against (docs/model.md, "Sensor noise": the paper's sine, A/sqrt(2) on angles, 0.1 A/sqrt(2) on
 rates). The estimate's spread: the RMS of n Gaussian samples has a relative standard deviation of
 1/sqrt(2 n), i.e. 8.686/sqrt(2 n) dB: 0.061 dB for the 10 000 ticks of a 20 s offline run, 0.087 dB for
 the node's 5 000 measurements. Tolerances: 4 times that.

@@ -207,7 +207,7 @@ def write_model_file(model):
 
 
 def d_from_model(model, reference):
-    """D of the SDU decomposition of g at the reference's starting point (MODEL.md: diag(1, -1, -1))."""
+    """D of the SDU decomposition of g at the reference's starting point (docs/model.md: diag(1, -1, -1))."""
     eta_r, eta_r_dot = reference.evaluate(0.0)[:2]
     try:
         return tuple(sdu(model.input_gain(eta_r, eta_r_dot)).d_diagonal)

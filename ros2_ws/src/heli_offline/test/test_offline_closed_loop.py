@@ -1,5 +1,5 @@
-"""The offline closed loop (MODEL.md section 7): the figures the default configuration must show, the
-comparisons (D = I, PID, 1 kHz), generality over seeds, determinism, the wiring of one tick, and the
+"""The offline closed loop: the figures the default configuration must show (docs/model.md, "What the
+default configuration shows"), the comparisons (D = I, PID, 1 kHz), generality over seeds, determinism, the wiring of one tick, and the
 heli_offline command line. Each 100 s scenario is simulated once (module-scoped fixtures).
 
 The rows of the figures table are pinned on the compiled core (heli_offline.fast_simulation), the engine
@@ -25,7 +25,8 @@ from heli_offline.metrics import compute_metrics
 from heli_offline.scenario import load_scenario
 from heli_offline.simulation import run_offline
 
-# MODEL.md section 7 reports about 0.003 / 0.009 / 0.04 deg at 500 Hz; these are the acceptance bounds.
+# The specification expects about 0.003 / 0.009 / 0.04 deg at 500 Hz (docs/model.md, "What the default
+# configuration shows"); these are the acceptance bounds.
 BOUNDS_500HZ = {'roll': 0.005, 'pitch': 0.015, 'yaw': 0.06}
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
@@ -124,7 +125,7 @@ def test_one_khz_is_better_than_500_hz(paper_500):
     assert metrics_1k['diverged'] is False
     for axis in rms_500:
         assert rms_1k[axis] < rms_500[axis], axis
-        # MODEL.md: "about half that at 1 kHz".
+        # docs/model.md: "about half that at 1 kHz".
         assert rms_1k[axis] < 0.7 * rms_500[axis], axis
 
 

@@ -1,4 +1,4 @@
-"""sensor_noise: turns the plant's true state into the measured state (MODEL.md section 6).
+"""sensor_noise: turns the plant's true state into the measured state (docs/model.md, "Sensor noise").
 
 Adds zero-mean white Gaussian noise to eta and eta_dot, independent per channel, seeded, and keeps the
 stamp and tick of the true state. The noise level is given as an SNR against the reference's RMS per
