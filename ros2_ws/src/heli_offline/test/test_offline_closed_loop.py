@@ -1,6 +1,7 @@
 """The offline closed loop: the figures the default configuration must show (docs/model.md, "What the
-default configuration shows"), the comparisons (D = I, PID, 1 kHz), generality over seeds, determinism, the wiring of one tick, and the
-heli_offline command line. Each 100 s scenario is simulated once (module-scoped fixtures).
+default configuration shows"), the comparisons (D = I, PID, 1 kHz), generality over seeds, determinism,
+the wiring of one tick, and the heli_offline command line. Each 100 s scenario is simulated once
+(module-scoped fixtures).
 
 The rows of the figures table are pinned on the compiled core (heli_offline.fast_simulation), the engine
 `./heli offline` runs and the table names; the pure-Python loop (`--engine python`) flies the paper's
