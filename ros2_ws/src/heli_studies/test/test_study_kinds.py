@@ -126,3 +126,34 @@ def test_cli_prints_one_error_line_for_a_bad_file(tmp_path, capsys):
 def test_shipped_study_runs_small(name, tmp_path):
     result = run_study(name, engine='serial', runs=2, extra_set=SHORT, out=tmp_path / name, report=False)
     assert len(result.table) == 2 and result.summary['overall']['diverged'] == 0
+
+
+def test_sobol_analysis_recovers_the_known_indices_of_test_functions():
+    """The analysis the sensitivity kind runs (sensitivity.analyse on its own sample matrix), fed outputs
+    with known Sobol indices instead of flights: roll the Ishigami function (a = 7, b = 0.1: S1 = 0.314,
+    0.442, 0; ST = 0.558, 0.442, 0.244), pitch linear in the first input only (S1 = ST = 1, 0, 0), yaw
+    the sum of the other two with equal variance (0, 0.5, 0.5). The inputs are mapped affinely onto
+    [-pi, pi], which leaves the indices unchanged."""
+    import pandas as pd
+
+    from heli_studies import sensitivity
+    from heli_studies.spec import load_study
+    bounds = {'noise.snr_db': (40.0, 60.0), 'model.rotor_speed': (20.0, 60.0), 'disturbance.frequency': (5.0, 15.0)}
+    study = load_study({'kind': 'sensitivity', 'seed': 3, 'samples': 4096,
+                        'parameters': {k: {'uniform': list(b)} for k, b in bounds.items()}})
+    rows = sensitivity.sample_matrix(study)
+    x = np.column_stack([-np.pi + 2 * np.pi * (rows[:, j] - lo) / (hi - lo)
+                         for j, (lo, hi) in enumerate(bounds.values())])
+    ishigami = np.sin(x[:, 0]) + 7.0 * np.sin(x[:, 1]) ** 2 + 0.1 * x[:, 2] ** 4 * np.sin(x[:, 0])
+    table = pd.DataFrame({'rms_e1_deg_roll': ishigami, 'rms_e1_deg_pitch': x[:, 0],
+                          'rms_e1_deg_yaw': x[:, 1] + x[:, 2], 'diverged': np.zeros(len(x), dtype=bool)})
+    indices = sensitivity.analyse(study, table)['indices']
+    names = list(bounds)
+    expected = {'roll': ((0.3139, 0.4424, 0.0), (0.5576, 0.4424, 0.2437)),
+                'pitch': ((1.0, 0.0, 0.0), (1.0, 0.0, 0.0)),
+                'yaw': ((0.0, 0.5, 0.5), (0.0, 0.5, 0.5))}
+    for axis, (s1, st) in expected.items():
+        for name, want_s1, want_st in zip(names, s1, st):
+            got = indices[axis][name]
+            assert got['S1'] == pytest.approx(want_s1, abs=0.04), (axis, name, got)
+            assert got['ST'] == pytest.approx(want_st, abs=0.04), (axis, name, got)
