@@ -337,6 +337,10 @@ def test_only_the_held_initial_state_restarts_t0():
 
 
 # ----- the failsafe at its boundaries (each rule one nanosecond either side) -----
+# Times start at an odd offset: with inputs at 0 ns an arithmetic slip (now + t instead of now - t, now ^ t)
+# would give the same ages.
+T = 1_234_567_891
+
 
 def _fresh(f, now):
     f.received('measurement', now)
@@ -346,26 +350,26 @@ def _fresh(f, now):
 def test_a_new_failsafe_is_disengaged_and_counts_nothing():
     f = Failsafe(PERIOD, TIMEOUT)
     assert (f.engaged, f.own_stalls, f.received_ns) == (False, 0, {'measurement': None, 'reference': None})
-    assert f.watchdog(0) is None and not f.engaged     # not activated: never engages
+    assert f.watchdog(T) is None and not f.engaged     # not activated: never engages
 
 
 def test_an_input_is_stale_one_nanosecond_after_the_timeout():
     f = Failsafe(PERIOD, TIMEOUT)
-    _fresh(f, 0)
-    assert f.stale(TIMEOUT) == {}
-    assert f.stale(TIMEOUT + 1) == {'measurement': TIMEOUT + 1, 'reference': TIMEOUT + 1}
-    assert f.on_measurement(TIMEOUT) is STEP             # the reference exactly input_timeout old: usable
-    f.received('reference', 0)
-    assert f.on_measurement(TIMEOUT + 1) is None         # one nanosecond older: stale
+    _fresh(f, T)
+    assert f.stale(T + TIMEOUT) == {}
+    assert f.stale(T + TIMEOUT + 1) == {'measurement': TIMEOUT + 1, 'reference': TIMEOUT + 1}
+    assert f.on_measurement(T + TIMEOUT) is STEP         # the reference exactly input_timeout old: usable
+    f.received('reference', T)
+    assert f.on_measurement(T + TIMEOUT + 1) is None     # one nanosecond older: stale
 
 
 def test_no_failsafe_before_input_timeout_has_passed_since_activation():
     f = Failsafe(PERIOD, TIMEOUT)
-    f.activate(0)                                        # nothing ever received: stale at once
-    for now in range(PERIOD, TIMEOUT + 1, PERIOD):
+    f.activate(T)                                        # nothing ever received: stale at once
+    for now in range(T + PERIOD, T + TIMEOUT + 1, PERIOD):
         assert f.watchdog(now) is None, now
-    assert f.watchdog(TIMEOUT + 1) is ENGAGE and f.engaged
-    assert f.watchdog(TIMEOUT + 1 + PERIOD) is NEUTRAL
+    assert f.watchdog(T + TIMEOUT + 1) is ENGAGE and f.engaged
+    assert f.watchdog(T + TIMEOUT + 1 + PERIOD) is NEUTRAL
     f.deactivate()
     assert not f.engaged
 
@@ -376,16 +380,16 @@ def test_a_stall_of_its_own_is_a_gap_longer_than_five_periods_or_half_the_timeou
     normal (late) call, one nanosecond more a stall of its own process (counted; no failsafe then)."""
     threshold = max(5 * PERIOD, timeout // 2)
     f = Failsafe(PERIOD, timeout)
-    f.activate(0)
-    assert f.watchdog(10 * timeout) is ENGAGE          # first call: no previous call to stall from
-    start = 20 * timeout
+    f.activate(T)
+    assert f.watchdog(T + 10 * timeout) is ENGAGE      # first call: no previous call to stall from
+    start = T + 20 * timeout
     g = Failsafe(PERIOD, timeout)
-    g.activate(0)
+    g.activate(T)
     _fresh(g, start + threshold)
     g.watchdog(start)
     assert g.watchdog(start + threshold) is None and g.own_stalls == 0
     h = Failsafe(PERIOD, timeout)
-    h.activate(0)
+    h.activate(T)
     _fresh(h, start)
     assert h.watchdog(start) is None
     stalled = start + threshold + 1
