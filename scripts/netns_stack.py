@@ -18,11 +18,12 @@ What it makes (names carry this process's id or --tag, so two runs do not collid
   transport would otherwise bypass the network.
 
 The four nodes run in realtime mode with the scenario's parameters (heli_bringup.stack_parameters), the
-recorder writes a bag; after --duration wall seconds every process gets SIGINT (then SIGTERM, SIGKILL)
-and every namespace is deleted (with its veths and bridge), on a normal exit, on an error, on Ctrl-C and
-on SIGTERM alike. The figures are then read from the bag: the rate of every stream at the recorder,
-the latency from a measurement's stamp to the stamp of the servo command computed from it (p50, p99;
-all namespaces share one kernel clock), and RMS |e1| per axis of the true state against the reference,
+recorder writes a bag; the processes are heli_launch's process group (heli_bringup.launcher.ProcessGroup,
+each command behind `ip netns exec NAME`); after --duration wall seconds every process gets SIGINT (then
+SIGTERM, SIGKILL) and every namespace is deleted (with its veths and bridge), on a normal exit, on an
+error, on Ctrl-C and on SIGTERM alike. The figures are then read from the bag: the rate of every stream
+at the recorder, the latency from a measurement's stamp to the stamp of the servo command computed from
+it (p50, p99; all namespaces share one kernel clock), and RMS |e1| per axis of the true state against the reference,
 from skip_s (0.5 s) after the plant's first integrated tick: the plant holds its initial state until the
 controller answers it promptly (heli_sim.closed_loop.StartGate), while the reference already moves. The
 run's --duration starts when the plant logs that its integration started. Beside the figures,
@@ -121,22 +122,22 @@ def namespaces_unavailable():
     return None
 
 
-def executable(package, name):
-    from ament_index_python.packages import get_package_prefix
-    return str(Path(get_package_prefix(package)) / 'lib' / package / name)
+# The role (namespace and log name) of each node of heli_bringup.launcher.EXECUTABLES.
+ROLE_OF_NODE = {'sensor_noise': 'noise', 'reference_generator': 'ref', 'rise_controller': 'ctrl',
+                'plant_simulator': 'plant'}
 
 
 def node_commands(parameter_file, bag_dir, timing='realtime', stream_reliability='reliable'):
-    """(role, argv) of the five processes, the plant last (it holds its state until commanded)."""
+    """(role, argv) of the five processes: the recorder, then the four nodes in heli_launch's order, the
+    plant last (it holds its state until commanded)."""
+    from heli_bringup.launcher import EXECUTABLES, executable_path
     params = ['--ros-args', '--params-file', str(parameter_file)]
     return [
-        ('rec', [executable('heli_bags', 'heli_record'), '--ros-args', '-p', f'output:={bag_dir}',
+        ('rec', [str(executable_path('heli_bags', 'heli_record')), '--ros-args', '-p', f'output:={bag_dir}',
                  '-p', f'stream_reliability:={stream_reliability}',
                  '-p', f'timing:={timing}', '-p', 'stamp_source:=' + ('clock' if timing == 'lockstep' else 'system')]),
-        ('noise', [executable('heli_sim', 'sensor_noise'), *params]),
-        ('ref', [executable('heli_control', 'reference_generator'), *params]),
-        ('ctrl', [executable('heli_control', 'rise_controller'), *params]),
-        ('plant', [executable('heli_sim', 'plant_simulator'), *params]),
+        *[(ROLE_OF_NODE[name], [str(executable_path(package, executable)), *params])
+          for package, executable, name in EXECUTABLES],
     ]
 
 
@@ -184,20 +185,6 @@ class StopSignals:
 
 
 STOP_SIGNALS = StopSignals()
-
-
-def stop(children, grace=5.0):
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        alive = [p for _, p, _ in children if p.poll() is None]
-        if not alive:
-            break
-        for proc in alive:
-            proc.send_signal(sig)
-        deadline = time.monotonic() + grace
-        while time.monotonic() < deadline and any(p.poll() is None for p in alive):
-            time.sleep(0.05)
-    for _, _, log in children:
-        log.close()
 
 
 def percentile(values, q):
@@ -298,6 +285,7 @@ def _check_alive(children, out):
 
 
 def run(args):
+    from heli_bringup.launcher import ProcessGroup
     from heli_bringup.stack_parameters import as_ros_parameter_file, stack_parameters
     from heli_offline.scenario import load_scenario
     from heli_runtime.realtime import set_process_fifo
@@ -309,7 +297,8 @@ def run(args):
             print(f'netns_stack: cannot make network namespaces here: {reason}', file=sys.stderr)
             return 2
     spaces = Namespaces(args.tag or str(os.getpid()))
-    children = []
+    group = ProcessGroup('netns_stack')
+    children = group.children      # (role, Popen, log) in start order
     out = Path(args.out or tempfile.mkdtemp(prefix='heli_netns_'))
     out.mkdir(parents=True, exist_ok=True)
     bag_dir = out / 'bag'
@@ -335,14 +324,12 @@ def run(args):
         # Python process (imports) loads the machine, and the loop closes only when the plant starts.
         startup_end = time.monotonic() + args.startup_timeout
         for role, argv in node_commands(parameter_file, bag_dir, args.timing, args.stream_reliability):
-            prefix = ['ip', 'netns', 'exec', spaces.name(role)] if across else []
-            log = open(out / f'{role}.log', 'w')
+            prefix = ('ip', 'netns', 'exec', spaces.name(role)) if across else ()
             # Each inherits the script's scheduling, as the launcher's children do (docs/realtime.md). No
             # preexec_fn: with normal_scheduling as one, a SIGTERM sent to the script during start-up was
             # once left unanswered (cause not traced).
             with STOP_SIGNALS.deferred():     # a child started is a child in `children`, stopped below
-                children.append((role, subprocess.Popen(prefix + argv, env=env, stdout=log,
-                                                        stderr=subprocess.STDOUT), log))
+                group.start(role, argv, env=env, log_dir=out, prefix=prefix)
             _wait_for(role, READY[role], children, out, startup_end, args.startup_timeout)
             if role == 'rec' and args.rt_priority > 10:
                 # The recorder has no real-time parameters of its own: with --rt-priority it runs
@@ -362,7 +349,7 @@ def run(args):
             time.sleep(0.1)
         watch.stop()
     finally:
-        stop(children)
+        group.stop()
         spaces.delete()
     if lockstep:
         return lockstep_check(bag_dir, scenario, out, extra={'drop_percent': args.drop_percent})

@@ -12,7 +12,8 @@ deterministic choice in lockstep), chunk_size / max_chunk_age (bound what a SIGK
 
     heli_record [-o BAG] [--topics T ...] [--scenario paper] [--stamp-source clock] [--ros-args ...]
 
-Ctrl-C or SIGTERM closes the bag cleanly (pending messages drained, MCAP summary, metadata.yaml).
+Ctrl-C or SIGTERM closes the bag cleanly (pending messages drained, MCAP summary, metadata.yaml); the
+process is heli_runtime.node_main.run_node's, as every node's.
 A write that fails (a full disk) stops the recording, not the process it runs in: one ERROR line names
 the bag, the error and what was kept, the bag is closed at its last complete chunk, and the stack (in
 heli_run: the run, its metrics and figures) goes on without it (`failure` holds the error).
@@ -26,6 +27,7 @@ from datetime import datetime
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -241,20 +243,27 @@ class RecorderNode(Node):
         return {name: e.count for name, e in self.topics.items() if e.count}
 
     def _drain(self):
-        """Write what the subscriptions received but no callback has handled yet."""
-        for entry in self.topics.values():
-            sub = entry.subscription
-            if sub is None:
-                continue
+        """Write what the subscriptions received but no callback has handled yet: the node's ready callbacks
+        run on an executor of its own until none is ready (the node leaves the executor it was on: it is
+        closing, and the other nodes of that executor are not spun here). Nothing is drained once the
+        context is shut down (no wait set can be made then)."""
+        try:
+            executor = SingleThreadedExecutor(context=self.context)
+            executor.add_node(self)
+        except Exception:
+            return
+        try:
             for _ in range(100 * RECORD_DEPTH):
                 try:
-                    with sub.handle:
-                        taken = sub.handle.take_message(sub.msg_type, True)
-                except Exception:
+                    handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+                except TimeoutException:
                     break
-                if taken is None:
-                    break
-                self._on_message(entry, taken[0])
+                handler()
+                handler.result()
+        except Exception as exc:
+            self.get_logger().warn(f'draining the subscriptions at close: {type(exc).__name__}: {exc}')
+        finally:
+            executor.shutdown(timeout_sec=0.0)
 
     def close(self):
         """Drain, then close the bag (MCAP summary and footer, final metadata.yaml). Idempotent."""
@@ -338,15 +347,10 @@ def _parse_cli(argv):
 
 
 def main(args=None):
-    """Spin the recorder on an EventsExecutor (five times the SingleThreadedExecutor's throughput here)
-    until SIGINT or SIGTERM. rclpy's own signal handlers are off: with them, an EventsExecutor's spin()
-    does not return after Ctrl-C (it busy-loops on the shut-down context); ours set a flag that a
-    spin_once loop checks at least every 0.1 s."""
-    import signal
-
-    from rclpy.signals import SignalHandlerOptions
-
-    from heli_runtime.node_main import make_executor, middleware_defaults
+    """heli_record: the recorder spun by heli_runtime.node_main.run_node (its executor, stop signals,
+    stall watchdog) until SIGINT or SIGTERM; destroying the node closes the bag. Exit status 1 if a
+    write failed, 2 for a bad parameter or output."""
+    from heli_runtime.node_main import run_node
 
     argv = sys.argv if args is None else args
     _, opts = _parse_cli(rclpy.utilities.remove_ros_args(argv)[1:])
@@ -356,31 +360,19 @@ def main(args=None):
                         ('chunk_size', opts.chunk_size)):
         if value is not None:
             overrides.append(Parameter(name, value=value))
-    middleware_defaults()
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    stop = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.append(True))
-    try:
-        node = RecorderNode(parameter_overrides=overrides)
-    except (ValueError, bag_io.BagError) as exc:
-        print(f'error: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = make_executor('events', node.context)
-    executor.add_node(node)
-    try:
-        while not stop and node.context.ok():
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        node.close()
-        counts = node.counts()
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    made = []
+
+    def make():
+        made.append(RecorderNode(parameter_overrides=overrides))
+        return made[-1]
+    status = run_node(make, 'heli_record', argv)
+    if status != 0 or not made:
+        return status
+    node = made[-1]
     if node.failure is not None:
         print(f'error: {node.failure}', file=sys.stderr)
         return 1
+    counts = node.counts()
     print(f'heli_record: {node.path}: {sum(counts.values())} messages ('
           + ', '.join(f'{t} {n}' for t, n in sorted(counts.items())) + ')', file=sys.stderr)
     return 0

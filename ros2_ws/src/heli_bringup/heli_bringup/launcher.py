@@ -52,17 +52,23 @@ def write_parameter_file(parameters, directory):
 
 
 class ProcessGroup:
-    """Child processes started together and stopped together."""
+    """Child processes started together and stopped together. `children`: (name, Popen, log file or None)
+    in start order. `label` begins the lines stop() writes (the program using the group)."""
 
-    def __init__(self):
+    def __init__(self, label='heli_launch'):
+        self.label = label
         self.children = []
 
-    def start(self, name, argv, env=None, log_dir=None):
+    def start(self, name, argv, env=None, log_dir=None, prefix=()):
+        """Start `argv` as child `name`, its output in <log_dir>/<name>.log if `log_dir` is given. `prefix`
+        goes before the command, e.g. ('ip', 'netns', 'exec', NAMESPACE): a prefix that execs the command
+        (as `ip netns exec` does) leaves the child's process the node's, which the stop signals reach."""
         out = open(Path(log_dir) / f'{name}.log', 'w') if log_dir else None
         # A child inherits the launcher's scheduling: started from a SCHED_FIFO thread it runs its start-up
         # there too (docs/realtime.md: why normal scheduling at start-up is not used, and the livelock
         # inheriting allows, which the test session's fifo guard catches).
-        proc = subprocess.Popen(argv, env=env, stdout=out or None, stderr=subprocess.STDOUT if out else None)
+        proc = subprocess.Popen([*prefix, *argv], env=env, stdout=out or None,
+                                stderr=subprocess.STDOUT if out else None)
         self.children.append((name, proc, out))
         return proc
 
@@ -75,7 +81,7 @@ class ProcessGroup:
             if not alive:
                 break
             if sig != signal.SIGINT:
-                print(f'heli_launch: {", ".join(n for n, _ in alive)} still running {grace:g} s after the last '
+                print(f'{self.label}: {", ".join(n for n, _ in alive)} still running {grace:g} s after the last '
                       f'signal: sending {sig.name}', file=sys.stderr)
             for _, proc in alive:
                 proc.send_signal(sig)

@@ -27,7 +27,7 @@ tests):
   servo centre (neutral_mode centre) the helicopter crosses the 80 deg crash limit 0.3 s into the
   failsafe; with the paper's sine and disturbance even the eta = 0 trim gives out within 0.6-0.8 s. The
   kill tests fly neutral_mode trim, so that what the plant holds is known; the default, hold_filtered, is
-  flown in test_failsafes.py and scripts/study_safety.py.
+  flown in test_failsafes.py and ./heli bench safety_figures.
 - Stale data: until `input_timeout` has passed, the controller sends no new command without a new
   measurement (it steps on each measurement's arrival; the plant holds the last command). Stepping the
   law again on an old sample would wind the command up (Pi at beta per second: offline, 0.05 s of that

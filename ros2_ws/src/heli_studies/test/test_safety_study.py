@@ -1,4 +1,4 @@
-"""Offline safety figures, short versions of scripts/study_safety.py (deterministic: the scenario's seeds):
+"""Offline safety figures, short versions of ./heli bench safety_figures (deterministic: the scenario's seeds):
 the model-free failsafe outlives servo centre, a bumpless restart or gain change moves no servo and
 keeps the attitude, the law restarting from zero does not. Scenario: the fault tests' hover (no
 disturbance, 250 Hz control), faults at t = 3 s."""

@@ -53,7 +53,7 @@ SAMPLE_S = 0.05
 # Measured in normal flights against it: NORMAL_WAIT_S.
 EXPLAINS_SHARE = 0.9
 # The most any node process of the realtime stack waited for a CPU within a span of 0.15 / 0.35 / 1 s
-# (scripts/measure_run_queue_wait.py, 15 s flights under heli_launch, the machine shared with another
+# (./heli bench run_queue_wait, 15 s flights under heli_launch, the machine shared with another
 # job's CPU benchmarks, load average 3-6, three flights at each rate): in the two that flew through (one at
 # 500 Hz, one at 250 Hz) at most 78 / 210 / 448 ms (the controller); in the four that crashed, 97-101 /
 # 244-254 / 493-717 ms. So a failsafe at the default 0.25 s input_timeout needs 225 ms of waiting within

@@ -1,10 +1,9 @@
 #!/usr/bin/env python3
 """The realtime stack's start-up: does the helicopter turn over in its first seconds? Figures printed.
 
-    source scripts/env.sh
-    python scripts/study_realtime_start.py [--runs 8] [--rate 100] [--executor single|events]
-                                           [--start-answers 50] [--seconds 3] [--domain-id N]
-    python scripts/study_realtime_start.py --offline [--rate 100] [--max-ticks 5]
+    ./heli bench realtime_start [--runs 8] [--rate 100] [--executor single|events]
+                                [--start-answers 50] [--seconds 3] [--domain-id N]
+    ./heli bench realtime_start --offline [--rate 100] [--max-ticks 5]
 
 Stack mode: the four nodes in one process (realtime, hover: a constant zero reference,
 noise off, the controller's neutral command the model's trim: the set-up of test_failsafes'
@@ -19,7 +18,7 @@ plant at 1 kHz with a transport delay of 0..--max-ticks whole control ticks, fro
 trim; prints the time of the turn-over or the largest |eta| over 3 s. It shows the loop's delay margin at
 that rate: at 100 Hz a delay of one tick (10 ms) already turns the helicopter over, from trim too; at
 500 Hz six ticks (12 ms) still hold the hover for 3 s (the paper's scenario diverges from five ticks,
-scripts/study_delay.py).
+`./heli bench delay_margin`).
 """
 
 import argparse

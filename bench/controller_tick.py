@@ -3,7 +3,7 @@
 Calls the node's raw measurement and reference callbacks directly (serialized samples) for N ticks
 (publishers without subscribers), so the figure is the node's own work per tick: checks, pairing, the law, the messages.
 
-    python scripts/bench_controller_tick.py [--ticks 5000] [--baseline REV]
+    ./heli bench controller_tick [--ticks 5000] [--baseline REV]
 
 --baseline REV also measures the controller and heli_runtime of git revision REV (exported to a temporary
 folder), alternating with the working tree over three rounds in this one invocation, and prints the

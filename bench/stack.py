@@ -414,7 +414,7 @@ def bench_lockstep_latency(duration, executor, domain_id):
 # ----- report -----
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog='bench_stack', description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(prog='heli bench stack', description=__doc__.split('\n\n')[0])
     parser.add_argument('--lockstep-duration', type=float, default=10.0, help='simulated s per lockstep run')
     parser.add_argument('--repeat', type=int, default=3, help='alternated rounds of stack and floor runs')
     parser.add_argument('--graphs', default=','.join(GRAPHS), help=f"lockstep graphs: {', '.join(GRAPHS)}")

@@ -9,7 +9,8 @@ a ratio of two measurements taken one after the other in this invocation (the ho
 
 --baseline REV times the compiled core of git revision REV (its sources exported to a temporary folder)
 and of the working tree in alternating child processes, three rounds each, and prints the ratio of the
-medians of their best runs.
+medians of their best runs (each child: this script with --child-best, the revision's packages first on
+PYTHONPATH).
 """
 
 import argparse
@@ -18,6 +19,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 from heli_offline.scenario import load_scenario
 from heli_offline.simulation import run_offline
@@ -34,19 +36,24 @@ def _measure(label, run, scenario, repeat):
     return min(walls)
 
 
+def child_best(repeat, control_rate):
+    """Run in a child process (`--child-best REPEAT RATE`): the best wall time, s, of `repeat` runs of the
+    compiled core of the code on PYTHONPATH (after its warm-up) on the paper scenario at `control_rate`."""
+    from heli_offline.fast_simulation import run_fast, warm_up
+    warm_up()
+    scenario = load_scenario('paper', {'control_rate': control_rate})
+    walls = []
+    for _ in range(repeat):
+        started = time.perf_counter()
+        run_fast(scenario)
+        walls.append(time.perf_counter() - started)
+    return min(walls)
+
+
 def _child_best(pythonpath, repeat, control_rate):
     from baseline import with_path
-    code = ('import sys, time\n'
-            'from heli_offline.scenario import load_scenario\n'
-            'from heli_offline.fast_simulation import run_fast, warm_up\n'
-            'warm_up()\n'
-            f"scenario = load_scenario('paper', {{'control_rate': {control_rate!r}}})\n"
-            'walls = []\n'
-            f'for _ in range({repeat}):\n'
-            '    t = time.perf_counter(); run_fast(scenario); walls.append(time.perf_counter() - t)\n'
-            'print(min(walls))\n')
-    out = subprocess.run([sys.executable, '-c', code], env=with_path(pythonpath), check=True, capture_output=True,
-                         text=True).stdout
+    argv = [sys.executable, str(Path(__file__).resolve()), '--child-best', str(repeat), repr(control_rate)]
+    out = subprocess.run(argv, env=with_path(pythonpath), check=True, capture_output=True, text=True).stdout
     return float(out.strip().splitlines()[-1])
 
 
@@ -72,7 +79,11 @@ def main():
     parser.add_argument('--control-rate', type=float, default=500.0)
     parser.add_argument('--engine', choices=('numba', 'python', 'both'), default='both')
     parser.add_argument('--baseline', help='git revision whose compiled core to time beside the working tree')
+    parser.add_argument('--child-best', nargs=2, metavar=('REPEAT', 'RATE'), help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.child_best:
+        print(child_best(int(args.child_best[0]), float(args.child_best[1])))
+        return
     if args.baseline:
         compare_with(args.baseline, args.repeat, args.control_rate)
         return

@@ -81,14 +81,14 @@ def runs_of_batch(indices, duration=100.0):
 
 
 def fresh_process_warm_up():
-    """(first compile, cached load) seconds, each measured by warm_up() in a new Python process."""
-    code = 'from heli_offline.fast_simulation import warm_up; print(warm_up())'
+    """(first compile, cached load) seconds, each measured by warm_up() in a new Python process: this script
+    with --child-warm-up."""
+    argv = [sys.executable, os.path.realpath(__file__), '--child-warm-up']
     with tempfile.TemporaryDirectory(prefix='heli-bench-numba-') as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=os.pathsep.join(sys.path))
         seconds = []
         for _ in range(2):
-            done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, env=env,
-                                  check=True, timeout=600)
+            done = subprocess.run(argv, capture_output=True, text=True, env=env, check=True, timeout=600)
             seconds.append(float(done.stdout.strip().splitlines()[-1]))
     return seconds[0], seconds[1]
 
@@ -171,7 +171,11 @@ def main():
     parser.add_argument('--repeat', type=int, default=5, help='single-run repeats (best is kept)')
     parser.add_argument('--python-runs', type=int, default=1, help='pure-Python runs (best is kept)')
     parser.add_argument('--json', help='write the figures to this JSON file')
+    parser.add_argument('--child-warm-up', action='store_true', help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.child_warm_up:          # in the child process of fresh_process_warm_up
+        print(warm_up())
+        return
     if args.runs <= 0:
         parser.error(f'--runs: must be > 0, got {args.runs}')
     if args.duration <= 0:

@@ -1,7 +1,7 @@
 """The loop's delay margin: RMS |e1| per axis against a transport delay of whole control ticks between the
 controller's command and the plant, on the paper scenario (offline loop, its seeds; deterministic).
 
-    source scripts/env.sh; python scripts/study_delay.py [--duration 100] [--max-ticks 10] [--search 60]
+    ./heli bench delay_margin [--duration 100] [--max-ticks 10] [--search 60]
 
 Prints one row per delay 0..max-ticks (500 Hz: 2 ms a tick) and then the smallest delay at which the loop
 diverges (the attitude leaves the scenario's divergence limit within the run), searched up to --search

@@ -124,7 +124,7 @@ def lockstep_cost(seconds, domain, workdir):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog='bench_recorder', description=__doc__,
+    parser = argparse.ArgumentParser(prog='heli bench recorder', description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--seconds', type=float, default=3.0, help='length of each burst, s')
     parser.add_argument('--rates', type=float, nargs='+',

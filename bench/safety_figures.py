@@ -1,6 +1,6 @@
 """Deterministic offline figures of the loop's safety behaviour (docs/safety.md):
 
-    ./heli exec ... or: source scripts/env.sh; python scripts/study_safety.py [--t-fault 20] [--horizon 30]
+    ./heli bench safety_figures [--t-fault 20] [--horizon 30]
 
 1. survival after a killed noise node (inputs lost for good: the plant holds the last command for the
    input timeout, 0.25 s, then the failsafe's neutral command) and after a deactivate (the neutral

@@ -369,7 +369,7 @@ def plot(results, path):
 
 
 def main(argv=None):
-    parser = argparse.ArgumentParser(prog='bench_realtime', description=__doc__,
+    parser = argparse.ArgumentParser(prog='heli bench realtime', description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--role', choices=('probe',) + FLOOR_ROLES, help=argparse.SUPPRESS)
     parser.add_argument('--out', help=argparse.SUPPRESS)

@@ -8,7 +8,7 @@ every node's main thread every host_starvation.SAMPLE_S, listens to /diagnostics
 the most any process waited for a CPU within a span of 0.15, 0.35 and 1 s; the plant's largest loop
 delay (state periods) and the controller's stall counters; the host's steal; the load average.
 
-    source scripts/env.sh && python scripts/measure_run_queue_wait.py --flights 3 --control-rate 250
+    ./heli bench run_queue_wait --flights 3 --control-rate 250
 """
 
 import argparse
