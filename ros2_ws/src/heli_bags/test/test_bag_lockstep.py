@@ -238,6 +238,8 @@ def test_regression_shows_a_gain_change(run_dir, ros_domain_id, capfd):
     diffs = {line.split()[0]: float(line.split()[1]) for line in out.splitlines()
              if line.strip().startswith('delta_')}
     assert set(diffs) == {'delta_lon', 'delta_lat', 'delta_ped'} and all(d > 1e-3 for d in diffs.values())
+    verdict = [line for line in out.splitlines() if line.startswith(('identical:', 'differs from t = '))]
+    assert len(verdict) == 1 and verdict[0].startswith('differs from t = '), out
 
 
 def test_regression_replays_a_gain_change_in_flight(counted_run, ros_domain_id):

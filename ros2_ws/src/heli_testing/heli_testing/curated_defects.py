@@ -2,9 +2,8 @@
 
 Each defect replaces one exact snippet of one file (it must occur exactly once) in a scratch copy of the
 repository, and names the test files or node ids that are to fail on it. `./heli mutants --curated`
-applies them one at a time (heli_testing.mutants). Tests that start installed executables run the
-installed code, not the scratch copy, so every defect here is caught, if at all, by tests that import the
-code in the pytest process.
+applies them one at a time (heli_testing.mutants) in a scratch copy whose workspace is a symlink install of
+its sources, so tests that start the installed executables run the defect too.
 """
 
 from typing import NamedTuple
@@ -35,7 +34,7 @@ DEFECTS = (
            '    def on_measurement(self, sample, now_ns):\n        if sample.tick == 1500:\n'
            '            import time\n            time.sleep(0.3)\n'
            '        return self.driver.on_measurement(sample, now_ns)',
-           (BRINGUP_TEST + 'test_failsafes.py',),
+           (BRINGUP_TEST + 'test_stack_realtime.py',),
            "one 300 ms stall in the controller's measurement handler"),
     Defect('realtime_period_10_percent_long', SIM + 'heli_sim/plant_loop.py',
            'self.schedule = TickSchedule(loop.state_period_ns, backlog)',

@@ -8,7 +8,7 @@
 
 The scratch copy holds the working tree's files (git's tracked and untracked-but-not-ignored ones), so
 what is tried is what is in the checkout, and the checkout is never written. Tests run in it with the
-project's pytest.ini, whose pythonpath puts the scratch sources ahead of the installed ones. A curated
+project's own `heli test`, on the copy's workspace (built once, a symlink install of the copy's sources). A curated
 defect is caught when its tests fail (pytest exit status 1) and survives when they pass; any other
 status (a snippet no longer in its file, a collection error), and a defect whose tests fail in the
 copy without it too, is reported as broken, so a stale defect cannot pass for a caught one. Prints one
@@ -50,7 +50,9 @@ LIBRARY_TARGETS = {
 
 
 def scratch_copy(folder):
-    """The checkout's files (tracked, and untracked but not ignored) copied under `folder`."""
+    """The checkout's files (tracked, and untracked but not ignored) copied under `folder`, with the
+    checkout's venv and genuine ROS 2 tools linked in and its workspace built (colcon's symlink install: the
+    installed executables run the copy's sources, so a defect reaches tests that start processes too)."""
     listed = subprocess.run(['git', '-C', str(ROOT), 'ls-files', '-z', '--cached', '--others', '--exclude-standard'],
                             check=True, capture_output=True).stdout.split(b'\0')
     for name in filter(None, listed):
@@ -59,6 +61,12 @@ def scratch_copy(folder):
             target = Path(folder) / os.fsdecode(name)
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(source, target)
+    for shared in ('.venv', '.ros2_tools'):
+        if (ROOT / shared).exists():
+            os.symlink(ROOT / shared, Path(folder) / shared)
+    built = subprocess.run(['bash', str(Path(folder) / 'scripts' / 'setup.sh')], capture_output=True, text=True)
+    if built.returncode != 0:
+        raise SystemExit(f'mutants: the scratch copy did not build: {built.stderr.strip()[-600:]}')
     return Path(folder)
 
 
@@ -77,12 +85,24 @@ def run_tests(root, tests, timeout):
     """pytest's exit status for `tests` in the copy at `root` (None on timeout) and the seconds it took."""
     started = time.monotonic()
     try:
-        done = subprocess.run([sys.executable, '-m', 'pytest', '-x', '-q', '-p', 'no:cacheprovider', *tests],
-                              cwd=root, capture_output=True, text=True, timeout=timeout)
+        done = subprocess.run(['bash', str(Path(root) / 'heli'), 'test', '-x', '-q', '-p', 'no:cacheprovider',
+                               *tests], cwd=root, capture_output=True, text=True, timeout=timeout,
+                              env=_scratch_environment())
         status = done.returncode
     except subprocess.TimeoutExpired:
         status = None
     return status, time.monotonic() - started
+
+
+def _scratch_environment():
+    """This environment without the checkout's workspace on its paths: the copy's `heli` sources its own."""
+    env = dict(os.environ)
+    for name in ('PYTHONPATH', 'AMENT_PREFIX_PATH', 'CMAKE_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'PATH',
+                 'LD_LIBRARY_PATH'):
+        if name in env:
+            kept = [p for p in env[name].split(os.pathsep) if not p.startswith(str(ROOT / 'ros2_ws'))]
+            env[name] = os.pathsep.join(kept)
+    return env
 
 
 def verdict(status):
@@ -132,7 +152,8 @@ def library(root, modules, timeout):
         module, tests = LIBRARY_TARGETS[name]
         config = Path(root) / f'cosmic-ray-{name}.toml'
         session = Path(root) / f'cosmic-ray-{name}.sqlite'
-        test_command = ' '.join([sys.executable, '-m', 'pytest', '-x', '-q', '-p', 'no:cacheprovider', *tests])
+        test_command = ' '.join(['bash', str(Path(root) / 'heli'), 'test', '-x', '-q', '-p', 'no:cacheprovider',
+                                 *tests])
         config.write_text('[cosmic-ray]\n'
                           f'module-path = "{module}"\n'
                           f'timeout = {float(timeout)}\n'
