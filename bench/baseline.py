@@ -23,7 +23,25 @@ def export_sources(revision, folder):
 
 
 def with_path(pythonpath):
-    """The environment with `pythonpath` in front of PYTHONPATH."""
+    """The environment with `pythonpath` in front of PYTHONPATH, and the workspace's own packages taken off
+    it (but for the generated messages of heli_msgs), so that a revision's sources never mix with the
+    installed ones of another layout."""
     env = dict(os.environ)
-    env['PYTHONPATH'] = pythonpath + os.pathsep + env.get('PYTHONPATH', '')
+    workspace = str(ROOT / 'ros2_ws')
+    kept = [p for p in env.get('PYTHONPATH', '').split(os.pathsep)
+            if p and (not p.startswith(workspace) or 'heli_msgs' in p)]
+    env['PYTHONPATH'] = os.pathsep.join([pythonpath, *kept])
     return env
+
+
+def offline_modules():
+    """(scenario module, compiled core module) of the sources on the path: heli_offline's, or heli_bringup's
+    in revisions that kept the offline simulation there."""
+    import importlib
+    for package in ('heli_offline', 'heli_bringup'):
+        try:
+            return (importlib.import_module(f'{package}.scenario'),
+                    importlib.import_module(f'{package}.fast_simulation'))
+        except ImportError:
+            continue
+    raise ImportError('no offline simulation on the path (heli_offline or heli_bringup)')

@@ -21,9 +21,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from heli_offline.scenario import load_scenario
-from heli_offline.simulation import run_offline
-
 
 def _measure(label, run, scenario, repeat):
     walls = []
@@ -39,13 +36,14 @@ def _measure(label, run, scenario, repeat):
 def child_best(repeat, control_rate):
     """Run in a child process (`--child-best REPEAT RATE`): the best wall time, s, of `repeat` runs of the
     compiled core of the code on PYTHONPATH (after its warm-up) on the paper scenario at `control_rate`."""
-    from heli_offline.fast_simulation import run_fast, warm_up
-    warm_up()
-    scenario = load_scenario('paper', {'control_rate': control_rate})
+    from baseline import offline_modules
+    scenario_module, fast = offline_modules()
+    fast.warm_up()
+    scenario = scenario_module.load_scenario('paper', {'control_rate': control_rate})
     walls = []
     for _ in range(repeat):
         started = time.perf_counter()
-        run_fast(scenario)
+        fast.run_fast(scenario)
         walls.append(time.perf_counter() - started)
     return min(walls)
 
@@ -87,6 +85,8 @@ def main():
     if args.baseline:
         compare_with(args.baseline, args.repeat, args.control_rate)
         return
+    from heli_offline.scenario import load_scenario
+    from heli_offline.simulation import run_offline
     scenario = load_scenario('paper', {'control_rate': args.control_rate})
     best = {}
     if args.engine in ('python', 'both'):
