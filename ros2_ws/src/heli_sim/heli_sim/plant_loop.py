@@ -268,6 +268,9 @@ class PlantLoop:
         return self.driver.status(now_ns)
 
 
+STALLED_RETRANSMITS = 3   # retransmits of one tick in a row before the lockstep plant reports a stall
+
+
 class LockstepDriver:
     """Lockstep: the plant advances one tick per answer to its newest published tick."""
 
@@ -279,6 +282,7 @@ class LockstepDriver:
         self.last_seen_tick = None       # tick of the newest publication (None: tick 0 is not out yet)
         self.tick_at_last_check = None   # control tick at the previous retransmit check
         self.retransmits = 0
+        self.unanswered = 0              # retransmits of the current tick in a row (0 once it is answered)
         self._waiting_logged = False
 
     def start(self, subscribers):
@@ -313,6 +317,7 @@ class LockstepDriver:
         if self.tick_at_last_check == loop.control_tick or self.last_seen_tick is None:
             if self.last_seen_tick is not None:
                 self.retransmits += 1
+                self.unanswered += 1
                 loop.log('debug', f'lockstep: no answer for tick {loop.control_tick}; publishing it again')
             publication = self._tick(retransmit=True)
         self.tick_at_last_check = loop.control_tick
@@ -331,15 +336,22 @@ class LockstepDriver:
         loop.monitor.end(started)
         if ok:
             loop.control_tick += 1
+        self.unanswered = 0
         return self._tick(final=not ok or loop.reached_end())
 
     def on_timer(self, now_ns, time_until_next_call):
         return ()
 
     def diagnostic_values(self):
-        return {'retransmitted ticks (lockstep)': self.retransmits}
+        return {'retransmitted ticks (lockstep)': self.retransmits,
+                'retransmits of the current tick (lockstep)': self.unanswered}
 
     def status(self, now_ns):
+        # A lockstep loop has no failsafe: with an answer missing (a stopped stream, a silent peer) it waits
+        # for good, and says so once the tick has gone out STALLED_RETRANSMITS times more without one.
+        if self.unanswered >= STALLED_RETRANSMITS and not self.loop.done:
+            return WARN, (f'waiting: no answer for tick {self.loop.control_tick} after {self.unanswered} '
+                          f'retransmits')
         return OK, 'integrating'
 
 

@@ -129,6 +129,23 @@ def test_lockstep_retransmits_only_when_no_progress_since_the_previous_check():
     assert loop.driver.retransmits == 2
 
 
+def test_lockstep_a_tick_retransmitted_three_times_in_a_row_is_a_warning_until_it_is_answered():
+    """A lockstep loop has no failsafe: a missing answer stops it for good, and /diagnostics says so."""
+    loop, _ = make_loop()
+    loop.start(0)
+    loop.on_retransmit_timer(0)
+    for n in (1, 2):
+        loop.on_retransmit_timer(0)
+        assert loop.diagnostic_values(0)['retransmits of the current tick (lockstep)'] == n
+        assert loop.status(0) == (OK, 'integrating')
+    loop.on_retransmit_timer(0)
+    loop.diagnostic_values(0)
+    assert loop.status(0) == (WARN, 'waiting: no answer for tick 0 after 3 retransmits')
+    loop.on_command(command(tick=0), 0)
+    assert loop.diagnostic_values(0)['retransmits of the current tick (lockstep)'] == 0
+    assert loop.status(0) == (OK, 'integrating') and loop.driver.retransmits == 3
+
+
 def test_lockstep_clock_every_nth_tick_at_retransmits_and_at_the_end_tick():
     loop, rec = make_loop(lockstep_clock_ticks=3, duration=7 / 500)
     assert loop.end_tick == 7
@@ -303,6 +320,7 @@ def test_diagnostic_values_keys_in_order():
         'simulated time (s)', 'command (delta_lon, delta_lat, delta_ped)', 'transport delay (ticks)',
         'applied command (delayed)', 'age of held command (s)', 'refused commands (non-finite)',
         'refused commands (malformed)', 'stale commands (lockstep)', 'retransmitted ticks (lockstep)',
+        'retransmits of the current tick (lockstep)',
         'servo_command writers', 'command links seen', 'command authentication']
     loop.start(0)
     loop.on_command(command(tick=0), 1_000)
