@@ -85,13 +85,19 @@ def run_tests(root, tests, timeout):
     """pytest's exit status for `tests` in the copy at `root` (None on timeout) and the seconds it took."""
     started = time.monotonic()
     try:
-        done = subprocess.run(['bash', str(Path(root) / 'heli'), 'test', '-x', '-q', '-p', 'no:cacheprovider',
-                               *tests], cwd=root, capture_output=True, text=True, timeout=timeout,
-                              env=_scratch_environment())
+        done = subprocess.run(test_command(root, tests), cwd=root, capture_output=True, text=True,
+                              timeout=timeout, env=_scratch_environment())
         status = done.returncode
     except subprocess.TimeoutExpired:
         status = None
     return status, time.monotonic() - started
+
+
+def test_command(root, tests):
+    """pytest of `tests` in the copy at `root`, its workspace sourced (scripts/env.sh: no set-up, no build,
+    which `heli test` would redo for every edited source)."""
+    pytest = ' '.join(['python', '-m', 'pytest', '-x', '-q', '-p', 'no:cacheprovider', *tests])
+    return ['bash', '-c', f"source '{Path(root) / 'scripts' / 'env.sh'}' && exec {pytest}"]
 
 
 def _scratch_environment():
@@ -152,19 +158,19 @@ def library(root, modules, timeout):
         module, tests = LIBRARY_TARGETS[name]
         config = Path(root) / f'cosmic-ray-{name}.toml'
         session = Path(root) / f'cosmic-ray-{name}.sqlite'
-        test_command = ' '.join(['bash', str(Path(root) / 'heli'), 'test', '-x', '-q', '-p', 'no:cacheprovider',
-                                 *tests])
+        script = Path(root) / f'run-tests-{name}.sh'
+        script.write_text(test_command(root, tests)[2] + '\n', encoding='utf-8')
         config.write_text('[cosmic-ray]\n'
                           f'module-path = "{module}"\n'
                           f'timeout = {float(timeout)}\n'
                           'excluded-modules = []\n'
-                          f'test-command = "{test_command}"\n'
+                          f'test-command = "bash {script}"\n'
                           '[cosmic-ray.distributor]\nname = "local"\n', encoding='utf-8')
         started = time.monotonic()
         for step in (['cosmic-ray', 'init', str(config), str(session)],
                      ['cosmic-ray', 'baseline', str(config)],
                      ['cosmic-ray', 'exec', str(config), str(session)]):
-            done = subprocess.run(step, cwd=root, capture_output=True, text=True)
+            done = subprocess.run(step, cwd=root, capture_output=True, text=True, env=_scratch_environment())
             if done.returncode != 0:
                 print(f'broken    {name}: {" ".join(step[:2])} failed: {done.stderr.strip()[-400:]}')
                 met = False
