@@ -33,6 +33,9 @@ def _measure(label, run, scenario, repeat):
     return min(walls)
 
 
+BATCH_RUNS = 100
+
+
 def child_best(repeat, control_rate):
     """Run in a child process (`--child-best REPEAT RATE`): the best wall time, s, of `repeat` runs of the
     compiled core of the code on PYTHONPATH (after its warm-up) on the paper scenario at `control_rate`."""
@@ -45,14 +48,22 @@ def child_best(repeat, control_rate):
         started = time.perf_counter()
         fast.run_fast(scenario)
         walls.append(time.perf_counter() - started)
-    return min(walls)
+    # A study's batch: BATCH_RUNS runs of 20 s, each with its own noise and disturbance seeds, metrics only.
+    batch = [scenario_module.load_scenario('paper', {'control_rate': control_rate, 'duration': 20.0,
+                                                     'noise.seed': i, 'disturbance.seed': i})
+             for i in range(BATCH_RUNS)]
+    started = time.perf_counter()
+    for run in batch:
+        fast.run_metrics(run)
+    return min(walls), time.perf_counter() - started
 
 
 def _child_best(pythonpath, repeat, control_rate):
     from baseline import with_path
     argv = [sys.executable, str(Path(__file__).resolve()), '--child-best', str(repeat), repr(control_rate)]
     out = subprocess.run(argv, env=with_path(pythonpath), check=True, capture_output=True, text=True).stdout
-    return float(out.strip().splitlines()[-1])
+    single, batch = out.strip().splitlines()[-1].split()
+    return float(single), float(batch)
 
 
 def compare_with(revision, repeat, control_rate):
@@ -65,10 +76,13 @@ def compare_with(revision, repeat, control_rate):
             rounds['working tree'].append(_child_best(here, repeat, control_rate))
             rounds[revision].append(_child_best(there, repeat, control_rate))
     for name, values in rounds.items():
-        print(f'compiled core, {name}: best of {repeat} per round: ' + ', '.join(f'{v * 1e3:.1f}' for v in values)
-              + ' ms')
-    ratio = statistics.median(rounds['working tree']) / statistics.median(rounds[revision])
-    print(f'ratio working tree / {revision} (medians): {ratio:.3f}')
+        print(f'compiled core, {name}: one 100 s run, best of {repeat} per round: '
+              + ', '.join(f'{v[0] * 1e3:.1f}' for v in values) + ' ms; a batch of '
+              f'{BATCH_RUNS} runs of 20 s (metrics only): ' + ', '.join(f'{v[1]:.2f}' for v in values) + ' s')
+    for i, what in enumerate(('one run', 'the batch')):
+        ratio = (statistics.median(v[i] for v in rounds['working tree'])
+                 / statistics.median(v[i] for v in rounds[revision]))
+        print(f'ratio working tree / {revision} (medians), {what}: {ratio:.3f}')
 
 
 def main():
@@ -80,7 +94,7 @@ def main():
     parser.add_argument('--child-best', nargs=2, metavar=('REPEAT', 'RATE'), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child_best:
-        print(child_best(int(args.child_best[0]), float(args.child_best[1])))
+        print(*child_best(int(args.child_best[0]), float(args.child_best[1])))
         return
     if args.baseline:
         compare_with(args.baseline, args.repeat, args.control_rate)
