@@ -90,4 +90,4 @@ def test_noise_node_in_its_default_snr_mode_measures_50_db(ros_domain_id):
           f'(tolerance {tol:.2f})')
     np.testing.assert_allclose(snr, SNR_DB, rtol=0, atol=tol)
     # The same noise level as the scenario's (which the stack passes to the node as sigma).
-    np.testing.assert_allclose(node.noise.sigma, load_scenario('paper').noise.sigma, rtol=1e-12)
+    np.testing.assert_allclose(node.loop.noise.sigma, load_scenario('paper').noise.sigma, rtol=1e-12)

@@ -216,7 +216,7 @@ def test_a_dropped_tick_is_retransmitted_with_the_same_measurement(ros_domain_id
     with Stack(scenario, 'lockstep', 'events', ros_domain_id, scenario.duration) as stack:
         collector = TrajectoryCollector(stack, scenario.control_ticks + 1)
         assert stack.spin_until_done(120.0), 'the lockstep run did not complete'
-        dropped, forwarded = stack.noise.dropped, stack.noise.forwarded
+        dropped, forwarded = stack.noise.loop.dropped, stack.noise.loop.forwarded
         retransmits = stack.plant.loop.driver.retransmits
         traj = collector.trajectory({'completed': True})
     assert dropped >= 2, f'{dropped} measurements dropped: the test needs some'

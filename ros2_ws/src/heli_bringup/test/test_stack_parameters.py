@@ -553,7 +553,7 @@ def test_noise_node_drops_a_non_finite_true_state(context):
         pub.publish(ControllerRig.measurement(1, eta=(float('nan'), 0.0, 0.0)))
         _spin_for(executor, 0.3)
         assert len(out) == 1, 'a non-finite true state was forwarded as a measurement'
-        assert noise.refused_inputs == 1
+        assert noise.loop.refused_inputs == 1
     finally:
         executor.shutdown()
         noise.destroy_node()

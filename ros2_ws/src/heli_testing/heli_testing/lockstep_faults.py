@@ -380,8 +380,8 @@ def counters(stack):
         'held_command': tuple(plant.command),
         'refused_inputs': dict(ctl.refused_inputs), 'law_steps': ctl.ticks, 'neutral_commands': ctl.neutral_commands,
         'lifecycle': ctl.lifecycle, 'failsafe': ctl.failsafe, 'in_force': tuple(ctl.in_force),
-        'noise_forwarded': noise.forwarded, 'noise_dropped': noise.dropped,
-        'noise_refused': noise.refused_inputs, 'noise_malformed': noise.malformed_inputs,
+        'noise_forwarded': noise.loop.forwarded, 'noise_dropped': noise.loop.dropped,
+        'noise_refused': noise.loop.refused_inputs, 'noise_malformed': noise.loop.malformed_inputs,
         'references_published': stack.reference.published,
     }
 
