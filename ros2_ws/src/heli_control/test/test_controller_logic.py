@@ -396,3 +396,59 @@ def test_a_stall_of_its_own_is_a_gap_longer_than_five_periods_or_half_the_timeou
     assert h.watchdog(stalled) is None and h.own_stalls == 1 and not h.engaged
     # The next call, on time, judges the inputs again: stale by then, so the failsafe engages.
     assert h.watchdog(max(stalled + PERIOD, start + timeout + 1)) is ENGAGE and h.own_stalls == 1
+
+
+# ----- input checks, field by field and at the jump limit -----
+
+@pytest.mark.parametrize('index', range(6))
+def test_a_nan_in_any_field_of_a_measurement_is_refused(index):
+    c, _ = checker()
+    values = [0.1, 0.2, 0.3, 0.01, 0.02, 0.03]
+    values[index] = math.nan
+    assert c.measurement(T, values[:3], values[3:]) is None and c.refused['non_finite'] == 1
+
+
+@pytest.mark.parametrize('index', range(9))
+def test_a_nan_in_any_field_of_a_reference_is_refused(index):
+    c, _ = checker()
+    values = [0.1, 0.2, 0.3, 0.01, 0.02, 0.03, -0.1, -0.2, -0.3]
+    values[index] = math.nan
+    assert c.reference(T, values[:3], values[3:6], values[6:]) is None and c.refused['non_finite'] == 1
+
+
+PREV = ([0.1, -0.2, 0.3], [1.0, -2.0, 3.0], [50.0, -60.0, 70.0])
+DT_NS = 4 * MS
+LIMIT = 1e-3
+
+
+def _predicted(dt):
+    eta, rate, acc = PREV
+    return ([e + dt * r + 0.5 * dt * dt * a for e, r, a in zip(eta, rate, acc)],
+            [r + dt * a for r, a in zip(rate, acc)])
+
+
+@pytest.mark.parametrize('axis', range(3))
+@pytest.mark.parametrize('quantity', ['angle', 'rate'])
+def test_the_jump_limit_is_about_the_second_order_prediction(axis, quantity):
+    """A reference is compared with eta + dt eta_dot + dt^2/2 eta_ddot and eta_dot + dt eta_ddot of the
+    previous accepted one: within the limit it is accepted, beyond it refused, on each axis and quantity."""
+    angle, rate = _predicted(DT_NS * 1e-9)
+    for offset, accepted in ((0.9 * LIMIT, True), (-0.9 * LIMIT, True), (1.1 * LIMIT, False), (-1.1 * LIMIT, False)):
+        c, _ = checker(limit=LIMIT, window=1.0)
+        assert c.reference(T, *PREV) == T
+        sample = [list(angle), list(rate)]
+        sample[0 if quantity == 'angle' else 1][axis] += offset
+        verdict = c.reference(T + DT_NS, sample[0], sample[1], PREV[2])
+        assert (verdict == T + DT_NS) is accepted and c.refused['reference_jump'] == (not accepted), offset
+
+
+def test_the_jump_check_spans_input_timeout_and_no_longer():
+    """Over a gap up to jump_window_s the check applies; one nanosecond longer it is skipped (the failsafe
+    and its reset handle such a gap)."""
+    far = ([1.0, 1.0, 1.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
+    c, _ = checker(limit=LIMIT, window=0.25)
+    c.reference(T, *PREV)
+    assert c.reference(T + 250 * MS, *far) is None and c.refused['reference_jump'] == 1
+    c, _ = checker(limit=LIMIT, window=0.25)
+    c.reference(T, *PREV)
+    assert c.reference(T + 250 * MS + 1, *far) == T + 250 * MS + 1
