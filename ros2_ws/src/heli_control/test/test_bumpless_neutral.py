@@ -131,3 +131,19 @@ def test_centre_and_trim_modes():
 def test_bad_neutral_settings_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
         NeutralCommand(**kwargs)
+
+
+def test_the_low_pass_gain_follows_a_change_of_dt_or_of_the_time_constant():
+    """The filter's gain 1 - exp(-dt / tau) is kept between ticks only while dt and tau stay: a new control
+    period or a run-time change of neutral_time_constant takes effect at the next command, exactly."""
+    n = NeutralCommand(time_constant=0.5)
+    assert n.mode == 'hold_filtered' and n.trim.tolist() == [0.0, 0.0, 0.0] and n.value().tolist() == [0.0] * 3
+    n.observe((1.0, -2.0, 4.0), 0.002)            # the first command starts the filter
+    expected = np.array([1.0, -2.0, 4.0])
+    for dt, tau in ((0.002, 0.5), (0.002, 0.5), (0.004, 0.5), (0.004, 0.1), (0.001, 2.0)):
+        n.time_constant = tau
+        u = np.array([3.0, 1.0, -1.0])
+        n.observe(tuple(u), dt)
+        a = 1.0 - math.exp(-dt / tau)
+        expected = expected + a * (u - expected)
+        np.testing.assert_array_equal(n.value(), expected)

@@ -452,3 +452,50 @@ def test_the_jump_check_spans_input_timeout_and_no_longer():
     c, _ = checker(limit=LIMIT, window=0.25)
     c.reference(T, *PREV)
     assert c.reference(T + 250 * MS + 1, *far) == T + 250 * MS + 1
+
+
+# ----- the realtime schedule's backlog rules at their boundaries -----
+
+LAG = 20 * MS
+
+
+def _backlog(first_age, second_age):
+    """A schedule holding a backlog sample of `first_age` (deferred once at a watchdog tick), then
+    offered a second one of `second_age`."""
+    s = RealtimeSchedule(PERIOD, LAG)
+    assert s.offer(T, T + first_age) is False
+    assert s.take_pending() is None                 # the first backlog sample: the queue may still come
+    assert s.offer(T + PERIOD, T + PERIOD + second_age) is False
+    return s
+
+
+def test_a_sample_older_than_max_lag_by_one_nanosecond_is_a_backlog_sample():
+    s = RealtimeSchedule(PERIOD, LAG)
+    assert s.offer(T, T + LAG) is True and s.pending_ns is None
+    assert s.offer(T + PERIOD, T + PERIOD + LAG + 1) is False and s.pending_ns == T + PERIOD
+
+
+def test_a_backlog_is_still_catching_up_while_each_sample_is_younger_by_more_than_a_quarter_period():
+    steady = _backlog(LAG + 5 * MS, LAG + 5 * MS - PERIOD // 4)
+    assert steady.take_pending() == T + PERIOD and steady.skipped_behind == 1
+    catching_up = _backlog(LAG + 5 * MS, LAG + 5 * MS - PERIOD // 4 - 1)
+    assert catching_up.take_pending() is None and catching_up.pending_ns == T + PERIOD
+
+
+def test_a_sample_twice_max_lag_old_counts_as_catching_up_whatever_its_predecessor():
+    at_limit = _backlog(2 * LAG, 2 * LAG)
+    assert at_limit.take_pending() == T + PERIOD
+    beyond = _backlog(2 * LAG + 1, 2 * LAG + 1)
+    assert beyond.take_pending() is None
+
+
+def test_a_pending_step_waits_at_most_max_lag_worth_of_ticks():
+    s = RealtimeSchedule(PERIOD, LAG)
+    waits = 0
+    for k in range(40):
+        s.offer(T + k * PERIOD, T + k * PERIOD + 3 * LAG)    # every sample catching up (older than 2 lags)
+        if s.take_pending() is not None:
+            break
+        waits += 1
+    assert waits == LAG // PERIOD == 10
+    assert s.take_pending() is None and s.pending_ns is None
