@@ -38,11 +38,9 @@ RSS_GOAL = 2.0e9           # bytes
 
 
 def _setup_paths():
-    here = os.path.dirname(os.path.realpath(__file__))
-    src = os.path.join(here, '..', 'ros2_ws', 'src')
-    for pkg in ('heli_runtime', 'heli_sim', 'heli_control', 'heli_offline', 'heli_bags', 'heli_bringup',
-                'heli_testing'):
-        path = os.path.normpath(os.path.join(src, pkg))
+    """The workspace's sources ahead of the installed packages (a run without scripts/env.sh finds them)."""
+    from baseline import SRC, package_path
+    for path in reversed(package_path(SRC).split(os.pathsep)):
         if path not in sys.path:
             sys.path.insert(0, path)
 

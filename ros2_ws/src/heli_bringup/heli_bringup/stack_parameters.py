@@ -9,11 +9,11 @@ a node's start-up. No ROS import.
 import math
 
 from heli_control.reference import reference_parameters
+from heli_offline.scenario_defaults import NODE_PACKAGES
 from heli_runtime.param_schema import declared
 
 # (package, node) of the stack's nodes, in start order.
-STACK_NODES = (('heli_sim', 'plant_simulator'), ('heli_sim', 'sensor_noise'),
-               ('heli_control', 'reference_generator'), ('heli_control', 'rise_controller'))
+STACK_NODES = tuple((package, node) for node, package in NODE_PACKAGES.items())
 NODE_NAMES = tuple(node for _, node in STACK_NODES)
 # Where the plant's three peers take time from in lockstep. 'stamps' (default): from the stamps of the
 # messages they answer, their own clocks on system time (use_sim_time false), so /clock reaches only

@@ -140,6 +140,11 @@ class ControllerLoop:
     def malformed(self, what, reason):
         self.checks.malformed(what, reason)
 
+    def check_measurement(self, msg):
+        """The input checks on a measurement sample: its stamp (ns), REPEAT, or None (refused)."""
+        return self.checks.measurement(stamp_ns(msg.header.stamp), msg.eta, msg.eta_dot, msg.status == CRASHED,
+                                       msg.tick)
+
     # ----- state -----
 
     @property
@@ -216,8 +221,7 @@ class LockstepDriver:
 
     def on_measurement(self, msg, now_ns):
         loop = self.loop
-        ns = loop.checks.measurement(stamp_ns(msg.header.stamp), msg.eta, msg.eta_dot, msg.status == CRASHED,
-                                     msg.tick)
+        ns = loop.check_measurement(msg)
         if ns is None:
             return None
         if ns is REPEAT:
@@ -275,8 +279,7 @@ class RealtimeDriver:
 
     def on_measurement(self, msg, now_ns):
         loop = self.loop
-        ns = loop.checks.measurement(stamp_ns(msg.header.stamp), msg.eta, msg.eta_dot, msg.status == CRASHED,
-                                     msg.tick)
+        ns = loop.check_measurement(msg)
         if ns is None:
             return None
         loop.measurement = msg

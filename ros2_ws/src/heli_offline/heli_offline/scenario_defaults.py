@@ -11,6 +11,7 @@ from functools import cache
 
 from heli_runtime.param_schema import declared, declared_defaults
 
+# The stack's nodes, in start order, and the package of each.
 NODE_PACKAGES = {'plant_simulator': 'heli_sim', 'sensor_noise': 'heli_sim', 'reference_generator': 'heli_control',
                  'rise_controller': 'heli_control'}
 DURATION_S = 100.0          # the paper's run
