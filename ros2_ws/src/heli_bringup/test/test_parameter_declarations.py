@@ -10,6 +10,7 @@ from them, the nodes' descriptors, and the defaults that other code reads from t
   declarations.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -25,6 +26,7 @@ from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.rise import RiseGains
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_offline.scenario import load_scenario, scenario_from_mapping
+from heli_runtime.config_schema import ConfigError
 from heli_runtime.param_schema import RCLPY_BUILTIN, declared, declared_defaults
 from heli_sim.noise_node import SensorNoiseNode, default_signal_rms
 from heli_sim.plant_node import PlantSimulatorNode
@@ -90,9 +92,9 @@ def test_node_declares_its_file_with_description_unit_and_rule(context, tmp_path
 @pytest.mark.parametrize('node,values,message', [
     ('heli_recorder', {'chunk_size': 5}, 'parameter chunk_size: must be >= 1024, got 5'),
     ('heli_recorder', {'stamp_source': 'gps'}, "parameter stamp_source: expected one of system, clock, got 'gps'"),
-    ('sensor_noise', {'signal_rms_eta': [0.1, 0.2]}, 'parameter signal_rms_eta: expected 3 values, got 2'),
+    ('sensor_noise', {'signal_rms_eta': [0.1, 0.2]}, 'parameter signal_rms_eta: expected a list of 3 numbers, got [0.1, 0.2]'),
     ('plant_simulator', {'disturbance_coefficients': [0.1, 0.2]},
-     'parameter disturbance_coefficients: expected 6 values, got 2'),
+     'parameter disturbance_coefficients: expected a list of 6 numbers, got [0.1, 0.2]'),
 ])
 def test_bad_start_up_value_is_refused_naming_it(context, tmp_path, node, values, message):
     with pytest.raises(ValueError) as info:
@@ -142,6 +144,10 @@ def test_scenario_mapping_is_checked_against_the_declarations():
     params = stack_parameters(load_scenario('paper'), 'lockstep')
     for package, node in ALL_NODES[:4]:
         assert set(params[node]) - set(RCLPY_BUILTIN) <= set(declared(package, node).by_name)
-    slow = load_scenario('paper', {'control_rate': 0.5, 'physics_rate': 1.0})
+    # A scenario file is refused by the rule of the parameter a key becomes; a Scenario built in code
+    # past that reader is refused by the same rule when it is mapped to the nodes.
+    with pytest.raises(ConfigError, match=r"key 'control_rate': must be >= 1, got 0\.5$"):
+        load_scenario('paper', {'control_rate': 0.5, 'physics_rate': 1.0})
+    slow = dataclasses.replace(load_scenario('paper', {'control_rate': 1.0, 'physics_rate': 1.0}), control_rate=0.5)
     with pytest.raises(ValueError, match=r'^plant_simulator: parameter state_rate: must be >= 1, got 0\.5$'):
         stack_parameters(slow, 'lockstep')

@@ -257,9 +257,9 @@ INVALID = [
     # (parameter, value, the whole reason: the parameter, the rule, the value refused; README's form
     # "alpha[1]: must be >= 0.5, got 0.4")
     ('alpha', [0.4, 1.0, 1.0], r'alpha\[0\]: must be >= 0\.5, got 0\.4'),
-    ('k', [-1.0, 1.3, 4.75], r'k\[0\]: must be (> 0|>= 1e-0?9), got -1\.0'),
-    ('d', [0.5, -1.0, -1.0], r'd\[0\]( \(roll\))?: must be \+1 or -1, got 0\.5'),
-    ('k', [1.0, 2.0], r'k: expected 3 values, got 2: \[1\.0, 2\.0\]'),
+    ('k', [-1.0, 1.3, 4.75], r'k\[0\]: must be > 0, got -1\.0'),
+    ('d', [0.5, -1.0, -1.0], r'd\[0\]: expected one of -1\.0, 1\.0, got 0\.5'),
+    ('k', [1.0, 2.0], r'k: expected a list of 3 numbers, got \[1\.0, 2\.0\]'),
     ('beta', [3.6, float('nan'), 4.2], r'beta\[1\]: expected a finite number, got nan'),
     ('k', [float('inf'), 1.3, 4.75], r'k\[0\]: expected a finite number, got inf'),
 ]
@@ -393,7 +393,8 @@ def test_every_parameter_is_described_with_its_range(context, node_class):
                 problems.append(f'{d.name}: no description')
             if d.type in NUMERIC and not (d.floating_point_range or d.integer_range):
                 problems.append(f'{d.name}: numeric without a range')
-            if d.type in NUMERIC_ARRAYS and 'each in [' not in d.additional_constraints:
+            if d.type in NUMERIC_ARRAYS and not any(rule in d.additional_constraints
+                                                    for rule in ('each in [', 'each in (', 'each one of')):
                 problems.append(f'{d.name}: numeric array without a stated range '
                                 f'(additional_constraints {d.additional_constraints!r})')
         assert not problems, f'{node.get_name()}: ' + '; '.join(problems)

@@ -19,7 +19,7 @@ import re
 
 import yaml
 
-from heli_sim.config_schema import ConfigError, load_yaml_mapping
+from heli_runtime.config_schema import ConfigError, load_yaml_mapping
 
 from heli_offline.scenario_defaults import scenario_defaults
 

@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from heli_sim.config_schema import ConfigError
+from heli_runtime.config_schema import ConfigError
 
 from heli_offline.key_paths import load_gains_file, parse_set_argument
 from heli_offline.metrics import compute_metrics, summary_lines, write_metrics

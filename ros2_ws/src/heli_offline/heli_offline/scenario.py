@@ -7,7 +7,6 @@ so the three agree by construction.
 
 import copy
 import hashlib
-import math
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -19,23 +18,27 @@ import yaml
 from heli_control.reference import DEG, reference_from_parameters
 from heli_control.rise import GainError, RiseGains
 from heli_control.sdu import SDUError, sdu
-from heli_runtime.param_schema import declared
-from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping, resolve_named_file
+from heli_runtime.config_schema import ConfigError, Section, check_vector, load_yaml_mapping, resolve_named_file
+from heli_runtime.param_schema import plain
 from heli_sim.disturbance import Disturbance, disturbance_from_parameters
 from heli_sim.model import load_model, resolve_model_path
 from heli_sim.noise import SensorNoise, noise_from_parameters
 
 from heli_offline.key_paths import set_key_path
-from heli_offline.scenario_defaults import node_defaults, scenario_defaults
+from heli_offline.scenario_defaults import node_declarations, scenario_declarations
 
 SCENARIOS_DIR = Path(__file__).resolve().parent.parent / 'config' / 'scenarios'
-VARIANTS = ('rise', 'd_identity', 'pid')
+VARIANTS = scenario_declarations()['controller.variant'].choices
+DEGREES_PER_RAD = 1.0 / DEG
 
 
-def _angles(sec, key_deg, default_rad):
-    """A vector of angles the scenario writes in degrees (`key_deg`), as radians; the node's declared
-    radians when the key is left out (no round trip through degrees)."""
-    return np.array(sec.vector(key_deg)) * DEG if sec.has(key_deg) else np.array(default_rad, dtype=float)
+def _angles(sec, key_deg, spec):
+    """A vector of angles the scenario writes in degrees (`key_deg`), checked by the node parameter
+    `spec` it becomes (its bounds in degrees), as radians; the declared radians when the key is left out
+    (no round trip through degrees)."""
+    if not sec.has(key_deg):
+        return np.array(plain(spec.default), dtype=float)
+    return np.array(sec.declared(key_deg, spec, factor=DEGREES_PER_RAD)) * DEG
 
 
 @dataclass
@@ -122,32 +125,32 @@ def apply_overrides(data, overrides):
 
 
 def scenario_from_mapping(data, default_name='scenario'):
-    plant, controller = node_defaults('plant_simulator'), node_defaults('rise_controller')
+    plant, controller = node_declarations('plant_simulator'), node_declarations('rise_controller')
+    own = scenario_declarations()
     top = Section(data, '')
     name = top.string('name', default_name)
-    defaults = scenario_defaults()
-    duration = top.number('duration', defaults['duration'], minimum=0.0, strict_minimum=True)
-    physics_rate = top.number('physics_rate', plant['physics_rate'], minimum=0.0, strict_minimum=True)
-    control_rate = top.number('control_rate', controller['rate'], minimum=0.0, strict_minimum=True)
+    duration = top.declared('duration', own['duration'])
+    physics_rate = top.declared('physics_rate', plant['physics_rate'])
+    control_rate = top.declared('control_rate', controller['rate'])
     ratio = physics_rate / control_rate
     if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
         raise ConfigError(f"key 'physics_rate' ({physics_rate:g}) must be an integer multiple of key "
                           f"'control_rate' ({control_rate:g}): the plant takes whole steps between ticks")
-    model_name, model_overrides = _model_choice(top.raw('model', plant['model']))
+    model_name, model_overrides = _model_choice(top.raw('model', plant['model'].default))
     model = load_model(model_name, model_overrides)
     # A shipped model stays a name (portable parameter files); a user's file becomes an absolute path,
     # so that nodes started from another directory find it.
     model_path = model_name if model_name == model.name and '/' not in model_name and not model_name.endswith(
         ('.yaml', '.yml')) else str(resolve_model_path(model_name).resolve())
-    initial_state = np.array(top.vector('initial_state', plant['initial_state'], length=6))
+    initial_state = np.array(top.declared('initial_state', plant['initial_state']))
     # Control ticks between the controller's command and its application by the plant.
-    transport_delay = top.integer('transport_delay_ticks', plant['command_delay_ticks'], minimum=0)
+    transport_delay = top.declared('transport_delay_ticks', plant['command_delay_ticks'])
 
     ctrl = top.section('controller', {})
-    variant = ctrl.choice('variant', VARIANTS, 'rise')
-    k = ctrl.vector('k', controller['k'])
-    beta = ctrl.vector('beta', controller['beta'])
-    alpha = ctrl.vector('alpha', controller['alpha'])
+    variant = ctrl.declared('variant', own['controller.variant'])
+    k = ctrl.declared('k', controller['k'])
+    beta = ctrl.declared('beta', controller['beta'])
+    alpha = ctrl.declared('alpha', controller['alpha'])
     d_value = ctrl.raw('d', 'auto')
 
     reference = _reference(top.section('reference', {}))
@@ -156,7 +159,7 @@ def scenario_from_mapping(data, default_name='scenario'):
     elif d_value == 'auto':
         d, d_source = d_from_model(model, reference), 'sdu of the model input gain at eta_r(0)'
     else:
-        d, d_source = Section({'d': d_value}, 'controller').vector('d'), 'scenario file'
+        d, d_source = Section({'d': d_value}, 'controller').declared('d', controller['d']), 'scenario file'
     if variant == 'pid':
         beta = (0.0, 0.0, 0.0)
     try:
@@ -168,9 +171,10 @@ def scenario_from_mapping(data, default_name='scenario'):
     noise, noise_config = _noise(top.section('noise', {}), reference, duration)
     disturbance = _disturbance(top.section('disturbance', {}))
     met = top.section('metrics', {})
-    window = met.number('window', defaults['metrics.window'], minimum=0.0, strict_minimum=True)
-    limit = met.number('divergence_limit_deg', defaults['metrics.divergence_limit_deg'], minimum=0.0, maximum=89.0,
-                       strict_minimum=True)
+    window = met.declared('window', own['metrics.window'])
+    limit_spec = plant['attitude_limit']
+    limit = (met.declared('divergence_limit_deg', limit_spec, factor=DEGREES_PER_RAD)
+             if met.has('divergence_limit_deg') else float(limit_spec.default.degrees))
     met.finish()
     top.finish()
     return Scenario(name=name, duration=duration, physics_rate=physics_rate, control_rate=control_rate,
@@ -217,18 +221,18 @@ def d_from_model(model, reference):
 
 
 def _reference(sec):
-    """The scenario's `reference:` section (angles in degrees) as reference_generator's parameters, built
-    by the node's own builder."""
-    d = node_defaults('reference_generator')
-    shape = sec.choice('shape', declared('heli_control', 'reference_generator')['shape'].choices, d['shape'])
+    """The scenario's `reference:` section (angles in degrees) as reference_generator's parameters, each
+    checked by the parameter's declaration, built by the node's own builder."""
+    d = node_declarations('reference_generator')
+    shape = sec.declared('shape', d['shape'])
     p = {'shape': shape}
     if shape == 'sine':
         p.update(amplitude=_angles(sec, 'amplitude_deg', d['amplitude']),
-                 frequency=sec.number('frequency', d['frequency'], minimum=0.0, strict_minimum=True),
-                 phase=sec.number('phase', d['phase']), offset=_angles(sec, 'offset_deg', d['offset']))
+                 frequency=sec.declared('frequency', d['frequency']), phase=sec.declared('phase', d['phase']),
+                 offset=_angles(sec, 'offset_deg', d['offset']))
     elif shape == 'smooth_step':
-        p.update(final=_angles(sec, 'final_deg', d['final']), start=sec.number('start', d['start']),
-                 step_duration=sec.number('duration', d['step_duration'], minimum=0.0, strict_minimum=True),
+        p.update(final=_angles(sec, 'final_deg', d['final']), start=sec.declared('start', d['start']),
+                 step_duration=sec.declared('duration', d['step_duration']),
                  initial=_angles(sec, 'initial_deg', d['initial']))
     else:
         p.update(value=_angles(sec, 'value_deg', d['value']))
@@ -237,52 +241,47 @@ def _reference(sec):
 
 
 def _noise(sec, reference, duration):
-    d = node_defaults('sensor_noise')
-    seed = sec.integer('seed', d['seed'], minimum=0)
+    d, own = node_declarations('sensor_noise'), scenario_declarations()
+    seed = sec.declared('seed', d['seed'])
     # Message loss (fault injection) is a property of the ROS noise node; the offline loop has no
     # messages to lose and ignores it.
-    loss = {'drop_fraction': sec.number('drop_fraction', d['drop_fraction'], minimum=0.0, maximum=1.0),
-            'drop_seed': sec.integer('drop_seed', d['drop_seed'], minimum=0)}
-    enabled = sec.raw('enabled', True)
-    if not isinstance(enabled, bool):
-        raise ConfigError(f"key 'noise.enabled': expected true or false, got {enabled!r}")
-    if not enabled:
+    loss = {'drop_fraction': sec.declared('drop_fraction', d['drop_fraction']),
+            'drop_seed': sec.declared('drop_seed', d['drop_seed'])}
+    if not sec.declared('enabled', own['noise.enabled']):
         sec.ignore_rest()   # the other keys keep their values for when noise is switched on again
         return noise_from_parameters('off', seed), {'enabled': False, **loss}
     if sec.has('sigma_eta_deg') or sec.has('sigma_eta_dot_deg'):
         if sec.has('snr_db'):
             raise ConfigError("keys 'noise.snr_db' and 'noise.sigma_*_deg' exclude each other: give one")
-        s_eta = np.array(sec.vector('sigma_eta_deg', minimum=0.0)) * DEG
-        s_rate = np.array(sec.vector('sigma_eta_dot_deg', minimum=0.0)) * DEG
+        s_eta = np.array(sec.declared('sigma_eta_deg', d['sigma_eta'], default=None, factor=DEGREES_PER_RAD)) * DEG
+        s_rate = np.array(sec.declared('sigma_eta_dot_deg', d['sigma_eta_dot'], default=None,
+                                       factor=DEGREES_PER_RAD)) * DEG
         sec.finish()
         return (noise_from_parameters('sigma', seed, sigma_eta=s_eta, sigma_eta_dot=s_rate),
                 {'enabled': True, 'mode': 'sigma', **loss})
-    snr = sec.number('snr_db', d['snr_db'])
+    snr = sec.declared('snr_db', d['snr_db'])
     sec.finish()
     return (noise_from_parameters('snr', seed, snr, reference.rms(duration)),
             {'enabled': True, 'mode': 'snr', 'snr_db': snr, **loss})
 
 
 def _disturbance(sec):
-    d = node_defaults('plant_simulator')
-    frequency = sec.number('frequency', d['disturbance_frequency'])
+    d, own = node_declarations('plant_simulator'), scenario_declarations()
+    frequency = sec.declared('frequency', d['disturbance_frequency'])
     if sec.has('coefficients'):
         if sec.has('seed'):
             raise ConfigError("keys 'disturbance.seed' and 'disturbance.coefficients' exclude each other")
         raw = sec.raw('coefficients')
         if not isinstance(raw, list) or len(raw) != 3:
             raise ConfigError(f"key 'disturbance.coefficients': expected 3 rows of 2 numbers, got {raw!r}")
-        rows = [Section({'row': r}, 'disturbance.coefficients').vector('row', length=2) for r in raw]
+        spec = d['disturbance_coefficients']
+        rows = [check_vector(r, f'disturbance.coefficients[{i}]', 2, spec.minimum, spec.maximum)
+                for i, r in enumerate(raw)]
         sec.finish()
         return disturbance_from_parameters([c for row in rows for c in row], -1, frequency)
-    enabled = sec.raw('enabled', True)
-    if not isinstance(enabled, bool):
-        raise ConfigError(f"key 'disturbance.enabled': expected true or false, got {enabled!r}")
-    if not enabled:
+    if not sec.declared('enabled', own['disturbance.enabled']):
         sec.ignore_rest()
         return disturbance_from_parameters([0.0], -1, frequency)
-    seed = sec.integer('seed', d['disturbance_seed'], minimum=0)
+    seed = sec.declared('seed', d['disturbance_seed'])
     sec.finish()
-    if not math.isfinite(frequency):
-        raise ConfigError(f"key 'disturbance.frequency': expected a finite number, got {frequency!r}")
     return disturbance_from_parameters([0.0], seed, frequency)

@@ -1,10 +1,11 @@
 """What a scenario file that leaves a key out gets, by key path. No ROS import.
 
 A key a scenario leaves out takes the default its node declares for the same quantity
-(config/parameters/<node>.yaml of the node's package), read here; the two defaults no node declares (the
-run's duration and the metrics window) are written here. The scenario reader (heli_offline.scenario) and
-the key paths (heli_offline.key_paths: indexing an omitted list, the nominal value of a relative draw)
-both read this table, so each default is written once.
+(config/parameters/<node>.yaml of the node's package); the keys no node holds (the run's duration, the
+metrics window, the variant, ...) are declared in heli_offline's own config/parameters/scenario.yaml. The
+scenario reader (heli_offline.scenario) and the key paths (heli_offline.key_paths: indexing an omitted
+list, the nominal value of a relative draw) both read these declarations, so each default and each rule
+is written once.
 """
 
 from functools import cache
@@ -14,8 +15,16 @@ from heli_runtime.param_schema import declared, declared_defaults
 # The stack's nodes, in start order, and the package of each.
 NODE_PACKAGES = {'plant_simulator': 'heli_sim', 'sensor_noise': 'heli_sim', 'reference_generator': 'heli_control',
                  'rise_controller': 'heli_control'}
-DURATION_S = 100.0          # the paper's run
-METRICS_WINDOW_S = 20.0     # the steady state: the last 20 s
+
+
+def node_declarations(node):
+    """The parameter declarations of one of the stack's nodes (heli_runtime.param_schema)."""
+    return declared(NODE_PACKAGES[node], node)
+
+
+def scenario_declarations():
+    """The declarations of the scenario keys no node holds (config/parameters/scenario.yaml)."""
+    return declared('heli_offline', 'scenario')
 
 
 def node_defaults(node):
@@ -34,15 +43,16 @@ def scenario_defaults():
     """{key path: default} of every list and scalar key a study or an override may address by default."""
     plant, noise = node_defaults('plant_simulator'), node_defaults('sensor_noise')
     reference, controller = node_defaults('reference_generator'), node_defaults('rise_controller')
+    own = scenario_declarations().defaults()
     return {
         'initial_state': list(plant['initial_state']),
         'controller.k': list(controller['k']), 'controller.beta': list(controller['beta']),
         'controller.alpha': list(controller['alpha']),
         'reference.amplitude_deg': _degrees('reference_generator', 'amplitude'),
         'reference.offset_deg': [float(v) for v in reference['offset']],
-        'duration': DURATION_S, 'physics_rate': plant['physics_rate'], 'control_rate': controller['rate'],
+        'duration': own['duration'], 'physics_rate': plant['physics_rate'], 'control_rate': controller['rate'],
         'noise.snr_db': noise['snr_db'], 'noise.seed': noise['seed'], 'disturbance.seed': plant['disturbance_seed'],
         'disturbance.frequency': plant['disturbance_frequency'], 'reference.frequency': reference['frequency'],
-        'reference.phase': reference['phase'], 'metrics.window': METRICS_WINDOW_S,
+        'reference.phase': reference['phase'], 'metrics.window': own['metrics.window'],
         'metrics.divergence_limit_deg': _degrees('plant_simulator', 'attitude_limit'),
     }

@@ -6,7 +6,7 @@ import math
 import pytest
 import yaml
 
-from heli_sim.config_schema import ConfigError
+from heli_runtime.config_schema import ConfigError
 from heli_sim.model import load_model
 
 from heli_offline import offline

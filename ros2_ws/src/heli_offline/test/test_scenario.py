@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from heli_control.reference import DEG, SineReference, SmoothStepReference
-from heli_sim.config_schema import ConfigError
+from heli_runtime.config_schema import ConfigError
 from heli_sim.disturbance import Disturbance
 
 from heli_offline.scenario import SCENARIOS_DIR, apply_overrides, load_scenario, scenario_from_mapping
@@ -173,11 +173,14 @@ def test_non_finite_rate(value):
     assert "'control_rate'" in msg and 'finite' in msg
 
 
-@pytest.mark.parametrize('key, value', [('control_rate', -5.0), ('control_rate', 0.0), ('physics_rate', 0.0),
-                                        ('duration', 0.0), ('duration', -1.0)])
-def test_non_positive(key, value):
-    msg = _error({key: value})
-    assert f"'{key}'" in msg and 'must be > 0' in msg
+@pytest.mark.parametrize('key, value, rule', [
+    ('control_rate', -5.0, 'must be >= 1, got -5.0'), ('control_rate', 0.5, 'must be >= 1, got 0.5'),
+    ('physics_rate', 0.0, 'must be >= 1, got 0.0'), ('duration', 0.0, 'must be > 0, got 0.0'),
+    ('duration', -1.0, 'must be > 0, got -1.0')])
+def test_rates_and_duration_follow_the_declared_rules(key, value, rule):
+    # A rate is checked by the rule of the node parameter it becomes (the controller's and the plant's
+    # rate: at least 1 Hz); the duration by the scenario's own declaration (positive).
+    assert _error({key: value}).endswith(f"key '{key}': {rule}")
 
 
 @pytest.mark.parametrize('overrides', [{'physics_rate': 300.0}, {'control_rate': 300.0}, {'physics_rate': 1250.0}])
@@ -191,8 +194,7 @@ def test_physics_rate_not_a_multiple_of_control_rate(overrides):
 def test_reference_shape_lists_the_allowed():
     msg = _error({'reference.shape': 'square'})
     assert "'reference.shape'" in msg and "'square'" in msg
-    for shape in ('sine', 'smooth_step', 'constant'):
-        assert f"'{shape}'" in msg
+    assert msg.endswith("key 'reference.shape': expected one of sine, smooth_step, constant, got 'square'")
 
 
 def test_reference_keys_of_another_shape_are_refused():
@@ -222,12 +224,12 @@ def test_literal_model_with_explicit_d_loads():
 
 
 @pytest.mark.parametrize('overrides, words', [
-    ({'controller.d': [1, 0.5, 1]}, ['controller', 'd[1]', '+1 or -1']),
+    ({'controller.d': [1, 0.5, 1]}, ["'controller.d[1]': expected one of -1.0, 1.0, got 0.5"]),
     ({'controller.d': 'automatic'}, ["'controller.d'", "'automatic'"]),
-    ({'controller.k': [1, 0, 1]}, ['k[1]', 'pitch']),
+    ({'controller.k': [1, 0, 1]}, ["'controller.k[1]': must be > 0, got 0.0"]),
     ({'controller.k': [1, 2]}, ["'controller.k'", 'list of 3']),
-    ({'controller.alpha': [1, 1, 0.2]}, ['alpha[2]', '(44)']),
-    ({'controller.variant': 'lqr'}, ["'controller.variant'", "'lqr'", "'rise'", "'d_identity'", "'pid'"]),
+    ({'controller.alpha': [1, 1, 0.2]}, ["'controller.alpha[2]': must be >= 0.5, got 0.2"]),
+    ({'controller.variant': 'lqr'}, ["'controller.variant': expected one of rise, d_identity, pid, got 'lqr'"]),
     ({'controller.gain': 1}, ["'controller.gain'"]),
     ({'noise.seed': -1}, ["'noise.seed'", '>= 0']),
     ({'noise.seed': 1.5}, ["'noise.seed'", 'integer', '1.5']),

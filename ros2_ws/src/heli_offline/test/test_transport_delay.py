@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from heli_bringup.stack_parameters import stack_parameters
-from heli_sim.config_schema import ConfigError
+from heli_runtime.config_schema import ConfigError
 from heli_sim.plant import Plant
 
 from heli_offline.scenario import load_scenario

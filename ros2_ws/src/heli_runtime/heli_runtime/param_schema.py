@@ -37,7 +37,7 @@ TYPES = ('bool', 'integer', 'double', 'string', 'double_array', 'string_array')
 NOUNS = {'bool': 'bool', 'integer': 'integer', 'double': 'number', 'string': 'string',
          'double_array': 'number list', 'string_array': 'string list'}
 ENTRY_KEYS = {'type', 'default', 'unit', 'description', 'read_only', 'validation'}
-VALIDATION_KEYS = {'bounds', 'one_of', 'fixed_size', 'unset'}
+VALIDATION_KEYS = {'bounds', 'exclusive_minimum', 'one_of', 'fixed_size', 'unset'}
 # Parameters rclpy declares on every node itself.
 RCLPY_BUILTIN = ('use_sim_time', 'start_type_description_service')
 
@@ -120,7 +120,8 @@ class ParameterSpec:
     read_only: bool = False
     minimum: float = None
     maximum: float = None
-    choices: tuple = ()
+    exclusive_minimum: bool = False     # the minimum itself refused ("must be > 0")
+    choices: tuple = ()                 # arrays: for each element
     length: int = None          # arrays: required number of elements
     unset: object = None        # a value accepted outside the rules (its meaning is in the description)
 
@@ -138,13 +139,14 @@ class ParameterSpec:
         if self.read_only:
             parts.append('fixed at start-up')
         if self.choices:
-            parts.append('one of ' + _choices(self.choices))
+            parts.append(f"{'each ' if self.is_array else ''}one of " + _choices(self.choices))
         if self.length is not None:
             parts.append(f'{self.length} values')
         if self.minimum is not None or self.maximum is not None:
             lo = '-inf' if self.minimum is None else _fmt(self.minimum)
             hi = 'inf' if self.maximum is None else _fmt(self.maximum)
-            parts.append(f"{'each ' if self.is_array else ''}in [{lo}, {hi}]")
+            opening = '(' if self.exclusive_minimum else '['
+            parts.append(f"{'each ' if self.is_array else ''}in {opening}{lo}, {hi}]")
         if self.unset is not None:
             parts.append(f'or {list(self.unset) if _is_sequence(self.unset) else self.unset!r}')
         return '; '.join(parts)
@@ -159,23 +161,30 @@ class ParameterSpec:
 
     def check(self, value):
         """None if `value` obeys this parameter's rule, else the reason (parameter, value, rule)."""
+        found = self.violation(value)
+        return None if found is None else f'{found[0]}: {found[1]}'
+
+    def violation(self, value):
+        """None if `value` obeys the rule, else (the parameter or element it breaks at, the rule broken
+        with the value): ('k[2]', 'must be >= 1e-09, got 0.0'). Configuration files word it as
+        "key 'controller.k[2]': ...", nodes as "k[2]: ..."."""
         shown = list(value) if _is_sequence(value) else value
         if self.unset is not None and _is_sequence(value) == _is_sequence(self.unset) and shown == (
                 list(self.unset) if _is_sequence(self.unset) else self.unset):
             return None
+        if self.is_array and self.length is not None and not (
+                _is_sequence(value) and len(value) == self.length and self._of_type(value)):
+            noun = 'numbers' if self.type == 'double_array' else 'strings'
+            return self.name, f'expected a list of {self.length} {noun}, got {shown!r}'
         if not self._of_type(value):
             article = 'an' if self.kind[0] in 'aeiou' else 'a'
-            return f'{self.name}: expected {article} {self.kind}, got {shown!r}'
-        if self.choices and value not in self.choices:
-            return f'{self.name}: expected one of {_choices(self.choices)}, got {value!r}'
+            return self.name, f'expected {article} {self.kind}, got {shown!r}'
         if not self.is_array:
-            return self._check_number(self.name, value)
-        if self.length is not None and len(value) != self.length:
-            return f'{self.name}: expected {self.length} values, got {len(value)}: {shown!r}'
+            return self._check_element(self.name, value)
         for i, v in enumerate(value):
-            reason = self._check_number(f'{self.name}[{i}]', v)
-            if reason:
-                return reason
+            found = self._check_element(f'{self.name}[{i}]', v)
+            if found:
+                return found
         return None
 
     def _of_type(self, value):
@@ -192,15 +201,19 @@ class ParameterSpec:
             return _is_sequence(value) and len(value) > 0 and all(isinstance(v, str) for v in value)
         return _is_sequence(value) and all(_is_number(v) for v in value)
 
-    def _check_number(self, label, v):
+    def _check_element(self, label, v):
+        if self.choices and v not in self.choices:
+            return label, f'expected one of {_choices(self.choices)}, got {v!r}'
         if not _is_number(v):
             return None
         if isinstance(v, float) and not math.isfinite(v):
-            return f'{label}: expected a finite number, got {v!r}'
+            return label, f'expected a finite number, got {v!r}'
+        if self.minimum is not None and self.exclusive_minimum and not v > self.minimum:
+            return label, f'must be > {_fmt(self.minimum)}, got {v!r}'
         if self.minimum is not None and v < self.minimum:
-            return f'{label}: must be >= {_fmt(self.minimum)}, got {v!r}'
+            return label, f'must be >= {_fmt(self.minimum)}, got {v!r}'
         if self.maximum is not None and v > self.maximum:
-            return f'{label}: must be <= {_fmt(self.maximum)}, got {v!r}'
+            return label, f'must be <= {_fmt(self.maximum)}, got {v!r}'
         return None
 
     def default_text(self):
@@ -305,6 +318,7 @@ def _spec(path, name, entry):
     spec = ParameterSpec(name=name, type=entry['type'], default=entry['default'],
                          description=' '.join(str(entry['description']).split()), unit=entry.get('unit', ''),
                          read_only=bool(entry.get('read_only', False)), minimum=bounds[0], maximum=bounds[1],
+                         exclusive_minimum=bool(rules.get('exclusive_minimum', False)),
                          choices=tuple(rules.get('one_of', ())), length=rules.get('fixed_size'),
                          unset=rules.get('unset'))
     if not isinstance(spec.default, (Degrees, DegreesScalar)):

@@ -99,10 +99,10 @@ def test_rules_in_words_and_as_the_docs_show_defaults(demo):
     ('rate', 'fast', "rate: expected a number, got 'fast'"),
     ('rate', math.nan, 'rate: expected a finite number, got nan'),
     ('rate', True, 'rate: expected a number, got True'),
-    ('gains', [1.0, 2.0], 'gains: expected 3 values, got 2: [1.0, 2.0]'),
+    ('gains', [1.0, 2.0], 'gains: expected a list of 3 numbers, got [1.0, 2.0]'),
     ('gains', [1.0, 11.0, 2.0], 'gains[1]: must be <= 10, got 11.0'),
     ('mode', 'maybe', "mode: expected one of off, on, got 'maybe'"),
-    ('coefficients', [1.0], 'coefficients: expected 6 values, got 1: [1.0]'),
+    ('coefficients', [1.0], 'coefficients: expected a list of 6 numbers, got [1.0]'),
     ('seed', 1.5, 'seed: expected an integer, got 1.5'),
     ('seed', -2, 'seed: must be >= -1, got -2'),
     ('names', [], 'names: expected a string list, got []'),
@@ -144,3 +144,39 @@ def test_a_bad_declaration_file_is_refused_naming_file_and_entry(tmp_path, entry
     with pytest.raises(DeclarationError) as info:
         load_declarations(path)
     assert str(info.value).startswith(str(path)) and message in str(info.value), str(info.value)
+
+
+SIGNS_AND_POSITIVE = """\
+node: law
+parameters:
+  signs:
+    type: double_array
+    default: [1.0, -1.0, -1.0]
+    description: each +1 or -1
+    validation: {fixed_size: 3, one_of: [-1.0, 1.0]}
+  gain:
+    type: double_array
+    default: [2.0, 2.0, 2.0]
+    description: positive gains
+    validation: {fixed_size: 3, bounds: [0.0, 100.0], exclusive_minimum: true}
+"""
+
+
+def test_one_of_applies_to_each_element_and_an_exclusive_minimum_refuses_the_bound_itself(tmp_path):
+    path = tmp_path / 'law.yaml'
+    path.write_text(SIGNS_AND_POSITIVE)
+    law = load_declarations(path)
+    assert law['signs'].rule() == 'each one of -1.0, 1.0; 3 values'
+    assert law['gain'].rule() == '3 values; each in (0, 100]'
+    assert law['signs'].check([1.0, 1.0, -1.0]) is None
+    assert law['signs'].check([1.0, 0.5, -1.0]) == 'signs[1]: expected one of -1.0, 1.0, got 0.5'
+    assert law['gain'].check([1e-12, 100.0, 3.0]) is None
+    assert law['gain'].check([1.0, 0.0, 3.0]) == 'gain[1]: must be > 0, got 0.0'
+    assert law['gain'].violation([1.0, 2.0, 101.0]) == ('gain[2]', 'must be <= 100, got 101.0')
+
+
+def test_a_default_that_breaks_an_exclusive_minimum_is_a_declaration_error(tmp_path):
+    path = tmp_path / 'law.yaml'
+    path.write_text(SIGNS_AND_POSITIVE.replace('default: [2.0, 2.0, 2.0]', 'default: [0.0, 2.0, 2.0]'))
+    with pytest.raises(DeclarationError, match=r'the default breaks its own rule: gain\[0\]: must be > 0, got 0.0'):
+        load_declarations(path)

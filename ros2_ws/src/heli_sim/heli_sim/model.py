@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping, resolve_named_file
+from heli_runtime.config_schema import ConfigError, Section, load_yaml_mapping, resolve_named_file
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / 'config' / 'models'
 

@@ -27,7 +27,7 @@ parameters:
     default: [2.8, 1.3, 4.75]
     unit: servo units/rad
     description: "K: diagonal of the linear gain, per axis (roll, pitch, yaw); > 0"
-    validation: {fixed_size: 3, bounds: [1.0e-9, 1.0e+6]}
+    validation: {fixed_size: 3, bounds: [0.0, 1.0e+6], exclusive_minimum: true}
   beta:
     type: double_array
     default: [3.6, 1.5, 4.2]
@@ -46,7 +46,7 @@ parameters:
     description: >-
       D: diagonal of the SDU sign matrix of the input gain g, each +1 or -1 (default: diag(1, -1, -1), the
       decomposition of the default model's g)
-    validation: {fixed_size: 3, bounds: [-1.0, 1.0]}
+    validation: {fixed_size: 3, one_of: [-1.0, 1.0]}
   max_measurement_lag:
     type: double
     default: 0.02
