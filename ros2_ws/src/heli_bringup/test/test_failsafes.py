@@ -564,27 +564,24 @@ def test_lifecycle_configure_activate_deactivate(bench):
     assert _state(ctl) == 'unconfigured'
 
 
-def test_lifecycle_invalid_gains(bench, capfd):
-    # alpha < 1/2 breaks condition (44): refused by the parameter rule at construction, autostart or not.
-    for autostart in (True, False):
-        with pytest.raises(ValueError, match=r'alpha\[0\]'):
-            RiseControllerNode(context=bench.context, parameter_overrides=_params(
-                alpha=[0.4, 1.0, 1.0], autostart=autostart))
-    # d within its parameter range [-1, 1] but not +-1: only the gains' own check (configure) sees it.
-    with pytest.raises(ValueError, match=r'd\[0\]'):
-        RiseControllerNode(context=bench.context, parameter_overrides=_params(d=[0.5, -1.0, -1.0]))
+def test_lifecycle_invalid_gains(bench):
+    # Every gain rule is a rule of its parameter (alpha >= 1/2: condition (44); D each +1 or -1): refused
+    # at construction, autostart or not, and at a run-time set, configured or not.
+    for overrides, reason in (({'alpha': [0.4, 1.0, 1.0]}, r'alpha\[0\]: must be >= 0\.5, got 0\.4'),
+                              ({'d': [0.5, -1.0, -1.0]}, r'd\[0\]: expected one of -1\.0, 1\.0, got 0\.5')):
+        for autostart in (True, False):
+            with pytest.raises(ValueError, match=reason):
+                RiseControllerNode(context=bench.context, parameter_overrides=_params(autostart=autostart,
+                                                                                      **overrides))
     ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(
-        timing_mode='realtime', autostart=False, d=[0.5, -1.0, -1.0])))
-    assert ctl.trigger_configure() == TransitionCallbackReturn.FAILURE
-    assert _state(ctl) == 'unconfigured' and ctl.loop.law is None
-    assert 'configure refused: parameter d[0]' in capfd.readouterr().err
-
-    # Unconfigured, a gain set is accepted (configure checks it); configured, the set is checked at once.
-    assert ctl.set_parameters(_params(d=[1.0, -1.0, -1.0]))[0].successful
-    assert ctl.trigger_configure() == TransitionCallbackReturn.SUCCESS
+        timing_mode='realtime', autostart=False)))
     result = ctl.set_parameters(_params(d=[1.0, 0.0, -1.0]))[0]
-    assert not result.successful and 'd[1]' in result.reason, result.reason
+    assert not result.successful and result.reason == 'd[1]: expected one of -1.0, 1.0, got 0.0', result.reason
+    assert ctl.trigger_configure() == TransitionCallbackReturn.SUCCESS
+    result = ctl.set_parameters(_params(alpha=[1.0, 0.4, 1.0]))[0]
+    assert not result.successful and result.reason == 'alpha[1]: must be >= 0.5, got 0.4', result.reason
     assert list(ctl.get_parameter('d').value) == [1.0, -1.0, -1.0]
+    assert list(ctl.get_parameter('alpha').value) == [1.0, 1.0, 1.0]
 
 
 # ----- plant -----

@@ -92,7 +92,8 @@ def test_node_declares_its_file_with_description_unit_and_rule(context, tmp_path
 @pytest.mark.parametrize('node,values,message', [
     ('heli_recorder', {'chunk_size': 5}, 'parameter chunk_size: must be >= 1024, got 5'),
     ('heli_recorder', {'stamp_source': 'gps'}, "parameter stamp_source: expected one of system, clock, got 'gps'"),
-    ('sensor_noise', {'signal_rms_eta': [0.1, 0.2]}, 'parameter signal_rms_eta: expected a list of 3 numbers, got [0.1, 0.2]'),
+    ('sensor_noise', {'signal_rms_eta': [0.1, 0.2]},
+     'parameter signal_rms_eta: expected a list of 3 numbers, got [0.1, 0.2]'),
     ('plant_simulator', {'disturbance_coefficients': [0.1, 0.2]},
      'parameter disturbance_coefficients: expected a list of 6 numbers, got [0.1, 0.2]'),
 ])

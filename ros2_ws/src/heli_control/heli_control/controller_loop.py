@@ -2,12 +2,14 @@
 
 `ControllerLoop` owns the law and what decides when it steps and on what: the input checks
 (heli_control.input_checks), the lockstep pairing or the realtime schedule (heli_control.step_schedule),
-the failsafe (heli_control.failsafe), the neutral command (heli_control.neutral), gain changes and resets
-pending until the next step, and the command in force (the newest one handed out: what the servos hold).
+the failsafe (heli_control.failsafe), the neutral command (heli_control.neutral), the gains read and checked
+at configure and at run time, gain changes and resets pending until the next step, and the command in force
+(the newest one handed out: what the servos hold).
 
 Inputs are decoded samples (heli_runtime.wire: the attribute names of heli_msgs' messages) and the time
 of their arrival in integer nanoseconds; each call returns the command to publish, or None. The caller
-(the node) publishes what it gets, signs it, times the calls and reports on /diagnostics.
+(the node, through heli_control.controller_output) publishes what it gets, signs it, times the calls and
+reports on /diagnostics, with the level and message of `status`.
 
 One driver per timing mode answers the inputs:
 - `LockstepDriver`: the command for plant tick k is computed once the measurement of tick k and the
@@ -25,12 +27,15 @@ from heli_control.compiled_rise import CompiledRiseController
 from heli_control.failsafe import ENGAGE, RECOVER, Failsafe
 from heli_control.input_checks import REPEAT, InputChecker
 from heli_control.neutral import NeutralCommand
+from heli_control.rise import GainError, RiseGains
 from heli_control.step_schedule import LockstepPairing, RealtimeSchedule, restarts_t0
 
 NS_PER_S = 1_000_000_000
 CRASHED = 1          # heli_msgs/AttitudeState.STATUS_CRASHED (a test holds these to the .msg files)
 MODE_ACTIVE = 0      # heli_msgs/ServoCommand.MODE_ACTIVE
 MODE_NEUTRAL = 1     # heli_msgs/ServoCommand.MODE_NEUTRAL
+GAIN_PARAMETERS = ('k', 'beta', 'alpha', 'd')
+OK, ERROR = 'ok', 'error'   # the levels `status` returns (the node maps them onto /diagnostics')
 
 
 def stamp_ns(stamp):
@@ -47,7 +52,7 @@ class ControllerLoop:
     `settings` holds the node's parameter values by name (rate, input_timeout, reference_jump_limit,
     max_measurement_lag, neutral_mode, neutral_command, neutral_time_constant). `active_command` and
     `neutral_command` are the two command samples the loop refills (heli_runtime.wire.CommandSample);
-    `warn(text)` and `log(level, text)` report what the loop decides."""
+    `warn(text)` and `log(level, text)` report what the loop decides ('error', 'warn' or 'info')."""
 
     def __init__(self, lockstep, settings, active_command, neutral_command, warn=None, log=None):
         self.lockstep = lockstep
@@ -76,8 +81,19 @@ class ControllerLoop:
 
     # ----- lifecycle -----
 
-    def configure(self, gains):
+    def configure(self, parameters):
+        """The law, with the gains read from `parameters` (values by name). Returns why they are refused
+        ('parameter ...', logged; the law stays unconfigured), or None."""
+        try:
+            gains = RiseGains.create(*(parameters[name] for name in GAIN_PARAMETERS))
+        except GainError as exc:
+            reason = f'parameter {exc}'
+            self.log('error', f'configure refused: {reason}')
+            return reason
         self.law = CompiledRiseController(gains, 1.0 / self.rate)
+        self.log('info', f"configured: {'lockstep' if self.lockstep else 'realtime'} at {self.rate:g} Hz, "
+                         f'gains {gains.describe()}')
+        return None
 
     def cleanup(self):
         self.law = None
@@ -97,12 +113,19 @@ class ControllerLoop:
 
     # ----- run-time changes -----
 
-    def propose_gains(self, **changes):
-        """Validate a change of some of K, beta, alpha, d against the gains in force (or pending); raises
-        heli_control.rise.GainError. Accepted gains take effect, bumpless, at the next step."""
-        base = self.pending_gains or self.law.gains
-        self.pending_gains = base.replace(**changes)
-        return self.pending_gains
+    def propose_gains(self, changes):
+        """A run-time set of parameters (values by name): its change of some of K, beta, alpha, d checked
+        as a whole against the gains in force (or pending), once configured (before, configure reads and
+        checks them). Accepted gains take effect, bumpless, at the next step. Returns the refusal, or None."""
+        gains = {name: list(changes[name]) for name in GAIN_PARAMETERS if name in changes}
+        if not gains or self.law is None:
+            return None
+        try:
+            self.pending_gains = (self.pending_gains or self.law.gains).replace(**gains)
+        except GainError as exc:
+            return str(exc)
+        self.log('info', f'gains accepted, in effect (bumpless) from the next step: {self.pending_gains.describe()}')
+        return None
 
     def request_reset(self):
         """t0, e2(t0), the integral of e2 and Pi restart at the next step (bumpless)."""
@@ -158,6 +181,19 @@ class ControllerLoop:
     @property
     def lifecycle(self):
         return 'active' if self.active else ('inactive' if self.law else 'unconfigured')
+
+    def status(self):
+        """(level, message) for /diagnostics: ERROR in the failsafe, else OK: 'tracking', or the lifecycle state."""
+        if self.failsafe:
+            return ERROR, 'failsafe: inputs stale, neutral servos'
+        return OK, 'tracking' if self.active else self.lifecycle
+
+    def diagnostics_stamp_ns(self):
+        """Lockstep: the stamp of the newest accepted measurement (the node's own clock may stay on system
+        time); None before the first one and in realtime (the node's clock then)."""
+        if not self.lockstep or self.measurement is None:
+            return None
+        return stamp_ns(self.measurement.header.stamp)
 
     def diagnostic_values(self, now_ns):
         values = {}

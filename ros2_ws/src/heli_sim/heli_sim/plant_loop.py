@@ -1,9 +1,9 @@
 """The plant simulator's loop: every decision of the plant_simulator node, without ROS.
 
 `PlantLoop` owns the plant (heli_sim.compiled_plant.make_plant: the compiled RK4 where numba is there),
-the transport delay line (heli_sim.delay), the held command, the crash, the end of the run, the counts of
-refused and stale commands, and the command authentication (heli_runtime.signing.CommandVerifier when
-`command_key_file` names a key; the link ids of the applied commands either way).
+the transport delay line (heli_sim.delay), the held command, the crash, the end of the run and the counts of
+refused and stale commands; its `guard` (heli_sim.command_guard.CommandGuard) authenticates the commands and
+reports on their writers and links.
 
 Inputs are decoded samples (heli_runtime.wire: the attribute names of heli_msgs' messages), times in
 integer nanoseconds and the subscriber count the lockstep start waits for; each call returns what to
@@ -27,13 +27,12 @@ One driver per timing mode answers the inputs:
 """
 
 import math
-import time
 from typing import NamedTuple
 
 from heli_runtime.schedule import TickSchedule
-from heli_runtime.signing import CommandVerifier, load_key_parameter
 
 from heli_sim.closed_loop import LoopDelay, StartGate
+from heli_sim.command_guard import CommandGuard
 from heli_sim.compiled_plant import make_plant
 from heli_sim.delay import DelayLine
 from heli_sim.disturbance import disturbance_from_parameters
@@ -108,18 +107,17 @@ class PlantLoop:
         self.refused_commands = 0        # non-finite
         self.malformed_commands = 0      # samples that are not a ServoCommand
         self.stale_commands = 0
-        key_file = settings['command_key_file']
-        self.verifier = (CommandVerifier(load_key_parameter(key_file), settings['command_max_skew'])
-                         if key_file else None)
-        self.verifying_ns = 0            # time inside the verifier (its cost, on /diagnostics)
-        self._refused_reported = 0       # verifier refusals up to the previous diagnostics report
-        self.command_links = set()       # link ids of the applied commands
-        self.command_writers = 0         # publishers on servo_command, at the last diagnostics report
         self.security = None             # the security problem of the last diagnostics report, or None
         self.monitor = monitor or _Untimed()
         self.warn = warn or (lambda kind, text: None)
         self.log = log or (lambda level, text: None)
+        self.guard = CommandGuard(settings, self.warn)
         self.driver = (LockstepDriver if lockstep else RealtimeDriver)(self, settings, state_topic)
+
+    # The guard's figures, read as the loop's (the harness's counters, /diagnostics).
+    verifier = property(lambda self: self.guard.verifier)
+    verifying_ns = property(lambda self: self.guard.verifying_ns)
+    command_links = property(lambda self: self.guard.links)
 
     # ----- inputs -----
 
@@ -156,23 +154,6 @@ class PlantLoop:
                   f'({self.malformed_commands} so far)')
 
     # ----- steps -----
-
-    def authentic(self, msg):
-        """True if the command may be applied: signed with the key and newer than the last accepted one
-        of its link (always true without a key). A refusal is counted and reported (throttled)."""
-        verifier = self.verifier
-        if verifier is None:
-            self.command_links.add(msg.link_id)
-            return True
-        started = time.perf_counter_ns()
-        reason = verifier.check(msg)
-        self.verifying_ns += time.perf_counter_ns() - started
-        if reason is None:
-            self.command_links.add(msg.link_id)
-            return True
-        self.warn(reason, f'refused a servo command: {verifier.last_refusal} '
-                  f'({verifier.refused[reason]} {reason} so far)')
-        return False
 
     def hold(self, msg, command, now_ns):
         """Hold the accepted `command` (its values) of `msg`, received at `now_ns`."""
@@ -227,35 +208,8 @@ class PlantLoop:
         values['refused commands (malformed)'] = self.malformed_commands
         values['stale commands (lockstep)'] = self.stale_commands
         values.update(self.driver.diagnostic_values())
-        self.security = self._security_report(values, command_writers)
+        self.security = self.guard.report(values, command_writers)
         return values
-
-    def _security_report(self, values, command_writers):
-        """Adds the command-authentication figures to `values`; the problem if commands were refused since
-        the previous report or a second writer is on servo_command, else None."""
-        self.command_writers = command_writers
-        links = ', '.join(map(str, sorted(self.command_links)))
-        values['servo_command writers'] = command_writers
-        values['command links seen'] = links or 'none'
-        problems = []
-        if command_writers > 1:
-            problems.append(f'{command_writers} writers on servo_command (expected one controller)')
-        if len(self.command_links) > 1:
-            problems.append(f'commands from {len(self.command_links)} links ({links})')
-        verifier = self.verifier
-        if verifier is None:
-            values['command authentication'] = 'off (no command_key_file): any writer is obeyed'
-            return '; '.join(problems) or None
-        values['command authentication'] = 'on (HMAC-SHA256)'
-        values['accepted signed commands'] = verifier.accepted
-        values['command verification time (s, total)'] = f'{self.verifying_ns * 1e-9:.6f}'
-        for reason, n in verifier.refused.items():
-            values[f'refused commands: {reason}'] = n
-        new = verifier.refused_total - self._refused_reported
-        self._refused_reported = verifier.refused_total
-        if new:
-            problems.insert(0, f'{new} servo commands refused since the last report (last: {verifier.last_refusal})')
-        return '; '.join(problems) or None
 
     def status(self, now_ns):
         """(level, message) of the loop at `now_ns`, after `diagnostic_values`: level OK, WARN or ERROR."""
@@ -328,7 +282,7 @@ class LockstepDriver:
         if loop.done or loop.crashed or msg.measurement_tick != loop.control_tick:
             loop.stale_commands += 1   # a retransmitted answer for a tick already advanced
             return None
-        if not loop.authentic(msg):
+        if not loop.guard.authentic(msg):
             return None
         loop.hold(msg, command, now_ns)
         started = loop.monitor.begin()
@@ -374,7 +328,7 @@ class RealtimeDriver:
         return None
 
     def on_command(self, msg, command, now_ns):
-        if not self.loop.authentic(msg):
+        if not self.loop.guard.authentic(msg):
             return None
         self.loop.hold(msg, command, now_ns)
         self.command_tick = msg.measurement_tick

@@ -17,11 +17,10 @@ for the servo command computed from that tick's measurement (ServoCommand.measur
 integrating to tick k+1. Nothing else paces the loop, so a lockstep run is deterministic and as fast as
 the stack can compute. A steady-clock timer republishes tick k if nothing answers it (start-up, before
 DDS discovery has matched every peer); with `lockstep_start_subscribers` n, tick 0 waits until n
-subscribers of true_state are matched (a recorder that must hold the whole run).
-With `lockstep_clock_ticks` n > 1, /clock goes out with every
-n-th tick only (and with a retransmitted, the crash and the final tick): peers that take time from the
-stamps of the states they answer need no /clock, and the loop saves a publication and its delivery
-per tick.
+subscribers of true_state are matched (a recorder that must hold the whole run). With
+`lockstep_clock_ticks` n > 1, /clock goes out with every n-th tick only (and with a retransmitted, the crash
+and the final tick): peers that take time from the stamps of the states they answer need no /clock, and the
+loop saves a publication and its delivery per tick.
 """
 
 import sys
@@ -84,7 +83,6 @@ class PlantSimulatorNode(Node):
     def _on_parameter_change(self, changes):
         if 'attitude_limit' in changes:
             self.loop.attitude_limit = changes['attitude_limit']
-        return None
 
     def _log(self, level, text):
         # One call site per severity: rclpy's logger refuses a second severity from the same line.
@@ -118,9 +116,7 @@ class PlantSimulatorNode(Node):
         msg = self._state
         stamp_ns = publication.stamp_ns
         set_stamp(msg.header.stamp, stamp_ns)
-        x = publication.x
-        msg.eta = x[0:3]
-        msg.eta_dot = x[3:6]
+        msg.eta, msg.eta_dot = publication.x[0:3], publication.x[3:6]
         msg.tick = publication.tick
         msg.status = AttitudeState.STATUS_CRASHED if publication.crashed else AttitudeState.STATUS_OK
         if publication.clock:

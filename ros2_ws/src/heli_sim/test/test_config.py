@@ -1,4 +1,4 @@
-"""Strict configuration reading (config_schema) and model YAML files: every error names the key and value."""
+"""Model YAML files read strictly (heli_runtime.config_schema): every error names the file, the key and the value."""
 
 import re
 

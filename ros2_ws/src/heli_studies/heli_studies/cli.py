@@ -13,7 +13,7 @@ import argparse
 import sys
 
 from heli_offline.key_paths import parse_set_argument
-from heli_sim.config_schema import ConfigError
+from heli_runtime.config_schema import ConfigError
 
 from heli_studies.engine import ENGINES
 from heli_studies.spec import STUDIES_DIR

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from heli_sim.config_schema import ConfigError, check_number
+from heli_runtime.config_schema import ConfigError, check_number
 
 # Stand-in for "unbounded" when checking the support of an untruncated normal distribution.
 UNBOUNDED = 1.0e12

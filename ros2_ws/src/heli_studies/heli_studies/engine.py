@@ -12,7 +12,7 @@ which drives the progress bar.
 import os
 import sys
 
-from heli_sim.config_schema import ConfigError
+from heli_runtime.config_schema import ConfigError
 
 ENGINES = ('dask', 'serial')
 

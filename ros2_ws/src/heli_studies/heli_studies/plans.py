@@ -14,7 +14,7 @@ import numpy as np
 from heli_control.rise import GainError
 from heli_offline.key_paths import format_override, nominal_value, parse_key_path
 from heli_offline.scenario import apply_overrides, scenario_from_mapping
-from heli_sim.config_schema import ConfigError
+from heli_runtime.config_schema import ConfigError
 from heli_sim.model import MODEL_KEYS
 
 from heli_studies.distributions import RunSeed, parse_distribution

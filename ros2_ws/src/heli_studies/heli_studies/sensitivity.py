@@ -16,7 +16,7 @@ by the study seed.
 import numpy as np
 
 from heli_offline.metrics import AXES
-from heli_sim.config_schema import ConfigError
+from heli_runtime.config_schema import ConfigError
 
 from heli_studies.plans import read_draws
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from heli_offline.key_paths import load_gains_file
 from heli_offline.scenario import apply_overrides, resolve_scenario_path, scenario_from_mapping
-from heli_sim.config_schema import ConfigError, Section, load_yaml_mapping
+from heli_runtime.config_schema import ConfigError, Section, load_yaml_mapping
 
 from heli_studies import sensitivity, tune
 from heli_studies.distributions import grid_values

@@ -26,7 +26,7 @@ import yaml
 from heli_offline.key_paths import nominal_value
 from heli_offline.metrics import AXES
 from heli_offline.scenario import apply_overrides, scenario_from_mapping
-from heli_sim.config_schema import ConfigError, check_number, check_vector
+from heli_runtime.config_schema import ConfigError, check_number, check_vector
 
 from heli_studies import runner
 from heli_studies.batch import execute

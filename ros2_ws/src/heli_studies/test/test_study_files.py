@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import yaml
 
-from heli_sim.config_schema import ConfigError
+from heli_runtime.config_schema import ConfigError
 
 from heli_studies.plans import WILDCARD_MODEL_KEYS, draw_values
 from heli_studies.spec import STUDIES_DIR, load_study, plan_runs
