@@ -14,38 +14,48 @@ simulation feed this class.
 
 import math
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
+from heli_runtime.param_schema import declared
+
 AXES = ('roll', 'pitch', 'yaw')
-# Condition (44) of the paper: lambda_min(alpha) >= 1/2.
-ALPHA_MIN = 0.5
+GAIN_NAMES = ('k', 'beta', 'alpha', 'd')
 
 
 class GainError(ValueError):
-    """A controller gain breaks its rule; the message names the gain, the axis and the value."""
+    """A controller gain breaks its rule; the message names the gain, the axis index and the value."""
 
 
-def _as_vec3(value, name):
+@cache
+def gain_rules():
+    """The rule of each gain, as the rise_controller node declares it (config/parameters/rise_controller.yaml):
+    K_i > 0; beta_i >= 0 (0 switches the RISE term off: the PID of the same linear gains, kept for
+    comparison); alpha_i >= 1/2 (condition (44) of the paper); D_i +1 or -1. Written there only: the node's
+    parameters, a scenario's controller section and the gains built in code are all checked by it."""
+    node = declared('heli_control', 'rise_controller')
+    return {name: node[name] for name in GAIN_NAMES}
+
+
+def _checked(name, value):
+    """`value` as a read-only array of 3 floats obeying the gain's rule; GainError otherwise."""
     try:
-        arr = np.array(value, dtype=float).reshape(-1)
+        values = [float(v) for v in np.asarray(value, dtype=float).reshape(-1)]
     except (TypeError, ValueError):
-        raise GainError(f'{name}: expected 3 numbers, got {value!r}') from None
-    if arr.shape != (3,):
-        raise GainError(f'{name}: expected 3 numbers (roll, pitch, yaw), got {value!r}')
-    for i, v in enumerate(arr):
-        if not math.isfinite(v):
-            raise GainError(f'{name}[{i}] ({AXES[i]}): expected a finite number, got {float(v)!r}')
+        raise GainError(f'{name}: expected a list of 3 numbers, got {value!r}') from None
+    found = gain_rules()[name].violation(values)
+    if found is not None:
+        raise GainError(f'{found[0]}: {found[1]}')
+    arr = np.array(values)
+    arr.setflags(write=False)
     return arr
 
 
 @dataclass(frozen=True)
 class RiseGains:
-    """Diagonal gains K, beta, alpha and the sign matrix D (diagonal entries).
-
-    Rules: K_i > 0; beta_i >= 0 (beta = 0 switches the RISE term off: the PID of the same linear gains,
-    kept for comparison); alpha_i >= 1/2 (condition (44)); D_i in {+1, -1}.
-    """
+    """Diagonal gains K, beta, alpha and the sign matrix D (diagonal entries), each obeying its rule
+    (gain_rules)."""
 
     k: np.ndarray
     beta: np.ndarray
@@ -54,31 +64,15 @@ class RiseGains:
 
     @classmethod
     def create(cls, k, beta, alpha, d):
-        k = _as_vec3(k, 'k')
-        beta = _as_vec3(beta, 'beta')
-        alpha = _as_vec3(alpha, 'alpha')
-        d = _as_vec3(d, 'd')
-        for i in range(3):
-            if not k[i] > 0:
-                raise GainError(f'k[{i}] ({AXES[i]}): must be > 0, got {float(k[i])!r}')
-            if not beta[i] >= 0:
-                raise GainError(f'beta[{i}] ({AXES[i]}): must be >= 0, got {float(beta[i])!r}')
-            if not alpha[i] >= ALPHA_MIN:
-                raise GainError(f'alpha[{i}] ({AXES[i]}): must be >= 0.5 (condition (44) of the paper), '
-                                f'got {float(alpha[i])!r}')
-            if d[i] not in (1.0, -1.0):
-                raise GainError(f'd[{i}] ({AXES[i]}): must be +1 or -1, got {float(d[i])!r}')
-        for arr in (k, beta, alpha, d):
-            arr.setflags(write=False)
-        return cls(k=k, beta=beta, alpha=alpha, d=d)
+        return cls(k=_checked('k', k), beta=_checked('beta', beta), alpha=_checked('alpha', alpha),
+                   d=_checked('d', d))
 
     @classmethod
     def published(cls, d=None):
         """The paper's gains, alpha = I, K = diag(2.8, 1.3, 4.75), beta = diag(3.6, 1.5, 4.2), and
         D = diag(1, -1, -1): the rise_controller node's declared defaults
         (config/parameters/rise_controller.yaml), written there only."""
-        from heli_runtime.param_schema import declared_defaults
-        g = declared_defaults('heli_control', 'rise_controller')
+        g = {name: rule.default for name, rule in gain_rules().items()}
         return cls.create(k=g['k'], beta=g['beta'], alpha=g['alpha'], d=g['d'] if d is None else d)
 
     def replace(self, **changes):

@@ -1,11 +1,12 @@
 """The discrete RISE/SDU law (docs/model.md, "Controller"): hand-computed ticks, reset, gain changes, gain rules."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from heli_control.rise import GainError, RiseController, RiseGains
+from heli_control.rise import GAIN_NAMES, GainError, RiseController, RiseGains, gain_rules
 
 TC = 0.01
 # Constant errors: eta = eta_dot = 0, so e1 = eta_r and e2 = eta_r_dot + eta_r.
@@ -184,9 +185,27 @@ def _message(**kwargs):
     return str(info.value)
 
 
-def test_gain_error_k_zero():
-    msg = _message(k=(2.8, 0.0, 4.75))
-    assert 'k[1]' in msg and 'pitch' in msg and '0' in msg.split('got')[-1] and '> 0' in msg
+@pytest.mark.parametrize('gains, message', [
+    ({'k': (2.8, 0.0, 4.75)}, 'k[1]: must be > 0, got 0.0'),
+    ({'beta': (3.6, 1.5, -1e-12)}, 'beta[2]: must be >= 0, got -1e-12'),
+    ({'alpha': (0.4999, 1.0, 1.0)}, 'alpha[0]: must be >= 0.5, got 0.4999'),
+    ({'d': (1.0, 0.0, -1.0)}, 'd[1]: expected one of -1.0, 1.0, got 0.0'),
+    ({'k': (2.8, 1.3)}, 'k: expected a list of 3 numbers, got [2.8, 1.3]'),
+    ({'alpha': ('one', 1.0, 1.0)}, "alpha: expected a list of 3 numbers, got ('one', 1.0, 1.0)"),
+    ({'beta': (3.6, math.inf, 4.2)}, 'beta[1]: expected a finite number, got inf'),
+])
+def test_a_gain_that_breaks_its_declared_rule_is_refused_by_name_index_and_value(gains, message):
+    # The node's parameter refusal has the same words: one rule, one message.
+    assert _message(**gains) == message
+
+
+def test_the_gain_rules_are_the_rise_controller_parameters():
+    from heli_runtime.param_schema import declared
+    node = declared('heli_control', 'rise_controller')
+    assert {name: rule for name, rule in gain_rules().items()} == {name: node[name] for name in GAIN_NAMES}
+    # At the bounds themselves: K just above 0, beta 0, alpha 1/2 are gains.
+    g = RiseGains.create(k=(1e-12, 1.0, 1.0), beta=(0.0, 0.0, 0.0), alpha=(0.5, 0.5, 0.5), d=(-1.0, 1.0, -1.0))
+    assert g.alpha.tolist() == [0.5, 0.5, 0.5] and g.k[0] == 1e-12
 
 
 def test_gain_error_messages_show_plain_numbers():
@@ -198,30 +217,9 @@ def test_gain_error_messages_show_plain_numbers():
     assert [m for m in messages if 'np.' in m] == []
 
 
-def test_gain_error_k_negative():
-    msg = _message(k=(-1.0, 1.3, 4.75))
-    assert 'k[0]' in msg and 'roll' in msg and '-1' in msg and '> 0' in msg
-
-
-def test_gain_error_alpha_below_condition_44():
-    msg = _message(alpha=(1.0, 1.0, 0.4))
-    assert 'alpha[2]' in msg and 'yaw' in msg and '0.5' in msg and '(44)' in msg and '0.4' in msg
-
-
 def test_alpha_exactly_one_half_is_allowed():
     gains = RiseGains.create(k=(1, 1, 1), beta=(1, 1, 1), alpha=(0.5, 0.5, 0.5), d=(1, 1, 1))
     assert gains.alpha.tolist() == [0.5, 0.5, 0.5]
-
-
-def test_gain_error_beta_negative():
-    msg = _message(beta=(-0.1, 1.5, 4.2))
-    assert 'beta[0]' in msg and 'roll' in msg and '-0.1' in msg
-
-
-@pytest.mark.parametrize('d', [(0.5, -1.0, -1.0), (1.0, 0.0, -1.0), (1.0, -1.0, 2.0)])
-def test_gain_error_d_not_a_sign(d):
-    msg = _message(d=d)
-    assert 'd[' in msg and '+1 or -1' in msg
 
 
 @pytest.mark.parametrize('name, index', [('k', 0), ('beta', 1), ('alpha', 2), ('d', 1)])
@@ -229,9 +227,7 @@ def test_gain_error_d_not_a_sign(d):
 def test_gain_error_non_finite(name, index, bad):
     vec = {'k': [2.8, 1.3, 4.75], 'beta': [3.6, 1.5, 4.2], 'alpha': [1.0, 1.0, 1.0], 'd': [1.0, -1.0, -1.0]}[name]
     vec[index] = bad
-    msg = _message(**{name: vec})
-    assert 'finite' in msg
-    assert f'[{index}]' in msg
+    assert _message(**{name: vec}) == f'{name}[{index}]: expected a finite number, got {bad!r}'
 
 
 @pytest.mark.parametrize('value', [(1.0, 2.0), (1.0, 2.0, 3.0, 4.0), 'abc', None, [[1.0, 2.0], [3.0]]])
@@ -283,3 +279,81 @@ def test_gain_error_is_a_value_error():
 def test_bad_control_period(period):
     with pytest.raises(GainError, match='control period'):
         RiseController(simple_gains(), period)
+
+
+# ----- reset with a held command, gain change under a varying error -----
+
+def test_reset_with_hold_makes_the_first_command_the_held_one():
+    """reset(hold): Pi(t0) = D hold, so the first command after it is `hold` exactly; the next tick adds
+    the usual Euler terms to that Pi."""
+    gains = simple_gains()
+    ctrl = RiseController(gains, TC)
+    for k in range(3):
+        ctrl.step(k * TC, ZERO, ZERO, ETA_R, ETA_R_DOT)
+    hold = (0.25, -0.5, 0.75)
+    ctrl.reset(hold)
+    st0 = ctrl.step(1.0, ZERO, ZERO, ETA_R, ETA_R_DOT)
+    assert st0.delta.tolist() == [0.25, -0.5, 0.75]
+    assert st0.pi.tolist() == [0.25, 0.5, -0.75]          # D hold, D = (1, -1, -1)
+    assert st0.integral_e2.tolist() == [0.0, 0.0, 0.0] and st0.t0 == 1.0 and st0.tick == 0
+    st1 = ctrl.step(1.0 + TC, ZERO, ZERO, ETA_R, ETA_R_DOT)
+    # Pi_1 = D hold + beta sgn(e2) Tc; delta_1 = D K alpha e2 Tc + D Pi_1.
+    np.testing.assert_allclose(st1.pi, [0.26, 0.49, -0.76], rtol=1e-15)
+    np.testing.assert_allclose(st1.delta, gains.d * gains.k * E2 * TC + gains.d * st1.pi, rtol=1e-15)
+
+
+def test_reset_refuses_a_hold_that_is_not_finite():
+    """A held command with a NaN or an infinity is refused, with the values in the message."""
+    ctrl = RiseController(simple_gains(), TC)
+    with pytest.raises(ValueError) as info:
+        ctrl.reset((0.1, math.nan, math.inf))
+    assert str(info.value) == 'reset hold command: expected 3 finite servo values, got [0.1, nan, inf]'
+
+
+def test_reset_takes_pending_gains_at_once():
+    """Gains set before a reset are in force from the reset: the held command's Pi uses their D."""
+    ctrl = RiseController(simple_gains(), TC)
+    second = simple_gains().replace(d=(-1.0, 1.0, 1.0))
+    ctrl.set_gains(second)
+    ctrl.reset((0.25, -0.5, 0.75))
+    assert ctrl.gains is second
+    st0 = ctrl.step(0.0, ZERO, ZERO, ETA_R, ETA_R_DOT)
+    assert st0.pi.tolist() == [-0.25, -0.5, 0.75] and st0.delta.tolist() == [0.25, -0.5, 0.75]
+    assert st0.gains is second
+
+
+def test_gain_change_under_a_varying_error_is_bumpless_and_then_follows_the_new_gains():
+    """With e2 away from e2(t0), the command at the change is the old gains' D K (e2 - e2(t0) + alpha I)
+    + D Pi, and Pi' = D' delta - K' (e2 - e2(t0) + alpha' I); later ticks follow the discrete law with
+    the new gains from that Pi."""
+    first = simple_gains()
+    second = RiseGains.create(k=(1.0, 5.0, 0.5), beta=(2.0, 0.0, 3.0), alpha=(2.0, 1.0, 0.5), d=(-1.0, -1.0, 1.0))
+    e2_seq = [np.array([0.11, -0.3, -0.28]), np.array([0.31, 0.2, -0.58]), np.array([-0.19, 0.7, 0.42]),
+              np.array([0.05, -0.1, 0.9])]
+    ctrl = RiseController(first, TC)
+    steps = []
+    for k, e2 in enumerate(e2_seq):
+        if k == 2:
+            ctrl.set_gains(second)
+        steps.append(ctrl.step(k * TC, ZERO, ZERO, e2, ZERO))   # eta_r_dot = 0: e2 = e1 = eta_r
+    e2_0 = e2_seq[0]
+    integral2 = (e2_seq[0] + e2_seq[1]) * TC
+    pi2 = first.beta * (np.sign(e2_seq[0]) + np.sign(e2_seq[1])) * TC
+    held = first.d * first.k * (e2_seq[2] - e2_0 + first.alpha * integral2) + first.d * pi2
+    np.testing.assert_allclose(steps[2].delta, held, rtol=1e-13)
+    pi_new = second.d * held - second.k * (e2_seq[2] - e2_0 + second.alpha * integral2)
+    np.testing.assert_allclose(steps[2].pi, pi_new, rtol=1e-13)
+    assert steps[2].gains is second and ctrl.gains is second
+    integral3 = integral2 + e2_seq[2] * TC
+    pi3 = pi_new + second.beta * np.sign(e2_seq[2]) * TC
+    np.testing.assert_allclose(steps[3].delta,
+                               second.d * second.k * (e2_seq[3] - e2_0 + second.alpha * integral3) + second.d * pi3,
+                               rtol=1e-13)
+
+
+def test_gains_cannot_be_rebound():
+    """RiseGains is a frozen record: a gain vector cannot be swapped for an unchecked one."""
+    g = simple_gains()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        g.k = np.array([-1.0, -1.0, -1.0])
+    assert g.k.tolist() == [2.0, 3.0, 4.0]

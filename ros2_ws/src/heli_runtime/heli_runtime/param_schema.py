@@ -202,12 +202,12 @@ class ParameterSpec:
         return _is_sequence(value) and all(_is_number(v) for v in value)
 
     def _check_element(self, label, v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return label, f'expected a finite number, got {v!r}'
         if self.choices and v not in self.choices:
             return label, f'expected one of {_choices(self.choices)}, got {v!r}'
         if not _is_number(v):
             return None
-        if isinstance(v, float) and not math.isfinite(v):
-            return label, f'expected a finite number, got {v!r}'
         if self.minimum is not None and self.exclusive_minimum and not v > self.minimum:
             return label, f'must be > {_fmt(self.minimum)}, got {v!r}'
         if self.minimum is not None and v < self.minimum:
