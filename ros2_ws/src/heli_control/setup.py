@@ -24,6 +24,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    # Each law's folder holds its gain declarations and its doc page beside its code.
+    package_data={package_name: ['laws/*/*.yaml', 'laws/*/*.md']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

@@ -1,0 +1,2 @@
+"""Control laws of the attitude controller, one folder each (Python reference, compiled kernel, gain
+declarations, doc page)."""
