@@ -44,6 +44,23 @@ def rise_axis(e2, e2_initial, integral, pi, k, beta, alpha, d, period):
     return delta, integral + e2 * period, pi + beta * sign(e2) * period
 
 
+@njit(cache=True, nogil=True, inline='always')
+def kernel_axis(e2, first, s, g, i, period):
+    """The law on axis `i` at one tick for the offline compiled core: state rows e2(t0), I, Pi; gain rows
+    K, beta, alpha, D; `first`: the tick is t0 (e2(t0) taken now; Pi(t0) = 0, the command in force being
+    zero). Returns delta."""
+    if first:
+        s[0, i] = e2
+    delta, s[1, i], s[2, i] = rise_axis(e2, s[0, i], s[1, i], s[2, i], g[K, i], g[BETA, i], g[ALPHA, i], g[D, i],
+                                        period)
+    return delta
+
+
+def kernel_gains(gains):
+    """The (4, 3) gain array (rows K, beta, alpha, D) the compiled functions read."""
+    return np.array([gains.k, gains.beta, gains.alpha, gains.d], dtype=float)
+
+
 @njit(cache=True, nogil=True)
 def _rise_tick(eta, eta_dot, eta_r, eta_r_dot, g, period, first, s):
     """One tick of the law on state `s` (rows above) with gains `g`; `first`: the tick is t0 (e2(t0) taken

@@ -20,12 +20,10 @@ import numpy as np
 
 from heli_runtime.param_schema import declared
 
+from heli_control.laws.law import GainError
+
 AXES = ('roll', 'pitch', 'yaw')
 GAIN_NAMES = ('k', 'beta', 'alpha', 'd')
-
-
-class GainError(ValueError):
-    """A controller gain breaks its rule; the message names the gain, the axis index and the value."""
 
 
 @cache

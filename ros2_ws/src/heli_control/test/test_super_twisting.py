@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from heli_control.laws.law import GainError
 from heli_control.laws.super_twisting.compiled import CompiledSuperTwistingController
-from heli_control.laws.super_twisting.law import (SuperTwistingController, SuperTwistingGainError,
-                                                 SuperTwistingGains)
+from heli_control.laws.super_twisting.law import SuperTwistingController, SuperTwistingGains
 
 TC = 0.002
 ZERO = np.zeros(3)
@@ -122,7 +122,8 @@ def test_e2_reaches_zero_in_finite_time_under_a_bounded_matched_disturbance():
     algorithm brings e2 to a band of the order of its sampling error within a few seconds and keeps it there,
     for either sign of the input gain (D = sign b); the linear law (k3 alone) stays about 0.45 to 0.68 away,
     four orders of magnitude wider."""
-    w = (lambda t: np.sin(2.0 * t) * np.ones(3))
+    def w(t):
+        return np.sin(2.0 * t) * np.ones(3)
     for b in (1.0, -1.0):
         classic = gains(k1=(6.0,) * 3, k2=(10.0,) * 3, k3=(0.0,) * 3, k4=(0.0,) * 3, d=(b,) * 3)
         times, s = _double_integrator(classic, b, w)
@@ -146,14 +147,15 @@ def test_e2_reaches_zero_in_finite_time_under_a_bounded_matched_disturbance():
     ({'k1': (1.0, 2.0)}, 'k1: expected a list of 3 numbers, got [1.0, 2.0]'),
 ])
 def test_a_gain_that_breaks_its_rule_is_refused(change, message):
-    with pytest.raises(SuperTwistingGainError) as info:
+    with pytest.raises(GainError) as info:
         gains(**change)
     assert str(info.value) == message
 
 
 def test_declared_defaults_and_replace():
     g = SuperTwistingGains.declared_defaults()
-    assert g.d.tolist() == [1.0, -1.0, -1.0] and g.k3.tolist() == [0.0, 0.0, 0.0]
+    assert g.d.tolist() == [1.0, -1.0, -1.0] and g.k1.tolist() == [0.5, 0.5, 0.5]
+    assert (g.k2.tolist(), g.k3.tolist(), g.k4.tolist()) == ([3.6, 1.5, 4.2], [2.8, 1.3, 4.75], [2.8, 1.3, 4.75])
     h = g.replace(k1=(2.0, 2.0, 2.0))
     assert h.k1.tolist() == [2.0, 2.0, 2.0] and h.k2.tolist() == g.k2.tolist()
     with pytest.raises(ValueError):

@@ -2,9 +2,11 @@
 same order, 60 to 100 times as fast on this machine (`./heli bench study`). No ROS import.
 
 Per control tick k (plant time t_k = (k substeps) h): the measurement is the true state plus the tick's
-noise row, the reference is evaluated at t_k, the RISE law gives delta_k, and the plant takes `substeps`
-RK4 steps of h with delta_k held, checking for divergence after each step. The kernel is the loop only:
-it steps the law with heli_control.compiled_rise.rise_axis and the plant with
+noise row, the reference is evaluated at t_k, the scenario's law gives delta_k, and the plant takes
+`substeps` RK4 steps of h with delta_k held, checking for divergence after each step. The kernel is the
+loop only: it steps the law with the law's compiled `kernel` (heli_control.laws.law.Law; the loop is
+compiled once per registered law, as a function of its own, `_run_chunk_<law>`, whose `law_axis` is that
+law's kernel: each law's machine code has its own cache entry) and the plant with
 heli_sim.compiled_plant.advance_steps, the compiled functions of the controller node and the plant node,
 and everything else comes from the project's one implementation of it:
 
@@ -15,7 +17,7 @@ and everything else comes from the project's one implementation of it:
   (`rotor_speed_source`, `a33`, `m22`, `c_delta` through the matrix) from the scenario's objects;
 - the metrics from `metrics.metrics_from_window`, the function `compute_metrics` ends in.
 
-The right-hand side (`HelicopterModel.acceleration`, `Plant.step`) and the law (`RiseController.step`)
+The right-hand side (`HelicopterModel.acceleration`, `Plant.step`) and each law (its `reference` class)
 exist as the pure-Python classes, the readable reference, and once compiled beside them;
 test_fast_simulation.py holds the loop to the reference (equal trajectories to 1e-9 rad over 100 s,
 equal divergence times).
@@ -24,18 +26,19 @@ API: `run_fast(scenario) -> Trajectory`, `run_metrics(scenario) -> dict` (the me
 keeping its trajectory), `warm_up() -> seconds`.
 
 The kernel is compiled with `cache=True`. numba keys a cached function on its own file only, so the
-kernel's cache folder is named after the contents of this file and of the two it inlines
-(heli_runtime.jit.kernel_cache): an edit of either compiles the kernel again, with no cache to delete.
+kernel's cache folder is named after the contents of this file and of those it inlines (the plant's and
+every registered law's; heli_runtime.jit.kernel_cache): an edit of any compiles the kernel again, with no
+cache to delete.
 """
 
 import math
 import time
+import types
 from collections import OrderedDict, deque
 
 import numpy as np
 
-from heli_control import compiled_rise
-from heli_control.compiled_rise import rise_axis
+from heli_control.laws.registry import LAWS, kernel_sources
 from heli_runtime.jit import kernel_cache
 from heli_sim import compiled_plant
 from heli_sim.compiled_plant import advance_steps, model_arguments, njit
@@ -55,36 +58,38 @@ METRICS_CHUNK_TICKS = 4096
 # error_model='numpy': a division by zero gives inf/NaN (IEEE, the divergence check then stops the run)
 # instead of a Python ZeroDivisionError; the check numba otherwise puts before every division costs a
 # third of the kernel's time (measured) and no result changes.
-KERNEL_CACHE = kernel_cache(__file__, (compiled_plant.__file__, compiled_rise.__file__))
+KERNEL_CACHE = kernel_cache(__file__, (compiled_plant.__file__, *kernel_sources()))
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
-def _run_chunk(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, substeps, period, limit,
+def law_axis(e2, first, state, gains, i, period):
+    """Stands for the law's kernel (Law.kernel) in `_chunk_loop`; each law's compiled loop binds its own."""
+    raise NotImplementedError('law_axis is bound per law in the compiled loop')
+
+
+def _chunk_loop(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, substeps, period, limit,
                out_eta, out_eta_dot, out_delta, out_eta_m, out_eta_dot_m):
     """Run the control ticks of one chunk; returns how many ran (fewer when the plant diverged).
 
-    State carried across chunks, updated in place: x (6,) plant state; ctrl (9,) the law's integral I,
-    Pi and e2(t0); ticks (3,) int64: plant tick, law started (0/1), diverged (0/1, the plant tick of the
-    divergence then in ticks[0]). Inputs per tick j: ref[j] = (eta_r, eta_r_dot), noise[j] (6 channels).
-    Outputs per tick j: the true state before the tick's substeps, delta_j, the measurement."""
+    The law (`law_axis`, bound per law by `_compiled_loop`) keeps its state in `ctrl`
+    (Law.kernel_state_rows, 3) and reads its gains from `gains` (Law.kernel_gains). State carried across
+    chunks, updated in place: x (6,) plant state; ctrl; ticks (3,) int64: plant tick, law started (0/1),
+    diverged (0/1, the plant tick of the divergence then in ticks[0]). Inputs per tick j: ref[j] =
+    (eta_r, eta_r_dot), noise[j] (6 channels). Outputs per tick j: the true state before the tick's
+    substeps, delta_j, the measurement."""
     m = ref.shape[0]
     for j in range(m):
-        # Measure, then the RISE law (compiled_rise.rise_axis), axis by axis.
+        # Measure, then the law, axis by axis.
         for i in range(3):
             out_eta[j, i] = x[i]
             out_eta_dot[j, i] = x[3 + i]
             out_eta_m[j, i] = x[i] + noise[j, i]
             out_eta_dot_m[j, i] = x[3 + i] + noise[j, 3 + i]
-        if ticks[1] == 0:
-            for i in range(3):
-                e1 = ref[j, i] - out_eta_m[j, i]
-                ctrl[6 + i] = (ref[j, 3 + i] - out_eta_dot_m[j, i]) + e1
-            ticks[1] = 1
+        first = ticks[1] == 0
+        ticks[1] = 1
         for i in range(3):
             e1 = ref[j, i] - out_eta_m[j, i]
             e2 = (ref[j, 3 + i] - out_eta_dot_m[j, i]) + e1
-            out_delta[j, i], ctrl[i], ctrl[3 + i] = rise_axis(e2, ctrl[6 + i], ctrl[i], ctrl[3 + i], gains[0, i],
-                                                              gains[1, i], gains[2, i], gains[3, i], period)
+            out_delta[j, i] = law_axis(e2, first, ctrl, gains, i, period)
         # The plant: `substeps` RK4 steps with delta held (compiled_plant.advance_steps), stopping at the
         # first beyond the attitude limit or not finite.
         state, taken, within = advance_steps(x[0], x[1], x[2], x[3], x[4], x[5], ticks[0], substeps, h,
@@ -99,6 +104,22 @@ def _run_chunk(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, subs
     return m
 
 
+def _compiled_loop(law):
+    """`_chunk_loop` compiled for `law`: the same code under the name `_run_chunk_<law>`, with `law_axis`
+    bound to the law's kernel. numba resolves globals when it compiles and keys its cache on the
+    function's name, so each law gets its own machine code and cache entry."""
+    name = f'_run_chunk_{law.name}'
+    namespace = dict(_chunk_loop.__globals__, law_axis=law.kernel)
+    function = types.FunctionType(_chunk_loop.__code__, namespace, name)
+    function.__qualname__ = name
+    function.__doc__ = _chunk_loop.__doc__
+    return njit(cache=True, nogil=True, error_model='numpy')(function)
+
+
+# The compiled loop of each registered law (compiled, or loaded from the cache, at its first call).
+RUN_CHUNK = {name: _compiled_loop(law) for name, law in LAWS.items()}
+
+
 class _Loop:
     """The kernel's arguments for one scenario, and the state it carries from chunk to chunk."""
 
@@ -107,14 +128,14 @@ class _Loop:
         # Fresh writable arrays: numba compiles a read-only or strided array as another type.
         self.dist = np.array(scenario.disturbance.coefficients, dtype=float).reshape(6)
         self.freq = float(scenario.disturbance.frequency)
-        g = scenario.gains
-        self.gains = np.array([g.k, g.beta, g.alpha, g.d], dtype=float)
+        self.run_chunk = RUN_CHUNK[scenario.law.name]
+        self.gains = scenario.law.kernel_gains(scenario.gains)
         self.h = 1.0 / float(scenario.physics_rate)   # Plant.h
         self.substeps = int(scenario.substeps)
-        self.period = float(scenario.control_period)  # RiseController.period
+        self.period = float(scenario.control_period)  # the law's period
         self.limit = math.radians(scenario.divergence_limit_deg)
         self.x = np.array([float(v) for v in np.asarray(scenario.initial_state, dtype=float).reshape(6)])
-        self.ctrl = np.zeros(9)
+        self.ctrl = np.zeros((scenario.law.kernel_state_rows, 3))
         self.ticks = np.zeros(3, dtype=np.int64)
         self.reference = scenario.reference
         self.noise = scenario.noise
@@ -135,7 +156,7 @@ class _Loop:
         ref = _reference_chunk(self.reference, self.k, m, self.substeps, self.h)
         eta_r = ref[:, :3]
         noise = np.ascontiguousarray(self.noise.sample_many(m))
-        done = _run_chunk(self.x, self.ctrl, self.ticks, ref, noise, self.mp, self.flags, self.dist,
+        done = self.run_chunk(self.x, self.ctrl, self.ticks, ref, noise, self.mp, self.flags, self.dist,
                           self.freq, self.gains, self.h, self.substeps, self.period, self.limit, *out)
         self.k += done
         return done, np.array(eta_r[:done])   # the caller's own, writable copy

@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from heli_control.laws.law import GainError
+from heli_control.laws.registry import law_named, law_of_gain
 from heli_control.reference import DEG, reference_from_parameters
-from heli_control.rise import GainError, RiseGains
 from heli_control.sdu import SDUError, sdu
 from heli_runtime.config_schema import ConfigError, Section, check_vector, load_yaml_mapping, resolve_named_file
 from heli_runtime.param_schema import plain
@@ -51,7 +52,7 @@ class Scenario:
     model_path: str
     initial_state: np.ndarray
     variant: str
-    gains: RiseGains
+    gains: object               # the law's gains object (Law.create_gains)
     d_source: str
     reference: object
     noise: SensorNoise
@@ -60,6 +61,8 @@ class Scenario:
     metrics_window: float
     divergence_limit_deg: float
     transport_delay_ticks: int = 0
+    # The control law (heli_control.laws.law.Law): scenario key `controller.law`.
+    law: object = None
     source: dict = field(default_factory=dict)
     # Single model constants replaced over the model file (scenario key `model: {base: ..., c8: ...}`).
     model_overrides: dict = field(default_factory=dict)
@@ -91,7 +94,7 @@ class Scenario:
             'control_rate': self.control_rate, 'model': self.model.name, 'model_path': self.model_path,
             'model_parameters': {k: v for k, v in vars(self.model.p).items()},
             'model_overrides': dict(self.model_overrides),
-            'initial_state': self.initial_state.tolist(), 'variant': self.variant,
+            'initial_state': self.initial_state.tolist(), 'law': self.law.name, 'variant': self.variant,
             'gains': self.gains.describe(), 'd_source': self.d_source,
             'reference': self.reference.describe(), 'noise': {**self.noise_config, **self.noise.describe()},
             'disturbance': self.disturbance.describe(), 'metrics_window': self.metrics_window,
@@ -147,11 +150,20 @@ def scenario_from_mapping(data, default_name='scenario'):
     transport_delay = top.declared('transport_delay_ticks', plant['command_delay_ticks'])
 
     ctrl = top.section('controller', {})
+    law_key = ctrl.declared('law', own['controller.law'])
+    try:
+        law = law_named(law_key)
+    except GainError as exc:
+        raise ConfigError(f"key 'controller.law': {exc}") from None
     variant = ctrl.declared('variant', own['controller.variant'])
-    k = ctrl.declared('k', controller['k'])
-    beta = ctrl.declared('beta', controller['beta'])
-    alpha = ctrl.declared('alpha', controller['alpha'])
+    rules = law.gain_rules()
+    values = {name: ctrl.declared(name, rules[name]) for name in law.gain_names}
     d_value = ctrl.raw('d', 'auto')
+    for key in ctrl.unread():
+        owners = law_of_gain(key)
+        if owners:
+            raise ConfigError(f"key 'controller.{key}': a gain of law {', '.join(owners)}, not of law {law.name!r} "
+                              f"(its gains: {', '.join(law.parameter_names)}), got {ctrl.raw(key)!r}")
 
     reference = _reference(top.section('reference', {}))
     if variant == 'd_identity':
@@ -161,9 +173,11 @@ def scenario_from_mapping(data, default_name='scenario'):
     else:
         d, d_source = Section({'d': d_value}, 'controller').declared('d', controller['d']), 'scenario file'
     if variant == 'pid':
-        beta = (0.0, 0.0, 0.0)
+        if 'beta' not in law.gain_names:
+            raise ConfigError(f"key 'controller.variant': 'pid' is the rise law with beta = 0, got law {law.name!r}")
+        values['beta'] = (0.0, 0.0, 0.0)
     try:
-        gains = RiseGains.create(k=k, beta=beta, alpha=alpha, d=d)
+        gains = law.create_gains({**values, 'd': d})
     except GainError as exc:
         raise ConfigError(f'controller: {exc}') from None
     ctrl.finish()
@@ -179,7 +193,7 @@ def scenario_from_mapping(data, default_name='scenario'):
     top.finish()
     return Scenario(name=name, duration=duration, physics_rate=physics_rate, control_rate=control_rate,
                     model=model, model_path=model_path, initial_state=initial_state, variant=variant, gains=gains,
-                    d_source=d_source, reference=reference, noise=noise, noise_config=noise_config,
+                    d_source=d_source, law=law, reference=reference, noise=noise, noise_config=noise_config,
                     disturbance=disturbance, metrics_window=window, divergence_limit_deg=limit,
                     transport_delay_ticks=transport_delay, source=data, model_overrides=model_overrides)
 

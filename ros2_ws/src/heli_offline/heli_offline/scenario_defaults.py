@@ -10,6 +10,7 @@ is written once.
 
 from functools import cache
 
+from heli_control.laws.registry import LAWS
 from heli_runtime.param_schema import declared, declared_defaults
 
 # The stack's nodes, in start order, and the package of each.
@@ -44,10 +45,11 @@ def scenario_defaults():
     plant, noise = node_defaults('plant_simulator'), node_defaults('sensor_noise')
     reference, controller = node_defaults('reference_generator'), node_defaults('rise_controller')
     own = scenario_declarations().defaults()
+    # Every registered law's gains, by their scenario key `controller.<gain>` (each law's own names).
+    gains = {f'controller.{name}': [float(v) for v in rule.default] for law in LAWS.values()
+             for name, rule in law.gain_rules().items() if name in law.gain_names}
     return {
-        'initial_state': list(plant['initial_state']),
-        'controller.k': list(controller['k']), 'controller.beta': list(controller['beta']),
-        'controller.alpha': list(controller['alpha']),
+        'initial_state': list(plant['initial_state']), **gains,
         'reference.amplitude_deg': _degrees('reference_generator', 'amplitude'),
         'reference.offset_deg': [float(v) for v in reference['offset']],
         'duration': own['duration'], 'physics_rate': plant['physics_rate'], 'control_rate': controller['rate'],

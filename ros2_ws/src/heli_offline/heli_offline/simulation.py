@@ -12,7 +12,6 @@ import time
 
 import numpy as np
 
-from heli_control.rise import RiseController
 from heli_sim.delay import DelayLine
 from heli_sim.plant import Plant
 
@@ -85,14 +84,14 @@ def closed_loop(scenario, command, ticks=None, progress=None):
 
 
 def run_offline(scenario, progress=None):
-    """Simulate `scenario` with the RISE law; stops early at a divergence. Returns a Trajectory (meta:
-    timing)."""
-    controller = RiseController(scenario.gains, scenario.control_period)
+    """Simulate `scenario` with its law's Python reference; stops early at a divergence. Returns a
+    Trajectory (meta: timing)."""
+    controller = scenario.law.reference(scenario.gains, scenario.control_period)
 
-    def rise(k, t, eta_m, eta_dot_m, eta_r, eta_r_dot):
+    def law(k, t, eta_m, eta_dot_m, eta_r, eta_r_dot):
         return controller.step(t, eta_m, eta_dot_m, eta_r, eta_r_dot).delta
 
-    run = closed_loop(scenario, rise, progress=progress)
+    run = closed_loop(scenario, law, progress=progress)
     count = run.count
     simulated = count / scenario.control_rate
     return Trajectory(t=np.arange(count) / scenario.control_rate, eta=run.eta, eta_dot=run.eta_dot,

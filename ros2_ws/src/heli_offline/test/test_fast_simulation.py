@@ -148,14 +148,20 @@ def test_loop_reads_every_model_choice(tmp_path_factory):
     np.testing.assert_array_equal(fs._Loop(load_scenario('paper')).flags, [0, 0, 0])
 
 
-def test_the_kernel_steps_the_compiled_law_and_plant_of_the_nodes():
-    """One compiled copy of each: the kernel calls the controller's rise_axis and the plant's advance_steps,
-    and its cache folder is named after the sources of all three files."""
+def test_the_kernel_steps_the_compiled_laws_and_plant_of_the_nodes():
+    """One compiled copy of each: the kernel calls each registered law's kernel (rise's through the
+    controller's rise_axis) and the plant's advance_steps, and its cache folder is named after the sources
+    of all of them."""
     from heli_control import compiled_rise
+    from heli_control.laws.registry import LAWS
+    from heli_control.laws.super_twisting import compiled as compiled_super_twisting
     from heli_runtime.jit import kernel_cache_dirs
-    assert fs.rise_axis is compiled_rise.rise_axis and fs.advance_steps is compiled_plant.advance_steps
-    assert fs._run_chunk._cache._cache_path == fs.KERNEL_CACHE
-    assert fs.KERNEL_CACHE in kernel_cache_dirs(fs.__file__, (compiled_plant.__file__, compiled_rise.__file__))
+    assert list(fs.RUN_CHUNK) == list(LAWS) and fs.advance_steps is compiled_plant.advance_steps
+    assert fs.RUN_CHUNK['rise'].py_func.__globals__['law_axis'] is compiled_rise.kernel_axis
+    assert fs.RUN_CHUNK['super_twisting'].py_func.__globals__['law_axis'] is compiled_super_twisting.kernel_axis
+    assert {kernel._cache._cache_path for kernel in fs.RUN_CHUNK.values()} == {fs.KERNEL_CACHE}
+    assert fs.KERNEL_CACHE in kernel_cache_dirs(fs.__file__, (compiled_plant.__file__, compiled_rise.__file__,
+                                                              compiled_super_twisting.__file__))
 
 
 def test_sign_is_numpy_sign():
@@ -345,7 +351,7 @@ def test_a_fresh_process_loads_the_kernel_from_the_cache():
     done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=300, env=env)
     assert done.returncode == 0, done.stderr
     log = done.stdout
-    assert 'data loaded' in log and '_run_chunk' in log, log
+    assert 'data loaded' in log and '_run_chunk_rise' in log, log
     assert 'data saved' not in log, log
     assert float(log.strip().splitlines()[-1]) > 0.0
 

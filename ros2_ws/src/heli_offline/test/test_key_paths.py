@@ -33,8 +33,10 @@ def test_parse_key_path():
 def test_default_tables_equal_the_scenario_reader():
     """DEFAULT_LISTS / DEFAULT_SCALARS are what scenario_from_mapping fills in for an empty scenario."""
     s = scenario_from_mapping({})
+    twisting = scenario_from_mapping({'controller': {'law': 'super_twisting'}}).gains.describe()
     resolved = {'initial_state': s.initial_state.tolist(), 'controller.k': s.gains.k.tolist(),
                 'controller.beta': s.gains.beta.tolist(), 'controller.alpha': s.gains.alpha.tolist(),
+                **{f'controller.{name}': twisting[name] for name in ('k1', 'k2', 'k3', 'k4')},
                 'reference.amplitude_deg': [math.degrees(v) for v in s.reference.amplitude],
                 'reference.offset_deg': [math.degrees(v) for v in s.reference.offset]}
     for key, value in DEFAULT_LISTS.items():

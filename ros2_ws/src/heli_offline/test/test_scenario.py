@@ -265,3 +265,33 @@ def test_bad_yaml_file_is_named(tmp_path):
 def test_scenario_from_mapping_directly():
     s = scenario_from_mapping({'duration': 1.0, 'control_rate': 100.0}, default_name='direct')
     assert s.name == 'direct' and s.control_ticks == 100 and s.substeps == 10
+
+
+# ----- the control law -----
+
+def test_the_law_is_chosen_by_name_with_its_own_declared_gains():
+    rise = load_scenario('paper')
+    assert rise.law.name == 'rise' and rise.describe()['law'] == 'rise'
+    twisting = load_scenario('paper', {'controller.law': 'super_twisting', 'controller.k1[2]': 0.75})
+    assert twisting.law.name == 'super_twisting' and twisting.describe()['law'] == 'super_twisting'
+    assert twisting.gains.describe() == {'k1': [0.5, 0.5, 0.75], 'k2': [3.6, 1.5, 4.2], 'k3': [2.8, 1.3, 4.75],
+                                         'k4': [2.8, 1.3, 4.75], 'd': [1.0, -1.0, -1.0]}
+    assert load_scenario('paper', {'controller.law': 'super_twisting', 'controller.variant': 'd_identity'}
+                         ).gains.d.tolist() == [1.0, 1.0, 1.0]
+
+
+@pytest.mark.parametrize('overrides, message', [
+    ({'controller.law': 'lqr'}, "key 'controller.law': law 'lqr': no such law (known laws: rise, super_twisting)"),
+    ({'controller.k1': [1.0, 1.0, 1.0]},
+     "key 'controller.k1': a gain of law super_twisting, not of law 'rise' (its gains: k, beta, alpha, d), got "
+     "[1.0, 1.0, 1.0]"),
+    ({'controller.law': 'super_twisting', 'controller.beta': [1.0, 1.0, 1.0]},
+     "key 'controller.beta': a gain of law rise, not of law 'super_twisting' (its gains: k1, k2, k3, k4, d), got "
+     "[1.0, 1.0, 1.0]"),
+    ({'controller.law': 'super_twisting', 'controller.k2': [1.0, 0.0, 1.0]},
+     "key 'controller.k2[1]': must be > 0, got 0.0"),
+    ({'controller.law': 'super_twisting', 'controller.variant': 'pid'},
+     "key 'controller.variant': 'pid' is the rise law with beta = 0, got law 'super_twisting'"),
+])
+def test_a_law_or_gain_that_does_not_fit_is_refused_in_one_line(overrides, message):
+    assert _error(overrides).endswith(message)

@@ -156,6 +156,10 @@ class Section:
         value = self.raw(key, default)
         return Section({} if value is None else value, self._name(key))
 
+    def unread(self):
+        """The keys no reader has asked for yet, in file order."""
+        return [key for key in self._data if key not in self._used]
+
     def ignore_rest(self):
         """Accept the keys not read (a disabled section keeps its settings for later)."""
         self._used.update(self._data)

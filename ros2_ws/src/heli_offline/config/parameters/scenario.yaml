@@ -11,6 +11,12 @@ parameters:
     unit: s
     description: flight time (the paper's run is 100 s)
     validation: {bounds: [0.0, 1.0e+7], exclusive_minimum: true}
+  controller.law:
+    type: string
+    default: rise
+    description: >-
+      the control law, by its registered name (heli_control.laws.registry: rise, super_twisting); its gains
+      are the keys controller.<gain> it declares
   controller.variant:
     type: string
     default: rise

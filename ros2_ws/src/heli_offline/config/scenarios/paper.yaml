@@ -8,10 +8,11 @@ control_rate: 500.0      # Hz, zero-order hold between ticks
 model: default           # a model name of heli_sim/config/models, or the path of a model YAML file
 initial_state: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # [phi, theta, psi] rad, [rates] rad/s
 controller:
-  variant: rise          # rise | d_identity (the same law with D = I) | pid (beta = 0)
-  k: [2.8, 1.3, 4.75]
-  beta: [3.6, 1.5, 4.2]
-  alpha: [1.0, 1.0, 1.0]
+  law: rise              # rise | super_twisting (heli_control/laws); its gains are controller.<gain>
+  # The published gains, K = (2.8, 1.3, 4.75), beta = (3.6, 1.5, 4.2), alpha = (1, 1, 1), are the rise
+  # law's declared defaults: left out here, so that `--set controller.law=super_twisting` flies that law
+  # with its own defaults (a gain of the other law in the file would be refused).
+  variant: rise          # rise | d_identity (the law with D = I) | pid (rise with beta = 0)
   d: auto                # auto: sign matrix of the SDU decomposition of the model's g; or [+-1, +-1, +-1]
 reference:
   shape: sine            # sine | smooth_step | constant

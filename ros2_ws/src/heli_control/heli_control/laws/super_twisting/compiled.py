@@ -55,6 +55,16 @@ def starting_v(e2, hold, k1, k3, d):
     return d * hold - twisting_term(e2, k1, k3)
 
 
+@njit(cache=True, nogil=True, inline='always')
+def kernel_axis(e2, first, s, g, i, period):
+    """The law on axis `i` at one tick for the offline compiled core: state row v; gain rows K1..D;
+    `first`: the tick is t0 (v from a command in force of zero). Returns delta."""
+    if first:
+        s[0, i] = starting_v(e2, 0.0, g[K1, i], g[K3, i], g[D, i])
+    delta, s[0, i] = super_twisting_axis(e2, s[0, i], g[K1, i], g[K2, i], g[K3, i], g[K4, i], g[D, i], period)
+    return delta
+
+
 @njit(cache=True, nogil=True)
 def _tick(eta, eta_dot, eta_r, eta_r_dot, g, period, first, hold, s):
     """One tick on state `s` (rows above) with gains `g`; `first`: the tick is t0 (v from `hold`)."""
@@ -73,7 +83,7 @@ def _tick(eta, eta_dot, eta_r, eta_r_dot, g, period, first, hold, s):
     return s[DELTA, 0], s[DELTA, 1], s[DELTA, 2]
 
 
-def gain_array(gains):
+def kernel_gains(gains):
     """The (5, 3) gain array the compiled functions read (rows K1..D)."""
     return np.array([gains.k1, gains.k2, gains.k3, gains.k4, gains.d], dtype=float)
 
@@ -99,7 +109,7 @@ class CompiledSuperTwistingController(SuperTwistingController):
     @gains.setter
     def gains(self, gains):
         self._gains = gains
-        self._g[:] = gain_array(gains)
+        self._g[:] = kernel_gains(gains)
 
     @property
     def _v(self):

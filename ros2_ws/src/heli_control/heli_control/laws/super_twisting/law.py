@@ -22,12 +22,10 @@ import numpy as np
 
 from heli_runtime.param_schema import declared, load_declarations
 
+from heli_control.laws.law import GainError
+
 GAIN_NAMES = ('k1', 'k2', 'k3', 'k4')
 PARAMETERS = Path(__file__).resolve().parent / 'parameters.yaml'
-
-
-class SuperTwistingGainError(ValueError):
-    """A gain breaks its declared rule; the message names the gain, the axis index and the value."""
 
 
 @cache
@@ -48,10 +46,10 @@ def _checked(name, value):
     try:
         values = [float(v) for v in np.asarray(value, dtype=float).reshape(-1)]
     except (TypeError, ValueError):
-        raise SuperTwistingGainError(f'{name}: expected a list of 3 numbers, got {value!r}') from None
+        raise GainError(f'{name}: expected a list of 3 numbers, got {value!r}') from None
     found = gain_rules()[name].violation(values)
     if found is not None:
-        raise SuperTwistingGainError(f'{found[0]}: {found[1]}')
+        raise GainError(f'{found[0]}: {found[1]}')
     arr = np.array(values)
     arr.setflags(write=False)
     return arr
@@ -111,7 +109,7 @@ class SuperTwistingController:
 
     def __init__(self, gains: SuperTwistingGains, period: float):
         if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
-            raise SuperTwistingGainError(f'control period: must be a positive finite number of seconds, got '
+            raise GainError(f'control period: must be a positive finite number of seconds, got '
                                          f'{period!r}')
         self.period = float(period)
         self.gains = gains

@@ -1,0 +1,64 @@
+"""What a control law gives the controller node, the offline loop, the compiled core and the studies. No ROS.
+
+A law lives in a folder of its own under heli_control/laws (its Python reference, its compiled kernel, the
+declarations of its gains, its doc page) and is registered once, in heli_control.laws.registry. Everything
+that runs a law goes through the `Law` record here:
+
+- `gain_names`, `gain_rules()`: the law's own gains (besides the sign matrix `d`, which every law shares)
+  and the declared rule of each, `d` included;
+- `create_gains(values)`: the gains object from {name: value} (checked by the rules; GainError
+  otherwise); a gains object has `describe()` ({name: list}) and `replace(**changes)`;
+- `reference(gains, period)` and `compiled(gains, period)`: the law's controller, readable and compiled
+  (equal bit for bit), each with `reset(hold)` (the next tick is t0 and its command equals `hold`, the
+  command in force: bumpless), `set_gains(gains)` (bumpless, from the next tick), `step(...)` (a record of
+  the tick), `advance(...)` (the command only) and `internals()` ({name: array of 3} of the newest tick,
+  the names in `internals`);
+- `kernel`, `kernel_gains(gains)`, `kernel_state_rows`: the compiled core's form of the law, one axis at
+  one tick: `kernel(e2, first, state, gains, axis, period) -> delta` on a (kernel_state_rows, 3) state
+  array it owns and the (rows, 3) array `kernel_gains` gives; `first` marks t0 (the command in force is
+  zero there);
+- `sources`: the files the kernel is compiled from (the compiled core's cache is keyed on them).
+"""
+
+from dataclasses import dataclass
+from pathlib import Path
+
+
+class GainError(ValueError):
+    """A gain breaks its declared rule; the message names the gain, the axis index and the value."""
+
+
+@dataclass(frozen=True)
+class Law:
+    name: str
+    description: str
+    gain_names: tuple
+    gain_rules: object          # () -> {name: ParameterSpec}, `d` included
+    gains_type: type
+    reference: type
+    compiled: type
+    internals: tuple
+    kernel: object
+    kernel_gains: object        # (gains) -> np.ndarray (rows, 3)
+    kernel_state_rows: int
+    sources: tuple
+    doc: Path
+
+    @property
+    def parameter_names(self):
+        """The node parameters holding this law's gains: its own and the shared sign matrix `d`."""
+        return (*self.gain_names, 'd')
+
+    def create_gains(self, values):
+        """The gains object of {name: value} (every name of `parameter_names`)."""
+        missing = [name for name in self.parameter_names if name not in values]
+        if missing:
+            raise GainError(f"law {self.name}: no value for {', '.join(missing)}")
+        return self.gains_type.create(**{name: values[name] for name in self.parameter_names})
+
+    def default_gains(self, d=None):
+        """The declared default of every gain (D: `d` when given)."""
+        values = {name: rule.default for name, rule in self.gain_rules().items()}
+        if d is not None:
+            values['d'] = d
+        return self.create_gains(values)

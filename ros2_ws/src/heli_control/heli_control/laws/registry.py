@@ -1,0 +1,25 @@
+"""The control laws by name: the one place a law is registered (one line per law). No ROS import."""
+
+from heli_control.laws import rise, super_twisting
+from heli_control.laws.law import GainError
+
+LAWS = {law.name: law for law in (rise.LAW, super_twisting.LAW)}
+DEFAULT_LAW = 'rise'
+
+
+def law_named(name):
+    """The registered law `name`; GainError naming the value and the known laws otherwise."""
+    try:
+        return LAWS[name]
+    except (KeyError, TypeError):
+        raise GainError(f"law {name!r}: no such law (known laws: {', '.join(LAWS)})") from None
+
+
+def law_of_gain(name):
+    """The laws whose own gains include `name` (for an error on a gain given to the wrong law)."""
+    return [law.name for law in LAWS.values() if name in law.gain_names]
+
+
+def kernel_sources():
+    """Every law's compiled source file (the offline core's cache key)."""
+    return tuple(path for law in LAWS.values() for path in law.sources)
