@@ -16,7 +16,9 @@ from heli_offline.key_paths import parse_set_argument
 from heli_runtime.config_schema import ConfigError
 
 from heli_studies.engine import ENGINES
+from heli_studies.kinds import kind_named
 from heli_studies.spec import STUDIES_DIR
+from heli_studies.study import run_study
 
 
 def main(argv=None):
@@ -35,8 +37,6 @@ def main(argv=None):
     parser.add_argument('--progress', action=argparse.BooleanOptionalAction, default=None,
                         help='progress bar (default: on a terminal)')
     args = parser.parse_args(argv)
-    from heli_studies.study import run_study
-
     try:
         extra = dict(parse_set_argument(t) for t in args.set_values)
         result = run_study(args.study, engine=args.engine, workers=args.workers, scheduler=args.scheduler,
@@ -54,25 +54,14 @@ def summary_lines(result):
     s = result.summary
     lines = [f"study {s['study']} ({s['kind']}): {len(result.table)} runs in {s['wall_time_s']:.1f} s "
              f"({s['runs_per_s']:.1f} runs/s) on {s['engine']}; core {s['core']}"]
-    groups = {'all': s.get('overall')}
-    groups.update(s.get('by_variant', {}))
-    for name, g in groups.items():
+    kind = kind_named(s['kind'])
+    for name, g in kind.console_groups(s).items():
         if not g:
             continue
         rms = ', '.join(f"{a} {_f(v['rms_e1_deg']['p50'])}/{_f(v['rms_e1_deg']['p95'])}" for a, v in g['axes'].items())
         lines.append(f"  {name}: success {g['successes']}/{g['runs']}, diverged {g['diverged']}; "
                      f'RMS |e1| p50/p95 deg: {rms}')
-    if 'tune' in s:
-        t = s['tune']
-        lines.append(f"  tuned gains: k {_v(t['tuned_gains']['k'])}, beta {_v(t['tuned_gains']['beta'])}, "
-                     f"alpha {_v(t['tuned_gains']['alpha'])}")
-        train = t['training_cost']
-        lines.append(f"  cost: training {train['tuned']:.4g} (nominal {train['nominal']:.4g}), "
-                     f"held-out {t['validation_cost']['tuned']:.4g} (nominal {t['validation_cost']['nominal']:.4g})")
-    if 'sobol' in s:
-        for axis, idx in s['sobol']['indices'].items():
-            top = sorted(idx.items(), key=lambda kv: -kv[1]['ST'])[:4]
-            lines.append(f'  {axis}: largest total Sobol indices ' + ', '.join(f"{k} {v['ST']:.2f}" for k, v in top))
+    lines += kind.console_lines(s)
     worst = s.get('worst_runs', [])
     if worst:
         lines.append(f"  worst run {worst[0]['index']}: {worst[0]['replay']}")
@@ -82,10 +71,6 @@ def summary_lines(result):
 
 def _f(x):
     return 'n/a' if x is None else f'{x:.4g}'
-
-
-def _v(values):
-    return '[' + ', '.join(f'{v:.4g}' for v in values) + ']'
 
 
 if __name__ == '__main__':

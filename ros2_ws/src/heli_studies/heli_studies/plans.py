@@ -1,5 +1,6 @@
-"""A checked study and its runs: the Study, the plan of one run, its seed and draws, and the checks of a
-drawn or given value against the scenario. No ROS import.
+"""A checked study and its runs: the Study, the plan of one run, its seed and draws, the checks of a
+drawn or given value against the scenario, and the study-file readers that the common part of a study
+file and every kind's section share (key paths, counts, relative paths). No ROS import.
 
 Every run has its own seed, derived from the study seed and the run's spawn key with numpy's
 SeedSequence; its values come from a generator of that seed, so a run's values and results do not
@@ -8,6 +9,7 @@ depend on which process computes it or in which order.
 
 import shlex
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -43,7 +45,7 @@ class RunPlan:
 
 @dataclass
 class Study:
-    kind: str
+    kind: str                  # the name of its StudyKind (kinds.py)
     name: str
     path: str
     scenario: str
@@ -56,21 +58,13 @@ class Study:
     variants: dict = field(default_factory=dict)
     success_rms_deg: float = 1.0
     chunk: int = None
-    options: dict = field(default_factory=dict)   # kind-specific (tune, sensitivity)
+    options: dict = field(default_factory=dict)   # the settings of a kind's own section (tune, sensitivity)
     description: str = ''
 
     def replay_prefix(self):
         """`./heli offline <scenario> --set ...` with the study's fixed overrides."""
         fixed = ' '.join(f'--set {shlex.quote(format_override(k, v))}' for k, v in self.fixed.items())
         return f'./heli offline {self.scenario} {fixed}'.rstrip()
-
-    @property
-    def value_keys(self):
-        if self.kind == 'sweep':
-            return list(self.grid) + list(self.draws)
-        if self.kind == 'sensitivity':
-            return list(self.options['parameters'])
-        return list(self.draws)
 
 
 def run_seed_sequence(study_seed, *key):
@@ -89,7 +83,16 @@ def draw_values(draws, study_seed, *key):
     return seed, values
 
 
-def _check_path(key, where):
+def drawn_plans(study, count, *stream):
+    """`count` runs of the study's draws on the base scenario, spawn keys (*stream, i) for i < count."""
+    plans = []
+    for i in range(count):
+        seed, values = draw_values(study.draws, study.seed, *stream, i)
+        plans.append(RunPlan(index=i, seed=seed, values=values, overrides=dict(values)))
+    return plans
+
+
+def check_path(key, where):
     try:
         parse_key_path(key)
     except ConfigError as exc:
@@ -116,7 +119,7 @@ def read_draws(raw, where, base_data, allow=None):
                 if name not in raw:
                     draws[name] = (spec, f'{where}.model.*')
             continue
-        _check_path(key, where)
+        check_path(key, where)
         draws[key] = (spec, f'{where}.{key}')
     result = {}
     for key, (spec, field_name) in draws.items():
@@ -128,6 +131,24 @@ def read_draws(raw, where, base_data, allow=None):
                         f'the edge of its support ({dist.describe()}),')
         result[key] = dist
     return result
+
+
+def read_count(top, key, default):
+    """A count key of a study file (runs, samples): an integer >= 1; with `default` ... the key is required."""
+    value = top.raw(key, default)
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"key '{key}': expected an integer >= 1, got {value!r}")
+    if value < 1:
+        raise ConfigError(f"key '{key}': must be >= 1, got {value!r}")
+    return value
+
+
+def resolve_relative(path_text, study_dir):
+    """A path as given, or relative to the study file's folder when it exists there."""
+    candidate = Path(path_text)
+    if not candidate.is_absolute() and study_dir is not None and (Path(study_dir) / candidate).exists():
+        return str(Path(study_dir) / candidate)
+    return path_text
 
 
 def _nominal(base_data, key, field_name):

@@ -5,63 +5,32 @@ study has its own seed, derived from the study seed and the run's index with num
 (spawn key (index,)), and draws its values from a generator of that seed: the runs, their values and
 so their results do not depend on which process computes them or in which order.
 
-    kind: monte_carlo | sweep | compare | tune | sensitivity
+    kind: monte_carlo | sweep | compare | tune | sensitivity    (the names of kinds.STUDY_KINDS)
     name: <text>                 (default: the file's stem)
     scenario: paper              a scenario name or a YAML path (relative paths: from the study file)
     seed: 1                      the study seed (an integer >= 0)
     set: {duration: 20, ...}     fixed key paths for every run
-    draws: {key: distribution}   monte_carlo, compare, sweep, tune: keys drawn per run
-    runs: N                      monte_carlo and compare: draws; sweep: replicates per grid point; tune: the
-                                 Monte Carlo batch of one cost evaluation
-    grid: {key: values}          sweep: one to three keys
-    variants: {name: {...}}      compare: key paths per variant, or {gains: <gains file>}
-    search, cost, optimizer, validation_runs      tune (see tune.py)
-    parameters, samples          sensitivity (see sensitivity.py)
     success: {max_rms_e1_deg: 1.0}   a run succeeds when it does not diverge and every axis' RMS |e1| is
                                  at most this
     chunk: runs per engine task (default: about 8 tasks per worker)
     pin_d: true                  with controller.d auto, every run uses the D of the base scenario's
                                  nominal model (the controller knows the sign matrix, not the true model)
+    ...                          the kind's own keys (draws, runs, grid, variants, search, parameters,
+                                 samples, ...): the kind's module (monte_carlo.py, sweep.py, ...) says which
 
 `model.*: <distribution>` draws every model constant that enters an equation (all but the rotor speed
 and the printed-but-unused A_lat, B_lon) unless the key is also given on its own line.
 """
 
-import itertools
 from pathlib import Path
 
-import numpy as np
-
-from heli_offline.key_paths import load_gains_file
 from heli_offline.scenario import apply_overrides, resolve_scenario_path, scenario_from_mapping
 from heli_runtime.config_schema import ConfigError, Section, load_yaml_mapping
 
-from heli_studies import sensitivity, tune
-from heli_studies.distributions import grid_values
-from heli_studies.plans import (  # noqa: F401  (RunPlan, check_value, draw_values, read_draws: this module's API too)
-    SCENARIO_ERRORS,
-    RunPlan,
-    Study,
-    _check_path,
-    check_value,
-    draw_values,
-    read_draws,
-    run_seed_sequence,
-)
+from heli_studies.kinds import STUDY_KINDS, kind_named
+from heli_studies.plans import SCENARIO_ERRORS, Study, check_path, resolve_relative
 
-# The options each kind reads beside the common keys.
-OPTION_READERS = {'tune': tune.read_tune_options, 'sensitivity': sensitivity.read_sensitivity_options}
-
-KINDS = ('monte_carlo', 'sweep', 'compare', 'tune', 'sensitivity')
 STUDIES_DIR = Path(__file__).resolve().parent / 'studies'
-
-
-def resolve_relative(path_text, study_dir):
-    """A path as given, or relative to the study file's folder when it exists there."""
-    candidate = Path(path_text)
-    if not candidate.is_absolute() and study_dir is not None and (Path(study_dir) / candidate).exists():
-        return str(Path(study_dir) / candidate)
-    return path_text
 
 
 def resolve_study_path(name_or_path):
@@ -85,7 +54,9 @@ def load_study(spec, runs=None, extra_set=None):
         data, path, study_dir, default_name = load_yaml_mapping(file), str(file), file.parent, file.stem
     data = dict(data)
     if runs is not None:
-        data['runs' if data.get('kind') != 'sensitivity' else 'samples'] = runs
+        # The kind's count key; an unknown kind is refused below, with its own error.
+        kind = data.get('kind')
+        data[STUDY_KINDS[kind].count_key if isinstance(kind, str) and kind in STUDY_KINDS else 'runs'] = runs
     try:
         return _read(data, path, study_dir, default_name, extra_set or {})
     except ConfigError as exc:
@@ -94,7 +65,7 @@ def load_study(spec, runs=None, extra_set=None):
 
 def _read(data, path, study_dir, default_name, extra_set):
     top = Section(data, '')
-    kind = top.choice('kind', KINDS)
+    kind = kind_named(top.choice('kind', tuple(STUDY_KINDS)))
     name = top.string('name', default_name)
     description = top.string('description', '')
     scenario_name = resolve_relative(top.string('scenario', 'paper'), study_dir)
@@ -104,7 +75,7 @@ def _read(data, path, study_dir, default_name, extra_set):
         raise ConfigError(f"key 'set': expected a mapping of key paths to values, got {fixed_raw!r}")
     fixed = {**fixed_raw, **extra_set}
     for key in fixed:
-        _check_path(key, 'set')
+        check_path(key, 'set')
     scenario_file = resolve_scenario_path(scenario_name)
     base_source = load_yaml_mapping(scenario_file)
     try:
@@ -120,7 +91,7 @@ def _read(data, path, study_dir, default_name, extra_set):
     base_data = apply_overrides(base_source, fixed)
     base_data.setdefault('name', scenario_file.stem)
 
-    study = Study(kind=kind, name=name, path=path, scenario=scenario_name, seed=seed, fixed=fixed,
+    study = Study(kind=kind.name, name=name, path=path, scenario=scenario_name, seed=seed, fixed=fixed,
                   base_data=base_data, description=description)
     success = top.section('success', {})
     study.success_rms_deg = success.number('max_rms_e1_deg', 1.0, minimum=0.0, strict_minimum=True)
@@ -130,15 +101,7 @@ def _read(data, path, study_dir, default_name, extra_set):
         raise ConfigError(f"key 'chunk': expected an integer >= 1 (runs per task), got {chunk!r}")
     study.chunk = chunk
 
-    if kind in ('monte_carlo', 'compare', 'sweep', 'tune'):
-        study.draws = read_draws(top.raw('draws', {}) or {}, 'draws', base_data)
-        study.runs = _count(top, 'runs', 1 if kind == 'sweep' else ...)
-    if kind == 'sweep':
-        study.grid = _read_grid(top.raw('grid'), base_data)
-    if kind == 'compare':
-        study.variants = _read_variants(top.raw('variants'), base_data, study_dir)
-    if kind in OPTION_READERS:
-        study.options = OPTION_READERS[kind](top, base_data)
+    kind.read(top, study, study_dir)
     top.finish()
     for key in study.draws:
         if key in study.grid:
@@ -146,80 +109,9 @@ def _read(data, path, study_dir, default_name, extra_set):
     return study
 
 
-def _count(top, key, default):
-    value = top.raw(key, default)
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise ConfigError(f"key '{key}': expected an integer >= 1, got {value!r}")
-    if value < 1:
-        raise ConfigError(f"key '{key}': must be >= 1, got {value!r}")
-    return value
-
-
-def _read_grid(raw, base_data):
-    if not isinstance(raw, dict) or not 1 <= len(raw) <= 3:
-        raise ConfigError(f"key 'grid': expected a mapping of one to three key paths to their values, got {raw!r}")
-    grid = {}
-    for key, spec in raw.items():
-        _check_path(key, 'grid')
-        values = grid_values(spec, f"key 'grid.{key}'")
-        for value in values:
-            check_value(base_data, key, value, f'grid.{key}', 'the grid value')
-        grid[key] = values
-    return grid
-
-
-def _read_variants(raw, base_data, study_dir):
-    if not isinstance(raw, dict) or not raw:
-        raise ConfigError(f"key 'variants': expected a mapping of variant names to key paths, got {raw!r}")
-    variants = {}
-    for name, spec in raw.items():
-        spec = {} if spec is None else spec
-        if not isinstance(spec, dict):
-            raise ConfigError(f"key 'variants.{name}': expected a mapping of key paths (or gains: FILE), got {spec!r}")
-        overrides = {}
-        for key, value in spec.items():
-            if key == 'gains':
-                overrides.update(load_gains_file(resolve_relative(value, study_dir)))
-            else:
-                _check_path(key, f'variants.{name}')
-                overrides[key] = value
-        try:
-            scenario_from_mapping(apply_overrides(base_data, overrides))
-        except SCENARIO_ERRORS as exc:
-            raise ConfigError(f"key 'variants.{name}': {overrides!r} is refused by the scenario: {exc}") from None
-        variants[str(name)] = overrides
-    return variants
-
-
 def plan_runs(study):
-    """The list of RunPlan of a monte_carlo, sweep, compare or sensitivity study, in table order."""
-    plans = []
-    if study.kind == 'monte_carlo':
-        for i in range(study.runs):
-            seed, values = draw_values(study.draws, study.seed, i)
-            plans.append(RunPlan(index=i, seed=seed, values=values, overrides=dict(values)))
-    elif study.kind == 'compare':
-        for d in range(study.runs):
-            seed, values = draw_values(study.draws, study.seed, d)
-            for name, variant in study.variants.items():
-                plans.append(RunPlan(index=len(plans), seed=seed, values=dict(values),
-                                     overrides={**values, **variant}, variant=name, group=d))
-    elif study.kind == 'sweep':
-        # Common random numbers: replicate r draws the same values at every grid point.
-        keys = list(study.grid)
-        for g, point in enumerate(itertools.product(*study.grid.values())):
-            for r in range(study.runs):
-                seed, values = draw_values(study.draws, study.seed, r)
-                grid_point = dict(zip(keys, point))
-                plans.append(RunPlan(index=len(plans), seed=seed, values={**grid_point, **values},
-                                     overrides={**grid_point, **values}, group=g))
-    elif study.kind == 'sensitivity':
-        keys = list(study.options['parameters'])
-        for i, row in enumerate(sensitivity.sample_matrix(study)):
-            seed = int(run_seed_sequence(study.seed, i).generate_state(1, dtype=np.uint32)[0])
-            values = {k: float(v) for k, v in zip(keys, row)}
-            plans.append(RunPlan(index=i, seed=seed, values=values, overrides=dict(values)))
-    else:
+    """The list of RunPlan of a study whose kind plans its runs before running them, in table order."""
+    plans = kind_named(study.kind).plan(study)
+    if plans is None:
         raise ValueError(f'plan_runs: a {study.kind} study plans its runs itself')
     return plans
-

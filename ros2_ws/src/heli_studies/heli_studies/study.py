@@ -18,12 +18,12 @@ import numpy as np
 
 from heli_offline.metrics import AXES
 
-from heli_studies import runner, sensitivity, tune
-from heli_studies.batch import execute
-from heli_studies.engine import Progress, make_engine
+from heli_studies import runner
+from heli_studies.engine import make_engine
+from heli_studies.kinds import kind_named
 from heli_studies.report import write_report
-from heli_studies.spec import load_study, plan_runs
-from heli_studies.summary import group_summary, percentiles  # noqa: F401  (percentiles: this module's API too)
+from heli_studies.spec import load_study
+from heli_studies.summary import group_summary
 
 WORST = 10
 
@@ -44,20 +44,13 @@ def run_study(spec, engine='dask', workers=None, scheduler=None, out=None, runs=
     import pandas as pd
 
     study = load_study(spec, runs=runs, extra_set=extra_set)
+    kind = kind_named(study.kind)
     out_dir = Path(out or Path('out') / f'study-{study.name}')
-    plans = None if study.kind == 'tune' else plan_runs(study)
+    plans = kind.plan(study)
     eng = engine_object or make_engine(engine, workers=workers, scheduler=scheduler)
     started = time.perf_counter()
     try:
-        if study.kind == 'tune':
-            rows, extra = tune.run_tune(study, eng, out_dir, progress=progress)
-        else:
-            bar = Progress(len(plans), study.name, enabled=progress)
-            try:
-                rows = execute(study, plans, eng, progress=bar)
-            finally:
-                bar.close()
-            extra = {}
+        rows, extra = kind.run(study, plans, eng, out_dir, progress)
     finally:
         wall = time.perf_counter() - started
         engine_text = eng.describe()
@@ -65,8 +58,7 @@ def run_study(spec, engine='dask', workers=None, scheduler=None, out=None, runs=
             eng.close()
     table = pd.DataFrame(rows)
     summary = summarise(study, table)
-    if study.kind == 'sensitivity':
-        summary['sobol'] = sensitivity.analyse(study, table)
+    summary.update(kind.summary_results(study, table))
     summary.update(extra)
     summary['engine'] = engine_text
     summary['core'] = runner.core_name()
@@ -104,20 +96,18 @@ def badness(table):
 
 
 def summarise(study, table):
+    """The summary's common header, the kind's settings, the figures of all rows and of the kind's groups,
+    and the worst runs."""
+    kind = kind_named(study.kind)
     summary = {'study': study.name, 'kind': study.kind, 'file': study.path, 'description': study.description,
                'scenario': study.scenario, 'seed': study.seed, 'fixed': study.fixed,
                'draws': {k: d.describe() for k, d in study.draws.items()},
                'replay': f'{study.replay_prefix()} --set KEY=VALUE ... (the overrides column of runs.csv)'}
-    if study.kind == 'sweep':
-        summary['grid'] = study.grid
-    if study.kind == 'compare':
-        summary['variants'] = study.variants
+    summary.update(kind.summary_settings(study))
     if len(table) == 0:
         return summary
     summary['overall'] = group_summary(table, study.success_rms_deg)
-    if study.kind == 'compare':
-        summary['by_variant'] = {name: group_summary(table[table['variant'] == name], study.success_rms_deg)
-                                 for name in study.variants}
+    summary.update(kind.summary_groups(study, table))
     worst = badness(table).head(WORST)
     summary['worst_runs'] = [
         {'index': int(r['index']), 'variant': r.get('variant'), 'diverged': bool(r['diverged']),

@@ -15,8 +15,13 @@ set is the mean over the batch. Each bound is checked against the gains' rules b
 (K > 0, beta >= 0, alpha >= 1/2: condition (44) of the paper), so the optimiser never proposes a gain
 the controller refuses. scipy's differential_evolution evaluates a generation through the engine
 (`workers`: one task per candidate), with `updating='deferred'`, no gradient polish, and the study seed.
+
+The table holds the held-out validation runs (variants nominal and tuned on each draw); the summary's
+`tune` entry the search, the gains, the costs and the history. Figures beside the common ones: box
+plots of RMS |e1| per axis for nominal and tuned gains, and the best cost per generation.
 """
 
+import json
 import math
 import re
 
@@ -31,9 +36,54 @@ from heli_runtime.config_schema import ConfigError, check_number, check_vector
 from heli_studies import runner
 from heli_studies.batch import execute
 from heli_studies.engine import Progress
-from heli_studies.plans import RunPlan, check_value, draw_values
+from heli_studies.figures import fig_boxes, plt, save_figure
+from heli_studies.html_parts import escape
+from heli_studies.plans import RunPlan, check_value, drawn_plans
+from heli_studies.study_kind import StudyKind, read_drawn_runs
+from heli_studies.summary import group_summary
 
 SEARCH_KEY = re.compile(r'controller\.(k|beta|alpha)\[([0-2])\]$')
+
+
+class TuneKind(StudyKind):
+    name = 'tune'
+
+    def read(self, top, study, study_dir):
+        read_drawn_runs(top, study)
+        study.options = read_tune_options(top, study.base_data)
+
+    def plan(self, study):
+        return None    # the optimiser chooses the runs as it goes: run_tune plans them
+
+    def run(self, study, plans, engine, out_dir, progress):
+        return run_tune(study, engine, out_dir, progress=progress)
+
+    def console_lines(self, summary):
+        t = summary['tune']
+        train = t['training_cost']
+        return [f"  tuned gains: k {_vector(t['tuned_gains']['k'])}, beta {_vector(t['tuned_gains']['beta'])}, "
+                f"alpha {_vector(t['tuned_gains']['alpha'])}",
+                f"  cost: training {train['tuned']:.4g} (nominal {train['nominal']:.4g}), "
+                f"held-out {t['validation_cost']['tuned']:.4g} (nominal {t['validation_cost']['nominal']:.4g})"]
+
+    def report_groups(self, study, table, summary):
+        return {name: group_summary(table[table['variant'] == name], study.success_rms_deg)
+                for name in ('nominal', 'tuned')}
+
+    def report_results(self, study, summary):
+        t = summary['tune']
+        return ['<h2>Tuned gains</h2><pre>' + escape(json.dumps(t['tuned_gains'], indent=1)) + '</pre>'
+                f'<p>Training cost {t["training_cost"]["tuned"]:.5g} '
+                f'(nominal {t["training_cost"]["nominal"]:.5g}); held-out validation cost '
+                f'{t["validation_cost"]["tuned"]:.5g} (nominal {t["validation_cost"]["nominal"]:.5g}). '
+                'Files: tuned_gains.yaml, rise_controller.params.yaml.</p>']
+
+    def figures(self, study, table, summary, out_dir):
+        boxes = fig_boxes(table, out_dir, list(study.variants)) if len(table) else []
+        return boxes + fig_tune_history(summary, out_dir)
+
+
+KIND = TuneKind()
 
 
 def read_tune_options(top, base_data):
@@ -97,14 +147,6 @@ class BatchCost:
         return total / len(self.plans)
 
 
-def batch_plans(study, stream, count):
-    plans = []
-    for i in range(count):
-        seed, values = draw_values(study.draws, study.seed, stream, i)
-        plans.append(RunPlan(index=i, seed=seed, values=values, overrides=dict(values)))
-    return plans
-
-
 def gain_vectors(base_data, gains):
     """Full k, beta, alpha vectors: the base scenario's with the tuned entries replaced."""
     data = apply_overrides(base_data, gains)
@@ -135,7 +177,7 @@ def run_tune(study, engine, out_dir, progress=None):
     keys = list(opts['search'])
     bounds = [opts['search'][k] for k in keys]
     duration = scenario_from_mapping(study.base_data).duration
-    train = batch_plans(study, 0, study.runs)
+    train = drawn_plans(study, study.runs, 0)
     cost = BatchCost(study.base_data, train, keys, opts, duration, study.success_rms_deg)
     nominal = [float(nominal_value(study.base_data, k)) for k in keys]
     x0 = nominal if all(lo <= v <= hi for v, (lo, hi) in zip(nominal, bounds)) else None
@@ -165,7 +207,7 @@ def run_tune(study, engine, out_dir, progress=None):
     nominal_vectors = gain_vectors(study.base_data, {})
 
     # Held-out validation: nominal and tuned gains on the same new draws.
-    held = batch_plans(study, 1, opts['validation_runs'])
+    held = drawn_plans(study, opts['validation_runs'], 1)
     plans = []
     for plan in held:
         for name, gains in (('nominal', {}), ('tuned', tuned)):
@@ -194,3 +236,22 @@ def run_tune(study, engine, out_dir, progress=None):
         'files': ['tuned_gains.yaml', 'rise_controller.params.yaml']}}
     study.variants = {'nominal': {}, 'tuned': tuned}
     return rows, extra
+
+
+def fig_tune_history(summary, out_dir):
+    history = summary['tune']['history']
+    if not history:
+        return []
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    ax.plot([h['generation'] for h in history], [h['best_cost'] for h in history], 'o-')
+    ax.axhline(summary['tune']['training_cost']['nominal'], color='k', ls='--', label='nominal gains')
+    ax.set_xlabel('generation')
+    ax.set_ylabel('best mean cost (training batch)')
+    ax.set_title('differential evolution')
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    return [save_figure(fig, out_dir, 'tune_history.png')]
+
+
+def _vector(values):
+    return '[' + ', '.join(f'{v:.4g}' for v in values) + ']'
