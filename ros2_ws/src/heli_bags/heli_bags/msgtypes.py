@@ -10,6 +10,7 @@ from pathlib import Path
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from heli_runtime.pose_publisher import POSE, REFERENCE_POSE
 from heli_runtime.topics import CLOCK, CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 from heli_runtime.wire import serialized_stamp_ns
 
@@ -20,6 +21,7 @@ REFERENCE_TYPE = 'heli_msgs/msg/AttitudeReference'
 COMMAND_TYPE = 'heli_msgs/msg/ServoCommand'
 CONTROLLER_STATE_TYPE = 'heli_msgs/msg/RiseControllerState'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
+POSE_TYPE = 'geometry_msgs/msg/PoseStamped'   # in Jazzy's typestore: hash and definition as rosidl's
 PARAMETER_EVENTS = '/parameter_events'
 PARAMETER_EVENT_TYPE = 'rcl_interfaces/msg/ParameterEvent'
 DIAGNOSTICS = '/diagnostics'
@@ -33,8 +35,10 @@ STACK_TOPIC_TYPES = {
     SERVO_COMMAND: COMMAND_TYPE,
     CONTROLLER_STATE: CONTROLLER_STATE_TYPE,
 }
-KNOWN_TOPIC_TYPES = {**STACK_TOPIC_TYPES, CLOCK: CLOCK_TYPE, PARAMETER_EVENTS: PARAMETER_EVENT_TYPE,
-                     DIAGNOSTICS: DIAGNOSTICS_TYPE}
+# The visualisation streams (heli_runtime.pose_publisher): recorded by default, not read back as the loop.
+POSE_TOPIC_TYPES = {POSE: POSE_TYPE, REFERENCE_POSE: POSE_TYPE}
+KNOWN_TOPIC_TYPES = {**STACK_TOPIC_TYPES, **POSE_TOPIC_TYPES, CLOCK: CLOCK_TYPE,
+                     PARAMETER_EVENTS: PARAMETER_EVENT_TYPE, DIAGNOSTICS: DIAGNOSTICS_TYPE}
 
 
 def msg_dirs(package):

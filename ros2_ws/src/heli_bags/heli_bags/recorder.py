@@ -1,9 +1,10 @@
 """heli_record: records the heli stack into a rosbag2 bag (MCAP storage, Jazzy's format version 9).
 
 Subscribes with raw=True (the CDR bytes go to the bag untouched) to the stack's topics (names from
-heli_runtime.topics, relative: a namespace or remap applies), /clock, /parameter_events and /diagnostics
-(whenever a publisher offers it). A topic's connection is added to the bag at its first message, with
-the QoS profiles its publishers offer and its type description hash. Bag writing: heli_bags.
+heli_runtime.topics, relative: a namespace or remap applies), the poses (heli_runtime.pose_publisher), /clock,
+/parameter_events and /diagnostics (whenever a publisher offers it). A topic's connection is added to the bag
+at its first message, with the QoS profiles its publishers offer and its type description hash. Bag writing:
+heli_bags.
 
 Parameters: output (bag folder; default bags/heli_<date>_<time>), topics (names or 'default'),
 stamp_source (system: receive time, rosbag2's default; clock: the newest recorded /clock, the
@@ -33,11 +34,12 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from heli_runtime.params import NodeParameters, declared
+from heli_runtime.pose_publisher import POSE, REFERENCE_POSE
 from heli_runtime.topics import CLOCK, CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 
 import heli_bags as bag_io
 
-DEFAULT_TOPICS = [TRUE_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, CONTROLLER_STATE, CLOCK,
+DEFAULT_TOPICS = [TRUE_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, CONTROLLER_STATE, CLOCK, POSE, REFERENCE_POSE,
                   bag_io.PARAMETER_EVENTS, bag_io.DIAGNOSTICS]
 # The data streams, subscribed with the stack's stream_reliability.
 STREAM_TOPICS = (TRUE_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, CONTROLLER_STATE)

@@ -54,7 +54,7 @@ def test_each_timer_call_publishes_the_tick_of_its_scheduled_time(reference_node
     node._node_clock = clock
     node._timer = _Timer(c0 + period, clock)
     published = []
-    node._publish = lambda stamp_ns, t: published.append(stamp_ns)
+    node._publish = lambda stamp_ns, t, tick: published.append(stamp_ns)
     per_call = []
     for scheduled, now in calls:
         clock.now = now

@@ -8,7 +8,8 @@ multiple of its period, with t = the clock time, stamped exactly with that tick:
 reference and measurement by stamp. With `lockstep_lookahead_ticks` n > 1 a /clock at time t also
 publishes the ticks of its grid up to t + n periods not yet published, so that a plant publishing /clock
 every n ticks (`lockstep_clock_ticks`) finds each tick's reference in place; a reference is a function
-of time alone, so publishing it ahead changes no value.
+of time alone, so publishing it ahead changes no value. The reference of every n-th tick of the grid also
+goes out as reference_pose at `pose_rate` (heli_runtime.attitude_pose.TickDecimator decides which).
 """
 
 import math
@@ -20,9 +21,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from heli_msgs.msg import AttitudeReference
 from heli_runtime import timeutil
+from heli_runtime.attitude_pose import TickDecimator, decimation
 from heli_runtime.diagnostics import OK, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_runtime.node_main import run_node
 from heli_runtime.params import NodeParameters, declared
+from heli_runtime.pose_publisher import REFERENCE_POSE, PosePublisher
 from heli_runtime.schedule import TickSchedule
 from heli_runtime.timeutil import NodeClock
 from heli_runtime.topics import CLOCK, CLOCK_QOS, REFERENCE, stream_qos
@@ -45,6 +48,8 @@ class ReferenceGeneratorNode(Node):
         self.frame_id = ''
         self.pub = self.create_publisher(AttitudeReference, REFERENCE, stream_qos(p['stream_reliability'])[0])
         self.published = 0
+        self.poses = PosePublisher(self, REFERENCE_POSE, p['pose_frame_id']) if p['pose_rate'] > 0 else None
+        self.pose_ticks = TickDecimator(decimation(p['rate'], p['pose_rate']))
         self.monitor = CycleMonitor(p['rate'])
         # lockstep: stamped with the newest /clock it answered (its own clock may stay on system time).
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics,
@@ -64,11 +69,13 @@ class ReferenceGeneratorNode(Node):
             self._timer = self.create_timer(1.0 / p['rate'], self._on_timer)
         self.get_logger().info(f"{p['timing_mode']}: {self.reference.describe()} at {p['rate']:g} Hz")
 
-    def _publish(self, stamp_ns, t):
+    def _publish(self, stamp_ns, t, tick):
         started = self.monitor.begin()
         eta_r, eta_r_dot, eta_r_ddot, _ = self.reference.evaluate(t)
-        self.pub.publish(reference_bytes(self.frame_id, int(stamp_ns),
-                                         np.concatenate((eta_r, eta_r_dot, eta_r_ddot)).tolist()))
+        row = np.concatenate((eta_r, eta_r_dot, eta_r_ddot)).tolist()
+        self.pub.publish(reference_bytes(self.frame_id, int(stamp_ns), row))
+        if self.pose_ticks.due(tick):
+            self.poses.publish(int(stamp_ns), row)    # row[:3]: eta_r
         self.published += 1
         self.monitor.end(started)
 
@@ -78,9 +85,11 @@ class ReferenceGeneratorNode(Node):
         started = self.monitor.begin()
         eta_r, eta_r_dot, eta_r_ddot, _ = self.reference.evaluate_many(np.array(stamps_ns) / timeutil.NS_PER_S)
         rows = np.hstack((eta_r, eta_r_dot, eta_r_ddot)).tolist()
-        publish, frame_id = self.pub.publish, self.frame_id
+        publish, frame_id, period, due = self.pub.publish, self.frame_id, self.period_ns, self.pose_ticks.due
         for row, stamp_ns in zip(rows, stamps_ns):
             publish(reference_bytes(frame_id, stamp_ns, row))
+            if due(stamp_ns // period):
+                self.poses.publish(stamp_ns, row)
         self.published += len(stamps_ns)
         self.monitor.end(started, len(stamps_ns))
 
@@ -120,7 +129,7 @@ class ReferenceGeneratorNode(Node):
         if len(stamps) > 1:
             self._publish_many(stamps)
         elif stamps:
-            self._publish(first, timeutil.to_seconds(first))
+            self._publish(first, timeutil.to_seconds(first), first // period)
         self._ahead_ns = max(self._ahead_ns or 0, first, -(-end // period) * period)
 
     def _on_timer(self):
@@ -132,7 +141,7 @@ class ReferenceGeneratorNode(Node):
             until = self._timer.time_until_next_call()
             self.schedule.start_on_timer(now + (until or 0), 0)
         for tick in self.schedule.due(now):
-            self._publish(self.schedule.stamp_ns(tick), timeutil.to_seconds(tick * self.period_ns))
+            self._publish(self.schedule.stamp_ns(tick), timeutil.to_seconds(tick * self.period_ns), tick)
 
 
 def main(args=None):

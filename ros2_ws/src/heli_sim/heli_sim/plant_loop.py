@@ -10,7 +10,9 @@ integer nanoseconds and the subscriber count the lockstep start waits for; each 
 publish: a `Publication` (the state of one tick, its stamp, whether /clock goes out with it, whether the
 run ends with it), None, or several in order. The caller (the node) publishes each as it gets it, reports
 the end of the run after its final publication and fills /diagnostics from `diagnostic_values` and
-`status`.
+`status`. A publication's `pose` says whether the pose of its state goes out too (the `pose_rate`
+decimation, heli_runtime.attitude_pose.TickDecimator): with the first publication of every n-th tick, so a
+retransmitted tick or the crash sample carries none and a lockstep run's poses are the same every time.
 
 One driver per timing mode answers the inputs:
 - `LockstepDriver`: the state of tick k goes out, then the command that answers it (measurement_tick k)
@@ -29,6 +31,7 @@ One driver per timing mode answers the inputs:
 import math
 from typing import NamedTuple
 
+from heli_runtime.attitude_pose import TickDecimator, decimation
 from heli_runtime.schedule import TickSchedule
 
 from heli_sim.closed_loop import LoopDelay, StartGate
@@ -56,6 +59,7 @@ class Publication(NamedTuple):
     crashed: bool
     clock: bool                 # /clock goes out with it (lockstep), stamped stamp_ns
     final: bool                 # the run ends with it (completed or crashed): report the end once it is out
+    pose: bool = False          # its state's pose goes out with it (pose_rate)
 
 
 class _Untimed:
@@ -92,6 +96,7 @@ class PlantLoop:
         self.state_period_ns = int(round(NS_PER_S / settings['state_rate']))
         duration = settings['duration']
         self.end_tick = int(round(duration * settings['state_rate'])) if duration > 0 else None
+        self.pose_ticks = TickDecimator(decimation(settings['state_rate'], settings['pose_rate']))
 
         self.command = (0.0, 0.0, 0.0)   # neutral until the first command arrives
         # The transport delay: each integrated tick applies the command held n ticks before.
@@ -182,7 +187,8 @@ class PlantLoop:
         self.stamp_ns = stamp
         if final:
             self.done = True
-        return Publication(stamp, self.control_tick, self.plant.x, self.crashed, clock, final)
+        tick = self.control_tick
+        return Publication(stamp, tick, self.plant.x, self.crashed, clock, final, self.pose_ticks.due(tick))
 
     def describe_end(self):
         """The log line of the run's end."""

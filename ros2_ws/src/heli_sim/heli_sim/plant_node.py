@@ -6,7 +6,8 @@ heli_sim.compiled_plant, equal to Plant.step to the bit), holding the latest ser
 stale and (with `command_key_file`) unauthenticated commands, detects the crash and ends the run. The node
 declares the parameters (config/parameters/plant_simulator.yaml), takes the commands serialized
 (heli_runtime.wire), hands each to the loop with its arrival time, runs the timers, publishes what the loop
-returns (the state, serialized, and /clock) and reports on /diagnostics once a second.
+returns (the state, serialized, /clock, the state's pose at `pose_rate`) and reports on /diagnostics once a
+second.
 
 timing_mode 'realtime': a wall-clock (or sim-clock, with use_sim_time) timer runs the physics steps. It
 holds (and publishes) the initial state until the controller answers it promptly, `realtime_start_answers`
@@ -33,6 +34,7 @@ from heli_msgs.msg import AttitudeState, ServoCommand
 from heli_runtime.diagnostics import ERROR, OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_runtime.node_main import run_node
 from heli_runtime.params import NodeParameters, declared
+from heli_runtime.pose_publisher import POSE, PosePublisher
 from heli_runtime.timeutil import NodeClock, set_stamp
 from heli_runtime.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, TRUE_STATE, stream_qos
 from heli_runtime.wire import StateSample, decode_command, encode_state, reader
@@ -66,6 +68,7 @@ class PlantSimulatorNode(Node):
         self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, publish_qos)
         self.on_command_data = reader(decode_command, self._on_command, self.loop.malformed)
         self.create_subscription(ServoCommand, SERVO_COMMAND, self.on_command_data, subscribe_qos, raw=True)
+        self.poses = PosePublisher(self, POSE, p['frame_id'], p['body_marker']) if p['pose_rate'] > 0 else None
         if self.lockstep:
             self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
             self.create_timer(p['lockstep_retransmit_period'], self._on_retransmit_timer,
@@ -123,6 +126,8 @@ class PlantSimulatorNode(Node):
             set_stamp(self._clock_msg.clock, stamp_ns)   # the state's stamp
             self.clock_pub.publish(self._clock_msg)
         self.state_pub.publish(encode_state(msg))
+        if publication.pose:
+            self.poses.publish(stamp_ns, publication.x)
         for listener in self.state_listeners:
             listener(msg)
         if publication.final:

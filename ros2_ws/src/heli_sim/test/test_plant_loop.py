@@ -47,7 +47,8 @@ def never():
 
 
 def make_loop(lockstep=True, **changes):
-    settings = dict(declared_defaults('heli_sim', 'plant_simulator'))
+    # Poses off unless a test sets pose_rate: the tests of the poses below take them on their own.
+    settings = {**declared_defaults('heli_sim', 'plant_simulator'), 'pose_rate': 0.0}
     settings.update(changes)
     rec = Recorder()
     return PlantLoop(lockstep, settings, rec, rec.warn, rec.log), rec
@@ -251,6 +252,51 @@ def test_realtime_crash_stops_integration():
     assert loop.plant.x == x and loop.plant.tick == tick
     assert [level for level, _ in rec.logs] == ['info', 'error']      # integration starts; the crash, once
     assert loop.status(T0) == (ERROR, f'crashed at t = {plant.t:.4f} s: integration stopped')
+
+
+# ----- poses -----
+
+def test_lockstep_a_pose_goes_with_the_first_publication_of_every_nth_tick():
+    """pose_rate 50 Hz of 500: ticks 0, 10, 20; not with a retransmitted tick."""
+    loop, _ = make_loop(pose_rate=50.0)
+    publications = [loop.start(0)]
+    assert loop.on_retransmit_timer(0) is None
+    assert loop.on_retransmit_timer(0) == Publication(0, 0, X0, False, True, False, False)   # tick 0 again
+    for k in range(25):
+        publications.append(loop.on_command(command(tick=k), 0))
+        if k == 9:                                  # tick 10 is out: retransmitted, it carries no pose
+            loop.on_retransmit_timer(0)
+            again = loop.on_retransmit_timer(0)
+            assert (again.tick, again.pose) == (10, False)
+    assert [p.tick for p in publications] == list(range(26))
+    assert [p.tick for p in publications if p.pose] == [0, 10, 20]
+
+
+def test_lockstep_the_crash_sample_carries_no_pose():
+    loop, _ = make_loop(attitude_limit=1e-3, pose_rate=250.0)     # every 2nd tick; the crash in tick 6
+    publications = [loop.start(0)] + [loop.on_command(command((0.0, 0.0, 0.0), tick=k), 0) for k in range(7)]
+    crash = publications[-1]
+    assert crash.crashed and crash.tick == 6 and not crash.pose
+    assert [p.tick for p in publications if p.pose] == [0, 2, 4, 6]
+
+
+def test_realtime_one_pose_of_the_held_state_then_every_nth_tick():
+    loop, _ = make_loop(False, realtime_start_answers=1, pose_rate=250.0)
+    held = [p for k in range(3) for p in loop.on_timer(T0 + k * PERIOD, lambda: None)]
+    assert [(p.tick, p.pose) for p in held] == [(0, True), (0, False), (0, False)]
+    loop.on_command(command(measurement_stamp_ns=T0 + 2 * PERIOD), T0 + 2 * PERIOD + 1)
+    assert loop.driver.commanded
+    published = [p for k in range(3, 12) for p in loop.on_timer(T0 + k * PERIOD, lambda: 0)]
+    assert [p.tick for p in published] == list(range(1, 10))
+    assert [p.tick for p in published if p.pose] == [2, 4, 6, 8]
+
+
+def test_pose_rate_rounds_to_an_integer_decimation_and_0_is_off():
+    assert make_loop(pose_rate=40.0)[0].pose_ticks.factor == 13       # 12.5 rounded up: 38.5 Hz
+    assert make_loop(pose_rate=5000.0)[0].pose_ticks.factor == 1      # at most the state rate
+    loop, _ = make_loop()
+    publications = [loop.start(0)] + [loop.on_command(command(tick=k), 0) for k in range(20)]
+    assert not any(p.pose for p in publications)
 
 
 # ----- refused commands -----

@@ -99,6 +99,21 @@ parameters:
     description: constant reference
     read_only: true
     validation: {fixed_size: 3, bounds: [-3.2, 3.2]}
+  pose_rate:
+    type: double
+    default: 50.0
+    unit: Hz
+    description: >-
+      rate of reference_pose (geometry_msgs/PoseStamped of eta_r, position zero, for RViz and Foxglove):
+      the reference of every n-th tick of rate, n the nearest integer to rate / pose_rate (at least 1),
+      stamped as that reference; 0: no pose
+    read_only: true
+    validation: {bounds: [0.0, 100000.0]}
+  pose_frame_id:
+    type: string
+    default: world
+    description: frame_id of reference_pose (the plant's frame_id, so that both poses share a frame)
+    read_only: true
   stream_reliability:
     type: string
     default: reliable

@@ -37,7 +37,7 @@ parameters:
       seed of the f_d coefficients drawn from (0, 1]; -1: no disturbance; with
       disturbance_coefficients given, only their label (when they are its draw)
     read_only: true
-    validation: {bounds: [-1, 2147483647]}
+    validation: {bounds: [-1, 4294967295]}
   disturbance_coefficients:
     type: double_array
     default: [0.0]
@@ -133,7 +133,24 @@ parameters:
   frame_id:
     type: string
     default: world
-    description: frame_id of the published states
+    description: frame_id of the published states, of pose and of body_marker
+    read_only: true
+  pose_rate:
+    type: double
+    default: 50.0
+    unit: Hz
+    description: >-
+      rate of pose (geometry_msgs/PoseStamped of the true attitude, position zero, for RViz and Foxglove):
+      the state of every n-th tick, n the nearest integer to state_rate / pose_rate (at least 1), stamped
+      as that state; 0: no pose
+    read_only: true
+    validation: {bounds: [0.0, 100000.0]}
+  body_marker:
+    type: bool
+    default: false
+    description: >-
+      also publish body_marker (visualization_msgs/Marker: a body box and a rotor disc turned by the true
+      attitude) with each pose
     read_only: true
   command_key_file:
     type: string

@@ -55,7 +55,7 @@ parameters:
     default: 1
     description: seed of the noise generator
     read_only: true
-    validation: {bounds: [0, 2147483647]}
+    validation: {bounds: [0, 4294967295]}
   drop_fraction:
     type: double
     default: 0.0
@@ -78,7 +78,7 @@ parameters:
     default: 0
     description: seed of the message-loss draw
     read_only: true
-    validation: {bounds: [0, 2147483647]}
+    validation: {bounds: [0, 4294967295]}
   stream_reliability:
     type: string
     default: reliable
