@@ -9,6 +9,8 @@
 # SOURCE_DIR holds launch/, launch_ros/, ros2cli/, rosidl_runtime_py/ and rcl_interfaces/composition_interfaces
 # as in their upstream repositories. What it does:
 # - runs scripts/setup.sh (venv and workspace; skipped in a second when nothing changed);
+# - installs nftables from Debian when `nft` is missing and apt-get is there (the lossy-link test of
+#   test_netns_stack.py drops datagrams with it; as root only, else it says how);
 # - copies SOURCE_DIR to a scratch folder (pip builds in place, and the source folder may be read-only);
 # - `pip install --no-deps --no-build-isolation` of every Python package found there (each has a setup.py)
 #   into .venv; their run-time dependencies (wheel, osrf-pycommon, psutil, lark, pyyaml, ...) are pinned in
@@ -44,6 +46,16 @@ for sub in launch/launch launch_ros/launch_ros launch_ros/ros2launch ros2cli/ros
 done
 
 bash "$ROOT/scripts/setup.sh"
+if ! command -v nft >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "heli tools: installing nftables (apt-get) for the lossy-link test" >&2
+    DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends nftables >/dev/null \
+      || { apt-get update >/dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends nftables >/dev/null; } \
+      || echo "heli tools: nftables could not be installed; the lossy-link test will be skipped" >&2
+  else
+    echo "heli tools: nft (nftables) not found; install it with: apt-get install -y nftables (the lossy-link test needs it)" >&2
+  fi
+fi
 
 tree_hash() {  # <dir> [<dir> ...]: sha256 over the relative paths and contents of every file, and this script
   {

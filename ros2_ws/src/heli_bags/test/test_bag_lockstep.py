@@ -34,6 +34,13 @@ from heli_bags.writer import BagWriter
 DURATION = 3.0
 STACK_TOPICS = ['/true_state', '/measured_state', '/reference', '/servo_command', '/rise_state', '/clock']
 _CACHE = {}
+# The replay at rate 2 (test_replay_rate_start_selection_and_clock): |span of the publications - recorded span / 2|,
+# s, a real-time figure (the player and the listener share this process). 2026-12-24, `./heli bench
+# realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %; docs/benchmarks/realtime_spread.md):
+# 0.4-128.8 ms of the 0.999 s expected (22.3 and 128.8 ms in two runs, at most 4.4 ms in the others), the player at
+# most 2.4-234.9 ms late. The lateness widens the check that follows from the player's schedule; this bound, 3x the
+# largest, rounded down, caps it.
+REPLAY_SPAN_ERROR_BOUND_S = 0.38
 
 
 @pytest.fixture
@@ -328,6 +335,7 @@ def test_replay_rate_start_selection_and_clock(run_dir, ros_domain_id):
     print(f'replay at rate {rate:g}: {span:.4f} s expected, published over {published:.4f} s (achieved rate '
           f'{rate * span / published:.4f}); player at most {player.max_lateness * 1e3:.1f} ms late')
     assert span - player.max_lateness - 1e-3 <= published <= span + player.max_lateness + 1e-3, (published, span)
+    assert abs(published - span) <= REPLAY_SPAN_ERROR_BOUND_S, (published, span)
 
 
 def test_replay_loops(run_dir, ros_domain_id):

@@ -139,13 +139,21 @@ RECOVERY_WITHIN_S = 4.0
 # With the nodes on SCHED_FIFO (conftest realtime_flight), 10 runs (5 of them on an otherwise idle machine),
 # failsafes of 1.4-3.6 s (the restart's length) drifting up to 24.6 deg: 4-5 s after recovery roll
 # 0.009-0.60, pitch 0.007-0.030, yaw 0.09-0.69 deg; the longer the failsafe, the more the law has to work
-# off, so the spread is wide. Bound: 1.7x the largest in roll, 3.3x in pitch, 2.2x in yaw.
-RECOVERY_BOUND_DEG = (1.0, 0.1, 1.5)
+# off, so the spread is wide.
+# 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
+# docs/benchmarks/realtime_spread.md): roll 0.006-1.106, pitch 0.008-0.017, yaw 0.009-0.304 deg (failsafes of 1.2-3.4 s;
+# 1.106 after the 3.4 s failsafe that drifted 36.9 deg in roll, beyond the former 1.0 with no stall: the test failed;
+# the other nine at most 0.166). Bound: 3x the largest per axis, rounded down.
+RECOVERY_BOUND_DEG = (3.3, 0.051, 0.91)
 # Before the fault, a precondition (the loop is tracking), max |e1| over the last second of the warm-up:
 # 0.013-0.05 / 0.010-0.021 / 0.016-0.056 deg in 13 of 14 warm-ups of an idle-machine series, 0.121 / 0.473 /
 # 0.816 deg in one and 0.258 / 0.273 / 0.662 in another, with the VM's host busy (steal about 7 %).
-# Bound: about 2x the largest per axis.
-PRE_FAULT_BOUND_DEG = (0.5, 1.0, 2.0)
+# 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
+# docs/benchmarks/realtime_spread.md): the 30 warm-ups of the three kill tests, roll 0.008-0.062, pitch 0.009-0.040, yaw
+# 0.016-1.014 deg (yaw 0.92-1.01 in 4 of them, 0.016-0.045 in the others). Bound: 3x the largest in roll and pitch,
+# rounded down; yaw keeps 2.0 (2.0x). The two warm-ups of the former series at 7 % steal would fail roll and pitch now:
+# the starvation judge excuses no shortfall under 10 % steal.
+PRE_FAULT_BOUND_DEG = (0.18, 0.12, 2.0)
 # The controller deactivated (the plant holds the hover trim), killed and restarted: max |e1| 5-6 s after
 # the resume, 4 runs on an idle machine, restarts of 2.7-3.5 s: roll 0.013-0.044, pitch 0.005-0.014, yaw
 # 0.024-0.061 deg. The residual grows with the time the trim held the helicopter (see RECOVERY_BOUND_DEG:
@@ -153,8 +161,11 @@ PRE_FAULT_BOUND_DEG = (0.5, 1.0, 2.0)
 # purpose (kill to t0 3.8 and 7.0 s; |eta| at the resume up to 5.1 and 7.7 deg) still gave 0.010 / 0.012 /
 # 0.145 and 0.049 / 0.018 / 0.057 deg. One CI run gave 0.617 / 0.008 / 0.071 deg after the plant had gone on
 # applying the dead controller's command past the new t0 (commands_undelivered): that is the transport's.
+# 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
+# docs/benchmarks/realtime_spread.md): roll 0.005-0.172, pitch 0.005-0.022, yaw 0.016-0.087 deg (restart to first step
+# 0.77-3.27 s). Bound: 3x the largest per axis, rounded down (the former 0.25 in roll was 1.45x the largest).
 RESUME_WITHIN_S = 5.0
-RESUME_BOUND_DEG = (0.25, 0.1, 0.4)
+RESUME_BOUND_DEG = (0.51, 0.066, 0.26)
 # The plant publishes at CONTROL_RATE: no pause longer than this while it flies (the faults last 1-3 s; a
 # scheduling stall of the plant's own process, 0.34 s measured once, is not one).
 TRUE_STATE_MAX_GAP_S = 0.5
@@ -619,7 +630,8 @@ def _noise_node_killed(make_stack):
 
 
 # Controller killed, its last command held: the crash came 0.85-2.5 s after the kill (13 runs; 0.89-1.61 s
-# in 5 more): 2x the largest.
+# in 5 more): 2x the largest. 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host
+# steal 0.0-0.1 %; docs/benchmarks/realtime_spread.md): 1.15-2.16 s; 5.0 is 2.3x the largest.
 CRASH_WITHIN_S = 5.0
 
 
@@ -801,7 +813,11 @@ LOSS_WINDOW_S = 4.0
 # A lost measurement is a lost step: the plant holds the previous command a tick longer. With 30 % loss the
 # longest gap in the measured stream is a few ticks (10 ms) against the 0.25 s input_timeout: a failsafe is
 # a failure (the drop sequence is seeded: one the loss caused recurs on every attempt).
-LOSS_RMS_BOUND_DEG = (0.1, 0.2, 0.3)
+# 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
+# docs/benchmarks/realtime_spread.md): roll 0.020-0.038, pitch 0.029-0.068, yaw 0.048-0.086 deg. Bound: roll and pitch
+# keep 0.1 and 0.2 (2.6x, 2.9x the largest), yaw 3x the largest, rounded down. The CI run above would fail roll (0.138)
+# unless the host's steal over its window was at least 28 % (host_starvation.slow_host), and yaw unless it was 10 %.
+LOSS_RMS_BOUND_DEG = (0.1, 0.2, 0.25)
 
 
 def _loss_run(make_stack, drop_fraction, label, then=None):
@@ -893,8 +909,12 @@ FLOOD_S = 5.0
 FLOOD_RATE_TOLERANCE = 0.05
 # max |e1| during the flood, from the true state against the reference at its stamp: 7 runs on an idle
 # machine, roll 0.013-0.029, pitch 0.032-0.060, yaw 0.050-0.068 deg; one CI run with the VM's host taking
-# 24 % of the CPUs (/proc/stat steal) over the flood, 0.148 / 0.176 / 0.381 deg. Bound: 2x that run.
-FLOOD_BOUND_DEG = (0.3, 0.35, 0.75)
+# 24 % of the CPUs (/proc/stat steal) over the flood, 0.148 / 0.176 / 0.381 deg.
+# 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
+# docs/benchmarks/realtime_spread.md): roll 0.011-0.026, pitch 0.031-0.070, yaw 0.053-0.085 deg. Bound: 3x the largest
+# per axis, rounded down. That CI run would fail it in roll and yaw: 24 % steal excuses an error at most 24 % beyond
+# its bound (host_starvation), so it would take 0.113 and 0.290 deg, 4.3x and 3.4x the largest here.
+FLOOD_BOUND_DEG = (0.078, 0.21, 0.25)
 # refused / sent, at least (measured: 1.000; with the subscription's former depth of 10, at 500 Hz,
 # 0.95-1.000, the rest overwritten in the queue). Every one it took was refused.
 FLOOD_COUNTED = 0.95

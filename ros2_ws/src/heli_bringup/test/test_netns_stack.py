@@ -4,8 +4,10 @@ made (not root, no CAP_SYS_ADMIN).
 
 - a realtime flight with the nodes on SCHED_FIFO (`--rt-priority`; the script runs as root anyway):
   every stream at 500 Hz by its stamps and the loop tracks (RMS |e1| of the true state against the
-  reference over the second half of the flight below TRACK_BOUND_DEG per axis); the bounds and what
+  reference over the second half of the flight below TRACK_BOUND_DEG, per axis); the bounds and what
   they rest on are with the constants;
+- over a lossy link (2 % of the datagrams dropped) the best-effort loop tracks and the reliable one does
+  not (docs/across_hosts.md); skipped without nftables (`nft`), which the script's --drop-percent needs;
 - lockstep across the namespaces (every sample over UDP through the bridge) equals the offline
   simulation to 1e-9 rad, whatever the load;
 - nothing stays behind: no namespace of the run exists after it, also when it is stopped by SIGTERM.
@@ -18,7 +20,9 @@ with the evidence; any other failure fails it.
 """
 
 import json
+import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -37,11 +41,14 @@ SCRIPT = Path(__file__).resolve().parents[4] / 'scripts' / 'netns_stack.py'
 #   documented, not asserted.
 # With nothing else running (5 runs, load average 1-7): rates by stamp 496.8-500.0 Hz, RMS |e1| over the
 # second half roll 0.002-0.013, pitch 0.007-0.017, yaw 0.005-0.032 deg, latency p99 1.43-4.87 ms.
-# Without SCHED_FIFO at that load the loop crashed. TRACK_BOUND_DEG is 3x the largest RMS of the quiet
-# runs (the one loaded run at 0.107 deg is beyond it); RATE_TOLERANCE_HZ takes the loaded runs' 6.2 Hz.
+# Without SCHED_FIFO at that load the loop crashed. RATE_TOLERANCE_HZ takes the loaded runs' 6.2 Hz.
+# 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
+# docs/benchmarks/realtime_spread.md): RMS |e1| over the second half roll 0.0023-0.0059, pitch 0.0081-0.0158, yaw
+# 0.0062-0.0163 deg. TRACK_BOUND_DEG (roll, pitch, yaw) is 3x the largest per axis, rounded down (the former
+# bound was 0.1 on every axis; the loaded run at 0.107 deg above is beyond it, the quiet runs' 0.032 yaw within).
 FLIGHT_S = 12
 RT_PRIORITY = 40
-TRACK_BOUND_DEG = 0.1
+TRACK_BOUND_DEG = (0.017, 0.047, 0.048)
 RATE_TOLERANCE_HZ = 10.0
 ATTEMPTS = 2
 STREAMS = ('true_state', 'measured_state', 'reference', 'servo_command')
@@ -88,8 +95,8 @@ def _fly_across(ros_domain_id, out, tag):
     problems = ['the plant crashed'] if figures['plant_crashed'] else []
     problems += [f'{stream} at {figures["rates_hz"][stream]:.1f} Hz at the recorder' for stream in STREAMS
                  if not figures['rates_hz'][stream] > 100.0]
-    problems += [f'{axis} RMS |e1| {rms:.4f} deg over the second half' for axis, rms in
-                 figures['rms_e1_deg_second_half'].items() if not rms < TRACK_BOUND_DEG]
+    problems += [f'{axis} RMS |e1| {rms:.4f} deg over the second half' for (axis, rms), bound in
+                 zip(figures['rms_e1_deg_second_half'].items(), TRACK_BOUND_DEG) if not rms < bound]
     if not problems and not rate_problems and proc.returncode != 0:
         problems.append(f'exit status {proc.returncode}: {output[-2000:]}')
     print(f'{tag}: rates by stamp {figures["rates_hz_by_stamp"]}, RMS |e1| second half '
@@ -116,6 +123,80 @@ def test_streams_cross_the_namespaces_and_the_loop_tracks(ros_domain_id, tmp_pat
         time.sleep(5.0)
     pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts ({", ".join(starved)}): '
                 + '; '.join(problems))
+
+
+# A lossy link (docs/across_hosts.md): 2 % of the UDP datagrams each namespace receives dropped (the script's
+# --drop-percent, nftables), the nodes on SCHED_FIFO as above, every node and the recorder reliable or best
+# effort (--stream-reliability). The best-effort loop flies LOSSY_BEST_EFFORT_S after the start gate and its
+# RMS |e1| over the second half stays below LOSSY_TRACK_BOUND_DEG per axis (the start transient, the
+# reference moving while the plant waits for the gate, is not over in so short a flight: the bound is that
+# of this flight, not of the clean one); the reliable loop, LOSSY_RELIABLE_S, crashes or leaves that bound
+# (a reliable reader holds every later sample behind a lost one until its repair).
+# 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
+# docs/benchmarks/realtime_spread.md): best effort RMS |e1| roll 0.0097-0.027, pitch 0.017-0.049, yaw 0.055-0.094
+# deg (streams 467-494 Hz by stamp), never crashed; LOSSY_TRACK_BOUND_DEG is 3x the largest per axis, rounded down.
+# Reliable: crashed in 7 of the 10 flights of LOSSY_RELIABLE_S; in the other three the recorder got no true state
+# after the start in one, and the loop was 3.2-3.6 / 4.9-12.8 / 3.5-38 deg RMS off in two: 12x the bound and more
+# every time. The test takes two start-ups of the script: 28-52 s.
+LOSSY_DROP_PERCENT = 2
+LOSSY_BEST_EFFORT_S = 8
+LOSSY_RELIABLE_S = 3
+LOSSY_TRACK_BOUND_DEG = (0.081, 0.14, 0.28)
+NO_COMMAND = 'no servo command reached the recorder'   # scripts/netns_stack.py's error
+NFT_MISSING = None if shutil.which('nft') else 'nft (nftables) not installed: --drop-percent needs it'
+
+
+def _fly_lossy(ros_domain_id, out, tag, reliability, duration):
+    """One realtime run of the script over the lossy link: its figures (figures.json)."""
+    proc = subprocess.Popen([sys.executable, str(SCRIPT), '--duration', str(duration), '--out', str(out),
+                             '--domain-id', str(ros_domain_id), '--tag', tag, '--rt-priority', str(RT_PRIORITY),
+                             '--drop-percent', str(LOSSY_DROP_PERCENT), '--stream-reliability', reliability],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    output, _ = proc.communicate(timeout=240)
+    assert _namespaces_of(tag) == []
+    figures_file = out / 'figures.json'
+    if not figures_file.exists() and NO_COMMAND in output:
+        # The loop never closed: not one servo command reached the recorder (the script has no figures).
+        print(f'{tag}: {reliability}, {LOSSY_DROP_PERCENT} % dropped, {duration:g} s: {NO_COMMAND}')
+        return {'plant_crashed': None, 'rms_e1_deg_second_half': {'roll': math.inf, 'pitch': math.inf,
+                                                                  'yaw': math.inf}, 'starved': [], 'output': output}
+    assert figures_file.exists(), output
+    figures = json.loads(figures_file.read_text())
+    assert figures['drop_percent'] == LOSSY_DROP_PERCENT and figures['stream_reliability'] == reliability
+    print(f'{tag}: {reliability}, {LOSSY_DROP_PERCENT} % dropped, {duration:g} s: crashed {figures["plant_crashed"]}, '
+          f'rates by stamp {figures["rates_hz_by_stamp"]}, RMS |e1| second half {figures["rms_e1_deg_second_half"]} '
+          f'deg, latency {figures["latency_ms"]} ms, load {figures["load_average"][0]:.1f}; starved: '
+          f'{", ".join(figures["starved"]) or "no"}')
+    return figures
+
+
+def _tracks(figures):
+    return figures['plant_crashed'] is False and all(
+        rms < bound for rms, bound in zip(figures['rms_e1_deg_second_half'].values(), LOSSY_TRACK_BOUND_DEG))
+
+
+@pytest.mark.skipif(NFT_MISSING is not None, reason=NFT_MISSING or '')
+def test_lossy_link_best_effort_tracks_and_reliable_does_not(ros_domain_id, tmp_path):
+    """docs/across_hosts.md: with 2 % of the datagrams dropped the reliable loop crashed and the best-effort one
+    tracked. The best-effort flight is flown again (ATTEMPTS in all) only when the host starved a node (the
+    script's `starved`); a reliable loop that tracks fails the test whatever the host did (starving it
+    cannot make it track)."""
+    for attempt in range(1, ATTEMPTS + 1):
+        figures = _fly_lossy(ros_domain_id, tmp_path / f'best_effort{attempt}', _tag(f'l{attempt}'), 'best_effort',
+                             LOSSY_BEST_EFFORT_S)
+        if _tracks(figures):
+            break
+        starved = [line for line in figures['starved'] if not line.startswith('rec ')]
+        what = (f'best effort over the lossy link: crashed {figures["plant_crashed"]}, RMS |e1| second half '
+                f'{figures["rms_e1_deg_second_half"]} deg (bound {LOSSY_TRACK_BOUND_DEG})')
+        if not starved:
+            pytest.fail(f'{what} (the host did not starve the nodes): {figures}')
+        print(f'attempt {attempt} failed and was starved ({", ".join(starved)}): {what}')
+        if attempt == ATTEMPTS:
+            pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts ({", ".join(starved)}): {what}')
+        time.sleep(5.0)
+    reliable = _fly_lossy(ros_domain_id, tmp_path / 'reliable', _tag('m'), 'reliable', LOSSY_RELIABLE_S)
+    assert not _tracks(reliable), f'the reliable loop tracked over the lossy link: {reliable}'
 
 
 LATE_RECORDER_TICKS = 50    # a tenth of the 1 s run

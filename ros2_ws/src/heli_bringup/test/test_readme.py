@@ -12,6 +12,8 @@ import numpy as np
 
 README = Path(__file__).resolve().parents[4] / 'README.md'
 SECTION = '## The law on the plant, without ROS'
+# The example's error after 20 s (roll, pitch, yaw; deg), eta_r - eta: what README.md prints rounded.
+README_ERROR_DEG = (-0.00012950915469388182, 0.00042572400296115925, 0.019379419883393093)
 
 
 def readme_example():
@@ -37,8 +39,10 @@ def test_readme_example_tracks_the_reference():
     plant, reference = namespace['plant'], namespace['reference']
     assert abs(plant.t - 20.0) < 1e-9
     error_deg = np.degrees(reference.evaluate(plant.t)[0] - plant.eta)
-    # Measured: about 0.0001, 0.0004, 0.019 deg; the reference's amplitudes are 10, 15, 20 deg.
-    assert np.all(np.abs(error_deg) < 0.1), error_deg
+    # Deterministic (offline, seeded disturbance, no noise): pinned to a relative 1e-6, as the reference
+    # figures are (docs/testing.md), the same in every run (2026-12-24); the reference's amplitudes are
+    # 10, 15, 20 deg.
+    np.testing.assert_allclose(error_deg, README_ERROR_DEG, rtol=1e-6, atol=0)
     assert tuple(namespace['d']) == (1.0, -1.0, -1.0)
     assert out.getvalue().startswith('error after 20 s, deg: [')
 

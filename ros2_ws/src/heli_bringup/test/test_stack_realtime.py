@@ -52,9 +52,11 @@ Bounds:
   overrun, loses stamps; the controller steps once per measurement).
 - max |e1| from the true state, 5 runs on this machine with nothing else running (load average 1-7, the
   test's own processes; nodes on SCHED_FIFO 40 by the realtime_flight fixture): roll 0.012-0.031, pitch
-  0.025-0.057, yaw 0.067-0.094 deg; every stream 499.9-500.0 Hz. RT_E1_BOUND_DEG is about 3x the largest
-  per axis (2.6x in pitch): a loop whose latency or period doubled, or whose law changed, leaves it,
-  while the spread of these runs stays inside.
+  0.025-0.057, yaw 0.067-0.094 deg; every stream 499.9-500.0 Hz. 2026-12-24, `./heli bench realtime_spread
+  --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %; docs/benchmarks/realtime_spread.md): roll
+  0.0068-0.0109, pitch 0.0205-0.0371, yaw 0.054-0.078 deg. RT_E1_BOUND_DEG is 3x the largest of those ten
+  per axis, rounded down: a loop whose latency or period doubled, or whose law changed, leaves it, while the
+  spread of these runs stays inside.
 """
 
 import os
@@ -97,8 +99,10 @@ WINDOW_S = 10.0
 # reported on /diagnostics (1 Hz), so the window starts there.
 TRACKING_AFTER_S = 5.0
 RATE_TOLERANCE = 0.01
-# max |e1| from the true state after 5 s (roll / pitch / yaw, deg): see the module docstring.
-RT_E1_BOUND_DEG = (0.1, 0.15, 0.25)
+# max |e1| from the true state after 5 s (roll / pitch / yaw, deg). 2026-12-24, `./heli bench realtime_spread
+# --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %): roll 0.0068-0.0109, pitch 0.0205-0.0371, yaw
+# 0.054-0.078 deg; 3x the largest per axis, rounded down (the module docstring).
+RT_E1_BOUND_DEG = (0.032, 0.11, 0.23)
 STOP_WITHIN_S = 5.0
 ATTEMPTS = 3
 # The shortest stall of the loop that explains a tracking failure (the figures: heli_testing.host_starvation).
