@@ -65,12 +65,22 @@ def stack_parameters(scenario, timing='lockstep', duration=None, peer_clock='sta
             'lockstep_lookahead_ticks': clock_ticks, **reference_parameters(scenario.reference),
         },
         'rise_controller': {
-            **sim_time, 'timing_mode': timing, 'rate': scenario.control_rate,
-            'k': scenario.gains.k.tolist(), 'beta': scenario.gains.beta.tolist(),
-            'alpha': scenario.gains.alpha.tolist(), 'd': scenario.gains.d.tolist(),
+            **sim_time, 'timing_mode': timing, 'rate': scenario.control_rate, **_law_gains(scenario),
         },
     }
     return {node: declared(package, node).check_values(mapping[node]) for package, node in STACK_NODES}
+
+
+def _law_gains(scenario):
+    """The controller node's gain parameters of the scenario's law; ValueError when the node does not
+    declare them (it flies the laws whose gains it declares; the others fly offline)."""
+    law, node = scenario.law, declared('heli_control', 'rise_controller').by_name
+    missing = [name for name in law.parameter_names if name not in node]
+    if missing:
+        raise ValueError(f"controller.law {law.name!r}: the controller node declares no parameter "
+                         f"{', '.join(missing)}, so it cannot fly this law; fly it offline (./heli offline)")
+    gains = scenario.gains.describe()
+    return {name: gains[name] for name in law.parameter_names}
 
 
 def as_ros_parameter_file(parameters):

@@ -559,3 +559,11 @@ def test_noise_node_drops_a_non_finite_true_state(context):
         executor.shutdown()
         noise.destroy_node()
         driver.destroy_node()
+
+
+def test_a_law_the_controller_node_does_not_declare_is_refused_in_one_line():
+    scenario = load_scenario('paper', {'controller.law': 'super_twisting'})
+    with pytest.raises(ValueError) as info:
+        stack_parameters(scenario, 'lockstep')
+    assert str(info.value) == ("controller.law 'super_twisting': the controller node declares no parameter k1, k2, "
+                               "k3, k4, so it cannot fly this law; fly it offline (./heli offline)")
