@@ -274,7 +274,10 @@ def lockstep_check(bag_dir, scenario, out, tol=1e-9, extra=None):
               'max_abs_difference': diff, 'tolerance': tol, **(extra or {})}
     (out / 'figures.json').write_text(json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
-    return 0 if len(traj.t) == len(offline.t) and max(diff.values()) <= tol else 1
+    # The recorder may join a few ticks after the plant starts (its subscriptions are matched by discovery):
+    # every tick from its first one to the end must be there and equal offline.
+    complete = bool(len(k)) and result['ticks_contiguous'] and int(k[0]) + len(k) == len(offline.t)
+    return 0 if complete and max(diff.values()) <= tol else 1
 
 
 def _check_alive(children, out):
