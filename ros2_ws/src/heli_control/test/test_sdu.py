@@ -1,6 +1,7 @@
 """SDU decomposition g = S D U (paper eq. 11, docs/model.md, "SDU decomposition"): properties on random matrices, the
 sign rule D_ii = sign(Delta_i / Delta_(i-1)), and the errors that name the failed leading minor."""
 
+import dataclasses
 import re
 
 import numpy as np
@@ -187,3 +188,84 @@ def test_default_model_input_gain_gives_published_sign_matrix(t):
     eta_r, eta_r_dot = SineReference().evaluate(t)[:2]
     res = sdu(model.input_gain(eta_r, eta_r_dot))
     np.testing.assert_array_equal(res.d, np.diag([1.0, -1.0, -1.0]))
+
+
+@pytest.mark.parametrize('g, message', [
+    ([[0.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+     'SDU decomposition: leading principal minor Delta_1 is zero or negligible '
+     '(pivot Delta_1/Delta_0 = 0, largest entry 1)'),
+    ([[1.0, 2.0, 0.0], [2.0, 4.0, 1.0], [0.0, 1.0, 1.0]],
+     'SDU decomposition: leading principal minor Delta_2 is zero or negligible '
+     '(pivot Delta_2/Delta_1 = 0, largest entry 4)'),
+    ([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]],
+     'SDU decomposition: leading principal minor Delta_3 is zero or negligible '
+     '(pivot Delta_3/Delta_2 = 0, largest entry 9)'),
+    ([[0.0, 0.0], [0.0, 0.0]],
+     'SDU decomposition: leading principal minor Delta_1 is zero (the matrix is zero)'),
+])
+def test_vanishing_leading_minor_message_names_the_pivot_ratio_and_the_scale(g, message):
+    """The refusal names the failed minor Delta_k, the pivot as the ratio Delta_k/Delta_(k-1) with its
+    value, and the largest entry of g; a zero matrix is refused as such."""
+    with pytest.raises(SDUError) as info:
+        sdu(g)
+    assert str(info.value) == message
+
+
+def test_empty_matrix_is_refused_as_zero():
+    """A 0 x 0 matrix has no leading minor to decompose: it is refused like the zero matrix."""
+    with pytest.raises(SDUError) as info:
+        sdu(np.zeros((0, 0)))
+    assert str(info.value) == 'SDU decomposition: leading principal minor Delta_1 is zero (the matrix is zero)'
+
+
+def test_negligible_pivot_is_relative_to_the_largest_entry():
+    """A pivot of 1e-7 beside entries of 1e4 (1e-11 of the largest entry, below rtol = 1e-10) is negligible,
+    although 1e-7 is far above rtol itself."""
+    with pytest.raises(SDUError) as info:
+        sdu([[1e-7, 1e4], [1e4, 1.0]])
+    assert str(info.value) == ('SDU decomposition: leading principal minor Delta_1 is zero or negligible '
+                               '(pivot Delta_1/Delta_0 = 1e-07, largest entry 1e+04)')
+    # 1e-5 is 1e-9 of the largest entry: kept.
+    np.testing.assert_array_equal(sdu([[1e-5, 1e4], [1e4, 1.0]]).d_diagonal, [1.0, -1.0])
+
+
+def test_pivot_exactly_at_the_tolerance_is_negligible():
+    """`rtol` times the largest entry is itself negligible (the test is |pivot| <= rtol * scale): with
+    rtol = 0.5 and largest entry 2, a pivot of 1 is refused and one of 1.25 is kept."""
+    with pytest.raises(SDUError, match=r'Delta_1 is zero or negligible \(pivot Delta_1/Delta_0 = 1, largest entry 2\)'):
+        ldu([[1.0, 2.0], [2.0, 1.0]], rtol=0.5)
+    lower, pivots, upper = ldu([[1.25, 2.0], [2.0, 1.0]], rtol=0.5)
+    np.testing.assert_allclose(pivots, [1.25, 1.0 - 2.0 * 2.0 / 1.25], rtol=1e-15)
+
+
+def test_tall_matrix_is_refused_as_not_square():
+    """More rows than columns is refused as well as more columns than rows, naming the shape."""
+    with pytest.raises(SDUError) as info:
+        sdu(np.ones((3, 2)))
+    assert str(info.value) == 'SDU decomposition needs a square matrix, got shape (3, 2)'
+
+
+def test_large_square_matrix_is_decomposed():
+    """A 257 x 257 matrix (sizes compared by value, not by identity) decomposes: S D U = g."""
+    n = 257
+    g = 2.0 * np.eye(n) + 0.01 * np.triu(np.ones((n, n)), 1) - 0.01 * np.tril(np.ones((n, n)), -1)
+    res = sdu(g)
+    np.testing.assert_array_equal(res.d_diagonal, np.ones(n))
+    assert np.linalg.norm(res.s @ res.d @ res.u - g) <= 1e-12 * np.linalg.norm(g)
+
+
+def test_decomposition_is_immutable():
+    """An SDU result is a frozen record: its factors cannot be rebound."""
+    res = sdu(np.eye(2))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        res.s = np.zeros((2, 2))
+
+
+def test_ldu_default_tolerance_refuses_a_zero_pivot():
+    """ldu's own default (rtol = 1e-10) refuses a zero top-left entry, naming Delta_1."""
+    with pytest.raises(SDUError) as info:
+        ldu([[0.0, 1.0], [1.0, 1.0]])
+    assert str(info.value) == ('SDU decomposition: leading principal minor Delta_1 is zero or negligible '
+                               '(pivot Delta_1/Delta_0 = 0, largest entry 1)')
+    with pytest.raises(SDUError, match=r'Delta_2 is zero or negligible \(pivot Delta_2/Delta_1 = 1e-11'):
+        ldu([[1.0, 1.0], [1.0, 1.0 + 1e-11]])

@@ -188,3 +188,197 @@ def test_keygen_command(tmp_path):
     again = subprocess.run([sys.executable, '-m', 'heli_runtime.signing', str(path)], capture_output=True, text=True)
     assert again.returncode == 2 and again.stderr.strip() == (
         f'error: key file {path}: exists already (refusing to overwrite a key in use; remove it first)')
+
+
+# ----- timestamps, bounds and refusal texts -----
+
+EPOCH_NS = 1_420_070_400 * 10 ** 9        # 2015-01-01T00:00:00Z, written out here
+T0_UNITS = (1_800_000_000 - 1_420_070_400) * 100_000   # T0_NS in 10 us units since 2015
+
+
+def test_wall_timestamp_counts_10_us_units_since_2015_within_48_bits():
+    """0 at 2015-01-01 UTC, one per 10 us after it, clamped to [0, 2**48 - 1]."""
+    assert signing.wall_timestamp(EPOCH_NS) == 0
+    assert signing.wall_timestamp(EPOCH_NS + 10_000) == 1
+    assert signing.wall_timestamp(EPOCH_NS + 19_999) == 1
+    assert signing.wall_timestamp(T0_NS) == T0_UNITS == 37_992_960_000_000
+    assert signing.wall_timestamp(EPOCH_NS - 10 ** 9) == 0
+    top = signing.wall_timestamp(EPOCH_NS + 2 ** 49 * 10_000)
+    assert top == 2 ** 48 - 1 and isinstance(top, int)
+
+
+def test_signer_timestamp_starts_at_zero_for_a_clock_at_or_before_2015():
+    """The signer's first timestamp is the clock's, never below 0; later ones climb by one unit."""
+    at_epoch = CommandSigner(KEY, clock_ns=FakeClock(EPOCH_NS))
+    assert [at_epoch.sign(command()).signature_timestamp for _ in range(2)] == [0, 1]
+    before = CommandSigner(KEY, clock_ns=FakeClock(EPOCH_NS - 10 ** 9))
+    assert [before.sign(command()).signature_timestamp for _ in range(2)] == [0, 1]
+    assert CommandSigner(KEY, clock_ns=FakeClock()).sign(command()).signature_timestamp == T0_UNITS
+
+
+def test_signer_refuses_a_timestamp_beyond_48_bits():
+    """2**48 - 1 is the last timestamp signed; the next one raises OverflowError."""
+    signer = CommandSigner(KEY, clock_ns=FakeClock(EPOCH_NS + (2 ** 48 - 1) * 10_000))
+    assert signer.sign(command()).signature_timestamp == 2 ** 48 - 1
+    with pytest.raises(OverflowError, match='^signature timestamp beyond 48 bits$'):
+        signer.sign(command())
+
+
+def test_a_command_signed_at_timestamp_zero_verifies():
+    """A signed command whose timestamp is 0 (signed at 2015-01-01) is checked like any other, not taken
+    for an unsigned one."""
+    clock = FakeClock(EPOCH_NS)
+    msg = CommandSigner(KEY, link_id=4, clock_ns=clock).sign(command())
+    assert msg.signature_timestamp == 0 and msg.signature != 0
+    assert CommandVerifier(KEY, clock_ns=clock).check(msg) is None
+
+
+def test_unsigned_and_zero_signature_refusals_say_which():
+    """Signature and timestamp both 0: 'unsigned'; a zero signature with a timestamp: 'forged'."""
+    verifier = CommandVerifier(KEY, clock_ns=FakeClock())
+    msg = command()
+    msg.link_id = 7
+    assert verifier.check(msg) == 'unsigned'
+    assert verifier.last_refusal == 'unsigned command (link 7)'
+    msg.signature_timestamp = T0_UNITS
+    assert verifier.check(msg) == 'forged'
+    assert verifier.last_refusal == (f'signature does not verify (link 7, timestamp {T0_UNITS}): wrong key or '
+                                     f'altered command')
+    assert verifier.refused == {'unsigned': 1, 'forged': 1, 'replayed': 0, 'clock_skew': 0}
+    assert verifier.refused_total == 2
+
+
+@pytest.mark.parametrize('offset_units, accepted', [
+    (0, True), (100_000, True), (-100_000, True), (5_900_000, True), (-5_900_000, True),
+    (6_000_000, True), (-6_000_000, True), (6_000_001, False), (-6_000_001, False)])
+def test_first_command_of_a_link_within_max_skew_is_accepted(offset_units, accepted):
+    """max_skew = 60 s (the default) is 6_000_000 units: a first command up to that far from the
+    verifier's clock, either way, is accepted; one unit further is refused as clock skew."""
+    verifier = CommandVerifier(KEY, clock_ns=FakeClock())
+    assert verifier.max_skew_units == 6_000_000
+    msg = CommandSigner(KEY, clock_ns=FakeClock(T0_NS + offset_units * 10_000)).sign(command())
+    assert msg.signature_timestamp == T0_UNITS + offset_units
+    assert verifier.check(msg) == (None if accepted else 'clock_skew')
+
+
+def test_clock_skew_refusal_names_the_link_timestamp_offset_and_limit():
+    clock = FakeClock()
+    msg = CommandSigner(KEY, link_id=9, clock_ns=FakeClock(T0_NS - 61_500_000_000)).sign(command())
+    verifier = CommandVerifier(KEY, max_skew=2.5, clock_ns=clock)
+    assert verifier.max_skew_units == 250_000
+    assert verifier.check(msg) == 'clock_skew'
+    assert verifier.last_refusal == (f'first command of link 9 has timestamp {T0_UNITS - 6_150_000}, -61.500 s '
+                                     f'from this clock (limit 2.5 s): a replay?')
+    assert CommandVerifier(KEY, max_skew=0.5, clock_ns=clock).max_skew_units == 50_000
+
+
+def test_replay_refusal_names_the_timestamps():
+    clock = FakeClock()
+    signer, verifier = CommandSigner(KEY, link_id=2, clock_ns=clock), CommandVerifier(KEY, clock_ns=clock)
+    first, second = signer.sign(command()), signer.sign(command())
+    assert verifier.check(second) is None
+    assert verifier.check(first) == 'replayed'
+    assert verifier.last_refusal == (f'timestamp {T0_UNITS} of link 2 is not newer than the last accepted '
+                                     f'{T0_UNITS + 1}: replayed or reordered')
+    assert verifier.links == {2: T0_UNITS + 1}
+
+
+@pytest.mark.parametrize('max_skew', [0, 0.0, -1.0, -0.5])
+def test_max_skew_must_be_positive(max_skew):
+    with pytest.raises(ValueError) as info:
+        CommandVerifier(KEY, max_skew=max_skew)
+    assert str(info.value) == f'max_skew: expected a positive number of seconds, got {max_skew!r}'
+
+
+@pytest.mark.parametrize('link_id', [0, 1, 254, 255])
+def test_link_ids_0_to_255_are_signed(link_id):
+    assert CommandSigner(KEY, link_id=link_id, clock_ns=FakeClock()).sign(command()).link_id == link_id
+
+
+@pytest.mark.parametrize('link_id', [-1, 256, 1.0, '1'])
+def test_link_id_outside_0_to_255_is_refused(link_id):
+    with pytest.raises(ValueError) as info:
+        CommandSigner(KEY, link_id=link_id)
+    assert str(info.value) == f'link_id: expected an integer in [0, 255], got {link_id!r}'
+
+
+@pytest.mark.parametrize('key, text', [
+    (bytes(31), 'expected a key of 32 bytes, got 31 bytes'),
+    (bytes(33), 'expected a key of 32 bytes, got 33 bytes'),
+    (b'', 'expected a key of 32 bytes, got 0 bytes'),
+    ('k' * 32, 'expected 32 bytes, got str'),
+])
+def test_a_key_of_the_wrong_size_or_type_is_refused(key, text):
+    with pytest.raises(KeyFileError) as info:
+        CommandSigner(key)
+    assert str(info.value) == f'signing key: {text}'
+    with pytest.raises(KeyFileError) as info:
+        CommandVerifier(key)
+    assert str(info.value) == f'verification key: {text}'
+    assert CommandSigner(bytearray(KEY)).key == KEY
+
+
+@pytest.mark.parametrize('size, holds', [(0, '0 bytes'), (16, '16 bytes'), (31, '31 bytes'),
+                                         (33, 'more than 32 bytes'), (64, 'more than 32 bytes')])
+def test_key_file_size_refusal_says_what_it_holds(tmp_path, size, holds):
+    path = tmp_path / 'k'
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o600)
+    os.write(fd, b'x' * size)
+    os.close(fd)
+    with pytest.raises(KeyFileError) as info:
+        signing.load_key(path)
+    assert str(info.value) == f'{path}: holds {holds}, expected exactly 32 (a key written by ./heli keygen)'
+
+
+def test_a_key_file_reached_through_a_symlink_is_refused(tmp_path):
+    """The key file is opened without following a symbolic link (O_NOFOLLOW)."""
+    target = tmp_path / 'real'
+    signing.create_key_file(target)
+    link = tmp_path / 'link'
+    os.symlink(target, link)
+    with pytest.raises(KeyFileError) as info:
+        signing.load_key(link)
+    assert str(info.value) == f'{link}: cannot open: Too many levels of symbolic links'
+
+
+@pytest.mark.parametrize('mode', [0o601, 0o602, 0o610, 0o620, 0o700, 0o707])
+def test_any_group_or_other_permission_bit_refuses_the_key_file(tmp_path, mode):
+    """Every permission bit of group or others counts, execute included; the owner's bits do not."""
+    path = tmp_path / 'k'
+    signing.create_key_file(path)
+    os.chmod(path, mode)
+    if mode & 0o077:
+        with pytest.raises(KeyFileError) as info:
+            signing.load_key(path)
+        assert str(info.value).startswith(f'{path}: mode {mode:04o} lets group or others access the key')
+    else:
+        assert len(signing.load_key(path)) == 32
+
+
+def test_the_default_link_id_is_1():
+    assert CommandSigner(KEY, clock_ns=FakeClock()).sign(command()).link_id == 1
+
+
+def test_max_skew_counts_whole_10_us_units_rounded_down():
+    """A max_skew that is not a whole number of 10 us units is rounded down to one (an integer)."""
+    verifier = CommandVerifier(KEY, max_skew=100.00000999, clock_ns=FakeClock())
+    assert verifier.max_skew_units == 10_000_000 and isinstance(verifier.max_skew_units, int)
+    early = CommandSigner(KEY, clock_ns=FakeClock(T0_NS - 10_000_000 * 10_000)).sign(command())
+    assert verifier.check(early) is None
+    late = CommandVerifier(KEY, max_skew=100.00000999, clock_ns=FakeClock())
+    assert late.check(CommandSigner(KEY, clock_ns=FakeClock(T0_NS - 10_000_001 * 10_000)).sign(command())) == \
+        'clock_skew'
+
+
+def test_the_mac_keeps_the_frame_ids_bytes_while_it_stays_the_same(monkeypatch):
+    """Signer and verifier lay out the frame id once per change of it, not once per command."""
+    laid_out = []
+    frame_bytes = signing._frame_bytes
+    monkeypatch.setattr(signing, '_frame_bytes', lambda frame_id: laid_out.append(frame_id) or frame_bytes(frame_id))
+    clock = FakeClock()
+    signer, verifier = CommandSigner(KEY, clock_ns=clock), CommandVerifier(KEY, clock_ns=clock)
+    for frame in ('world', 'world', 'world', 'base_link', 'base_link', 'world'):
+        msg = command()
+        msg.header.frame_id = frame
+        assert verifier.check(signer.sign(msg)) is None
+    assert laid_out == ['world', 'world', 'base_link', 'base_link', 'world', 'world']

@@ -2,7 +2,10 @@
 serialization (the bytes Fast DDS carries), both byte orders, XCDR2's alignment, and refusals; the layouts
 it reads from the .msg files, checked against rclpy's generated classes."""
 
+import re
 import struct
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -292,3 +295,285 @@ def test_a_msg_file_without_its_header_first_is_refused(tmp_path):
     with pytest.raises(msg_layout.MsgFileError, match=r':1: float64 x: heli_runtime.wire reads messages whose first '
                                                 r'field, and only that, is std_msgs/Header header$'):
         msg_layout.read_layout(path)
+
+
+# ----- refusal texts at the edges, the reader cache, tracebacks, blank commands -----
+
+def test_a_frame_id_length_equal_to_the_sample_size_is_refused_as_too_short():
+    """A frame id length that fits in the sample but leaves no room for the body is refused by the size
+    the body needs."""
+    data = b'\x00\x01\x00\x00' + struct.pack('<iII', 0, 0, 80) + bytes(64)
+    with pytest.raises(WireFormatError) as exc:
+        wire.decode_state(data)
+    assert str(exc.value) == 'heli_msgs/msg/AttitudeState: 80 bytes, expected at least 157 for a frame_id of 79 bytes'
+
+
+def test_a_truncated_sample_refusal_counts_the_frame_ids_bytes():
+    msg = AttitudeState()
+    msg.header.frame_id = 'x' * 17
+    with pytest.raises(WireFormatError) as exc:
+        wire.decode_state(serialize_message(msg)[:-1])
+    assert str(exc.value) == 'heli_msgs/msg/AttitudeState: 92 bytes, expected at least 93 for a frame_id of 17 bytes'
+
+
+def test_a_reader_is_made_once_per_encapsulation_and_frame_id_length():
+    """Samples of one stream (same encapsulation, same frame id length) share one reader; another
+    frame id length or encapsulation makes another, kept as well."""
+    codec = wire._Codec(msg_layout.LAYOUTS['heli_msgs/msg/AttitudeState'])
+    made = []
+    make = codec._reader
+    codec._reader = lambda data: made.append(bytes(data[:2])) or make(data)
+    eta = (0.5, -1.25, 3.0)
+    first = _state_bytes(b'\x00\x01\x00\x00', '<', 'ab', 1, eta, eta, 5, 1)
+    for frame in ('ab', 'cd', 'ab'):
+        header, values = codec.fields(_state_bytes(b'\x00\x01\x00\x00', '<', frame, 1, eta, eta, 5, 1))
+        assert header.frame_id == frame and values == (7, 9, *eta, *eta, 5, 1)
+    assert len(made) == 1
+    codec.fields(_state_bytes(b'\x00\x01\x00\x00', '<', 'abcd', 7, eta, eta, 5, 1))
+    codec.fields(_state_bytes(b'\x00\x00\x00\x00', '>', 'ab', 1, eta, eta, 5, 1))
+    codec.fields(first)
+    assert made == [b'\x00\x01', b'\x00\x01', b'\x00\x00']
+    assert sorted(codec._readers) == [b'\x00\x00\x00\x00\x00\x03', b'\x00\x01\x03\x00\x00\x00',
+                                      b'\x00\x01\x05\x00\x00\x00']
+
+
+def test_a_traceback_through_a_made_decoder_shows_its_source_lines():
+    """The decoders' and encoders' source is in linecache, line by line as a file's would be."""
+    with pytest.raises(WireFormatError) as exc:
+        wire.decode_state(b'')
+    frame = [f for f in exc.traceback if str(f.path) == '<heli_runtime.wire decode_state>'][0]
+    assert frame.statement.lines == ['    header, v = fields(data)']
+    import linecache
+    assert linecache.getline('<heli_runtime.wire decode_state>', 2) == '    header, v = fields(data)\n'
+    assert linecache.getline('<heli_runtime.wire encode_state>', 1) == 'def encode_state(msg):\n'
+
+
+def test_a_blank_command_is_mode_zero_unless_given():
+    blank = wire.CommandSample.blank()
+    assert (blank.mode, blank.header.frame_id, blank.delta_lon, blank.signature) == (0, '', 0.0, 0)
+    assert wire.CommandSample.blank('body', 1).mode == 1
+    state = wire.StateSample.blank()
+    assert state.header.frame_id == '' and state.eta == (0.0, 0.0, 0.0) and state.tick == 0
+
+
+# ----- a layout the loop's messages do not have -----
+
+PROBE_MSG = ('std_msgs/Header header\nuint8 a\nuint32 b\nfloat64[2] v\nuint8 s\nfloat64[3] w\nfloat64[1] x\n'
+             'float64[2] y\nbuiltin_interfaces/Time t\nfloat64[2] z\nint16 h\nbool flag\nfloat64 f\n')
+PROBE_VALUES = {'a': 7, 'b': 4_000_000_000, 'v': (1.5, -2.5), 's': 255, 'w': (0.25, 0.5, 0.75), 'x': (9.0,),
+                'y': (-1.0, -2.0), 't': (-3, 999_999_999), 'z': (1e-3, 2e-3), 'h': -32768, 'flag': True,
+                'f': 6.25}
+PROBE_CODES = [('B', 'a'), ('I', 'b'), ('d', 'v'), ('B', 's'), ('d', 'w'), ('d', 'x'), ('d', 'y'), ('i', 't'),
+               ('I', 't'), ('d', 'z'), ('h', 'h'), ('?', 'flag'), ('d', 'f')]
+
+
+def _probe_cdr(encapsulation, order, largest, frame, sec, nanosec):
+    """The probe message laid out field by field as CDR does: each value aligned to min(its size,
+    `largest`) from the end of the 4-byte encapsulation header."""
+    out = bytearray(encapsulation)
+
+    def put(code, value):
+        step = min(struct.calcsize(code), largest)
+        out.extend(bytes(-(len(out) - 4) % step))
+        out.extend(struct.pack(order + code, value))
+
+    put('i', sec), put('I', nanosec), put('I', len(frame.encode()) + 1)
+    out.extend(frame.encode() + b'\0')
+    seen = {}
+    for code, name in PROBE_CODES:
+        value = PROBE_VALUES[name]
+        if isinstance(value, tuple):
+            if name == 't':
+                value = (value[seen.setdefault(name, 0)],)
+                seen[name] += 1
+            for v in value:
+                put(code, v)
+        else:
+            put(code, value)
+    return bytes(out)
+
+
+def _probe_codec(tmp_path):
+    path = tmp_path / 'Probe.msg'
+    path.write_text(PROBE_MSG, encoding='utf-8')
+    layout = msg_layout.read_layout(path)
+
+    class ProbeSample(wire._Sample):
+        _layout = layout
+        __slots__ = tuple(f.name for f in layout.fields)
+
+    codec = wire._Codec(layout)
+    return (wire._decoder('decode_probe', codec, layout, ProbeSample, 'probe'),
+            wire._encoder('encode_probe', codec, layout, 'probe'), ProbeSample)
+
+
+@pytest.mark.parametrize('frame', ['', 'a', 'ab', 'abc', 'base_link'])
+def test_a_layout_with_small_fields_and_split_arrays_is_read_and_written_as_cdr(tmp_path, frame):
+    """A .msg layout with 1- and 2-byte fields before wider ones and float64 arrays separated by scalars
+    and a Time is written as CDR lays it out (XCDR1 little-endian) and read back from XCDR1 and XCDR2,
+    each array its own values."""
+    decode, encode, sample_type = _probe_codec(tmp_path)
+    sample = sample_type._zeroed(frame)
+    sample.header.stamp.sec, sample.header.stamp.nanosec = 12, 34
+    for name, value in PROBE_VALUES.items():
+        setattr(sample, name, wire.Stamp(*value) if name == 't' else value)
+    expected = _probe_cdr(b'\x00\x01\x00\x00', '<', 8, frame, 12, 34)
+    assert encode(sample) == expected
+    for data in (expected, _probe_cdr(b'\x00\x07\x00\x00', '<', 4, frame, 12, 34),
+                 _probe_cdr(b'\x00\x00\x00\x00', '>', 8, frame, 12, 34)):
+        got = decode(data)
+        assert got.header.frame_id == frame and (got.header.stamp.sec, got.header.stamp.nanosec) == (12, 34)
+        for name, value in PROBE_VALUES.items():
+            if name == 't':
+                assert (got.t.sec, got.t.nanosec) == value
+            elif isinstance(value, tuple):
+                assert getattr(got, name).tolist() == list(value), name
+            else:
+                assert getattr(got, name) == value, name
+
+
+# ----- msg_layout: codes, field rules, read errors, where the .msg files are found -----
+
+def test_layout_codes_merge_runs_of_one_code_only():
+    """codes() merges neighbouring fields of one struct code into one run, and only neighbours."""
+    codes = {name.split('/')[-1]: layout.codes() for name, layout in msg_layout.LAYOUTS.items()}
+    assert codes == {
+        'AttitudeState': [('d', 6), ('Q', 1), ('B', 1)],
+        'AttitudeReference': [('d', 9)],
+        'RiseControllerState': [('Q', 1), ('i', 1), ('I', 1), ('d', 30)],
+        'ServoCommand': [('d', 3), ('i', 1), ('I', 1), ('Q', 1), ('B', 2), ('Q', 2)],
+    }
+
+
+def test_layout_codes_do_not_merge_a_code_with_an_earlier_run(tmp_path):
+    path = tmp_path / 'Runs.msg'
+    path.write_text('std_msgs/Header header\nfloat64 a\nuint64 b\nfloat64[2] c\nfloat64 d\nuint8 e\nuint8 f\n',
+                    encoding='utf-8')
+    assert msg_layout.read_layout(path).codes() == [('d', 1), ('Q', 1), ('d', 3), ('B', 2)]
+
+
+def test_zeroed_fields_are_zero_of_their_type(tmp_path):
+    """A zeroed sample's scalars are 0.0 (float32, float64), False (bool), 0 (integers); arrays are tuples of
+    0.0 and a Time is a new stamp."""
+    path = tmp_path / 'Zero.msg'
+    path.write_text('std_msgs/Header header\nfloat64 a\nfloat32 b\nbool c\nint8 d\nuint64 e\nfloat64[2] f\n'
+                    'builtin_interfaces/Time t\n', encoding='utf-8')
+    zeros = {f.name: f.zero(wire.Stamp) for f in msg_layout.read_layout(path).body}
+    assert zeros['a'] == 0.0 and zeros['b'] == 0.0 and zeros['c'] is False and zeros['d'] == 0 and zeros['e'] == 0
+    assert [type(zeros[n]) for n in 'abcde'] == [float, float, bool, int, int]
+    assert zeros['f'] == (0.0, 0.0)
+    assert isinstance(zeros['t'], wire.Stamp) and (zeros['t'].sec, zeros['t'].nanosec) == (0, 0)
+
+
+@pytest.mark.parametrize('name', ['Bad', '9lives', 'class', 'a__b', 'trailing_', 'x-y'])
+def test_a_field_name_that_is_not_a_python_identifier_of_the_msg_rules_is_refused(tmp_path, name):
+    path = tmp_path / 'Names.msg'
+    path.write_text(f'std_msgs/Header header\nfloat64 {name}\n', encoding='utf-8')
+    with pytest.raises(msg_layout.MsgFileError) as exc:
+        msg_layout.read_layout(path)
+    assert str(exc.value) == f'{path}:2: {name!r} is not a field name'
+
+
+@pytest.mark.parametrize('text, line, message', [
+    ('std_msgs/Header header\nstd_msgs/Header header\n', 2,
+     'std_msgs/Header header: heli_runtime.wire reads messages whose first field, and only that, is '
+     'std_msgs/Header header'),
+    ('std_msgs/Header stamp\n', 1,
+     'std_msgs/Header stamp: heli_runtime.wire reads messages whose first field, and only that, is '
+     'std_msgs/Header header'),
+    ('std_msgs/Header hdr\n', 1,
+     'std_msgs/Header hdr: heli_runtime.wire reads messages whose first field, and only that, is '
+     'std_msgs/Header header'),
+    ('std_msgs/Header header\nfloat64 speed\nint32 speed\n', 3, "field 'speed' declared twice"),
+    ('std_msgs/Header header\nfloat64\n', 2, "expected a field `TYPE name`, got 'float64'"),
+    ('std_msgs/Header header\nbool[2] flags\n', 2,
+     "field type 'bool[2]' is not one heli_runtime.wire reads (it reads bool, int8, uint8, int16, uint16, "
+     "int32, uint32, int64, uint64, float32, float64, float64[N], builtin_interfaces/Time; std_msgs/Header "
+     "as the first field, named header)"),
+])
+def test_a_msg_file_breaking_a_field_rule_is_refused_naming_its_line(tmp_path, text, line, message):
+    path = tmp_path / 'Rules.msg'
+    path.write_text(text, encoding='utf-8')
+    with pytest.raises(msg_layout.MsgFileError) as exc:
+        msg_layout.read_layout(path)
+    assert str(exc.value) == f'{path}:{line}: {message}'
+
+
+def test_a_msg_file_with_only_comments_and_constants_is_refused(tmp_path):
+    path = tmp_path / 'Empty.msg'
+    path.write_text('# nothing\nuint8 A = 1\n\n', encoding='utf-8')
+    with pytest.raises(msg_layout.MsgFileError) as exc:
+        msg_layout.read_layout(path)
+    assert str(exc.value) == (f'{path}: no fields (heli_runtime.wire reads messages whose first field is '
+                              f'std_msgs/Header header)')
+
+
+def test_a_msg_file_that_cannot_be_read_is_refused(tmp_path):
+    missing = tmp_path / 'Missing.msg'
+    with pytest.raises(msg_layout.MsgFileError,
+                       match=rf"^{re.escape(str(missing))}: cannot read the message definition: \[Errno 2\]"):
+        msg_layout.read_layout(missing)
+    latin = tmp_path / 'Latin.msg'
+    latin.write_bytes(b'std_msgs/Header header\nfloat64 \xe9\n')
+    with pytest.raises(msg_layout.MsgFileError,
+                       match=rf"^{re.escape(str(latin))}: cannot read the message definition: 'utf-8' codec"):
+        msg_layout.read_layout(latin)
+
+
+def test_read_layout_takes_the_type_name_given():
+    layout = msg_layout.read_layout(msg_layout.msg_dir() / 'ServoCommand.msg', 'other_pkg/msg/Command')
+    assert layout.type_name == 'other_pkg/msg/Command'
+
+
+SOURCE_MSG_DIR = Path(__file__).resolve().parents[2] / 'heli_msgs' / 'msg'
+
+
+def test_msg_dir_is_the_share_folder_of_the_ament_index():
+    from ament_index_python.packages import get_package_share_directory
+    assert msg_layout.msg_dir() == Path(get_package_share_directory('heli_msgs')) / 'msg'
+
+
+@pytest.mark.parametrize('ament', ['unimportable', 'not_found', 'unset'])
+def test_msg_dir_falls_back_to_the_source_tree(monkeypatch, ament):
+    """Without heli_msgs in the ament index (ament_index_python missing, the package not found, or
+    AMENT_PREFIX_PATH unset) the .msg files are taken from this source tree."""
+    if ament == 'unimportable':
+        monkeypatch.setitem(sys.modules, 'ament_index_python.packages', None)
+    elif ament == 'not_found':
+        monkeypatch.setenv('AMENT_PREFIX_PATH', '/nonexistent')
+    else:
+        monkeypatch.delenv('AMENT_PREFIX_PATH', raising=False)
+    assert msg_layout.msg_dir() == SOURCE_MSG_DIR
+    assert (SOURCE_MSG_DIR / 'AttitudeState.msg').is_file()
+
+
+def test_msg_dir_without_either_folder_says_where_it_looked(monkeypatch, tmp_path):
+    """Neither the ament index nor the source tree holding heli_msgs' .msg files: MsgFileError naming
+    both places looked in."""
+    monkeypatch.setattr(msg_layout, '__file__', str(tmp_path / 'a' / 'b' / 'msg_layout.py'))
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))
+    with pytest.raises(msg_layout.MsgFileError) as exc:
+        msg_layout.msg_dir()
+    assert str(exc.value) == (f"heli_msgs: no msg directory found; looked in the ament index (PackageNotFoundError: "
+                              f"\"package 'heli_msgs' not found, searching: ['{tmp_path}']\"), "
+                              f"{tmp_path / 'heli_msgs' / 'msg'}")
+    monkeypatch.setitem(sys.modules, 'ament_index_python.packages', None)
+    with pytest.raises(msg_layout.MsgFileError) as exc:
+        msg_layout.msg_dir()
+    assert str(exc.value) == (f'heli_msgs: no msg directory found; looked in the ament index '
+                              f'(ament_index_python not importable), {tmp_path / "heli_msgs" / "msg"}')
+
+
+def test_msg_dir_skips_a_share_folder_without_msg_files(monkeypatch, tmp_path):
+    """heli_msgs in the ament index without a msg folder: the source tree's is taken, and when it is
+    missing too the error names both folders."""
+    (tmp_path / 'share' / 'ament_index' / 'resource_index' / 'packages').mkdir(parents=True)
+    (tmp_path / 'share' / 'ament_index' / 'resource_index' / 'packages' / 'heli_msgs').write_text('')
+    (tmp_path / 'share' / 'heli_msgs').mkdir()
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path))
+    assert msg_layout.msg_dir() == SOURCE_MSG_DIR
+    monkeypatch.setattr(msg_layout, '__file__', str(tmp_path / 'a' / 'b' / 'msg_layout.py'))
+    with pytest.raises(msg_layout.MsgFileError) as exc:
+        msg_layout.msg_dir()
+    assert str(exc.value) == ("heli_msgs: no msg directory found; looked in "
+                              f"{tmp_path / 'share' / 'heli_msgs' / 'msg'}, {tmp_path / 'heli_msgs' / 'msg'}")

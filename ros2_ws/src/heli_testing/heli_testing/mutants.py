@@ -34,6 +34,8 @@ LIBRARY_GOAL = 0.90
 # Decision modules and the unit tests that cover them (the library's mutants are run against these).
 LIBRARY_TARGETS = {
     'law': ('ros2_ws/src/heli_control/heli_control/rise.py', ('ros2_ws/src/heli_control/test/test_rise.py',)),
+    'super_twisting': ('ros2_ws/src/heli_control/heli_control/laws/super_twisting/law.py',
+                       ('ros2_ws/src/heli_control/test/test_super_twisting.py',)),
     'sdu': ('ros2_ws/src/heli_control/heli_control/sdu.py', ('ros2_ws/src/heli_control/test/test_sdu.py',)),
     'checks': ('ros2_ws/src/heli_control/heli_control/input_checks.py',
                ('ros2_ws/src/heli_control/test/test_controller_logic.py',)),
@@ -46,6 +48,9 @@ LIBRARY_TARGETS = {
     'signing': ('ros2_ws/src/heli_runtime/heli_runtime/signing.py', ('ros2_ws/src/heli_runtime/test/test_signing.py',)),
     'tick_schedule': ('ros2_ws/src/heli_runtime/heli_runtime/schedule.py',
                       ('ros2_ws/src/heli_runtime/test/test_schedule.py',)),
+    'wire': ('ros2_ws/src/heli_runtime/heli_runtime/wire.py', ('ros2_ws/src/heli_runtime/test/test_wire.py',)),
+    'msg_layout': ('ros2_ws/src/heli_runtime/heli_runtime/msg_layout.py',
+                   ('ros2_ws/src/heli_runtime/test/test_wire.py',)),
 }
 
 
