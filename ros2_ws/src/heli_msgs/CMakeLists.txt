@@ -11,6 +11,7 @@ set(msg_files
   "msg/AttitudeState.msg"
   "msg/AttitudeReference.msg"
   "msg/RiseControllerState.msg"
+  "msg/SuperTwistingState.msg"
   "msg/ServoCommand.msg"
 )
 

@@ -28,6 +28,7 @@ from heli_bags.msgtypes import (
     DIAGNOSTICS,
     DIAGNOSTICS_TYPE,
     KNOWN_TOPIC_TYPES,
+    LAW_STATE_TOPIC_TYPES,
     PARAMETER_EVENT_TYPE,
     PARAMETER_EVENTS,
     REFERENCE_TYPE,
@@ -60,8 +61,8 @@ from heli_bags.writer import (
 
 __all__ = [
     'BAG_VERSION', 'CLOCK_TYPE', 'COMMAND_TYPE', 'CONTROLLER_STATE_TYPE', 'DEFAULT_CHUNK_SIZE',
-    'DEFAULT_MAX_CHUNK_AGE', 'DIAGNOSTICS', 'DIAGNOSTICS_TYPE', 'KNOWN_TOPIC_TYPES', 'MCAP_MAGIC',
-    'PARAMETER_EVENTS', 'PARAMETER_EVENT_TYPE', 'REFERENCE_TYPE', 'RESERVE_NAME', 'STACK_TOPIC_TYPES',
+    'DEFAULT_MAX_CHUNK_AGE', 'DIAGNOSTICS', 'DIAGNOSTICS_TYPE', 'KNOWN_TOPIC_TYPES', 'LAW_STATE_TOPIC_TYPES',
+    'MCAP_MAGIC', 'PARAMETER_EVENTS', 'PARAMETER_EVENT_TYPE', 'REFERENCE_TYPE', 'RESERVE_NAME', 'STACK_TOPIC_TYPES',
     'STATE_TYPE', 'Bag',
     'BagError', 'BagScenario', 'BagWriteFailed', 'BagWriter', 'TopicInfo', 'bag_scenario', 'bag_timing',
     'clock_stamp_ns', 'control_ticks', 'ensure_type', 'find_namespace', 'open_bag', 'qos_from_rclpy',

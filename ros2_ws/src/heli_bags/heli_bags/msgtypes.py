@@ -10,16 +10,16 @@ from pathlib import Path
 
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+from heli_control.laws.registry import LAWS
 from heli_runtime.pose_publisher import POSE, REFERENCE_POSE
-from heli_runtime.topics import CLOCK, CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
-from heli_runtime.wire import serialized_stamp_ns
+from heli_runtime.topics import CLOCK, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
+from heli_runtime.wire import CONTROLLER_STATE_TYPE, serialized_stamp_ns  # noqa: F401  (re-exported)
 
 from heli_bags.errors import BagError
 
 STATE_TYPE = 'heli_msgs/msg/AttitudeState'
 REFERENCE_TYPE = 'heli_msgs/msg/AttitudeReference'
 COMMAND_TYPE = 'heli_msgs/msg/ServoCommand'
-CONTROLLER_STATE_TYPE = 'heli_msgs/msg/RiseControllerState'
 CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 POSE_TYPE = 'geometry_msgs/msg/PoseStamped'   # in Jazzy's typestore: hash and definition as rosidl's
 PARAMETER_EVENTS = '/parameter_events'
@@ -27,13 +27,15 @@ PARAMETER_EVENT_TYPE = 'rcl_interfaces/msg/ParameterEvent'
 DIAGNOSTICS = '/diagnostics'
 DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 
+# Each registered law's internals message on its topic (the controller publishes its own law's).
+LAW_STATE_TOPIC_TYPES = {law.state_topic: law.state_type for law in LAWS.values()}
 # Stack topic (relative name, from heli_runtime.topics) -> type. The recorder's defaults, the reader's needs.
 STACK_TOPIC_TYPES = {
     TRUE_STATE: STATE_TYPE,
     MEASURED_STATE: STATE_TYPE,
     REFERENCE: REFERENCE_TYPE,
     SERVO_COMMAND: COMMAND_TYPE,
-    CONTROLLER_STATE: CONTROLLER_STATE_TYPE,
+    **LAW_STATE_TOPIC_TYPES,
 }
 # The visualisation streams (heli_runtime.pose_publisher): recorded by default, not read back as the loop.
 POSE_TOPIC_TYPES = {POSE: POSE_TYPE, REFERENCE_POSE: POSE_TYPE}

@@ -35,14 +35,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from heli_runtime.params import NodeParameters, declared
 from heli_runtime.pose_publisher import POSE, REFERENCE_POSE
-from heli_runtime.topics import CLOCK, CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
+from heli_runtime.topics import CLOCK, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 
 import heli_bags as bag_io
 
-DEFAULT_TOPICS = [TRUE_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, CONTROLLER_STATE, CLOCK, POSE, REFERENCE_POSE,
-                  bag_io.PARAMETER_EVENTS, bag_io.DIAGNOSTICS]
-# The data streams, subscribed with the stack's stream_reliability.
-STREAM_TOPICS = (TRUE_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, CONTROLLER_STATE)
+# The data streams, subscribed with the stack's stream_reliability (every law's internals topic: only the
+# flown law's carries messages, and a bag holds the topics that did).
+STREAM_TOPICS = (TRUE_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, *bag_io.LAW_STATE_TOPIC_TYPES)
+DEFAULT_TOPICS = [*STREAM_TOPICS, CLOCK, POSE, REFERENCE_POSE, bag_io.PARAMETER_EVENTS, bag_io.DIAGNOSTICS]
 # Topics subscribed only once a publisher shows up (its QoS decides ours); the others at once.
 OPTIONAL_TOPICS = (bag_io.DIAGNOSTICS,)
 # Subscription depth: in lockstep the recorder shares the executor with the stack and must never lose a

@@ -40,7 +40,8 @@ def test_heli_msgs_hashes_equal_the_ones_rosidl_generated():
     """The type_description_hash written to bags equals rosidl's (share/heli_msgs/msg/*.json)."""
     share = msg_dirs('heli_msgs')[0]
     names = sorted(p.stem for p in share.glob('*.msg'))
-    assert names == ['AttitudeReference', 'AttitudeState', 'RiseControllerState', 'ServoCommand']
+    assert names == ['AttitudeReference', 'AttitudeState', 'RiseControllerState', 'ServoCommand',
+                     'SuperTwistingState']
     for name in names:
         generated = share / f'{name}.json'
         if not generated.exists():

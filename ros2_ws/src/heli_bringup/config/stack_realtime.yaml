@@ -42,6 +42,7 @@ rise_controller:
     use_sim_time: false
     timing_mode: realtime
     rate: 500.0
+    law: rise
     k: [2.8, 1.3, 4.75]
     beta: [3.6, 1.5, 4.2]
     alpha: [1.0, 1.0, 1.0]

@@ -13,6 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from heli_control.laws.registry import LAWS
 from heli_runtime.param_schema import declared
 
 from heli_bringup.stack_parameters import STACK_NODES, parameter_file_text
@@ -50,10 +51,15 @@ def docs_text():
              'parameter files `heli_bringup/config/stack_<timing>.yaml`. "fixed at start-up": a run-time set is',
              'refused; an integer is accepted for a floating-point parameter. Every refusal names the',
              'parameter, the value and the rule.', '']
-    for package, node in ALL_NODES:
-        decl = declared(package, node)
-        lines += [f'## {node}', '',
-                  f'`{package}` executable `{decl.executable}`: {decl.description}.', '',
+    sections = [(f'## {node}', declared(package, node)) for package, node in ALL_NODES]
+    # After the controller: the gains each registered law adds to it when its `law` parameter names it.
+    at = next(i for i, (_, decl) in enumerate(sections) if decl.node == 'rise_controller') + 1
+    sections[at:at] = [(f'### rise_controller, law `{law.name}`', law.declarations()) for law in LAWS.values()]
+    for title, decl in sections:
+        intro = (f'`{decl.package}` executable `{decl.executable}`: {decl.description}.' if decl.executable else
+                 f'The gains of {decl.description}, declared by the controller node when its `law` is '
+                 f'`{decl.node}` (`heli_control/laws/{decl.node}/parameters.yaml`).')
+        lines += [title, '', intro, '',
                   '| parameter | type | default | unit | rule | description |',
                   '|---|---|---|---|---|---|']
         for spec in decl.specs:

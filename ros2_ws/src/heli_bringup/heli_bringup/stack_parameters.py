@@ -8,6 +8,7 @@ a node's start-up. No ROS import.
 
 import math
 
+from heli_control.laws.registry import DEFAULT_LAW, controller_declarations
 from heli_control.reference import reference_parameters
 from heli_offline.scenario_defaults import NODE_PACKAGES
 from heli_runtime.param_schema import declared
@@ -68,19 +69,20 @@ def stack_parameters(scenario, timing='lockstep', duration=None, peer_clock='sta
             **sim_time, 'timing_mode': timing, 'rate': scenario.control_rate, **_law_gains(scenario),
         },
     }
-    return {node: declared(package, node).check_values(mapping[node]) for package, node in STACK_NODES}
+    return {node: node_declarations(package, node, scenario.law.name).check_values(mapping[node])
+            for package, node in STACK_NODES}
+
+
+def node_declarations(package, node, law=DEFAULT_LAW):
+    """The parameter declarations of one node of the stack (the controller's: when it runs `law`, its own
+    and that law's gains)."""
+    return controller_declarations(law) if node == 'rise_controller' else declared(package, node)
 
 
 def _law_gains(scenario):
-    """The controller node's gain parameters of the scenario's law; ValueError when the node does not
-    declare them (it flies the laws whose gains it declares; the others fly offline)."""
-    law, node = scenario.law, declared('heli_control', 'rise_controller').by_name
-    missing = [name for name in law.parameter_names if name not in node]
-    if missing:
-        raise ValueError(f"controller.law {law.name!r}: the controller node declares no parameter "
-                         f"{', '.join(missing)}, so it cannot fly this law; fly it offline (./heli offline)")
-    gains = scenario.gains.describe()
-    return {name: gains[name] for name in law.parameter_names}
+    """The controller node's `law` and that law's gain parameters, from the scenario's law."""
+    law, gains = scenario.law, scenario.gains.describe()
+    return {'law': law.name, **{name: gains[name] for name in law.parameter_names}}
 
 
 def as_ros_parameter_file(parameters):

@@ -21,18 +21,19 @@ from rclpy.parameter import Parameter
 
 import heli_bags as bag_io
 from heli_bags.recorder import RecorderNode
+from heli_control.laws.registry import DEFAULT_LAW, LAWS, controller_declarations
 from heli_control.reference import SineReference, SmoothStepReference
 from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.rise import RiseGains
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_offline.scenario import load_scenario, scenario_from_mapping
 from heli_runtime.config_schema import ConfigError
-from heli_runtime.param_schema import RCLPY_BUILTIN, declared, declared_defaults
+from heli_runtime.param_schema import RCLPY_BUILTIN, declared_defaults
 from heli_sim.noise_node import SensorNoiseNode, default_signal_rms
 from heli_sim.plant_node import PlantSimulatorNode
 
 from heli_bringup.generate_parameters import ALL_NODES, outputs
-from heli_bringup.stack_parameters import stack_parameters
+from heli_bringup.stack_parameters import node_declarations, stack_parameters
 
 NODE_CLASSES = {'plant_simulator': PlantSimulatorNode, 'sensor_noise': SensorNoiseNode,
                 'reference_generator': ReferenceGeneratorNode, 'rise_controller': RiseControllerNode,
@@ -49,9 +50,13 @@ def test_docs_table_lists_every_parameter_of_every_node():
     docs = next(text for path, text in outputs().items() if path.name == 'parameters.md')
     for package, node in ALL_NODES:
         assert f'## {node}\n' in docs
-        for spec in declared(package, node).specs:
+        for spec in node_declarations(package, node).specs:
             assert f'| `{spec.name}` | {spec.type} | `{spec.default_text()}` |' in docs, (node, spec.name)
     assert '| `amplitude` | double_array | `[10, 15, 20] deg` | rad |' in docs
+    for law in LAWS.values():
+        assert f'### rise_controller, law `{law.name}`\n' in docs
+        for spec in law.declarations().specs:
+            assert f'| `{spec.name}` | {spec.type} | `{spec.default_text()}` |' in docs, (law.name, spec.name)
 
 
 @pytest.fixture
@@ -69,10 +74,15 @@ def _make(node, context, tmp_path, **values):
     return NODE_CLASSES[node](context=context, parameter_overrides=overrides)
 
 
-@pytest.mark.parametrize('package,node', ALL_NODES, ids=[n for _, n in ALL_NODES])
-def test_node_declares_its_file_with_description_unit_and_rule(context, tmp_path, package, node):
-    decl = declared(package, node)
-    instance = _make(node, context, tmp_path)
+NODE_LAWS = [(package, node, None) for package, node in ALL_NODES] + [
+    ('heli_control', 'rise_controller', law) for law in LAWS if law != DEFAULT_LAW]
+
+
+@pytest.mark.parametrize('package,node,law', NODE_LAWS, ids=[n + (f'-{law}' if law else '') for _, n, law in NODE_LAWS])
+def test_node_declares_its_file_with_description_unit_and_rule(context, tmp_path, package, node, law):
+    """Each node declares its file, the controller its own and its law's (the default law's unless `law`)."""
+    decl = node_declarations(package, node, law or DEFAULT_LAW)
+    instance = _make(node, context, tmp_path, **({'law': law} if law else {}))
     try:
         names = sorted(n for n in instance._parameters if n not in RCLPY_BUILTIN)
         assert names == sorted(s.name for s in decl.specs)
@@ -81,10 +91,10 @@ def test_node_declares_its_file_with_description_unit_and_rule(context, tmp_path
             if spec.unit:
                 assert described.description.endswith(f'[{spec.unit}]'), described.description
             assert described.additional_constraints == spec.rule()
-            if spec.name == 'output':
-                continue        # the one value the test sets: the recorder's bag goes to tmp_path
+            if spec.name in ('output', 'law'):
+                continue        # the values the test sets: the recorder's bag goes to tmp_path; the law
             value = instance.get_parameter(spec.name).value
-            assert (list(value) if spec.is_array else value) == declared_defaults(package, node)[spec.name]
+            assert (list(value) if spec.is_array else value) == decl.defaults()[spec.name]
     finally:
         instance.destroy_node()
 
@@ -96,6 +106,14 @@ def test_node_declares_its_file_with_description_unit_and_rule(context, tmp_path
      'parameter signal_rms_eta: expected a list of 3 numbers, got [0.1, 0.2]'),
     ('plant_simulator', {'disturbance_coefficients': [0.1, 0.2]},
      'parameter disturbance_coefficients: expected a list of 6 numbers, got [0.1, 0.2]'),
+    ('rise_controller', {'law': 'pid'}, "parameter law 'pid': no such law (known laws: rise, super_twisting)"),
+    ('rise_controller', {'law': 'super_twisting', 'k': [1.0, 2.0, 3.0]},
+     "parameter k: a gain of law rise, not of law 'super_twisting' (its gains: k1, k2, k3, k4, d), got "
+     "[1.0, 2.0, 3.0]"),
+    ('rise_controller', {'k1': [1.0, 2.0, 3.0]},
+     "parameter k1: a gain of law super_twisting, not of law 'rise' (its gains: k, beta, alpha, d), got "
+     "[1.0, 2.0, 3.0]"),
+    ('rise_controller', {'law': 'super_twisting', 'k1': [1.0, -2.0, 3.0]}, 'parameter k1'),
 ])
 def test_bad_start_up_value_is_refused_naming_it(context, tmp_path, node, values, message):
     with pytest.raises(ValueError) as info:
@@ -107,7 +125,7 @@ def test_bad_start_up_value_is_refused_naming_it(context, tmp_path, node, values
 
 def test_scenario_defaults_are_the_declared_node_defaults():
     plant = declared_defaults('heli_sim', 'plant_simulator')
-    controller = declared_defaults('heli_control', 'rise_controller')
+    controller = controller_declarations('rise').defaults()
     reference = declared_defaults('heli_control', 'reference_generator')
     noise = declared_defaults('heli_sim', 'sensor_noise')
     s = scenario_from_mapping({'controller': {'d': 'auto'}})
@@ -130,7 +148,7 @@ def test_math_classes_take_the_declared_defaults():
     step = SmoothStepReference()
     assert step.final.tolist() == reference['final'] and step.duration == reference['step_duration']
     g = RiseGains.published()
-    controller = declared_defaults('heli_control', 'rise_controller')
+    controller = controller_declarations('rise').defaults()
     assert [g.k.tolist(), g.beta.tolist(), g.alpha.tolist(), g.d.tolist()] == [
         controller['k'], controller['beta'], controller['alpha'], controller['d']]
     rms_eta, rms_rate = default_signal_rms()
@@ -144,7 +162,7 @@ def test_math_classes_take_the_declared_defaults():
 def test_scenario_mapping_is_checked_against_the_declarations():
     params = stack_parameters(load_scenario('paper'), 'lockstep')
     for package, node in ALL_NODES[:4]:
-        assert set(params[node]) - set(RCLPY_BUILTIN) <= set(declared(package, node).by_name)
+        assert set(params[node]) - set(RCLPY_BUILTIN) <= set(node_declarations(package, node).by_name)
     # A scenario file is refused by the rule of the parameter a key becomes; a Scenario built in code
     # past that reader is refused by the same rule when it is mapped to the nodes.
     with pytest.raises(ConfigError, match=r"key 'control_rate': must be >= 1, got 0\.5$"):

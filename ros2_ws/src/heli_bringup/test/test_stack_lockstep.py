@@ -132,6 +132,8 @@ def test_single_executor_equals_events_executor(short_paper, ros_domain_id):
     pytest.param({'noise.seed': 12345, 'disturbance.seed': 99}, id='other_seeds'),
     # The plant node's delay line (command_delay_ticks) against the offline one (transport_delay_ticks).
     pytest.param({'transport_delay_ticks': 4, 'duration': 1.0}, id='transport_delay'),
+    # The controller node flies the law its `law` parameter names.
+    pytest.param({'controller.law': 'super_twisting'}, id='super_twisting'),
 ])
 def test_configuration_equals_offline(overrides, ros_domain_id):
     scenario = load_scenario('paper', {'duration': 3.0, **overrides})
@@ -160,6 +162,31 @@ def test_best_effort_streams_equal_offline_and_are_recorded(ros_domain_id, tmp_p
     recorded = read_trajectory(open_bag(tmp_path / 'bag'))
     assert len(recorded.t) == len(offline.t)
     assert np.max(np.abs(recorded.eta - offline.eta)) <= TOL_RAD
+
+
+def test_a_second_law_records_its_own_internals_message(ros_domain_id, tmp_path):
+    """The super-twisting controller publishes its law's message on its law's topic, and the bag holds it:
+    one per tick, its command the tick's servo command, its gains the scenario's."""
+    from heli_bags.reader import open_bag
+    from heli_bags.recorder import BagRecording
+    from heli_bags.stack import read_stack_messages
+    scenario = load_scenario('paper', {'duration': 0.5, 'controller.law': 'super_twisting',
+                                       'controller.k1': [0.4, 0.5, 0.6]})
+    recording = BagRecording(tmp_path / 'bag', scenario, 'lockstep')
+    stack = run_stack(scenario, executor='events', domain_id=ros_domain_id, extra_nodes=recording.extra_nodes())
+    recording.close()
+    bag = open_bag(tmp_path / 'bag')
+    topics = {name.rsplit('/', 1)[-1]: info for name, info in bag.topics.items()}
+    assert 'rise_state' not in topics
+    assert topics['super_twisting_state'].msgtype == 'heli_msgs/msg/SuperTwistingState'
+    store_msgs = read_stack_messages(bag)
+    topic = next(n for n in bag.topics if n.rsplit('/', 1)[-1] == 'super_twisting_state')
+    states = [bag.decode(topic, data) for _, _, data in bag.messages(topics=[topic])]
+    assert len(states) == len(stack.t) == len(store_msgs['servo_command'])
+    for state, command in zip(states, store_msgs['servo_command']):
+        assert list(state.delta) == [command.delta_lon, command.delta_lat, command.delta_ped]
+        assert list(state.k1) == [0.4, 0.5, 0.6] and list(state.d) == scenario.gains.d.tolist()
+    assert [s.tick for s in states] == list(range(len(states)))
 
 
 @pytest.mark.parametrize('reliability', ['reliable', 'best_effort'])

@@ -142,10 +142,13 @@ class CompiledRiseController(RiseController):
 
     def step(self, t, eta, eta_dot, eta_r, eta_r_dot) -> RiseStep:
         self.advance(t, _vector(eta), _vector(eta_dot), _vector(eta_r), _vector(eta_r_dot))
-        e1, e2, e2_initial, integral, pi, delta = (row.copy() for row in self.internals())
+        s = self._s
+        e1, e2, e2_initial, integral, pi, delta = (s[row].copy() for row in (E1, E2, E2_INITIAL, INTEGRAL, PI, DELTA))
         return RiseStep(tick=self.tick - 1, t=float(t), t0=self.t0, e1=e1, e2=e2, e2_initial=e2_initial,
                         integral_e2=integral, pi=pi, delta=delta, gains=self.gains)
 
     def internals(self):
+        """{name: array of 3} of the newest tick (views of the state rows: read before the next tick)."""
         s = self._s
-        return s[E1], s[E2], s[E2_INITIAL], s[INTEGRAL], s[PI], s[DELTA]
+        return {'e1': s[E1], 'e2': s[E2], 'e2_initial': s[E2_INITIAL], 'integral_e2': s[INTEGRAL], 'pi': s[PI],
+                'delta': s[DELTA]}

@@ -20,21 +20,20 @@ One driver per timing mode answers the inputs:
 
 Every restart of t0 (activation, reset, recovery from the failsafe, a plant holding its initial state) is
 bumpless: the law restarts from the command in force, so its first command equals it. A gain change takes
-effect as a whole at the next step, bumpless too (RiseController.set_gains).
+effect as a whole at the next step, bumpless too (the law's set_gains).
 """
 
-from heli_control.compiled_rise import CompiledRiseController
 from heli_control.failsafe import ENGAGE, RECOVER, Failsafe
 from heli_control.input_checks import REPEAT, InputChecker
+from heli_control.laws.law import GainError
+from heli_control.laws.registry import DEFAULT_LAW, law_named
 from heli_control.neutral import NeutralCommand
-from heli_control.rise import GainError, RiseGains
 from heli_control.step_schedule import LockstepPairing, RealtimeSchedule, restarts_t0
 
 NS_PER_S = 1_000_000_000
 CRASHED = 1          # heli_msgs/AttitudeState.STATUS_CRASHED (a test holds these to the .msg files)
 MODE_ACTIVE = 0      # heli_msgs/ServoCommand.MODE_ACTIVE
 MODE_NEUTRAL = 1     # heli_msgs/ServoCommand.MODE_NEUTRAL
-GAIN_PARAMETERS = ('k', 'beta', 'alpha', 'd')
 OK, ERROR = 'ok', 'error'   # the levels `status` returns (the node maps them onto /diagnostics')
 
 
@@ -63,7 +62,10 @@ class ControllerLoop:
         self.supervisor = Failsafe(self.period_ns, settings['input_timeout'] * NS_PER_S)
         self.neutral = NeutralCommand(settings['neutral_mode'], settings['neutral_command'],
                                       settings['neutral_time_constant'])
-        self.law = None                     # the RISE law, from configure on
+        # The registered law (heli_control.laws.registry) the `law` setting names, and its controller,
+        # from configure on.
+        self.registered_law = law_named(settings.get('law', DEFAULT_LAW))
+        self.law = None
         self.active = False
         self.pending_gains = None
         self.pending_reset = False
@@ -85,14 +87,15 @@ class ControllerLoop:
         """The law, with the gains read from `parameters` (values by name). Returns why they are refused
         ('parameter ...', logged; the law stays unconfigured), or None."""
         try:
-            gains = RiseGains.create(*(parameters[name] for name in GAIN_PARAMETERS))
+            gains = self.registered_law.create_gains({name: parameters[name]
+                                                      for name in self.registered_law.parameter_names})
         except GainError as exc:
             reason = f'parameter {exc}'
             self.log('error', f'configure refused: {reason}')
             return reason
-        self.law = CompiledRiseController(gains, 1.0 / self.rate)
-        self.log('info', f"configured: {'lockstep' if self.lockstep else 'realtime'} at {self.rate:g} Hz, "
-                         f'gains {gains.describe()}')
+        self.law = self.registered_law.compiled(gains, 1.0 / self.rate)
+        self.log('info', f"configured: law {self.registered_law.name}, {'lockstep' if self.lockstep else 'realtime'} "
+                         f'at {self.rate:g} Hz, gains {gains.describe()}')
         return None
 
     def cleanup(self):
@@ -114,10 +117,10 @@ class ControllerLoop:
     # ----- run-time changes -----
 
     def propose_gains(self, changes):
-        """A run-time set of parameters (values by name): its change of some of K, beta, alpha, d checked
+        """A run-time set of parameters (values by name): its change of some of the law's gains checked
         as a whole against the gains in force (or pending), once configured (before, configure reads and
         checks them). Accepted gains take effect, bumpless, at the next step. Returns the refusal, or None."""
-        gains = {name: list(changes[name]) for name in GAIN_PARAMETERS if name in changes}
+        gains = {name: list(changes[name]) for name in self.registered_law.parameter_names if name in changes}
         if not gains or self.law is None:
             return None
         try:

@@ -15,10 +15,11 @@ simulation feed this class.
 import math
 from dataclasses import dataclass
 from functools import cache
+from pathlib import Path
 
 import numpy as np
 
-from heli_runtime.param_schema import declared
+from heli_runtime.param_schema import declared, load_declarations
 
 from heli_control.laws.law import GainError
 
@@ -26,14 +27,25 @@ AXES = ('roll', 'pitch', 'yaw')
 GAIN_NAMES = ('k', 'beta', 'alpha', 'd')
 
 
+PARAMETERS = Path(__file__).resolve().parent / 'laws' / 'rise' / 'parameters.yaml'
+
+
+@cache
+def declarations():
+    """The law's gain declarations (heli_control/laws/rise/parameters.yaml)."""
+    return load_declarations(PARAMETERS, 'heli_control')
+
+
 @cache
 def gain_rules():
-    """The rule of each gain, as the rise_controller node declares it (config/parameters/rise_controller.yaml):
-    K_i > 0; beta_i >= 0 (0 switches the RISE term off: the PID of the same linear gains, kept for
-    comparison); alpha_i >= 1/2 (condition (44) of the paper); D_i +1 or -1. Written there only: the node's
-    parameters, a scenario's controller section and the gains built in code are all checked by it."""
-    node = declared('heli_control', 'rise_controller')
-    return {name: node[name] for name in GAIN_NAMES}
+    """The rule of each gain: K_i > 0; beta_i >= 0 (0 switches the RISE term off: the PID of the same linear
+    gains, kept for comparison); alpha_i >= 1/2 (condition (44) of the paper), from the law's declarations
+    (laws/rise/parameters.yaml); D_i +1 or -1, the controller node's `d`, shared by every law. Written there
+    only: the node's parameters, a scenario's controller section and the gains built in code are all
+    checked by them."""
+    rules = {name: declarations()[name] for name in GAIN_NAMES[:3]}
+    rules['d'] = declared('heli_control', 'rise_controller')['d']
+    return rules
 
 
 def _checked(name, value):
@@ -175,7 +187,8 @@ class RiseController:
         return tuple(self._last.delta.tolist())
 
     def internals(self):
-        """(e1, e2, e2_initial, integral_e2, pi, delta) of the newest tick, as in its RiseStep: arrays of 3
-        that a later tick may overwrite (copy what is kept)."""
+        """{name: array of 3} of the newest tick (e1, e2, e2_initial, integral_e2, pi, delta), as in its
+        RiseStep: arrays that a later tick may overwrite (copy what is kept)."""
         s = self._last
-        return s.e1, s.e2, s.e2_initial, s.integral_e2, s.pi, s.delta
+        return {'e1': s.e1, 'e2': s.e2, 'e2_initial': s.e2_initial, 'integral_e2': s.integral_e2, 'pi': s.pi,
+                'delta': s.delta}

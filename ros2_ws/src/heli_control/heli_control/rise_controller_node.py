@@ -1,13 +1,15 @@
-"""rise_controller: the RISE/SDU attitude law as a managed (lifecycle) ROS 2 node.
+"""rise_controller: the attitude controller as a managed (lifecycle) ROS 2 node, flying the registered law
+its `law` parameter names (heli_control.laws.registry; `rise`, the RISE/SDU law of the paper, by default).
 
 A thin shell around heli_control.controller_loop.ControllerLoop, which holds every decision (input
 checks, the lockstep pairing or the realtime schedule, the failsafe, the neutral command, the gains and
 their run-time changes, resets), and heli_control.controller_output.ControllerOutput, which hands each
 sample to the loop with its arrival time and sends what the loop returns: the servo command (signed when
 `command_key_file` names a key, heli_runtime.signing) and, after each step, the controller's internal
-state (rise_state, while it has a subscriber). The node declares the parameters
-(config/parameters/rise_controller.yaml), takes the measured state and the reference serialized
-(heli_runtime.wire) and publishes /diagnostics once a second.
+state (the law's message on the law's topic, rise_state for RISE, while it has a subscriber). The node
+declares its parameters (config/parameters/rise_controller.yaml) and then the gains of its law (the law's
+parameters.yaml: only that law's, so a gain of another law is no parameter of it), takes the measured
+state and the reference serialized (heli_runtime.wire) and publishes /diagnostics once a second.
 
 Lifecycle: configure reads and validates the gains; activate starts commanding (t0 is the first step
 after it); deactivate sends the neutral command once and stops. With `autostart` (default) the node
@@ -22,28 +24,32 @@ from functools import partial
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
-from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+from heli_msgs.msg import AttitudeReference, AttitudeState, ServoCommand
 from heli_runtime.diagnostics import ERROR, OK, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_runtime.node_main import run_node
-from heli_runtime.params import NodeParameters, declared
+from heli_runtime.params import NodeParameters, declared, descriptor
 from heli_runtime.signing import CommandSigner, load_key_parameter
 from heli_runtime.timeutil import NodeClock
-from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, RESET_SERVICE, SERVO_COMMAND, stream_qos
+from heli_runtime.topics import MEASURED_STATE, REFERENCE, RESET_SERVICE, SERVO_COMMAND, stream_qos
 from heli_runtime.wire import CommandSample, decode_reference, decode_state, reader
 
 from heli_control import controller_loop
 from heli_control.controller_loop import ControllerLoop
 from heli_control.controller_output import ControllerOutput
-from heli_control.controller_state import ControllerStatePublisher
+from heli_control.controller_state import ControllerStatePublisher, message_class
+from heli_control.laws.law import GainError
+from heli_control.laws.registry import controller_declarations, law_named, law_of_gain
 
 PARAMETERS = declared('heli_control', 'rise_controller')   # config/parameters/rise_controller.yaml
+LAW = PARAMETERS['law']
 LEVELS = {controller_loop.OK: OK, controller_loop.ERROR: ERROR}   # /diagnostics' levels
 
 
 class RiseControllerNode(LifecycleNode):
     def __init__(self, **kwargs):
         super().__init__('rise_controller', **kwargs)
-        self.params = NodeParameters(self, PARAMETERS, on_change=lambda changes: self.loop.propose_gains(changes),
+        self.params = NodeParameters(self, self._declarations(),
+                                     on_change=lambda changes: self.loop.propose_gains(changes),
                                      on_applied=lambda values: self.loop.apply(values))
         p = self.params.values()
         self.lockstep = p['timing_mode'] == 'lockstep'
@@ -59,8 +65,9 @@ class RiseControllerNode(LifecycleNode):
         self._node_clock = NodeClock(self)  # the node's clock as integer ns, use_sim_time honoured
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
         self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, publish_qos)
-        self.state_pub = self.create_publisher(RiseControllerState, CONTROLLER_STATE, publish_qos)
-        self.internals = ControllerStatePublisher(self.state_pub, self.frame_id)
+        law = loop.registered_law
+        self.state_pub = self.create_publisher(message_class(law.state_type), law.state_topic, publish_qos)
+        self.internals = ControllerStatePublisher(self.state_pub, self.frame_id, law)
         # In-process observers of every step with the controller state message (command, state,
         # measurement, reference); observers of the commands alone subscribe to the loop.
         self.step_listeners = self.internals.listeners
@@ -81,6 +88,23 @@ class RiseControllerNode(LifecycleNode):
             if loop.law is None:
                 raise ValueError(self._configure_error or 'configuration failed: see the log above')
             self.trigger_activate()
+
+    def _declarations(self):
+        """The node's declarations under the law its `law` parameter names (declared first, fixed at start-up:
+        the law decides which gains the node has); ValueError naming an unknown law."""
+        name = self.declare_parameter(LAW.name, LAW.default, descriptor(LAW)).value
+        try:
+            declarations = controller_declarations(name)
+        except GainError as exc:
+            raise ValueError(f'parameter {exc}') from None
+        for other, override in self._parameter_overrides.items():
+            owners = law_of_gain(other)
+            if owners and other not in declarations.by_name:
+                law = law_named(name)
+                raise ValueError(f"parameter {other}: a gain of law {', '.join(owners)}, not of law {name!r} (its "
+                                 f"gains: {', '.join(law.parameter_names)}), got {override.value!r}")
+        self.undeclare_parameter(LAW.name)   # NodeParameters declares it again, with its guard
+        return declarations
 
     def _subscribe(self, msg_type, topic, decode, handler, what, qos):
         """A raw subscription whose decoded samples the output hands to the loop's `handler`; its callback."""

@@ -62,7 +62,8 @@ def test_advance_gives_the_steps_command_and_internals():
         expected = python.step(k * TC, *args)
         delta = compiled.advance(k * TC, *args)
         assert type(delta) is tuple and delta == tuple(expected.delta.tolist()), k
-        for name, row in zip(FIELDS, compiled.internals()):
+        assert tuple(compiled.internals()) == FIELDS
+        for name, row in compiled.internals().items():
             assert np.array_equal(row, getattr(expected, name)), (k, name)
         assert compiled.tick == python.tick and compiled.t0 == python.t0
 
@@ -74,7 +75,8 @@ def test_reference_advance_matches_its_step():
         args = _inputs(rng)
         step = a.step(k * TC, *args)
         assert b.advance(k * TC, *args) == tuple(step.delta.tolist())
-        for name, row in zip(FIELDS, b.internals()):
+        assert tuple(b.internals()) == FIELDS
+        for name, row in b.internals().items():
             assert np.array_equal(row, getattr(step, name)), (k, name)
 
 

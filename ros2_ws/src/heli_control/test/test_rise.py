@@ -200,8 +200,8 @@ def test_a_gain_that_breaks_its_declared_rule_is_refused_by_name_index_and_value
 
 
 def test_the_gain_rules_are_the_rise_controller_parameters():
-    from heli_runtime.param_schema import declared
-    node = declared('heli_control', 'rise_controller')
+    from heli_control.laws.registry import controller_declarations
+    node = controller_declarations('rise')
     assert {name: rule for name, rule in gain_rules().items()} == {name: node[name] for name in GAIN_NAMES}
     # At the bounds themselves: K just above 0, beta 0, alpha 1/2 are gains.
     g = RiseGains.create(k=(1e-12, 1.0, 1.0), beta=(0.0, 0.0, 0.0), alpha=(0.5, 0.5, 0.5), d=(-1.0, 1.0, -1.0))

@@ -155,10 +155,9 @@ def msg_dir():
     raise MsgFileError(f'{_MSG_PACKAGE}: no msg directory found; looked in {", ".join(looked)}')
 
 
-def _read_layouts(names):
-    directory = msg_dir()
-    return {f'{_MSG_PACKAGE}/msg/{name}': read_layout(directory / f'{name}.msg') for name in names}
+def _read_layouts():
+    return {f'{_MSG_PACKAGE}/msg/{path.stem}': read_layout(path) for path in sorted(msg_dir().glob('*.msg'))}
 
 
-# Type name -> Layout of the four messages of the loop.
-LAYOUTS = _read_layouts(('AttitudeState', 'AttitudeReference', 'RiseControllerState', 'ServoCommand'))
+# Type name -> Layout of every heli_msgs message: the streams of the loop and each law's internals message.
+LAYOUTS = _read_layouts()

@@ -225,7 +225,9 @@ class _Codec:
 
 _STATE = _Codec(LAYOUTS['heli_msgs/msg/AttitudeState'])
 _REFERENCE = _Codec(LAYOUTS['heli_msgs/msg/AttitudeReference'])
-_CONTROLLER_STATE = _Codec(LAYOUTS['heli_msgs/msg/RiseControllerState'])
+CONTROLLER_STATE_TYPE = 'heli_msgs/msg/RiseControllerState'
+_CONTROLLER_STATE = _Codec(LAYOUTS[CONTROLLER_STATE_TYPE])
+_STATE_CODECS = {CONTROLLER_STATE_TYPE: _CONTROLLER_STATE}   # a law's internals message -> its codec
 _COMMAND = _Codec(LAYOUTS['heli_msgs/msg/ServoCommand'])
 
 
@@ -347,9 +349,18 @@ def reference_bytes(frame_id, stamp_ns, values):
     return _REFERENCE.pack(frame_id, sec, nanosec, *values)
 
 
-def controller_state_bytes(frame_id, stamp_ns, tick, t0_ns, values):
-    """The serialized RiseControllerState stamped `stamp_ns`, of `tick`, with t0 `t0_ns` (integer ns);
-    `values`: its 30 floats in the message's order (e1, e2, e2_initial, integral_e2, pi, d, k, beta,
-    alpha, delta; 3 each)."""
+def controller_state_bytes(frame_id, stamp_ns, tick, t0_ns, values, type_name=CONTROLLER_STATE_TYPE):
+    """The serialized controller internals message `type_name` (a law's: RiseControllerState by default)
+    stamped `stamp_ns`, of `tick`, with t0 `t0_ns` (integer ns); `values`: the floats of its fields after
+    t0, in the message's order (RiseControllerState: e1, e2, e2_initial, integral_e2, pi, d, k, beta, alpha,
+    delta; 3 each)."""
     sec, nanosec = divmod(stamp_ns, _NS_PER_S)
-    return _CONTROLLER_STATE.pack(frame_id, sec, nanosec, tick, *divmod(t0_ns, _NS_PER_S), *values)
+    codec = _STATE_CODECS.get(type_name)
+    if codec is None:
+        codec = _STATE_CODECS[type_name] = _Codec(LAYOUTS[type_name])
+    return codec.pack(frame_id, sec, nanosec, tick, *divmod(t0_ns, _NS_PER_S), *values)
+
+
+def state_field_names(type_name):
+    """The fields of a controller internals message after its header, tick and t0, in order."""
+    return tuple(f.name for f in LAYOUTS[type_name].fields[3:])

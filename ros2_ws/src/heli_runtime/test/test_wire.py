@@ -12,7 +12,7 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Header
 
-from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
+from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand, SuperTwistingState
 
 from heli_runtime import msg_layout, wire
 from heli_runtime.wire import WireFormatError
@@ -193,6 +193,23 @@ def test_controller_state_bytes_is_the_message_rclpy_serializes():
     assert data == wire.encode_controller_state(msg)
 
 
+def test_a_laws_internals_message_is_written_by_its_field_names():
+    """controller_state_bytes of another law's message (SuperTwistingState): rclpy's serialization of the
+    message whose fields after t0 hold the values in order, state_field_names that order."""
+    names = wire.state_field_names('heli_msgs/msg/SuperTwistingState')
+    assert names == ('e1', 'e2', 'v', 'd', 'k1', 'k2', 'k3', 'k4', 'delta')
+    values = np.random.default_rng(3).normal(size=3 * len(names)).tolist()
+    msg = SuperTwistingState()
+    msg.header.frame_id = 'body'
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 4, 5
+    msg.tick, msg.t0.sec, msg.t0.nanosec = 7, 1, 2
+    for i, name in enumerate(names):
+        getattr(msg, name)[:] = values[3 * i:3 * i + 3]
+    data = wire.controller_state_bytes('body', 4 * 10**9 + 5, 7, 10**9 + 2, values, 'heli_msgs/msg/SuperTwistingState')
+    assert deserialize_message(data, SuperTwistingState) == msg
+    assert len(data) == len(serialize_message(msg))     # padding bytes aside, rclpy's bytes
+
+
 def test_reader_hands_samples_on_and_refusals_with_their_reason():
     samples, refusals = [], []
     on_data = wire.reader(wire.decode_state, samples.append, refusals.append)
@@ -227,7 +244,7 @@ def test_blank_samples_are_the_default_messages():
 
 # ----- layouts, from the .msg files -----
 
-MESSAGES = [AttitudeState, AttitudeReference, RiseControllerState, ServoCommand]
+MESSAGES = [AttitudeState, AttitudeReference, RiseControllerState, ServoCommand, SuperTwistingState]
 SAMPLES = {AttitudeState: wire.StateSample, AttitudeReference: wire.ReferenceSample,
            RiseControllerState: wire.ControllerStateSample, ServoCommand: wire.CommandSample}
 # rosidl's names of the .msg types the four files use, and their CDR codes (struct), written out here
@@ -255,7 +272,8 @@ def test_layouts_are_the_fields_of_rclpy_generated_classes(msg_type):
     generated = msg_type.get_fields_and_field_types()      # in declaration order
     assert [(f.name, _idl(f.type), f.codes) for f in layout.fields] == \
         [(name, idl_type, _codes(idl_type)) for name, idl_type in generated.items()]
-    assert SAMPLES[msg_type].__slots__ == tuple(generated)
+    if msg_type in SAMPLES:
+        assert SAMPLES[msg_type].__slots__ == tuple(generated)
 
 
 def test_the_layouts_come_from_heli_msgs_msg_files():
@@ -442,6 +460,7 @@ def test_layout_codes_merge_runs_of_one_code_only():
         'AttitudeReference': [('d', 9)],
         'RiseControllerState': [('Q', 1), ('i', 1), ('I', 1), ('d', 30)],
         'ServoCommand': [('d', 3), ('i', 1), ('I', 1), ('Q', 1), ('B', 2), ('Q', 2)],
+        'SuperTwistingState': [('Q', 1), ('i', 1), ('I', 1), ('d', 27)],
     }
 
 

@@ -22,24 +22,13 @@ parameters:
       watchdog runs at it
     read_only: true
     validation: {bounds: [1.0, 100000.0]}
-  k:
-    type: double_array
-    default: [2.8, 1.3, 4.75]
-    unit: servo units/rad
-    description: "K: diagonal of the linear gain, per axis (roll, pitch, yaw); > 0"
-    validation: {fixed_size: 3, bounds: [0.0, 1.0e+6], exclusive_minimum: true}
-  beta:
-    type: double_array
-    default: [3.6, 1.5, 4.2]
-    unit: servo units/s
-    description: "beta: diagonal of the signum gain; 0 turns the RISE term off (PID of the same linear gains)"
-    validation: {fixed_size: 3, bounds: [0.0, 1.0e+6]}
-  alpha:
-    type: double_array
-    default: [1.0, 1.0, 1.0]
-    unit: 1/s
-    description: "alpha: diagonal of the integral gain; >= 0.5 (condition (44) of the paper)"
-    validation: {fixed_size: 3, bounds: [0.5, 1.0e+6]}
+  law:
+    type: string
+    default: rise
+    description: >-
+      the control law, by its registered name (heli_control.laws.registry: rise, super_twisting); the
+      node declares that law's gains (heli_control/laws/<law>/parameters.yaml) beside its own
+    read_only: true
   d:
     type: double_array
     default: [1.0, -1.0, -1.0]

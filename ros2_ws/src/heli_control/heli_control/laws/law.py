@@ -5,7 +5,8 @@ declarations of its gains, its doc page) and is registered once, in heli_control
 that runs a law goes through the `Law` record here:
 
 - `gain_names`, `gain_rules()`: the law's own gains (besides the sign matrix `d`, which every law shares)
-  and the declared rule of each, `d` included;
+  and the declared rule of each, `d` included; `declarations()`: the law's parameters.yaml (the gains the
+  controller node declares when it runs this law, beside its own parameters);
 - `create_gains(values)`: the gains object from {name: value} (checked by the rules; GainError
   otherwise); a gains object has `describe()` ({name: list}) and `replace(**changes)`;
 - `reference(gains, period)` and `compiled(gains, period)`: the law's controller, readable and compiled
@@ -17,6 +18,8 @@ that runs a law goes through the `Law` record here:
   one tick: `kernel(e2, first, state, gains, axis, period) -> delta` on a (kernel_state_rows, 3) state
   array it owns and the (rows, 3) array `kernel_gains` gives; `first` marks t0 (the command in force is
   zero there);
+- `state_type`, `state_topic`: the message of the law's internals (heli_msgs; its fields after header,
+  tick and t0 are names of `internals` or of the gains) and the controller's topic for it;
 - `sources`: the files the kernel is compiled from (the compiled core's cache is keyed on them).
 """
 
@@ -34,10 +37,13 @@ class Law:
     description: str
     gain_names: tuple
     gain_rules: object          # () -> {name: ParameterSpec}, `d` included
+    declarations: object        # () -> heli_runtime.param_schema.NodeDeclarations of the own gains
     gains_type: type
     reference: type
     compiled: type
     internals: tuple
+    state_type: str
+    state_topic: str
     kernel: object
     kernel_gains: object        # (gains) -> np.ndarray (rows, 3)
     kernel_state_rows: int

@@ -1,5 +1,10 @@
 """The control laws by name: the one place a law is registered (one line per law). No ROS import."""
 
+from dataclasses import replace
+from functools import cache
+
+from heli_runtime.param_schema import declared
+
 from heli_control.laws import rise, super_twisting
 from heli_control.laws.law import GainError
 
@@ -23,3 +28,13 @@ def law_of_gain(name):
 def kernel_sources():
     """Every law's compiled source file (the offline core's cache key)."""
     return tuple(path for law in LAWS.values() for path in law.sources)
+
+
+@cache
+def controller_declarations(law_name=DEFAULT_LAW):
+    """The controller node's parameter declarations when it runs law `law_name`: its own
+    (config/parameters/rise_controller.yaml, `d` and `law` among them) and the law's gains (the law's
+    parameters.yaml). GainError for an unknown law."""
+    law = law_named(law_name)
+    node = declared('heli_control', 'rise_controller')
+    return replace(node, specs=[*node.specs, *law.declarations().specs])
