@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from heli_control.laws.registry import DEFAULT_LAW
 from heli_runtime.config_schema import ConfigError
 
 from heli_offline.key_paths import load_gains_file, parse_set_argument
@@ -56,8 +57,14 @@ def scenario_from_args(args):
     return load_scenario(args.scenario, overrides_from_args(args))
 
 
+def controller_label(scenario):
+    """What flies, for folder names and titles: the variant of the RISE law (rise, d_identity, pid), or the
+    name of another law."""
+    return scenario.variant if scenario.law.name == DEFAULT_LAW else scenario.law.name
+
+
 def default_out_dir(command, scenario):
-    return Path('out') / f'{command}-{scenario.name}-{scenario.variant}-{scenario.control_rate:g}Hz'
+    return Path('out') / f'{command}-{scenario.name}-{controller_label(scenario)}-{scenario.control_rate:g}Hz'
 
 
 def write_run_outputs(traj, scenario, out_dir, units='deg', figures=True, extra=None):
@@ -74,7 +81,7 @@ def write_run_outputs(traj, scenario, out_dir, units='deg', figures=True, extra=
         # matplotlib takes about a second to import: a run without figures does not pay it.
         from heli_offline.plots import write_figures
         write_figures(traj, out_dir, units=units,
-                      title=f'{scenario.name}, {scenario.variant}, {scenario.control_rate:g} Hz')
+                      title=f'{scenario.name}, {controller_label(scenario)}, {scenario.control_rate:g} Hz')
     return doc
 
 

@@ -310,3 +310,12 @@ def test_offline_main_writes_the_three_figures(tmp_path):
         data = (tmp_path / name).read_bytes()
         assert data[:8] == PNG_MAGIC, name
         assert len(data) > 10_000, name
+
+
+def test_output_folders_name_the_law_or_the_rise_variant():
+    from heli_offline.run_outputs import default_out_dir
+    assert default_out_dir('offline', load_scenario('paper')).name == 'offline-paper-rise-500Hz'
+    assert default_out_dir('offline', load_scenario('paper', {'controller.variant': 'pid'})).name == \
+        'offline-paper-pid-500Hz'
+    assert default_out_dir('ros2-lockstep', load_scenario('paper', {'controller.law': 'super_twisting'})).name == \
+        'ros2-lockstep-paper-super_twisting-500Hz'
