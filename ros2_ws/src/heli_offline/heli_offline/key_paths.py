@@ -19,6 +19,8 @@ import re
 
 import yaml
 
+from heli_control.laws.law import GainError
+from heli_control.laws.registry import DEFAULT_LAW, law_named
 from heli_runtime.config_schema import ConfigError, load_yaml_mapping
 
 from heli_offline.scenario_defaults import scenario_defaults
@@ -178,14 +180,19 @@ def format_override(key, value):
 
 
 def load_gains_file(path):
-    """The overrides of a gains file: a YAML scenario fragment `controller: {k: [...], beta: [...],
-    alpha: [...], d: [...]}` (any subset of those keys), as written by a tuning study."""
+    """The overrides of a gains file: a YAML scenario fragment `controller: {law: <name>, <gain>: [...],
+    d: [...]}` (law left out: rise, whose gains are k, beta, alpha; any subset of the law's gains), as
+    written by a tuning study."""
     data = load_yaml_mapping(path)
     unknown = sorted(set(data) - {'controller'})
     if unknown or not isinstance(data.get('controller'), dict):
-        raise ConfigError(f"{path}: a gains file holds one section 'controller' with k, beta, alpha, d; "
-                          f"got keys {sorted(data)}")
-    allowed = ('k', 'beta', 'alpha', 'd')
+        raise ConfigError(f"{path}: a gains file holds one section 'controller' with a law's gains (rise: k, beta, "
+                          f"alpha, d); got keys {sorted(data)}")
+    try:
+        law = law_named(data['controller'].get('law', DEFAULT_LAW))
+    except GainError as exc:
+        raise ConfigError(f"{path}: key 'controller.law': {exc}") from None
+    allowed = ('law', *law.parameter_names)
     bad = sorted(set(data['controller']) - set(allowed))
     if bad:
         raise ConfigError(f"{path}: unknown key 'controller.{bad[0]}' (value {data['controller'][bad[0]]!r}); "

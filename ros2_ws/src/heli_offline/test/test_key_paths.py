@@ -116,3 +116,15 @@ def test_offline_set_and_gains_file(tmp_path):
     bad.write_text(yaml.safe_dump({'controller': {'kk': [1, 2, 3]}}))
     with pytest.raises(ConfigError, match=r"unknown key 'controller\.kk' \(value \[1, 2, 3\]\)"):
         load_gains_file(bad)
+    # A gains file of another law names it; a gain of another law, or an unknown law, is refused.
+    st = tmp_path / 'st.yaml'
+    st.write_text(yaml.safe_dump({'controller': {'law': 'super_twisting', 'k1': [0.4, 0.5, 0.6]}}))
+    assert load_gains_file(st) == {'controller.law': 'super_twisting', 'controller.k1': [0.4, 0.5, 0.6]}
+    st.write_text(yaml.safe_dump({'controller': {'law': 'super_twisting', 'k': [1, 2, 3]}}))
+    with pytest.raises(ConfigError, match=r"unknown key 'controller\.k' \(value \[1, 2, 3\]\); a gains file "
+                                          r'gives law, k1, k2, k3, k4, d$'):
+        load_gains_file(st)
+    st.write_text(yaml.safe_dump({'controller': {'law': 'lqr'}}))
+    with pytest.raises(ConfigError, match=r"key 'controller\.law': law 'lqr': no such law \(known laws: rise, "
+                                          r'super_twisting\)$'):
+        load_gains_file(st)

@@ -1,19 +1,19 @@
-"""Gain tuning: differential evolution over K, beta, alpha against a Monte Carlo cost. No ROS import.
+"""Gain tuning: differential evolution over a law's gains against a Monte Carlo cost. No ROS import.
 
     kind: tune
     runs: 8                          the Monte Carlo batch of one cost evaluation (spawn keys (0, i))
     validation_runs: 32              held-out draws (spawn keys (1, i)) on which nominal and tuned gains are compared
     draws: {...}                     what varies between the batch's runs (model, noise, disturbance seeds)
-    search:                          the gains searched and their bounds (controller.k|beta|alpha[i])
-      controller.k[2]: [1.0, 12.0]
+    search:                          the gains searched and their bounds: controller.<gain>[i], a gain of the
+      controller.k[2]: [1.0, 12.0]   base scenario's law (controller.law; RISE: k, beta, alpha)
     cost: {weights: [1, 1, 1], effort: 0.0, divergence_penalty: 100.0}
     optimizer: {maxiter: 10, popsize: 6, tol: 0.01, mutation: [0.5, 1.0], recombination: 0.7}
 
 Cost of one run: sum_i w_i RMS|e1|_i [deg] + effort * (RMS of the servo channels) ; a diverged run
 costs divergence_penalty * (2 - t_div / duration) (an earlier divergence is worse). The cost of a gain
-set is the mean over the batch. Each bound is checked against the gains' rules before the search
-(K > 0, beta >= 0, alpha >= 1/2: condition (44) of the paper), so the optimiser never proposes a gain
-the controller refuses. scipy's differential_evolution evaluates a generation through the engine
+set is the mean over the batch. Each bound is checked against the gain's declared rule before the search
+(RISE: K > 0, beta >= 0, alpha >= 1/2, condition (44) of the paper), so the optimiser never proposes a
+gain the controller refuses. scipy's differential_evolution evaluates a generation through the engine
 (`workers`: one task per candidate), with `updating='deferred'`, no gradient polish, and the study seed.
 
 The table holds the held-out validation runs (variants nominal and tuned on each draw); the summary's
@@ -28,6 +28,7 @@ import re
 import numpy as np
 import yaml
 
+from heli_control.laws.registry import DEFAULT_LAW
 from heli_offline.key_paths import nominal_value
 from heli_offline.metrics import AXES
 from heli_offline.scenario import apply_overrides, scenario_from_mapping
@@ -42,7 +43,7 @@ from heli_studies.plans import RunPlan, check_value, drawn_plans
 from heli_studies.study_kind import StudyKind, read_drawn_runs
 from heli_studies.summary import group_summary
 
-SEARCH_KEY = re.compile(r'controller\.(k|beta|alpha)\[([0-2])\]$')
+SEARCH_KEY = re.compile(r'controller\.(\w+)\[([0-2])\]$')
 
 
 class TuneKind(StudyKind):
@@ -61,8 +62,8 @@ class TuneKind(StudyKind):
     def console_lines(self, summary):
         t = summary['tune']
         train = t['training_cost']
-        return [f"  tuned gains: k {_vector(t['tuned_gains']['k'])}, beta {_vector(t['tuned_gains']['beta'])}, "
-                f"alpha {_vector(t['tuned_gains']['alpha'])}",
+        gains = t['tuned_gains']
+        return ['  tuned gains: ' + ', '.join(f'{name} {_vector(gains[name])}' for name in gains if name != 'd'),
                 f"  cost: training {train['tuned']:.4g} (nominal {train['nominal']:.4g}), "
                 f"held-out {t['validation_cost']['tuned']:.4g} (nominal {t['validation_cost']['nominal']:.4g})"]
 
@@ -88,14 +89,16 @@ KIND = TuneKind()
 
 def read_tune_options(top, base_data):
     raw = top.raw('search')
+    law = scenario_from_mapping(base_data).law
     if not isinstance(raw, dict) or not raw:
         raise ConfigError(f"key 'search': expected a mapping of gains (controller.k[0], ...) to [low, high], "
                           f'got {raw!r}')
     search = {}
     for key, bounds in raw.items():
-        if not isinstance(key, str) or not SEARCH_KEY.match(key):
-            raise ConfigError(f"key 'search.{key}': only gains controller.k[i], controller.beta[i], "
-                              f'controller.alpha[i] (i = 0, 1, 2) are tuned')
+        match = SEARCH_KEY.match(key) if isinstance(key, str) else None
+        if match is None or match.group(1) not in law.gain_names:
+            raise ConfigError(f"key 'search.{key}': only gains of law {law.name} are tuned: "
+                              + ', '.join(f'controller.{name}[i]' for name in law.gain_names) + ' (i = 0, 1, 2)')
         low, high = check_vector(bounds, f'search.{key}', length=2)
         if not low < high:
             raise ConfigError(f"key 'search.{key}': low must be < high, got {bounds!r}")
@@ -148,22 +151,24 @@ class BatchCost:
 
 
 def gain_vectors(base_data, gains):
-    """Full k, beta, alpha vectors: the base scenario's with the tuned entries replaced."""
-    data = apply_overrides(base_data, gains)
-    scenario = scenario_from_mapping(data)
-    return {'k': scenario.gains.k.tolist(), 'beta': scenario.gains.beta.tolist(),
-            'alpha': scenario.gains.alpha.tolist(), 'd': scenario.gains.d.tolist()}
+    """Every gain of the base scenario's law as a full vector ({name: list}, `d` last): the base scenario's
+    with the tuned entries replaced."""
+    scenario = scenario_from_mapping(apply_overrides(base_data, gains))
+    described = scenario.gains.describe()
+    return {name: described[name] for name in scenario.law.parameter_names}
 
 
-def write_gains_files(out_dir, vectors, note):
-    """tuned_gains.yaml (for --gains and compare variants) and rise_controller.params.yaml (ROS)."""
+def write_gains_files(out_dir, vectors, note, law=DEFAULT_LAW):
+    """tuned_gains.yaml (for --gains and compare variants) and rise_controller.params.yaml (ROS) of `law`'s
+    gains `vectors` (gain_vectors)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     header = ''.join(f'# {line}\n' for line in note.splitlines())
-    fragment = {'controller': {k: vectors[k] for k in ('k', 'beta', 'alpha')}}
+    own = {k: v for k, v in vectors.items() if k != 'd'}
+    fragment = {'controller': own if law == DEFAULT_LAW else {'law': law, **own}}
     (out_dir / 'tuned_gains.yaml').write_text(
         header + '# Load with: ./heli offline --gains tuned_gains.yaml  (or ./heli run --gains ...)\n'
         + yaml.safe_dump(fragment, sort_keys=False, default_flow_style=None), encoding='utf-8')
-    ros = {'rise_controller': {'ros__parameters': {k: vectors[k] for k in ('k', 'beta', 'alpha', 'd')}}}
+    ros = {'rise_controller': {'ros__parameters': {'law': law, **vectors}}}
     (out_dir / 'rise_controller.params.yaml').write_text(
         header + '# ROS 2 parameter file: heli_control rise_controller --ros-args --params-file <this file>\n'
         + yaml.safe_dump(ros, sort_keys=False, default_flow_style=None), encoding='utf-8')
@@ -223,7 +228,7 @@ def run_tune(study, engine, out_dir, progress=None):
     note = (f'Gains tuned by study {study.name!r} (seed {study.seed}): training cost {result.fun:.6g} '
             f'(nominal {nominal_cost:.6g}) over {study.runs} runs;\nheld-out validation cost {costs["tuned"]:.6g} '
             f'(nominal {costs["nominal"]:.6g}) over {opts["validation_runs"]} runs.')
-    write_gains_files(out_dir, vectors, note)
+    write_gains_files(out_dir, vectors, note, scenario_from_mapping(study.base_data).law.name)
     extra = {'tune': {
         'search': {k: list(b) for k, b in opts['search'].items()}, 'cost': {
             'weights': list(opts['weights']), 'effort': opts['effort'], 'divergence_penalty': opts['penalty']},

@@ -13,6 +13,7 @@ from heli_control.rise import RiseGains
 from heli_offline import offline
 from heli_offline.key_paths import load_gains_file
 from heli_offline.scenario import load_scenario
+from heli_runtime.config_schema import ConfigError
 
 from heli_studies.cli import main as cli_main
 from heli_studies.study import run_study
@@ -98,6 +99,29 @@ def test_tune_writes_loadable_gains_files(tmp_path):
     assert s.gains.alpha[2] == tune['tuned']['controller.alpha[2]']
     assert list(result.table['variant']) == ['nominal', 'tuned']
     assert {'compare_boxes.png', 'tune_history.png'} <= set(images_in(result.out_dir / 'report.html'))
+
+
+def test_tune_tunes_the_gains_of_the_scenarios_law(tmp_path):
+    """A tune study of the super-twisting law searches its gains, and its files fly that law."""
+    study = {'kind': 'tune', 'seed': 3, 'runs': 1, 'validation_runs': 1,
+             'set': {**SHORT, 'controller.law': 'super_twisting'}, 'draws': DRAWS,
+             'search': {'controller.k1[2]': [0.1, 2.0]}, 'optimizer': {'maxiter': 1, 'popsize': 2}}
+    result = run_study(study, engine='serial', out=tmp_path / 'tune')
+    tune = result.summary['tune']
+    assert 0.1 <= tune['tuned']['controller.k1[2]'] <= 2.0
+    assert tune['training_cost']['tuned'] <= tune['training_cost']['nominal']
+    assert list(tune['tuned_gains']) == ['k1', 'k2', 'k3', 'k4', 'd']
+    overrides = load_gains_file(result.out_dir / 'tuned_gains.yaml')
+    s = load_scenario('paper', overrides)
+    assert s.law.name == 'super_twisting' and s.gains.k1[2] == tune['tuned']['controller.k1[2]']
+    params = yaml.safe_load((result.out_dir / 'rise_controller.params.yaml').read_text())['rise_controller'][
+        'ros__parameters']
+    assert params['law'] == 'super_twisting' and params['k1'] == s.gains.k1.tolist()
+    # A gain of another law is no search key of this study.
+    with pytest.raises(ConfigError, match=r": key 'search\.controller\.k\[2\]': only gains of law super_twisting "
+                                          r'are tuned: controller\.k1\[i\], controller\.k2\[i\], '
+                                          r'controller\.k3\[i\], controller\.k4\[i\] \(i = 0, 1, 2\)$'):
+        run_study({**study, 'search': {'controller.k[2]': [1.0, 2.0]}}, engine='serial', out=tmp_path / 'bad')
 
 
 def test_sensitivity_sobol_indices(tmp_path):
