@@ -1,17 +1,20 @@
 """heli_regression: feeds a bag's measured state and reference into a fresh controller, in lockstep, and
 reports per servo axis the largest |recomputed - recorded| servo command.
 
-A fresh RiseControllerNode (in this process, under a namespace of its own so that a stack running on
-the same ROS domain neither hears it nor is heard) receives, tick by tick from the first recorded
-controller start (rise_state tick 0), the recorded measured_state of the tick and the reference stamped
-with it, over its ordinary subscriptions; the next tick is sent once it has computed. Gains: those the
-recorded controller used at every tick (rise_state carries them, so a gain change during the flight is
-replayed at the same tick, and a recorded reset too), or the ones given with --k/--beta/--alpha/--d.
-With the recorded gains the difference is exactly zero; with other gains it shows what the change does.
+A fresh RiseControllerNode flying the bag's law (the law whose internals message the bag holds:
+rise_state for RISE, super_twisting_state for super-twisting; in this process, under a namespace of its
+own so that a stack running on the same ROS domain neither hears it nor is heard) receives, tick by tick
+from the first recorded controller start (internals tick 0), the recorded measured_state of the tick and
+the reference stamped with it, over its ordinary subscriptions; the next tick is sent once it has
+computed. Gains: those the recorded controller used at every tick (the internals message carries them,
+so a gain change during the flight is replayed at the same tick, and a recorded reset too), or the ones
+given with --gain NAME ROLL PITCH YAW (--k/--beta/--alpha/--d: the RISE law's, and D). With the recorded
+gains the difference is exactly zero; with other gains it shows what the change does.
 
     heli_regression out/run/bag                       # must print 0 for every axis
     heli_regression out/run/bag --k 5.6 2.6 9.5       # what doubling K would have commanded
     heli_regression out/run/bag --k 3 1.3 4.75 --tolerance 1e-3 --json diff.json
+    heli_regression out/st/bag --gain k1 0.4 0.5 0.6  # a super-twisting flight with another k1
 """
 
 import json
@@ -20,13 +23,15 @@ import os
 import sys
 import time
 
+from heli_control.laws.registry import law_of_gain
 from heli_offline.run_outputs import CliParser, fail, guarded
-from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND
+from heli_runtime.topics import MEASURED_STATE, REFERENCE, SERVO_COMMAND
 
 from heli_bags.errors import BagError
 from heli_bags.msgtypes import REFERENCE_TYPE, STATE_TYPE, typestore
 from heli_bags.reader import open_bag
 from heli_bags.stack import (
+    bag_law,
     bag_timing,
     find_namespace,
     first_by_key,
@@ -36,22 +41,24 @@ from heli_bags.stack import (
 )
 
 SERVOS = ('delta_lon', 'delta_lat', 'delta_ped')
-GAIN_NAMES = ('k', 'beta', 'alpha', 'd')
+RISE_OPTIONS = ('k', 'beta', 'alpha', 'd')     # the shorthand options --k ... of --gain NAME
 TICK_TIMEOUT = 1.0      # wall s without the controller's answer before the tick is sent again
 TICK_RETRIES = 5
 
 
 def recorded_ticks(bag):
-    """The recorded controller ticks in order: dicts with the command, its controller state, and the
-    measurement and reference it was computed from (as CDR-ready messages). Lockstep bags only."""
+    """(the law the bag flew, the recorded controller ticks in order: dicts with the command, its
+    controller state, and the measurement and reference it was computed from (as CDR-ready messages),
+    counts). Lockstep bags only."""
     ns = find_namespace(bag)
     msgs = read_stack_messages(bag, ns, need_controller_state=True)
+    law = bag_law(bag, ns)
     commands = msgs[SERVO_COMMAND]
     if bag_timing(bag, commands) != 'lockstep':
         raise BagError(f'{bag.path}: recorded in realtime; the regression replay needs a lockstep bag '
                               '(each command computed from the measurement and reference of one stamp)')
     meas, refs = inputs_by_stamp(msgs)
-    states = first_by_key(msgs[CONTROLLER_STATE], lambda s: stamp_ns(s.header.stamp))
+    states = first_by_key(msgs[law.state_topic], lambda s: stamp_ns(s.header.stamp))
     seen, ticks, incomplete = set(), [], 0
     for c in commands:
         key = (stamp_ns(c.header.stamp), c.measurement_tick, stamp_ns(c.measurement_stamp))
@@ -67,9 +74,9 @@ def recorded_ticks(bag):
     ticks.sort(key=lambda t: t['stamp_ns'])
     first = next((i for i, t in enumerate(ticks) if t['state'].tick == 0), None)
     if first is None:
-        raise BagError(f'{bag.path}: no controller start (rise_state tick 0) recorded: the integrators '
+        raise BagError(f'{bag.path}: no controller start ({law.state_topic} tick 0) recorded: the integrators '
                               "of the recorded controller cannot be reproduced")
-    return ticks[first:], {'skipped_before_start': first, 'incomplete_ticks': incomplete}
+    return law, ticks[first:], {'skipped_before_start': first, 'incomplete_ticks': incomplete}
 
 
 def control_rate(bag, ticks):
@@ -84,10 +91,20 @@ def control_rate(bag, ticks):
     return 1e9 / diffs[len(diffs) // 2]
 
 
-def _gains_of(state, overrides):
-    g = {name: [float(v) for v in getattr(state, name)] for name in GAIN_NAMES}
+def _gains_of(law, state, overrides):
+    g = {name: [float(v) for v in getattr(state, name)] for name in law.parameter_names}
     g.update({k: [float(v) for v in v_] for k, v_ in overrides.items() if v_ is not None})
     return g
+
+
+def check_overrides(law, overrides, where):
+    """ValueError naming a given gain that is not one of `law`'s (`where`: the bag)."""
+    for name, value in overrides.items():
+        if name not in law.parameter_names:
+            owners = law_of_gain(name)
+            whose = f"a gain of law {', '.join(owners)}" if owners else 'no gain of any law'
+            raise ValueError(f"gain {name} {value}: {whose}; {where} flew law {law.name!r} (its gains: "
+                             f"{', '.join(law.parameter_names)})")
 
 
 def run_regression(bag_path, overrides=None, recover=False, domain_id=None, progress=None):
@@ -105,9 +122,11 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
 
     overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
     with open_bag(bag_path, recover=recover) as bag:
-        ticks, info = recorded_ticks(bag)
+        law, ticks, info = recorded_ticks(bag)
         rate = control_rate(bag, ticks)
         note = bag.note
+    check_overrides(law, overrides, bag_path)
+    names = law.parameter_names
     store = typestore()
 
     def cdr(msg, msgtype):
@@ -119,10 +138,11 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
         domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
     rclpy.init(context=context, domain_id=domain_id)
     namespace = f'/heli_regression_{os.getpid()}'
-    gains = _gains_of(ticks[0]['state'], overrides)
+    gains = _gains_of(law, ticks[0]['state'], overrides)
     try:
-        params = [Parameter('timing_mode', value='lockstep'), Parameter('rate', value=float(rate))]
-        params += [Parameter(name, value=gains[name]) for name in GAIN_NAMES]
+        params = [Parameter('timing_mode', value='lockstep'), Parameter('rate', value=float(rate)),
+                  Parameter('law', value=law.name)]
+        params += [Parameter(name, value=gains[name]) for name in names]
         try:
             controller = RiseControllerNode(context=context, namespace=namespace, parameter_overrides=params)
         except ValueError as exc:
@@ -154,8 +174,8 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
         for i, tick in enumerate(ticks):
             state = tick['state']
             if i > 0:
-                wanted = _gains_of(state, overrides)
-                changed = [Parameter(n, value=wanted[n]) for n in GAIN_NAMES if wanted[n] != applied[n]]
+                wanted = _gains_of(law, state, overrides)
+                changed = [Parameter(n, value=wanted[n]) for n in names if wanted[n] != applied[n]]
                 if changed:
                     results = controller.set_parameters(changed)
                     bad = [r.reason for r in results if not r.successful]
@@ -203,11 +223,11 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
         rclpy.try_shutdown(context=context)
     first_state = ticks[0]['state']
     return {
-        'bag': str(bag_path), 'ticks': len(ticks), 'control_rate_hz': rate,
+        'bag': str(bag_path), 'law': law.name, 'ticks': len(ticks), 'control_rate_hz': rate,
         't_first_s': ticks[0]['stamp_ns'] / 1e9, 't_last_s': ticks[-1]['stamp_ns'] / 1e9,
         'gains': 'given' if overrides else 'recorded', 'overrides': overrides,
-        'initial_gains': {n: gains[n] for n in GAIN_NAMES},
-        'recorded_initial_gains': {n: [float(v) for v in getattr(first_state, n)] for n in GAIN_NAMES},
+        'initial_gains': {n: gains[n] for n in names},
+        'recorded_initial_gains': {n: [float(v) for v in getattr(first_state, n)] for n in names},
         'gain_changes_replayed': gain_changes, 'resets_replayed': resets,
         'max_abs_difference': dict(zip(SERVOS, worst)), 'max_at_s': dict(zip(SERVOS, worst_at)),
         'first_difference_s': first_diff, 'identical': all(w == 0.0 for w in worst),
@@ -220,8 +240,8 @@ def summary_lines(result):
              f"{result['t_last_s']:.3f} s at {result['control_rate_hz']:g} Hz, recomputed in "
              f"{result['wall_time_s']:.1f} s"]
     g = result['initial_gains']
-    lines.append(('gains given: ' if result['gains'] == 'given' else 'gains as recorded: ')
-                 + ', '.join(f'{n.upper() if n in ("k", "d") else n} {g[n]}' for n in GAIN_NAMES)
+    lines.append(f"law {result['law']}, " + ('gains given: ' if result['gains'] == 'given' else 'gains as recorded: ')
+                 + ', '.join(f'{n.upper() if n in ("k", "d") else n} {g[n]}' for n in g)
                  + (f" ({result['gain_changes_replayed']} recorded gain change(s) replayed)"
                     if result['gain_changes_replayed'] else ''))
     lines.append('max |recomputed - recorded| servo command:')
@@ -241,7 +261,9 @@ def build_parser():
     parser.add_argument('bag', help='bag folder (with metadata.yaml) or .mcap file, recorded in lockstep')
     for name, what in (('k', 'K'), ('beta', 'beta'), ('alpha', 'alpha'), ('d', 'D')):
         parser.add_argument(f'--{name}', type=float, nargs=3, metavar=('ROLL', 'PITCH', 'YAW'),
-                            help=f'{what} for every tick instead of the recorded one')
+                            help=f'{what} for every tick instead of the recorded one (--gain {name} ...)')
+    parser.add_argument('--gain', nargs=4, action='append', default=[], metavar=('NAME', 'ROLL', 'PITCH', 'YAW'),
+                        help="a gain of the bag's law for every tick instead of the recorded one (repeatable)")
     parser.add_argument('--tolerance', type=float, help='exit with status 1 if a difference exceeds this')
     parser.add_argument('--json', help='also write the result to this JSON file')
     parser.add_argument('--domain-id', type=int, help='ROS domain of the fresh controller (default: the '
@@ -252,8 +274,14 @@ def build_parser():
 
 @guarded
 def main(argv=None):
-    args = build_parser().parse_args(argv)
-    overrides = {name: getattr(args, name) for name in GAIN_NAMES}
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    overrides = {name: getattr(args, name) for name in RISE_OPTIONS if getattr(args, name) is not None}
+    for name, *values in args.gain:
+        try:
+            overrides[name] = [float(v) for v in values]
+        except ValueError:
+            parser.error(f'--gain {name}: expected three numbers, got {" ".join(values)}')
     try:
         result = run_regression(args.bag, overrides, args.recover, args.domain_id,
                                 progress=lambda i, n: print(f'  ... {i} of {n} ticks', file=sys.stderr))

@@ -6,12 +6,13 @@ the run's own.
 
 import bisect
 
+from heli_control.laws.registry import LAWS
 from heli_offline.trajectory import Trajectory
-from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
+from heli_runtime.topics import MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 
 from heli_bags.errors import BagError
 from heli_bags.errors import one_line as _one_line
-from heli_bags.msgtypes import COMMAND_TYPE, CONTROLLER_STATE_TYPE, REFERENCE_TYPE, STATE_TYPE, typestore
+from heli_bags.msgtypes import COMMAND_TYPE, REFERENCE_TYPE, STATE_TYPE, typestore
 
 
 def stamp_ns(stamp):
@@ -45,14 +46,26 @@ def bag_timing(bag, commands=None):
     return 'lockstep'
 
 
+def bag_law(bag, namespace=None):
+    """The registered law (heli_control.laws.law.Law) whose internals message the bag holds, or None."""
+    ns = find_namespace(bag) if namespace is None else namespace
+    return next((law for law in LAWS.values() if stack_topic(ns, law.state_topic) in bag.topics), None)
+
+
 def read_stack_messages(bag, namespace=None, need_controller_state=False):
     """Decoded stack messages by role: {'true_state': [...], 'measured_state': [...], 'reference': [...],
-    'servo_command': [...], 'rise_state': [...]} in log order, types checked."""
+    'servo_command': [...]} in log order, types checked; with `need_controller_state` also the
+    controller's internals under the topic of the law the bag flew ('rise_state': [...] for RISE; BagError
+    when the bag holds no law's)."""
     ns = find_namespace(bag) if namespace is None else namespace
     roles = {TRUE_STATE: STATE_TYPE, MEASURED_STATE: STATE_TYPE, REFERENCE: REFERENCE_TYPE,
              SERVO_COMMAND: COMMAND_TYPE}
     if need_controller_state:
-        roles[CONTROLLER_STATE] = CONTROLLER_STATE_TYPE
+        law = bag_law(bag, ns)
+        if law is None:
+            raise BagError(f"{bag.path}: no controller internals recorded (no topic "
+                           f"{', '.join(stack_topic(ns, law.state_topic) for law in LAWS.values())})")
+        roles[law.state_topic] = law.state_type
     # servo_command first: "no control command" is the most telling error.
     for role in sorted(roles, key=lambda r: r != SERVO_COMMAND):
         bag.require(stack_topic(ns, role), roles[role])

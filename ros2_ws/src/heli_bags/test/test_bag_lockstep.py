@@ -256,6 +256,28 @@ def test_regression_replays_a_gain_change_in_flight(counted_run, ros_domain_id):
     assert result['initial_gains']['k'] == info['k']
 
 
+def test_regression_replays_the_law_the_bag_flew(ros_domain_id, tmp_path, capfd):
+    """A super-twisting flight replays through a super-twisting controller: exactly zero at the recorded
+    gains, a difference with another k1, and a gain of another law refused in one line."""
+    out = tmp_path / 'st'
+    assert run.main(['--duration', '1', '--out', str(out), '--domain-id', str(ros_domain_id), '--no-figures',
+                     '--set', 'controller.law=super_twisting']) == 0
+    result = regression.run_regression(out / 'bag', domain_id=ros_domain_id)
+    assert result['law'] == 'super_twisting' and result['identical'] and result['ticks'] == 500
+    assert list(result['initial_gains']) == ['k1', 'k2', 'k3', 'k4', 'd']
+    capfd.readouterr()
+    code = regression.main([str(out / 'bag'), '--gain', 'k1', '1.0', '1.0', '1.0', '--domain-id',
+                            str(ros_domain_id), '--tolerance', '1e-6'])
+    text = capfd.readouterr().out
+    assert code == 1 and 'law super_twisting, gains given: k1 [1.0, 1.0, 1.0]' in text, text
+    with pytest.raises(SystemExit) as info:
+        regression.main([str(out / 'bag'), '--k', '1', '2', '3', '--domain-id', str(ros_domain_id)])
+    assert info.value.code == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert err[-1].endswith(f"gain k [1.0, 2.0, 3.0]: a gain of law rise; {out / 'bag'} flew law 'super_twisting' "
+                            '(its gains: k1, k2, k3, k4, d)'), err
+
+
 # ----- replay --------------------------------------------------------------------------------------
 
 def test_replay_rate_start_selection_and_clock(run_dir, ros_domain_id):
