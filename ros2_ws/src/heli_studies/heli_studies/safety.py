@@ -23,7 +23,6 @@ import numpy as np
 
 from heli_control.neutral import NeutralCommand
 from heli_control.reference import ConstantReference
-from heli_control.rise import RiseController
 from heli_offline.simulation import closed_loop
 
 
@@ -77,7 +76,7 @@ def fly(scenario, duration, fault=Fault(), neutral=None, bumpless=True, t_gains=
     """Fly `scenario` for `duration` s with `fault` (and a ~/reset at `t_reset`, a gain change to
     `new_gains` at `t_gains`); returns a Flight (stops at a crash)."""
     neutral = neutral or NeutralCommand()
-    controller = RiseController(scenario.gains, scenario.control_period)
+    controller = scenario.law.reference(scenario.gains, scenario.control_period)   # the scenario's law
     tc = scenario.control_period
     k_gains = None if t_gains is None else int(round(t_gains * scenario.control_rate))
     k_reset = None if t_reset is None else int(round(t_reset * scenario.control_rate))

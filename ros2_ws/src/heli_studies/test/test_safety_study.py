@@ -40,3 +40,17 @@ def test_bumpless_gain_change_moves_no_servo(scenario):
     plain = study.fly(scenario, T_FAULT + 0.1, bumpless=False, t_gains=T_FAULT, new_gains=new)
     assert np.all(np.abs(bumpless.gain_step) < 1e-12), bumpless.gain_step
     assert np.any(np.abs(plain.gain_step) > 1e-3), plain.gain_step
+
+
+def test_the_safety_figures_fly_the_scenarios_law():
+    """The same study on the super-twisting law: its bumpless reset and gain change move no servo either."""
+    from heli_offline.scenario import load_scenario
+    st = load_scenario('paper', {'control_rate': 250.0, 'controller.law': 'super_twisting',
+                                 'reference': {'shape': 'constant'}, 'disturbance': {'enabled': False}})
+    _, step, _ = study.recovery_excursion(st, True, t_loss=T_FAULT, loss=0.0, window=0.5)
+    assert np.all(step == 0.0), step
+    new = st.gains.replace(k1=st.gains.k1 * 1.5)
+    flight = study.fly(st, T_FAULT + 0.1, bumpless=True, t_gains=T_FAULT, new_gains=new)
+    assert flight.crash_time is None and np.all(np.abs(flight.gain_step) < 1e-12), flight.gain_step
+    plain = study.fly(st, T_FAULT + 0.1, bumpless=False, t_gains=T_FAULT, new_gains=new)
+    assert np.any(np.abs(plain.gain_step) > 1e-4), plain.gain_step
