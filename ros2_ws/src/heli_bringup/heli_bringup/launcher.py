@@ -19,12 +19,13 @@ from pathlib import Path
 
 import yaml
 
+from heli_control.laws.registry import DEFAULT_LAW
 from heli_offline.run_outputs import CliParser, guarded
 from heli_offline.scenario import load_scenario
 from heli_runtime.param_schema import declared
 from heli_runtime.signing import create_key_file
 
-from heli_bringup.stack_parameters import STACK_NODES, as_ros_parameter_file, stack_parameters
+from heli_bringup.stack_parameters import STACK_NODES, as_ros_parameter_file, node_declarations, stack_parameters
 
 # (package, executable, node name), in start order: the plant last, so that its first lockstep tick
 # finds its peers already subscribed.
@@ -137,8 +138,8 @@ def with_realtime_settings(parameters, args):
     settings = {'rt_priority': args.rt_priority, 'cpu_affinity': args.cpu_affinity,
                 'lock_memory': args.lock_memory, 'gc_mode': args.gc_mode,
                 'stream_reliability': args.stream_reliability}
-    return {node: declared(package, node).check_values({**parameters[node], **settings})
-            if node in parameters else parameters[node] for package, node in STACK_NODES}
+    return {node: node_declarations(package, node, parameters[node].get('law', DEFAULT_LAW)).check_values(
+            {**parameters[node], **settings}) for package, node in STACK_NODES if node in parameters}
 
 
 @guarded

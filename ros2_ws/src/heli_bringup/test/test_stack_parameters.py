@@ -561,9 +561,11 @@ def test_noise_node_drops_a_non_finite_true_state(context):
         driver.destroy_node()
 
 
-def test_a_law_the_controller_node_does_not_declare_is_refused_in_one_line():
-    scenario = load_scenario('paper', {'controller.law': 'super_twisting'})
-    with pytest.raises(ValueError) as info:
-        stack_parameters(scenario, 'lockstep')
-    assert str(info.value) == ("controller.law 'super_twisting': the controller node declares no parameter k1, k2, "
-                               "k3, k4, so it cannot fly this law; fly it offline (./heli offline)")
+def test_the_controller_node_gets_the_scenario_law_and_only_its_gains():
+    scenario = load_scenario('paper', {'controller.law': 'super_twisting', 'controller.k2[1]': 2.0})
+    controller = stack_parameters(scenario, 'lockstep')['rise_controller']
+    assert controller['law'] == 'super_twisting'
+    assert {name for name in ('k', 'beta', 'alpha', 'k1', 'k2', 'k3', 'k4') if name in controller} == {
+        'k1', 'k2', 'k3', 'k4'}
+    assert controller['k2'] == [scenario.gains.describe()['k2'][0], 2.0, scenario.gains.describe()['k2'][2]]
+    assert controller['d'] == [1.0, -1.0, -1.0]

@@ -1,22 +1,17 @@
 """rise_controller: the attitude controller as a managed (lifecycle) ROS 2 node, flying the registered law
-its `law` parameter names (heli_control.laws.registry; `rise`, the RISE/SDU law of the paper, by default).
+its `law` parameter names (heli_control.laws.registry; `rise`, the paper's RISE/SDU law, by default).
 
-A thin shell around heli_control.controller_loop.ControllerLoop, which holds every decision (input
-checks, the lockstep pairing or the realtime schedule, the failsafe, the neutral command, the gains and
-their run-time changes, resets), and heli_control.controller_output.ControllerOutput, which hands each
-sample to the loop with its arrival time and sends what the loop returns: the servo command (signed when
-`command_key_file` names a key, heli_runtime.signing) and, after each step, the controller's internal
-state (the law's message on the law's topic, rise_state for RISE, while it has a subscriber). The node
-declares its parameters (config/parameters/rise_controller.yaml) and then the gains of its law (the law's
-parameters.yaml: only that law's, so a gain of another law is no parameter of it), takes the measured
-state and the reference serialized (heli_runtime.wire) and publishes /diagnostics once a second.
+A thin shell around heli_control.controller_loop.ControllerLoop (every decision: input checks, lockstep
+pairing or the realtime schedule, failsafe, neutral command, gains and their run-time changes, resets)
+and heli_control.controller_output.ControllerOutput (hands each sample to the loop with its arrival
+time; sends the servo command, signed when `command_key_file` names a key, and the law's internals
+message on the law's topic while it has a subscriber). It declares its parameters
+(config/parameters/rise_controller.yaml), then only its law's gains (the law's parameters.yaml).
 
-Lifecycle: configure reads and validates the gains; activate starts commanding (t0 is the first step
-after it); deactivate sends the neutral command once and stops. With `autostart` (default) the node
-configures and activates itself at start-up, as a plain node would. In realtime a wall-clock timer at
-`rate` runs the loop's watchdog (a backlog's step, the failsafe). `~/reset` (std_srvs/Trigger) restarts
-t0 at the next step; gains change at run time as a whole, bumpless.
-"""
+Lifecycle: configure validates the gains; activate starts commanding (t0 is the first step after it);
+deactivate sends the neutral command once. With `autostart` (default) the node configures and
+activates itself. In realtime a timer at `rate` runs the loop's watchdog. `~/reset` (std_srvs/Trigger)
+restarts t0 at the next step; gains change at run time as a whole, bumpless."""
 
 import sys
 from functools import partial
@@ -37,8 +32,7 @@ from heli_control import controller_loop
 from heli_control.controller_loop import ControllerLoop
 from heli_control.controller_output import ControllerOutput
 from heli_control.controller_state import ControllerStatePublisher, message_class
-from heli_control.laws.law import GainError
-from heli_control.laws.registry import controller_declarations, law_named, law_of_gain
+from heli_control.laws.registry import declarations_for_node
 
 PARAMETERS = declared('heli_control', 'rise_controller')   # config/parameters/rise_controller.yaml
 LAW = PARAMETERS['law']
@@ -91,18 +85,10 @@ class RiseControllerNode(LifecycleNode):
 
     def _declarations(self):
         """The node's declarations under the law its `law` parameter names (declared first, fixed at start-up:
-        the law decides which gains the node has); ValueError naming an unknown law."""
+        the law decides which gains the node has)."""
         name = self.declare_parameter(LAW.name, LAW.default, descriptor(LAW)).value
-        try:
-            declarations = controller_declarations(name)
-        except GainError as exc:
-            raise ValueError(f'parameter {exc}') from None
-        for other, override in self._parameter_overrides.items():
-            owners = law_of_gain(other)
-            if owners and other not in declarations.by_name:
-                law = law_named(name)
-                raise ValueError(f"parameter {other}: a gain of law {', '.join(owners)}, not of law {name!r} (its "
-                                 f"gains: {', '.join(law.parameter_names)}), got {override.value!r}")
+        given = {other: override.value for other, override in self._parameter_overrides.items()}
+        declarations = declarations_for_node(name, given)
         self.undeclare_parameter(LAW.name)   # NodeParameters declares it again, with its guard
         return declarations
 

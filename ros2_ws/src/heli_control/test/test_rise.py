@@ -357,3 +357,15 @@ def test_gains_cannot_be_rebound():
     with pytest.raises(dataclasses.FrozenInstanceError):
         g.k = np.array([-1.0, -1.0, -1.0])
     assert g.k.tolist() == [2.0, 3.0, 4.0]
+
+
+def test_node_declarations_of_a_law_refuse_another_laws_gain_and_an_unknown_law():
+    from heli_control.laws.registry import declarations_for_node
+    names = {spec.name for spec in declarations_for_node('super_twisting', {'k1': [1.0, 1.0, 1.0]}).specs}
+    assert {'k1', 'k2', 'k3', 'k4', 'd', 'law', 'rate'} <= names and not names & {'k', 'beta', 'alpha'}
+    with pytest.raises(ValueError) as info:
+        declarations_for_node('rise', {'rate': 500.0, 'k3': [0.0, 0.0, 0.0]})
+    assert str(info.value) == ("parameter k3: a gain of law super_twisting, not of law 'rise' (its gains: k, beta, "
+                               "alpha, d), got [0.0, 0.0, 0.0]")
+    with pytest.raises(ValueError, match=r"^parameter law 'lqr': no such law \(known laws: rise, super_twisting\)$"):
+        declarations_for_node('lqr', {})

@@ -38,3 +38,18 @@ def controller_declarations(law_name=DEFAULT_LAW):
     law = law_named(law_name)
     node = declared('heli_control', 'rise_controller')
     return replace(node, specs=[*node.specs, *law.declarations().specs])
+
+
+def declarations_for_node(law_name, given):
+    """`controller_declarations(law_name)` for a node started with the parameter values `given` ({name:
+    value}); ValueError naming the parameter and the value for an unknown law or a gain of another law."""
+    try:
+        declarations = controller_declarations(law_name)
+    except GainError as exc:
+        raise ValueError(f'parameter {exc}') from None
+    for name, value in given.items():
+        owners = law_of_gain(name)
+        if owners and name not in declarations.by_name:
+            raise ValueError(f"parameter {name}: a gain of law {', '.join(owners)}, not of law {law_name!r} (its "
+                             f"gains: {', '.join(law_named(law_name).parameter_names)}), got {value!r}")
+    return declarations
