@@ -48,7 +48,7 @@ def set_stamp(stamp, ns):
 class ControllerLoop:
     """The controller's decisions for one timing mode (`lockstep` true or false).
 
-    `settings` holds the node's parameter values by name (rate, input_timeout, reference_jump_limit,
+    `settings` holds the node's parameter values by name (rate, input_timeout, start_timeout, reference_jump_limit,
     max_measurement_lag, neutral_mode, neutral_command, neutral_time_constant). `active_command` and
     `neutral_command` are the two command samples the loop refills (heli_runtime.wire.CommandSample);
     `warn(text)` and `log(level, text)` report what the loop decides ('error', 'warn' or 'info')."""
@@ -59,7 +59,8 @@ class ControllerLoop:
         self.period_ns = int(round(NS_PER_S / self.rate))
         self.log = log or (lambda level, text: None)
         self.checks = InputChecker(lockstep, settings['reference_jump_limit'], settings['input_timeout'], warn)
-        self.supervisor = Failsafe(self.period_ns, settings['input_timeout'] * NS_PER_S)
+        self.supervisor = Failsafe(self.period_ns, settings['input_timeout'] * NS_PER_S,
+                                   settings.get('start_timeout', settings['input_timeout']) * NS_PER_S)
         self.neutral = NeutralCommand(settings['neutral_mode'], settings['neutral_command'],
                                       settings['neutral_time_constant'])
         # The registered law (heli_control.laws.registry) the `law` setting names, and its controller,
@@ -186,9 +187,14 @@ class ControllerLoop:
         return 'active' if self.active else ('inactive' if self.law else 'unconfigured')
 
     def status(self):
-        """(level, message) for /diagnostics: ERROR in the failsafe, else OK: 'tracking', or the lifecycle state."""
+        """(level, message) for /diagnostics: ERROR in the failsafe, else OK: 'tracking', 'waiting for the
+        first measurement and reference' (active, not yet both received), or the lifecycle state."""
         if self.failsafe:
             return ERROR, 'failsafe: inputs stale, neutral servos'
+        if self.active and self.ticks == 0:
+            missing = [name for name, t in self.supervisor.received_ns.items() if t is None]
+            if missing:
+                return OK, f"waiting for the first {' and '.join(missing)}"
         return OK, 'tracking' if self.active else self.lifecycle
 
     def diagnostics_stamp_ns(self):

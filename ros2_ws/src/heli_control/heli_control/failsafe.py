@@ -3,9 +3,11 @@
 States: tracking, and failsafe (neutral servos every control tick). A watchdog call at the control
 rate engages the failsafe when the newest accepted measurement or reference is older
 than `timeout_ns` (and the controller has been active for that long); it then asks for a neutral
-command on every call. A new measurement with a fresh reference ends it: the caller resets the law (t0
-at the recovery tick, the first command equal to the neutral command in force), exactly as after a
-reset request.
+command on every call. An input not received at all since the start waits `start_timeout_ns` after
+activation instead (default: `timeout_ns`): streams that start after the controller, as at a launch,
+are no failure, and the law commands nothing until both inputs flow. A new measurement with a fresh
+reference ends the failsafe: the caller resets the law (t0 at the recovery tick, the first command
+equal to the neutral command in force), exactly as after a reset request.
 
 A watchdog call that comes long after the previous one (more than max(5 periods, timeout / 2)) means
 this process did not run meanwhile (the machine stalled it): the inputs that arrived during the stall
@@ -22,9 +24,10 @@ RECOVER = 'recover'   # new measurement: the failsafe ends, reset the law and st
 class Failsafe:
     INPUTS = ('measurement', 'reference')
 
-    def __init__(self, period_ns, timeout_ns):
+    def __init__(self, period_ns, timeout_ns, start_timeout_ns=None):
         self.period_ns = int(period_ns)
         self.timeout_ns = timeout_ns
+        self.start_timeout_ns = timeout_ns if start_timeout_ns is None else start_timeout_ns
         self.engaged = False
         self.own_stalls = 0
         self.received_ns = {name: None for name in self.INPUTS}   # arrival of the newest accepted input
@@ -63,7 +66,10 @@ class Failsafe:
         if previous is not None and now_ns - previous > max(5 * self.period_ns, self.timeout_ns / 2):
             self.own_stalls += 1
             return None
-        if not self.stale(now_ns) or self._activated_ns is None or now_ns - self._activated_ns <= self.timeout_ns:
+        stale = self.stale(now_ns)
+        # An input never received yet is waited for start_timeout after activation; a late one, timeout.
+        grace = self.start_timeout_ns if None in stale.values() else self.timeout_ns
+        if not stale or self._activated_ns is None or now_ns - self._activated_ns <= grace:
             return None
         self.engaged = True
         return ENGAGE
@@ -75,6 +81,8 @@ class Failsafe:
 
     def describe_stale(self, now_ns):
         """Why the failsafe engaged, for the log: the stale inputs and their ages."""
+        stale = self.stale(now_ns)
+        limit = (f'start_timeout {self.start_timeout_ns * 1e-9:g} s' if None in stale.values()
+                 else f'input_timeout {self.timeout_ns * 1e-9:g} s')
         return ', '.join(f'no accepted {name}' + ('' if age is None else f' for {age * 1e-9:.3f} s')
-                         for name, age in self.stale(now_ns).items()) + \
-            f' (input_timeout {self.timeout_ns * 1e-9:g} s)'
+                         for name, age in stale.items()) + f' ({limit})'

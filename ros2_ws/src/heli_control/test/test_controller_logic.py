@@ -306,7 +306,29 @@ def test_failsafe_never_received_inputs_and_grace_after_activation():
     assert f.watchdog(TIMEOUT) is None               # within the timeout after activation: no failsafe
     assert f.watchdog(TIMEOUT + PERIOD) is ENGAGE
     assert f.describe_stale(TIMEOUT + PERIOD) == ('no accepted measurement, no accepted reference '
-                                                  '(input_timeout 0.2 s)')
+                                                  '(start_timeout 0.2 s)')
+
+
+def test_failsafe_waits_start_timeout_for_inputs_that_never_came_then_timeout():
+    """Streams that start after the controller (a launch) are waited for start_timeout; once an input has
+    come, its silence engages after timeout as before."""
+    start = 2000 * MS
+    f = Failsafe(PERIOD, TIMEOUT, start)
+    f.activate(0)
+    t = 0
+    while t < start:                                 # nothing yet for start_timeout: no failsafe
+        t += PERIOD
+        assert f.watchdog(t) is None or t > start, t
+    f.received('measurement', start - PERIOD)       # the measurement came, never the reference
+    assert f.watchdog(start) is None
+    assert f.watchdog(start + PERIOD) is ENGAGE
+    assert f.describe_stale(start + PERIOD) == 'no accepted reference (start_timeout 2 s)'
+    g = Failsafe(PERIOD, TIMEOUT, start)
+    g.activate(0)
+    g.received('measurement', 10 * MS)
+    g.received('reference', 10 * MS)
+    assert g.on_measurement(10 * MS) is STEP          # both flow: the usual timeout from now on
+    assert g.watchdog(10 * MS + TIMEOUT) is None and g.watchdog(10 * MS + TIMEOUT + PERIOD) is ENGAGE
 
 
 def test_failsafe_defers_one_check_after_a_stall_of_its_own_process():

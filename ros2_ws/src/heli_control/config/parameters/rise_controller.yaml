@@ -53,6 +53,17 @@ parameters:
       realtime: time without an accepted measurement or reference before the failsafe (neutral servos,
       ERROR)
     validation: {bounds: [0.001, 60.0]}
+  start_timeout:
+    type: double
+    default: 5.0
+    unit: s
+    description: >-
+      realtime: after activation, how long the controller waits for the first accepted measurement and
+      reference (without commanding: it commands once both flow) before the failsafe; streams that start
+      after the controller, as under ros2 launch, take a few seconds. Once both have arrived,
+      input_timeout applies
+    read_only: true
+    validation: {bounds: [0.001, 600.0]}
   reference_jump_limit:
     type: double
     default: 0.02
