@@ -16,6 +16,7 @@ plant_simulator:
     attitude_limit: 1.3962634015954636
     command_delay_ticks: 0
     lockstep_clock_ticks: 1
+    actuators: false
 sensor_noise:
   ros__parameters:
     use_sim_time: false

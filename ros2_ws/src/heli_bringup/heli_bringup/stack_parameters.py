@@ -12,6 +12,7 @@ from heli_control.laws.registry import DEFAULT_LAW, controller_declarations
 from heli_control.reference import reference_parameters
 from heli_offline.scenario_defaults import NODE_PACKAGES
 from heli_runtime.param_schema import declared
+from heli_sim.actuators import actuator_parameters
 
 # (package, node) of the stack's nodes, in start order.
 STACK_NODES = tuple((package, node) for node, package in NODE_PACKAGES.items())
@@ -52,6 +53,7 @@ def stack_parameters(scenario, timing='lockstep', duration=None, peer_clock='sta
             'attitude_limit': math.radians(scenario.divergence_limit_deg),
             'command_delay_ticks': scenario.transport_delay_ticks,
             'lockstep_clock_ticks': clock_ticks,
+            **actuator_parameters(scenario.actuators),
         },
         'sensor_noise': {
             **sim_time, 'noise_mode': 'sigma' if noise_on else 'off',

@@ -41,7 +41,8 @@ import numpy as np
 from heli_control.laws.registry import LAWS, kernel_sources
 from heli_runtime.jit import kernel_cache
 from heli_sim import compiled_plant
-from heli_sim.compiled_plant import advance_steps, model_arguments, njit
+from heli_sim.actuators import Actuators
+from heli_sim.compiled_plant import advance_steps, advance_steps_actuated, model_arguments, njit
 
 from heli_offline.metrics import compute_metrics, metrics_from_window
 from heli_offline.simulation import fast_path_refusal, run_offline
@@ -66,8 +67,21 @@ def law_axis(e2, first, state, gains, i, period):
     raise NotImplementedError('law_axis is bound per law in the compiled loop')
 
 
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _advance_ideal(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, limit, mp, flags, dist, freq, servo_params,
+                   servo_state, mixed):
+    """The plant of ideal actuators: `advance_steps`, the servo arguments unused."""
+    return advance_steps(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, limit, mp, flags, dist, freq)
+
+
+def plant_advance(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, limit, mp, flags, dist, freq, servo_params,
+                  servo_state, mixed):
+    """Stands for the plant's advance in `_chunk_loop`: `_advance_ideal` or `advance_steps_actuated`."""
+    raise NotImplementedError('plant_advance is bound per plant kind in the compiled loop')
+
+
 def _chunk_loop(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, substeps, period, limit,
-               out_eta, out_eta_dot, out_delta, out_eta_m, out_eta_dot_m):
+               out_eta, out_eta_dot, out_delta, out_eta_m, out_eta_dot_m, servo_params, servo_state, mixed):
     """Run the control ticks of one chunk; returns how many ran (fewer when the plant diverged).
 
     The law (`law_axis`, bound per law by `_compiled_loop`) keeps its state in `ctrl`
@@ -75,7 +89,9 @@ def _chunk_loop(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, sub
     chunks, updated in place: x (6,) plant state; ctrl; ticks (3,) int64: plant tick, law started (0/1),
     diverged (0/1, the plant tick of the divergence then in ticks[0]). Inputs per tick j: ref[j] =
     (eta_r, eta_r_dot), noise[j] (6 channels). Outputs per tick j: the true state before the tick's
-    substeps, delta_j, the measurement."""
+    substeps, delta_j, the measurement. With actuators (the loop compiled with `advance_steps_actuated`) the
+    servos' targets and positions are carried in `servo_state`, their figures in `servo_params`; the loop of
+    ideal actuators takes and ignores them."""
     m = ref.shape[0]
     for j in range(m):
         # Measure, then the law, axis by axis.
@@ -90,11 +106,11 @@ def _chunk_loop(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, sub
             e1 = ref[j, i] - out_eta_m[j, i]
             e2 = (ref[j, 3 + i] - out_eta_dot_m[j, i]) + e1
             out_delta[j, i] = law_axis(e2, first, ctrl, gains, i, period)
-        # The plant: `substeps` RK4 steps with delta held (compiled_plant.advance_steps), stopping at the
-        # first beyond the attitude limit or not finite.
-        state, taken, within = advance_steps(x[0], x[1], x[2], x[3], x[4], x[5], ticks[0], substeps, h,
+        # The plant: `substeps` RK4 steps with delta held (compiled_plant.advance_steps, through the servos
+        # with actuators), stopping at the first beyond the attitude limit or not finite.
+        state, taken, within = plant_advance(x[0], x[1], x[2], x[3], x[4], x[5], ticks[0], substeps, h,
                                              out_delta[j, 0], out_delta[j, 1], out_delta[j, 2], limit, mp,
-                                             flags, dist, freq)
+                                             flags, dist, freq, servo_params, servo_state, mixed)
         for i in range(6):
             x[i] = state[i]
         ticks[0] += taken
@@ -104,20 +120,24 @@ def _chunk_loop(x, ctrl, ticks, ref, noise, mp, flags, dist, freq, gains, h, sub
     return m
 
 
-def _compiled_loop(law):
-    """`_chunk_loop` compiled for `law`: the same code under the name `_run_chunk_<law>`, with `law_axis`
-    bound to the law's kernel. numba resolves globals when it compiles and keys its cache on the
-    function's name, so each law gets its own machine code and cache entry."""
-    name = f'_run_chunk_{law.name}'
-    namespace = dict(_chunk_loop.__globals__, law_axis=law.kernel)
+def _compiled_loop(law, actuated=False):
+    """`_chunk_loop` compiled for `law`: the same code under the name `_run_chunk_<law>` (with actuators
+    `_run_chunk_<law>_actuated`), with `law_axis` bound to the law's kernel and `plant_advance` to the
+    plant's. numba resolves globals when it compiles and keys its cache on the function's name, so each
+    law and plant kind gets its own machine code and cache entry."""
+    name = f'_run_chunk_{law.name}' + ('_actuated' if actuated else '')
+    namespace = dict(_chunk_loop.__globals__, law_axis=law.kernel,
+                     plant_advance=advance_steps_actuated if actuated else _advance_ideal)
     function = types.FunctionType(_chunk_loop.__code__, namespace, name)
     function.__qualname__ = name
     function.__doc__ = _chunk_loop.__doc__
     return njit(cache=True, nogil=True, error_model='numpy')(function)
 
 
-# The compiled loop of each registered law (compiled, or loaded from the cache, at its first call).
+# The compiled loop of each registered law, for ideal actuators and through the servo model (compiled, or
+# loaded from the cache, at its first call).
 RUN_CHUNK = {name: _compiled_loop(law) for name, law in LAWS.items()}
+RUN_CHUNK_ACTUATED = {name: _compiled_loop(law, actuated=True) for name, law in LAWS.items()}
 
 
 class _Loop:
@@ -128,7 +148,13 @@ class _Loop:
         # Fresh writable arrays: numba compiles a read-only or strided array as another type.
         self.dist = np.array(scenario.disturbance.coefficients, dtype=float).reshape(6)
         self.freq = float(scenario.disturbance.frequency)
-        self.run_chunk = RUN_CHUNK[scenario.law.name]
+        actuators = scenario.actuators
+        self.run_chunk = (RUN_CHUNK if actuators is None else RUN_CHUNK_ACTUATED)[scenario.law.name]
+        if actuators is None:   # unused by the loop of ideal actuators: arrays of the loop's types
+            self.servo_params, self.servo_state, self.mixed = np.zeros((4, 1)), np.zeros((2, 1)), 0
+        else:
+            servos = Actuators(actuators, 1.0 / float(scenario.physics_rate))   # Plant's servos
+            self.servo_params, self.servo_state, self.mixed = servos.kernel_arguments()
         self.gains = scenario.law.kernel_gains(scenario.gains)
         self.h = 1.0 / float(scenario.physics_rate)   # Plant.h
         self.substeps = int(scenario.substeps)
@@ -157,7 +183,8 @@ class _Loop:
         eta_r = ref[:, :3]
         noise = np.ascontiguousarray(self.noise.sample_many(m))
         done = self.run_chunk(self.x, self.ctrl, self.ticks, ref, noise, self.mp, self.flags, self.dist,
-                          self.freq, self.gains, self.h, self.substeps, self.period, self.limit, *out)
+                          self.freq, self.gains, self.h, self.substeps, self.period, self.limit, *out,
+                          self.servo_params, self.servo_state, self.mixed)
         self.k += done
         return done, np.array(eta_r[:done])   # the caller's own, writable copy
 

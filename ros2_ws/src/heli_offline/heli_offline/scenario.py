@@ -21,6 +21,7 @@ from heli_control.reference import DEG, reference_from_parameters
 from heli_control.sdu import SDUError, sdu
 from heli_runtime.config_schema import ConfigError, Section, check_vector, load_yaml_mapping, resolve_named_file
 from heli_runtime.param_schema import plain
+from heli_sim.actuators import actuators_from_parameters
 from heli_sim.disturbance import Disturbance, disturbance_from_parameters
 from heli_sim.model import load_model, resolve_model_path
 from heli_sim.noise import SensorNoise, noise_from_parameters
@@ -66,6 +67,8 @@ class Scenario:
     source: dict = field(default_factory=dict)
     # Single model constants replaced over the model file (scenario key `model: {base: ..., c8: ...}`).
     model_overrides: dict = field(default_factory=dict)
+    # The servo model (heli_sim.actuators.ActuatorSpec): scenario section `actuators:`; None: ideal.
+    actuators: object = None
 
     @property
     def substeps(self):
@@ -100,6 +103,7 @@ class Scenario:
             'disturbance': self.disturbance.describe(), 'metrics_window': self.metrics_window,
             'divergence_limit_deg': self.divergence_limit_deg,
             'transport_delay_ticks': self.transport_delay_ticks,
+            **({} if self.actuators is None else {'actuators': self.actuators.describe()}),
         }
 
 
@@ -184,6 +188,7 @@ def scenario_from_mapping(data, default_name='scenario'):
 
     noise, noise_config = _noise(top.section('noise', {}), reference, duration)
     disturbance = _disturbance(top.section('disturbance', {}))
+    actuators = _actuators(top.section('actuators', None)) if top.has('actuators') else None
     met = top.section('metrics', {})
     window = met.declared('window', own['metrics.window'])
     limit_spec = plant['attitude_limit']
@@ -195,7 +200,8 @@ def scenario_from_mapping(data, default_name='scenario'):
                     model=model, model_path=model_path, initial_state=initial_state, variant=variant, gains=gains,
                     d_source=d_source, law=law, reference=reference, noise=noise, noise_config=noise_config,
                     disturbance=disturbance, metrics_window=window, divergence_limit_deg=limit,
-                    transport_delay_ticks=transport_delay, source=data, model_overrides=model_overrides)
+                    transport_delay_ticks=transport_delay, source=data, model_overrides=model_overrides,
+                    actuators=actuators)
 
 
 def _model_choice(value):
@@ -299,3 +305,17 @@ def _disturbance(sec):
     seed = sec.declared('seed', d['disturbance_seed'])
     sec.finish()
     return disturbance_from_parameters([0.0], seed, frequency)
+
+
+def _actuators(sec):
+    """The scenario's `actuators:` section (servo dynamics) as the plant node's `actuator_*` parameters,
+    each checked by that parameter's declaration; None (ideal actuators) with `enabled: false`."""
+    d, own = node_declarations('plant_simulator'), scenario_declarations()
+    if not sec.declared('enabled', own['actuators.enabled']):
+        sec.ignore_rest()
+        return None
+    p = {'actuators': True}
+    for key in ('time_constant', 'rate_limit', 'travel', 'dead_band', 'mixer'):
+        p[f'actuator_{key}'] = sec.declared(key, d[f'actuator_{key}'])
+    sec.finish()
+    return actuators_from_parameters(p)

@@ -57,4 +57,7 @@ def scenario_defaults():
         'disturbance.frequency': plant['disturbance_frequency'], 'reference.frequency': reference['frequency'],
         'reference.phase': reference['phase'], 'metrics.window': own['metrics.window'],
         'metrics.divergence_limit_deg': _degrees('plant_simulator', 'attitude_limit'),
+        # The servo figures an `actuators:` section leaves out (the section itself is optional).
+        **{f'actuators.{key}': [float(v) for v in plant[f'actuator_{key}']]
+           for key in ('time_constant', 'rate_limit', 'travel', 'dead_band')},
     }

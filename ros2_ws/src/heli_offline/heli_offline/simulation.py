@@ -3,8 +3,9 @@
 Per control tick k (time t_k = k Tc): measure the true state with noise, evaluate the reference, compute
 delta_k, hold it over `substeps` RK4 steps of the plant. With the scenario's `transport_delay_ticks` n,
 the plant holds delta_{k-n} instead (neutral servos for k < n), through the same DelayLine as the plant
-node. The ROS lockstep mode performs exactly these
-operations in the same order across four nodes, so the two agree to rounding.
+node. With the scenario's `actuators` the plant passes what it holds through its servo model
+(heli_sim.actuators) at every RK4 step. The ROS lockstep mode performs exactly these operations in the
+same order across four nodes, so the two agree to rounding.
 """
 
 import math
@@ -46,7 +47,8 @@ def closed_loop(scenario, command, ticks=None, progress=None):
     ask `command`, pass its answer through the scenario's transport delay, and take `substeps` RK4 steps
     with it held, checking for divergence after each step (the loop stops at the first). The logged delta
     is `command`'s answer (before the delay). Returns a LoopLog."""
-    plant = Plant(scenario.model, scenario.disturbance, scenario.physics_rate, scenario.initial_state)
+    plant = Plant(scenario.model, scenario.disturbance, scenario.physics_rate, scenario.initial_state,
+                  scenario.actuators)
     noise = scenario.noise
     noise.reset()
     delay = DelayLine(scenario.transport_delay_ticks)

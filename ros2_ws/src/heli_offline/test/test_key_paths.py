@@ -39,6 +39,9 @@ def test_default_tables_equal_the_scenario_reader():
                 **{f'controller.{name}': twisting[name] for name in ('k1', 'k2', 'k3', 'k4')},
                 'reference.amplitude_deg': [math.degrees(v) for v in s.reference.amplitude],
                 'reference.offset_deg': [math.degrees(v) for v in s.reference.offset]}
+    servos = scenario_from_mapping({'actuators': {}}).actuators   # what an empty actuators section fills in
+    resolved.update({f'actuators.{key}': list(getattr(servos, key))
+                     for key in ('time_constant', 'rate_limit', 'travel', 'dead_band')})
     for key, value in DEFAULT_LISTS.items():
         assert resolved[key] == pytest.approx(value, abs=1e-12), key
     d = s.describe()

@@ -6,6 +6,10 @@ small fraction of the Python step's time. No ROS import.
 is installed (`make_plant`). `advance_steps` and `model_arguments` are also the plant of the offline
 simulation's compiled loop (heli_offline.fast_simulation): one compiled copy of the model and of RK4.
 
+With actuators (heli_sim.actuators) the servo model is compiled here too: `servo_update` is
+`Actuators.update` and `advance_steps_actuated` is `advance_steps` with one servo update before each RK4
+step (`Plant.step` with servos); without, the plant calls exactly the functions it calls without servos.
+
 The machine code is cached (`cache=True`) beside this file (`__pycache__`), or where heli_runtime.jit finds a
 writable folder.
 """
@@ -24,6 +28,11 @@ njit = numba_for(__file__).njit
 _C = 0           # c0 .. c15 at 0 .. 15
 _CD00, _CD01, _CD10, _CD11, _CD22, _ROTOR_SPEED = 16, 17, 18, 19, 20, 21
 _MP_SIZE = 22
+# heli_sim.actuators' constants, written here (numba's cache of this file's kernels watches this file only;
+# test_actuators.py checks that the two agree): the rows of the servo parameter array and the mixer's.
+DECAY, MAX_STEP, TRAVEL, DEAD_BAND = 0, 1, 2, 3
+HALF_SQRT3 = math.sqrt(3.0) / 2.0
+SQRT3 = math.sqrt(3.0)
 # Inlined into the kernel at numba's IR level: measured 10-30 % faster on this machine than a call per
 # RK4 stage; the operations, so the results, are the same.
 @njit(cache=True, nogil=True, inline='always')
@@ -97,6 +106,58 @@ def advance_steps(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, limit, mp,
     return (x0, x1, x2, x3, x4, x5), steps, True
 
 
+@njit(cache=True, nogil=True, inline='always')
+def _servo(i, u, params, state):
+    """One servo's update (`Actuators._servo`): dead band, lag, rate limit, travel; its new position."""
+    r = state[0, i]
+    if abs(u - r) > params[DEAD_BAND, i]:
+        r = u
+        state[0, i] = r
+    p = state[1, i]
+    q = r + (p - r) * params[DECAY, i]
+    m = params[MAX_STEP, i]
+    if q - p > m:
+        q = p + m
+    elif q - p < -m:
+        q = p - m
+    t = params[TRAVEL, i]
+    if q > t:
+        q = t
+    elif q < -t:
+        q = -t
+    state[1, i] = q
+    return q
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def servo_update(d0, d1, d2, params, state, mixed):
+    """`Actuators.update`: the applied inputs after one servo update with command (d0, d1, d2); `state`
+    (targets, positions) is updated in place. `mixed` != 0: the ccpm120 swashplate."""
+    if mixed != 0:
+        a = -0.5 * d0
+        b = HALF_SQRT3 * d1
+        s1 = _servo(0, d0, params, state)
+        s2 = _servo(1, a + b, params, state)
+        s3 = _servo(2, a - b, params, state)
+        return (2.0 * s1 - s2 - s3) / 3.0, (s2 - s3) / SQRT3, _servo(3, d2, params, state)
+    return _servo(0, d0, params, state), _servo(1, d1, params, state), _servo(2, d2, params, state)
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def advance_steps_actuated(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, limit, mp, flags, dist, freq,
+                           servo_params, servo_state, mixed):
+    """`advance_steps` with the command through the servos: before each RK4 step one `servo_update`, the
+    step integrated with the servo positions held (Plant.step with actuators)."""
+    for n in range(steps):
+        a0, a1, a2 = servo_update(d0, d1, d2, servo_params, servo_state, mixed)
+        x0, x1, x2, x3, x4, x5 = rk4_step(x0, x1, x2, x3, x4, x5, (tick + n) * h, h, a0, a1, a2, mp, flags,
+                                           dist, freq)
+        if not (abs(x0) < limit and abs(x1) < limit and abs(x2) < limit and math.isfinite(x3)
+                and math.isfinite(x4) and math.isfinite(x5)):
+            return (x0, x1, x2, x3, x4, x5), n + 1, False
+    return (x0, x1, x2, x3, x4, x5), steps, True
+
+
 def model_arguments(model):
     """The kernel's view of a HelicopterModel: the parameter vector `mp` and the flags of its choices
     (yaw-rate rotor speed, A33 = c15 W^2, M22 with cos instead of cos^2; the C_delta form is in mp)."""
@@ -123,13 +184,14 @@ def compilable(model, disturbance):
 
 
 class CompiledPlant(Plant):
-    """A Plant whose step is the compiled `rk4_step` (same state, bit for bit)."""
+    """A Plant whose step is the compiled `rk4_step` (same state, bit for bit); with actuators, the servos'
+    state is kept in the arrays of the compiled `servo_update` (`servo_state`: targets, positions)."""
 
-    def __init__(self, model, disturbance, physics_rate=1000.0, initial_state=None):
+    def __init__(self, model, disturbance, physics_rate=1000.0, initial_state=None, actuators=None):
         refusal = compilable(model, disturbance)
         if refusal:
             raise ValueError(f'CompiledPlant: {refusal}')
-        super().__init__(model, disturbance, physics_rate, initial_state)
+        super().__init__(model, disturbance, physics_rate, initial_state, actuators)
         self._mp, self._flags = model_arguments(model)
         # Fresh writable arrays: numba compiles a read-only or strided array as another type.
         self._dist = np.array(disturbance.coefficients, dtype=float).reshape(6)
@@ -141,17 +203,41 @@ class CompiledPlant(Plant):
                   self._dist, self._freq)
         advance_steps(x[0], x[1], x[2], x[3], x[4], x[5], 0, 1, self.h, 0.0, 0.0, 0.0, 1.0, self._mp, self._flags,
                  self._dist, self._freq)
+        if self.servos is not None:
+            self._servo_params, self.servo_state, self._mixed = self.servos.kernel_arguments()
+            state = self.servo_state.copy()
+            servo_update(0.0, 0.0, 0.0, self._servo_params, state, self._mixed)
+            advance_steps_actuated(x[0], x[1], x[2], x[3], x[4], x[5], 0, 1, self.h, 0.0, 0.0, 0.0, 1.0, self._mp,
+                                   self._flags, self._dist, self._freq, self._servo_params, state, self._mixed)
+
+    def reset(self):
+        super().reset()
+        if getattr(self, 'servo_state', None) is not None:
+            self.servo_state[:] = 0.0
 
     def step(self, delta):
         """Advance one physics step of h seconds with the servo command `delta` held."""
+        if self.servos is not None:
+            return self._step_actuated(delta)
         x = self.x
         self.x = rk4_step(x[0], x[1], x[2], x[3], x[4], x[5], self.tick * self.h, self.h, float(delta[0]),
                            float(delta[1]), float(delta[2]), self._mp, self._flags, self._dist, self._freq)
         self.tick += 1
         return self.x
 
+    def _step_actuated(self, delta):
+        x = self.x
+        d = servo_update(float(delta[0]), float(delta[1]), float(delta[2]), self._servo_params, self.servo_state,
+                         self._mixed)
+        self.x = rk4_step(x[0], x[1], x[2], x[3], x[4], x[5], self.tick * self.h, self.h, d[0], d[1], d[2],
+                          self._mp, self._flags, self._dist, self._freq)
+        self.tick += 1
+        return self.x
+
     def advance(self, delta, steps, attitude_limit):
         """`Plant.advance` in one compiled call (the same states: each step is `rk4_step`)."""
+        if self.servos is not None:
+            return self._advance_actuated(delta, steps, attitude_limit)
         x = self.x
         self.x, taken, within = advance_steps(x[0], x[1], x[2], x[3], x[4], x[5], self.tick, steps, self.h,
                                          float(delta[0]), float(delta[1]), float(delta[2]), float(attitude_limit),
@@ -159,10 +245,19 @@ class CompiledPlant(Plant):
         self.tick += taken
         return within
 
+    def _advance_actuated(self, delta, steps, attitude_limit):
+        x = self.x
+        self.x, taken, within = advance_steps_actuated(
+            x[0], x[1], x[2], x[3], x[4], x[5], self.tick, steps, self.h, float(delta[0]), float(delta[1]),
+            float(delta[2]), float(attitude_limit), self._mp, self._flags, self._dist, self._freq,
+            self._servo_params, self.servo_state, self._mixed)
+        self.tick += taken
+        return within
 
-def make_plant(model, disturbance, physics_rate=1000.0, initial_state=None):
+
+def make_plant(model, disturbance, physics_rate=1000.0, initial_state=None, actuators=None):
     """(plant, integrator name): a CompiledPlant where it can integrate the model, else the Python Plant
-    (the same trajectory, slower)."""
+    (the same trajectory, slower); `actuators`: the servo model (heli_sim.actuators.ActuatorSpec) or None."""
     if compilable(model, disturbance) is None:
-        return CompiledPlant(model, disturbance, physics_rate, initial_state), 'compiled RK4 (numba)'
-    return Plant(model, disturbance, physics_rate, initial_state), 'Python RK4'
+        return CompiledPlant(model, disturbance, physics_rate, initial_state, actuators), 'compiled RK4 (numba)'
+    return Plant(model, disturbance, physics_rate, initial_state, actuators), 'Python RK4'

@@ -3,15 +3,22 @@
 The state is x = [phi, theta, psi, phi_dot, theta_dot, psi_dot]. One `step` advances it by h with
 classical RK4; the servo command is held constant over the step (what a servo does between two control
 ticks), the disturbance f_d(t) is evaluated at each stage time.
+
+With `actuators` (a heli_sim.actuators.ActuatorSpec) the command passes through the servo model first: once
+per step the servos are updated with it, and the step is integrated with their positions held
+(heli_sim.actuators). Without (None, the default) the command itself is held: the operations of the plant
+without servo dynamics, unchanged.
 """
 
 import math
 
 import numpy as np
 
+from heli_sim.actuators import Actuators
+
 
 class Plant:
-    def __init__(self, model, disturbance, physics_rate=1000.0, initial_state=None):
+    def __init__(self, model, disturbance, physics_rate=1000.0, initial_state=None, actuators=None):
         if not (math.isfinite(physics_rate) and physics_rate > 0):
             raise ValueError(f'physics_rate: expected a positive finite rate in Hz, got {physics_rate!r}')
         self.model = model
@@ -20,11 +27,15 @@ class Plant:
         self.h = 1.0 / self.physics_rate
         self.initial_state = tuple(np.zeros(6) if initial_state is None else
                                    np.asarray(initial_state, dtype=float).reshape(6))
+        # The servo model (None: ideal actuators, the command applied as it is).
+        self.servos = None if actuators is None else Actuators(actuators, self.h)
         self.reset()
 
     def reset(self):
         self.x = tuple(float(v) for v in self.initial_state)
         self.tick = 0
+        if self.servos is not None:
+            self.servos.reset()
 
     @property
     def t(self):
@@ -47,6 +58,8 @@ class Plant:
     def step(self, delta):
         """Advance one physics step of h seconds with the servo command `delta` held."""
         d = (float(delta[0]), float(delta[1]), float(delta[2]))
+        if self.servos is not None:
+            d = self.servos.update(d)
         h = self.h
         t = self.t
         x = self.x

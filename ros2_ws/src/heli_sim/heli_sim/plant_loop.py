@@ -34,6 +34,7 @@ from typing import NamedTuple
 from heli_runtime.attitude_pose import TickDecimator, decimation
 from heli_runtime.schedule import TickSchedule
 
+from heli_sim.actuators import actuators_from_parameters
 from heli_sim.closed_loop import LoopDelay, StartGate
 from heli_sim.command_guard import CommandGuard
 from heli_sim.compiled_plant import make_plant
@@ -91,8 +92,11 @@ class PlantLoop:
         self.disturbance = disturbance_from_parameters(settings['disturbance_coefficients'],
                                                        settings['disturbance_seed'],
                                                        settings['disturbance_frequency'])
+        # The servo model (parameters `actuators`, `actuator_*`), None for ideal actuators.
+        self.actuators = actuators_from_parameters(settings)
         self.plant, self.integrator = make_plant(load_model(settings['model']), self.disturbance,
-                                                 settings['physics_rate'], settings['initial_state'])
+                                                 settings['physics_rate'], settings['initial_state'],
+                                                 self.actuators)
         self.state_period_ns = int(round(NS_PER_S / settings['state_rate']))
         duration = settings['duration']
         self.end_tick = int(round(duration * settings['state_rate'])) if duration > 0 else None

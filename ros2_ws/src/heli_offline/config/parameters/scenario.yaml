@@ -32,6 +32,12 @@ parameters:
     type: bool
     default: true
     description: false flies without the additive disturbance (the other keys are kept for later)
+  actuators.enabled:
+    type: bool
+    default: true
+    description: >-
+      with an actuators section, false flies on ideal actuators (the other keys are kept for later); its
+      other keys are the plant's actuator_* parameters (time_constant, rate_limit, travel, dead_band, mixer)
   metrics.window:
     type: double
     default: 20.0

@@ -84,6 +84,54 @@ parameters:
       applied n state ticks later
     read_only: true
     validation: {bounds: [0, 10000]}
+  actuators:
+    type: bool
+    default: false
+    description: >-
+      true: the servo commands reach the rotor through the servo model (heli_sim.actuators, docs/actuators.md:
+      per servo dead band, first-order lag, rate limit and travel, updated every physics step, optionally a
+      CCPM swashplate); false: ideal actuators, each command applied at once and without limit (the
+      actuator_* parameters are then not used)
+    read_only: true
+  actuator_time_constant:
+    type: double_array
+    default: [0.025, 0.025, 0.025]
+    unit: s
+    description: "servo time constant of the first-order lag per channel [lon, lat, ped]; 0: no lag"
+    read_only: true
+    validation: {fixed_size: 3, bounds: [0.0, 10.0]}
+  actuator_rate_limit:
+    type: double_array
+    default: [13.3, 13.3, 133.0]
+    unit: servo units/s
+    description: "largest servo speed per channel [lon, lat, ped]; 0: no rate limit"
+    read_only: true
+    validation: {fixed_size: 3, bounds: [0.0, 1.0e+6]}
+  actuator_travel:
+    type: double_array
+    default: [1.0, 1.0, 10.0]
+    unit: servo units
+    description: "servo travel per channel [lon, lat, ped]: |position| is held within it (saturation)"
+    read_only: true
+    validation: {fixed_size: 3, bounds: [0.0, 1.0e+6], exclusive_minimum: true}
+  actuator_dead_band:
+    type: double_array
+    default: [0.004, 0.004, 0.04]
+    unit: servo units
+    description: >-
+      servo dead band per channel [lon, lat, ped]: a command within it of the servo's last accepted
+      command does not move the servo; 0: none
+    read_only: true
+    validation: {fixed_size: 3, bounds: [0.0, 100.0]}
+  actuator_mixer:
+    type: string
+    default: none
+    description: >-
+      none: one servo per channel; ccpm120: delta_lon and delta_lat drive three swashplate servos 120 degrees
+      apart (collective 0), the servo figures of lon for the first and of lat for the other two; delta_ped
+      has its own servo
+    read_only: true
+    validation: {one_of: [none, ccpm120]}
   realtime_max_backlog:
     type: double
     default: 0.02
