@@ -6,10 +6,13 @@ the scenario a report needs.
 import json
 import math
 from io import StringIO
+from types import SimpleNamespace
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2.metadata import dump_qos_v9
 from ruamel.yaml import YAML
+
+from heli_control.laws.registry import DEFAULT_LAW, LAWS
 
 _RMW_DURATION_INFINITE = 2 ** 63 - 1
 
@@ -111,6 +114,9 @@ class BagScenario:
         d = self._description
         self.name = str(d.get('name', 'bag'))
         self.variant = str(d.get('variant', 'unknown'))
+        # The law flown (a bag of a law this install does not know keeps its name for the titles).
+        name = str(d.get('law', DEFAULT_LAW))
+        self.law = LAWS.get(name) or SimpleNamespace(name=name)
         rate = d.get('control_rate', control_rate)
         self.control_rate = float(rate) if rate is not None else float('nan')
         self.metrics_window = float(d.get('metrics_window', 20.0))

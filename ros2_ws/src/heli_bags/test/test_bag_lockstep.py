@@ -265,6 +265,10 @@ def test_regression_replays_the_law_the_bag_flew(ros_domain_id, tmp_path, capfd)
     result = regression.run_regression(out / 'bag', domain_id=ros_domain_id)
     assert result['law'] == 'super_twisting' and result['identical'] and result['ticks'] == 500
     assert list(result['initial_gains']) == ['k1', 'k2', 'k3', 'k4', 'd']
+    assert bag_report.main([str(out / 'bag'), '--out', str(tmp_path / 'report'), '--no-figures']) == 0
+    reported = json.loads((tmp_path / 'report' / 'metrics.json').read_text())
+    assert reported['scenario']['law'] == 'super_twisting'
+    assert reported['metrics'] == json.loads((out / 'metrics.json').read_text())['metrics']
     capfd.readouterr()
     code = regression.main([str(out / 'bag'), '--gain', 'k1', '1.0', '1.0', '1.0', '--domain-id',
                             str(ros_domain_id), '--tolerance', '1e-6'])

@@ -154,8 +154,9 @@ def test_a_gain_that_breaks_its_rule_is_refused(change, message):
 
 def test_declared_defaults_and_replace():
     g = SuperTwistingGains.declared_defaults()
-    assert g.d.tolist() == [1.0, -1.0, -1.0] and g.k1.tolist() == [0.5, 0.5, 0.5]
-    assert (g.k2.tolist(), g.k3.tolist(), g.k4.tolist()) == ([3.6, 1.5, 4.2], [2.8, 1.3, 4.75], [2.8, 1.3, 4.75])
+    assert g.d.tolist() == [1.0, -1.0, -1.0] and g.k1.tolist() == [0.01183, 0.1272, 3.407]
+    assert (g.k2.tolist(), g.k3.tolist(), g.k4.tolist()) == ([2.914, 6.557, 9.212], [1.756, 2.158, 3.972],
+                                                             [13.58, 9.591, 17.44])
     h = g.replace(k1=(2.0, 2.0, 2.0))
     assert h.k1.tolist() == [2.0, 2.0, 2.0] and h.k2.tolist() == g.k2.tolist()
     with pytest.raises(ValueError):

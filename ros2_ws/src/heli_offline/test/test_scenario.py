@@ -274,8 +274,9 @@ def test_the_law_is_chosen_by_name_with_its_own_declared_gains():
     assert rise.law.name == 'rise' and rise.describe()['law'] == 'rise'
     twisting = load_scenario('paper', {'controller.law': 'super_twisting', 'controller.k1[2]': 0.75})
     assert twisting.law.name == 'super_twisting' and twisting.describe()['law'] == 'super_twisting'
-    assert twisting.gains.describe() == {'k1': [0.5, 0.5, 0.75], 'k2': [3.6, 1.5, 4.2], 'k3': [2.8, 1.3, 4.75],
-                                         'k4': [2.8, 1.3, 4.75], 'd': [1.0, -1.0, -1.0]}
+    assert twisting.gains.describe() == {'k1': [0.01183, 0.1272, 0.75], 'k2': [2.914, 6.557, 9.212],
+                                         'k3': [1.756, 2.158, 3.972], 'k4': [13.58, 9.591, 17.44],
+                                         'd': [1.0, -1.0, -1.0]}
     assert load_scenario('paper', {'controller.law': 'super_twisting', 'controller.variant': 'd_identity'}
                          ).gains.d.tolist() == [1.0, 1.0, 1.0]
 

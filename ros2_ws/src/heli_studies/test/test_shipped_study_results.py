@@ -315,6 +315,38 @@ def test_tuned_gains_costs_as_documented():
     assert all(rounds_to(v, d) for v, d in zip(measured, ('0.0241', '0.0392', '0.0236', '0.0396')))
 
 
+def test_super_twisting_defaults_are_the_shipped_tuning_result():
+    """heli_control/laws/super_twisting/README.md: the law's declared defaults are the result of
+    `./heli study tune_super_twisting`, rounded to four digits; "training cost 0.0315 and held-out cost
+    0.0411". The shipped result (gains/tuned_super_twisting.yaml) rounded equals the declared defaults, and
+    re-evaluated with the study's own cost (its 32 training draws) and validation (the 100 held-out draws)
+    gives exactly the costs of its header (6 digits) and of the README (3 digits); 132 runs of 20 s."""
+    from heli_control.laws.super_twisting.law import SuperTwistingGains
+    study = load_study('tune_super_twisting')
+    opts = study.options
+    keys = list(opts['search'])
+    duration = scenario_from_mapping(study.base_data).duration
+    shipped = STUDIES_DIR / 'gains' / 'tuned_super_twisting.yaml'
+    gains = load_gains_file(shipped)
+    defaults = SuperTwistingGains.declared_defaults()
+    for name in ('k1', 'k2', 'k3', 'k4'):
+        assert [float(f'{v:.4g}') for v in gains[f'controller.{name}']] == getattr(defaults, name).tolist(), name
+    tuned = {key: gains[f'controller.{m.group(1)}'][int(m.group(2))] for key in keys
+             for m in [SEARCH_KEY.match(key)]}
+    training = BatchCost(study.base_data, drawn_plans(study, study.runs, 0), keys, opts, duration,
+                         study.success_rms_deg)([tuned[k] for k in keys])
+    plans = [RunPlan(index=i, seed=plan.seed, values=dict(plan.values), overrides={**plan.overrides, **tuned},
+                     variant='tuned', group=plan.index)
+             for i, plan in enumerate(drawn_plans(study, opts['validation_runs'], 1))]
+    rows = fly(study, plans)
+    assert len(rows) == 100 and not rows['diverged'].any()
+    validation = float(np.mean([run_cost(r, opts, duration) for r in rows.to_dict('records')]))
+    header = re.search(r'training cost (\S+) \(nominal \S+\) over 32 runs;\n# held-out validation cost (\S+) ',
+                       shipped.read_text())
+    assert header is not None and [f'{training:.6g}', f'{validation:.6g}'] == list(header.groups())
+    assert rounds_to(training, '0.0315') and rounds_to(validation, '0.0411')
+
+
 def test_k_yaw_raised_alone_on_the_fast_rotor_held_out_draw():
     """docs/studies.md, Tuning: "the published gains with K_yaw alone raised to any of 5.5-13 fly that
     draw (held-out draw 34, 56.88 rad/s)". The tuning study's held-out draws (spawn keys (1, i)): the one
