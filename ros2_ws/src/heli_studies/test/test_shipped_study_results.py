@@ -116,7 +116,7 @@ def test_shipped_files_are_the_documented_studies():
     assert rob.draws['noise.snr_db'].describe() == 'uniform [40, 60]'
     cmp = studies['compare']
     assert cmp.runs == 200 and cmp.seed == 2027 and list(cmp.variants) == ['rise_sdu', 'd_identity', 'pid',
-                                                                          'rise_tuned']
+                                                                          'rise_tuned', 'super_twisting']
     assert {k: d.describe() for k, d in cmp.draws.items()} == {k: d.describe() for k, d in rob.draws.items()}
     assert [len(v) for v in studies['gain_sweep'].grid.values()] == [11, 8]
     assert [len(v) for v in studies['rate_sweep'].grid.values()] == [6, 8]
@@ -218,6 +218,20 @@ def test_compare_rise_and_pid_on_the_first_50_draws(compare_first_50, compare_20
     assert sorted(tuned['group']) == sorted(rise['group'])
     for axis in AXES:
         assert p50(tuned, axis) < 0.75 * p50(rise, axis), axis
+
+
+def test_compare_super_twisting_on_all_200_draws():
+    """docs/studies.md, Controller comparison, row super_twisting: "200/200, 0, RMS p50 0.0050 / 0.0060 /
+    0.0136", "at the 95th percentile 0.0074, 0.0118 and 0.0309 deg", "its worst draw reaches 0.307 deg RMS
+    in yaw"; all 200 draws of 100 s at the law's declared defaults."""
+    study = load_study('compare')
+    t = fly(study, [p for p in kind_named('compare').plan(study) if p.variant == 'super_twisting'])
+    summary = group_summary(t, study.success_rms_deg)
+    assert (summary['runs'], summary['successes'], summary['diverged']) == (200, 200, 0)
+    for axis, p50, p95 in zip(AXES, ('0.0050', '0.0060', '0.0136'), ('0.0074', '0.0118', '0.0309')):
+        assert rounds_to(summary['axes'][axis]['rms_e1_deg']['p50'], p50), axis
+        assert rounds_to(float(t[f'rms_e1_deg_{axis}'].quantile(0.95)), p95), axis
+    assert rounds_to(float(t['rms_e1_deg_yaw'].max()), '0.307')
 
 
 def test_gain_sweep_divergence_boundary(gain_sweep):
