@@ -111,14 +111,24 @@ def fig_sweep(study, table, out_dir):
                     ax.text(i, j, 'div', ha='center', va='center', color='red', fontsize=7)
         _boundary(ax, d > 0)
         ax.set_xticks(range(len(xs)))
-        ax.set_xticklabels([f'{x:.3g}' for x in xs], rotation=45, fontsize=8)
+        ax.set_xticklabels([grid_label(x) for x in xs], rotation=45, fontsize=8)
         ax.set_yticks(range(len(ys)))
-        ax.set_yticklabels([f'{y:.3g}' for y in ys], fontsize=8)
+        ax.set_yticklabels([grid_label(y) for y in ys], fontsize=8)
         ax.set_xlabel(keys[0])
         ax.set_ylabel(keys[1])
-        label = '' if len(keys) == 2 else f'{keys[2]} = {study.grid[keys[2]][s]:g}'
+        label = '' if len(keys) == 2 else f'{keys[2]} = {grid_label(study.grid[keys[2]][s])}'
         ax.set_title(f'sweep {label} (red: diverged)')
     return [save_figure(fig, out_dir, 'sweep_heatmap.png')]
+
+
+def grid_label(value):
+    """A grid value as a tick label: a number to 3 digits, a vector of equal entries as that entry, another
+    vector as its entries joined by '/', a name as it is."""
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (list, tuple)):
+        return grid_label(value[0]) if len(set(value)) == 1 else '/'.join(grid_label(v) for v in value)
+    return f'{value:.3g}'
 
 
 def _boundary(ax, diverged):

@@ -234,6 +234,31 @@ def test_compare_super_twisting_on_all_200_draws():
     assert rounds_to(float(t['rms_e1_deg_yaw'].max()), '0.307')
 
 
+def test_servo_sweep_divergence_sets_of_both_laws():
+    """docs/studies.md, Servo bandwidth x travel: the diverged grid points of each law (the table), the
+    RISE law's worst-axis RMS "0.17 deg at tau 0.005, 1.26 deg at 0.04" (travel >= 0.6 / 6) and
+    super-twisting's tracking points' "0.09-4.6 deg"; all 112 runs of 100 s."""
+    study = load_study('servo_sweep')
+    t = fly(study, kind_named('sweep').plan(study))
+    assert len(t) == 112
+    taus = [v[0] for v in study.grid['actuators.time_constant']]
+    travels = [v[0] for v in study.grid['actuators.travel']]
+    point = {(law, tau[0], travel[0]): row for law, tau, travel, row in
+             zip(t['controller.law'], t['actuators.time_constant'], t['actuators.travel'], t.to_dict('records'))}
+    diverged = {law: {(tau, travel) for tau in taus for travel in travels if point[(law, tau, travel)]['diverged']}
+                for law in ('rise', 'super_twisting')}
+    short = {(tau, travel) for tau in taus for travel in travels if travel <= 0.5}
+    slow = {(0.06, f) for f in (0.8, 1.0, 2.0)} | {(0.08, f) for f in (0.7, 0.8, 1.0, 2.0)}
+    assert diverged['rise'] == short | slow | {(0.12, f) for f in travels}
+    assert diverged['super_twisting'] == short | {(tau, f) for tau in taus if tau >= 0.02 for f in travels} | {
+        (0.005, 2.0), (0.01, 2.0)}
+    worst = {key: max(row[f'rms_e1_deg_{a}'] for a in AXES) for key, row in point.items() if not row['diverged']}
+    assert rounds_to(max(worst[('rise', 0.005, f)] for f in travels if f >= 0.6), '0.17')
+    assert rounds_to(max(worst[('rise', 0.04, f)] for f in travels if f >= 0.6), '1.26')
+    tracking = [w for (law, _, _), w in worst.items() if law == 'super_twisting']
+    assert rounds_to(min(tracking), '0.09') and rounds_to(max(tracking), '4.6')
+
+
 def test_gain_sweep_divergence_boundary(gain_sweep):
     """docs/studies.md, Gain sweep (and "Where the law fails": "K_yaw <= 0.56 together with beta_yaw below
     0.5-4.2"): the yaw loop diverges exactly where "beta_yaw <= 4.2 ... at K_yaw <= 0.18, <= 2.0 at 0.32,

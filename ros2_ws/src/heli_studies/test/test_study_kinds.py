@@ -105,10 +105,10 @@ def test_tune_tunes_the_gains_of_the_scenarios_law(tmp_path):
     """A tune study of the super-twisting law searches its gains, and its files fly that law."""
     study = {'kind': 'tune', 'seed': 3, 'runs': 1, 'validation_runs': 1,
              'set': {**SHORT, 'controller.law': 'super_twisting'}, 'draws': DRAWS,
-             'search': {'controller.k1[2]': [0.1, 2.0]}, 'optimizer': {'maxiter': 1, 'popsize': 2}}
+             'search': {'controller.k1[2]': [0.1, 5.0]}, 'optimizer': {'maxiter': 1, 'popsize': 2}}
     result = run_study(study, engine='serial', out=tmp_path / 'tune')
     tune = result.summary['tune']
-    assert 0.1 <= tune['tuned']['controller.k1[2]'] <= 2.0
+    assert 0.1 <= tune['tuned']['controller.k1[2]'] <= 5.0   # the declared default 3.407 starts the search
     assert tune['training_cost']['tuned'] <= tune['training_cost']['nominal']
     assert list(tune['tuned_gains']) == ['k1', 'k2', 'k3', 'k4', 'd']
     overrides = load_gains_file(result.out_dir / 'tuned_gains.yaml')
