@@ -1,6 +1,6 @@
 """Servo dynamics through the ROS 2 stack in lockstep: the plant node flies the scenario's `actuators:`
 section (its `actuator_*` parameters, heli_bringup.stack_parameters), so a lockstep run equals the offline
-loop of the same scenario to 1e-9, as without servos (test_stack_lockstep.py), for the default law."""
+loop of the same scenario to 1e-9, as without servos (test_stack_lockstep.py), for both laws."""
 
 import numpy as np
 import pytest
@@ -34,6 +34,7 @@ def test_the_plant_node_gets_the_scenarios_servos():
     # One servo per channel, lon and lat commanded beyond their travel, a rate limit of none (0) on ped.
     pytest.param({'actuators.mixer': 'none', 'actuators.travel': [0.5, 0.3, 8.0],
                   'actuators.rate_limit': [8.0, 13.3, 0.0]}, id='none-saturating'),
+    pytest.param({'controller.law': 'super_twisting'}, id='super_twisting'),
 ])
 def test_lockstep_with_servos_equals_offline(overrides, ros_domain_id):
     scenario = load_scenario('realistic_servos', {'duration': 3.0, **overrides})
