@@ -120,7 +120,7 @@ def test_full_tmpfs_under_a_recorded_run_keeps_the_run(ros_domain_id, tmp_path):
         run = subprocess.run([sys.executable, '-m', 'heli_bringup.run', '--duration', '4', '--no-figures',
                               '--out', str(out), '--bag-dir', str(disk / 'bag')],
                              capture_output=True, text=True, timeout=240)
-        assert run.returncode == 0, run.stderr[-2000:]
+        assert run.returncode == 3, run.stderr[-2000:]   # completed, its bag did not
         errors = [line for line in run.stdout.splitlines() + run.stderr.splitlines()
                   if line.startswith('error:')]
         assert len(errors) == 1, errors

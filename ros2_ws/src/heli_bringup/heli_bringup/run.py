@@ -3,12 +3,13 @@
 Runs a scenario (default: the paper's 100 s, lockstep) and writes the same metrics.json, trajectory.npz
 and figures as heli_offline, so the two can be compared file for file, and records the run as a rosbag2
 bag in <out>/bag/ (heli_record in the same process; --no-bag skips it). A bag write that fails (a full
-disk) stops the recording, not the run: one `error:` line names the bag and what it kept, and the run's
-outputs are still written (exit status 0: the flight itself is complete).
-On a terminal, a progress line on stderr shows the simulated time, the speed and the time left
-(--quiet: none; none in a pipe).
+disk) stops the recording, not the run: one `error:` line on stderr names the bag, the reason and what the
+bag kept (its complete chunks), the run's outputs are still written, and the exit status is 3.
+On a terminal, a progress bar on stderr (tqdm) shows the simulated time against the duration, the speed
+and the time left (--quiet: none; none in a pipe).
 """
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -26,10 +27,24 @@ from heli_offline.run_outputs import (
 
 from heli_bringup.harness import EXECUTORS, run_stack
 
+# Exit statuses. 1 is also Python's for an uncaught exception, 2 that of every heli command for a bad input.
+EXIT_NO_CONTROL_TICK = 1
+EXIT_BAD_INPUT = 2
+EXIT_BAG_FAILED = 3
+EXIT_STATUS = f'''exit status:
+  0  the run's outputs are written (a flight that diverged, or one cut at its wall-time bound, included:
+     metrics.json and the warning say so) and so is its bag, if any
+  {EXIT_NO_CONTROL_TICK}  the stack produced no control tick (another stack on the domain?): no outputs written
+  {EXIT_BAD_INPUT}  a bad scenario, option or bag folder (one error line): nothing run
+  {EXIT_BAG_FAILED}  the run's outputs are written but its bag failed (a write error, a full disk): one error
+     line on stderr names the bag and the reason; the bag keeps the chunks completed before the failure
+'''
+
 
 @guarded
 def main(argv=None):
-    parser = CliParser(prog='heli_run', description=__doc__)
+    parser = CliParser(prog='heli_run', description=__doc__, epilog=EXIT_STATUS,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     add_scenario_arguments(parser)
     parser.add_argument('--timing', choices=('lockstep', 'realtime'), default='lockstep',
                         help='lockstep (deterministic, as fast as the stack computes) or realtime (wall clock)')
@@ -39,7 +54,7 @@ def main(argv=None):
     parser.add_argument('--no-bag', action='store_true', help='do not record the run into <out>/bag/')
     parser.add_argument('--bag-dir', help='record the run into this bag folder instead of <out>/bag/')
     parser.add_argument('--quiet', action='store_true',
-                        help='no progress line (it is shown only when stderr is a terminal anyway)')
+                        help='no progress bar (it is shown only when stderr is a terminal anyway)')
     args = parser.parse_args(argv)
     scenario = scenario_from_args(args)
     out_dir = args.out or default_out_dir(f'ros2-{args.timing}', scenario)
@@ -54,19 +69,20 @@ def main(argv=None):
         line.finish()
     if recording:
         recording.close()
-        print(recording.summary())
+        # The summary is the `error:` line when the bag failed.
+        print(recording.summary(), file=sys.stderr if recording.failure is not None else sys.stdout)
     if not traj.meta['completed']:
         print(f'warning: the run did not complete within its wall-time bound '
               f"({traj.meta['plant_ticks']} plant ticks)", file=sys.stderr)
     if len(traj.t) == 0:
         print('error: the stack produced no control tick (is another stack on this ROS_DOMAIN_ID?)',
               file=sys.stderr)
-        return 1
+        return EXIT_NO_CONTROL_TICK
     doc = write_run_outputs(traj, scenario, out_dir, units=args.units, figures=not args.no_figures)
     print(f"ROS 2 {args.timing} run ({args.executor} executor): {traj.meta['wall_time_s']:.2f} s wall, "
           f"{traj.meta['real_time_factor']:.2f}x real time")
     report(doc, out_dir, figures=not args.no_figures)
-    return 0
+    return EXIT_BAG_FAILED if recording and recording.failure is not None else 0
 
 
 if __name__ == '__main__':
