@@ -292,6 +292,7 @@ def run(args):
     from heli_bringup.stack_parameters import as_ros_parameter_file, stack_parameters
     from heli_offline.scenario import load_scenario
     from heli_runtime.realtime import set_process_fifo
+    from heli_runtime.signing import create_key_file
     from heli_testing.host_starvation import StarvationWatch
     across = not args.same_host
     if across:
@@ -316,6 +317,11 @@ def run(args):
             node['rt_priority'] = args.rt_priority
         if lockstep:   # the bag must hold the run from tick 0: the plant waits for the noise node and the recorder
             parameters['plant_simulator']['lockstep_start_subscribers'] = 2
+        # Servo commands authenticated, as under every launcher: a key for this run, in its output folder.
+        key_file = out / 'command.key'
+        create_key_file(key_file, overwrite=True)
+        for node in ('plant_simulator', 'rise_controller'):
+            parameters[node]['command_key_file'] = str(key_file)
         parameter_file = out / 'parameters.yaml'
         parameter_file.write_text(yaml.safe_dump(as_ros_parameter_file(parameters), sort_keys=False))
         if across:
@@ -340,7 +346,6 @@ def run(args):
                 set_process_fifo(children[-1][1].pid, args.rt_priority - 10)
         # The run's --duration starts once the plant integrates (the controller answers it promptly).
         if not lockstep:
-            _wait_for('ctrl', 'recovered from failsafe', children, out, startup_end, args.startup_timeout)
             _wait_for('plant', 'integration starts', children, out, startup_end, args.startup_timeout)
         watch = StarvationWatch(lambda: {role: p.pid for role, p, _ in children if p.poll() is None}, interval=0.5)
         deadline = time.monotonic() + args.duration

@@ -48,7 +48,8 @@ class Stack:
     """The four nodes in one context; `nodes` in start order. Use as a context manager.
 
     The controller signs its servo commands and the plant verifies them with a key made for this run
-    (`command_key_file`: None, the default, makes one; '' runs unauthenticated; a path uses that file).
+    (`command_key_file`: None, the default, makes one; '' runs unauthenticated, the plant's command_auth
+off; a path uses that file).
     `peer_clock` (lockstep): 'stamps', the plant's peers on system time, taking time from the stamps
     they answer, or 'sim_time', their clocks following /clock (heli_bringup.stack_parameters).
     `stream_reliability`: every node's QoS reliability of the data streams (heli_runtime.topics)."""
@@ -69,6 +70,8 @@ class Stack:
         params = stack_parameters(scenario, timing, duration, peer_clock)
         for node in ('plant_simulator', 'rise_controller'):
             params[node]['command_key_file'] = command_key_file
+        if not command_key_file:     # the caller's explicit opt-out
+            params['plant_simulator']['command_auth'] = 'off'
         for node in params.values():
             node['stream_reliability'] = stream_reliability
         kw = {'context': self.context}

@@ -151,6 +151,11 @@ def main(argv=None):
     parser.add_argument('--duration', type=float, help='stop after this many seconds (wall clock); '
                         'default: run until Ctrl-C')
     parser.add_argument('--log-dir', help='write each node\'s output to <log-dir>/<node>.log')
+    parser.add_argument('--command-auth', choices=('on', 'off'), default='on',
+                        help='on (default): servo commands signed and verified; off: unauthenticated, the plant '
+                             'obeys any writer (it warns)')
+    parser.add_argument('--command-key-file', help='the command key (mode 0600; ./heli keygen PATH); default: '
+                        'one made for this launch and removed when it stops')
     add_realtime_options(parser)
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix='heli_launch_') as tmp:
@@ -162,12 +167,15 @@ def main(argv=None):
             scenario = load_scenario(args.scenario)
             sim_duration = 0.0 if args.timing == 'realtime' else scenario.duration
             parameters = stack_parameters(scenario, args.timing, sim_duration)
-            # A command key for this launch (the temporary directory is private to this user): the
-            # controller signs, the plant verifies; it is removed with the directory when the stack stops.
-            key_file = str(Path(tmp) / 'command.key')
-            create_key_file(key_file)
-            for node in ('plant_simulator', 'rise_controller'):
-                parameters[node]['command_key_file'] = key_file
+            # The command key: the controller signs, the plant verifies. Unless one is given, a key for this
+            # launch (the temporary directory is private to this user), removed with it when the stack stops.
+            parameters['plant_simulator']['command_auth'] = args.command_auth
+            if args.command_auth == 'on':
+                key_file = args.command_key_file or str(Path(tmp) / 'command.key')
+                if not args.command_key_file:
+                    create_key_file(key_file)
+                for node in ('plant_simulator', 'rise_controller'):
+                    parameters[node]['command_key_file'] = key_file
             parameters = with_realtime_settings(parameters, args)
             parameter_file = write_parameter_file(parameters, tmp)
         if args.log_dir:

@@ -206,3 +206,17 @@ def test_a_bad_stall_delay_in_the_environment_exits_with_one_line(package, execu
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip() == f"{name}: HELI_STALL_DUMP_S: expected a number of seconds > 0, got 'soon'"
+
+
+@pytest.mark.parametrize('timing', ['lockstep', 'realtime'])
+def test_the_plant_refuses_a_shipped_parameter_file_without_a_key_in_one_line(timing):
+    """The shipped parameter files name no key (a key is per run): the plant started on one alone, with
+    command authentication on by default, exits with status 2 and one line saying how to fix it."""
+    argv = [str(_installed('heli_sim', 'plant_simulator')), '--ros-args', '--params-file',
+            str(BRINGUP / 'config' / f'stack_{timing}.yaml')]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip() == (
+        'plant_simulator: parameter command_key_file: empty while command_auth is on (servo commands must be '
+        'authenticated): give the key the controller signs with (-p command_key_file:=PATH; ./heli keygen PATH '
+        'makes one), or opt out with -p command_auth:=off')

@@ -111,3 +111,25 @@ def test_stuck_in_clean_up_names_the_nodes_that_ended_themselves(tmp_path):
     (tmp_path / 'rise_controller.log').write_text('Timeout (0:00:03.500000)!\n')
     codes = {'plant_simulator': 1, 'sensor_noise': 1, 'rise_controller': -9, 'reference_generator': 1}
     assert stuck_in_clean_up(codes, tmp_path) == ['plant_simulator']
+
+
+@pytest.mark.parametrize('auth', ['default', 'off'])
+def test_heli_launch_authenticates_by_default_and_opts_out_on_request(ros_domain_id, tmp_path, auth):
+    """`./heli launch` signs and verifies servo commands with a key of its own unless `--command-auth off`,
+    which the plant warns about at start; either way the start is clean (no failsafe for an input that had
+    not come yet) and the plant integrates."""
+    logs = tmp_path / 'logs'
+    argv = [_heli_launch(), 'paper', '--timing', 'realtime', '--duration', '6', '--log-dir', str(logs)]
+    if auth == 'off':
+        argv += ['--command-auth', 'off']
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=180,
+                          env={**os.environ, 'ROS_DOMAIN_ID': str(ros_domain_id)})
+    assert done.returncode == 0, done.stderr
+    plant = (logs / 'plant_simulator.log').read_text()
+    controller = (logs / 'rise_controller.log').read_text()
+    assert 'realtime: integration starts' in plant, plant[-2000:]
+    warned = 'command_auth off: servo commands are not authenticated, any writer on servo_command is obeyed'
+    assert (warned in plant) == (auth == 'off'), plant[-2000:]
+    assert 'refused a servo command' not in plant, plant[-2000:]
+    assert not [line for line in controller.splitlines() if 'failsafe' in line and 'start_timeout' in line], \
+        controller[-2000:]

@@ -70,6 +70,8 @@ def context(ros_domain_id):
 def _make(node, context, tmp_path, **values):
     if node == 'heli_recorder':
         values.setdefault('output', str(tmp_path / 'bag'))
+    if node == 'plant_simulator' and not values.get('command_key_file'):
+        values.setdefault('command_auth', 'off')   # its default (on) needs a key to start
     overrides = [Parameter(name, value=value) for name, value in values.items()]
     return NODE_CLASSES[node](context=context, parameter_overrides=overrides)
 
@@ -91,8 +93,9 @@ def test_node_declares_its_file_with_description_unit_and_rule(context, tmp_path
             if spec.unit:
                 assert described.description.endswith(f'[{spec.unit}]'), described.description
             assert described.additional_constraints == spec.rule()
-            if spec.name in ('output', 'law'):
-                continue        # the values the test sets: the recorder's bag goes to tmp_path; the law
+            if spec.name in ('output', 'law', 'command_auth'):
+                continue        # the values the test sets: the recorder's bag goes to tmp_path; the law; the
+                                # plant's opt-out of authentication (with its default, on, it needs a key)
             value = instance.get_parameter(spec.name).value
             assert (list(value) if spec.is_array else value) == decl.defaults()[spec.name]
     finally:

@@ -18,11 +18,13 @@ so that it keeps observing while a CLI call runs):
 """
 
 import importlib.util
+import math
 import os
 import re
 import shutil
 import signal
 import subprocess
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -31,7 +33,7 @@ import psutil
 import pytest
 import rclpy
 import yaml
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.context import Context
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -630,12 +632,116 @@ def test_ros2_launch_stream_reliability_reaches_every_node(probe, processes):
     stop_launch(launch, processes)
 
 
+class RogueWriter:
+    """A plain rclpy process's view of the stack: publishes unsigned ServoCommands (delta_ped 49, the attack
+    that drove an unauthenticated stack to 43 deg) on servo_command at `rate` while `attacking` is set; keeps
+    the largest |true attitude| per axis seen meanwhile and the plant's /diagnostics statuses."""
+
+    def __init__(self, domain_id, rate=500.0):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node('rogue_writer', context=self.context)
+        self.pub = self.node.create_publisher(ServoCommand, 'servo_command', QoSProfile(depth=10))
+        self.attacking = threading.Event()
+        self.sent = 0
+        self.largest = [0.0, 0.0, 0.0]    # rad, while attacking and until `stop_watching`
+        self.watching = False
+        self.plant_statuses = []           # (level, message, {key: value}) of the plant's /diagnostics
+        self.node.create_subscription(AttitudeState, 'true_state', self._on_state, QoSProfile(depth=100))
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, QoSProfile(depth=100))
+        self.node.create_timer(1.0 / rate, self._on_timer)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.1)
+
+    def _on_timer(self):
+        if not self.attacking.is_set():
+            return
+        msg = ServoCommand(delta_lon=0.0, delta_lat=0.0, delta_ped=49.0, mode=ServoCommand.MODE_ACTIVE)
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.measurement_stamp = msg.header.stamp
+        self.pub.publish(msg)
+        self.sent += 1
+
+    def _on_state(self, msg):
+        if self.watching:
+            self.largest = [max(a, abs(v)) for a, v in zip(self.largest, msg.eta)]
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name == 'plant_simulator':
+                self.plant_statuses.append((status.level, status.message,
+                                            {kv.key: kv.value for kv in status.values}))
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def test_ros2_launch_default_arguments_refuse_a_rogue_writer(probe, processes, ros_domain_id):
+    """`ros2 launch` with its default arguments authenticates servo commands: a plain rclpy process writing
+    unsigned commands beside it at 500 Hz for 3 s changes nothing (every true angle stays within the
+    reference's amplitude, 10 / 15 / 20 deg, plus 2 deg), the plant counts the refusals and reports them
+    (ERROR) on /diagnostics, and the launch's own key is gone once it stops. The start is clean: no
+    failsafe for an input that had not come yet."""
+    keys_before = set(Path(tempfile.gettempdir()).glob('heli_launch_key_*'))
+    launch = processes.start('launch', ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py'])
+    rogue = RogueWriter(ros_domain_id)
+    try:
+        wait_stack_up(probe, processes)
+        made = set(Path(tempfile.gettempdir()).glob('heli_launch_key_*')) - keys_before
+        assert len(made) == 1, made
+        key_file = next(iter(made)) / 'command.key'
+        assert (key_file.stat().st_mode & 0o777) == 0o600
+        time.sleep(2.0)                                    # start-up transient
+        rogue.watching = True
+        rogue.attacking.set()
+        time.sleep(3.0)
+        rogue.attacking.clear()
+        time.sleep(1.5)                                    # the plant's next report (1 Hz) and the aftermath
+        rogue.watching = False
+        assert rogue.sent > 500, rogue.sent
+        bounds = [math.radians(a + 2.0) for a in (10.0, 15.0, 20.0)]
+        assert all(v <= b for v, b in zip(rogue.largest, bounds)), [math.degrees(v) for v in rogue.largest]
+        refused = max((int(values.get('refused commands: unsigned', 0)) for _, _, values in rogue.plant_statuses),
+                      default=0)
+        assert refused > 0.5 * rogue.sent, (refused, rogue.sent)
+        assert any(level == DiagnosticStatus.ERROR and 'servo commands refused' in message
+                   for level, message, _ in rogue.plant_statuses), rogue.plant_statuses[-3:]
+        print(f'rogue writer beside ros2 launch: {rogue.sent} unsigned commands, {refused} refused; largest true '
+              'angles ' + ', '.join(f'{math.degrees(v):.2f}' for v in rogue.largest) + ' deg')
+    finally:
+        rogue.close()
+    stop_launch(launch, processes)
+    assert not key_file.parent.exists(), f'{key_file.parent} left after the launch stopped'
+    # A clean start: the controller waited for its first inputs (start_timeout) instead of failing safe.
+    log = processes.log('launch')
+    assert not [line for line in log.splitlines() if 'failsafe' in line and 'start_timeout' in line], log[-3000:]
+
+
 # ----- ros2 run -----
 
-def test_ros2_run_each_node(probe, processes):
-    """The four executables, each started by `ros2 run` with the lockstep parameter file, form the stack."""
+def test_ros2_run_each_node(probe, processes, tmp_path):
+    """The four executables, each started by `ros2 run` with the lockstep parameter file, form the stack; the
+    controller and the plant take a key made by `./heli keygen` (commands are authenticated by default)."""
     params_file = str(_config('stack_lockstep.yaml'))
-    runs = {exe: processes.start(exe, ['ros2', 'run', pkg, exe, '--ros-args', '--params-file', params_file])
+    key_file = tmp_path / 'command.key'
+    heli = Path(__file__).resolve().parents[4] / 'heli'
+    keygen = subprocess.run([str(heli), 'keygen', str(key_file)], capture_output=True, text=True, timeout=120)
+    assert keygen.returncode == 0 and (key_file.stat().st_mode & 0o777) == 0o600, keygen.stderr
+    keyed = {'rise_controller': ['-p', f'command_key_file:={key_file}'],
+             'plant_simulator': ['-p', f'command_key_file:={key_file}']}
+    runs = {exe: processes.start(exe, ['ros2', 'run', pkg, exe, '--ros-args', '--params-file', params_file,
+                                       *keyed.get(exe, [])])
             for pkg, exe in EXECUTABLES}
     wait_stack_up(probe, processes)
     status, out, err = ros2('node', 'list', '--no-daemon', '--spin-time', '5')

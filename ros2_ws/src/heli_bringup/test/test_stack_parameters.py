@@ -383,7 +383,9 @@ def context(ros_domain_id):
 
 @pytest.mark.parametrize('node_class', NODE_CLASSES, ids=lambda c: c.__name__)
 def test_every_parameter_is_described_with_its_range(context, node_class):
-    node = node_class(context=context)
+    # The plant refuses to start with command authentication on and no key (its default): opted out here.
+    opt_out = [Parameter('command_auth', value='off')] if node_class is PlantSimulatorNode else []
+    node = node_class(context=context, parameter_overrides=opt_out)
     try:
         names = sorted(n for n in node._parameters if n not in RCLPY_BUILTIN)
         assert names
@@ -428,6 +430,7 @@ def test_every_node_honours_use_sim_time(ros_domain_id):
     params = stack_parameters(load_scenario('paper'), 'realtime', 0.0)
     classes = {'plant_simulator': PlantSimulatorNode, 'sensor_noise': SensorNoiseNode,
                'reference_generator': ReferenceGeneratorNode, 'rise_controller': RiseControllerNode}
+    params['plant_simulator']['command_auth'] = 'off'
     nodes = [cls(parameter_overrides=_overrides({**params[name], 'use_sim_time': True}), context=ctx)
              for name, cls in classes.items()]
     driver = Node('test_clock', context=ctx)
@@ -512,7 +515,7 @@ def test_bad_references_are_dropped_and_counted(rig):
 
 
 def test_plant_refuses_a_non_finite_command(context):
-    params = stack_parameters(load_scenario('paper'), 'lockstep')['plant_simulator']
+    params = {**stack_parameters(load_scenario('paper'), 'lockstep')['plant_simulator'], 'command_auth': 'off'}
     plant = PlantSimulatorNode(parameter_overrides=_overrides(params), context=context)
     driver = Node('test_commander', context=context)
     pub = driver.create_publisher(ServoCommand, SERVO_COMMAND, STREAM_QOS)

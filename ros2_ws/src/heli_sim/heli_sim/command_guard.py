@@ -1,15 +1,21 @@
 """The plant's command authentication and its security report, without ROS.
 
-`CommandGuard` decides whether a finite servo command may be applied: with `command_key_file` naming a key,
-only one signed with it and newer than the last accepted one of its link (heli_runtime.signing.CommandVerifier);
-without a key, every one. Either way it keeps the link ids of the applied commands. Its report for /diagnostics
-adds the authentication figures and names the security problem: commands refused since the previous report,
-a second writer on servo_command or commands from a second link.
+`CommandGuard` decides whether a finite servo command may be applied: with `command_auth` on (the default) only
+one signed with the key of `command_key_file` and newer than the last accepted one of its link
+(heli_runtime.signing.CommandVerifier), and without a key it refuses to start; with `command_auth` off, the
+user's explicit opt-out, every one. Either way it keeps the link ids of the applied commands. Its report
+for /diagnostics adds the authentication figures and names the security problem: commands refused since
+the previous report, a second writer on servo_command or commands from a second link.
 """
 
 import time
 
 from heli_runtime.signing import CommandVerifier, load_key_parameter
+
+NO_KEY = ('parameter command_key_file: empty while command_auth is on (servo commands must be authenticated): '
+          'give the key the controller signs with (-p command_key_file:=PATH; ./heli keygen PATH makes one), or '
+          'opt out with -p command_auth:=off')
+OFF = 'off (command_auth off): any writer is obeyed'
 
 
 class CommandGuard:
@@ -18,8 +24,11 @@ class CommandGuard:
 
     def __init__(self, settings, warn):
         key_file = settings['command_key_file']
+        auth = settings.get('command_auth', 'on')
+        if auth == 'on' and not key_file:
+            raise ValueError(NO_KEY)
         self.verifier = (CommandVerifier(load_key_parameter(key_file), settings['command_max_skew'])
-                         if key_file else None)
+                         if auth == 'on' else None)
         self.verifying_ns = 0            # time inside the verifier (its cost, on /diagnostics)
         self.links = set()               # link ids of the applied commands
         self.writers = 0                 # publishers on servo_command, at the last report
@@ -58,7 +67,7 @@ class CommandGuard:
             problems.append(f'commands from {len(self.links)} links ({links})')
         verifier = self.verifier
         if verifier is None:
-            values['command authentication'] = 'off (no command_key_file): any writer is obeyed'
+            values['command authentication'] = OFF
             return '; '.join(problems) or None
         values['command authentication'] = 'on (HMAC-SHA256)'
         values['accepted signed commands'] = verifier.accepted

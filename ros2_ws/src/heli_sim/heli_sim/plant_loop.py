@@ -5,27 +5,23 @@ the transport delay line (heli_sim.delay), the held command, the crash, the end 
 refused and stale commands; its `guard` (heli_sim.command_guard.CommandGuard) authenticates the commands and
 reports on their writers and links.
 
-Inputs are decoded samples (heli_runtime.wire: the attribute names of heli_msgs' messages), times in
-integer nanoseconds and the subscriber count the lockstep start waits for; each call returns what to
-publish: a `Publication` (the state of one tick, its stamp, whether /clock goes out with it, whether the
-run ends with it), None, or several in order. The caller (the node) publishes each as it gets it, reports
-the end of the run after its final publication and fills /diagnostics from `diagnostic_values` and
-`status`. A publication's `pose` says whether the pose of its state goes out too (the `pose_rate`
-decimation, heli_runtime.attitude_pose.TickDecimator): with the first publication of every n-th tick, so a
-retransmitted tick or the crash sample carries none and a lockstep run's poses are the same every time.
+Inputs are decoded samples (heli_runtime.wire), integer-nanosecond times and the subscriber count the
+lockstep start waits for; each call returns what to publish: a `Publication` (the state of one tick, its
+stamp, whether /clock and the pose go out with it, whether the run ends with it), None, or several in
+order. The node publishes each, reports the end after the final one and fills /diagnostics from
+`diagnostic_values` and `status`. Poses go out with the first publication of every n-th tick
+(`pose_rate`, heli_runtime.attitude_pose.TickDecimator), so a lockstep run's poses are the same every time.
 
 One driver per timing mode answers the inputs:
-- `LockstepDriver`: the state of tick k goes out, then the command that answers it (measurement_tick k)
-  integrates the plant to tick k + 1, whose state goes out; any other command is stale, counted and
-  dropped. Tick 0 goes out once true_state has `lockstep_start_subscribers` matched subscribers. A steady
-  timer's call retransmits the current tick if the loop made no progress since its previous call. /clock
-  goes out with every `lockstep_clock_ticks`-th tick, with a retransmitted tick, the crash and the final
-  tick.
+- `LockstepDriver`: the state of tick k goes out, and the command answering it (measurement_tick k)
+  integrates to tick k + 1; any other command is stale, counted and dropped. Tick 0 goes out once
+  true_state has `lockstep_start_subscribers` subscribers; a timer retransmits the current tick when the
+  loop made no progress since its previous call. /clock goes out every `lockstep_clock_ticks`-th tick and
+  with a retransmitted, the crash and the final tick.
 - `RealtimeDriver`: a timer at the state rate. Until the start gate (heli_sim.closed_loop.StartGate)
-  opens, the initial state is held and published at each call; then every state tick due on the grid
-  (heli_runtime.schedule.TickSchedule) is integrated with the held command and published, a late call
-  catching up; the loop delay (the age of the applied command, heli_sim.closed_loop.LoopDelay) is counted
-  at each integrated tick.
+  opens the initial state is held and published; then every tick due on the grid (TickSchedule) is
+  integrated with the held command and published, a late call catching up, and the loop delay
+  (heli_sim.closed_loop.LoopDelay) counted.
 """
 
 import math
@@ -121,6 +117,9 @@ class PlantLoop:
         self.warn = warn or (lambda kind, text: None)
         self.log = log or (lambda level, text: None)
         self.guard = CommandGuard(settings, self.warn)
+        if self.guard.verifier is None:
+            self.log('warn', 'command_auth off: servo commands are not authenticated, any writer on servo_command '
+                     'is obeyed')
         self.driver = (LockstepDriver if lockstep else RealtimeDriver)(self, settings, state_topic)
 
     # The guard's figures, read as the loop's (the harness's counters, /diagnostics).
@@ -229,7 +228,9 @@ class PlantLoop:
             return ERROR, self.security
         if self.done:
             return OK, 'run complete'
-        return self.driver.status(now_ns)
+        level, message = self.driver.status(now_ns)
+        off = level == OK and self.guard.verifier is None     # the opt-out stays visible while all is well
+        return (WARN, f'{message}; command authentication off (command_auth off)') if off else (level, message)
 
 
 STALLED_RETRANSMITS = 3   # retransmits of one tick in a row before the lockstep plant reports a stall

@@ -93,6 +93,8 @@ class PlantSimulatorNode(Node):
             self.get_logger().error(text)
         elif level == 'debug':
             self.get_logger().debug(text)
+        elif level == 'warn':
+            self.get_logger().warn(text)
         else:
             self.get_logger().info(text)
 

@@ -208,8 +208,9 @@ def test_plant_parameters_map_both_ways():
 
 
 def test_plant_loop_flies_the_servos_of_its_parameters():
-    settings = {**declared('heli_sim', 'plant_simulator').defaults(), 'actuators': True, 'actuator_mixer': 'ccpm120'}
+    settings = {**declared('heli_sim', 'plant_simulator').defaults(), 'actuators': True, 'actuator_mixer': 'ccpm120',
+                'command_auth': 'off'}
     loop = PlantLoop(True, settings)
     assert loop.actuators.mixer == 'ccpm120' and loop.plant.servos is not None
-    ideal = PlantLoop(True, declared('heli_sim', 'plant_simulator').defaults())
+    ideal = PlantLoop(True, {**declared('heli_sim', 'plant_simulator').defaults(), 'command_auth': 'off'})
     assert ideal.actuators is None and ideal.plant.servos is None

@@ -42,16 +42,24 @@ class Recorder:
         self.cycles += 1
 
 
+AUTH_OFF = '; command authentication off (command_auth off)'   # the status suffix without authentication
+
+
 def never():
     raise AssertionError('time_until_next_call read again: the grid is on the timer phase already')
 
 
 def make_loop(lockstep=True, **changes):
-    # Poses off unless a test sets pose_rate: the tests of the poses below take them on their own.
+    # Poses off unless a test sets pose_rate: the tests of the poses below take them on their own. Command
+    # authentication off unless a test gives a key; the warning that says so at construction is dropped
+    # (test_command_auth_off_is_warned_at_start_and_in_the_status checks it).
     settings = {**declared_defaults('heli_sim', 'plant_simulator'), 'pose_rate': 0.0}
+    settings['command_auth'] = 'on' if changes.get('command_key_file') else 'off'
     settings.update(changes)
     rec = Recorder()
-    return PlantLoop(lockstep, settings, rec, rec.warn, rec.log), rec
+    loop = PlantLoop(lockstep, settings, rec, rec.warn, rec.log)
+    rec.logs.clear()
+    return loop, rec
 
 
 def command(values=DELTA, tick=0, measurement_stamp_ns=0, mode=0):
@@ -138,13 +146,13 @@ def test_lockstep_a_tick_retransmitted_three_times_in_a_row_is_a_warning_until_i
     for n in (1, 2):
         loop.on_retransmit_timer(0)
         assert loop.diagnostic_values(0)['retransmits of the current tick (lockstep)'] == n
-        assert loop.status(0) == (OK, 'integrating')
+        assert loop.status(0) == (WARN, 'integrating' + AUTH_OFF)
     loop.on_retransmit_timer(0)
     loop.diagnostic_values(0)
     assert loop.status(0) == (WARN, 'waiting: no answer for tick 0 after 3 retransmits')
     loop.on_command(command(tick=0), 0)
     assert loop.diagnostic_values(0)['retransmits of the current tick (lockstep)'] == 0
-    assert loop.status(0) == (OK, 'integrating') and loop.driver.retransmits == 3
+    assert loop.status(0) == (WARN, 'integrating' + AUTH_OFF) and loop.driver.retransmits == 3
 
 
 def test_lockstep_clock_every_nth_tick_at_retransmits_and_at_the_end_tick():
@@ -197,7 +205,8 @@ def test_realtime_holds_the_initial_state_until_the_start_gate_opens():
     assert list(loop.on_timer(T0 + PERIOD, lambda: None)) == [Publication(T0 + PERIOD, 0, X0, False, False, False)]
     values = loop.diagnostic_values(T0 + PERIOD, 1)
     assert values['start gate'] == '1 of 2 prompt answers in a row (1 answers, 0 late, 0 periods without an answer)'
-    assert loop.status(T0 + PERIOD) == (OK, 'holding the initial state until the controller answers promptly')
+    assert loop.status(T0 + PERIOD) == (WARN, 'holding the initial state until the controller answers promptly'
+                                        + AUTH_OFF)
     loop.on_command(command(measurement_stamp_ns=T0 + PERIOD), T0 + PERIOD + 1)
     assert loop.driver.commanded
     assert rec.logs == [('info', 'realtime: integration starts; 2 of 2 prompt answers in a row (2 answers, 0 late, '
@@ -223,7 +232,7 @@ def test_realtime_integrates_the_ticks_due_on_the_timer_grid_catching_up_after_a
     assert values['loop delay max (state periods)'] == 3
     assert values['ticks integrated with a command 2+ periods old (total)'] == 2
     assert values['overruns (backlog skipped)'] == 0 and 'start gate' not in values
-    assert loop.status(T0 + 100_000_000) == (OK, 'integrating')
+    assert loop.status(T0 + 100_000_000) == (WARN, 'integrating' + AUTH_OFF)
     assert loop.status(T0 + 100_000_001) == (WARN, 'holding a stale servo command')
 
 
@@ -352,10 +361,29 @@ def test_without_a_key_every_writer_is_obeyed_and_a_second_writer_or_link_is_an_
     other.link_id = 9
     loop.on_command(other, 0)
     values = loop.diagnostic_values(0, 2)
-    assert values['command authentication'] == 'off (no command_key_file): any writer is obeyed'
+    assert values['command authentication'] == 'off (command_auth off): any writer is obeyed'
     assert values['command links seen'] == '0, 9' and 'accepted signed commands' not in values
     assert loop.status(0) == (ERROR, '2 writers on servo_command (expected one controller); commands from 2 links '
                                      '(0, 9)')
+
+
+def test_command_auth_on_without_a_key_refuses_to_start_and_off_is_warned_at_start_and_in_the_status():
+    settings = {**declared_defaults('heli_sim', 'plant_simulator'), 'pose_rate': 0.0}
+    assert settings['command_auth'] == 'on' and settings['command_key_file'] == ''
+    with pytest.raises(ValueError) as info:
+        PlantLoop(True, settings)
+    assert str(info.value) == (
+        'parameter command_key_file: empty while command_auth is on (servo commands must be authenticated): give '
+        'the key the controller signs with (-p command_key_file:=PATH; ./heli keygen PATH makes one), or opt out '
+        'with -p command_auth:=off')
+    rec = Recorder()
+    loop = PlantLoop(True, {**settings, 'command_auth': 'off'}, rec, rec.warn, rec.log)
+    assert rec.logs == [('warn', 'command_auth off: servo commands are not authenticated, any writer on '
+                                 'servo_command is obeyed')]
+    loop.start(0)
+    loop.on_command(command(tick=0), 0)
+    loop.diagnostic_values(0, 1)
+    assert loop.status(0) == (WARN, 'integrating; command authentication off (command_auth off)')
 
 
 # ----- diagnostics and construction -----

@@ -200,13 +200,22 @@ parameters:
       also publish body_marker (visualization_msgs/Marker: a body box and a rotor disc turned by the true
       attitude) with each pose
     read_only: true
+  command_auth:
+    type: string
+    default: "on"
+    description: >-
+      on: servo commands are authenticated, and the plant refuses to start without a command_key_file; off:
+      every finite command is applied, unauthenticated (an explicit opt-out, reported as WARN at start and
+      on /diagnostics)
+    read_only: true
+    validation: {one_of: ["on", "off"]}
   command_key_file:
     type: string
     default: ""
     description: >-
       file of the 32-byte key (mode 0600; ./heli keygen PATH): only servo commands signed with it, with a
-      timestamp newer than the last accepted one, are applied (heli_runtime.signing); empty: every finite
-      command is applied, unauthenticated
+      timestamp newer than the last accepted one, are applied (heli_runtime.signing); needed with
+      command_auth on (the launch file, ./heli launch and ./heli run make one per run when none is given)
     read_only: true
   command_max_skew:
     type: double
