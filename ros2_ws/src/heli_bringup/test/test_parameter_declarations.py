@@ -28,7 +28,7 @@ from heli_control.rise import RiseGains
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_offline.scenario import load_scenario, scenario_from_mapping
 from heli_runtime.config_schema import ConfigError
-from heli_runtime.param_schema import RCLPY_BUILTIN, declared_defaults
+from heli_runtime.param_schema import RCLPY_BUILTIN, declared_defaults, rclpy_builtin
 from heli_sim.noise_node import SensorNoiseNode, default_signal_rms
 from heli_sim.plant_node import PlantSimulatorNode
 
@@ -86,7 +86,7 @@ def test_node_declares_its_file_with_description_unit_and_rule(context, tmp_path
     decl = node_declarations(package, node, law or DEFAULT_LAW)
     instance = _make(node, context, tmp_path, **({'law': law} if law else {}))
     try:
-        names = sorted(n for n in instance._parameters if n not in RCLPY_BUILTIN)
+        names = sorted(n for n in instance._parameters if not rclpy_builtin(n))
         assert names == sorted(s.name for s in decl.specs)
         for spec, described in zip(decl.specs, instance.describe_parameters([s.name for s in decl.specs])):
             assert described.description.startswith(spec.description), spec.name

@@ -27,6 +27,7 @@ from heli_control.rise_controller_node import RiseControllerNode
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 from heli_offline.scenario import load_scenario
 from heli_runtime import timeutil
+from heli_runtime.param_schema import rclpy_builtin
 from heli_runtime.topics import (
     CLOCK,
     CLOCK_QOS,
@@ -49,7 +50,6 @@ DEFAULT_BETA = [3.6, 1.5, 4.2]
 DEFAULT_ALPHA = [1.0, 1.0, 1.0]
 DEFAULT_D = [1.0, -1.0, -1.0]
 # Parameters rclpy itself declares on every node (not the project's).
-RCLPY_BUILTIN = {'use_sim_time', 'start_type_description_service'}
 
 
 def _overrides(values):
@@ -387,7 +387,7 @@ def test_every_parameter_is_described_with_its_range(context, node_class):
     opt_out = [Parameter('command_auth', value='off')] if node_class is PlantSimulatorNode else []
     node = node_class(context=context, parameter_overrides=opt_out)
     try:
-        names = sorted(n for n in node._parameters if n not in RCLPY_BUILTIN)
+        names = sorted(n for n in node._parameters if not rclpy_builtin(n))
         assert names
         problems = []
         for d in node.describe_parameters(names):
@@ -572,3 +572,30 @@ def test_the_controller_node_gets_the_scenario_law_and_only_its_gains():
         'k1', 'k2', 'k3', 'k4'}
     assert controller['k2'] == [scenario.gains.describe()['k2'][0], 2.0, scenario.gains.describe()['k2'][2]]
     assert controller['d'] == [1.0, -1.0, -1.0]
+
+
+def test_rclpy_qos_override_parameters_set_each_stream_end(context):
+    """rclpy's standard `qos_overrides./<topic>.<end>.<policy>` parameters reach the data streams: a
+    best-effort servo_command publisher on the controller and a depth-7 true_state subscription on the noise
+    node, each over the profile `stream_reliability` chose (the other ends keep it)."""
+    from rclpy.qos import ReliabilityPolicy
+    controller = RiseControllerNode(context=context, parameter_overrides=[
+        Parameter('qos_overrides./servo_command.publisher.reliability', value='best_effort')])
+    noise = SensorNoiseNode(context=context, parameter_overrides=[
+        Parameter('qos_overrides./true_state.subscription.depth', value=7)])
+    try:
+        command = controller.get_publishers_info_by_topic('/servo_command')
+        assert [i.qos_profile.reliability for i in command] == [ReliabilityPolicy.BEST_EFFORT]
+        state = controller.get_publishers_info_by_topic('/rise_state')
+        assert [i.qos_profile.reliability for i in state] == [ReliabilityPolicy.RELIABLE]
+        # The graph does not carry a reader's depth: the subscription's own profile does.
+        subscription = [sub for sub in noise.subscriptions if sub.topic_name == '/true_state']
+        assert [(sub.qos_profile.depth, sub.qos_profile.reliability) for sub in subscription] == [
+            (7, ReliabilityPolicy.RELIABLE)]
+        published = [pub for pub in noise.publishers if pub.topic_name == '/measured_state']
+        assert [pub.qos_profile.depth for pub in published] == [100]
+        described = controller.describe_parameter('qos_overrides./servo_command.publisher.reliability')
+        assert described.read_only
+    finally:
+        controller.destroy_node()
+        noise.destroy_node()

@@ -29,6 +29,7 @@ from heli_runtime.pose_publisher import REFERENCE_POSE, PosePublisher
 from heli_runtime.schedule import TickSchedule
 from heli_runtime.timeutil import NodeClock
 from heli_runtime.topics import CLOCK, CLOCK_QOS, REFERENCE, stream_qos
+from heli_runtime.topics import STREAM_QOS_OVERRIDES as QOS_OVERRIDES
 from heli_runtime.wire import reference_bytes
 
 from heli_control.reference import reference_from_parameters
@@ -46,7 +47,8 @@ class ReferenceGeneratorNode(Node):
         self._node_clock = NodeClock(self)
         # Published serialized (heli_runtime.wire: a fraction of the cost of rclpy's message objects).
         self.frame_id = ''
-        self.pub = self.create_publisher(AttitudeReference, REFERENCE, stream_qos(p['stream_reliability'])[0])
+        self.pub = self.create_publisher(AttitudeReference, REFERENCE, stream_qos(p['stream_reliability'])[0],
+                                         qos_overriding_options=QOS_OVERRIDES)
         self.published = 0
         self.poses = PosePublisher(self, REFERENCE_POSE, p['pose_frame_id']) if p['pose_rate'] > 0 else None
         self.pose_ticks = TickDecimator(decimation(p['rate'], p['pose_rate']))

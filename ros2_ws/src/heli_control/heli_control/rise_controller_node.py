@@ -1,12 +1,10 @@
 """rise_controller: the attitude controller as a managed (lifecycle) ROS 2 node, flying the registered law
 its `law` parameter names (heli_control.laws.registry; `rise`, the paper's RISE/SDU law, by default).
 
-A thin shell around heli_control.controller_loop.ControllerLoop (every decision: input checks, lockstep
-pairing or the realtime schedule, failsafe, neutral command, gains and their run-time changes, resets)
-and heli_control.controller_output.ControllerOutput (hands each sample to the loop with its arrival
-time; sends the servo command, signed when `command_key_file` names a key, and the law's internals
-message on the law's topic while it has a subscriber). It declares its parameters
-(config/parameters/rise_controller.yaml), then only its law's gains (the law's parameters.yaml).
+A thin shell around heli_control.controller_loop.ControllerLoop (every decision) and
+heli_control.controller_output.ControllerOutput (hands each sample to the loop with its arrival time;
+sends the servo command, signed with `command_key_file`'s key, and the law's internals on its topic). It
+declares its parameters (config/parameters/rise_controller.yaml), then only its law's gains.
 
 Lifecycle: configure validates the gains; activate starts commanding (t0 is the first step after it);
 deactivate sends the neutral command once. With `autostart` (default) the node configures and
@@ -14,6 +12,7 @@ activates itself. In realtime a timer at `rate` runs the loop's watchdog. `~/res
 restarts t0 at the next step; gains change at run time as a whole, bumpless."""
 
 import sys
+from copy import copy
 from functools import partial
 
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
@@ -26,6 +25,7 @@ from heli_runtime.params import NodeParameters, declared, descriptor
 from heli_runtime.signing import CommandSigner, load_key_parameter
 from heli_runtime.timeutil import NodeClock
 from heli_runtime.topics import MEASURED_STATE, REFERENCE, RESET_SERVICE, SERVO_COMMAND, stream_qos
+from heli_runtime.topics import STREAM_QOS_OVERRIDES as QOS_OVERRIDES
 from heli_runtime.wire import CommandSample, decode_reference, decode_state, reader
 
 from heli_control import controller_loop
@@ -58,9 +58,11 @@ class RiseControllerNode(LifecycleNode):
         self.monitor = CycleMonitor(p['rate'])
         self._node_clock = NodeClock(self)  # the node's clock as integer ns, use_sim_time honoured
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
-        self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, publish_qos)
+        self.command_pub = self.create_publisher(ServoCommand, SERVO_COMMAND, copy(publish_qos),
+                                                 qos_overriding_options=QOS_OVERRIDES)
         law = loop.registered_law
-        self.state_pub = self.create_publisher(message_class(law.state_type), law.state_topic, publish_qos)
+        self.state_pub = self.create_publisher(message_class(law.state_type), law.state_topic, copy(publish_qos),
+                                               qos_overriding_options=QOS_OVERRIDES)
         self.internals = ControllerStatePublisher(self.state_pub, self.frame_id, law)
         # In-process observers of every step with the controller state message (command, state,
         # measurement, reference); observers of the commands alone subscribe to the loop.
@@ -95,7 +97,7 @@ class RiseControllerNode(LifecycleNode):
     def _subscribe(self, msg_type, topic, decode, handler, what, qos):
         """A raw subscription whose decoded samples the output hands to the loop's `handler`; its callback."""
         on_data = reader(decode, partial(self.output.answer, handler), partial(self.loop.malformed, what))
-        self.create_subscription(msg_type, topic, on_data, qos, raw=True)
+        self.create_subscription(msg_type, topic, on_data, copy(qos), raw=True, qos_overriding_options=QOS_OVERRIDES)
         return on_data
 
     signing_ns = property(lambda self: self.output.signing_ns)   # time inside the command signer (ns, total)
@@ -108,8 +110,6 @@ class RiseControllerNode(LifecycleNode):
             self.get_logger().info(text)
         else:
             self.get_logger().warn(text)
-
-    # ----- lifecycle -----
 
     def on_configure(self, state):
         self._configure_error = self.loop.configure(self.params)   # kept for autostart's one-line error
@@ -133,8 +133,6 @@ class RiseControllerNode(LifecycleNode):
         if self.loop.active:
             self.output.deactivate()
         return TransitionCallbackReturn.SUCCESS
-
-    # ----- timers, reset and diagnostics -----
 
     def _on_watchdog(self):
         self.output.watchdog()

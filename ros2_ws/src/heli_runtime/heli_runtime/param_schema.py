@@ -40,6 +40,12 @@ ENTRY_KEYS = {'type', 'default', 'unit', 'description', 'read_only', 'validation
 VALIDATION_KEYS = {'bounds', 'exclusive_minimum', 'one_of', 'fixed_size', 'unset'}
 # Parameters rclpy declares on every node itself.
 RCLPY_BUILTIN = ('use_sim_time', 'start_type_description_service')
+QOS_OVERRIDE_PREFIX = 'qos_overrides.'   # rclpy's per-topic QoS parameters (heli_runtime.topics)
+
+
+def rclpy_builtin(name):
+    """Whether parameter `name` is one rclpy declares itself (not in a node's parameter file)."""
+    return name in RCLPY_BUILTIN or name.startswith(QOS_OVERRIDE_PREFIX)
 
 
 class DeclarationError(ValueError):
@@ -260,7 +266,7 @@ class NodeDeclarations:
         specs = self.by_name
         out = {}
         for name, value in values.items():
-            if name in RCLPY_BUILTIN:
+            if rclpy_builtin(name):
                 out[name] = value
                 continue
             spec = specs.get(name)

@@ -18,9 +18,15 @@ QoS choices, one per stream:
   nothing behind it. Every node of one stack takes the same value, since a reliable subscriber does not
   match a best-effort publisher (the recorder adapts to what the publishers offer). In lockstep a lost
   sample then waits for the plant's retransmit timer.
+- rclpy's standard QoS override parameters work on every data stream, for each end of it:
+  `qos_overrides./<topic>.publisher.<policy>` and `qos_overrides./<topic>.subscription.<policy>` with
+  policy reliability, history or depth (STREAM_QOS_OVERRIDES), set at start-up (they are read-only), e.g.
+  `-p qos_overrides./servo_command.publisher.reliability:=best_effort`. They apply over the profile the
+  node chose (with `stream_reliability`), one end at a time, so the same compatibility rules hold.
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 TRUE_STATE = 'true_state'            # heli_msgs/AttitudeState, plant -> noise injection (and recorders)
 MEASURED_STATE = 'measured_state'    # heli_msgs/AttitudeState, noise injection -> controller
@@ -38,17 +44,18 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=Re
                        durability=DurabilityPolicy.VOLATILE)
 
 STREAM_RELIABILITY = ('reliable', 'best_effort')
+# The data streams' rclpy QoS override parameters (the policies a user may set per topic and end).
+STREAM_QOS_OVERRIDES = QoSOverridingOptions.with_default_policies()
 
 
 def stream_qos(reliability='reliable'):
-    """(publisher QoS, subscriber QoS) of the data streams for `reliability`, one of STREAM_RELIABILITY."""
-    if reliability == 'reliable':
-        return PUBLISH_QOS, STREAM_QOS
-    if reliability != 'best_effort':
+    """(publisher QoS, subscriber QoS) of the data streams for `reliability`, one of STREAM_RELIABILITY: new
+    profiles, one entity each (rclpy writes the QoS override parameters into the profile it is given)."""
+    if reliability not in STREAM_RELIABILITY:
         raise ValueError(f'stream_reliability {reliability!r}: expected one of {", ".join(STREAM_RELIABILITY)}')
-    return tuple(QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=profile.depth,
-                            reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-                 for profile in (PUBLISH_QOS, STREAM_QOS))
+    policy = ReliabilityPolicy.RELIABLE if reliability == 'reliable' else ReliabilityPolicy.BEST_EFFORT
+    return tuple(QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=profile.depth, reliability=policy,
+                            durability=DurabilityPolicy.VOLATILE) for profile in (PUBLISH_QOS, STREAM_QOS))
 
 
 TIMING_MODES = ('lockstep', 'realtime')

@@ -19,6 +19,7 @@ from heli_runtime.param_schema import declared_defaults
 from heli_runtime.params import NodeParameters, declared
 from heli_runtime.timeutil import NodeClock
 from heli_runtime.topics import MEASURED_STATE, TRUE_STATE, stream_qos
+from heli_runtime.topics import STREAM_QOS_OVERRIDES as QOS_OVERRIDES
 from heli_runtime.wire import decode_state, reader
 
 from heli_sim.noise import noise_from_parameters
@@ -53,9 +54,11 @@ class SensorNoiseNode(Node):
         self.monitor = CycleMonitor(p['expected_rate'])
         self._node_clock = NodeClock(self)
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
-        self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, publish_qos)
+        self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, publish_qos,
+                                         qos_overriding_options=QOS_OVERRIDES)
         self.on_true_state_data = reader(decode_state, self._on_true_state, self.loop.malformed)
-        self.create_subscription(AttitudeState, TRUE_STATE, self.on_true_state_data, subscribe_qos, raw=True)
+        self.create_subscription(AttitudeState, TRUE_STATE, self.on_true_state_data, subscribe_qos, raw=True,
+                                 qos_overriding_options=QOS_OVERRIDES)
         # Stamped with the node's clock: this node has no timing mode of its own (it forwards whatever
         # the plant publishes), so under the lockstep stack's `peer_clock: stamps` that is system time.
         self.diagnostics = DiagnosticsPublisher(self, self._diagnostics)

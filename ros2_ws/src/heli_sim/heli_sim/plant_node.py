@@ -37,6 +37,7 @@ from heli_runtime.params import NodeParameters, declared
 from heli_runtime.pose_publisher import POSE, PosePublisher
 from heli_runtime.timeutil import NodeClock, set_stamp
 from heli_runtime.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, TRUE_STATE, stream_qos
+from heli_runtime.topics import STREAM_QOS_OVERRIDES as QOS_OVERRIDES
 from heli_runtime.wire import StateSample, decode_command, encode_state, reader
 
 from heli_sim import plant_loop
@@ -65,9 +66,11 @@ class PlantSimulatorNode(Node):
         self._state = StateSample.blank(p['frame_id'])
         self._clock_msg = ClockMsg()
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
-        self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, publish_qos)
+        self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, publish_qos,
+                                               qos_overriding_options=QOS_OVERRIDES)
         self.on_command_data = reader(decode_command, self._on_command, self.loop.malformed)
-        self.create_subscription(ServoCommand, SERVO_COMMAND, self.on_command_data, subscribe_qos, raw=True)
+        self.create_subscription(ServoCommand, SERVO_COMMAND, self.on_command_data, subscribe_qos, raw=True,
+                                 qos_overriding_options=QOS_OVERRIDES)
         self.poses = PosePublisher(self, POSE, p['frame_id'], p['body_marker']) if p['pose_rate'] > 0 else None
         if self.lockstep:
             self.clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
