@@ -14,13 +14,30 @@ def default_chunk(n_runs, workers):
     return max(1, min(50, math.ceil(n_runs / (8 * max(1, workers)))))
 
 
-def execute(study, plans, engine, progress=None):
-    """Rows of `plans` on `engine`, in plan order."""
-    chunk = study.chunk or default_chunk(len(plans), engine.workers)
-    tasks = chunked(plans, chunk)
-    base, limit = study.base_data, study.success_rms_deg
-    results = engine.map(_ChunkTask(base, limit), tasks, sizes=[len(t) for t in tasks], on_done=progress)
-    return [row for rows in results for row in rows]
+def execute(study, plans, engine, progress=None, store=None):
+    """Rows of `plans` on `engine`, in plan order. With a RunStore (store.py) of these plans: only the runs
+    it does not hold yet are flown, each chunk is written to it as it completes, and every row is rebuilt
+    from it (a resumed study's table is an uninterrupted one's)."""
+    if store is None:
+        chunk = study.chunk or default_chunk(len(plans), engine.workers)
+        tasks = chunked(plans, chunk)
+        results = _map(study, engine, tasks, progress)
+        return [row for rows in results for row in rows]
+    todo = [i for i in range(len(plans)) if not store.done(i)]
+    if progress is not None and len(todo) < len(plans):
+        progress(len(plans) - len(todo))
+    chunk = study.chunk or default_chunk(len(todo), engine.workers)
+    positions = chunked(todo, chunk)
+    tasks = [[plans[i] for i in p] for p in positions]
+    _map(study, engine, tasks, progress, on_result=lambda t, rows: store.add(positions[t], rows))
+    return [store.row(i) for i in range(len(plans))]
+
+
+def _map(study, engine, tasks, progress, on_result=None):
+    if not tasks:
+        return []
+    return engine.map(_ChunkTask(study.base_data, study.success_rms_deg), tasks, sizes=[len(t) for t in tasks],
+                      on_done=progress, on_result=on_result)
 
 
 class _ChunkTask:

@@ -67,9 +67,8 @@ def metrics_row(metrics, success_rms_deg):
     return row
 
 
-def run_one(base_data, plan, success_rms_deg):
-    """The table row of one RunPlan."""
-    scenario = scenario_from_mapping(apply_overrides(base_data, plan.overrides))
+def plan_columns(plan):
+    """The columns of a row that its RunPlan gives (index, seed, variant, group, drawn values, overrides)."""
     row = {'index': plan.index, 'seed': plan.seed}
     if plan.variant is not None:
         row['variant'] = plan.variant
@@ -77,6 +76,13 @@ def run_one(base_data, plan, success_rms_deg):
         row['group'] = plan.group
     row.update(plan.values)
     row['overrides'] = ' '.join(format_override(k, v) for k, v in plan.overrides.items())
+    return row
+
+
+def run_one(base_data, plan, success_rms_deg):
+    """The table row of one RunPlan: its plan columns, then METRIC_COLUMNS."""
+    scenario = scenario_from_mapping(apply_overrides(base_data, plan.overrides))
+    row = plan_columns(plan)
     row.update(metrics_row(simulate(scenario), success_rms_deg))
     return row
 

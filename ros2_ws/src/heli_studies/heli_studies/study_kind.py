@@ -7,7 +7,8 @@ this order, and never look at the kind's name:
 
     read               its section of the study file (the keys beside the common ones), into the Study
     plan               the runs to fly, in table order (None: the kind plans and runs them itself in run)
-    run                the rows of those runs on an engine, and the summary entries the run produced
+    run                the rows of those runs on an engine, and the summary entries the run produced;
+                       with a planned study, through its RunStore (store.py: kept on disk, resumable)
     summary_settings   summary.json entries after the common header (what the kind's section set)
     summary_groups     summary.json entries after 'overall' (figures of named subsets of the rows)
     summary_results    summary.json entries after 'worst_runs' (what the kind computes from the table)
@@ -39,11 +40,12 @@ class StudyKind:
         """The RunPlan list of the study, in table order; None when `run` plans the runs itself."""
         raise NotImplementedError(f'study kind {self.name!r}: no plan')
 
-    def run(self, study, plans, engine, out_dir, progress):
-        """(rows in plan order, summary entries of the run itself)."""
+    def run(self, study, plans, engine, out_dir, progress, store=None):
+        """(rows in plan order, summary entries of the run itself). `store`: the RunStore of `plans` that
+        keeps each completed chunk (None: none kept)."""
         bar = Progress(len(plans), study.name, enabled=progress)
         try:
-            rows = execute(study, plans, engine, progress=bar)
+            rows = execute(study, plans, engine, progress=bar, store=store)
         finally:
             bar.close()
         return rows, {}

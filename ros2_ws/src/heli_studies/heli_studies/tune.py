@@ -56,7 +56,8 @@ class TuneKind(StudyKind):
     def plan(self, study):
         return None    # the optimiser chooses the runs as it goes: run_tune plans them
 
-    def run(self, study, plans, engine, out_dir, progress):
+    def run(self, study, plans, engine, out_dir, progress, store=None):
+        # No store: the optimiser's runs depend on its state, which is not kept (a tune study is not resumable).
         return run_tune(study, engine, out_dir, progress=progress)
 
     def console_lines(self, summary):
