@@ -24,6 +24,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    # The HTML template of heli_review, read next to the module.
+    package_data={package_name: ['templates/*.j2']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -42,6 +44,7 @@ setup(
             'heli_replay = heli_bags.replay:main',
             'heli_regression = heli_bags.regression:main',
             'heli_report = heli_bags.report:main',
+            'heli_review = heli_bags.review:main',
             # ---- end of executables ----
         ],
     },
