@@ -95,8 +95,8 @@ def one_run(domain_id, rate, executor_name, start_answers, seconds):
     trim = load_model('default').trim_command().tolist()
     built = time.monotonic()
     nodes = [
-        PlantSimulatorNode(context=context, parameter_overrides=params(
-            timing_mode='realtime', state_rate=rate, realtime_start_answers=start_answers)),
+        PlantSimulatorNode(context=context, parameter_overrides=params(   # the start alone, unsigned
+            timing_mode='realtime', state_rate=rate, realtime_start_answers=start_answers, command_auth='off')),
         SensorNoiseNode(context=context, parameter_overrides=params(noise_mode='off')),
         ReferenceGeneratorNode(context=context, parameter_overrides=params(
             timing_mode='realtime', shape='constant', rate=rate)),

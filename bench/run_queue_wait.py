@@ -26,7 +26,7 @@ def fly(args, out):
     from rclpy.context import Context
     from rclpy.node import Node
 
-    from heli_bringup.launcher import launch, write_parameter_file
+    from heli_bringup.launcher import launch, with_command_key, write_parameter_file
     from heli_bringup.stack_parameters import stack_parameters
     from heli_offline.scenario import load_scenario
     from heli_testing.host_starvation import StarvationWatch
@@ -43,7 +43,7 @@ def fly(args, out):
     executor = EventsExecutor(context=context)
     executor.add_node(node)
     env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_id))
-    group = launch(write_parameter_file(params, out), env=env, log_dir=out)
+    group = launch(write_parameter_file(with_command_key(params, out), out), env=env, log_dir=out)
     watch = StarvationWatch(lambda: {name: proc.pid for name, proc, _ in group.children})
     try:
         deadline = time.monotonic() + 60.0

@@ -46,6 +46,20 @@ def executable_path(package, executable):
     return path
 
 
+def with_command_key(parameters, directory, key_file=None):
+    """`parameters` with a command key for the controller (which signs) and the plant (which verifies):
+    `key_file`, or a fresh one made in `directory` (mode 0600; removed with it). Unchanged when the plant
+    opts out (command_auth off) or already names a key."""
+    plant = parameters['plant_simulator']
+    if plant.get('command_auth', 'on') == 'off' or plant.get('command_key_file'):
+        return parameters
+    if key_file is None:
+        key_file = str(Path(directory) / 'command.key')
+        create_key_file(key_file)
+    return {node: {**values, 'command_key_file': key_file} if node in ('plant_simulator', 'rise_controller')
+            else values for node, values in parameters.items()}
+
+
 def write_parameter_file(parameters, directory):
     path = Path(directory) / 'heli_stack_parameters.yaml'
     path.write_text(yaml.safe_dump(as_ros_parameter_file(parameters), sort_keys=False))
@@ -170,12 +184,7 @@ def main(argv=None):
             # The command key: the controller signs, the plant verifies. Unless one is given, a key for this
             # launch (the temporary directory is private to this user), removed with it when the stack stops.
             parameters['plant_simulator']['command_auth'] = args.command_auth
-            if args.command_auth == 'on':
-                key_file = args.command_key_file or str(Path(tmp) / 'command.key')
-                if not args.command_key_file:
-                    create_key_file(key_file)
-                for node in ('plant_simulator', 'rise_controller'):
-                    parameters[node]['command_key_file'] = key_file
+            parameters = with_command_key(parameters, tmp, args.command_key_file)
             parameters = with_realtime_settings(parameters, args)
             parameter_file = write_parameter_file(parameters, tmp)
         if args.log_dir:

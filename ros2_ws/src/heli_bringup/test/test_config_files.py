@@ -132,7 +132,7 @@ def test_every_console_script_is_installed():
     assert {'reference_generator', 'rise_controller'} <= set(found['heli_control'])
     assert {'heli_run', 'heli_launch'} <= set(found['heli_bringup'])
     assert found['heli_offline'] == ['heli_offline']
-    assert {'heli_record', 'heli_replay', 'heli_regression', 'heli_report'} == set(found['heli_bags'])
+    assert {'heli_record', 'heli_replay', 'heli_regression', 'heli_report', 'heli_review'} == set(found['heli_bags'])
     assert found['heli_runtime'] == found['heli_testing'] == []
 
 

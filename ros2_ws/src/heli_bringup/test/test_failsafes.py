@@ -73,6 +73,11 @@ def _params(**values):
     return [Parameter(name, value=value) for name, value in values.items()]
 
 
+def _plant_params(**values):
+    """A plant's overrides: its commands come unsigned from the bench (authentication opted out)."""
+    return _params(command_auth='off', **values)
+
+
 class Bench:
     """A test node in a Context of its own: publishers for every input, recorders for every output."""
 
@@ -589,7 +594,7 @@ def test_lifecycle_invalid_gains(bench):
 def test_plant_refuses_non_finite_commands(bench):
     # realtime_start_answers 0: integration starts at the first active command (crafted commands answer no
     # published state, so the start gate would hold the plant).
-    plant = bench.add(PlantSimulatorNode(context=bench.context, parameter_overrides=_params(
+    plant = bench.add(PlantSimulatorNode(context=bench.context, parameter_overrides=_plant_params(
         timing_mode='realtime', realtime_start_answers=0)))
     bench.wait_matched([(bench.cmd_pub, 1), (plant.state_pub, 1)])
     trim = load_model('default').trim_command().tolist()
@@ -619,11 +624,11 @@ def test_plant_refuses_non_finite_commands(bench):
 def test_plant_crash_stops_integration(bench, capfd, case):
     if case == 'attitude_limit':
         # Servo centre does not hold this model in hover: it turns over; a 0.05 rad limit is hit fast.
-        overrides, command = _params(timing_mode='realtime', attitude_limit=0.05, realtime_start_answers=0), \
+        overrides, command = _plant_params(timing_mode='realtime', attitude_limit=0.05, realtime_start_answers=0), \
             [0.0, 0.0, 0.0]
     else:
         # A finite but absurd command: the RK4 step overflows to a non-finite state.
-        overrides, command = _params(timing_mode='realtime', realtime_start_answers=0), [1e300, 0.0, 0.0]
+        overrides, command = _plant_params(timing_mode='realtime', realtime_start_answers=0), [1e300, 0.0, 0.0]
     plant = bench.add(PlantSimulatorNode(context=bench.context, parameter_overrides=overrides))
     bench.wait_matched([(bench.cmd_pub, 1), (plant.state_pub, 1)])
     bench.cmd_pub.publish(command_msg(command))
@@ -680,7 +685,7 @@ def _run_stack_for_diagnostics(bench):
     kw = {'context': bench.context}
     trim = load_model('default').trim_command().tolist()
     rate = 100.0
-    bench.add(PlantSimulatorNode(parameter_overrides=_params(timing_mode='realtime', state_rate=rate), **kw))
+    bench.add(PlantSimulatorNode(parameter_overrides=_plant_params(timing_mode='realtime', state_rate=rate), **kw))
     bench.add(SensorNoiseNode(parameter_overrides=_params(noise_mode='off'), **kw))
     bench.add(ReferenceGeneratorNode(parameter_overrides=_params(timing_mode='realtime', shape='constant',
                                                                  rate=rate), **kw))

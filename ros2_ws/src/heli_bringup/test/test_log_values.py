@@ -29,7 +29,8 @@ def _node(cls, values, context):
 
 @pytest.mark.parametrize('overrides,seed', [({}, 7), ({'disturbance.seed': 11}, 11)], ids=['paper', 'seed_11'])
 def test_plant_logs_the_scenarios_disturbance_seed(context, capfd, overrides, seed):
-    params = stack_parameters(load_scenario('paper', overrides), 'lockstep')['plant_simulator']
+    params = {**stack_parameters(load_scenario('paper', overrides), 'lockstep')['plant_simulator'],
+              'command_auth': 'off'}
     assert params['disturbance_seed'] == seed and len(params['disturbance_coefficients']) == 6
     node = _node(PlantSimulatorNode, params, context)
     try:
@@ -44,7 +45,8 @@ def test_plant_logs_the_scenarios_disturbance_seed(context, capfd, overrides, se
 def test_plant_does_not_name_a_seed_for_coefficients_that_are_not_its_draw(context, capfd):
     coefficients = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
     assert Disturbance.from_seed(7).coefficients.reshape(-1).tolist() != coefficients
-    node = _node(PlantSimulatorNode, {'disturbance_seed': 7, 'disturbance_coefficients': coefficients}, context)
+    node = _node(PlantSimulatorNode, {'disturbance_seed': 7, 'disturbance_coefficients': coefficients,
+                                         'command_auth': 'off'}, context)
     try:
         assert node.loop.plant.disturbance.describe()['seed'] is None
         assert node.loop.plant.disturbance.coefficients.reshape(-1).tolist() == coefficients

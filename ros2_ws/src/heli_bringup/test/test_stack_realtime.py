@@ -89,7 +89,7 @@ from heli_testing.host_starvation import (
 )
 from heli_testing.retry_policy import decide, decide_starved, observer_loss, published_between
 
-from heli_bringup.launcher import EXECUTABLES, launch, stuck_in_clean_up, write_parameter_file
+from heli_bringup.launcher import EXECUTABLES, launch, stuck_in_clean_up, with_command_key, write_parameter_file
 from heli_bringup.stack_parameters import stack_parameters
 
 NS = timeutil.NS_PER_S
@@ -262,7 +262,7 @@ def fly(params, domain_id, log_dir):
     failures (host_starvation.Failure) are those that starvation in their window may explain, problems
     those nothing but the code can."""
     log_dir.mkdir()
-    parameter_file = write_parameter_file(params, log_dir)
+    parameter_file = write_parameter_file(with_command_key(params, log_dir), log_dir)
     env = dict(os.environ)
     assert env['ROS_DOMAIN_ID'] == str(domain_id)
     period_s = 1.0 / params['plant_simulator']['state_rate']

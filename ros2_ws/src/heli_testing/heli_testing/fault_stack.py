@@ -13,7 +13,7 @@ import signal
 import subprocess
 import time
 
-from heli_bringup.launcher import EXECUTABLES, executable_path, launch, write_parameter_file
+from heli_bringup.launcher import EXECUTABLES, executable_path, launch, with_command_key, write_parameter_file
 from heli_runtime import timeutil
 from heli_runtime.realtime import normal_scheduling, set_process_fifo
 from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, SERVO_COMMAND
@@ -119,6 +119,7 @@ class FaultStack:
         self.tmp = tmp_path
         self.env = os.environ.copy()
         assert self.env['ROS_DOMAIN_ID'] == str(domain_id)
+        params = with_command_key(params, tmp_path)   # signed commands, as under every launcher
         self.parameter_file = write_parameter_file(params, tmp_path)
         self.params = params
         self.bag_path = tmp_path / 'bag'
