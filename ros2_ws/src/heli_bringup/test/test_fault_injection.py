@@ -12,6 +12,11 @@ true_state never paused while the plant flew (it publishes on while the controll
 dead); rise_state ticks run 0, 1, 2, ... within each t0 segment, and
 the bag shows the t0 segments the probe saw.
 
+Only what needs processes and real time is flown here (a killed, restarted or deactivated node). Message
+loss, floods, non-finite and malformed samples, stale references and stopped streams are flown in
+lockstep with the fault at a set tick and their outcome pinned exactly (test_lockstep_faults.py); loss on
+a real link in real time is test_netns_stack.py's lossy-link flight.
+
 Kill = SIGKILL of that child of the ProcessGroup; restart = the same executable with the same parameter
 file (launcher.executable_path + ProcessGroup.start). From restart to the first output seen: 0.7-3.3 s
 here (Python starts twice, the .pth re-exec, then DDS discovery, which may reach the probe and the
@@ -67,14 +72,13 @@ tests):
   (UnservedRestart, StuckCleanUp) and fail the test when every attempt has them. Every retry and every
   test not judged is counted (heli_testing.verdicts) and listed at the end of the pytest run.
 
-The framework (the probe and its CDR helpers, the stack and its recorder, the retry policy, the flooder)
-is in heli_testing (probe, fault_stack, retry_policy, flooder); this file holds the tests and their checks.
+The framework (the probe and its CDR helpers, the stack and its recorder, the retry policy)
+is in heli_testing (probe, fault_stack, retry_policy); this file holds the tests and their checks.
 
 Figures and bounds: the constants below, each with what was measured.
 """
 
 import collections
-import math
 import os
 
 import numpy as np
@@ -95,7 +99,6 @@ from heli_testing.fault_stack import (
     UnservedRestart,
     await_restarted_step,
 )
-from heli_testing.flooder import Flooder
 from heli_testing.host_starvation import (
     SHORTEST_CRASH_STALL_S,
     SHORTEST_EXPLAINING_STALL_S,
@@ -795,206 +798,3 @@ def test_controller_deactivated_killed_and_restarted_resumes(make_stack):
     the restart takes; the restarted controller resumes from a t0 of its own and tracking comes back
     within RESUME_BOUND_DEG RESUME_WITHIN_S after it."""
     make_stack.attempts(lambda: _controller_deactivated_killed_restarted(make_stack))
-
-
-# ----- message loss ------------------------------------------------------------------------------------
-
-LOSS_FRACTION = 0.3
-LOSS_WARM_UP_S = 5.0            # the paper's start-up transient (yaw) is down to about 0.1 deg by then
-LOSS_WINDOW_S = 4.0
-# RMS |e1| over the loss window of the lossy flight, per axis (e1 from the true state against the reference
-# at its stamp), in deg. Six runs of this file (SCHED_FIFO nodes): roll 0.015-0.032, pitch 0.043-0.071, yaw
-# 0.048-0.099. Bound: about three times the largest. A loop that loses its footing under the loss degrades
-# tenfold and more. The lossless flight's figure (0.012-0.024 / 0.020-0.037 / 0.036-0.063 in the same runs)
-# is printed beside it, not used as the yardstick: a ratio to so small a figure spread from 0.8 to 5.1.
-# One CI run gave 0.138 / 0.030 / 0.267 with no loop stall over 36 ms, where three runs beside it on the
-# same day gave roll 0.021-0.038: beyond the bound with only short stalls, the host's steal over the
-# window is what may explain it (host_starvation.slow_host), as for every tracking bound here.
-# A lost measurement is a lost step: the plant holds the previous command a tick longer. With 30 % loss the
-# longest gap in the measured stream is a few ticks (10 ms) against the 0.25 s input_timeout: a failsafe is
-# a failure (the drop sequence is seeded: one the loss caused recurs on every attempt).
-# 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
-# docs/benchmarks/realtime_spread.md): roll 0.020-0.038, pitch 0.029-0.068, yaw 0.048-0.086 deg. Bound: roll and pitch
-# keep 0.1 and 0.2 (2.6x, 2.9x the largest), yaw 3x the largest, rounded down. The CI run above would fail roll (0.138)
-# unless the host's steal over its window was at least 28 % (host_starvation.slow_host), and yaw unless it was 10 %.
-LOSS_RMS_BOUND_DEG = (0.1, 0.2, 0.25)
-
-
-def _loss_run(make_stack, drop_fraction, label, then=None):
-    """One flight of the paper's scenario with `drop_fraction`: its figures over the loss window; `then(stack)`
-    flies on after the window (the flood), before the bag is checked."""
-    scenario = load_scenario('paper', {'control_rate': CONTROL_RATE, 'noise.drop_fraction': drop_fraction,
-                                       'noise.drop_seed': 3})
-    stack = make_stack(realtime_parameters(scenario), label)
-    probe = stack.probe
-    stack.wait_running()
-    neutral_at_start = probe.neutral_count     # the controller's start-up failsafe, before its inputs came
-    start = probe.rise_states[0].stamp + int(LOSS_WARM_UP_S * NS)
-    end = start + int(LOSS_WINDOW_S * NS)
-    assert probe.spin_until(lambda: probe.rise_states[-1].stamp >= end or probe.crashed(),
-                            LOSS_WARM_UP_S + LOSS_WINDOW_S + 10.0)
-    rise = [s for s in probe.rise_states if start <= s.stamp < end]
-    if probe.crashed():
-        first = next(s.stamp for s in probe.true_states if s.tick >= 1)
-        raise tracking_failure(probe, f'{label}: the plant crashed {(probe.crash.stamp - first) / NS:.2f} s after it '
-                               f'started integrating', first, probe.crash.stamp, crash=True)
-    # The controller steps on the measurements that arrive (70 % of them with the loss): the plant's
-    # stream says whether the machine kept up.
-    assert_not_starved(probe.true_states, start, end, 'true_state')
-    timeout_s = input_timeout_s(stack.params)
-    if probe.neutral_count != neutral_at_start:
-        # With 30 % loss the longest gap in the measured stream is a few ticks against the 0.25 s timeout.
-        raise failsafe_failure(f'{label}: a failsafe while flying ({probe.neutral_count - neutral_at_start} neutral '
-                               f'commands)', first_neutral_stamp(probe, probe.rise_states[0].stamp), timeout_s)
-    e1 = probe.true_e1(start, end)
-    rms = np.degrees(np.sqrt(np.mean(e1 ** 2, axis=0)))
-    n_true = sum(1 for s in probe.true_states if start <= s.stamp < end)
-    n_meas = sum(1 for s in probe.measured if start <= s.stamp < end)
-    noise = probe.diagnostics('sensor_noise')[-1].values
-    delay_s = plant_loop_delay_s(probe, start, end)
-    if then is not None:
-        then(stack)
-    finish_and_check_bag(stack, segments=1)
-    return {'rms': rms, 'forwarded': n_meas / max(n_true, 1), 'rise_rate': len(rise) / LOSS_WINDOW_S,
-            'true_rate': n_true / LOSS_WINDOW_S, 'window': (start, end), 'loop_delay_s': delay_s,
-            'dropped': int(noise['dropped on purpose (drop_fraction)']),
-            'forwarded_total': int(noise['forwarded (total)']),
-            'forwarded_initial': int(noise['forwarded initial states (tick 0)'])}
-
-
-def test_measurement_loss_degrades_tracking_boundedly_and_a_flood_is_refused(make_stack):
-    """drop_fraction 0.3 on the measured state (the noise node's fault option), the paper's scenario in
-    real time: no crash, no failsafe, and RMS |e1| (from the true state) after the start-up transient within
-    LOSS_RMS_BOUND_DEG.
-
-    The flight without loss then takes the flood (`_flood`: the same scenario, after its loss window, so
-    the figure the loss is measured against is the calm loop's): one flight fewer than a flight each,
-    about 15-25 s of the suite (start-up, warm-up, bag check)."""
-    make_stack.attempts(lambda: _measurement_loss(make_stack))
-
-
-def _measurement_loss(make_stack):
-    base = _loss_run(make_stack, 0.0, 'no_loss', then=_flood)
-    lossy = _loss_run(make_stack, LOSS_FRACTION, 'loss')
-    factor = lossy['rms'] / base['rms']
-    # Over the states the loss applies to: the held initial state (tick 0, as long as the start gate takes)
-    # is never dropped.
-    frac = lossy['dropped'] / (lossy['dropped'] + lossy['forwarded_total'] - lossy['forwarded_initial'])
-    print(f'message loss {LOSS_FRACTION:g}: RMS |e1| deg {_fmt(base["rms"])} -> {_fmt(lossy["rms"])} '
-          f'(factor {_fmt(factor)}); measured/true over the window {base["forwarded"]:.3f} -> '
-          f'{lossy["forwarded"]:.3f}; noise node dropped {frac:.3f}; rise_state {base["rise_rate"]:.0f} / '
-          f'{lossy["rise_rate"]:.0f} Hz, true_state {base["true_rate"]:.0f} / {lossy["true_rate"]:.0f} Hz')
-    assert abs(lossy['forwarded'] - (1 - LOSS_FRACTION)) < 0.05
-    assert abs(frac - LOSS_FRACTION) < 0.03, f'the noise node dropped {frac:.3f}'
-    if not np.all(lossy['rms'] <= LOSS_RMS_BOUND_DEG):
-        # The lossy flight's window, with the loop delay its plant reported there: a stall long enough
-        # explains it, and with only short stalls the host's steal over the whole window does.
-        what = f'RMS |e1| under the loss {_fmt(lossy["rms"])} deg > {_fmt(LOSS_RMS_BOUND_DEG)}'
-        raise stall_of_delay(what, *lossy['window'], lossy['loop_delay_s'],
-                             shortfall=excess_share(lossy['rms'], LOSS_RMS_BOUND_DEG))
-
-
-# ----- flood of bad messages ---------------------------------------------------------------------------
-
-# Hz on each of the two topics: the control rate, so twice as many bad messages as good inputs reach the
-# controller. (At 500 Hz, before the fault tests moved to 250 Hz: 1 kHz on each topic held servo_command
-# only 5-19 % below its calm rate; 500 Hz on each, 0.8-1.6 %.)
-FLOOD_RATE = CONTROL_RATE
-FLOOD_S = 5.0
-# The loop's rate during the flood: servo_command (one per measurement the controller stepped on) within
-# 5 % of its rate in the 2 s before, and within 10 % of the nominal CONTROL_RATE; rise_state (one per step,
-# like servo_command) is reported. Before the controller throttled its refusal warnings
-# itself, a 250 Hz flood already starved it (rclpy's throttle_duration_sec costs ~0.5 ms a call) and a
-# 500 Hz one crashed the helicopter.
-FLOOD_RATE_TOLERANCE = 0.05
-# max |e1| during the flood, from the true state against the reference at its stamp: 7 runs on an idle
-# machine, roll 0.013-0.029, pitch 0.032-0.060, yaw 0.050-0.068 deg; one CI run with the VM's host taking
-# 24 % of the CPUs (/proc/stat steal) over the flood, 0.148 / 0.176 / 0.381 deg.
-# 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
-# docs/benchmarks/realtime_spread.md): roll 0.011-0.026, pitch 0.031-0.070, yaw 0.053-0.085 deg. Bound: 3x the largest
-# per axis, rounded down. That CI run would fail it in roll and yaw: 24 % steal excuses an error at most 24 % beyond
-# its bound (host_starvation), so it would take 0.113 and 0.290 deg, 4.3x and 3.4x the largest here.
-FLOOD_BOUND_DEG = (0.078, 0.21, 0.25)
-# refused / sent, at least (measured: 1.000; with the subscription's former depth of 10, at 500 Hz,
-# 0.95-1.000, the rest overwritten in the queue). Every one it took was refused.
-FLOOD_COUNTED = 0.95
-FLOOD_TICK = 10 ** 9            # the tick the flood's measurements carry
-
-
-def _flood(stack):
-    """The paper's scenario in real time, the loop running for some seconds; a foreign publisher sends, for
-    FLOOD_S, FLOOD_RATE a second of NaN measurements and as many references stamped 10 s back (1 kHz of
-    bad input in all). The controller refuses and counts them (its /diagnostics counters rise by what was
-    sent, FLOOD_COUNTED at least), never commands from them, never fails safe, and keeps its rate and its
-    tracking."""
-    probe = stack.probe
-    flooder = Flooder(probe, FLOOD_RATE, FLOOD_TICK)
-    # Controller, probe and recorder on measured_state; controller and recorder on reference.
-    assert probe.spin_until(lambda: flooder.meas_pub.get_subscription_count() >= 3
-                            and flooder.ref_pub.get_subscription_count() >= 2, 10.0, check_every=0.1)
-    # Counters before: the controller's newest report; the flood starts right after it.
-    t_calm = now_ns()
-    n = len(probe.diagnostics('rise_controller'))
-    assert probe.spin_until(lambda: len(probe.diagnostics('rise_controller')) > n, 2.0)
-    before = probe.diagnostics('rise_controller')[-1].values
-    t_start = now_ns()
-    steal_mark = cpu_steal()
-    flooder.start()
-    probe.spin_for(FLOOD_S)
-    flooder.stop()
-    t_end = now_ns()
-    steal = steal_since(steal_mark)
-    n = len(probe.diagnostics('rise_controller'))
-    assert probe.spin_until(lambda: len(probe.diagnostics('rise_controller')) > n + 1, 3.0)
-    after = probe.diagnostics('rise_controller')[-1].values
-
-    refused_nan = int(after['refused inputs: non_finite']) - int(before['refused inputs: non_finite'])
-    refused_old = int(after['refused inputs: out_of_order']) - int(before['refused inputs: out_of_order'])
-    def rate_of(states):
-        span = (states[-1].stamp - states[0].stamp) / NS if len(states) > 1 else 0.0
-        return (len(states) - 1) / span if span else 0.0
-    flood_rise = [s for s in probe.rise_states if t_start + NS // 5 <= s.stamp < t_end]
-    rate = rate_of(flood_rise)
-    calm_rate = rate_of([s for s in probe.rise_states if t_calm - 2 * NS <= s.stamp < t_calm])
-    commands = [c for c in probe.commands if c.stamp >= t_start]
-    tick_rate = rate_of([c for c in commands if c.stamp < t_end and c.stamp >= t_start + NS // 5])
-    calm_tick_rate = rate_of([c for c in probe.commands if t_calm - 2 * NS <= c.stamp < t_calm])
-    crashed = probe.crashed()
-    e1 = None if crashed else np.degrees(np.max(np.abs(probe.true_e1(t_start + NS // 5, t_end)), axis=0))
-    sent_rate = flooder.sent_nan / ((t_end - t_start) / NS)
-    print(f'flood: sent {flooder.sent_nan} NaN measurements and {flooder.sent_old} old references in '
-          f'{(t_end - t_start) / NS:.2f} s ({sent_rate:.0f} Hz each); controller refused {refused_nan} non-finite, '
-          f'{refused_old} out-of-order; servo_command {tick_rate:.1f} Hz during the flood ({calm_tick_rate:.1f} Hz '
-          f'in the 2 s before); rise_state {rate:.1f} Hz ({calm_rate:.1f} Hz '
-          f'before); max |e1| (true state) {"-" if e1 is None else _fmt(e1)} deg; host CPU steal {steal:.1f} %')
-    assert_not_starved(probe.commands, t_calm - 2 * NS, t_calm)
-    if crashed:
-        raise tracking_failure(probe, 'the plant crashed during the flood', min(t_start, probe.crash.stamp),
-                               probe.crash.stamp, crash=True)
-    assert all(all(math.isfinite(v) for v in c.delta) for c in commands)
-    neutral = [c.stamp for c in commands if c.mode != ServoCommand.MODE_ACTIVE]
-    if neutral:
-        raise failsafe_failure(f'failsafe during the flood ({len(neutral)} neutral commands, the first '
-                               f'{(neutral[0] - t_start) / NS:.2f} s into it)', neutral[0],
-                               input_timeout_s(stack.params))
-    assert all(c.measurement_tick != FLOOD_TICK for c in commands), 'a command computed from a flood message'
-    assert sent_rate >= 0.9 * FLOOD_RATE, f'the flood reached only {sent_rate:.0f} Hz'
-    # Reliable, but the controller's subscription is KEEP_LAST: a burst it takes very late could overwrite
-    # some. Every one it got was refused; none was used.
-    assert FLOOD_COUNTED * flooder.sent_nan <= refused_nan <= flooder.sent_nan, \
-        f'{refused_nan} of {flooder.sent_nan} NaN measurements refused'
-    assert FLOOD_COUNTED * flooder.sent_old <= refused_old <= flooder.sent_old, \
-        f'{refused_old} of {flooder.sent_old} old references refused'
-    flood_commands = [c for c in commands if t_start + NS // 5 <= c.stamp < t_end]
-    for floor, against in (((1 - FLOOD_RATE_TOLERANCE) * calm_tick_rate, f'{calm_tick_rate:.1f} Hz before it'),
-                           ((1 - 2 * FLOOD_RATE_TOLERANCE) * CONTROL_RATE, f'the nominal {CONTROL_RATE:g} Hz')):
-        if tick_rate < floor:
-            # The controller answers each measurement: its missing answers span this much of the flood.
-            raise rate_failure(f'servo_command at {tick_rate:.1f} Hz during the flood, against {against} '
-                               f'(host CPU steal {steal:.1f} % meanwhile)', t_start + NS // 5, t_end,
-                               len(flood_commands), floor, CHAIN['servo_command'])
-    if not np.all(e1 <= FLOOD_BOUND_DEG):
-        raise tracking_failure(probe, f'max |e1| {_fmt(e1)} deg during the flood', t_start, t_end,
-                               shortfall=excess_share(e1, FLOOD_BOUND_DEG))
-    probe.executor.remove_node(flooder.node)
-    flooder.node.destroy_node()

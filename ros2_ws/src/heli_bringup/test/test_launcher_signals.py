@@ -113,15 +113,12 @@ def test_stuck_in_clean_up_names_the_nodes_that_ended_themselves(tmp_path):
     assert stuck_in_clean_up(codes, tmp_path) == ['plant_simulator']
 
 
-@pytest.mark.parametrize('auth', ['default', 'off'])
-def test_heli_launch_authenticates_by_default_and_opts_out_on_request(ros_domain_id, tmp_path, auth):
-    """`./heli launch` signs and verifies servo commands with a key of its own unless `--command-auth off`,
-    which the plant warns about at start; either way the start is clean (no failsafe for an input that had
-    not come yet) and the plant integrates."""
+def test_heli_launch_authenticates_by_default_with_a_clean_start(ros_domain_id, tmp_path):
+    """`./heli launch` signs and verifies servo commands with a key of its own (the plant does not warn of
+    the opt-out, refuses nothing, integrates), and its start is clean: no failsafe for an input that had
+    not come yet. (The opt-out's warning: test_plant_loop.py.)"""
     logs = tmp_path / 'logs'
     argv = [_heli_launch(), 'paper', '--timing', 'realtime', '--duration', '6', '--log-dir', str(logs)]
-    if auth == 'off':
-        argv += ['--command-auth', 'off']
     done = subprocess.run(argv, capture_output=True, text=True, timeout=180,
                           env={**os.environ, 'ROS_DOMAIN_ID': str(ros_domain_id)})
     assert done.returncode == 0, done.stderr
@@ -129,7 +126,7 @@ def test_heli_launch_authenticates_by_default_and_opts_out_on_request(ros_domain
     controller = (logs / 'rise_controller.log').read_text()
     assert 'realtime: integration starts' in plant, plant[-2000:]
     warned = 'command_auth off: servo commands are not authenticated, any writer on servo_command is obeyed'
-    assert (warned in plant) == (auth == 'off'), plant[-2000:]
+    assert warned not in plant, plant[-2000:]
     assert 'refused a servo command' not in plant, plant[-2000:]
     assert not [line for line in controller.splitlines() if 'failsafe' in line and 'start_timeout' in line], \
         controller[-2000:]

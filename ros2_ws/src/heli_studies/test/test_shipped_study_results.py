@@ -46,13 +46,22 @@ def rounds_to(value, documented):
     return abs(float(value) - float(documented)) <= 0.5 * 10.0 ** -decimals * (1 + 1e-9)
 
 
+_ENGINE = []   # one Dask cluster of two workers for the module's runs (the suite's time), closed at its end
+
+
+@pytest.fixture(scope='module', autouse=True)
+def _study_engine():
+    yield
+    while _ENGINE:
+        _ENGINE.pop().close()
+
+
 def fly(study, plans):
-    """The table rows of `plans` of `study`, as the study runs them (batch.execute), serial."""
-    engine = make_engine('serial')
-    try:
-        return pd.DataFrame(execute(study, plans, engine))
-    finally:
-        engine.close()
+    """The table rows of `plans` of `study`, as the study runs them (batch.execute), on two Dask workers
+    (the rows do not depend on the engine: test_engines.py)."""
+    if not _ENGINE:
+        _ENGINE.append(make_engine('dask', workers=2))
+    return pd.DataFrame(execute(study, plans, _ENGINE[0]))
 
 
 def p50(table, axis):
