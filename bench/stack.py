@@ -192,18 +192,17 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock as ClockMsg
 
-    from heli_bringup.harness import make_run_key
     from heli_bringup.stack_parameters import stack_parameters
     from heli_control.reference_node import ReferenceGeneratorNode
     from heli_control.rise_controller_node import RiseControllerNode
     from heli_msgs.msg import AttitudeReference, ServoCommand
-    from heli_runtime.signing import CommandSigner, load_key
+    from heli_runtime.signing import CommandSigner, create_run_key, load_key
     from heli_sim.noise_node import SensorNoiseNode
     from heli_sim.plant_node import PlantSimulatorNode
 
     scenario = load_scenario('paper')
     params = stack_parameters(scenario, 'lockstep', 0.0)
-    key_dir, key_file = make_run_key()
+    key_dir, key_file = create_run_key()
     for node in ('plant_simulator', 'rise_controller'):
         params[node]['command_key_file'] = key_file
     signer = CommandSigner(load_key(key_file), link_id=7)

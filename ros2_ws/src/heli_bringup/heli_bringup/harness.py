@@ -8,7 +8,6 @@ gives, so that metrics, figures and comparisons are computed by one code path.
 
 import os
 import shutil
-import tempfile
 import time
 
 import numpy as np
@@ -22,7 +21,7 @@ from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_offline.trajectory import Trajectory
 from heli_runtime.node_main import make_executor, middleware_defaults
-from heli_runtime.signing import create_key_file
+from heli_runtime.signing import create_run_key
 from heli_sim.noise_node import SensorNoiseNode
 from heli_sim.plant_node import PlantSimulatorNode
 
@@ -33,15 +32,6 @@ EXECUTORS = ('single', 'events')
 
 def _overrides(values):
     return [Parameter(name, value=value) for name, value in values.items()]
-
-
-def make_run_key():
-    """A fresh command key for one run: (directory, key file); the directory is private (0700), the
-    file 0600, both removed by the caller (`shutil.rmtree(directory)`)."""
-    directory = tempfile.mkdtemp(prefix='heli_key_')
-    path = os.path.join(directory, 'command.key')
-    create_key_file(path)
-    return directory, path
 
 
 class Stack:
@@ -60,7 +50,7 @@ off; a path uses that file).
         self.timing = timing
         self._key_dir = None
         if command_key_file is None:
-            self._key_dir, command_key_file = make_run_key()
+            self._key_dir, command_key_file = create_run_key()
         self.command_key_file = command_key_file
         middleware_defaults()
         self.context = Context()

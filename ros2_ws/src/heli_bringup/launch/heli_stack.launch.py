@@ -21,7 +21,6 @@ is the explicit opt-out: the plant obeys any writer and says so (WARN at start a
 import atexit
 import os
 import shutil
-import tempfile
 
 from ament_index_python.packages import get_package_share_directory
 from launch.actions import DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler
@@ -30,7 +29,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 from heli_runtime.param_schema import declared
-from heli_runtime.signing import create_key_file
+from heli_runtime.signing import create_run_key
 from launch import LaunchDescription
 
 # Launch arguments that set one parameter on every node, over the parameter file: (name, description).
@@ -77,10 +76,8 @@ def _stack_wide(context):
 
 def _launch_key():
     """A fresh key for this launch: (its file, the action that removes it at shutdown). The directory is
-    private (mkdtemp: 0700); removed at shutdown, and at exit should the shutdown event not come."""
-    directory = tempfile.mkdtemp(prefix='heli_launch_key_')
-    key_file = os.path.join(directory, 'command.key')
-    create_key_file(key_file)
+    private (0700); removed at shutdown, and at exit should the shutdown event not come."""
+    directory, key_file = create_run_key('heli_launch_key_')
     atexit.register(shutil.rmtree, directory, True)
     remove = RegisterEventHandler(OnShutdown(on_shutdown=lambda event, context: shutil.rmtree(directory, True)))
     return key_file, remove

@@ -184,6 +184,16 @@ def create_key_file(path, overwrite=False):
     return key
 
 
+def create_run_key(prefix='heli_key_'):
+    """A fresh key for one run: (its private directory (0700), the key file (0600) in it); the caller
+    removes the directory (`shutil.rmtree`) when the run ends."""
+    import tempfile
+    directory = tempfile.mkdtemp(prefix=prefix)
+    path = os.path.join(directory, 'command.key')
+    create_key_file(path)
+    return directory, path
+
+
 class CommandSigner:
     """Signs ServoCommands in place: link id, a strictly increasing 48-bit timestamp, the signature.
 

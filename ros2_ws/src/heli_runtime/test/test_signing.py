@@ -2,6 +2,7 @@
 
 import hmac
 import os
+import stat
 import subprocess
 import sys
 
@@ -382,3 +383,15 @@ def test_the_mac_keeps_the_frame_ids_bytes_while_it_stays_the_same(monkeypatch):
         msg.header.frame_id = frame
         assert verifier.check(signer.sign(msg)) is None
     assert laid_out == ['world', 'world', 'base_link', 'base_link', 'world', 'world']
+
+
+def test_create_run_key_makes_a_private_directory_with_a_loadable_key():
+    import shutil
+    directory, path = signing.create_run_key('heli_test_key_')
+    try:
+        assert os.path.dirname(path) == directory and os.path.basename(directory).startswith('heli_test_key_')
+        assert stat.S_IMODE(os.stat(directory).st_mode) == 0o700
+        assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
+        assert len(signing.load_key(path)) == signing.KEY_BYTES
+    finally:
+        shutil.rmtree(directory)
