@@ -31,10 +31,15 @@ def build_parser():
     return parser
 
 
-def default_out_dir(bag_path):
+def bag_sibling(bag_path, suffix):
+    """The path beside the bag named after it: the bag folder's (or .mcap file's stem's) name + `suffix`."""
     bag_path = Path(bag_path)
     base = bag_path.parent / bag_path.stem if bag_path.suffix == '.mcap' else bag_path
-    return Path(str(base).rstrip('/') + '_report')
+    return Path(str(base).rstrip('/') + suffix)
+
+
+def default_out_dir(bag_path):
+    return bag_sibling(bag_path, '_report')
 
 
 def bag_outputs(bag_path, out_dir, start=None, end=None, units='deg', figures=True, recover=False):

@@ -26,6 +26,7 @@ from heli_bags.errors import BagError, one_line
 from heli_bags.metadata import bag_scenario
 from heli_bags.msgtypes import COMMAND_TYPE, DIAGNOSTICS, PARAMETER_EVENTS, typestore
 from heli_bags.reader import open_bag
+from heli_bags.report import bag_sibling
 from heli_bags.stack import find_namespace, read_trajectory, stack_topic, stamp_ns
 
 TEMPLATE = 'review.html.j2'
@@ -47,9 +48,7 @@ def build_parser():
 
 
 def default_out_file(bag_path):
-    bag_path = Path(bag_path)
-    base = bag_path.parent / bag_path.stem if bag_path.suffix == '.mcap' else bag_path
-    return Path(str(base).rstrip('/') + '_review.html')
+    return bag_sibling(bag_path, '_review.html')
 
 
 # ----- statistics of the streams -------------------------------------------------------------------

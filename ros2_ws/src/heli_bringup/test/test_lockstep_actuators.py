@@ -7,19 +7,10 @@ import pytest
 
 from heli_offline.scenario import load_scenario
 from heli_offline.simulation import run_offline
+from heli_testing.trajectories import assert_equals_offline
 
 from heli_bringup.harness import run_stack
 from heli_bringup.stack_parameters import stack_parameters
-
-TOL = 1e-9   # rad, rad/s and servo units, as test_stack_lockstep.py
-
-
-def _assert_equals_offline(stack, offline):
-    assert stack.meta['completed'], f'the lockstep run did not complete: {stack.meta}'
-    assert len(stack.t) == len(offline.t), (len(stack.t), len(offline.t))
-    for name in ('eta', 'eta_dot', 'eta_r', 'eta_measured', 'eta_dot_measured', 'delta'):
-        diff = np.max(np.abs(getattr(stack, name) - getattr(offline, name)))
-        assert diff <= TOL, f'{name}: max |lockstep - offline| = {diff:.3e} > {TOL:g}'
 
 
 def test_the_plant_node_gets_the_scenarios_servos():
@@ -40,6 +31,6 @@ def test_lockstep_with_servos_equals_offline(overrides, ros_domain_id):
     scenario = load_scenario('realistic_servos', {'duration': 3.0, **overrides})
     offline = run_offline(scenario)
     stack = run_stack(scenario, executor='events', domain_id=ros_domain_id)
-    _assert_equals_offline(stack, offline)
+    assert_equals_offline(stack, offline)
     ideal = run_offline(load_scenario('paper', {'duration': 3.0}))
     assert np.max(np.abs(stack.eta - ideal.eta)) > 1e-6   # the servos act on both sides, not on neither

@@ -215,15 +215,41 @@ def _ns(stamp):
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-class Probe:
+class SpunNode:
+    """A node in a Context of its own on one DDS domain, spun by an events executor in a thread of its own
+    once `spin_in_thread` is called (after its subscriptions and timers are made)."""
+
+    def __init__(self, domain_id, name):
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, context=self.context)
+
+    def spin_in_thread(self):
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.1)
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class Probe(SpunNode):
     """Subscribes to the stack's streams on one DDS domain; spun in a thread of its own. Every stream is
     taken as CDR bytes (its stamp read from them), to keep the observer's CPU away from the stack it
     observes; servo commands and controller states are decoded (heli_runtime.wire) when the test reads them."""
 
     def __init__(self, domain_id):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node('test_ros2_tools_probe', context=self.context)
+        super().__init__(domain_id, 'test_ros2_tools_probe')
         self.stamps = {topic: [] for topic in STREAMS}
         self.commands = _Decoded(wire.decode_command, lambda m: (_ns(m.header.stamp), m.mode))
         self.states = _Decoded(wire.decode_controller_state,
@@ -239,11 +265,7 @@ class Probe:
             self.node.create_subscription(msg_type, topic, self._on_bytes(self.stamps[topic], keep.get(topic)),
                                           qos, raw=True)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, qos)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self.spin_in_thread()
 
     @staticmethod
     def _on_bytes(stamps, keep):
@@ -260,9 +282,6 @@ class Probe:
             if status.name == 'reference_generator':
                 self.reports.append((_ns(msg.header.stamp), status.name, {kv.key: kv.value for kv in status.values}))
 
-    def _spin(self):
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.1)
 
     def node_names(self):
         return {name for name, _ in self.node.get_node_names_and_namespaces()}
@@ -271,12 +290,6 @@ class Probe:
         stamps = self.stamps[topic]
         return stamps[-1] if stamps else None
 
-    def close(self):
-        self._stop.set()
-        self._thread.join(timeout=5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 @pytest.fixture
@@ -632,33 +645,24 @@ def test_ros2_launch_stream_reliability_reaches_every_node(probe, processes):
     stop_launch(launch, processes)
 
 
-class RogueWriter:
+class RogueWriter(SpunNode):
     """A plain rclpy process's view of the stack: publishes unsigned ServoCommands (delta_ped 49, the attack
     that drove an unauthenticated stack to 43 deg) on servo_command at `rate` while `attacking` is set; keeps
     the largest |true attitude| per axis seen meanwhile and the plant's /diagnostics statuses."""
 
     def __init__(self, domain_id, rate=500.0):
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node('rogue_writer', context=self.context)
+        super().__init__(domain_id, 'rogue_writer')
         self.pub = self.node.create_publisher(ServoCommand, 'servo_command', QoSProfile(depth=10))
         self.attacking = threading.Event()
         self.sent = 0
-        self.largest = [0.0, 0.0, 0.0]    # rad, while attacking and until `stop_watching`
+        self.largest = [0.0, 0.0, 0.0]    # rad, while `watching` is set
         self.watching = False
         self.plant_statuses = []           # (level, message, {key: value}) of the plant's /diagnostics
         self.node.create_subscription(AttitudeState, 'true_state', self._on_state, QoSProfile(depth=100))
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, QoSProfile(depth=100))
         self.node.create_timer(1.0 / rate, self._on_timer)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self.spin_in_thread()
 
-    def _spin(self):
-        while not self._stop.is_set():
-            self.executor.spin_once(timeout_sec=0.1)
 
     def _on_timer(self):
         if not self.attacking.is_set():
@@ -679,12 +683,6 @@ class RogueWriter:
                 self.plant_statuses.append((status.level, status.message,
                                             {kv.key: kv.value for kv in status.values}))
 
-    def close(self):
-        self._stop.set()
-        self._thread.join(timeout=5)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def test_ros2_launch_default_arguments_refuse_a_rogue_writer(probe, processes, ros_domain_id):

@@ -21,6 +21,7 @@ from heli_offline.metrics import compute_metrics
 from heli_offline.scenario import load_scenario
 from heli_offline.simulation import run_offline
 from heli_testing import reference_figures
+from heli_testing.trajectories import assert_equals_offline
 
 from heli_bringup.harness import Stack, TrajectoryCollector, run_stack
 
@@ -46,17 +47,6 @@ def _paper_runs(domain_id):
 def paper(ros_domain_id):
     """(scenario, lockstep trajectory, offline trajectory) of the 100 s paper scenario, made once."""
     return _paper_runs(ros_domain_id)
-
-
-def assert_equals_offline(stack, offline, tol_rad=TOL_RAD, tol_delta=TOL_DELTA):
-    assert stack.meta['completed'], f'the lockstep run did not complete: {stack.meta}'
-    assert len(stack.t) == len(offline.t), (len(stack.t), len(offline.t))
-    np.testing.assert_allclose(stack.t, offline.t, rtol=0, atol=1e-12)
-    for name in ('eta', 'eta_dot', 'eta_r', 'eta_measured', 'eta_dot_measured'):
-        diff = np.max(np.abs(getattr(stack, name) - getattr(offline, name)))
-        assert diff <= tol_rad, f'{name}: max |lockstep - offline| = {diff:.3e} > {tol_rad:g}'
-    diff = np.max(np.abs(stack.delta - offline.delta))
-    assert diff <= tol_delta, f'delta: max |lockstep - offline| = {diff:.3e} > {tol_delta:g}'
 
 
 def assert_identical(a, b):

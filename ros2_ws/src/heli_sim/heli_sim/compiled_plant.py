@@ -94,14 +94,20 @@ def rk4_step(x0, x1, x2, x3, x4, x5, t, h, d0, d1, d2, mp, flags, dist, freq):
 
 
 @njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def within_limit(x0, x1, x2, x3, x4, x5, limit):
+    """Every angle within the attitude limit and every rate finite (else the run diverged)."""
+    return (abs(x0) < limit and abs(x1) < limit and abs(x2) < limit and math.isfinite(x3)
+            and math.isfinite(x4) and math.isfinite(x5))
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
 def advance_steps(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, limit, mp, flags, dist, freq):
     """Up to `steps` RK4 steps (`rk4_step` at t = tick h), stopping after the first whose state is beyond
     the attitude limit or has a rate that is not finite (`Plant.advance`). (state, steps taken, within)."""
     for n in range(steps):
         x0, x1, x2, x3, x4, x5 = rk4_step(x0, x1, x2, x3, x4, x5, (tick + n) * h, h, d0, d1, d2, mp, flags,
                                            dist, freq)
-        if not (abs(x0) < limit and abs(x1) < limit and abs(x2) < limit and math.isfinite(x3)
-                and math.isfinite(x4) and math.isfinite(x5)):
+        if not within_limit(x0, x1, x2, x3, x4, x5, limit):
             return (x0, x1, x2, x3, x4, x5), n + 1, False
     return (x0, x1, x2, x3, x4, x5), steps, True
 
@@ -152,8 +158,7 @@ def advance_steps_actuated(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, l
         a0, a1, a2 = servo_update(d0, d1, d2, servo_params, servo_state, mixed)
         x0, x1, x2, x3, x4, x5 = rk4_step(x0, x1, x2, x3, x4, x5, (tick + n) * h, h, a0, a1, a2, mp, flags,
                                            dist, freq)
-        if not (abs(x0) < limit and abs(x1) < limit and abs(x2) < limit and math.isfinite(x3)
-                and math.isfinite(x4) and math.isfinite(x5)):
+        if not within_limit(x0, x1, x2, x3, x4, x5, limit):
             return (x0, x1, x2, x3, x4, x5), n + 1, False
     return (x0, x1, x2, x3, x4, x5), steps, True
 

@@ -51,7 +51,8 @@ def _module_file(name):
     return spec.origin
 
 
-def _plain(obj):
+def plain_json(obj):
+    """`json` default: numpy scalars and arrays as plain numbers and lists."""
     if isinstance(obj, (np.floating, np.integer, np.bool_)):
         return obj.item()
     if isinstance(obj, np.ndarray):
@@ -62,7 +63,7 @@ def _plain(obj):
 def digest(document):
     """sha256 (hex) of a JSON document in canonical form (mapping keys sorted, floats in their exact
     shortest form)."""
-    text = json.dumps(document, sort_keys=True, separators=(',', ':'), default=_plain, allow_nan=True)
+    text = json.dumps(document, sort_keys=True, separators=(',', ':'), default=plain_json, allow_nan=True)
     return hashlib.sha256(text.encode('utf-8')).hexdigest()
 
 
@@ -179,7 +180,7 @@ class RunStore:
         for i, row in zip(indices, rows):
             metrics = {c: row[c] for c in runner.METRIC_COLUMNS}
             lines.append(json.dumps({'key': self.keys[i], 'index': self.plans[i].index, 'core': self.core,
-                                     'metrics': metrics}, default=_plain, allow_nan=True) + '\n')
+                                     'metrics': metrics}, default=plain_json, allow_nan=True) + '\n')
         self._fh.write(''.join(lines))
         self._fh.flush()
         for i, row in zip(indices, rows):

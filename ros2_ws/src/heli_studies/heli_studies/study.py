@@ -30,7 +30,7 @@ from heli_studies.kinds import kind_named
 from heli_studies.provenance import provenance
 from heli_studies.report import write_report
 from heli_studies.spec import load_study
-from heli_studies.store import RUNS_FILE, RunStore, core_version, kept_on_disk
+from heli_studies.store import RUNS_FILE, RunStore, core_version, kept_on_disk, plain_json
 from heli_studies.summary import group_summary
 
 WORST = 10
@@ -111,7 +111,7 @@ def run_study(spec, engine='dask', workers=None, scheduler=None, out=None, runs=
         out_dir.mkdir(parents=True, exist_ok=True)
         table.to_csv(out_dir / 'runs.csv', index=False)
         with open(out_dir / 'summary.json', 'w', encoding='utf-8') as fh:
-            json.dump(summary, fh, indent=2, default=_json_default, allow_nan=False)
+            json.dump(summary, fh, indent=2, default=plain_json, allow_nan=False)
             fh.write('\n')
         if report:
             write_report(study, table, summary, out_dir)
@@ -132,14 +132,6 @@ def _resume_line(store, out_dir, total):
     if store.other_core:
         line += f' ({store.other_core} runs there came from another core version and are flown again)'
     return line
-
-
-def _json_default(obj):
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f'not JSON serialisable: {obj!r}')
 
 
 def _finite(x):
