@@ -371,7 +371,7 @@ def finish_and_check_bag(stack, segments):
 
     names = (TRUE_STATE, MEASURED_STATE, SERVO_COMMAND, CONTROLLER_STATE)
     recorded = {name: [] for name in names}
-    rise, true_ticks = [], []
+    rise, true_ticks, answered_ticks = [], [], []
     with bag_io.open_bag(stack.bag_path) as bag:
         assert not bag.recovered
         for topic, _, data in bag.messages(topics=['/' + name for name in names]):
@@ -383,6 +383,8 @@ def finish_and_check_bag(stack, segments):
                 rise.append((msg.t0.sec * NS + msg.t0.nanosec, msg.tick))
             elif name == TRUE_STATE:
                 true_ticks.append((stamp, msg.tick, msg.status))
+            elif name == SERVO_COMMAND:
+                answered_ticks.append((stamp, msg.measurement_tick))
 
     received = {TRUE_STATE: [s.stamp for s in probe.true_states], MEASURED_STATE: [s.stamp for s in probe.measured],
                 SERVO_COMMAND: [c.stamp for c in probe.commands],
@@ -451,10 +453,12 @@ def finish_and_check_bag(stack, segments):
         first = ticks[0] if late_join else 0
         assert ticks == list(range(first, first + len(ticks))), \
             f'rise_state segment {i} (t0 {t0}): ticks not contiguous from {first}'
-    # The segments that ended before the plant integrated are the start-up's (the controller fails safe
-    # until its inputs come, then recovers with a new t0), which the recorder or the probe sees only when it
-    # joined early: both are compared, and counted, from the segment in force when the plant integrated.
-    integrating = next((s.stamp for s in probe.true_states if s.tick >= 1), None)
+    # The start-up's segments: while the plant holds its initial state (tick 0) the controller restarts t0
+    # on each measurement of it, which the recorder or the probe sees only when it joined early. Both are
+    # compared, and counted, from the segment in force at the controller's first command on a measurement
+    # of the integrating plant. (The plant's own first integrated stamp is no such mark: t0 is the
+    # controller's clock at a step, and a step on a held measurement still in flight can come after it.)
+    integrating = next((stamp for stamp, tick in answered_ticks if tick >= 1), None)
     running = [t0 for t0 in by_t0 if integrating is None or t0 <= integrating]
     by_t0 = collections.OrderedDict((t0, ticks) for t0, ticks in by_t0.items()
                                     if not running or t0 >= running[-1])
