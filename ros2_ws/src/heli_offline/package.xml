@@ -16,6 +16,8 @@
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-jinja2</exec_depend>
+  <exec_depend>python3-plotly</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

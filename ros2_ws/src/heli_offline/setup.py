@@ -24,6 +24,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    # The base template of the HTML pages (heli_offline.html_page), read next to the module.
+    package_data={package_name: ['templates/*.j2']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

@@ -19,6 +19,8 @@
   <exec_depend>python3-pandas</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-jinja2</exec_depend>
+  <exec_depend>python3-plotly</exec_depend>
   <!-- dask.distributed and SALib: pip packages (requirements.lock), no rosdep keys. -->
 
   <test_depend>python3-pytest</test_depend>

@@ -8,7 +8,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
-    package_data={package_name: ['studies/*.yaml', 'studies/gains/*.yaml']},
+    # The shipped studies and the HTML template of the study report, read next to the modules.
+    package_data={package_name: ['studies/*.yaml', 'studies/gains/*.yaml', 'templates/*.j2']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from heli_offline.html_page import plotly_div, render_page
 from heli_offline.metrics import AXES, SERVOS, compute_metrics
 from heli_offline.run_outputs import CliParser, controller_label, fail, guarded
 from heli_runtime.topics import SERVO_COMMAND
@@ -190,8 +191,7 @@ def figures(traj):
                 fig.add_vline(x=traj.divergence_time, line={'color': 'red', 'dash': 'dot'}, row=i + 1, col=1)
         fig.update_xaxes(title_text='t [s]', row=3, col=1)
         fig.update_layout(title=title, height=650, margin={'l': 70, 'r': 20, 't': 50, 'b': 40})
-        divs.append(fig.to_html(full_html=False, include_plotlyjs=False,
-                                config={'displaylogo': False}))
+        divs.append(plotly_div(fig))
     return divs, stride
 
 
@@ -242,16 +242,8 @@ def _fmt5(x):
 
 
 def render(context):
-    import jinja2
-    import plotly.offline
-    from markupsafe import Markup
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(Path(__file__).parent / 'templates'),
-                             autoescape=True, undefined=jinja2.StrictUndefined, trim_blocks=True,
-                             lstrip_blocks=True)
-    env.filters['ms'] = lambda x: '' if x is None else f'{x:.3f}'
-    return env.get_template(TEMPLATE).render(
-        **{**context, 'figures': [Markup(d) for d in context['figures']]},
-        plotly_js=Markup(plotly.offline.get_plotlyjs()))
+    return render_page(Path(__file__).parent / 'templates', TEMPLATE, context,
+                       filters={'ms': lambda x: '' if x is None else f'{x:.3f}'})
 
 
 def write_review(bag_path, out_file, recover=False):

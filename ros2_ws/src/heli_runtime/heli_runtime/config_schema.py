@@ -8,6 +8,7 @@ node's parameter file; a key of a file alone is read with a spec made on the spo
 ...), which goes through the same checks and wording.
 """
 
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
@@ -87,6 +88,23 @@ def check_vector(value, name, length=3, minimum=None, maximum=None, strict_minim
     return checked(spec, value)
 
 
+# The readers that want to know which declared spec each key is read with (`declarations_read`).
+_declaration_listeners = []
+
+
+@contextmanager
+def declarations_read():
+    """Within the block, every key read by `Section.declared` is noted: yields {key name: (spec, factor)},
+    the spec of the parameter the key becomes and the factor of the key's own unit (None: the spec's).
+    What a key means and its unit thus come from the declaration that checks it."""
+    seen = {}
+    _declaration_listeners.append(seen)
+    try:
+        yield seen
+    finally:
+        _declaration_listeners.remove(seen)
+
+
 class Section:
     """A mapping being read: remembers where it came from and which keys were used.
 
@@ -121,6 +139,8 @@ class Section:
         if key not in self._data and default is ...:
             default = spec.default
         value = self.raw(key, default)
+        for seen in _declaration_listeners:
+            seen[self._name(key)] = (spec, factor)
         rule = in_unit(spec, factor, self._name(key)) if factor is not None else spec
         return checked(rule, value, self._name(key))
 

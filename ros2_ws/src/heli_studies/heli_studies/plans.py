@@ -66,6 +66,11 @@ class Study:
         fixed = ' '.join(f'--set {shlex.quote(format_override(k, v))}' for k, v in self.fixed.items())
         return f'./heli offline {self.scenario} {fixed}'.rstrip()
 
+    def replay_command(self, overrides):
+        """The command that flies one run again: the replay prefix and the run's `overrides` (its
+        overrides column of runs.csv: space-separated KEY=VALUE)."""
+        return f'{self.replay_prefix()} ' + ' '.join(f'--set {shlex.quote(o)}' for o in overrides.split())
+
 
 def run_seed_sequence(study_seed, *key):
     return np.random.SeedSequence(study_seed, spawn_key=tuple(key))

@@ -1,20 +1,32 @@
-"""The one-file HTML report of a study (its figures embedded as base64) and its figures. No ROS import.
+"""The one-file HTML report of a study, and its figures. No ROS import.
 
-The report: the study's file, scenario, engine and fixed overrides, the drawn keys, the kind's settings,
-the summary table (the kind's groups), the kind's results, the worst runs with their replay commands,
-and every figure. Figures (PNG files in the study's folder): the distributions of the tracking error
-(ECDF of RMS |e1| and histograms of max |e1| per axis) of every kind, then the kind's own (its module
-says which).
+The report (templates/study_report.html.j2, on the common page of heli_offline.html_page), readable
+first: the summary (runs, divergences, success, the kind's groups), then the figures (interactive, from
+heli_studies.interactive: each point a run, its replay command a click away; then the study's PNG figures
+embedded), then the tables (the kind's results, the worst runs with a copy button for their replay
+commands, the settings and the drawn values, labelled with their meaning and unit). Diverged runs are
+marked with a cross and the time, not by colour.
+
+Figures (PNG files in the study's folder): the distributions of the tracking error (ECDF of RMS |e1|
+and histograms of max |e1| per axis) of every kind, then the kind's own (its module says which).
 """
 
 import base64
 import json
+from pathlib import Path
 
+from markupsafe import Markup
+
+from heli_offline.html_page import render_page
+from heli_offline.key_labels import declared_keys, key_label
 from heli_offline.metrics import AXES
 
 from heli_studies.figures import fig_distributions
-from heli_studies.html_parts import escape, group_table, key_list, number
+from heli_studies.html_parts import group_table, number
+from heli_studies.interactive import drawn_numeric_keys, interactive_figures, runs_json
 from heli_studies.kinds import kind_named
+
+TEMPLATE = 'study_report.html.j2'
 
 
 def write_figures(study, table, summary, out_dir):
@@ -24,41 +36,37 @@ def write_figures(study, table, summary, out_dir):
     return paths + kind_named(study.kind).figures(study, table, summary, out_dir)
 
 
-def write_report(study, table, summary, out_dir):
-    """report.html: the summary, the worst runs with their replay commands, every figure embedded."""
+def _script_json(text):
+    """JSON for inside a <script> element: no '<' that could close it."""
+    return Markup(text.replace('<', '\\u003c'))
+
+
+def report_context(study, table, summary, images):
     kind = kind_named(study.kind)
-    figures = write_figures(study, table, summary, out_dir)
-    parts = [f'<h1>Study {escape(study.name)} ({escape(study.kind)})</h1>']
-    if study.description:
-        parts.append(f'<p>{escape(study.description)}</p>')
-    parts.append(f'<p>File <code>{escape(study.path)}</code>, base scenario <code>{escape(study.scenario)}</code>, '
-                 f'seed {study.seed}; {len(table)} runs on {escape(summary.get("engine"))}, core '
-                 f'{escape(summary.get("core"))}, {summary.get("wall_time_s", 0):.1f} s wall.</p>')
-    parts.append(f'<p>Fixed overrides: <code>{escape(json.dumps(study.fixed))}</code></p>')
-    if study.draws:
-        parts.append(key_list('Drawn keys', {k: d.describe() for k, d in study.draws.items()}))
-    parts += kind.report_settings(study)
-    if 'overall' in summary:
-        parts.append('<h2>Summary</h2>' + group_table(kind.report_groups(study, table, summary)))
-        parts.append(f'<p>Success: {escape(summary["overall"]["success_rule"])}.</p>')
-    parts += kind.report_results(study, summary)
-    if summary.get('worst_runs'):
-        rows = ''.join(
-            f'<tr><td>{w["index"]}</td><td>{escape(w.get("variant") or "")}</td>'
-            f'<td>{"at " + number(w["divergence_time_s"]) + " s" if w["diverged"] else "no"}</td>'
-            + ''.join(f'<td>{number(w["rms_e1_deg"][a])}</td>' for a in AXES)
-            + f'<td><code>{escape(w["replay"])}</code></td></tr>' for w in summary['worst_runs'])
-        parts.append('<h2>Worst runs</h2><table><tr><th>run</th><th>variant</th><th>diverged</th>'
-                     + ''.join(f'<th>{a} RMS</th>' for a in AXES) + f'<th>replay</th></tr>{rows}</table>')
-    parts.append('<h2>Figures</h2>')
-    for path in figures:
-        data = base64.b64encode(path.read_bytes()).decode('ascii')
-        parts.append(f'<figure><img alt="{escape(path.name)}" src="data:image/png;base64,{data}">'
-                     f'<figcaption>{escape(path.name)}</figcaption></figure>')
-    style = ('body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em}'
-             'table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #bbb;padding:3px 6px}'
-             'code{font-size:12px;word-break:break-all}img{max-width:100%}figure{margin:1em 0}')
-    doc = (f'<!DOCTYPE html><html><head><meta charset="utf-8"><title>heli study {escape(study.name)}</title>'
-           f'<style>{style}</style></head><body>{"".join(parts)}</body></html>\n')
-    (out_dir / 'report.html').write_text(doc, encoding='utf-8')
+    declared = declared_keys(study.base_data)
+    labels = {key: key_label(key, declared) for key in drawn_numeric_keys(table)} if len(table) else {}
+    overall = summary.get('overall')
+    return {
+        'name': study.name, 'kind': study.kind, 'description': study.description, 'path': str(study.path),
+        'scenario': study.scenario, 'seed': study.seed, 'fixed': json.dumps(study.fixed),
+        'replay': summary.get('replay', ''), 'runs': len(table), 'engine': summary.get('engine'),
+        'core': summary.get('core'), 'wall_time_s': summary.get('wall_time_s', 0.0), 'overall': overall,
+        'success_rule': overall['success_rule'] if overall else '',
+        'groups': Markup(group_table(kind.report_groups(study, table, summary))) if overall else None,
+        'figures': interactive_figures(table, labels),
+        'images': [{'name': p.name, 'data': base64.b64encode(Path(p).read_bytes()).decode('ascii')} for p in images],
+        'results': [Markup(part) for part in kind.report_results(study, summary)],
+        'settings': [Markup(part) for part in kind.report_settings(study)],
+        'worst_runs': summary.get('worst_runs', []), 'axes': AXES,
+        'draws': [{'key': k, 'label': key_label(k, declared), 'text': d.describe()} for k, d in study.draws.items()],
+        'runs_json': _script_json(runs_json(study, table) if len(table) else '{}'),
+    }
+
+
+def write_report(study, table, summary, out_dir):
+    """report.html (and the PNG figures it embeds, in `out_dir`)."""
+    images = write_figures(study, table, summary, out_dir)
+    html = render_page(Path(__file__).parent / 'templates', TEMPLATE, report_context(study, table, summary, images),
+                       filters={'number': number})
+    (out_dir / 'report.html').write_text(html, encoding='utf-8')
     return out_dir / 'report.html'

@@ -14,7 +14,6 @@ the runs not in it and writes the same table and summary as an uninterrupted stu
 
 import json
 import math
-import shlex
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -166,6 +165,6 @@ def summarise(study, table):
          'divergence_time_s': _finite(r['divergence_time_s']),
          'rms_e1_deg': {a: _finite(r[f'rms_e1_deg_{a}']) for a in AXES},
          'overrides': r['overrides'],
-         'replay': f"{study.replay_prefix()} " + ' '.join(f'--set {shlex.quote(o)}' for o in r['overrides'].split())}
+         'replay': study.replay_command(r['overrides'])}
         for _, r in worst.iterrows()]
     return summary
