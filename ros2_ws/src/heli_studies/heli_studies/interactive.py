@@ -18,7 +18,11 @@ from heli_offline.metrics import AXES
 from heli_studies.runner import METRIC_COLUMNS
 
 SYMBOLS = ('circle', 'square', 'diamond', 'triangle-up', 'star', 'hexagon')
+# One colour per set of runs, the same in every panel (plotly's default cycles per trace).
+SET_COLOURS = ('#1f77b4', '#ff7f0e', '#2ca02c', '#9467bd', '#8c564b', '#e377c2', '#7f7f7f', '#bcbd22')
 PLAN_COLUMNS = {'index', 'seed', 'variant', 'group', 'overrides'}
+MAX_PANELS = 6        # drawn values plotted against: those of the strongest rank correlation
+PANEL_PX, GAP_PX = 260, 80
 
 
 def run_name(index, variant):
@@ -54,6 +58,22 @@ def drawn_numeric_keys(table):
     return keys
 
 
+def strongest_keys(table, keys, limit=MAX_PANELS):
+    """The `limit` keys of `keys` whose values rank-correlate most with the worst axis' RMS |e1| (a diverged
+    run ranks worst), strongest first; all of them, in their order, when there are at most `limit`."""
+    if len(keys) <= limit:
+        return list(keys)
+    worst = table[[f'rms_e1_deg_{a}' for a in AXES]].max(axis=1).to_numpy(dtype=float)
+    worst = np.where(table['diverged'].to_numpy(dtype=bool) | ~np.isfinite(worst), np.inf, worst)
+    ranks = np.argsort(np.argsort(worst, kind='stable'), kind='stable').astype(float)
+
+    def strength(key):
+        x = np.argsort(np.argsort(table[key].to_numpy(dtype=float), kind='stable'), kind='stable').astype(float)
+        c = np.corrcoef(x, ranks)[0, 1]
+        return abs(c) if np.isfinite(c) else 0.0
+    return sorted(keys, key=lambda k: -strength(k))[:limit]
+
+
 def fig_ecdf(table):
     """One panel per axis: the fraction of each set's runs whose RMS |e1| is at most x (diverged runs have
     none: a curve ends below 1 by their share)."""
@@ -69,7 +89,8 @@ def fig_ecdf(table):
             x = values[finite][order]
             fig.add_trace(go.Scatter(
                 x=x, y=np.arange(1, len(x) + 1) / max(len(rows), 1), mode='lines+markers',
-                line={'shape': 'hv', 'width': 1.2}, marker={'size': 4, 'symbol': SYMBOLS[k % len(SYMBOLS)]},
+                line={'shape': 'hv', 'width': 1.2, 'color': SET_COLOURS[k % len(SET_COLOURS)]},
+                marker={'size': 4, 'symbol': SYMBOLS[k % len(SYMBOLS)]},
                 name=set_name, legendgroup=set_name, showlegend=col == 1,
                 customdata=completed['index'].to_numpy()[finite][order],
                 hovertemplate=f'run %{{customdata}}: RMS |e1| {axis} %{{x:.4g}} deg<extra>{set_name}</extra>'),
@@ -90,8 +111,9 @@ def fig_against_keys(table, keys, labels):
     from plotly.subplots import make_subplots
     cols = min(3, len(keys))
     rows_n = math.ceil(len(keys) / cols)
+    height = PANEL_PX * rows_n + GAP_PX * rows_n + 60
     fig = make_subplots(rows=rows_n, cols=cols, horizontal_spacing=0.08,
-                        vertical_spacing=min(0.25, 0.6 / rows_n) if rows_n > 1 else 0.1)
+                        vertical_spacing=GAP_PX / height if rows_n > 1 else 0.1)
     worst = table[[f'rms_e1_deg_{a}' for a in AXES]].max(axis=1).to_numpy(dtype=float)
     diverged = table['diverged'].to_numpy(dtype=bool)
     flown = worst[~diverged & np.isfinite(worst)]
@@ -104,7 +126,8 @@ def fig_against_keys(table, keys, labels):
             ok = mask & ~diverged & np.isfinite(worst)
             fig.add_trace(go.Scatter(
                 x=table[key].to_numpy(dtype=float)[ok], y=worst[ok], mode='markers',
-                marker={'size': 5, 'symbol': SYMBOLS[k % len(SYMBOLS)], 'opacity': 0.6}, name=set_name,
+                marker={'size': 5, 'symbol': SYMBOLS[k % len(SYMBOLS)], 'opacity': 0.6,
+                        'color': SET_COLOURS[k % len(SET_COLOURS)]}, name=set_name,
                 legendgroup=set_name, showlegend=n == 0, customdata=table['index'].to_numpy()[ok],
                 hovertemplate=(f'run %{{customdata}}: {labels[key]} = %{{x:.6g}}, worst-axis RMS |e1| '
                                f'%{{y:.4g}} deg<extra>{set_name}</extra>')), row=r, col=c)
@@ -120,15 +143,21 @@ def fig_against_keys(table, keys, labels):
         fig.update_xaxes(title_text=labels[key], row=r, col=c)
         fig.update_yaxes(type='log', title_text='worst-axis RMS |e1| [deg]' if c == 1 else None, row=r, col=c)
     fig.update_layout(title='worst-axis RMS |e1| against each drawn value (crosses along the top: diverged runs)',
-                      height=320 * rows_n + 90, margin={'l': 60, 'r': 20, 't': 70, 'b': 50})
+                      height=height, margin={'l': 60, 'r': 20, 't': 70, 'b': 50})
     return fig
 
 
 def interactive_figures(table, labels):
-    """The report's plotly divs, in order; `labels`: {key: label} of the drawn numeric keys to plot against."""
+    """The report's plotly divs, in order; `labels`: {key: label} of the drawn numeric keys, of which the
+    MAX_PANELS of the strongest rank correlation are plotted against."""
     if not len(table):
         return []
     figures = [fig_ecdf(table)]
     if labels:
-        figures.append(fig_against_keys(table, list(labels), labels))
+        keys = strongest_keys(table, list(labels))
+        fig = fig_against_keys(table, keys, labels)
+        if len(keys) < len(labels):
+            fig.update_layout(title=f'worst-axis RMS |e1| against the {len(keys)} of {len(labels)} drawn values of the '
+                                    'strongest rank correlation with it (crosses along the top: diverged runs)')
+        figures.append(fig)
     return [plotly_div(fig) for fig in figures]
