@@ -33,7 +33,7 @@ import numpy as np
 def offline(rate, max_ticks, seconds=3.0):
     from heli_control.rise import RiseController, RiseGains
     from heli_sim.disturbance import Disturbance
-    from heli_sim.model import load_model
+    from heli_sim.models.registry import load_model
     from heli_sim.plant import Plant
     model = load_model('default')
     limit = np.radians(80.0)
@@ -74,7 +74,7 @@ def one_run(domain_id, rate, executor_name, start_answers, seconds):
     from heli_msgs.msg import ServoCommand
     from heli_runtime import timeutil
     from heli_runtime.topics import SERVO_COMMAND
-    from heli_sim.model import load_model
+    from heli_sim.models.registry import load_model
     from heli_sim.noise_node import SensorNoiseNode
     from heli_sim.plant_node import PlantSimulatorNode
 

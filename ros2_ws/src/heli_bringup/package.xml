@@ -17,6 +17,7 @@
   <exec_depend>heli_bags</exec_depend>
   <exec_depend>heli_sim</exec_depend>
   <exec_depend>heli_control</exec_depend>
+  <exec_depend>heli_viz</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

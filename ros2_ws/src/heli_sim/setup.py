@@ -24,6 +24,8 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
+    # Each plant model's folder holds its constant sets and its doc page beside its code.
+    package_data={package_name: ['models/*/*.yaml', 'models/*/*.md']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

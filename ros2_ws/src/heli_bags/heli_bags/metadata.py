@@ -100,6 +100,32 @@ def scenario_custom_data(scenario, timing=None, extra=None):
     return data
 
 
+def recorder_custom_data(p, extra=None):
+    """The custom_data of heli_record's bag from its parameter values `p` (scenario, timing, custom_data)
+    and `extra` entries: the git revision, the scenario with its seeds, the timing mode, the user's JSON
+    object; a bad scenario or custom_data is a ValueError naming the parameter."""
+    from heli_offline.run_outputs import git_revision
+    data = {'git_revision': git_revision(), 'recorder': 'heli_record'}
+    if p['scenario']:
+        from heli_offline.scenario import load_scenario
+        try:
+            data.update(scenario_custom_data(load_scenario(p['scenario'])))
+        except Exception as exc:
+            raise ValueError(f'parameter scenario: {exc}') from None
+    if p['timing']:
+        data['timing'] = p['timing']
+    if p['custom_data']:
+        try:
+            user = json.loads(p['custom_data'])
+        except ValueError as exc:
+            raise ValueError(f'parameter custom_data: not JSON: {exc}') from None
+        if not isinstance(user, dict):
+            raise ValueError('parameter custom_data: expected a JSON object')
+        data.update(user)
+    data.update(extra or {})
+    return {k: v if isinstance(v, str) else json.dumps(v) for k, v in data.items()}
+
+
 def _json_default(obj):
     if hasattr(obj, 'tolist'):
         return obj.tolist()

@@ -29,6 +29,7 @@ class TopicInfo:
     count: int
     digest: str = ''
     offered_qos: list = field(default_factory=list)   # rosbags Qos
+    definition: str = ''        # the message definition the bag recorded (its schema text), if any
 
 
 class Bag:
@@ -200,7 +201,7 @@ def open_bag(path, recover=False):
             info = topics.get(conn.topic)
             if info is None:
                 topics[conn.topic] = TopicInfo(conn.topic, conn.msgtype, conn.msgcount, conn.digest,
-                                               list(conn.ext.offered_qos_profiles))
+                                               list(conn.ext.offered_qos_profiles), _definition(conn))
             else:
                 info.count += conn.msgcount
         custom = {}
@@ -214,6 +215,13 @@ def open_bag(path, recover=False):
     except BaseException:
         reader.close()
         raise
+
+
+def _definition(conn):
+    """The message definition text of a rosbags connection ('' when it has none)."""
+    msgdef = getattr(conn, 'msgdef', None)
+    data = getattr(msgdef, 'data', msgdef)
+    return data if isinstance(data, str) else ''
 
 
 def _custom_data_from_mcap(mcap_path):
@@ -280,7 +288,9 @@ def recover_unclosed(path, mcap_path, meta_info):
             qos = parse_qos(ch.metadata.get('offered_qos_profiles', ''))
         except Exception:
             qos = []
-        topics[ch.topic] = TopicInfo(ch.topic, msgtype, counts.get(ch.topic, 0), hashes.get(ch.topic, ''), qos)
+        definition = schema.data.decode('utf-8', 'replace') if schema is not None else ''
+        topics[ch.topic] = TopicInfo(ch.topic, msgtype, counts.get(ch.topic, 0), hashes.get(ch.topic, ''), qos,
+                                     definition)
     note = (f'{mcap_path}: not closed cleanly; recovered {len(messages)} messages from {complete_chunks} '
             f'complete chunk(s) up to byte {good_end} of {size} ({stop_reason})')
     bag = Bag(path, mcap_path, topics, custom, recovered=True, note=note, recovered_messages=messages,

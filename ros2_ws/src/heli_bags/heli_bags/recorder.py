@@ -21,7 +21,6 @@ heli_run: the run, its metrics and figures) goes on without it (`failure` holds 
 """
 
 import argparse
-import json
 import sys
 import time
 from datetime import datetime
@@ -38,6 +37,8 @@ from heli_runtime.pose_publisher import POSE, REFERENCE_POSE
 from heli_runtime.topics import CLOCK, MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
 
 import heli_bags as bag_io
+from heli_bags.metadata import recorder_custom_data
+from heli_bags.start_hold import HOLD_LIMIT_S, TrueStateHold
 
 # The data streams, subscribed with the stack's stream_reliability (every law's internals topic: only the
 # flown law's carries messages, and a bag holds the topics that did).
@@ -45,10 +46,13 @@ STREAM_TOPICS = (TRUE_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, *bag_io.L
 DEFAULT_TOPICS = [*STREAM_TOPICS, CLOCK, POSE, REFERENCE_POSE, bag_io.PARAMETER_EVENTS, bag_io.DIAGNOSTICS]
 # Topics subscribed only once a publisher shows up (its QoS decides ours); the others at once.
 OPTIONAL_TOPICS = (bag_io.DIAGNOSTICS,)
-# Subscription depth: in lockstep the recorder shares the executor with the stack and must never lose a
-# sample while the loop runs ahead of it; 1000 samples is 2 s of any stream at 500 Hz, far more than
-# the few the events executor ever queues (the test counts published vs recorded).
-RECORD_DEPTH = 1000
+# Subscription depth: the recorder must never lose a sample while the loop runs ahead of it. A lockstep
+# stack flies several times faster than real time, and a recorder of its own process may still be
+# setting up when tick 0 goes out (its first subscription is what the plant's start gate counts) or fall
+# behind on a loaded machine: 10000 samples is 20 s of a 500 Hz stream, a few seconds of a fast lockstep
+# run (1000 lost the first ticks of a run, or some in its middle, with two lockstep vehicles and their
+# recorders on two cores). The middleware holds them, a few hundred bytes each.
+RECORD_DEPTH = 10000
 
 # The recorder's parameters, all fixed at start-up: config/parameters/heli_recorder.yaml.
 PARAMETERS = declared('heli_bags', 'heli_recorder')
@@ -85,7 +89,7 @@ class RecorderNode(Node):
         p = self.params.values()
         self.clock_stamps = p['stamp_source'] == 'clock'
         self.max_chunk_age = p['max_chunk_age']
-        custom = self._custom_data(p, custom_data)
+        custom = recorder_custom_data(p, custom_data)
         output = p['output'] or f"bags/heli_{datetime.now().strftime('%Y%m%d_%H%M%S')}"
         self.writer = bag_io.BagWriter(output, custom_data=custom, chunk_size=p['chunk_size'])
         self.path = self.writer.path
@@ -97,6 +101,7 @@ class RecorderNode(Node):
         self._pending = []           # topics waiting for a publisher (optional or of unknown type)
         self._timer_ticks = 0
         self._type_warned = set()
+        self._held = None            # (true_state entry, reliable, TrueStateHold): parameter true_state_last
         names = DEFAULT_TOPICS if list(p['topics']) == ['default'] else list(p['topics'])
         for name in names:
             resolved = self.resolve_topic_name(name)
@@ -109,7 +114,13 @@ class RecorderNode(Node):
                 self._pending.append(entry)
             else:
                 stream = name in STREAM_TOPICS
-                self._subscribe(entry, reliable=not stream or p['stream_reliability'] == 'reliable')
+                reliable = not stream or p['stream_reliability'] == 'reliable'
+                if name == TRUE_STATE and p['true_state_last']:
+                    streams = {self.resolve_topic_name(t) for t in names if t in STREAM_TOPICS and t != TRUE_STATE}
+                    laws = {self.resolve_topic_name(t) for t in bag_io.LAW_STATE_TOPIC_TYPES}
+                    self._held = (entry, reliable, TrueStateHold(streams, laws, time.monotonic()))
+                else:
+                    self._subscribe(entry, reliable=reliable)
             if name == bag_io.PARAMETER_EVENTS:
                 # In the bag from the start, with its publishers' QoS: a run that changes no parameter
                 # after the recorder joined has no event, and the bag still says the topic was recorded.
@@ -123,28 +134,6 @@ class RecorderNode(Node):
                                f'(stamps: {p["stamp_source"]}, chunks of {p["chunk_size"]} bytes)')
 
     # ----- set-up -----
-
-    def _custom_data(self, p, extra):
-        from heli_offline.run_outputs import git_revision
-        data = {'git_revision': git_revision(), 'recorder': 'heli_record'}
-        if p['scenario']:
-            from heli_offline.scenario import load_scenario
-            try:
-                data.update(bag_io.scenario_custom_data(load_scenario(p['scenario'])))
-            except Exception as exc:
-                raise ValueError(f'parameter scenario: {exc}') from None
-        if p['timing']:
-            data['timing'] = p['timing']
-        if p['custom_data']:
-            try:
-                user = json.loads(p['custom_data'])
-            except ValueError as exc:
-                raise ValueError(f'parameter custom_data: not JSON: {exc}') from None
-            if not isinstance(user, dict):
-                raise ValueError('parameter custom_data: expected a JSON object')
-            data.update(user)
-        data.update(extra or {})
-        return {k: v if isinstance(v, str) else json.dumps(v) for k, v in data.items()}
 
     def _subscribe(self, entry, reliable, transient_local=False):
         entry.subscription = self.create_subscription(
@@ -182,6 +171,22 @@ class RecorderNode(Node):
                 self.get_logger().error(f'{entry.name}: cannot record {entry.msgtype}: {exc}')
             self._pending.remove(entry)
 
+    def _release_true_state(self):
+        """Subscribe the held true_state once the hold ends (heli_bags.start_hold)."""
+        if self._held is None:
+            return
+        matched = {n: e.subscription is not None and e.subscription.get_publisher_count() > 0
+                   for n, e in self.topics.items()}
+        missing = self._held[2].release(matched, time.monotonic())
+        if missing is None:
+            return
+        if missing:
+            self.get_logger().warn(f'true_state subscribed after {HOLD_LIMIT_S:g} s without a publisher of '
+                                   f'{", ".join(missing)}')
+        entry, reliable, _ = self._held
+        self._held = None
+        self._subscribe(entry, reliable=reliable)
+
     def _writing_failed(self, exc):
         """A bag write failed: the writer has closed the bag at its last complete chunk. Stop recording
         (the subscriptions stay, their callbacks return at once) and say so once."""
@@ -198,6 +203,7 @@ class RecorderNode(Node):
             self._writing_failed(exc)
             return
         self._discover()                    # every 0.1 s while a topic waits for its publisher
+        self._release_true_state()
         self._timer_ticks += 1
         if self._timer_ticks % 10 == 0:
             self._check_types()

@@ -11,6 +11,12 @@ so a gain change during the flight is replayed at the same tick, and a recorded 
 given with --gain NAME ROLL PITCH YAW (--k/--beta/--alpha/--d: the RISE law's, and D). With the recorded
 gains the difference is exactly zero; with other gains it shows what the change does.
 
+A real-time bag is replayed without ROS (heli_bags.realtime_replay): each recorded command is recomputed by
+the bag's law at the command's own stamp, from the measurement and the reference it names
+(measurement_stamp/measurement_tick, reference_stamp), restarting t0 where the internals message shows a
+tick 0 (bumpless from the previous recorded command) and changing gains where they changed. Open loop: the
+recorded measurements are those of the real flight, whatever the new gains command.
+
     heli_regression out/run/bag                       # must print 0 for every axis
     heli_regression out/run/bag --k 5.6 2.6 9.5       # what doubling K would have commanded
     heli_regression out/run/bag --k 3 1.3 4.75 --tolerance 1e-3 --json diff.json
@@ -55,8 +61,8 @@ def recorded_ticks(bag):
     law = bag_law(bag, ns)
     commands = msgs[SERVO_COMMAND]
     if bag_timing(bag, commands) != 'lockstep':
-        raise BagError(f'{bag.path}: recorded in realtime; the regression replay needs a lockstep bag '
-                              '(each command computed from the measurement and reference of one stamp)')
+        raise BagError(f'{bag.path}: recorded in realtime; its replay is realtime_regression, these ticks '
+                              'are those of a lockstep bag (each command computed from the inputs of one stamp)')
     meas, refs = inputs_by_stamp(msgs)
     states = first_by_key(msgs[law.state_topic], lambda s: stamp_ns(s.header.stamp))
     seen, ticks, incomplete = set(), [], 0
@@ -92,7 +98,11 @@ def control_rate(bag, ticks):
 
 
 def _gains_of(law, state, overrides):
-    g = {name: [float(v) for v in getattr(state, name)] for name in law.parameter_names}
+    """The gains of a recorded tick: the state message's fields; a gain the message does not carry (the
+    anti-windup `windup_limit`) takes its declared default unless given."""
+    rules = law.gain_rules()
+    g = {name: [float(v) for v in (getattr(state, name) if hasattr(state, name) else rules[name].default)]
+         for name in law.parameter_names}
     g.update({k: [float(v) for v in v_] for k, v_ in overrides.items() if v_ is not None})
     return g
 
@@ -105,6 +115,45 @@ def check_overrides(law, overrides, where):
             whose = f"a gain of law {', '.join(owners)}" if owners else 'no gain of any law'
             raise ValueError(f"gain {name} {value}: {whose}; {where} flew law {law.name!r} (its gains: "
                              f"{', '.join(law.parameter_names)})")
+
+
+def realtime_regression(bag, overrides, progress=None):
+    """The replay of the real-time bag `bag` (heli_bags.realtime_replay), at the recorded gains or with
+    `overrides`; returns the result dict (run_regression's keys, and the real-time replay's counts)."""
+    from heli_bags import realtime_replay
+    law, handed = realtime_replay.read_realtime_bag(bag)
+    rate = control_rate(bag, [{'stamp_ns': h.stamp_ns} for h in handed if h.active])
+    check_overrides(law, overrides, bag.path)
+    started = time.perf_counter()
+    fig = realtime_replay.replay(law, 1.0 / rate, handed, lambda state: _gains_of(law, state, overrides), progress)
+    wall = time.perf_counter() - started
+    if fig['first_state'] is None:
+        raise BagError(f'{bag.path}: no controller start ({law.state_topic} tick 0) recorded with the measurement '
+                       'and reference its command names: the integrators of the recorded controller cannot be '
+                       'reproduced')
+    t0 = fig['first_ns']
+
+    def since(ns_):
+        return None if ns_ is None else (ns_ - t0) / 1e9
+    names = law.parameter_names
+    first_state = fig['first_state']
+    return {
+        'bag': str(bag.path), 'law': law.name, 'timing': 'realtime', 'ticks': fig['ticks'],
+        'control_rate_hz': rate, 'clock_start_s': t0 / 1e9, 't_first_s': 0.0, 't_last_s': since(fig['last_ns']),
+        'gains': 'given' if overrides else 'recorded', 'overrides': overrides, 'open_loop': True,
+        'initial_gains': {n: fig['first_gains'][n] for n in names},
+        'recorded_initial_gains': {n: [float(v) for v in getattr(first_state, n)] for n in names
+                                   if hasattr(first_state, n)},
+        'gain_changes_replayed': fig['gain_changes'], 'resets_replayed': fig['restarts'],
+        'neutral_commands': fig['neutral_commands'],
+        'max_abs_difference': fig['max_abs_difference'],
+        'max_at_s': {k: since(v) for k, v in fig['max_at_ns'].items()},
+        'first_difference_s': since(fig['first_difference_ns']),
+        'identical': all(w == 0.0 for w in fig['max_abs_difference'].values()),
+        'refused_inputs': {}, 'wall_time_s': wall, 'bag_note': bag.note,
+        'skipped_before_start': fig['skipped_before_start'], 'not_replayed': fig['not_replayed'],
+        'without_internals': fig['without_internals'],
+    }
 
 
 def run_regression(bag_path, overrides=None, recover=False, domain_id=None, progress=None):
@@ -122,6 +171,9 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
 
     overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
     with open_bag(bag_path, recover=recover) as bag:
+        from heli_bags.realtime_replay import recorded_timing
+        if recorded_timing(bag) == 'realtime':
+            return {**realtime_regression(bag, overrides, progress), 'bag': str(bag_path)}
         law, ticks, info = recorded_ticks(bag)
         rate = control_rate(bag, ticks)
         note = bag.note
@@ -227,7 +279,7 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
         't_first_s': ticks[0]['stamp_ns'] / 1e9, 't_last_s': ticks[-1]['stamp_ns'] / 1e9,
         'gains': 'given' if overrides else 'recorded', 'overrides': overrides,
         'initial_gains': {n: gains[n] for n in names},
-        'recorded_initial_gains': {n: [float(v) for v in getattr(first_state, n)] for n in names},
+        'recorded_initial_gains': _gains_of(law, first_state, {}),
         'gain_changes_replayed': gain_changes, 'resets_replayed': resets,
         'max_abs_difference': dict(zip(SERVOS, worst)), 'max_at_s': dict(zip(SERVOS, worst_at)),
         'first_difference_s': first_diff, 'identical': all(w == 0.0 for w in worst),
@@ -239,6 +291,16 @@ def summary_lines(result):
     lines = [f"{result['bag']}: {result['ticks']} control ticks, t = {result['t_first_s']:.3f} to "
              f"{result['t_last_s']:.3f} s at {result['control_rate_hz']:g} Hz, recomputed in "
              f"{result['wall_time_s']:.1f} s"]
+    if result.get('timing') == 'realtime':
+        lines.append(f"real-time bag: each command recomputed at its own stamp from the measurement and reference "
+                     f"it names (t from the first, clock {result['clock_start_s']:.3f} s); "
+                     f"{result['resets_replayed']} restart(s) of t0 replayed")
+        if result['not_replayed']:
+            lines.append(f"  {result['not_replayed']} command(s) not compared: their measurement or reference is "
+                         'not in the bag (the replay resumes at the next restart)')
+        if result['gains'] == 'given':
+            lines.append('  open loop: the recorded measurements are the real flight\'s; they do not respond to '
+                         'the recomputed commands')
     g = result['initial_gains']
     lines.append(f"law {result['law']}, " + ('gains given: ' if result['gains'] == 'given' else 'gains as recorded: ')
                  + ', '.join(f'{n.upper() if n in ("k", "d") else n} {g[n]}' for n in g)
@@ -258,7 +320,8 @@ def summary_lines(result):
 
 def build_parser():
     parser = CliParser(prog='heli_regression', description=__doc__)
-    parser.add_argument('bag', help='bag folder (with metadata.yaml) or .mcap file, recorded in lockstep')
+    parser.add_argument('bag', help='bag folder (with metadata.yaml) or .mcap file, recorded in lockstep or '
+                        'in real time')
     for name, what in (('k', 'K'), ('beta', 'beta'), ('alpha', 'alpha'), ('d', 'D')):
         parser.add_argument(f'--{name}', type=float, nargs=3, metavar=('ROLL', 'PITCH', 'YAW'),
                             help=f'{what} for every tick instead of the recorded one (--gain {name} ...)')

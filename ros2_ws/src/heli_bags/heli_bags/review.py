@@ -202,7 +202,7 @@ def replay_command(bag_path, timing):
     if timing == 'lockstep':
         return f'./heli regression {quoted}', 'recomputes every command of the flight: 0 difference expected'
     return (f'./heli replay {quoted} --clock',
-            'republishes the recorded topics (the regression replay needs a lockstep bag)')
+            'republishes the recorded topics (./heli regression recomputes every command, open loop)')
 
 
 def review_context(bag_path, recover=False):

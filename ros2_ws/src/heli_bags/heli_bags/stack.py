@@ -52,14 +52,17 @@ def bag_law(bag, namespace=None):
     return next((law for law in LAWS.values() if stack_topic(ns, law.state_topic) in bag.topics), None)
 
 
-def read_stack_messages(bag, namespace=None, need_controller_state=False):
+def read_stack_messages(bag, namespace=None, need_controller_state=False, without=()):
     """Decoded stack messages by role: {'true_state': [...], 'measured_state': [...], 'reference': [...],
     'servo_command': [...]} in log order, types checked; with `need_controller_state` also the
     controller's internals under the topic of the law the bag flew ('rise_state': [...] for RISE; BagError
-    when the bag holds no law's)."""
+    when the bag holds no law's). `without`: roles neither read nor required (a real flight has no
+    true_state)."""
     ns = find_namespace(bag) if namespace is None else namespace
     roles = {TRUE_STATE: STATE_TYPE, MEASURED_STATE: STATE_TYPE, REFERENCE: REFERENCE_TYPE,
              SERVO_COMMAND: COMMAND_TYPE}
+    for role in without:
+        roles.pop(role, None)
     if need_controller_state:
         law = bag_law(bag, ns)
         if law is None:

@@ -264,7 +264,7 @@ def test_regression_replays_the_law_the_bag_flew(ros_domain_id, tmp_path, capfd)
                      '--set', 'controller.law=super_twisting']) == 0
     result = regression.run_regression(out / 'bag', domain_id=ros_domain_id)
     assert result['law'] == 'super_twisting' and result['identical'] and result['ticks'] == 500
-    assert list(result['initial_gains']) == ['k1', 'k2', 'k3', 'k4', 'd']
+    assert list(result['initial_gains']) == ['k1', 'k2', 'k3', 'k4', 'windup_limit', 'd']
     assert bag_report.main([str(out / 'bag'), '--out', str(tmp_path / 'report'), '--no-figures']) == 0
     reported = json.loads((tmp_path / 'report' / 'metrics.json').read_text())
     assert reported['scenario']['law'] == 'super_twisting'
@@ -279,7 +279,7 @@ def test_regression_replays_the_law_the_bag_flew(ros_domain_id, tmp_path, capfd)
     assert info.value.code == 2
     err = capfd.readouterr().err.strip().splitlines()
     assert err[-1].endswith(f"gain k [1.0, 2.0, 3.0]: a gain of law rise; {out / 'bag'} flew law 'super_twisting' "
-                            '(its gains: k1, k2, k3, k4, d)'), err
+                            '(its gains: k1, k2, k3, k4, windup_limit, d)'), err
 
 
 # ----- replay --------------------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """heli_review: the flight-review page of a lockstep bag (with a gain change in flight) and of a real-time
 bag, and its one-line refusal of a path that is no bag.
 
-Each bag is made once, by the first test needing it, on that test's own DDS domain (2 s runs).
+Each bag is made once, by the first test needing it, on that test's own DDS domain (2 s runs; the
+real-time one is conftest.py's, shared with test_bag_realtime.py).
 """
 
 import json
@@ -12,7 +13,6 @@ from pathlib import Path
 
 import pytest
 
-from heli_bringup import run
 from heli_offline.metrics import AXES
 from heli_offline.scenario import load_scenario
 
@@ -48,17 +48,6 @@ def gain_change_bag(ros_domain_id, tmp_path_factory):
             recording.close()
         _CACHE['lockstep'] = (path, k)
     return _CACHE['lockstep']
-
-
-@pytest.fixture
-def realtime_bag(ros_domain_id, tmp_path_factory):
-    """The bag of `heli_run --timing realtime --duration 2`."""
-    if 'realtime' not in _CACHE:
-        out = tmp_path_factory.mktemp('review_realtime')
-        assert run.main(['--timing', 'realtime', '--duration', str(DURATION), '--out', str(out), '--no-figures',
-                         '--domain-id', str(ros_domain_id)]) == 0
-        _CACHE['realtime'] = out / 'bag'
-    return _CACHE['realtime']
 
 
 def _review(bag, tmp_path):

@@ -1,7 +1,7 @@
 # ROS parameters of the heli stack, realtime mode: the paper's scenario (config/scenarios/paper.yaml)
 # as heli_bringup.stack_parameters maps it, checked against each node's parameter declarations.
 # Generated, do not edit: python -m heli_bringup.generate_parameters. SI units: rad, rad/s, Hz, s.
-plant_simulator:
+/**/plant_simulator:
   ros__parameters:
     timing_mode: realtime
     physics_rate: 1000.0
@@ -17,7 +17,7 @@ plant_simulator:
     command_delay_ticks: 0
     lockstep_clock_ticks: 1
     actuators: false
-sensor_noise:
+/**/sensor_noise:
   ros__parameters:
     use_sim_time: false
     noise_mode: sigma
@@ -27,7 +27,7 @@ sensor_noise:
     expected_rate: 500.0
     drop_fraction: 0.0
     drop_seed: 0
-reference_generator:
+/**/reference_generator:
   ros__parameters:
     use_sim_time: false
     timing_mode: realtime
@@ -38,7 +38,7 @@ reference_generator:
     frequency: 0.1
     phase: 0.0
     offset: [0.0, 0.0, 0.0]
-rise_controller:
+/**/rise_controller:
   ros__parameters:
     use_sim_time: false
     timing_mode: realtime
@@ -47,4 +47,5 @@ rise_controller:
     k: [2.8, 1.3, 4.75]
     beta: [3.6, 1.5, 4.2]
     alpha: [1.0, 1.0, 1.0]
+    windup_limit: [0.0, 0.0, 0.0]
     d: [1.0, -1.0, -1.0]

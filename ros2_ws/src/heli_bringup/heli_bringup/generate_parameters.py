@@ -20,7 +20,7 @@ from heli_bringup.stack_parameters import STACK_NODES, parameter_file_text
 
 BRINGUP = Path(__file__).resolve().parent.parent
 REPO = BRINGUP.parents[2]
-ALL_NODES = STACK_NODES + (('heli_bags', 'heli_recorder'),)
+ALL_NODES = STACK_NODES + (('heli_bags', 'heli_recorder'), ('heli_viz', 'heli_foxglove'))
 TIMINGS = ('realtime', 'lockstep')
 
 STACK_FILE_HEADER = """\

@@ -26,6 +26,7 @@ from heli_sim.noise_node import SensorNoiseNode
 from heli_sim.plant_node import PlantSimulatorNode
 
 from heli_bringup.stack_parameters import stack_parameters
+from heli_bringup.vehicles import check_namespace, remappings
 
 EXECUTORS = ('single', 'events')
 
@@ -42,10 +43,14 @@ class Stack:
 off; a path uses that file).
     `peer_clock` (lockstep): 'stamps', the plant's peers on system time, taking time from the stamps
     they answer, or 'sim_time', their clocks following /clock (heli_bringup.stack_parameters).
-    `stream_reliability`: every node's QoS reliability of the data streams (heli_runtime.topics)."""
+    `stream_reliability`: every node's QoS reliability of the data streams (heli_runtime.topics).
+    `namespace`: the four nodes under it, with the vehicle's own /clock (heli_bringup.vehicles), so that
+    several stacks fly side by side on one domain; the extra nodes stay where their factories put them."""
 
     def __init__(self, scenario, timing='lockstep', executor='events', domain_id=None, duration=None,
-                 extra_nodes=(), command_key_file=None, peer_clock='stamps', stream_reliability='reliable'):
+                 extra_nodes=(), command_key_file=None, peer_clock='stamps', stream_reliability='reliable',
+                 namespace=''):
+        namespace = check_namespace(namespace)
         self.scenario = scenario
         self.timing = timing
         self._key_dir = None
@@ -65,6 +70,9 @@ off; a path uses that file).
         for node in params.values():
             node['stream_reliability'] = stream_reliability
         kw = {'context': self.context}
+        if namespace:
+            clock_remaps = [arg for old, new in remappings(namespace) for arg in ('-r', f'{old}:={new}')]
+            kw.update(namespace=namespace, cli_args=['--ros-args', *clock_remaps])
         # Extra nodes (the recorder) first: their subscriptions then see the stack's parameter
         # declarations on /parameter_events, which a later joiner misses (the topic is volatile).
         self.extra_nodes = []
@@ -193,20 +201,20 @@ class TrajectoryCollector:
 
 def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wall_timeout=None,
               duration=None, extra_nodes=(), command_key_file=None, progress=None, progress_period=0.5,
-              peer_clock='stamps', stream_reliability='reliable'):
+              peer_clock='stamps', stream_reliability='reliable', namespace=''):
     """Run `scenario` through the ROS 2 stack in this process; returns a Trajectory.
 
     lockstep runs until the plant has simulated the scenario's duration (or crashed); realtime runs for
     the duration in wall-clock seconds. `wall_timeout` bounds the wall time either way. `progress`, if
     given, is called with the simulated seconds so far every `progress_period` s of wall time (a steady
     clock timer on the plant node: nothing is added to the per-tick path), and once more when the run ends,
-    so a run shorter than one period still reports where it ended.
+    so a run shorter than one period still reports where it ended. `namespace`: see Stack.
     """
     sim_duration = scenario.duration if duration is None else duration
     if wall_timeout is None:
         wall_timeout = max(60.0, 3.0 * sim_duration) if timing == 'lockstep' else sim_duration + 10.0
     with Stack(scenario, timing, executor, domain_id, sim_duration, extra_nodes, command_key_file,
-               peer_clock, stream_reliability) as stack:
+               peer_clock, stream_reliability, namespace) as stack:
         collector = TrajectoryCollector(stack, int(sim_duration * scenario.control_rate) + 1)
         if progress is not None:
             plant = stack.plant

@@ -3,6 +3,9 @@ heli_stack.launch.py` does on a full ROS 2 install; `launch` is not installable 
 
 Each node runs its installed executable lib/<package>/<executable> with `--ros-args --params-file`, the
 parameters generated from a scenario (the same mapping as the one-process harness) or given as a file.
+`--namespace NAME` puts every node under NAME, with the vehicle's own /clock (NAME/clock) and its own
+command key, so that several vehicles share one DDS domain (heli_bringup.vehicles, docs/vehicles.md);
+`--record DIR` records the stack (heli_record, started first, under the same namespace) into the bag DIR.
 SIGINT (Ctrl-C) or SIGTERM stops every child with SIGINT, then SIGTERM, then SIGKILL after a grace period.
 heli_launch installs its own handlers for both signals, so it stops also when started in the background
 from a script, where the shell starts it with SIGINT ignored; the children start with the default
@@ -26,6 +29,7 @@ from heli_runtime.param_schema import declared
 from heli_runtime.signing import create_key_file
 
 from heli_bringup.stack_parameters import STACK_NODES, as_ros_parameter_file, node_declarations, stack_parameters
+from heli_bringup.vehicles import check_namespace, plant_settings, ros_arguments
 
 # (package, executable, node name), in start order: the plant last, so that its first lockstep tick
 # finds its peers already subscribed.
@@ -123,12 +127,40 @@ def stuck_in_clean_up(codes, log_dir):
     return sorted(stuck)
 
 
-def launch(parameter_file, env=None, log_dir=None, executables=EXECUTABLES):
-    group = ProcessGroup()
+def launch(parameter_file, env=None, log_dir=None, executables=EXECUTABLES, namespace='', node_arguments=None,
+           group=None):
+    """Start the nodes with `parameter_file`, under `namespace` (checked: heli_bringup.vehicles) with the
+    vehicle's /clock; `node_arguments`: {node name: further ROS arguments, after the file's}. Into `group`
+    (a ProcessGroup) if given, e.g. after its recorder."""
+    group = ProcessGroup() if group is None else group
+    placed = ros_arguments(check_namespace(namespace))
     for package, executable, name in executables:
-        argv = [str(executable_path(package, executable)), '--ros-args', '--params-file', str(parameter_file)]
+        argv = [str(executable_path(package, executable)), '--ros-args', *placed, '--params-file',
+                str(parameter_file), *(node_arguments or {}).get(name, ())]
         group.start(name, argv, env=env, log_dir=log_dir)
     return group
+
+
+def recorder_argv(output, namespace='', timing='realtime', stream_reliability='reliable', scenario=None):
+    """heli_record's command line for the bag folder `output` of the stack under `namespace`: its streams,
+    the vehicle's /clock (log times from it in lockstep, deterministic), /diagnostics and
+    /parameter_events."""
+    argv = [str(executable_path('heli_bags', 'heli_record')), '-o', str(output), '--timing', timing]
+    if timing == 'lockstep':
+        argv += ['--stamp-source', 'clock']
+    if scenario:
+        argv += ['--scenario', str(scenario)]
+    # In lockstep tick 0 waits for the recorder's true_state subscription: made last, the bag holds every
+    # stream from tick 0.
+    return argv + ['--ros-args', *ros_arguments(check_namespace(namespace)),
+                   '-p', f'stream_reliability:={stream_reliability}',
+                   '-p', f"true_state_last:={'true' if timing == 'lockstep' else 'false'}"]
+
+
+def live_argv(namespace='', host='127.0.0.1', port=8765, stream_reliability='reliable'):
+    """heli_foxglove's command line (heli_viz: the live Foxglove server) for the stack under `namespace`."""
+    return [str(executable_path('heli_viz', 'heli_foxglove')), '--ros-args', *ros_arguments(check_namespace(namespace)),
+            '-p', f'host:={host}', '-p', f'port:={int(port)}', '-p', f'stream_reliability:={stream_reliability}']
 
 
 def add_realtime_options(parser):
@@ -170,8 +202,19 @@ def main(argv=None):
                              'obeys any writer (it warns)')
     parser.add_argument('--command-key-file', help='the command key (mode 0600; ./heli keygen PATH); default: '
                         'one made for this launch and removed when it stops')
+    parser.add_argument('--namespace', default='', help='every node under this namespace (e.g. veh1), with its '
+                        'own /clock (NAME/clock) and command key: one vehicle of several on a domain')
+    parser.add_argument('--record', metavar='DIR', help='record the stack into the bag folder DIR (must not exist)')
+    parser.add_argument('--live', action='store_true',
+                        help='serve the stack live to Foxglove (heli_foxglove, docs/visualization.md)')
+    parser.add_argument('--live-host', default='127.0.0.1',
+                        help='address the live server binds to (default 127.0.0.1: this machine only)')
+    parser.add_argument('--live-port', type=int, default=8765, help='TCP port of the live server (default 8765)')
     add_realtime_options(parser)
     args = parser.parse_args(argv)
+    namespace = check_namespace(args.namespace, '--namespace')
+    if args.record and os.path.exists(args.record):
+        raise ValueError(f'--record {args.record}: exists (the bag folder must be new)')
     with tempfile.TemporaryDirectory(prefix='heli_launch_') as tmp:
         if args.params_file:
             parameter_file = Path(args.params_file)
@@ -193,9 +236,27 @@ def main(argv=None):
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda signum, _frame: stopping.append(signum))
         env = dict(os.environ, HELI_EXECUTOR=args.executor) if args.executor else None
-        group = launch(parameter_file, env=env, log_dir=args.log_dir)
-        print(f'heli_launch: started {", ".join(n for _, _, n in EXECUTABLES)} ({args.timing}); Ctrl-C stops',
-              file=sys.stderr)
+        group, node_arguments = ProcessGroup(), {}
+        plant = plant_settings(parameter_file)
+        reliability = plant.get('stream_reliability', args.stream_reliability)
+        # The observers first (recorder, live server); in lockstep tick 0 waits until each subscribes to
+        # true_state beside the noise node, so that the bag and the live view hold the run from its start.
+        observers = 1 + bool(args.record) + bool(args.live)
+        if observers > 1:
+            node_arguments['plant_simulator'] = ['-p', f'lockstep_start_subscribers:={observers}']
+        if args.record:
+            group.start('heli_record', recorder_argv(args.record, namespace, plant.get('timing_mode', args.timing),
+                                                     reliability, None if args.params_file else args.scenario),
+                        env=env, log_dir=args.log_dir)
+        if args.live:
+            group.start('heli_foxglove', live_argv(namespace, args.live_host, args.live_port, reliability),
+                        env=env, log_dir=args.log_dir)
+        launch(parameter_file, env=env, log_dir=args.log_dir, namespace=namespace, node_arguments=node_arguments,
+               group=group)
+        print(f'heli_launch: started {", ".join(n for _, _, n in EXECUTABLES)} ({args.timing})'
+              + (f' under {namespace}' if namespace else '') + (f', recording {args.record}' if args.record else '')
+              + (f', live on ws://{args.live_host}:{args.live_port}' if args.live else '')
+              + '; Ctrl-C stops', file=sys.stderr)
         deadline = None if args.duration is None else time.monotonic() + args.duration
         while not stopping and (deadline is None or time.monotonic() < deadline):
             failed = group.poll_failed()

@@ -7,6 +7,8 @@ disk) stops the recording, not the run: one `error:` line on stderr names the ba
 bag kept (its complete chunks), the run's outputs are still written, and the exit status is 3.
 On a terminal, a progress bar on stderr (tqdm) shows the simulated time against the duration, the speed
 and the time left (--quiet: none; none in a pipe).
+--live serves the run to Foxglove while it flies (heli_viz's heli_foxglove in the same process, at
+ws://127.0.0.1:8765 by default; --live-wait holds the start until a client has subscribed).
 """
 
 import argparse
@@ -55,15 +57,29 @@ def main(argv=None):
     parser.add_argument('--bag-dir', help='record the run into this bag folder instead of <out>/bag/')
     parser.add_argument('--quiet', action='store_true',
                         help='no progress bar (it is shown only when stderr is a terminal anyway)')
+    live = parser.add_argument_group('live view (Foxglove WebSocket server, heli_viz heli_foxglove)')
+    live.add_argument('--live', action='store_true', help='serve the run to Foxglove while it flies')
+    live.add_argument('--live-host', help='address to bind (default 127.0.0.1: this machine only)')
+    live.add_argument('--live-port', type=int, help='TCP port (default 8765; 0: any free port)')
+    live.add_argument('--live-rate', type=float, help='rate the 500 Hz streams are thinned to, Hz (default 25)')
+    live.add_argument('--live-wait', type=float, metavar='SECONDS',
+                      help='wait up to this long for a Foxglove client to subscribe before the flight starts')
     args = parser.parse_args(argv)
     scenario = scenario_from_args(args)
     out_dir = args.out or default_out_dir(f'ros2-{args.timing}', scenario)
     bag_dir = Path(args.bag_dir) if args.bag_dir else Path(out_dir) / 'bag'
     recording = None if args.no_bag else BagRecording(bag_dir, scenario, args.timing)
+    server = None
+    if args.live:
+        from heli_viz.live import LiveServer
+        server = LiveServer(host=args.live_host, port=args.live_port, rate=args.live_rate,
+                            wait_for_client=args.live_wait)
     line = ProgressLine(scenario.duration, quiet=args.quiet)
     try:
         traj = run_stack(scenario, timing=args.timing, executor=args.executor, domain_id=args.domain_id,
-                         extra_nodes=recording.extra_nodes() if recording else (),
+                         # The server first: a port in use stops the run before the recorder opens its bag.
+                         extra_nodes=[*(server.extra_nodes() if server else ()),
+                                      *(recording.extra_nodes() if recording else ())],
                          progress=line.update if line.enabled else None)
     finally:
         line.finish()
@@ -71,6 +87,8 @@ def main(argv=None):
         recording.close()
         # The summary is the `error:` line when the bag failed.
         print(recording.summary(), file=sys.stderr if recording.failure is not None else sys.stdout)
+    if server:
+        print(server.summary())
     if not traj.meta['completed']:
         print(f'warning: the run did not complete within its wall-time bound '
               f"({traj.meta['plant_ticks']} plant ticks)", file=sys.stderr)

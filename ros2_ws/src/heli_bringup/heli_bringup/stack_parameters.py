@@ -87,9 +87,15 @@ def _law_gains(scenario):
     return {'law': law.name, **{name: gains[name] for name in law.parameter_names}}
 
 
+def parameter_file_key(node):
+    """The key of `node` in a ROS 2 parameter file: `/**/<node>`, the node of that name under any namespace
+    (a bare `<node>` would only match it in the root namespace), so one file serves every vehicle."""
+    return f'/**/{node}'
+
+
 def as_ros_parameter_file(parameters):
-    """The mapping as a ROS 2 parameter YAML document ({node: {ros__parameters: {...}}})."""
-    return {node: {'ros__parameters': values} for node, values in parameters.items()}
+    """The mapping as a ROS 2 parameter YAML document ({'/**/<node>': {ros__parameters: {...}}})."""
+    return {parameter_file_key(node): {'ros__parameters': values} for node, values in parameters.items()}
 
 
 def parameter_file_text(scenario, timing):

@@ -19,7 +19,7 @@ import yaml
 from heli_offline.scenario import load_scenario
 
 from heli_bringup.launcher import EXECUTABLES
-from heli_bringup.stack_parameters import NODE_NAMES, as_ros_parameter_file, stack_parameters
+from heli_bringup.stack_parameters import NODE_NAMES, as_ros_parameter_file, parameter_file_key, stack_parameters
 
 WS = Path(__file__).resolve().parents[3]          # ros2_ws
 SRC = WS / 'src'
@@ -41,9 +41,10 @@ def test_stack_parameter_file_equals_the_paper_scenario(timing, duration):
     expected = as_ros_parameter_file(stack_parameters(load_scenario('paper'), timing, duration))
     assert on_disk == expected, f'{path.name} differs from stack_parameters(paper, {timing!r}): regenerate it ' \
                                 'with python -m heli_bringup.generate_parameters'
-    assert list(on_disk) == list(NODE_NAMES)
+    # Keyed /**/<node>: the file applies to the stack under any namespace (docs/vehicles.md).
+    assert list(on_disk) == [parameter_file_key(node) for node in NODE_NAMES] == [f'/**/{n}' for n in NODE_NAMES]
     # Every value's type is what the node declares (a YAML 1 where 1.0 is meant would be refused).
-    plant = on_disk['plant_simulator']['ros__parameters']
+    plant = on_disk['/**/plant_simulator']['ros__parameters']
     assert isinstance(plant['physics_rate'], float) and isinstance(plant['duration'], float)
     assert all(isinstance(v, float) for v in plant['disturbance_coefficients'])
 
@@ -88,7 +89,9 @@ def test_launch_file_parses_and_names_installed_executables():
     functions = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
     assert 'generate_launch_description' in functions
     pairs = _launch_nodes(tree)
-    assert sorted(pairs) == sorted((pkg, exe) for pkg, exe, _ in EXECUTABLES), pairs
+    # The four nodes, and the observers record:=true and live:=true start beside them.
+    assert sorted(pairs) == sorted([(pkg, exe) for pkg, exe, _ in EXECUTABLES]
+                                   + [('heli_bags', 'heli_record'), ('heli_viz', 'heli_foxglove')]), pairs
     for pkg, exe in pairs:
         assert os.access(_installed(pkg, exe), os.X_OK), f'launch file names {pkg}/{exe}: not installed'
     assert (INSTALL / 'heli_bringup' / 'share' / 'heli_bringup' / 'launch' / path.name).exists()

@@ -57,7 +57,7 @@ from heli_control.rise_controller_node import RiseControllerNode
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 from heli_runtime import timeutil
 from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, STREAM_QOS, TRUE_STATE
-from heli_sim.model import load_model
+from heli_sim.models.registry import load_model
 from heli_sim.noise_node import SensorNoiseNode
 from heli_sim.plant_node import PlantSimulatorNode
 

@@ -31,13 +31,14 @@ from heli_runtime.config_schema import ConfigError
 from heli_runtime.param_schema import RCLPY_BUILTIN, declared_defaults, rclpy_builtin
 from heli_sim.noise_node import SensorNoiseNode, default_signal_rms
 from heli_sim.plant_node import PlantSimulatorNode
+from heli_viz.foxglove_node import FoxgloveServerNode
 
 from heli_bringup.generate_parameters import ALL_NODES, outputs
 from heli_bringup.stack_parameters import node_declarations, stack_parameters
 
 NODE_CLASSES = {'plant_simulator': PlantSimulatorNode, 'sensor_noise': SensorNoiseNode,
                 'reference_generator': ReferenceGeneratorNode, 'rise_controller': RiseControllerNode,
-                'heli_recorder': RecorderNode}
+                'heli_recorder': RecorderNode, 'heli_foxglove': FoxgloveServerNode}
 
 
 def test_generated_files_are_current():
@@ -70,6 +71,8 @@ def context(ros_domain_id):
 def _make(node, context, tmp_path, **values):
     if node == 'heli_recorder':
         values.setdefault('output', str(tmp_path / 'bag'))
+    if node == 'heli_foxglove':
+        values.setdefault('port', 0)               # any free port: 8765 may be taken on this machine
     if node == 'plant_simulator' and not values.get('command_key_file'):
         values.setdefault('command_auth', 'off')   # its default (on) needs a key to start
     overrides = [Parameter(name, value=value) for name, value in values.items()]
@@ -93,9 +96,10 @@ def test_node_declares_its_file_with_description_unit_and_rule(context, tmp_path
             if spec.unit:
                 assert described.description.endswith(f'[{spec.unit}]'), described.description
             assert described.additional_constraints == spec.rule()
-            if spec.name in ('output', 'law', 'command_auth'):
+            if spec.name in ('output', 'law', 'command_auth', 'port'):
                 continue        # the values the test sets: the recorder's bag goes to tmp_path; the law; the
-                                # plant's opt-out of authentication (with its default, on, it needs a key)
+                                # plant's opt-out of authentication (with its default, on, it needs a key);
+                                # the live server's port
             value = instance.get_parameter(spec.name).value
             assert (list(value) if spec.is_array else value) == decl.defaults()[spec.name]
     finally:
@@ -111,10 +115,10 @@ def test_node_declares_its_file_with_description_unit_and_rule(context, tmp_path
      'parameter disturbance_coefficients: expected a list of 6 numbers, got [0.1, 0.2]'),
     ('rise_controller', {'law': 'pid'}, "parameter law 'pid': no such law (known laws: rise, super_twisting)"),
     ('rise_controller', {'law': 'super_twisting', 'k': [1.0, 2.0, 3.0]},
-     "parameter k: a gain of law rise, not of law 'super_twisting' (its gains: k1, k2, k3, k4, d), got "
+     "parameter k: a gain of law rise, not of law 'super_twisting' (its gains: k1, k2, k3, k4, windup_limit, d), got "
      "[1.0, 2.0, 3.0]"),
     ('rise_controller', {'k1': [1.0, 2.0, 3.0]},
-     "parameter k1: a gain of law super_twisting, not of law 'rise' (its gains: k, beta, alpha, d), got "
+     "parameter k1: a gain of law super_twisting, not of law 'rise' (its gains: k, beta, alpha, windup_limit, d), got "
      "[1.0, 2.0, 3.0]"),
     ('rise_controller', {'law': 'super_twisting', 'k1': [1.0, -2.0, 3.0]}, 'parameter k1'),
 ])

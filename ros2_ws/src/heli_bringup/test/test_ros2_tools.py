@@ -504,11 +504,11 @@ def test_ros2_launch_realtime_streams_at_declared_rates(probe, processes, realti
     flown again only with the node's clean-up dump in the launch log."""
     arguments = realtime_flight.launch_arguments()
     declared = yaml.safe_load(_config('stack_realtime.yaml').read_text())
-    rates = {'true_state': declared['plant_simulator']['ros__parameters']['state_rate'],
-             'measured_state': declared['plant_simulator']['ros__parameters']['state_rate'],
-             'reference': declared['reference_generator']['ros__parameters']['rate'],
-             'servo_command': declared['rise_controller']['ros__parameters']['rate'],
-             'rise_state': declared['rise_controller']['ros__parameters']['rate']}
+    rates = {'true_state': declared['/**/plant_simulator']['ros__parameters']['state_rate'],
+             'measured_state': declared['/**/plant_simulator']['ros__parameters']['state_rate'],
+             'reference': declared['/**/reference_generator']['ros__parameters']['rate'],
+             'servo_command': declared['/**/rise_controller']['ros__parameters']['rate'],
+             'rise_state': declared['/**/rise_controller']['ros__parameters']['rate']}
     verdicts.flying()
     for attempt in range(1, RT_ATTEMPTS + 1):
         launch, failures, watch, held_off, lost, excused = _fly_realtime_launch(

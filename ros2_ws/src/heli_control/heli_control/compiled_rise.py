@@ -19,7 +19,8 @@ njit = numba_for(__file__).njit
 # Rows of the state array: the newest tick's values (as in its RiseStep), then I_(k+1) and Pi_(k+1).
 E1, E2, E2_INITIAL, INTEGRAL, PI, DELTA, NEXT_INTEGRAL, NEXT_PI = range(8)
 # Rows of the gain array.
-K, BETA, ALPHA, D = range(4)
+K, BETA, ALPHA, D, WINDUP_LIMIT = range(5)
+GAIN_ROWS = 5
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -35,12 +36,18 @@ def sign(x):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def rise_axis(e2, e2_initial, integral, pi, k, beta, alpha, d, period):
+def rise_axis(e2, e2_initial, integral, pi, k, beta, alpha, d, limit, period):
     """The law on one axis at one tick (RiseController.step's operations, in its order): the command
-    delta = D (K (e2 - e2(t0) + alpha I) + Pi) from I and Pi of this tick, and I, Pi of the next tick.
+    delta = D (K (e2 - e2(t0) + alpha I) + Pi) from I and Pi of this tick, and I, Pi of the next tick,
+    held where anti-windup is on (limit > 0), the command's part that does not follow this tick's e2,
+    D (K (alpha I - e2(t0)) + Pi), is beyond the limit and their update would drive it further out.
     Returns (delta, next I, next Pi). The compiled controller and the offline compiled core
     (heli_offline.fast_simulation) both step the law through this one function."""
     delta = d * (k * (e2 - e2_initial + alpha * integral)) + d * pi
+    if limit > 0.0:
+        held = d * (k * (alpha * integral - e2_initial)) + d * pi
+        if abs(held) > limit and held * d * e2 > 0.0:
+            return delta, integral, pi
     return delta, integral + e2 * period, pi + beta * sign(e2) * period
 
 
@@ -52,13 +59,13 @@ def kernel_axis(e2, first, s, g, i, period):
     if first:
         s[0, i] = e2
     delta, s[1, i], s[2, i] = rise_axis(e2, s[0, i], s[1, i], s[2, i], g[K, i], g[BETA, i], g[ALPHA, i], g[D, i],
-                                        period)
+                                        g[WINDUP_LIMIT, i], period)
     return delta
 
 
 def kernel_gains(gains):
-    """The (4, 3) gain array (rows K, beta, alpha, D) the compiled functions read."""
-    return np.array([gains.k, gains.beta, gains.alpha, gains.d], dtype=float)
+    """The (5, 3) gain array (rows K, beta, alpha, D, windup limit) the compiled functions read."""
+    return np.array([gains.k, gains.beta, gains.alpha, gains.d, gains.windup_limit], dtype=float)
 
 
 @njit(cache=True, nogil=True)
@@ -73,7 +80,7 @@ def _rise_tick(eta, eta_dot, eta_r, eta_r_dot, g, period, first, s):
         integral = s[NEXT_INTEGRAL, i]
         pi = s[NEXT_PI, i]
         delta, next_integral, next_pi = rise_axis(e2, s[E2_INITIAL, i], integral, pi, g[K, i], g[BETA, i],
-                                                  g[ALPHA, i], g[D, i], period)
+                                                  g[ALPHA, i], g[D, i], g[WINDUP_LIMIT, i], period)
         s[E1, i] = e1
         s[E2, i] = e2
         s[INTEGRAL, i] = integral
@@ -98,7 +105,7 @@ class CompiledRiseController(RiseController):
 
     def __init__(self, gains, period):
         self._s = np.zeros((8, 3))
-        self._g = np.zeros((4, 3))
+        self._g = np.zeros((GAIN_ROWS, 3))
         super().__init__(gains, period)
         # Compiled (or loaded from the cache) now, on scratch arrays, not at the first tick.
         z = np.zeros(3)
@@ -111,7 +118,7 @@ class CompiledRiseController(RiseController):
     @gains.setter
     def gains(self, gains):
         self._gains = gains
-        self._g[K], self._g[BETA], self._g[ALPHA], self._g[D] = gains.k, gains.beta, gains.alpha, gains.d
+        self._g[:] = kernel_gains(gains)
 
     def _row(index):
         def get(self):

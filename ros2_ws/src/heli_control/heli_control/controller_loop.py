@@ -222,6 +222,8 @@ class ControllerLoop:
         if self.measurement is not None:
             command.measurement_stamp = self.measurement.header.stamp
             command.measurement_tick = self.measurement.tick
+        if self.reference is not None:
+            command.reference_stamp = self.reference.header.stamp
         self.in_force = (command.delta_lon, command.delta_lat, command.delta_ped)
         self.neutral_commands += 1
         return command
@@ -241,6 +243,7 @@ class ControllerLoop:
         command.delta_lon, command.delta_lat, command.delta_ped = delta
         command.measurement_stamp = meas.header.stamp     # a sample's stamp, never refilled
         command.measurement_tick = meas.tick
+        command.reference_stamp = ref.header.stamp         # which reference: for a real-time bag's replay
         self.in_force = delta
         self.neutral.observe(delta, law.period)
         self.stepped_on = (meas, ref)

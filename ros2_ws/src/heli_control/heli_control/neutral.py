@@ -10,7 +10,7 @@ The law assumes no model, and so does its default failsafe:
 - `centre`: servo centre (zeros). For this model not a trim: it turns the helicopter over within about
   half a second.
 - `trim`: the explicit values `trim` (for a model whose trim is known, e.g.
-  heli_sim.model.HelicopterModel.trim_command()).
+  heli_sim.models.paper.model.HelicopterModel.trim_command()).
 """
 
 import math

@@ -7,6 +7,11 @@ Discrete form at control period Tc (forward Euler), evaluated once per control t
 
     delta_k = D K (e2_k - e2_0 + alpha I_k) + D Pi_k;   I_(k+1) = I_k + e2_k Tc;   Pi_(k+1) = Pi_k + beta sgn(e2_k) Tc
 
+Anti-windup (gain `windup_limit` L, per axis, 0: off, the default): with w_k = D (K (alpha I_k - e2_0) + Pi_k),
+the integrators' part of the command (delta_k = D K e2_k + w_k), on an axis with L > 0 where |w_k| > L and
+w_k D e2_k > 0 (the integrators already ask for more than the servo's travel and their update would ask for
+more still), I and Pi hold: I_(k+1) = I_k, Pi_(k+1) = Pi_k (conditional integration).
+
 The law needs the measured eta, eta_dot and the reference eta_r, eta_r_dot only; D (the sign matrix of the
 SDU decomposition of the input gain) is its only model knowledge. No ROS import: nodes and the offline
 simulation feed this class.
@@ -24,7 +29,7 @@ from heli_runtime.param_schema import declared, load_declarations
 from heli_control.laws.law import GainError
 
 AXES = ('roll', 'pitch', 'yaw')
-GAIN_NAMES = ('k', 'beta', 'alpha', 'd')
+GAIN_NAMES = ('k', 'beta', 'alpha', 'd', 'windup_limit')
 
 
 PARAMETERS = Path(__file__).resolve().parent / 'laws' / 'rise' / 'parameters.yaml'
@@ -40,10 +45,10 @@ def declarations():
 def gain_rules():
     """The rule of each gain: K_i > 0; beta_i >= 0 (0 switches the RISE term off: the PID of the same linear
     gains, kept for comparison); alpha_i >= 1/2 (condition (44) of the paper), from the law's declarations
-    (laws/rise/parameters.yaml); D_i +1 or -1, the controller node's `d`, shared by every law. Written there
-    only: the node's parameters, a scenario's controller section and the gains built in code are all
-    checked by them."""
-    rules = {name: declarations()[name] for name in GAIN_NAMES[:3]}
+    (laws/rise/parameters.yaml); windup_limit_i >= 0 (the anti-windup travel, 0: off); D_i +1 or -1, the
+    controller node's `d`, shared by every law. Written there only: the node's parameters, a scenario's
+    controller section and the gains built in code are all checked by them."""
+    rules = {name: declarations()[name] for name in GAIN_NAMES if name != 'd'}
     rules['d'] = declared('heli_control', 'rise_controller')['d']
     return rules
 
@@ -64,18 +69,22 @@ def _checked(name, value):
 
 @dataclass(frozen=True)
 class RiseGains:
-    """Diagonal gains K, beta, alpha and the sign matrix D (diagonal entries), each obeying its rule
-    (gain_rules)."""
+    """Diagonal gains K, beta, alpha, the sign matrix D (diagonal entries) and the anti-windup travel limit
+    (`windup_limit`, 0: off), each obeying its rule (gain_rules)."""
 
     k: np.ndarray
     beta: np.ndarray
     alpha: np.ndarray
     d: np.ndarray
+    windup_limit: np.ndarray = None
 
     @classmethod
-    def create(cls, k, beta, alpha, d):
+    def create(cls, k, beta, alpha, d, windup_limit=None):
+        """`windup_limit` None: the declared default (off)."""
+        if windup_limit is None:
+            windup_limit = gain_rules()['windup_limit'].default
         return cls(k=_checked('k', k), beta=_checked('beta', beta), alpha=_checked('alpha', alpha),
-                   d=_checked('d', d))
+                   d=_checked('d', d), windup_limit=_checked('windup_limit', windup_limit))
 
     @classmethod
     def published(cls, d=None):
@@ -83,16 +92,22 @@ class RiseGains:
         D = diag(1, -1, -1): the rise_controller node's declared defaults
         (config/parameters/rise_controller.yaml), written there only."""
         g = {name: rule.default for name, rule in gain_rules().items()}
-        return cls.create(k=g['k'], beta=g['beta'], alpha=g['alpha'], d=g['d'] if d is None else d)
+        return cls.create(k=g['k'], beta=g['beta'], alpha=g['alpha'], d=g['d'] if d is None else d,
+                          windup_limit=g['windup_limit'])
+
+    @property
+    def anti_windup(self):
+        """True when anti-windup is on for some axis (windup_limit > 0)."""
+        return self.windup_limit is not None and bool(np.any(self.windup_limit > 0.0))
 
     def replace(self, **changes):
-        values = {'k': self.k, 'beta': self.beta, 'alpha': self.alpha, 'd': self.d}
+        values = {'k': self.k, 'beta': self.beta, 'alpha': self.alpha, 'd': self.d, 'windup_limit': self.windup_limit}
         values.update(changes)
         return RiseGains.create(**values)
 
     def describe(self):
         return {'k': self.k.tolist(), 'beta': self.beta.tolist(), 'alpha': self.alpha.tolist(),
-                'd': self.d.tolist()}
+                'd': self.d.tolist(), 'windup_limit': self.windup_limit.tolist()}
 
 
 @dataclass
@@ -177,6 +192,14 @@ class RiseController:
         # Forward Euler updates for the next tick (new arrays: `out` keeps this tick's values).
         self._integral = integral + e2 * self.period
         self._pi = pi + g.beta * np.sign(e2) * self.period
+        if g.anti_windup:
+            # Conditional integration: hold both integrators where their part of the command is beyond the
+            # travel and their update would drive it further out.
+            limit = g.windup_limit
+            part = g.d * (g.k * (g.alpha * integral - self._e2_initial)) + g.d * pi
+            held = (limit > 0.0) & (np.abs(part) > limit) & (part * g.d * e2 > 0.0)
+            self._integral = np.where(held, integral, self._integral)
+            self._pi = np.where(held, pi, self._pi)
         self.tick += 1
         return out
 

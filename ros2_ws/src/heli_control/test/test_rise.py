@@ -256,7 +256,8 @@ def test_published_gains():
     assert g.d.tolist() == [1.0, -1.0, -1.0]
     assert RiseGains.published(d=(1, 1, 1)).d.tolist() == [1.0, 1.0, 1.0]
     assert g.describe() == {'k': [2.8, 1.3, 4.75], 'beta': [3.6, 1.5, 4.2], 'alpha': [1.0, 1.0, 1.0],
-                            'd': [1.0, -1.0, -1.0]}
+                            'd': [1.0, -1.0, -1.0], 'windup_limit': [0.0, 0.0, 0.0]}
+    assert not g.anti_windup   # off by default: the paper's law
 
 
 def test_gains_are_read_only_and_replace_validates():
@@ -366,6 +367,6 @@ def test_node_declarations_of_a_law_refuse_another_laws_gain_and_an_unknown_law(
     with pytest.raises(ValueError) as info:
         declarations_for_node('rise', {'rate': 500.0, 'k3': [0.0, 0.0, 0.0]})
     assert str(info.value) == ("parameter k3: a gain of law super_twisting, not of law 'rise' (its gains: k, beta, "
-                               "alpha, d), got [0.0, 0.0, 0.0]")
+                               "alpha, windup_limit, d), got [0.0, 0.0, 0.0]")
     with pytest.raises(ValueError, match=r"^parameter law 'lqr': no such law \(known laws: rise, super_twisting\)$"):
         declarations_for_node('lqr', {})

@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from heli_sim.model import load_model
+from heli_sim.models.registry import load_model
 
 from heli_control.reference import SineReference
 from heli_control.sdu import SDUError, ldu, leading_minors, sdu

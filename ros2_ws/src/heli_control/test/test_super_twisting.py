@@ -72,11 +72,11 @@ def test_gain_change_is_bumpless_then_follows_the_new_gains():
     np.testing.assert_allclose(steps[2].delta, expected, rtol=0, atol=1e-15)
 
 
-def _drive(ctrl, rng, ticks=400):
+def _drive(ctrl, rng, ticks=400, **fixed):
     out = []
     for k in range(ticks):
         if k == 150:
-            ctrl.set_gains(gains(k2=(0.5, 2.0, 1.0), k4=(1.0, 0.0, 3.0)))
+            ctrl.set_gains(gains(k2=(0.5, 2.0, 1.0), k4=(1.0, 0.0, 3.0), **fixed))
         if k == 300:
             ctrl.reset((0.2, -0.1, 0.05))
         eta, eta_dot, eta_r, eta_r_dot = (rng.normal(0.0, 0.3, 3) for _ in range(4))
@@ -85,11 +85,33 @@ def _drive(ctrl, rng, ticks=400):
     return np.array(out)
 
 
-def test_compiled_tick_equals_the_reference_bit_for_bit():
-    """Over random inputs with a gain change and a reset with a held command: every internal equal."""
-    reference = _drive(SuperTwistingController(gains(), TC), np.random.default_rng(5))
-    compiled = _drive(CompiledSuperTwistingController(gains(), TC), np.random.default_rng(5))
+@pytest.mark.parametrize('fixed', [{}, {'windup_limit': (0.05, 0.02, 0.1)}], ids=['off', 'anti-windup'])
+def test_compiled_tick_equals_the_reference_bit_for_bit(fixed):
+    """Over random inputs with a gain change and a reset with a held command: every internal equal (with
+    anti-windup on, at limits that v crosses: ticks held and not)."""
+    reference = _drive(SuperTwistingController(gains(**fixed), TC), np.random.default_rng(5), **fixed)
+    compiled = _drive(CompiledSuperTwistingController(gains(**fixed), TC), np.random.default_rng(5), **fixed)
     np.testing.assert_array_equal(compiled, reference)
+
+
+def test_anti_windup_holds_v_by_hand():
+    """v = 2 with e2 = 0.5 (v e2 > 0: its update drives D v further out): with windup_limit 1.5 (|v| > 1.5) v
+    holds; with 2.5, or with e2 of the other sign, it integrates, (k2 sgn(e2) + k4 e2) Tc."""
+    from heli_control.laws.super_twisting.compiled import super_twisting_axis
+    k = (2.0, 3.0, 1.5, 4.0, -1.0)   # k1, k2, k3, k4, D
+    delta = -1.0 * (2.0 * (math.sqrt(0.5) * 1.0) + 1.5 * 0.5 + 2.0)
+    assert super_twisting_axis(0.5, 2.0, *k, 1.5, TC) == (delta, 2.0)
+    assert super_twisting_axis(0.5, 2.0, *k, 2.5, TC) == (delta, 2.0 + (3.0 + 4.0 * 0.5) * TC)
+    assert super_twisting_axis(-0.5, 2.0, *k, 1.5, TC)[1] == 2.0 + (-3.0 - 4.0 * 0.5) * TC
+    # The reference class: yaw held at v = 2 tick after tick, roll and pitch (limit 0: off) integrating.
+    g = gains(windup_limit=(0.0, 0.0, 1.5))
+    for ctrl in (SuperTwistingController(g, TC), CompiledSuperTwistingController(g, TC)):
+        ctrl.step(0.0, ZERO, ZERO, ZERO, ZERO)      # t0
+        ctrl._v = np.array([0.1, 0.1, 2.0])
+        eta_r = np.array([0.5, 0.5, 0.5])
+        for _ in range(3):
+            st = ctrl.step(TC, ZERO, ZERO, eta_r, ZERO)
+        assert st.v[2] == 2.0 and ctrl._v[2] == 2.0 and ctrl._v[0] > 0.1
 
 
 def test_compiled_internals_and_advance():

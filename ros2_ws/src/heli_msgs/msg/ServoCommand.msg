@@ -15,6 +15,10 @@ float64 delta_ped
 # Stamp and plant tick of the measured state this command was computed from (latency, lockstep).
 builtin_interfaces/Time measurement_stamp
 uint64 measurement_tick
+# Stamp of the reference this command was computed from (the newest accepted one; in lockstep equal to
+# measurement_stamp): with measurement_stamp, what the regression replay of a real-time bag pairs each
+# command with. A neutral command carries those of the newest accepted inputs (zero before any).
+builtin_interfaces/Time reference_stamp
 uint8 mode
 
 # Authentication (heli_runtime.signing, modelled on MAVLink 2 message signing). signature is the

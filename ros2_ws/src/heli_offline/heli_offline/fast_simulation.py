@@ -26,9 +26,9 @@ API: `run_fast(scenario) -> Trajectory`, `run_metrics(scenario) -> dict` (the me
 keeping its trajectory), `warm_up() -> seconds`.
 
 The kernel is compiled with `cache=True`. numba keys a cached function on its own file only, so the
-kernel's cache folder is named after the contents of this file and of those it inlines (the plant's and
-every registered law's; heli_runtime.jit.kernel_cache): an edit of any compiles the kernel again, with no
-cache to delete.
+kernel's cache folder is named after the contents of this file and of those it inlines (the plant's, every
+registered model's and every registered law's; heli_runtime.jit.kernel_cache): an edit of any compiles the
+kernel again, with no cache to delete.
 """
 
 import math
@@ -43,6 +43,7 @@ from heli_runtime.jit import kernel_cache
 from heli_sim import compiled_plant
 from heli_sim.actuators import Actuators
 from heli_sim.compiled_plant import advance_steps, advance_steps_actuated, model_arguments, njit
+from heli_sim.models.registry import model_sources
 
 from heli_offline.metrics import compute_metrics, metrics_from_window
 from heli_offline.simulation import fast_path_refusal, run_offline
@@ -59,7 +60,7 @@ METRICS_CHUNK_TICKS = 4096
 # error_model='numpy': a division by zero gives inf/NaN (IEEE, the divergence check then stops the run)
 # instead of a Python ZeroDivisionError; the check numba otherwise puts before every division costs a
 # third of the kernel's time (measured) and no result changes.
-KERNEL_CACHE = kernel_cache(__file__, (compiled_plant.__file__, *kernel_sources()))
+KERNEL_CACHE = kernel_cache(__file__, (compiled_plant.__file__, *model_sources(), *kernel_sources()))
 
 
 def law_axis(e2, first, state, gains, i, period):

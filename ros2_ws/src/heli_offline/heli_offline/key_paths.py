@@ -104,7 +104,7 @@ def _index(node, index, path, parent_tokens):
 def nominal_value(data, path):
     """The value `path` has in the scenario mapping `data` (its default when the scenario omits it; a
     model constant from the model file), for draws relative to the nominal value."""
-    from heli_sim.model import load_model
+    from heli_sim.models.registry import load_model
 
     tokens = parse_key_path(path)
     if tokens[0] == 'model' and len(tokens) == 2:

@@ -23,7 +23,7 @@ def add_scenario_arguments(parser):
     parser.add_argument('--physics-rate', type=float, help='plant RK4 rate, Hz')
     parser.add_argument('--duration', type=float, help='simulated seconds')
     parser.add_argument('--variant', choices=VARIANTS, help='rise, d_identity (D = I) or pid (beta = 0)')
-    parser.add_argument('--model', help="model name in heli_sim/config/models or a model YAML path")
+    parser.add_argument('--model', help="model name (a constant set in heli_sim/models/*/) or a model YAML path")
     parser.add_argument('--noise-seed', type=int)
     parser.add_argument('--disturbance-seed', type=int)
     parser.add_argument('--snr-db', type=float, help='sensor noise signal-to-noise ratio, dB')

@@ -23,7 +23,7 @@ from heli_runtime.config_schema import ConfigError, Section, check_vector, load_
 from heli_runtime.param_schema import plain
 from heli_sim.actuators import actuators_from_parameters
 from heli_sim.disturbance import Disturbance, disturbance_from_parameters
-from heli_sim.model import load_model, resolve_model_path
+from heli_sim.models.registry import load_model, resolve_model_path
 from heli_sim.noise import SensorNoise, noise_from_parameters
 
 from heli_offline.key_paths import set_key_path

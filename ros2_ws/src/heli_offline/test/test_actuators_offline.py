@@ -116,3 +116,47 @@ def test_key_paths_index_the_declared_figures():
     declared defaults (heli_offline.scenario_defaults), and the section is on."""
     servos = load_scenario('paper', {'actuators.travel[1]': 0.5, 'actuators.time_constant[2]': 0.0}).actuators
     assert servos.travel == (1.0, 0.5, 10.0) and servos.time_constant == (0.025, 0.025, 0.0)
+
+
+# Upset recovery against a roll servo whose travel (0.32) is just beyond the hover trim (-0.31): released at
+# 0.5 rad of roll, level reference, the other servo figures ideal (docs/actuators.md, "Anti-windup").
+UPSET = {'actuators': {'travel': [0.32, 1.0, 10.0], 'time_constant': [0.0, 0.0, 0.0], 'rate_limit': [0.0, 0.0, 0.0],
+                       'dead_band': [0.0, 0.0, 0.0], 'mixer': 'none'},
+         'initial_state': [0.5, 0.0, 0.0, 0.0, 0.0, 0.0], 'reference': {'shape': 'constant'}, 'duration': 20.0}
+
+
+def _roll_recovery(law, windup_limit=None):
+    overrides = {**UPSET, 'controller.law': law}
+    if windup_limit is not None:
+        overrides['controller.windup_limit'] = windup_limit
+    run = fs.run_fast(load_scenario('paper', overrides))
+    assert run.divergence_time is None
+    e = np.degrees(run.eta_r - run.eta)[:, 0]
+    return e.max(), np.max(np.abs(e[run.t >= 10.0]))   # past level (the error starts at -28.6 deg); late
+
+
+@pytest.mark.parametrize('law', ['rise', 'super_twisting'])
+def test_anti_windup_removes_the_overshoot_after_saturation(law):
+    """Without anti-windup the integrators wind up while delta_lon is beyond its travel (74 % of the run for
+    rise): roll swings past level by 1.59 deg (super-twisting 1.25) and is still 1.3 deg off after 10 s;
+    with windup_limit = the travel it comes to level from one side (0.16 deg short at most) and stays
+    within 0.26 deg after 10 s."""
+    overshoot, late = _roll_recovery(law)
+    held_overshoot, held_late = _roll_recovery(law, [0.32, 1.0, 10.0])
+    assert overshoot > 1.0 and late > 1.0
+    assert held_overshoot < 0.0 and held_late < 0.3
+
+
+def test_compiled_core_equals_the_python_loop_with_anti_windup():
+    for law in ('rise', 'super_twisting'):
+        overrides = {**UPSET, 'duration': 3.0, 'controller.law': law, 'controller.windup_limit': [0.32, 1.0, 10.0]}
+        _assert_same_run(fs.run_fast(load_scenario('paper', overrides)), run_offline(load_scenario('paper', overrides)),
+                         atol=1e-9)
+
+
+def test_anti_windup_that_never_engages_is_the_run_without_it():
+    """realistic_servos never reaches the travel: windup_limit = the travel gives the same run bit for bit."""
+    plain = fs.run_fast(load_scenario('realistic_servos', {'duration': 20.0}))
+    limited = fs.run_fast(load_scenario('realistic_servos', {'duration': 20.0,
+                                                             'controller.windup_limit': [1.0, 1.0, 10.0]}))
+    _assert_same_run(limited, plain, atol=0)

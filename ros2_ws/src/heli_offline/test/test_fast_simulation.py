@@ -29,7 +29,9 @@ from heli_control.reference import DEG, ConstantReference, SineReference, Smooth
 from heli_runtime.jit import choose_cache_dir
 from heli_sim import compiled_plant
 from heli_sim.disturbance import Disturbance
-from heli_sim.model import HelicopterModel, every_choice, load_model, resolve_model_path
+from heli_sim.models.paper import compiled as paper_compiled
+from heli_sim.models.paper.model import HelicopterModel, every_choice
+from heli_sim.models.registry import load_model, resolve_model_path
 from heli_sim.noise import SensorNoise
 
 from heli_offline import fast_simulation as fs
@@ -120,7 +122,7 @@ def _model_variants():
 @pytest.mark.parametrize('model', _model_variants(),
                          ids=lambda m: f'{m.p.rotor_speed_source}-{m.p.a33}-{m.p.m22}-{m.p.c_delta}')
 def test_compiled_right_hand_side_equals_the_model(model):
-    """The compiled right-hand side (compiled_plant._rhs, which the kernel's RK4 steps through) against
+    """The compiled right-hand side (the paper model's compiled rhs, inlined in the kernel's RK4 steps) against
     HelicopterModel.acceleration plus Disturbance, bit for bit, for every model choice."""
     disturbance = Disturbance([[0.3, 0.9], [0.1, 0.5], [0.7, 0.2]], frequency=3.0)
     rng = np.random.default_rng(3)
@@ -130,7 +132,7 @@ def test_compiled_right_hand_side_equals_the_model(model):
         x = rng.uniform(-1.0, 1.0, 6) * [0.5, 0.5, 3.0, 2.0, 2.0, 40.0]
         d = rng.uniform(-5.0, 5.0, 3)
         t = float(rng.uniform(0.0, 100.0))
-        got = compiled_plant._rhs(*x, math.sin(3.0 * t), *d, mp, *(bool(f) for f in flags), dist)
+        got = paper_compiled.rhs(*x, math.sin(3.0 * t), *d, mp, *(bool(f) for f in flags), dist)
         fd = disturbance(t)
         want = model.acceleration(*x, *d, *fd)
         assert got[:3] == tuple(x[3:])
@@ -142,9 +144,9 @@ def test_loop_reads_every_model_choice(tmp_path_factory):
                         a33='c15_rotor_speed_squared', m22='cos', c_delta='printed')
     loop = fs._Loop(load_scenario('paper', {'model': model, 'controller.d': [1, -1, -1]}))
     np.testing.assert_array_equal(loop.flags, [1, 1, 1])
-    assert loop.mp[compiled_plant._ROTOR_SPEED] == 45.0
+    assert loop.mp[paper_compiled.ROTOR_SPEED] == 45.0
     printed = load_scenario('paper', {'model': model, 'controller.d': [1, -1, -1]}).model.c_delta
-    assert loop.mp[compiled_plant._CD10] == printed[1, 0] and loop.mp[compiled_plant._CD11] == printed[1, 1]
+    assert loop.mp[paper_compiled.CD10] == printed[1, 0] and loop.mp[paper_compiled.CD11] == printed[1, 1]
     np.testing.assert_array_equal(fs._Loop(load_scenario('paper')).flags, [0, 0, 0])
 
 
@@ -160,8 +162,10 @@ def test_the_kernel_steps_the_compiled_laws_and_plant_of_the_nodes():
     assert fs.RUN_CHUNK['rise'].py_func.__globals__['law_axis'] is compiled_rise.kernel_axis
     assert fs.RUN_CHUNK['super_twisting'].py_func.__globals__['law_axis'] is compiled_super_twisting.kernel_axis
     assert {kernel._cache._cache_path for kernel in fs.RUN_CHUNK.values()} == {fs.KERNEL_CACHE}
-    assert fs.KERNEL_CACHE in kernel_cache_dirs(fs.__file__, (compiled_plant.__file__, compiled_rise.__file__,
+    assert fs.KERNEL_CACHE in kernel_cache_dirs(fs.__file__, (compiled_plant.__file__, paper_compiled.__file__,
+                                                              compiled_rise.__file__,
                                                               compiled_super_twisting.__file__))
+    assert compiled_plant._rhs is paper_compiled.rhs
 
 
 def test_sign_is_numpy_sign():

@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from heli_runtime.config_schema import ConfigError
-from heli_sim.model import load_model
+from heli_sim.models.registry import load_model
 
 from heli_offline import offline
 from heli_offline.key_paths import (
@@ -36,6 +36,7 @@ def test_default_tables_equal_the_scenario_reader():
     twisting = scenario_from_mapping({'controller': {'law': 'super_twisting'}}).gains.describe()
     resolved = {'initial_state': s.initial_state.tolist(), 'controller.k': s.gains.k.tolist(),
                 'controller.beta': s.gains.beta.tolist(), 'controller.alpha': s.gains.alpha.tolist(),
+                'controller.windup_limit': s.gains.windup_limit.tolist(),
                 **{f'controller.{name}': twisting[name] for name in ('k1', 'k2', 'k3', 'k4')},
                 'reference.amplitude_deg': [math.degrees(v) for v in s.reference.amplitude],
                 'reference.offset_deg': [math.degrees(v) for v in s.reference.offset]}
@@ -125,7 +126,7 @@ def test_offline_set_and_gains_file(tmp_path):
     assert load_gains_file(st) == {'controller.law': 'super_twisting', 'controller.k1': [0.4, 0.5, 0.6]}
     st.write_text(yaml.safe_dump({'controller': {'law': 'super_twisting', 'k': [1, 2, 3]}}))
     with pytest.raises(ConfigError, match=r"unknown key 'controller\.k' \(value \[1, 2, 3\]\); a gains file "
-                                          r'gives law, k1, k2, k3, k4, d$'):
+                                          r'gives law, k1, k2, k3, k4, windup_limit, d$'):
         load_gains_file(st)
     st.write_text(yaml.safe_dump({'controller': {'law': 'lqr'}}))
     with pytest.raises(ConfigError, match=r"key 'controller\.law': law 'lqr': no such law \(known laws: rise, "

@@ -276,7 +276,7 @@ def test_the_law_is_chosen_by_name_with_its_own_declared_gains():
     assert twisting.law.name == 'super_twisting' and twisting.describe()['law'] == 'super_twisting'
     assert twisting.gains.describe() == {'k1': [0.01183, 0.1272, 0.75], 'k2': [2.914, 6.557, 9.212],
                                          'k3': [1.756, 2.158, 3.972], 'k4': [13.58, 9.591, 17.44],
-                                         'd': [1.0, -1.0, -1.0]}
+                                         'windup_limit': [0.0, 0.0, 0.0], 'd': [1.0, -1.0, -1.0]}
     assert load_scenario('paper', {'controller.law': 'super_twisting', 'controller.variant': 'd_identity'}
                          ).gains.d.tolist() == [1.0, 1.0, 1.0]
 
@@ -284,11 +284,11 @@ def test_the_law_is_chosen_by_name_with_its_own_declared_gains():
 @pytest.mark.parametrize('overrides, message', [
     ({'controller.law': 'lqr'}, "key 'controller.law': law 'lqr': no such law (known laws: rise, super_twisting)"),
     ({'controller.k1': [1.0, 1.0, 1.0]},
-     "key 'controller.k1': a gain of law super_twisting, not of law 'rise' (its gains: k, beta, alpha, d), got "
-     "[1.0, 1.0, 1.0]"),
+     "key 'controller.k1': a gain of law super_twisting, not of law 'rise' (its gains: k, beta, alpha, windup_limit, "
+     "d), got [1.0, 1.0, 1.0]"),
     ({'controller.law': 'super_twisting', 'controller.beta': [1.0, 1.0, 1.0]},
-     "key 'controller.beta': a gain of law rise, not of law 'super_twisting' (its gains: k1, k2, k3, k4, d), got "
-     "[1.0, 1.0, 1.0]"),
+     "key 'controller.beta': a gain of law rise, not of law 'super_twisting' (its gains: k1, k2, k3, k4, "
+     "windup_limit, d), got [1.0, 1.0, 1.0]"),
     ({'controller.law': 'super_twisting', 'controller.k2': [1.0, 0.0, 1.0]},
      "key 'controller.k2[1]': must be > 0, got 0.0"),
     ({'controller.law': 'super_twisting', 'controller.variant': 'pid'},

@@ -1,7 +1,7 @@
 """The attitude as a pose: the model's Euler angles as a unit quaternion and back, the decimation of a
 stream to a pose rate, and a geometry_msgs/PoseStamped in serialized form. No ROS import.
 
-Convention (docs/model.md, "Coordinates and units"; heli_sim/model.py, `s_h_inverse`): eta = (phi,
+Convention (docs/model.md, "Coordinates and units"; heli_sim/models/paper/model.py, `s_h_inverse`): eta = (phi,
 theta, psi) are roll, pitch and yaw of the roll-pitch-yaw (Z-Y-X Tait-Bryan) sequence, and the rotation
 they give takes body axes to world axes:
 

@@ -93,6 +93,9 @@ class DiagnosticsPublisher:
         self.status_fn = status_fn
         self.stamp_ns = stamp_ns
         self.hardware_id = hardware_id
+        # The node's full name without the leading '/': `plant_simulator` in the root namespace,
+        # `veh1/plant_simulator` under veh1, so that the vehicles sharing /diagnostics tell apart.
+        self.name = node.get_fully_qualified_name().lstrip('/')
         self.publisher = node.create_publisher(DiagnosticArray, TOPIC, 10)
         self.timer = node.create_timer(period, self.publish)
         self.last = None
@@ -103,7 +106,7 @@ class DiagnosticsPublisher:
         elapsed = (now_ns - self._last_ns) * 1e-9
         self._last_ns = now_ns
         level, message, values = self.status_fn(elapsed if elapsed > 0 else None)
-        status = DiagnosticStatus(level=level, name=f'{self.node.get_name()}', message=message,
+        status = DiagnosticStatus(level=level, name=self.name, message=message,
                                   hardware_id=self.hardware_id,
                                   values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()])
         array = DiagnosticArray(status=[status])

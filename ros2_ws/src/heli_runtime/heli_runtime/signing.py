@@ -11,8 +11,8 @@ accepts only commands that verify:
   the first command of a link if its timestamp is further than `max_skew` from the verifier's own clock
   (so that a recording cannot be replayed to a freshly started plant either);
 - signature = the first 64 bits of HMAC-SHA256(key, layout), where layout is the canonical byte layout
-  `command_layout` of the signed fields (stamp, frame id, servo values, measurement stamp and tick, mode,
-  link id, timestamp).
+  `command_layout` of the signed fields (stamp, frame id, servo values, measurement stamp and tick,
+  reference stamp, mode, link id, timestamp).
 
 What this does not stop (docs/security.md): a process that can read the key file signs as the
 controller; a writer that floods the topic still costs the plant the time to refuse each command; a
@@ -34,9 +34,11 @@ TIMESTAMP_UNIT_NS = 10_000                      # 10 us, as MAVLink 2
 EPOCH_2015_NS = 1_420_070_400 * 1_000_000_000   # 2015-01-01T00:00:00Z in Unix nanoseconds
 DEFAULT_LINK_ID = 1
 # Domain separation: a signature over one message type can never be taken for another's.
-_TAG = b'heli/ServoCommand/v1\0'
-# stamp sec, nanosec; delta x3; measurement stamp sec, nanosec; measurement tick; mode; link id; timestamp
-_LAYOUT = struct.Struct('<iI3diIQBBQ')
+# v2: with the reference stamp (ServoCommand.reference_stamp).
+_TAG = b'heli/ServoCommand/v2\0'
+# stamp sec, nanosec; delta x3; measurement stamp sec, nanosec; measurement tick; reference stamp sec,
+# nanosec; mode; link id; timestamp
+_LAYOUT = struct.Struct('<iI3diIQiIBBQ')
 _pack = _LAYOUT.pack
 _SIGNATURE_BYTES = SIGNATURE_BITS // 8
 
@@ -59,9 +61,10 @@ def command_layout(msg):
 def _fields(msg, header, link_id, timestamp):
     """The layout after the tag, up to the frame id: `msg`'s fields with its `header`, signed as `link_id`
     at `timestamp` (a signer or verifier that holds these already does not read them again)."""
-    stamp, measured = header.stamp, msg.measurement_stamp
+    stamp, measured, referenced = header.stamp, msg.measurement_stamp, msg.reference_stamp
     return _pack(stamp.sec, stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped, measured.sec,
-                 measured.nanosec, msg.measurement_tick, msg.mode, link_id, timestamp)
+                 measured.nanosec, msg.measurement_tick, referenced.sec, referenced.nanosec, msg.mode, link_id,
+                 timestamp)
 
 
 def _frame_bytes(frame_id):

@@ -31,6 +31,7 @@ def command(delta=(0.1, -0.2, 2.4), tick=7, mode=ServoCommand.MODE_ACTIVE):
     msg.delta_lon, msg.delta_lat, msg.delta_ped = delta
     msg.measurement_stamp.sec, msg.measurement_stamp.nanosec = 12, 498_000_000
     msg.measurement_tick = tick
+    msg.reference_stamp.sec, msg.reference_stamp.nanosec = 12, 496_000_000
     msg.mode = mode
     return msg
 
@@ -75,9 +76,9 @@ def test_layout_covers_every_signed_field():
         msg = CommandSigner(KEY, clock_ns=FakeClock()).sign(command())
         setattr(msg, field, value)
         assert signing.command_layout(msg) != base, field
-    for attr in ('stamp', 'measurement_stamp'):
+    for attr in ('stamp', 'measurement_stamp', 'reference_stamp'):
         msg = CommandSigner(KEY, clock_ns=FakeClock()).sign(command())
-        obj = msg.header.stamp if attr == 'stamp' else msg.measurement_stamp
+        obj = msg.header.stamp if attr == 'stamp' else getattr(msg, attr)
         obj.nanosec += 1
         assert signing.command_layout(msg) != base, attr
     msg = CommandSigner(KEY, clock_ns=FakeClock()).sign(command())

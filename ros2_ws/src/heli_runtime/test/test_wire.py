@@ -59,6 +59,7 @@ def _command(rng, frame):
     m.delta_lon, m.delta_lat, m.delta_ped = (float(v) for v in rng.normal(size=3))
     m.measurement_stamp.sec, m.measurement_stamp.nanosec = int(rng.integers(0, 2**31)), int(rng.integers(0, 10**9))
     m.measurement_tick = int(rng.integers(0, 2**63))
+    m.reference_stamp.sec, m.reference_stamp.nanosec = int(rng.integers(0, 2**31)), int(rng.integers(0, 10**9))
     m.mode, m.link_id = int(rng.integers(0, 2)), int(rng.integers(0, 256))
     m.signature_timestamp, m.signature = int(rng.integers(0, 2**48)), 2**64 - 1 - int(rng.integers(0, 2**32))
     return m
@@ -83,7 +84,7 @@ def _same_fields(sample, msg, arrays, scalars):
         np.testing.assert_array_equal(getattr(sample, name), getattr(msg, name), err_msg=name)
     for name in scalars:
         assert getattr(sample, name) == getattr(msg, name), name
-    for name in ('measurement_stamp', 't0'):
+    for name in ('measurement_stamp', 'reference_stamp', 't0'):
         if hasattr(msg, name):
             assert (getattr(sample, name).sec, getattr(sample, name).nanosec) == \
                 (getattr(msg, name).sec, getattr(msg, name).nanosec), name
@@ -459,7 +460,7 @@ def test_layout_codes_merge_runs_of_one_code_only():
         'AttitudeState': [('d', 6), ('Q', 1), ('B', 1)],
         'AttitudeReference': [('d', 9)],
         'RiseControllerState': [('Q', 1), ('i', 1), ('I', 1), ('d', 30)],
-        'ServoCommand': [('d', 3), ('i', 1), ('I', 1), ('Q', 1), ('B', 2), ('Q', 2)],
+        'ServoCommand': [('d', 3), ('i', 1), ('I', 1), ('Q', 1), ('i', 1), ('I', 1), ('B', 2), ('Q', 2)],
         'SuperTwistingState': [('Q', 1), ('i', 1), ('I', 1), ('d', 27)],
     }
 

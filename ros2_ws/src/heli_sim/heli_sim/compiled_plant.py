@@ -1,6 +1,7 @@
-"""The plant's RK4 step compiled with numba: `Plant.step` with `HelicopterModel.acceleration` and the
-disturbance, operation for operation, so the same state to the last bit (test_compiled_plant.py), in a
-small fraction of the Python step's time. No ROS import.
+"""The plant's RK4 step compiled with numba: `Plant.step` with the model's compiled right-hand side
+(heli_sim.models.paper.compiled.rhs, the twin of `HelicopterModel.acceleration`) and the disturbance,
+operation for operation, so the same state to the last bit (test_compiled_plant.py), in a small fraction
+of the Python step's time. No ROS import.
 
 `CompiledPlant` is a `Plant` whose `step` runs the compiled function; the plant node uses it when numba
 is installed (`make_plant`). `advance_steps` and `model_arguments` are also the plant of the offline
@@ -10,63 +11,37 @@ With actuators (heli_sim.actuators) the servo model is compiled here too: `servo
 `Actuators.update` and `advance_steps_actuated` is `advance_steps` with one servo update before each RK4
 step (`Plant.step` with servos); without, the plant calls exactly the functions it calls without servos.
 
-The machine code is cached (`cache=True`) beside this file (`__pycache__`), or where heli_runtime.jit finds a
-writable folder.
+The kernels here are compiled for the dynamics of the registered model `paper` (heli_sim.models.registry):
+`compilable` refuses a model of other dynamics, which then runs on the Python Plant.
+
+The machine code is cached (`cache=True`) in a folder named after this file's content and the model's
+compiled source, which the kernels inline (heli_runtime.jit.kernel_cache), beside this file (`__pycache__`)
+or where heli_runtime.jit finds a writable folder.
 """
 
 import math
 
 import numpy as np
 
-from heli_runtime.jit import numba_for
+from heli_runtime.jit import kernel_cache, numba_for
 
+from heli_sim.models.paper import compiled as paper_compiled
+from heli_sim.models.paper.compiled import model_arguments
 from heli_sim.plant import Plant
 
 njit = numba_for(__file__).njit
 
-# Layout of the model parameter vector `mp` the kernel reads.
-_C = 0           # c0 .. c15 at 0 .. 15
-_CD00, _CD01, _CD10, _CD11, _CD22, _ROTOR_SPEED = 16, 17, 18, 19, 20, 21
-_MP_SIZE = 22
+# The registered model whose compiled right-hand side the kernels below inline.
+DYNAMICS = 'paper'
+_rhs = paper_compiled.rhs
+# numba watches this file only; the kernels inline the model's `rhs`: cache them under both files' digest.
+KERNEL_CACHE = kernel_cache(__file__, (paper_compiled.__file__,))
+
 # heli_sim.actuators' constants, written here (numba's cache of this file's kernels watches this file only;
 # test_actuators.py checks that the two agree): the rows of the servo parameter array and the mixer's.
 DECAY, MAX_STEP, TRAVEL, DEAD_BAND = 0, 1, 2, 3
 HALF_SQRT3 = math.sqrt(3.0) / 2.0
 SQRT3 = math.sqrt(3.0)
-# Inlined into the kernel at numba's IR level: measured 10-30 % faster on this machine than a call per
-# RK4 stage; the operations, so the results, are the same.
-@njit(cache=True, nogil=True, inline='always')
-def _rhs(x0, x1, x2, x3, x4, x5, s_d, d_lon, d_lat, d_ped, mp, yaw_rate, a33_w2, m22_cos, dist):
-    """dx/dt of the plant: `Plant._f` with `HelicopterModel.acceleration`, operation for operation;
-    s_d = sin(freq t), the disturbance's phase at the stage's time (RK4's two midpoint stages share it)."""
-    f1 = dist[0] + dist[1] * s_d
-    f2 = dist[2] + dist[3] * s_d
-    f3 = dist[4] + dist[5] * s_d
-    phi, theta, psi, dtheta, dpsi = x0, x1, x2, x4, x5
-    c0, c1, c2, c3, c4, c5, c6, c7 = mp[0], mp[1], mp[2], mp[3], mp[4], mp[5], mp[6], mp[7]
-    c8, c9, c10, c11, c12, c13, c14, c15 = mp[8], mp[9], mp[10], mp[11], mp[12], mp[13], mp[14], mp[15]
-    w = dpsi if yaw_rate else mp[_ROTOR_SPEED]
-    w2 = w * w
-    v1 = mp[_CD00] * d_lon + mp[_CD01] * d_lat
-    v2 = mp[_CD10] * d_lon + mp[_CD11] * d_lat
-    v3 = mp[_CD22] * d_ped
-    a33 = c15 * w2 if a33_w2 else c15
-    u1 = c8 * w2 * v1 + c9 * w + c10
-    u2 = c11 * w2 * v2
-    u3 = (c12 * w + c13) * v1 + a33 * v3 + c14 * w2 + c15
-    sp, cp = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    t1 = u1
-    t2 = cp * u2 - sp * u3
-    t3 = -st * u1 + sp * ct * u2 + cp * ct * u3
-    c3psi = math.cos(c3 * psi)
-    s = c6 * math.sin(2.0 * c3 * psi)
-    m22 = c1 + c2 * (c3psi if m22_cos else c3psi * c3psi)
-    r1 = t1 - c7 * cp - f1
-    r2 = t2 - (s * dpsi * dtheta + s * dtheta * dpsi) - f2
-    r3 = t3 + s * dtheta * dtheta - f3
-    det = m22 * c5 - c4 * c4
-    return (x3, x4, x5, r1 / c0, (c5 * r2 - c4 * r3) / det, (m22 * r3 - c4 * r2) / det)
 
 
 @njit(cache=True, nogil=True, error_model='numpy', inline='always')
@@ -163,25 +138,13 @@ def advance_steps_actuated(x0, x1, x2, x3, x4, x5, tick, steps, h, d0, d1, d2, l
     return (x0, x1, x2, x3, x4, x5), steps, True
 
 
-def model_arguments(model):
-    """The kernel's view of a HelicopterModel: the parameter vector `mp` and the flags of its choices
-    (yaw-rate rotor speed, A33 = c15 W^2, M22 with cos instead of cos^2; the C_delta form is in mp)."""
-    p = model.p
-    mp = np.zeros(_MP_SIZE)
-    mp[_C:_C + 16] = [getattr(p, f'c{i}') for i in range(16)]
-    cd = np.asarray(model.c_delta, dtype=float)
-    mp[_CD00], mp[_CD01], mp[_CD10], mp[_CD11], mp[_CD22] = cd[0, 0], cd[0, 1], cd[1, 0], cd[1, 1], cd[2, 2]
-    mp[_ROTOR_SPEED] = p.rotor_speed
-    flags = np.array([p.rotor_speed_source == 'yaw_rate', p.a33 == 'c15_rotor_speed_squared', p.m22 == 'cos'],
-                     dtype=np.int64)
-    return mp, flags
-
-
 def compilable(model, disturbance):
     """Why `CompiledPlant` cannot integrate this model and disturbance (None if it can): it reads a
     HelicopterModel's constants and a Disturbance's coefficients and frequency."""
     if not (hasattr(model, 'p') and hasattr(model, 'c_delta')):
         return f'model {type(model).__name__}: not a HelicopterModel'
+    if getattr(model, 'dynamics', DYNAMICS) != DYNAMICS:
+        return f'model {type(model).__name__}: dynamics {model.dynamics!r}, the kernels are those of {DYNAMICS!r}'
     coefficients = getattr(disturbance, 'coefficients', None)
     if coefficients is None or np.shape(coefficients) != (3, 2) or not hasattr(disturbance, 'frequency'):
         return f'disturbance {type(disturbance).__name__}: not a Disturbance (3x2 coefficients, frequency)'

@@ -1,23 +1,21 @@
 """The plant simulator's loop: every decision of the plant_simulator node, without ROS.
 
-`PlantLoop` owns the plant (heli_sim.compiled_plant.make_plant: the compiled RK4 where numba is there),
-the transport delay line (heli_sim.delay), the held command, the crash, the end of the run and the counts of
-refused and stale commands; its `guard` (heli_sim.command_guard.CommandGuard) authenticates the commands and
-reports on their writers and links.
+`PlantLoop` owns the plant (heli_sim.compiled_plant.make_plant), the transport delay line, the held command,
+the crash, the end of the run, the counts of refused and stale commands, and its `guard`
+(heli_sim.command_guard.CommandGuard), which authenticates the commands and reports on their writers.
 
 Inputs are decoded samples (heli_runtime.wire), integer-nanosecond times and the subscriber count the
 lockstep start waits for; each call returns what to publish: a `Publication` (the state of one tick, its
 stamp, whether /clock and the pose go out with it, whether the run ends with it), None, or several in
 order. The node publishes each, reports the end after the final one and fills /diagnostics from
-`diagnostic_values` and `status`. Poses go out with the first publication of every n-th tick
-(`pose_rate`, heli_runtime.attitude_pose.TickDecimator), so a lockstep run's poses are the same every time.
+`diagnostic_values` and `status`. Poses go out with the first publication of every n-th tick (`pose_rate`).
 
 One driver per timing mode answers the inputs:
 - `LockstepDriver`: the state of tick k goes out, and the command answering it (measurement_tick k)
   integrates to tick k + 1; any other command is stale, counted and dropped. Tick 0 goes out once
-  true_state has `lockstep_start_subscribers` subscribers; a timer retransmits the current tick when the
-  loop made no progress since its previous call. /clock goes out every `lockstep_clock_ticks`-th tick and
-  with a retransmitted, the crash and the final tick.
+  true_state has had `lockstep_start_subscribers` subscribers at two timer checks in a row; the timer
+  retransmits the current tick when the loop made no progress since its previous call. /clock goes out
+  every `lockstep_clock_ticks`-th tick and with a retransmitted, the crash and the final tick.
 - `RealtimeDriver`: a timer at the state rate. Until the start gate (heli_sim.closed_loop.StartGate)
   opens the initial state is held and published; then every tick due on the grid (TickSchedule) is
   integrated with the held command and published, a late call catching up, and the loop delay
@@ -36,7 +34,7 @@ from heli_sim.command_guard import CommandGuard
 from heli_sim.compiled_plant import make_plant
 from heli_sim.delay import DelayLine
 from heli_sim.disturbance import disturbance_from_parameters
-from heli_sim.model import load_model
+from heli_sim.models.registry import load_model
 
 NS_PER_S = 1_000_000_000
 MODE_ACTIVE = 0                 # heli_msgs/ServoCommand.MODE_ACTIVE
@@ -248,18 +246,20 @@ class LockstepDriver:
         self.tick_at_last_check = None   # control tick at the previous retransmit check
         self.retransmits = 0
         self.unanswered = 0              # retransmits of the current tick in a row (0 once it is answered)
-        self._waiting_logged = False
+        self.ready_checks, self._waiting_logged = 0, False   # start checks in a row that found the subscribers
 
     def start(self, subscribers):
-        if self.loop.control_tick == 0 and self.last_seen_tick is None and self._subscribers_ready(subscribers):
+        if self.loop.control_tick == 0 and self.last_seen_tick is None and self.start_subscribers == 0:
             return self._tick()
         return None
 
     def _subscribers_ready(self, subscribers):
-        """Lockstep start: true_state has the lockstep_start_subscribers matched subscribers it waits for."""
-        if subscribers >= self.start_subscribers:
+        """Lockstep start, at a retransmit check: true_state had lockstep_start_subscribers matched subscribers
+        at this check and the one before (a subscriber's side of a match can complete after this side's)."""
+        self.ready_checks = self.ready_checks + 1 if subscribers >= self.start_subscribers else 0
+        if self.start_subscribers == 0 or self.ready_checks >= 2:
             return True
-        if not self._waiting_logged:
+        if subscribers < self.start_subscribers and not self._waiting_logged:
             self._waiting_logged = True
             self.loop.log('info', f'lockstep: tick 0 waits for {self.start_subscribers} subscribers of '
                                   f'{self.state_topic} ({subscribers} matched)')

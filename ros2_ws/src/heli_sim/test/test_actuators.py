@@ -15,7 +15,7 @@ from heli_sim import compiled_plant
 from heli_sim.actuators import Actuators, ActuatorSpec, actuator_parameters, actuators_from_parameters, mix, unmix
 from heli_sim.compiled_plant import CompiledPlant, make_plant, servo_update
 from heli_sim.disturbance import Disturbance
-from heli_sim.model import load_model
+from heli_sim.models.registry import load_model
 from heli_sim.plant import Plant
 from heli_sim.plant_loop import PlantLoop
 

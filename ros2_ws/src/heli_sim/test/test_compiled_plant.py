@@ -11,7 +11,8 @@ import pytest
 
 from heli_sim.compiled_plant import CompiledPlant, compilable, make_plant
 from heli_sim.disturbance import Disturbance
-from heli_sim.model import HelicopterModel, every_choice, load_model
+from heli_sim.models.paper.model import HelicopterModel, every_choice
+from heli_sim.models.registry import load_model
 from heli_sim.plant import Plant
 
 
@@ -58,7 +59,7 @@ def test_the_step_is_compiled_when_the_plant_is_made():
     right after construction, before any step."""
     code = ('from heli_sim.compiled_plant import CompiledPlant, advance_steps, rk4_step\n'
             'from heli_sim.disturbance import Disturbance\n'
-            'from heli_sim.model import load_model\n'
+            'from heli_sim.models.registry import load_model\n'
             'assert not rk4_step.signatures and not advance_steps.signatures\n'
             "CompiledPlant(load_model('default'), Disturbance.none(), 1000.0)\n"
             'print(len(rk4_step.signatures), len(advance_steps.signatures))\n')

@@ -7,7 +7,10 @@ import yaml
 
 from heli_runtime.config_schema import ConfigError
 
-from heli_sim.model import MODELS_DIR, ModelParameters, load_model, parameters_from_mapping, resolve_model_path
+from heli_sim.models.paper.model import ModelParameters, parameters_from_mapping
+from heli_sim.models.registry import MODELS, load_model, resolve_model_path
+
+MODELS_DIR = MODELS['paper'].folder
 
 DEFAULT_TEXT = (MODELS_DIR / 'default.yaml').read_text(encoding='utf-8')
 

@@ -10,7 +10,8 @@ import pytest
 from heli_control.reference import SineReference
 from heli_control.sdu import SDUError, leading_minors, sdu
 
-from heli_sim.model import HelicopterModel, load_model
+from heli_sim.models.paper.model import HelicopterModel
+from heli_sim.models.registry import load_model
 
 
 @pytest.fixture(scope='module')
@@ -231,7 +232,7 @@ def test_literal_rotor_speed_is_the_yaw_rate(literal):
 
 
 def test_every_choice_gives_the_16_combinations_and_keeps_the_rest():
-    from heli_sim.model import A33_FORMS, C_DELTA_FORMS, M22_FORMS, ROTOR_SPEED_SOURCES, every_choice
+    from heli_sim.models.paper.model import A33_FORMS, C_DELTA_FORMS, M22_FORMS, ROTOR_SPEED_SOURCES, every_choice
     base = load_model('default').p
     variants = list(every_choice(base))
     switches = [(p.rotor_speed_source, p.a33, p.m22, p.c_delta) for p in variants]

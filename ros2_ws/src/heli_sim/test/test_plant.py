@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from heli_sim.disturbance import Disturbance
-from heli_sim.model import load_model
+from heli_sim.models.registry import load_model
 from heli_sim.plant import Plant
 
 X0 = (0.05, -0.03, 0.1, 0.2, -0.1, 0.3)

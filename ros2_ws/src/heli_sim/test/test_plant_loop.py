@@ -13,7 +13,7 @@ from heli_runtime.signing import CommandSigner, create_key_file
 from heli_runtime.wire import CommandSample
 
 from heli_sim.disturbance import Disturbance
-from heli_sim.model import load_model
+from heli_sim.models.registry import load_model
 from heli_sim.plant import Plant
 from heli_sim.plant_loop import ERROR, OK, WARN, PlantLoop, Publication
 
@@ -98,13 +98,19 @@ def test_lockstep_start_publishes_tick_0_once_with_clock():
     assert rec.logs == []
 
 
-def test_lockstep_tick_0_waits_for_the_subscribers_then_the_timer_publishes_it():
+def test_lockstep_tick_0_waits_for_the_subscribers_at_two_checks_in_a_row_then_the_timer_publishes_it():
+    """The count met at one check only (a subscriber lost again, or its side of the match not complete)
+    publishes nothing; met at two in a row, tick 0 goes out."""
     loop, rec = make_loop(lockstep_start_subscribers=2)
-    assert loop.start(1) is None
+    assert loop.start(2) is None
     assert loop.on_retransmit_timer(1) is None
     assert rec.logs == [('info', 'lockstep: tick 0 waits for 2 subscribers of true_state (1 matched)')]
+    assert loop.on_retransmit_timer(2) is None
+    assert loop.on_retransmit_timer(1) is None
+    assert loop.on_retransmit_timer(3) is None
     assert loop.on_retransmit_timer(2) == Publication(0, 0, X0, False, True, False)
     assert loop.driver.retransmits == 0      # the first publication of tick 0 is no retransmit
+    assert len(rec.logs) == 1
 
 
 def test_lockstep_an_answer_for_another_tick_is_stale_the_right_one_advances_one_tick():

@@ -1,6 +1,6 @@
 """The pose's rotation is the model's: R(eta) of heli_runtime.attitude_pose is the rotation whose rates the
 model's eq. (4) describes, i.e. its body angular velocity (R^T dR/dt, body to world) is
-S_h^-1(eta) eta_dot with heli_sim.model's S_h^-1 (docs/model.md, "Plant")."""
+S_h^-1(eta) eta_dot with heli_sim.models.paper.model's S_h^-1 (docs/model.md, "Plant")."""
 
 import random
 
@@ -8,7 +8,7 @@ import numpy as np
 
 from heli_runtime.attitude_pose import euler_to_quaternion, rotation_matrix
 
-from heli_sim.model import HelicopterModel
+from heli_sim.models.paper.model import HelicopterModel
 
 
 def _r(eta):

@@ -17,7 +17,7 @@ from heli_control.rise import GainError
 from heli_offline.key_paths import format_override, nominal_value, parse_key_path
 from heli_offline.scenario import apply_overrides, scenario_from_mapping
 from heli_runtime.config_schema import ConfigError
-from heli_sim.model import MODEL_KEYS
+from heli_sim.models.paper.model import MODEL_KEYS
 
 from heli_studies.distributions import RunSeed, parse_distribution
 

@@ -33,13 +33,14 @@ FORMAT = 'heli-study-runs/1'
 
 
 def core_version():
-    """The digest of the compiled core's sources: heli_offline/fast_simulation.py, heli_sim/compiled_plant.py
-    and every law's compiled source, in the order the kernel's own cache folder is named after, prefixed by
-    the core in use (numba or the pure-Python fallback)."""
+    """The digest of the compiled core's sources: heli_offline/fast_simulation.py, heli_sim/compiled_plant.py,
+    every plant model's and every law's compiled source, in the order the kernel's own cache folder is named
+    after, prefixed by the core in use (numba or the pure-Python fallback)."""
     from heli_control.laws.registry import kernel_sources
+    from heli_sim.models.registry import model_sources
 
     files = [_module_file('heli_offline.fast_simulation'), _module_file('heli_sim.compiled_plant'),
-             *kernel_sources()]
+             *model_sources(), *kernel_sources()]
     kind = 'numba' if runner.core_name().startswith('numba') else 'python'
     return f'{kind}-{sources_digest([Path(f).resolve() for f in files])}'
 

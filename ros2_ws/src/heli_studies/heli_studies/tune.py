@@ -169,7 +169,8 @@ def write_gains_files(out_dir, vectors, note, law=DEFAULT_LAW):
     (out_dir / 'tuned_gains.yaml').write_text(
         header + '# Load with: ./heli offline --gains tuned_gains.yaml  (or ./heli run --gains ...)\n'
         + yaml.safe_dump(fragment, sort_keys=False, default_flow_style=None), encoding='utf-8')
-    ros = {'rise_controller': {'ros__parameters': {'law': law, **vectors}}}
+    # Keyed /**/rise_controller: the controller of any vehicle's namespace takes it (docs/vehicles.md).
+    ros = {'/**/rise_controller': {'ros__parameters': {'law': law, **vectors}}}
     (out_dir / 'rise_controller.params.yaml').write_text(
         header + '# ROS 2 parameter file: heli_control rise_controller --ros-args --params-file <this file>\n'
         + yaml.safe_dump(ros, sort_keys=False, default_flow_style=None), encoding='utf-8')

@@ -91,7 +91,7 @@ def test_tune_writes_loadable_gains_files(tmp_path):
     assert overrides['controller.k'][2] == tune['tuned']['controller.k[2]']
     assert overrides['controller.k'][:2] == [2.8, 1.3]
     ros = yaml.safe_load((result.out_dir / 'rise_controller.params.yaml').read_text())
-    params = ros['rise_controller']['ros__parameters']
+    params = ros['/**/rise_controller']['ros__parameters']
     RiseGains.create(params['k'], params['beta'], params['alpha'], params['d'])   # the node's own rules
     assert params['d'] == [1.0, -1.0, -1.0]
     # `--gains` loads it into any scenario.
@@ -110,17 +110,18 @@ def test_tune_tunes_the_gains_of_the_scenarios_law(tmp_path):
     tune = result.summary['tune']
     assert 0.1 <= tune['tuned']['controller.k1[2]'] <= 5.0   # the declared default 3.407 starts the search
     assert tune['training_cost']['tuned'] <= tune['training_cost']['nominal']
-    assert list(tune['tuned_gains']) == ['k1', 'k2', 'k3', 'k4', 'd']
+    assert list(tune['tuned_gains']) == ['k1', 'k2', 'k3', 'k4', 'windup_limit', 'd']
     overrides = load_gains_file(result.out_dir / 'tuned_gains.yaml')
     s = load_scenario('paper', overrides)
     assert s.law.name == 'super_twisting' and s.gains.k1[2] == tune['tuned']['controller.k1[2]']
-    params = yaml.safe_load((result.out_dir / 'rise_controller.params.yaml').read_text())['rise_controller'][
+    params = yaml.safe_load((result.out_dir / 'rise_controller.params.yaml').read_text())['/**/rise_controller'][
         'ros__parameters']
     assert params['law'] == 'super_twisting' and params['k1'] == s.gains.k1.tolist()
     # A gain of another law is no search key of this study.
     with pytest.raises(ConfigError, match=r": key 'search\.controller\.k\[2\]': only gains of law super_twisting "
                                           r'are tuned: controller\.k1\[i\], controller\.k2\[i\], '
-                                          r'controller\.k3\[i\], controller\.k4\[i\] \(i = 0, 1, 2\)$'):
+                                          r'controller\.k3\[i\], controller\.k4\[i\], controller\.windup_limit\[i\] '
+                                          r'\(i = 0, 1, 2\)$'):
         run_study({**study, 'search': {'controller.k[2]': [1.0, 2.0]}}, engine='serial', out=tmp_path / 'bad')
 
 

@@ -49,6 +49,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
 
+from heli_bags.recorder import RECORD_DEPTH
 from heli_bringup.harness import SteadyRate
 from heli_bringup.stack_parameters import LEAN_CLOCK_TICKS
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
@@ -81,7 +82,6 @@ GRAPHS = {'sim_time': True, 'stamps': False, 'lean': False}   # graph -> use_sim
 TRANSPORTS = ('serialized', 'typed')
 _ZEROS9 = (0.0,) * 9
 _ZEROS30 = (0.0,) * 30
-RECORD_DEPTH = 1000                               # heli_bags.recorder.RECORD_DEPTH
 RETRANSMIT_PERIOD = 0.2                           # s, the plant's lockstep_retransmit_period default
 
 

@@ -62,3 +62,12 @@ parameters:
     default: ''
     description: JSON object of further custom_data entries
     read_only: true
+  true_state_last:
+    type: bool
+    default: false
+    description: >-
+      subscribe to true_state only once this recorder has matched a publisher of each of measured_state,
+      reference, servo_command and a law's internals (at most 30 s; then at once, with a warning): a
+      lockstep plant whose tick 0 waits for this recorder (lockstep_start_subscribers) then starts when
+      the recorder receives every stream, so the bag holds every stream from tick 0
+    read_only: true

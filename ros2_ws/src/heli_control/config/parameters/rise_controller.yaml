@@ -92,7 +92,7 @@ parameters:
     unit: servo units
     description: >-
       servo command [delta_lon, delta_lat, delta_ped] of neutral_mode trim, and of hold_filtered before
-      any active command (heli_sim.model.HelicopterModel.trim_command gives the trim of a known model)
+      any active command (heli_sim.models.paper.model.HelicopterModel.trim_command gives the trim of a known model)
     validation: {fixed_size: 3, bounds: [-100.0, 100.0]}
   command_key_file:
     type: string

@@ -6,7 +6,11 @@ that runs a law goes through the `Law` record here:
 
 - `gain_names`, `gain_rules()`: the law's own gains (besides the sign matrix `d`, which every law shares)
   and the declared rule of each, `d` included; `declarations()`: the law's parameters.yaml (the gains the
-  controller node declares when it runs this law, beside its own parameters);
+  controller node declares when it runs this law, beside its own parameters). Every law's gains include
+  `windup_limit` (per axis, servo units, declared default 0: off), its anti-windup: the law knows the
+  servos' travel only through it (the controller does not see the plant's parameters), and where the
+  part of the command its integral states make is beyond it and their next update would push it further
+  out, they hold for that tick (conditional integration; off, the law's operations are unchanged);
 - `create_gains(values)`: the gains object from {name: value} (checked by the rules; GainError
   otherwise); a gains object has `describe()` ({name: list}) and `replace(**changes)`;
 - `reference(gains, period)` and `compiled(gains, period)`: the law's controller, readable and compiled

@@ -5,7 +5,7 @@ name: paper
 duration: 100.0          # s
 physics_rate: 1000.0     # Hz, RK4 (must be an integer multiple of control_rate)
 control_rate: 500.0      # Hz, zero-order hold between ticks
-model: default           # a model name of heli_sim/config/models, or the path of a model YAML file
+model: default           # a model name (a YAML file in heli_sim/heli_sim/models/*/), or a model YAML path
 initial_state: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # [phi, theta, psi] rad, [rates] rad/s
 controller:
   law: rise              # rise | super_twisting (heli_control/laws); its gains are controller.<gain>

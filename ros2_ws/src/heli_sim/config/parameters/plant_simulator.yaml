@@ -28,7 +28,7 @@ parameters:
   model:
     type: string
     default: default
-    description: model name in heli_sim/config/models or the path of a model YAML
+    description: model name (a constant set in heli_sim/models/*/, e.g. default) or the path of a model YAML
     read_only: true
   disturbance_seed:
     type: integer
@@ -164,8 +164,9 @@ parameters:
     default: 0
     unit: subscribers
     description: >-
-      lockstep: tick 0 goes out only once true_state has at least this many matched subscribers (the
-      noise node and a recorder that must hold the whole run: 2), checked every lockstep_retransmit_period;
+      lockstep: tick 0 goes out only once true_state has had at least this many matched subscribers (the
+      noise node and a recorder that must hold the whole run: 2) at two checks in a row, one every
+      lockstep_retransmit_period (a subscriber's own side of the match can complete after the plant's);
       0: at once
     read_only: true
     validation: {bounds: [0, 1000]}

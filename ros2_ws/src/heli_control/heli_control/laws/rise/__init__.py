@@ -12,7 +12,7 @@ from heli_control.laws.law import Law
 LAW = Law(
     name='rise',
     description='the RISE-type law of the paper on the servo inputs, with the SDU sign matrix D',
-    gain_names=('k', 'beta', 'alpha'),
+    gain_names=('k', 'beta', 'alpha', 'windup_limit'),
     gain_rules=rise.gain_rules,
     declarations=rise.declarations,
     gains_type=rise.RiseGains,

@@ -23,3 +23,9 @@ parameters:
     unit: 1/s
     description: "alpha: diagonal of the integral gain; >= 0.5 (condition (44) of the paper)"
     validation: {fixed_size: 3, bounds: [0.5, 1.0e+6]}
+  windup_limit:
+    type: double_array
+    default: [0.0, 0.0, 0.0]
+    unit: servo units
+    description: "anti-windup, per axis (set it to the servos' travel): where the part of the command the integral states make is beyond it and their update would push it further out, they hold (conditional integration); 0 (default): off"
+    validation: {fixed_size: 3, bounds: [0.0, 1.0e+6]}

@@ -19,8 +19,8 @@ njit = numba_for(__file__).njit
 # Rows of the state array: the newest tick's values, then v_(k+1).
 E1, E2, V, DELTA, NEXT_V = range(5)
 # Rows of the gain array.
-K1, K2, K3, K4, D = range(5)
-STATE_ROWS, GAIN_ROWS = 5, 5
+K1, K2, K3, K4, D, WINDUP_LIMIT = range(6)
+STATE_ROWS, GAIN_ROWS = 5, 6
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -42,10 +42,13 @@ def twisting_term(e2, k1, k3):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def super_twisting_axis(e2, v, k1, k2, k3, k4, d, period):
+def super_twisting_axis(e2, v, k1, k2, k3, k4, d, limit, period):
     """The law on one axis at one tick: delta = D (k1 |e2|^(1/2) sgn(e2) + k3 e2 + v) from this tick's v,
-    and v of the next tick. Returns (delta, next v)."""
+    and v of the next tick, held where anti-windup is on (limit > 0), v's part of the command, D v, is beyond
+    the limit and v's update would drive it further out (|v| > limit, v e2 > 0). Returns (delta, next v)."""
     delta = d * (twisting_term(e2, k1, k3) + v)
+    if limit > 0.0 and abs(v) > limit and v * e2 > 0.0:
+        return delta, v
     return delta, v + (k2 * sign(e2) + k4 * e2) * period
 
 
@@ -61,7 +64,8 @@ def kernel_axis(e2, first, s, g, i, period):
     `first`: the tick is t0 (v from a command in force of zero). Returns delta."""
     if first:
         s[0, i] = starting_v(e2, 0.0, g[K1, i], g[K3, i], g[D, i])
-    delta, s[0, i] = super_twisting_axis(e2, s[0, i], g[K1, i], g[K2, i], g[K3, i], g[K4, i], g[D, i], period)
+    delta, s[0, i] = super_twisting_axis(e2, s[0, i], g[K1, i], g[K2, i], g[K3, i], g[K4, i], g[D, i],
+                                         g[WINDUP_LIMIT, i], period)
     return delta
 
 
@@ -74,7 +78,8 @@ def _tick(eta, eta_dot, eta_r, eta_r_dot, g, period, first, hold, s):
         if first:
             s[NEXT_V, i] = starting_v(e2, hold[i], g[K1, i], g[K3, i], g[D, i])
         v = s[NEXT_V, i]
-        delta, next_v = super_twisting_axis(e2, v, g[K1, i], g[K2, i], g[K3, i], g[K4, i], g[D, i], period)
+        delta, next_v = super_twisting_axis(e2, v, g[K1, i], g[K2, i], g[K3, i], g[K4, i], g[D, i],
+                                            g[WINDUP_LIMIT, i], period)
         s[E1, i] = e1
         s[E2, i] = e2
         s[V, i] = v
@@ -84,8 +89,8 @@ def _tick(eta, eta_dot, eta_r, eta_r_dot, g, period, first, hold, s):
 
 
 def kernel_gains(gains):
-    """The (5, 3) gain array the compiled functions read (rows K1..D)."""
-    return np.array([gains.k1, gains.k2, gains.k3, gains.k4, gains.d], dtype=float)
+    """The (6, 3) gain array the compiled functions read (rows K1..D, then the windup limit)."""
+    return np.array([gains.k1, gains.k2, gains.k3, gains.k4, gains.d, gains.windup_limit], dtype=float)
 
 
 def _vector(value):

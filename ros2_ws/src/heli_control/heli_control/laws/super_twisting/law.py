@@ -7,6 +7,10 @@ Discrete form at the control period Tc (forward Euler, the RISE law's sampling),
 
     delta_k = D (k1 |e2_k|^(1/2) sgn(e2_k) + k3 e2_k + v_k);   v_(k+1) = v_k + (k2 sgn(e2_k) + k4 e2_k) Tc
 
+Anti-windup (gain `windup_limit` L, per axis, 0: off, the default): on an axis with L > 0 where |v_k| > L
+and v_k e2_k > 0 (v's part of the command, D v, already asks for more than the servo's travel and its
+update would ask for more still), v holds: v_(k+1) = v_k (conditional integration).
+
 At t0 (the first tick after a reset) v is chosen so that the command equals the one in force at the servos,
 `hold` of `reset(hold)` (zero, servo centre, by default): the law starts bumpless, as the RISE law does
 with Pi(t0) = D hold. After `set_gains` v is chosen at the next tick so that the new gains give the
@@ -24,7 +28,7 @@ from heli_runtime.param_schema import declared, load_declarations
 
 from heli_control.laws.law import GainError
 
-GAIN_NAMES = ('k1', 'k2', 'k3', 'k4')
+GAIN_NAMES = ('k1', 'k2', 'k3', 'k4', 'windup_limit')
 PARAMETERS = Path(__file__).resolve().parent / 'parameters.yaml'
 
 
@@ -57,18 +61,28 @@ def _checked(name, value):
 
 @dataclass(frozen=True)
 class SuperTwistingGains:
-    """Per-axis gains k1..k4 and the sign matrix D (diagonal entries), each obeying its rule."""
+    """Per-axis gains k1..k4, the sign matrix D (diagonal entries) and the anti-windup travel limit
+    (`windup_limit`, 0: off), each obeying its rule."""
 
     k1: np.ndarray
     k2: np.ndarray
     k3: np.ndarray
     k4: np.ndarray
     d: np.ndarray
+    windup_limit: np.ndarray = None
 
     @classmethod
-    def create(cls, k1, k2, k3, k4, d):
+    def create(cls, k1, k2, k3, k4, d, windup_limit=None):
+        """`windup_limit` None: the declared default (off)."""
+        if windup_limit is None:
+            windup_limit = gain_rules()['windup_limit'].default
         return cls(k1=_checked('k1', k1), k2=_checked('k2', k2), k3=_checked('k3', k3), k4=_checked('k4', k4),
-                   d=_checked('d', d))
+                   d=_checked('d', d), windup_limit=_checked('windup_limit', windup_limit))
+
+    @property
+    def anti_windup(self):
+        """True when anti-windup is on for some axis (windup_limit > 0)."""
+        return bool(np.any(self.windup_limit > 0.0))
 
     @classmethod
     def declared_defaults(cls, d=None):
@@ -153,6 +167,11 @@ class SuperTwistingController:
         delta = g.d * (twisting_term(g, e2) + v)
         out = SuperTwistingStep(tick=self.tick, t=float(t), t0=self.t0, e1=e1, e2=e2, v=v, delta=delta, gains=g)
         self._v = v + (g.k2 * np.sign(e2) + g.k4 * e2) * self.period
+        if g.anti_windup:
+            # Conditional integration: hold v where its part of the command is beyond the travel and its
+            # update would drive it further out.
+            limit = g.windup_limit
+            self._v = np.where((limit > 0.0) & (np.abs(v) > limit) & (v * e2 > 0.0), v, self._v)
         self.tick += 1
         return out
 

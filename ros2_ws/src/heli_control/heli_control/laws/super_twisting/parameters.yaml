@@ -30,3 +30,9 @@ parameters:
     unit: servo units/(rad s)
     description: "k4: linear gain on e2 in the integral term v, per axis; 0 is the classic algorithm"
     validation: {fixed_size: 3, bounds: [0.0, 1.0e+6]}
+  windup_limit:
+    type: double_array
+    default: [0.0, 0.0, 0.0]
+    unit: servo units
+    description: "anti-windup, per axis (set it to the servos' travel): where the part of the command the integral states make is beyond it and their update would push it further out, they hold (conditional integration); 0 (default): off"
+    validation: {fixed_size: 3, bounds: [0.0, 1.0e+6]}

@@ -1,10 +1,12 @@
-"""Attitude dynamics of the small-scale helicopter (paper eqs. 1, 3, 6, 8; docs/model.md, "Plant").
+"""The paper's attitude dynamics, the Python reference (paper eqs. 1, 3, 6, 8; docs/model.md, "Plant").
 
     eta_ddot = M(eta)^-1 [ S_h(eta)^-T (A C_delta delta + B) - C(eta, eta_dot) eta_dot - G(eta) - f_d(t) ]
 
-`HelicopterModel` holds the constants and the modelling choices of a model YAML file. It offers the
-matrices as numpy arrays (for analysis and tests) and a scalar fast path `acceleration()` used by the
-integrator, which runs 4000 times per simulated second and so avoids numpy's per-call overhead.
+`HelicopterModel` holds the constants and the modelling choices of one constant set (a YAML file of this
+folder: default.yaml, paper_literal.yaml, or a user's file given by path). It offers the matrices as numpy
+arrays (for analysis and tests) and a scalar fast path `acceleration()` used by the integrator, which runs
+4000 times per simulated second and so avoids numpy's per-call overhead. Its compiled twin is `rhs` in
+compiled.py beside this file. Constant sets are found and read by heli_sim.models.registry (`load_model`).
 No ROS import.
 """
 
@@ -12,13 +14,10 @@ import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, fields
-from pathlib import Path
 
 import numpy as np
 
-from heli_runtime.config_schema import ConfigError, Section, load_yaml_mapping, resolve_named_file
-
-MODELS_DIR = Path(__file__).resolve().parent.parent / 'config' / 'models'
+from heli_runtime.config_schema import ConfigError, Section
 
 # Modelling choices (docs/model.md, "Errata of the paper and the project's choices"); the first value is the
 # project's reading, the others the paper's print.
@@ -99,50 +98,13 @@ def every_choice(parameters):
         yield dataclasses.replace(parameters, rotor_speed_source=source, a33=a33, m22=m22, c_delta=c_delta)
 
 
-def resolve_model_path(name_or_path):
-    """A model given by name ('default', 'paper_literal') or by the path of a YAML file."""
-    return resolve_named_file(name_or_path, MODELS_DIR, 'model')
-
-
-_FILE_CACHE = {}
-
-
-def _read_model_file(path):
-    """The mapping of a model file, parsed once per file version (a study builds thousands of scenarios
-    from one model file; PyYAML takes ~5 ms per parse)."""
-    try:
-        stat = Path(path).stat()
-        key = (str(Path(path).resolve()), stat.st_mtime_ns, stat.st_size)
-    except OSError:
-        return load_yaml_mapping(path)   # names the file and the reason
-    if key not in _FILE_CACHE:
-        if len(_FILE_CACHE) > 64:
-            _FILE_CACHE.clear()
-        _FILE_CACHE[key] = load_yaml_mapping(path)
-    return dict(_FILE_CACHE[key])
-
-
 MODEL_KEYS = tuple(f.name for f in fields(ModelParameters) if f.name != 'name')
-
-
-def load_model(name_or_path='default', overrides=None):
-    """The model of a model file; `overrides` ({'c8': 3.1, ...}) replace single constants or choices of
-    the file before it is checked, and an unknown one is refused with its name and value."""
-    path = resolve_model_path(name_or_path)
-    data = _read_model_file(path)
-    data.setdefault('name', path.stem)
-    if not overrides:
-        return HelicopterModel(parameters_from_mapping(data, where=str(path)))
-    unknown = sorted(str(k) for k in overrides if k not in MODEL_KEYS)
-    if unknown:
-        raise ConfigError(', '.join(f"key 'model.{k}': not a model constant (value {overrides[k]!r})"
-                                    for k in unknown) + f"; the model's keys are {', '.join(MODEL_KEYS)}")
-    data.update(overrides)
-    return HelicopterModel(parameters_from_mapping(data, where=f'model {path.stem!r} with overrides'))
 
 
 class HelicopterModel:
     """The plant of docs/model.md ("Plant") for one set of parameters."""
+
+    dynamics = 'paper'      # the registered model (heli_sim.models.registry) this class is the reference of
 
     def __init__(self, params: ModelParameters):
         self.p = params

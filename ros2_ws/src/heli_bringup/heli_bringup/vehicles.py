@@ -1,0 +1,86 @@
+"""Several vehicles on one DDS domain: a vehicle is one stack under a namespace of its own.
+
+Every stream, service and parameter of the stack has a relative name, so pushing the node namespace
+(`__ns`) moves it under the vehicle's namespace. Two names are global by ROS convention: `/diagnostics`
+(shared by every vehicle: each report names its node by its full name, `veh1/plant_simulator`) and
+`/clock`. In lockstep the plant publishes the vehicle's simulated time on /clock and its peers (the
+reference generator, and rclpy's time source of every node with use_sim_time) read it, so two lockstep
+vehicles on one /clock would each take the other's ticks. A vehicle's nodes therefore remap `/clock` to
+`<namespace>/clock`, all of them, the recorder included: each vehicle keeps a clock of its own. In the
+root namespace nothing is remapped and /clock stays where ROS tools look for it.
+
+The namespace is checked before anything starts (`check_namespace`): one line names the value and the
+rule. No ROS import: the launch file, heli_launch and the tests share it.
+"""
+
+import re
+
+# rmw refuses longer namespaces at 246 characters; the stack's longest names add up to ~60 after it.
+NAMESPACE_MAX_LENGTH = 200
+NAMESPACE_RULE = ("a namespace is one or more names joined by '/' (an optional leading '/'), each made of ASCII "
+                  "letters, digits and '_' and not starting with a digit, e.g. veh1 or /fleet/veh_2; no "
+                  f"empty name ('//'), no trailing '/', at most {NAMESPACE_MAX_LENGTH} characters")
+_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_]*\Z')
+_CHARACTERS = re.compile(r'[A-Za-z0-9_/]*\Z')
+
+
+def check_namespace(text, what='namespace'):
+    """The absolute form of namespace `text` ('' and '/': the root namespace, returned as ''), or ValueError
+    with one line naming `what`, the value, what is wrong and the rule."""
+    if text in ('', '/'):
+        return ''
+    absolute = text if text.startswith('/') else '/' + text
+    problem = None
+    if not _CHARACTERS.match(text):
+        bad = next((c for c in text if not _CHARACTERS.match(c)), '')
+        problem = f'the character {bad!r} is not allowed'
+    elif absolute.endswith('/'):
+        problem = "it ends with '/'"
+    elif '//' in absolute:
+        problem = "it holds an empty name ('//')"
+    elif len(absolute) > NAMESPACE_MAX_LENGTH:
+        problem = f'{len(absolute)} characters'
+    else:
+        bad = next((name for name in absolute[1:].split('/') if not _NAME.match(name)), None)
+        if bad is not None:
+            problem = f'the name {bad!r} starts with a digit'
+    if problem:
+        raise ValueError(f'{what} {text!r}: {problem}; {NAMESPACE_RULE}')
+    return absolute
+
+
+def clock_topic(namespace):
+    """The vehicle's /clock: `<namespace>/clock`, or /clock in the root namespace."""
+    return f'{namespace}/clock' if namespace else '/clock'
+
+
+def remappings(namespace):
+    """The remap rules of every node of the vehicle (launch_ros `remappings`): /clock to the vehicle's."""
+    return [('/clock', clock_topic(namespace))] if namespace else []
+
+
+def ros_arguments(namespace):
+    """The ROS arguments (after --ros-args) that put a node under `namespace` (checked) with its clock."""
+    if not namespace:
+        return []
+    args = ['-r', f'__ns:={namespace}']
+    for old, new in remappings(namespace):
+        args += ['-r', f'{old}:={new}']
+    return args
+
+
+def diagnostic_name(namespace, node):
+    """The DiagnosticStatus name of `node` of the vehicle: `veh1/plant_simulator`, or `plant_simulator`."""
+    return f'{namespace.strip("/")}/{node}' if namespace else node
+
+
+def plant_settings(parameter_file):
+    """The plant's parameters in a ROS parameter file (keyed `/**/plant_simulator`, `plant_simulator` or its
+    full name), {} if it has none: what the recorder must match (timing, stream reliability)."""
+    import yaml
+    with open(parameter_file, encoding='utf-8') as f:
+        doc = yaml.safe_load(f) or {}
+    for key, section in doc.items() if isinstance(doc, dict) else ():
+        if str(key).rsplit('/', 1)[-1] == 'plant_simulator' and isinstance(section, dict):
+            return dict(section.get('ros__parameters') or {})
+    return {}

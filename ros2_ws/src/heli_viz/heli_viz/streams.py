@@ -1,0 +1,163 @@
+"""The live server's per-message work, without ROS and without the server: serialized stack messages in,
+channel payloads out to a sink (heli_viz.channels says what each channel carries).
+
+`LiveStreams(sink, rate, law_states)` takes each subscription's bytes (`on_state`, `on_reference`,
+`on_command`, `on_law_state`, `on_pose`, `on_passthrough`) and calls `sink.log(topic, payload bytes,
+log_time_ns)` for what is due; `sink.wants(topic)` says whether anyone listens on a channel (the work of
+one that nobody does is skipped; the decimation's choice of samples is the same either way). A sample that
+does not decode is counted in `refused` (by topic) and dropped: a viewer never stops the stack.
+"""
+
+from collections import Counter, OrderedDict
+
+from heli_runtime.wire import WireFormatError, serialized_stamp_ns
+
+from heli_viz.channels import (
+    COMMAND_OMITTED,
+    COMMAND_TYPE,
+    POSE,
+    REFERENCE,
+    REFERENCE_POSE,
+    REFERENCE_TYPE,
+    SERVO_COMMAND,
+    STATE_TYPE,
+    TRACKING_ERROR,
+    TRUE_STATE,
+    Decimator,
+    _dumps,
+    decode_pose,
+    message_payload,
+    period_ns,
+    pose_payload,
+    tracking_error_payload,
+)
+
+# References kept (by stamp) to pair with a state of the same stamp for e1: 0.1 s at 500 Hz, far more than
+# the order of deliveries in one executor ever separates them.
+REFERENCES_KEPT = 50
+
+
+class LiveStreams:
+    def __init__(self, sink, rate, law_states):
+        self.sink = sink
+        self.law_states = dict(law_states)
+        period = period_ns(rate)
+        self._due = {topic: Decimator(period).due for topic in (TRUE_STATE, REFERENCE, SERVO_COMMAND, POSE,
+                                                                REFERENCE_POSE, *self.law_states)}
+        self.clock_ns = None                 # the newest stamp of a stream sample seen
+        self._references = OrderedDict()     # stamp ns -> serialized reference, the newest REFERENCES_KEPT
+        self._waiting = None                 # (stamp ns, header, eta) of a sent state without its reference
+        self.sent = Counter()
+        self.refused = Counter()
+
+    # ----- the sink ---------------------------------------------------------------------------------------
+
+    def _log(self, topic, payload, log_time_ns):
+        self.sink.log(topic, payload if isinstance(payload, bytes) else _dumps(payload), log_time_ns)
+        self.sent[topic] += 1
+
+    def _stamp(self, topic, data, type_name):
+        """The sample's stamp, the clock moved to it; None (counted) when `data` has none."""
+        try:
+            stamp = serialized_stamp_ns(data, type_name)
+        except WireFormatError:
+            self.refused[topic] += 1
+            return None
+        if self.clock_ns is None or stamp > self.clock_ns:
+            self.clock_ns = stamp
+        return stamp
+
+    def _decoded(self, topic, decode, *args):
+        try:
+            return decode(*args)
+        except WireFormatError:
+            self.refused[topic] += 1
+            return None
+
+    # ----- the streams ------------------------------------------------------------------------------------
+
+    def on_state(self, data):
+        stamp = self._stamp(TRUE_STATE, data, STATE_TYPE)
+        if stamp is None or not self._due[TRUE_STATE](stamp):
+            return
+        send_state, send_error = self.sink.wants(TRUE_STATE), self.sink.wants(TRACKING_ERROR)
+        if not (send_state or send_error):
+            return
+        payload = self._decoded(TRUE_STATE, message_payload, STATE_TYPE, data)
+        if payload is None:
+            return
+        if send_state:
+            self._log(TRUE_STATE, payload, stamp)
+        if send_error:
+            reference = self._references.get(stamp)
+            if reference is None:
+                self._waiting = (stamp, payload['header'], payload['eta'])
+            else:
+                self._send_error(stamp, payload['header'], payload['eta'], reference)
+
+    def on_reference(self, data):
+        stamp = self._stamp(REFERENCE, data, REFERENCE_TYPE)
+        if stamp is None:
+            return
+        self._references[stamp] = data
+        self._references.move_to_end(stamp)
+        while len(self._references) > REFERENCES_KEPT:
+            self._references.popitem(last=False)
+        if self._waiting is not None and stamp >= self._waiting[0]:
+            # Its own reference, or (a later one: none of its stamp will come, as when the two run on
+            # timers of their own in real time) the newest reference before it.
+            waiting, self._waiting = self._waiting, None
+            paired = data if stamp == waiting[0] else max(
+                ((t, d) for t, d in self._references.items() if t <= waiting[0]),
+                default=(None, None), key=lambda item: item[0])[1]
+            if paired is not None:
+                self._send_error(*waiting, paired)
+        if self._due[REFERENCE](stamp) and self.sink.wants(REFERENCE):
+            payload = self._decoded(REFERENCE, message_payload, REFERENCE_TYPE, data)
+            if payload is not None:
+                self._log(REFERENCE, payload, stamp)
+
+    def _send_error(self, stamp, header, eta, reference):
+        payload = self._decoded(REFERENCE, message_payload, REFERENCE_TYPE, reference)
+        if payload is not None:
+            self._log(TRACKING_ERROR, tracking_error_payload(header, eta, payload['eta_r']), stamp)
+
+    def on_command(self, data):
+        stamp = self._stamp(SERVO_COMMAND, data, COMMAND_TYPE)
+        if stamp is None or not self._due[SERVO_COMMAND](stamp) or not self.sink.wants(SERVO_COMMAND):
+            return
+        payload = self._decoded(SERVO_COMMAND, message_payload, COMMAND_TYPE, data, COMMAND_OMITTED)
+        if payload is not None:
+            self._log(SERVO_COMMAND, payload, stamp)
+
+    def on_law_state(self, topic, data):
+        type_name = self.law_states[topic]
+        stamp = self._stamp(topic, data, type_name)
+        if stamp is None or not self._due[topic](stamp) or not self.sink.wants(topic):
+            return
+        payload = self._decoded(topic, message_payload, type_name, data)
+        if payload is not None:
+            self._log(topic, payload, stamp)
+
+    def on_pose(self, topic, data):
+        """A geometry_msgs/PoseStamped of `topic` (pose or reference_pose), sent as foxglove.PoseInFrame
+        (thinned to the rate as well, when it is below the publishers' pose_rate)."""
+        stamp = self._stamp(topic, data, 'geometry_msgs/msg/PoseStamped')
+        if stamp is None or not self._due[topic](stamp) or not self.sink.wants(topic):
+            return
+        pose = self._decoded(topic, decode_pose, data)
+        if pose is not None:
+            self._log(topic, pose_payload(*pose), pose[0])
+
+    def on_passthrough(self, topic, data):
+        """A message sent as its CDR bytes (diagnostics, parameter events), at the newest stream stamp (its
+        own stamp before any stream sample)."""
+        if not self.sink.wants(topic):
+            return
+        log_time = self.clock_ns
+        if log_time is None:
+            try:
+                log_time = serialized_stamp_ns(data, topic)
+            except WireFormatError:
+                log_time = 0
+        self._log(topic, bytes(data), log_time)

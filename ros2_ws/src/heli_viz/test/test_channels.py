@@ -1,0 +1,190 @@
+"""The live server's mapping from stack messages to Foxglove channel payloads, without ROS or a server:
+heli_viz.channels (schemas, payloads, decimation) and heli_viz.streams (what is sent, when, at which log
+time)."""
+
+import json
+import math
+
+import pytest
+
+from heli_runtime import wire
+from heli_runtime.attitude_pose import PoseEncoder, euler_to_quaternion
+from heli_runtime.wire import WireFormatError
+
+from heli_viz import channels as ch
+from heli_viz.streams import LiveStreams
+
+MS = 1_000_000
+LAW_STATES = {'rise_state': 'heli_msgs/msg/RiseControllerState',
+              'super_twisting_state': 'heli_msgs/msg/SuperTwistingState'}
+
+
+def _state(stamp_ns, eta, eta_dot=(0.1, 0.2, 0.3), tick=0):
+    sample = wire.StateSample.blank('world')
+    sample.header.stamp.sec, sample.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    sample.eta, sample.eta_dot, sample.tick, sample.status = tuple(eta), tuple(eta_dot), tick, 0
+    return wire.encode_state(sample)
+
+
+def _reference(stamp_ns, eta_r):
+    return wire.reference_bytes('world', stamp_ns, [*eta_r, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+
+
+def _command(stamp_ns, delta):
+    sample = wire.CommandSample.blank('base_link')
+    sample.header.stamp.sec, sample.header.stamp.nanosec = divmod(stamp_ns, 1_000_000_000)
+    sample.delta_lon, sample.delta_lat, sample.delta_ped = delta
+    sample.measurement_stamp = wire.Stamp(1, 2)
+    sample.measurement_tick, sample.signature, sample.signature_timestamp = 7, 2**64 - 1, 2**63
+    return wire.encode_command(sample)
+
+
+def test_channel_names_are_the_stack_topic_names():
+    from heli_bags.msgtypes import DIAGNOSTICS, LAW_STATE_TOPIC_TYPES, PARAMETER_EVENTS
+    from heli_runtime.pose_publisher import POSE, REFERENCE_POSE
+    from heli_runtime.topics import REFERENCE, SERVO_COMMAND, TRUE_STATE
+    assert (ch.TRUE_STATE, ch.REFERENCE, ch.SERVO_COMMAND) == (TRUE_STATE, REFERENCE, SERVO_COMMAND)
+    assert (ch.POSE, ch.REFERENCE_POSE) == (POSE, REFERENCE_POSE)
+    assert (ch.DIAGNOSTICS, ch.PARAMETER_EVENTS) == (DIAGNOSTICS, PARAMETER_EVENTS)
+    specs = ch.channel_specs(LAW_STATE_TOPIC_TYPES)
+    assert len({s.topic for s in specs}) == len(specs) == 8 + len(LAW_STATE_TOPIC_TYPES)
+    for spec in specs:
+        assert spec.encoding in ('json', 'cdr')
+        assert (spec.schema_encoding == 'jsonschema') == (spec.encoding == 'json') == (spec.schema is not None)
+
+
+def test_a_state_maps_to_its_fields_exactly_and_the_schema_lists_them():
+    eta = (0.1234567890123, -0.2, math.pi / 3)
+    payload = ch.message_payload(ch.STATE_TYPE, _state(3 * MS + 1_000_000_000, eta, tick=42))
+    assert payload == {'header': {'stamp': {'sec': 1, 'nanosec': 3 * MS}, 'frame_id': 'world'},
+                       'eta': list(eta), 'eta_dot': [0.1, 0.2, 0.3], 'tick': 42, 'status': 0}
+    assert json.loads(ch._dumps(payload)) == payload                 # JSON carries float64 exactly
+    assert set(ch.message_schema(ch.STATE_TYPE)['properties']) == set(payload)
+
+
+def test_a_command_leaves_its_signature_out():
+    payload = ch.message_payload(ch.COMMAND_TYPE, _command(0, (0.5, -0.25, 2.0)), ch.COMMAND_OMITTED)
+    assert (payload['delta_lon'], payload['delta_lat'], payload['delta_ped']) == (0.5, -0.25, 2.0)
+    assert payload['measurement_stamp'] == {'sec': 1, 'nanosec': 2} and payload['measurement_tick'] == 7
+    assert not set(ch.COMMAND_OMITTED) & set(payload)
+    assert set(ch.message_schema(ch.COMMAND_TYPE, ch.COMMAND_OMITTED)['properties']) == set(payload)
+
+
+@pytest.mark.parametrize('type_name', sorted(set(LAW_STATES.values())))
+def test_each_law_state_maps_every_field(type_name):
+    names = wire.state_field_names(type_name)
+    values = [float(i) for i in range(3 * len(names))]
+    data = wire.controller_state_bytes('', 2 * MS, 9, 5 * MS, values, type_name)
+    payload = ch.message_payload(type_name, data)
+    assert payload['tick'] == 9 and payload['t0'] == {'sec': 0, 'nanosec': 5 * MS}
+    assert [payload[n] for n in names] == [values[3 * i:3 * i + 3] for i in range(len(names))]
+    assert set(ch.message_schema(type_name)['properties']) == set(payload)
+
+
+def test_a_pose_becomes_a_pose_in_frame():
+    eta = (0.3, -0.4, 2.5)
+    stamp = 12 * 1_000_000_000 + 340 * MS
+    pose = ch.decode_pose(PoseEncoder('world').encode(stamp, eta))
+    assert pose[:3] == (stamp, 'world', (0.0, 0.0, 0.0)) and pose[3] == euler_to_quaternion(eta)
+    payload = ch.pose_payload(*pose)
+    assert payload['timestamp'] == {'sec': 12, 'nsec': 340 * MS} and payload['frame_id'] == 'world'
+    assert ch.pose_attitude(payload) == pytest.approx(eta, abs=1e-12)
+    with pytest.raises(WireFormatError, match='PoseStamped'):
+        ch.decode_pose(b'\x00\x01\x00\x00\x01')
+
+
+def test_the_decimator_keeps_the_first_sample_of_each_period():
+    due = ch.Decimator(ch.period_ns(50.0)).due
+    kept = [t for t in range(0, 100 * MS, 2 * MS) if due(t)]
+    assert kept == [0, 20 * MS, 40 * MS, 60 * MS, 80 * MS]
+    assert not due(80 * MS) and not due(10 * MS)                      # again, or earlier: not due
+    assert due(131 * MS) and not due(139 * MS) and due(140 * MS)       # after a gap: the first of the next
+    every = ch.Decimator(ch.period_ns(0.0)).due
+    assert all(every(t) for t in (5, 5, 1))
+
+
+class Sink:
+    def __init__(self, wanted=None):
+        self.wanted = wanted
+        self.logged = []
+
+    def wants(self, topic):
+        return self.wanted is None or topic in self.wanted
+
+    def log(self, topic, payload, log_time):
+        self.logged.append((topic, payload, log_time))
+
+    def topic(self, name):
+        return [(json.loads(p) if p[:1] == b'{' else p, t) for topic, p, t in self.logged if topic == name]
+
+
+def _eta(k):
+    return (0.001 * k, -0.002 * k, 0.5 + 0.003 * k)
+
+
+def _eta_r(k):
+    return (0.0015 * k, -0.001 * k, 0.25)
+
+
+def test_streams_are_thinned_to_the_rate_and_e1_pairs_by_stamp():
+    sink = Sink()
+    streams = LiveStreams(sink, 50.0, LAW_STATES)
+    for k in range(50):                                  # 0.1 s at 500 Hz; the reference after the state on odd ticks
+        state, reference = _state(2 * MS * k, _eta(k), tick=k), _reference(2 * MS * k, _eta_r(k))
+        for data, handler in ((state, streams.on_state), (reference, streams.on_reference))[::1 - 2 * (k % 2 == 0)]:
+            handler(data)
+        streams.on_command(_command(2 * MS * k, (k, 0.0, 0.0)))
+    states = sink.topic('true_state')
+    assert [t for _, t in states] == [0, 20 * MS, 40 * MS, 60 * MS, 80 * MS]
+    assert [p['tick'] for p, _ in states] == [0, 10, 20, 30, 40] and states[1][0]['eta'] == list(_eta(10))
+    assert [p['delta_lon'] for p, _ in sink.topic('servo_command')] == [0.0, 10.0, 20.0, 30.0, 40.0]
+    assert len(sink.topic('reference')) == 5
+    errors = sink.topic('tracking_error')
+    assert [t for _, t in errors] == [t for _, t in states]
+    for (payload, t), k in zip(errors, (0, 10, 20, 30, 40)):
+        assert payload['e1'] == [r - a for r, a in zip(_eta_r(k), _eta(k))]
+        assert payload['header']['stamp'] == {'sec': 0, 'nanosec': t}
+    assert streams.clock_ns == 98 * MS and not streams.refused
+
+
+def test_nothing_is_decoded_for_a_channel_nobody_wants_and_bad_bytes_are_dropped():
+    sink = Sink(wanted={'true_state', '/diagnostics'})
+    streams = LiveStreams(sink, 50.0, LAW_STATES)
+    streams.on_command(b'\x00\x01\x00\x00' + bytes(8) + b'junk')  # not wanted: only its stamp read
+    streams.on_state(b'\x00\x01')                            # too short for a stamp: refused, not raised
+    streams.on_state(_state(0, _eta(0)))
+    streams.on_passthrough('/diagnostics', b'\x00\x01\x00\x00' + bytes(12))
+    assert [(t, time) for t, _, time in sink.logged] == [('true_state', 0), ('/diagnostics', 0)]
+    assert streams.refused == {'true_state': 1}
+    streams.on_state(_state(4_000 * MS, _eta(1)))
+    streams.on_passthrough('/diagnostics', b'\x00\x01\x00\x00' + (99).to_bytes(4, 'little') + bytes(8))
+    assert sink.logged[-1][2] == 4_000 * MS                  # the newest stream stamp, not the message's own
+
+
+def test_poses_go_out_as_they_come():
+    sink = Sink()
+    streams = LiveStreams(sink, 50.0, LAW_STATES)
+    for k in range(3):
+        streams.on_pose('pose', PoseEncoder('world').encode(20 * MS * k, _eta(k)))
+    poses = sink.topic('pose')
+    assert [t for _, t in poses] == [0, 20 * MS, 40 * MS]
+    assert ch.pose_attitude(poses[2][0]) == pytest.approx(_eta(2), abs=1e-12)
+
+
+def test_e1_without_a_reference_of_the_same_stamp_takes_the_newest_before_it():
+    sink = Sink()
+    streams = LiveStreams(sink, 50.0, LAW_STATES)
+    streams.on_reference(_reference(1 * MS, _eta_r(1)))          # on a timer of its own: 1 ms off the state's
+    streams.on_state(_state(2 * MS, _eta(2)))                    # waits for a reference of its stamp
+    assert not sink.topic('tracking_error')
+    streams.on_reference(_reference(3 * MS, _eta_r(3)))          # later: none of stamp 2 ms will come
+    (payload, t), = sink.topic('tracking_error')
+    assert t == 2 * MS and payload['e1'] == [r - a for r, a in zip(_eta_r(1), _eta(2))]
+
+
+def test_a_rate_below_the_pose_rate_thins_the_poses_too():
+    sink = Sink()
+    streams = LiveStreams(sink, 20.0, LAW_STATES)
+    for k in range(6):                                            # 50 Hz poses, rate 20 Hz: every 50 ms
+        streams.on_pose('reference_pose', PoseEncoder('world').encode(20 * MS * k, _eta_r(k)))
+    assert [t for _, t in sink.topic('reference_pose')] == [0, 60 * MS, 100 * MS]
