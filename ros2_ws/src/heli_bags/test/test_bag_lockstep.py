@@ -23,13 +23,13 @@ from heli_offline.metrics import compute_metrics
 from heli_offline.run_outputs import git_revision
 from heli_offline.scenario import load_scenario
 from heli_offline.trajectory import Trajectory
+from heli_testing.bag_copies import copy_without
 
 from heli_bags import regression
 from heli_bags import report as bag_report
 from heli_bags.msgtypes import STATE_TYPE, msg_dirs, type_hash
 from heli_bags.reader import open_bag
 from heli_bags.stack import read_stack_messages, read_trajectory
-from heli_bags.writer import BagWriter
 
 DURATION = 3.0
 STACK_TOPICS = ['/true_state', '/measured_state', '/reference', '/servo_command', '/rise_state', '/clock']
@@ -383,27 +383,6 @@ def test_replay_loops(run_dir, ros_domain_id):
 
 # ----- bad input -----------------------------------------------------------------------------------
 
-def _copy_without(src, dst, drop=(), retype=None):
-    """A copy of bag `src` without the topics `drop`; retype: (topic, new type, topic whose messages to
-    use) writes another type's messages under a topic's name."""
-    with open_bag(src) as bag:
-        writer = BagWriter(dst, custom_data=bag.custom_data)
-        conns = {}
-        for topic, t, data in bag.messages():
-            if topic in drop:
-                continue
-            name, msgtype = topic, bag.topics[topic].msgtype
-            if retype and topic == retype[2]:
-                name, msgtype = retype[0], retype[1]
-            elif retype and topic == retype[0]:
-                continue
-            if name not in conns:
-                conns[name] = writer.add_connection(name, msgtype)
-            writer.write(conns[name], t, data)
-        writer.close()
-    return Path(dst)
-
-
 def _bad_bags(run_dir, tmp_path):
     src = run_dir / 'bag'
     truncated = tmp_path / 'truncated'
@@ -414,8 +393,8 @@ def _bad_bags(run_dir, tmp_path):
     noise = tmp_path / 'noise'
     shutil.copytree(src, noise)
     (noise / 'bag.mcap').write_bytes(np.random.default_rng(3).bytes(200_000))
-    no_command = _copy_without(src, tmp_path / 'no_command', drop={'/servo_command'})
-    wrong_type = _copy_without(src, tmp_path / 'wrong_type', retype=('/servo_command', STATE_TYPE,
+    no_command = copy_without(src, tmp_path / 'no_command', drop={'/servo_command'})
+    wrong_type = copy_without(src, tmp_path / 'wrong_type', retype=('/servo_command', STATE_TYPE,
                                                                      '/measured_state'))
     return {
         'truncated': (truncated, f'{mcap}: truncated or not closed'),

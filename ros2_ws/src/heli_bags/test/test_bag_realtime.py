@@ -1,13 +1,12 @@
 """heli_regression on a real-time bag (conftest.py's 2 s real-time flight of heli_run): exactly zero at the
 recorded gains, a difference with other gains (open loop), and one line for a bag that lacks a stream."""
 
-from pathlib import Path
 
 import pytest
 
+from heli_testing.bag_copies import copy_without
+
 from heli_bags import regression
-from heli_bags.reader import open_bag
-from heli_bags.writer import BagWriter
 
 
 def test_a_realtime_bag_regresses_exactly_at_its_gains(realtime_bag):
@@ -28,22 +27,8 @@ def test_a_realtime_bag_with_other_gains_shows_the_difference_open_loop(realtime
     assert set(diffs) == {'delta_lon', 'delta_lat', 'delta_ped'} and all(d > 1e-3 for d in diffs.values()), out
 
 
-def _copy_without(src, dst, drop):
-    with open_bag(src) as bag:
-        writer = BagWriter(dst, custom_data=bag.custom_data)
-        conns = {}
-        for topic, t, data in bag.messages():
-            if topic in drop:
-                continue
-            if topic not in conns:
-                conns[topic] = writer.add_connection(topic, bag.topics[topic].msgtype)
-            writer.write(conns[topic], t, data)
-        writer.close()
-    return Path(dst)
-
-
 def test_a_realtime_bag_without_measurements_is_refused_in_one_line(realtime_bag, tmp_path, capfd):
-    path = _copy_without(realtime_bag, tmp_path / 'no_measurements', drop={'/measured_state'})
+    path = copy_without(realtime_bag, tmp_path / 'no_measurements', drop={'/measured_state'})
     with pytest.raises(SystemExit) as exit_:
         regression.main([str(path)])
     err = capfd.readouterr().err

@@ -100,12 +100,9 @@ def _launch_key(namespace=''):
     return key_file, remove
 
 
-def _recorder(context, namespace, params_file, overrides, log_level):
+def _recorder(context, namespace, timing, reliability, log_level):
     """heli_record under the vehicle's namespace and clock, matching the stack's timing and stream
-    reliability (the parameter file's, or the launch arguments')."""
-    plant = plant_settings(params_file)
-    timing = plant.get('timing_mode') or _argument(context, 'timing')
-    reliability = overrides.get('stream_reliability') or plant.get('stream_reliability', 'reliable')
+    reliability."""
     output = _argument(context, 'record_dir')
     if not output:
         tag = namespace.strip('/').replace('/', '_')
@@ -119,10 +116,8 @@ def _recorder(context, namespace, params_file, overrides, log_level):
                 ros_arguments=['--log-level', log_level])
 
 
-def _live_viewer(context, namespace, params_file, overrides, log_level):
+def _live_viewer(context, namespace, reliability, log_level):
     """heli_foxglove under the vehicle's namespace and clock, subscribing with the stack's reliability."""
-    reliability = overrides.get('stream_reliability') or plant_settings(params_file).get('stream_reliability',
-                                                                                        'reliable')
     port = _argument(context, 'live_port')
     if not port.isdigit() or not 0 <= int(port) <= 65535:
         raise ValueError(f'live_port: expected a TCP port 0-65535, got {port!r}')
@@ -145,9 +140,13 @@ def _nodes(context):
     key_file = _argument(context, 'command_key_file')
     record = _argument(context, 'record', ('true', 'false')) == 'true'
     live = _argument(context, 'live', ('true', 'false')) == 'true'
-    # Observers of the stack, started before its nodes.
-    observers = ([_recorder(context, namespace, params_file, overrides, log_level)] if record else []) + (
-        [_live_viewer(context, namespace, params_file, overrides, log_level)] if live else [])
+    # Observers of the stack, started before its nodes, with its timing and stream reliability (the
+    # parameter file's, or the launch arguments').
+    plant = plant_settings(params_file) if record or live else {}
+    timing = plant.get('timing_mode') or _argument(context, 'timing')
+    reliability = overrides.get('stream_reliability') or plant.get('stream_reliability', 'reliable')
+    observers = ([_recorder(context, namespace, timing, reliability, log_level)] if record else []) + (
+        [_live_viewer(context, namespace, reliability, log_level)] if live else [])
     actions, keyed = [], {}
     if auth == 'on':
         if not key_file:
