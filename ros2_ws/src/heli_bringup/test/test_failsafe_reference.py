@@ -29,6 +29,9 @@ from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState,
 from heli_runtime import timeutil
 from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, REFERENCE, SERVO_COMMAND, STREAM_QOS
 
+# Judged against the wall clock: ./heli test runs this file alone, after the rest.
+pytestmark = pytest.mark.wallclock
+
 TICK_S = 0.002                  # the controller's default 500 Hz
 TIMEOUT_S = 0.2
 FAILSAFE_JITTER_S = 0.015       # as test_failsafes.py: measured 0.1-2 ms past timeout + tick on an idle machine

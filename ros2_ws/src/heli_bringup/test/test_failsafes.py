@@ -61,6 +61,9 @@ from heli_sim.models.registry import load_model
 from heli_sim.noise_node import SensorNoiseNode
 from heli_sim.plant_node import PlantSimulatorNode
 
+# Judged against the wall clock: ./heli test runs this file alone, after the rest.
+pytestmark = pytest.mark.wallclock
+
 TICK_NS = 2_000_000            # 500 Hz, the controller's default rate
 # Scheduling allowance on top of "input_timeout + one tick" for the failsafe to engage: the controller's
 # timer and the test's publisher share one executor on a 2-core machine that may be running other tests;

@@ -113,6 +113,7 @@ def test_stuck_in_clean_up_names_the_nodes_that_ended_themselves(tmp_path):
     assert stuck_in_clean_up(codes, tmp_path) == ['plant_simulator']
 
 
+@pytest.mark.wallclock     # a clean start: no failsafe while the inputs begin to flow
 def test_heli_launch_authenticates_by_default_with_a_clean_start(ros_domain_id, tmp_path):
     """`./heli launch` signs and verifies servo commands with a key of its own (the plant does not warn of
     the opt-out, refuses nothing, integrates), and its start is clean: no failsafe for an input that had

@@ -112,6 +112,7 @@ def _fly_across(ros_domain_id, out, tag):
     return problems + rate_problems, starved, figures
 
 
+@pytest.mark.wallclock
 def test_streams_cross_the_namespaces_and_the_loop_tracks(ros_domain_id, tmp_path):
     for attempt in range(1, ATTEMPTS + 1):
         problems, starved, figures = _fly_across(ros_domain_id, tmp_path / f'attempt{attempt}', _tag(f'a{attempt}'))
@@ -175,6 +176,7 @@ def _tracks(figures):
         rms < bound for rms, bound in zip(figures['rms_e1_deg_second_half'].values(), LOSSY_TRACK_BOUND_DEG))
 
 
+@pytest.mark.wallclock
 @pytest.mark.skipif(NFT_MISSING is not None, reason=NFT_MISSING or '')
 def test_lossy_link_best_effort_tracks_and_reliable_does_not(ros_domain_id, tmp_path):
     """docs/across_hosts.md: with 2 % of the datagrams dropped the reliable loop crashed and the best-effort one

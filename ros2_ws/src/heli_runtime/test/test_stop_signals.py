@@ -8,6 +8,9 @@ import time
 
 import pytest
 
+# Judged against the wall clock: ./heli test runs this file alone, after the rest.
+pytestmark = pytest.mark.wallclock
+
 PROGRAM = '''
 import threading
 from heli_runtime.node_main import watch_stop_signals

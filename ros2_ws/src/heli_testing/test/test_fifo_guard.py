@@ -10,6 +10,9 @@ import pytest
 
 from heli_testing.fifo_guard import SCHED_FIFO, FifoGuard, Saturation, descendants
 
+# Judged against the wall clock: ./heli test runs this file alone, after the rest.
+pytestmark = pytest.mark.wallclock
+
 
 def test_saturation_needs_the_share_for_the_whole_hold():
     s = Saturation(cpus=2, share=0.9, hold_s=3.0)

@@ -1,0 +1,57 @@
+"""`./heli test`: the whole suite in two passes, or pytest as asked.
+
+With no argument the suite runs as CI runs it:
+1. every test not marked `wallclock`, spread over the CPUs by pytest-xdist (these tests judge simulated
+   time, exact values or text, so a busy neighbour only slows them);
+2. the `wallclock` tests (real-time flights, failsafe timeouts, signals, the fifo guard: judged against
+   the wall clock), one at a time on a machine left to them.
+
+The exit status is the first failing pass's (0 when both pass). With arguments pytest runs once, in one
+process unless they say `-n`, with exactly those arguments (`./heli test -k lockstep`, `./heli test path/to/test_x.py`).
+"""
+
+import os
+import subprocess
+import sys
+import time
+
+NO_TESTS_COLLECTED = 5   # pytest's exit status when a selection is empty
+
+
+def worker_count(cpus=None):
+    """pytest-xdist workers for the first pass: one per CPU, at least one."""
+    return max(1, cpus if cpus is not None else (os.cpu_count() or 1))
+
+
+def passes(workers):
+    """The two pytest argument lists of the whole suite, in order, each with its title."""
+    return [
+        (f'not wallclock, {workers} workers', ['-m', 'not wallclock', '-n', str(workers)]),
+        ('wallclock, one at a time', ['-m', 'wallclock']),
+    ]
+
+
+def combined_status(statuses):
+    """The suite's exit status from its passes': the first that is neither 0 nor 'no test collected'
+    (a pass may select nothing), else 0."""
+    return next((status for status in statuses if status not in (0, NO_TESTS_COLLECTED)), 0)
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    pytest = [sys.executable, '-m', 'pytest']
+    if argv:
+        return subprocess.call(pytest + argv)
+    statuses, lines = [], []
+    for title, arguments in passes(worker_count()):
+        print(f'\n===== ./heli test: {title} =====', flush=True)
+        start = time.monotonic()
+        status = subprocess.call(pytest + arguments)
+        statuses.append(status)
+        lines.append(f'{title}: exit status {status}, {time.monotonic() - start:.0f} s')
+    print('\n===== ./heli test: ' + '; '.join(lines) + ' =====', flush=True)
+    return combined_status(statuses)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
