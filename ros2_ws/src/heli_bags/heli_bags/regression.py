@@ -99,7 +99,8 @@ def control_rate(bag, ticks):
 
 def _gains_of(law, state, overrides):
     """The gains of a recorded tick: the state message's fields; a gain the message does not carry (the
-    anti-windup `windup_limit`) takes its declared default unless given."""
+    anti-windup `windup_limit` in a bag recorded before the internals held it) takes its declared default
+    unless given."""
     rules = law.gain_rules()
     g = {name: [float(v) for v in (getattr(state, name) if hasattr(state, name) else rules[name].default)]
          for name in law.parameter_names}

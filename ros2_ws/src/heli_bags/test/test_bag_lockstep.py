@@ -456,3 +456,19 @@ def test_recover_flag_of_the_bag_tools(run_dir, tmp_path, capfd, ros_domain_id):
     result = json.loads(diff.read_text())
     assert result['bag_note'] and 'recovered' in result['bag_note']
     assert all(v == 0.0 for v in result['max_abs_difference'].values()), result['max_abs_difference']
+
+def test_regression_replays_the_anti_windup_limit_the_bag_flew(ros_domain_id, tmp_path, capfd):
+    """The internals carry windup_limit: a flight with the anti-windup on replays exactly at its recorded
+    limit, and the same flight replayed with the limit off differs (the limit held the integrators)."""
+    out = tmp_path / 'aw'
+    limit = [0.02, 0.02, 0.05]
+    assert run.main(['--duration', '1', '--out', str(out), '--domain-id', str(ros_domain_id), '--no-figures',
+                     '--set', f'controller.windup_limit={limit}']) == 0
+    result = regression.run_regression(out / 'bag', domain_id=ros_domain_id)
+    assert result['identical'] and result['ticks'] == 500, result
+    assert result['initial_gains']['windup_limit'] == limit, result['initial_gains']
+    capfd.readouterr()
+    code = regression.main([str(out / 'bag'), '--gain', 'windup_limit', '0', '0', '0', '--domain-id',
+                            str(ros_domain_id), '--tolerance', '1e-9'])
+    text = capfd.readouterr().out
+    assert code == 1 and 'windup_limit [0.0, 0.0, 0.0]' in text and 'differs from' in text, text

@@ -22,5 +22,7 @@ float64[3] d
 float64[3] k
 float64[3] beta
 float64[3] alpha
+# Anti-windup limit in use at this tick (servo units per axis; 0: off).
+float64[3] windup_limit
 # Servo command computed at this tick: [delta_lon, delta_lat, delta_ped], servo units.
 float64[3] delta

@@ -19,5 +19,7 @@ float64[3] k1
 float64[3] k2
 float64[3] k3
 float64[3] k4
+# Anti-windup limit in use at this tick (servo units per axis; 0: off).
+float64[3] windup_limit
 # Servo command computed at this tick: [delta_lon, delta_lat, delta_ped], servo units.
 float64[3] delta

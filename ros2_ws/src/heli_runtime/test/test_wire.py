@@ -49,7 +49,8 @@ def _controller_state(rng, frame):
     return m
 
 
-CONTROLLER_ARRAYS = ('e1', 'e2', 'e2_initial', 'integral_e2', 'pi', 'd', 'k', 'beta', 'alpha', 'delta')
+CONTROLLER_ARRAYS = ('e1', 'e2', 'e2_initial', 'integral_e2', 'pi', 'd', 'k', 'beta', 'alpha', 'windup_limit',
+                     'delta')
 
 
 def _command(rng, frame):
@@ -152,7 +153,9 @@ def test_xcdr2_aligns_eight_byte_fields_to_four():
     assert xcdr2.eta.tolist() == xcdr1.eta.tolist() == list(eta) and xcdr2.tick == xcdr1.tick == 5
 
 
-@pytest.mark.parametrize('data, text', [
+# Each case is named by its reason: the bytes rclpy serializes carry unset padding, so an id made from
+# the data would differ between two collections (pytest-xdist compares its workers' collections).
+REFUSED_SAMPLES = [
     (b'', 'heli_msgs/msg/AttitudeState: 0 bytes, shorter than the encapsulation header'),
     (b'\x01\x00\x00\x00' + bytes(100), 'heli_msgs/msg/AttitudeState: unknown encapsulation 0x0100 (expected one of '
      '0x0000, 0x0001, 0x0006, 0x0007)'),
@@ -165,7 +168,10 @@ def test_xcdr2_aligns_eight_byte_fields_to_four():
      'heli_msgs/msg/AttitudeState: 76 bytes, expected at least 77 for a frame_id of 0 bytes'),
     (b'\x00\x01\x00\x00' + struct.pack('<iII', 0, 0, 3) + b'\xff\xfe\0' + bytes(70),
      "heli_msgs/msg/AttitudeState: frame_id is not UTF-8: b'\\xff\\xfe'"),
-])
+]
+
+
+@pytest.mark.parametrize('data, text', REFUSED_SAMPLES, ids=[text.split(': ', 1)[1] for _, text in REFUSED_SAMPLES])
 def test_a_sample_that_is_not_a_message_is_refused_with_the_reason(data, text):
     with pytest.raises(WireFormatError) as exc:
         wire.decode_state(data)
@@ -185,7 +191,7 @@ def test_controller_state_bytes_is_the_message_rclpy_serializes():
     msg.header.frame_id = 'body'
     msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
     msg.tick, msg.t0.sec, msg.t0.nanosec = 2**40 + 1, 3, 999_999_999
-    values = rng.normal(size=30).tolist()
+    values = rng.normal(size=3 * len(CONTROLLER_ARRAYS)).tolist()
     for i, name in enumerate(CONTROLLER_ARRAYS):
         getattr(msg, name)[:] = values[3 * i:3 * i + 3]
     data = wire.controller_state_bytes('body', 12 * 10**9 + 345, 2**40 + 1, 3 * 10**9 + 999_999_999, values)
@@ -198,7 +204,7 @@ def test_a_laws_internals_message_is_written_by_its_field_names():
     """controller_state_bytes of another law's message (SuperTwistingState): rclpy's serialization of the
     message whose fields after t0 hold the values in order, state_field_names that order."""
     names = wire.state_field_names('heli_msgs/msg/SuperTwistingState')
-    assert names == ('e1', 'e2', 'v', 'd', 'k1', 'k2', 'k3', 'k4', 'delta')
+    assert names == ('e1', 'e2', 'v', 'd', 'k1', 'k2', 'k3', 'k4', 'windup_limit', 'delta')
     values = np.random.default_rng(3).normal(size=3 * len(names)).tolist()
     msg = SuperTwistingState()
     msg.header.frame_id = 'body'
@@ -459,9 +465,9 @@ def test_layout_codes_merge_runs_of_one_code_only():
     assert codes == {
         'AttitudeState': [('d', 6), ('Q', 1), ('B', 1)],
         'AttitudeReference': [('d', 9)],
-        'RiseControllerState': [('Q', 1), ('i', 1), ('I', 1), ('d', 30)],
+        'RiseControllerState': [('Q', 1), ('i', 1), ('I', 1), ('d', 33)],
         'ServoCommand': [('d', 3), ('i', 1), ('I', 1), ('Q', 1), ('i', 1), ('I', 1), ('B', 2), ('Q', 2)],
-        'SuperTwistingState': [('Q', 1), ('i', 1), ('I', 1), ('d', 27)],
+        'SuperTwistingState': [('Q', 1), ('i', 1), ('I', 1), ('d', 30)],
     }
 
 
