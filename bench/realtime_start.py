@@ -31,7 +31,7 @@ import numpy as np
 
 
 def offline(rate, max_ticks, seconds=3.0):
-    from heli_control.rise import RiseController, RiseGains
+    from heli_control.laws.rise.law import RiseController, RiseGains
     from heli_sim.disturbance import Disturbance
     from heli_sim.models.registry import load_model
     from heli_sim.plant import Plant

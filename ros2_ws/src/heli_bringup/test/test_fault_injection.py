@@ -22,7 +22,7 @@ file (launcher.executable_path + ProcessGroup.start). From restart to the first 
 here (Python starts twice, the .pth re-exec, then DDS discovery, which may reach the probe and the
 recorder a second or more after the plant).
 
-The physics that shapes the kill tests (offline with heli_sim.plant + heli_control.rise, and in these
+The physics that shapes the kill tests (offline with heli_sim.plant + heli_control.laws.rise.law, and in these
 tests):
 - Servo centre is far from hover trim in this model, and the trim depends on the attitude (delta_ped from
   -2.4 at eta = 0 to +0.6 at the paper's attitude at t = 11 s) and on the disturbance. So the kill tests

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from heli_control.neutral import NeutralCommand
-from heli_control.rise import RiseController, RiseGains
+from heli_control.laws.rise.law import RiseController, RiseGains
 
 TC = 0.002
 RNG = np.random.default_rng(3)

@@ -1,4 +1,4 @@
-"""The compiled RISE tick (heli_control.compiled_rise) against the reference RiseController: the same
+"""The compiled RISE tick (heli_control.laws.rise.compiled) against the reference RiseController: the same
 commands and internals to the last bit, through resets with a held command, bumpless gain changes, zero
 and non-finite errors."""
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from heli_control.compiled_rise import CompiledRiseController
-from heli_control.rise import RiseController, RiseGains
+from heli_control.laws.rise.compiled import CompiledRiseController
+from heli_control.laws.rise.law import RiseController, RiseGains
 
 TC = 0.002
 FIELDS = ('e1', 'e2', 'e2_initial', 'integral_e2', 'pi', 'delta')
@@ -101,7 +101,7 @@ def test_lists_and_tuples_are_taken_as_the_reference_takes_them():
 
 def test_rise_axis_by_hand():
     """delta = D (K (e2 - e2(t0) + alpha I) + Pi); I += e2 T; Pi += beta sgn(e2) T."""
-    from heli_control.compiled_rise import rise_axis
+    from heli_control.laws.rise.compiled import rise_axis
     # e2 = 0.5, e2(t0) = 0.1, I = 2.0, Pi = -0.25; K = 3, beta = 4, alpha = 0.75, D = -1, no anti-windup, T = 0.002
     delta, integral, pi = rise_axis(0.5, 0.1, 2.0, -0.25, 3.0, 4.0, 0.75, -1.0, 0.0, 0.002)
     assert delta == -1.0 * (3.0 * (0.5 - 0.1 + 0.75 * 2.0)) + -1.0 * -0.25
@@ -115,7 +115,7 @@ def test_anti_windup_holds_the_integrators_by_hand():
     w = D (K (alpha I - e2(t0)) + Pi) = -(3 (0.75 * 2 - 0.1)) + 0.25 = -3.95; w D e2 = 1.975 > 0 (the update
     drives it further out). |w| > L = 3: I and Pi hold; L = 4: they integrate; e2 of the other sign
     (the update drives it back in): they integrate whatever L."""
-    from heli_control.compiled_rise import rise_axis
+    from heli_control.laws.rise.compiled import rise_axis
     args = (0.1, 2.0, -0.25, 3.0, 4.0, 0.75, -1.0)
     delta, integral, pi = rise_axis(0.5, *args, 3.0, 0.002)
     assert (delta, integral, pi) == (rise_axis(0.5, *args, 0.0, 0.002)[0], 2.0, -0.25)

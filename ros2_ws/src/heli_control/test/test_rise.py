@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from heli_control.rise import GAIN_NAMES, GainError, RiseController, RiseGains, gain_rules
+from heli_control.laws.rise.law import GAIN_NAMES, GainError, RiseController, RiseGains, gain_rules
 
 TC = 0.01
 # Constant errors: eta = eta_dot = 0, so e1 = eta_r and e2 = eta_r_dot + eta_r.

@@ -154,7 +154,7 @@ def test_the_kernel_steps_the_compiled_laws_and_plant_of_the_nodes():
     """One compiled copy of each: the kernel calls each registered law's kernel (rise's through the
     controller's rise_axis) and the plant's advance_steps, and its cache folder is named after the sources
     of all of them."""
-    from heli_control import compiled_rise
+    from heli_control.laws.rise import compiled as compiled_rise
     from heli_control.laws.registry import LAWS
     from heli_control.laws.super_twisting import compiled as compiled_super_twisting
     from heli_runtime.jit import kernel_cache_dirs
@@ -169,7 +169,7 @@ def test_the_kernel_steps_the_compiled_laws_and_plant_of_the_nodes():
 
 
 def test_sign_is_numpy_sign():
-    from heli_control.compiled_rise import sign
+    from heli_control.laws.rise.compiled import sign
     values = [-2.5, -1e-300, -0.0, 0.0, 1e-300, 3.0, np.inf, -np.inf]
     assert [sign(v) for v in values] == [float(np.sign(v)) for v in values]
     assert np.isnan(sign(np.nan))

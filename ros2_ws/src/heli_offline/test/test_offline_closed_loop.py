@@ -15,7 +15,7 @@ import json
 import numpy as np
 import pytest
 
-from heli_control.rise import RiseController
+from heli_control.laws.rise.law import RiseController
 from heli_sim.noise import SensorNoise
 from heli_sim.plant import Plant
 from heli_testing import reference_figures

@@ -1,6 +1,6 @@
 """numba's `njit`, with its machine-code cache placed where it can be written. No ROS import.
 
-The compiled kernels (heli_sim.compiled_plant, heli_control.compiled_rise) use `cache=True`: numba
+The compiled kernels (heli_sim.compiled_plant, heli_control.laws.rise.compiled) use `cache=True`: numba
 keeps the machine code beside the source (`__pycache__`), or, where that folder is not writable, in
 its per-user cache folder; when neither is writable it refuses to cache at all (a RuntimeError at
 import). Then a per-user folder under the system's temporary directory is used (`choose_cache_dir`).

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_control.rise import GainError
+from heli_control.laws.rise.law import GainError
 from heli_offline.key_paths import format_override, nominal_value, parse_key_path
 from heli_offline.scenario import apply_overrides, scenario_from_mapping
 from heli_runtime.config_schema import ConfigError

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-from heli_control.rise import RiseGains
+from heli_control.laws.rise.law import RiseGains
 from heli_offline import offline
 from heli_offline.key_paths import load_gains_file
 from heli_offline.scenario import load_scenario

@@ -40,7 +40,7 @@ from typing import NamedTuple
 import numpy as np
 
 from heli_bringup.harness import Stack, TrajectoryCollector
-from heli_control.rise import RiseController
+from heli_control.laws.rise.law import RiseController
 from heli_offline.simulation import closed_loop
 from heli_offline.trajectory import Trajectory
 from heli_runtime import wire

@@ -33,7 +33,7 @@ CURATED_GOAL = 0.95
 LIBRARY_GOAL = 0.90
 # Decision modules and the unit tests that cover them (the library's mutants are run against these).
 LIBRARY_TARGETS = {
-    'law': ('ros2_ws/src/heli_control/heli_control/rise.py', ('ros2_ws/src/heli_control/test/test_rise.py',)),
+    'law': ('ros2_ws/src/heli_control/heli_control/laws/rise/law.py', ('ros2_ws/src/heli_control/test/test_rise.py',)),
     'super_twisting': ('ros2_ws/src/heli_control/heli_control/laws/super_twisting/law.py',
                        ('ros2_ws/src/heli_control/test/test_super_twisting.py',)),
     'sdu': ('ros2_ws/src/heli_control/heli_control/sdu.py', ('ros2_ws/src/heli_control/test/test_sdu.py',)),

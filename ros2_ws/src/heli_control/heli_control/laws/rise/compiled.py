@@ -12,7 +12,7 @@ import numpy as np
 
 from heli_runtime.jit import numba_for
 
-from heli_control.rise import RiseController, RiseStep
+from heli_control.laws.rise.law import RiseController, RiseStep
 
 njit = numba_for(__file__).njit
 

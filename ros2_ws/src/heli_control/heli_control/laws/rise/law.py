@@ -32,12 +32,12 @@ AXES = ('roll', 'pitch', 'yaw')
 GAIN_NAMES = ('k', 'beta', 'alpha', 'd', 'windup_limit')
 
 
-PARAMETERS = Path(__file__).resolve().parent / 'laws' / 'rise' / 'parameters.yaml'
+PARAMETERS = Path(__file__).resolve().parent / 'parameters.yaml'
 
 
 @cache
 def declarations():
-    """The law's gain declarations (heli_control/laws/rise/parameters.yaml)."""
+    """The law's gain declarations (parameters.yaml beside this file)."""
     return load_declarations(PARAMETERS, 'heli_control')
 
 
