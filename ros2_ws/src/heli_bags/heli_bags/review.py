@@ -201,8 +201,9 @@ def replay_command(bag_path, timing):
     quoted = shlex.quote(str(bag_path))
     if timing == 'lockstep':
         return f'./heli regression {quoted}', 'recomputes every command of the flight: 0 difference expected'
-    return (f'./heli replay {quoted} --clock',
-            'republishes the recorded topics (./heli regression recomputes every command, open loop)')
+    return (f'./heli regression {quoted}',
+            'recomputes every command from the measurement and reference it names: 0 difference expected at '
+            'the recorded gains (./heli replay republishes the recorded topics)')
 
 
 def review_context(bag_path, recover=False):

@@ -109,7 +109,7 @@ def test_realtime_page(realtime_bag, tmp_path):
     html = _review(realtime_bag, tmp_path)
     _check_self_contained(html)
     _check_summary_metrics(html, _reported_metrics(realtime_bag, tmp_path))
-    assert f'<code id="replay">./heli replay {shlex.quote(str(realtime_bag))} --clock</code>' in html
+    assert f'<code id="replay">./heli regression {shlex.quote(str(realtime_bag))}</code>' in html
     assert '<th>timing mode</th><td>realtime</td>' in html
     # Every stamped stream of the loop has its statistics; the plant reports its refused commands by reason.
     topics = {r[0] for r in _table(html, 'streams') if len(r) == 7}
