@@ -26,7 +26,8 @@ def worker_count(cpus=None):
 def passes(workers):
     """The two pytest argument lists of the whole suite, in order, each with its title."""
     return [
-        (f'not wallclock, {workers} workers', ['-m', 'not wallclock', '-n', str(workers)]),
+        # worksteal: a worker that runs out takes queued tests from the other (their lengths vary 1000x).
+        (f'not wallclock, {workers} workers', ['-m', 'not wallclock', '-n', str(workers), '--dist', 'worksteal']),
         ('wallclock, one at a time', ['-m', 'wallclock']),
     ]
 
