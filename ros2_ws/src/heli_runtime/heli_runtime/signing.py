@@ -1,30 +1,41 @@
-"""Authenticated servo commands, modelled on MAVLink 2 message signing. No ROS import.
+"""Authenticated streams, modelled on MAVLink 2 message signing. No ROS import.
 
-The Fast DDS of the PyPI wheels has no security plugins, so any process on the DDS domain can publish
-`servo_command`. The controller therefore signs every command and the plant, as a servo bus would,
-accepts only commands that verify:
+The Fast DDS of the PyPI wheels has no security plugins, so any process on the DDS domain can publish any
+topic. Every stream the loop acts on is therefore signed by its writer and verified by its reader:
+`servo_command` (controller -> plant), `true_state` (plant -> sensor noise), `measured_state` (sensor
+noise -> controller) and `reference` (reference generator -> controller), each a message type that ends
+with link_id, signature_timestamp and signature (heli_runtime.signed_layout):
 
-- a secret key of 32 bytes, read from a file that only its owner may read (mode 0600 or stricter);
-- a link id (0-255) naming the writer, so that two writers with the same key are told apart;
+- a secret key of 32 bytes, read from a file that only its owner may read (mode 0600 or stricter), one
+  key for all the streams of a vehicle;
+- a link id (0-255) naming the writer (LINK_IDS: one per stream by default), so that two writers with the
+  same key are told apart;
 - a 48-bit timestamp in units of 10 us (as MAVLink: time since 2015-01-01 UTC), strictly increasing per
   link; the verifier refuses a timestamp that is not newer than the last accepted one on that link, and
-  the first command of a link if its timestamp is further than `max_skew` from the verifier's own clock
-  (so that a recording cannot be replayed to a freshly started plant either);
-- signature = the first 64 bits of HMAC-SHA256(key, layout), where layout is the canonical byte layout
-  `command_layout` of the signed fields (stamp, frame id, servo values, measurement stamp and tick,
-  reference stamp, mode, link id, timestamp).
+  the first sample of a link if its timestamp is further than `max_skew` from the verifier's own clock
+  (so that a recording cannot be replayed to a freshly started reader either);
+- signature = the first 64 bits of HMAC-SHA256(key, layout), where layout is the canonical byte layout of
+  the type's signed fields (heli_runtime.signed_layout: every field but the signature, type-tagged).
 
-What this does not stop (docs/security.md): a process that can read the key file signs as the
-controller; a writer that floods the topic still costs the plant the time to refuse each command; a
-dropped or delayed command is not detected here (the plant's stale-command diagnostics do that).
+What this does not stop (docs/security.md): a process that can read the key file signs as any writer; a
+writer that floods a topic still costs the reader the time to refuse each sample; a dropped or delayed
+sample is not detected here (the readers' stale-input diagnostics do that).
 """
 
 import hashlib
 import hmac
 import os
 import stat
-import struct
 import time
+
+from heli_runtime.signed_layout import (  # noqa: F401
+    COMMAND_TYPE,
+    REFERENCE_TYPE,
+    SIGNING_VERSION,
+    STATE_TYPE,
+    frame_bytes,
+    signed_layout,
+)
 
 KEY_BYTES = 32
 SIGNATURE_BITS = 64
@@ -32,15 +43,14 @@ TIMESTAMP_BITS = 48
 TIMESTAMP_MAX = (1 << TIMESTAMP_BITS) - 1
 TIMESTAMP_UNIT_NS = 10_000                      # 10 us, as MAVLink 2
 EPOCH_2015_NS = 1_420_070_400 * 1_000_000_000   # 2015-01-01T00:00:00Z in Unix nanoseconds
-DEFAULT_LINK_ID = 1
-# Domain separation: a signature over one message type can never be taken for another's.
-# v2: with the reference stamp (ServoCommand.reference_stamp).
-_TAG = b'heli/ServoCommand/v2\0'
-# stamp sec, nanosec; delta x3; measurement stamp sec, nanosec; measurement tick; reference stamp sec,
-# nanosec; mode; link id; timestamp
-_LAYOUT = struct.Struct('<iI3diIQiIBBQ')
-_pack = _LAYOUT.pack
+# The link id each stream's writer signs with unless told otherwise (its node's link_id parameter): a
+# reader that sees a second link on its stream reports it.
+LINK_IDS = {'servo_command': 1, 'true_state': 2, 'measured_state': 3, 'reference': 4}
+DEFAULT_LINK_ID = LINK_IDS['servo_command']
 _SIGNATURE_BYTES = SIGNATURE_BITS // 8
+_frame_bytes = frame_bytes
+# What a refusal calls one sample of each type.
+NOUNS = {COMMAND_TYPE: 'command', STATE_TYPE: 'state', REFERENCE_TYPE: 'reference'}
 
 REFUSAL_REASONS = ('unsigned', 'forged', 'replayed', 'clock_skew')
 
@@ -49,70 +59,62 @@ class KeyFileError(ValueError):
     """A key file that cannot be used; the message names the file and the problem."""
 
 
+def layout_of(msg, type_name=COMMAND_TYPE):
+    """The canonical bytes of the signed fields of `msg`, a `type_name` (any object with its attributes)."""
+    return signed_layout(type_name).layout(msg)
+
+
 def command_layout(msg):
-    """The canonical bytes of a ServoCommand's signed fields (any object with its attributes).
-
-    Little-endian, fixed widths; the frame id follows as UTF-8 with a 2-byte length prefix, so no two
-    different commands have the same layout."""
-    header = msg.header
-    return _TAG + _fields(msg, header, msg.link_id, msg.signature_timestamp) + _frame_bytes(header.frame_id)
+    """`layout_of` a ServoCommand."""
+    return layout_of(msg, COMMAND_TYPE)
 
 
-def _fields(msg, header, link_id, timestamp):
-    """The layout after the tag, up to the frame id: `msg`'s fields with its `header`, signed as `link_id`
-    at `timestamp` (a signer or verifier that holds these already does not read them again)."""
-    stamp, measured, referenced = header.stamp, msg.measurement_stamp, msg.reference_stamp
-    return _pack(stamp.sec, stamp.nanosec, msg.delta_lon, msg.delta_lat, msg.delta_ped, measured.sec,
-                 measured.nanosec, msg.measurement_tick, referenced.sec, referenced.nanosec, msg.mode, link_id,
-                 timestamp)
-
-
-def _frame_bytes(frame_id):
-    """The layout's end: the frame id as UTF-8 with its 2-byte length prefix."""
-    frame = frame_id.encode('utf-8')
-    return struct.pack('<H', len(frame)) + frame
-
-
-def signature_of(key, msg):
+def signature_of(key, msg, type_name=COMMAND_TYPE):
     """The truncated HMAC-SHA256 of `msg`'s layout under `key`, as an unsigned 64-bit integer."""
-    digest = hmac.digest(key, command_layout(msg), 'sha256')
-    return int.from_bytes(digest[:SIGNATURE_BITS // 8], 'big')
+    digest = hmac.digest(key, layout_of(msg, type_name), 'sha256')
+    return int.from_bytes(digest[:_SIGNATURE_BYTES], 'big')
 
 
 class _Mac:
-    """`signature_of` under one key, for a signer or verifier that computes it once per command.
+    """`signature_of` under one key for one type, for a signer or verifier that computes it once per sample.
 
     HMAC-SHA256 as RFC 2104 defines it, H((K ^ opad) || H((K ^ ipad) || m)), from two SHA-256 states made
-    once, the inner one already fed K ^ ipad and the layout's tag, the outer one K ^ opad: per command a
+    once, the inner one already fed K ^ ipad and the layout's tag, the outer one K ^ opad: per sample a
     copy of each, the rest of the layout and the inner digest. The same signature as `signature_of`, at
     about half the cost of hmac's own copy (which adds a Python object per call). The frame id's bytes
     are kept while it stays the same."""
 
     _BLOCK = 64     # SHA-256's block size
 
-    def __init__(self, key):
+    def __init__(self, key, type_name=COMMAND_TYPE):
         if len(key) > self._BLOCK:
             key = hashlib.sha256(key).digest()
         key = key.ljust(self._BLOCK, b'\0')
+        self.layout = layout = signed_layout(type_name)
         self._inner = hashlib.sha256(bytes(b ^ 0x36 for b in key))
-        self._inner.update(_TAG)
+        self._inner.update(layout.tag)
         self._outer = hashlib.sha256(bytes(b ^ 0x5C for b in key))
+        self._pack = layout.pack
+        self.content = layout.content
         self._frame = (None, None)      # (frame id, _frame_bytes of it)
 
-    def digest(self, msg, link_id, timestamp):
-        """The signature of `msg` signed as `link_id` at `timestamp`, as its 8 big-endian bytes."""
-        header = msg.header
-        frame_id = header.frame_id
+    def digest_values(self, content, link_id, timestamp, frame_id):
+        """The signature of the layout of `content` (SignedLayout's), `link_id`, `timestamp` and
+        `frame_id`, as its 8 big-endian bytes."""
         if frame_id != self._frame[0]:
             self._frame = (frame_id, _frame_bytes(frame_id))
         inner = self._inner.copy()
-        inner.update(_fields(msg, header, link_id, timestamp) + self._frame[1])
+        inner.update(self._pack(*content, link_id, timestamp) + self._frame[1])
         outer = self._outer.copy()
         outer.update(inner.digest())
         return outer.digest()[:_SIGNATURE_BYTES]
 
+    def digest(self, msg, link_id, timestamp):
+        """The signature of `msg` signed as `link_id` at `timestamp`, as its 8 big-endian bytes."""
+        return self.digest_values(self.content(msg), link_id, timestamp, msg.header.frame_id)
+
     def signature(self, msg):
-        """`signature_of(key, msg)`."""
+        """`signature_of(key, msg, type)`."""
         return int.from_bytes(self.digest(msg, msg.link_id, msg.signature_timestamp), 'big')
 
 
@@ -197,22 +199,24 @@ def create_run_key(prefix='heli_key_'):
     return directory, path
 
 
-class CommandSigner:
-    """Signs ServoCommands in place: link id, a strictly increasing 48-bit timestamp, the signature.
+class Signer:
+    """Signs samples of one type (`type_name`, a signed type of heli_runtime.signed_layout) in place: link
+    id, a strictly increasing 48-bit timestamp, the signature.
 
-    The timestamp follows the wall clock (so a restarted controller continues above its predecessor's
-    last timestamp) and is bumped by one unit whenever two commands fall within one 10 us unit."""
+    The timestamp follows the wall clock (so a restarted writer continues above its predecessor's last
+    timestamp) and is bumped by one unit whenever two samples fall within one 10 us unit."""
 
-    def __init__(self, key, link_id=DEFAULT_LINK_ID, clock_ns=time.time_ns):
+    def __init__(self, type_name, key, link_id=DEFAULT_LINK_ID, clock_ns=time.time_ns):
         self.key = _check_key(key, 'signing key')
-        self._mac = _Mac(self.key)
+        self._mac = _Mac(self.key, type_name)
+        self.type_name = type_name
         if not (isinstance(link_id, int) and 0 <= link_id <= 255):
             raise ValueError(f'link_id: expected an integer in [0, 255], got {link_id!r}')
         self.link_id = link_id
         self.clock_ns = clock_ns
         self.last_timestamp = -1
 
-    def sign(self, msg):
+    def _timestamp(self):
         # wall_timestamp, clamped from below by the next unit after the last one (so never under 0).
         timestamp = (self.clock_ns() - EPOCH_2015_NS) // TIMESTAMP_UNIT_NS
         if timestamp <= self.last_timestamp:
@@ -220,25 +224,39 @@ class CommandSigner:
         if timestamp > TIMESTAMP_MAX:
             raise OverflowError('signature timestamp beyond 48 bits')
         self.last_timestamp = timestamp
+        return timestamp
+
+    def sign(self, msg):
+        """`msg` with its link_id, signature_timestamp and signature set."""
+        timestamp = self._timestamp()
         link_id = self.link_id
         msg.link_id = link_id
         msg.signature_timestamp = timestamp
         msg.signature = int.from_bytes(self._mac.digest(msg, link_id, timestamp), 'big')
         return msg
 
+    def sign_values(self, content, frame_id):
+        """(link_id, signature_timestamp, signature) of a sample whose signed values before its link id are
+        `content` (heli_runtime.signed_layout) in `frame_id`: for a writer that packs the values itself."""
+        timestamp = self._timestamp()
+        link_id = self.link_id
+        return link_id, timestamp, int.from_bytes(self._mac.digest_values(content, link_id, timestamp, frame_id), 'big')
 
-class CommandVerifier:
-    """Accepts a ServoCommand only if it is signed, its signature verifies under the key, and its
-    timestamp is newer than the last accepted one of its link (the first one of a link: within
+
+class Verifier:
+    """Accepts a sample of `type_name` only if it is signed, its signature verifies under the key, and
+    its timestamp is newer than the last accepted one of its link (the first one of a link: within
     `max_skew` seconds of this verifier's clock).
 
-    `check(msg)` returns None for an accepted command, else the reason, one of REFUSAL_REASONS, with a
-    sentence (`last_refusal`); refusals are counted per reason in `refused`. `links` maps each link id
-    seen with a valid signature to its last accepted timestamp."""
+    `check(msg)` (or `check_values` on a decoded wire tuple) returns None for an accepted sample, else the
+    reason, one of REFUSAL_REASONS, with a sentence (`last_refusal`); refusals are counted per reason in
+    `refused`. `links` maps each link id seen with a valid signature to its last accepted timestamp."""
 
-    def __init__(self, key, max_skew=60.0, clock_ns=time.time_ns):
+    def __init__(self, type_name, key, max_skew=60.0, clock_ns=time.time_ns):
         self.key = _check_key(key, 'verification key')
-        self._mac = _Mac(self.key)
+        self._mac = _Mac(self.key, type_name)
+        self.type_name = type_name
+        self.noun = NOUNS.get(type_name, 'sample')
         if not max_skew > 0:
             raise ValueError(f'max_skew: expected a positive number of seconds, got {max_skew!r}')
         self.max_skew_units = int(max_skew * 1e9) // TIMESTAMP_UNIT_NS
@@ -254,17 +272,27 @@ class CommandVerifier:
         return reason
 
     def check(self, msg):
-        signature, timestamp, link_id = msg.signature, msg.signature_timestamp, msg.link_id
+        return self.check_values(self._mac.content(msg), msg.link_id, msg.signature_timestamp, msg.signature,
+                                 msg.header.frame_id)
+
+    def check_fields(self, values, frame_id):
+        """`check` of a decoded wire tuple (heli_runtime.wire `fields`: the signed values, then link_id,
+        signature_timestamp and signature) in `frame_id`."""
+        return self.check_values(values[:-3], values[-3], values[-2], values[-1], frame_id)
+
+    def check_values(self, content, link_id, timestamp, signature, frame_id):
+        noun = self.noun
         if signature == 0 and timestamp == 0:
-            return self._refuse('unsigned', f'unsigned command (link {link_id})')
-        if not hmac.compare_digest(self._mac.digest(msg, link_id, timestamp), signature.to_bytes(8, 'big')):
+            return self._refuse('unsigned', f'unsigned {noun} (link {link_id})')
+        digest = self._mac.digest_values(content, link_id, timestamp, frame_id)
+        if not hmac.compare_digest(digest, signature.to_bytes(8, 'big')):
             return self._refuse('forged', f'signature does not verify (link {link_id}, timestamp '
-                                f'{timestamp}): wrong key or altered command')
+                                f'{timestamp}): wrong key or altered {noun}')
         last = self.links.get(link_id)
         if last is None:
             now = wall_timestamp(self.clock_ns())
             if abs(timestamp - now) > self.max_skew_units:
-                return self._refuse('clock_skew', f'first command of link {link_id} has timestamp '
+                return self._refuse('clock_skew', f'first {noun} of link {link_id} has timestamp '
                                     f'{timestamp}, {(timestamp - now) * 1e-5:+.3f} s '
                                     f'from this clock (limit {self.max_skew_units * 1e-5:g} s): a replay?')
         elif timestamp <= last:
@@ -279,13 +307,27 @@ class CommandVerifier:
         return sum(self.refused.values())
 
 
+class CommandSigner(Signer):
+    """A Signer of ServoCommands (the controller's)."""
+
+    def __init__(self, key, link_id=DEFAULT_LINK_ID, clock_ns=time.time_ns):
+        super().__init__(COMMAND_TYPE, key, link_id, clock_ns)
+
+
+class CommandVerifier(Verifier):
+    """A Verifier of ServoCommands (the plant's)."""
+
+    def __init__(self, key, max_skew=60.0, clock_ns=time.time_ns):
+        super().__init__(COMMAND_TYPE, key, max_skew, clock_ns)
+
+
 def main(argv=None):
     """`./heli keygen PATH [--force]`: write a fresh command key file (mode 0600)."""
     import argparse
     import sys
-    parser = argparse.ArgumentParser(prog='heli keygen', description='Write a fresh 32-byte servo-command '
-                                     'key (mode 0600) for the command_key_file parameter of the controller '
-                                     'and the plant.')
+    parser = argparse.ArgumentParser(prog='heli keygen', description='Write a fresh 32-byte stream '
+                                     'key (mode 0600) for the command_key_file parameter of every node of '
+                                     'the stack.')
     parser.add_argument('path', help='key file to create')
     parser.add_argument('--force', action='store_true', help='overwrite an existing file')
     args = parser.parse_args(argv)

@@ -235,7 +235,7 @@ _COMMAND = _Codec(LAYOUTS['heli_msgs/msg/ServoCommand'])
 # Straight-line code, as one would write it by hand for the layout: a loop over the layout's fields per
 # sample costs about 40 % more (encode + decode of an AttitudeState: 3.1 us against 2.2 us, this machine).
 
-def _compile(name, lines, namespace, doc):
+def compile_function(name, lines, namespace, doc):
     """The function `name` defined by the source `lines`, its globals `namespace`; its source is kept in
     linecache, so that a traceback through it shows the line."""
     source = '\n'.join(lines) + '\n'
@@ -269,8 +269,13 @@ def _decoder(name, codec, layout, sample_type, doc):
     if runs:   # one array, views of it: a new array per field costs more than a view
         lines.append(f"    arrays = array({' + '.join(f'v[{a}:{b}]' for a, b in runs)})")
     lines += assignments + ['    return sample']
-    return _compile(name, lines, {'fields': codec.fields, 'new': sample_type, 'array': np.array,
-                                  'Stamp': Stamp}, doc)
+    namespace = {'fields': codec.fields, 'new': sample_type, 'array': np.array, 'Stamp': Stamp}
+    decode = compile_function(name, lines, namespace, doc)
+    # The same sample from `fields`' (header, values), for a reader that checks the values first.
+    decode.fields = codec.fields
+    decode.build = compile_function(f'{name}_build', [f'def {name}_build(header, v):'] + lines[2:], namespace,
+                                    f'{name} of the (header, values) that codec.fields read.')
+    return decode
 
 
 def _encoder(name, codec, layout, doc):
@@ -287,7 +292,7 @@ def _encoder(name, codec, layout, doc):
         else:
             values += [f'f{i}[{j}]' for j in range(field.size)]
     lines.append(f"    return pack({', '.join(values)})")
-    return _compile(name, lines, {'pack': codec.pack}, doc)
+    return compile_function(name, lines, {'pack': codec.pack}, doc)
 
 
 decode_state = _decoder('decode_state', _STATE, StateSample._layout, StateSample,
@@ -342,11 +347,14 @@ def serialized_stamp_ns(data, type_name='serialized message'):
     return sec * _NS_PER_S + nanosec
 
 
-def reference_bytes(frame_id, stamp_ns, values):
+def reference_bytes(frame_id, stamp_ns, values, sign=None):
     """The serialized AttitudeReference stamped `stamp_ns` (integer ns) whose eta_r, eta_r_dot and
-    eta_r_ddot are the 9 floats of `values`, in that order."""
+    eta_r_ddot are the 9 floats of `values`, in that order; signed with `sign(content, frame_id)` ->
+    (link_id, signature_timestamp, signature) (heli_runtime.signing.Signer.sign_values), else unsigned."""
     sec, nanosec = divmod(stamp_ns, _NS_PER_S)
-    return _REFERENCE.pack(frame_id, sec, nanosec, *values)
+    if sign is None:
+        return _REFERENCE.pack(frame_id, sec, nanosec, *values, 0, 0, 0)
+    return _REFERENCE.pack(frame_id, sec, nanosec, *values, *sign((sec, nanosec, *values), frame_id))
 
 
 def controller_state_bytes(frame_id, stamp_ns, tick, t0_ns, values, type_name=CONTROLLER_STATE_TYPE):

@@ -123,11 +123,15 @@ def test_reference_bytes_is_encode_reference_of_those_values():
     assert wire.reference_bytes('', stamp.sec * 10**9 + stamp.nanosec, values) == wire.encode_reference(msg)
 
 
-def _state_bytes(encapsulation, order, frame, pad, eta, eta_dot, tick, status, sec=7, nanosec=9):
-    """An AttitudeState laid out by hand: header, `pad` bytes, then the body."""
+def _state_bytes(encapsulation, order, frame, pad, eta, eta_dot, tick, status, sec=7, nanosec=9, auth=(0, 0, 0)):
+    """An AttitudeState laid out by hand: header, `pad` bytes, then the body (its 8-byte signature fields
+    aligned to 8 in XCDR1, to 4 in XCDR2)."""
     frame = frame.encode() + b'\0'
+    largest = 4 if encapsulation[1] in (6, 7) else 8
+    end = 12 + len(frame) + pad + 58           # after eta, eta_dot, tick, status and link_id
     return (encapsulation + struct.pack(order + 'iII', sec, nanosec, len(frame)) + frame + bytes(pad)
-            + struct.pack(order + '6dQB', *eta, *eta_dot, tick, status))
+            + struct.pack(order + '6dQBB', *eta, *eta_dot, tick, status, auth[0]) + bytes(-end % largest)
+            + struct.pack(order + '2Q', *auth[1:]))
 
 
 @pytest.mark.parametrize('encapsulation, order, pad', [
@@ -138,10 +142,12 @@ def _state_bytes(encapsulation, order, frame, pad, eta, eta_dot, tick, status, s
 ], ids=['xcdr1_be', 'xcdr1_le', 'xcdr2_be', 'xcdr2_le'])
 def test_both_byte_orders_and_xcdr2_alignment(encapsulation, order, pad):
     eta, eta_dot = (0.5, -1.25, 3.0), (1e-3, -2e-3, 4e-3)
-    sample = wire.decode_state(_state_bytes(encapsulation, order, 'ab', pad, eta, eta_dot, 2**40 + 3, 1))
+    auth = (3, 2**47 + 5, 2**64 - 1)
+    sample = wire.decode_state(_state_bytes(encapsulation, order, 'ab', pad, eta, eta_dot, 2**40 + 3, 1, auth=auth))
     assert sample.header.frame_id == 'ab' and (sample.header.stamp.sec, sample.header.stamp.nanosec) == (7, 9)
     assert sample.eta.tolist() == list(eta) and sample.eta_dot.tolist() == list(eta_dot)
     assert (sample.tick, sample.status) == (2**40 + 3, 1)
+    assert (sample.link_id, sample.signature_timestamp, sample.signature) == auth
 
 
 def test_xcdr2_aligns_eight_byte_fields_to_four():
@@ -162,8 +168,8 @@ def test_xcdr2_aligns_eight_byte_fields_to_four():
     (b'\x00\x01\x00\x00' + struct.pack('<iII', 0, 0, 1000) + bytes(64),
      'heli_msgs/msg/AttitudeState: frame_id length 1000 in 80 bytes'),
     (serialize_message(AttitudeState())[:-1],
-     'heli_msgs/msg/AttitudeState: 76 bytes, expected at least 77 for a frame_id of 0 bytes'),
-    (b'\x00\x01\x00\x00' + struct.pack('<iII', 0, 0, 3) + b'\xff\xfe\0' + bytes(70),
+     'heli_msgs/msg/AttitudeState: 99 bytes, expected at least 100 for a frame_id of 0 bytes'),
+    (b'\x00\x01\x00\x00' + struct.pack('<iII', 0, 0, 3) + b'\xff\xfe\0' + bytes(90),
      "heli_msgs/msg/AttitudeState: frame_id is not UTF-8: b'\\xff\\xfe'"),
 ])
 def test_a_sample_that_is_not_a_message_is_refused_with_the_reason(data, text):
@@ -175,7 +181,7 @@ def test_a_sample_that_is_not_a_message_is_refused_with_the_reason(data, text):
 def test_refusals_name_the_type():
     with pytest.raises(WireFormatError, match=r'^heli_msgs/msg/ServoCommand: 4 bytes, too short'):
         wire.decode_command(b'\x00\x01\x00\x00')
-    with pytest.raises(WireFormatError, match=r'^heli_msgs/msg/AttitudeReference: 20 bytes, expected at least 92'):
+    with pytest.raises(WireFormatError, match=r'^heli_msgs/msg/AttitudeReference: 20 bytes, expected at least 116'):
         wire.decode_reference(serialize_message(AttitudeReference())[:20])
 
 
@@ -324,7 +330,7 @@ def test_a_frame_id_length_equal_to_the_sample_size_is_refused_as_too_short():
     data = b'\x00\x01\x00\x00' + struct.pack('<iII', 0, 0, 80) + bytes(64)
     with pytest.raises(WireFormatError) as exc:
         wire.decode_state(data)
-    assert str(exc.value) == 'heli_msgs/msg/AttitudeState: 80 bytes, expected at least 157 for a frame_id of 79 bytes'
+    assert str(exc.value) == 'heli_msgs/msg/AttitudeState: 80 bytes, expected at least 180 for a frame_id of 79 bytes'
 
 
 def test_a_truncated_sample_refusal_counts_the_frame_ids_bytes():
@@ -332,7 +338,7 @@ def test_a_truncated_sample_refusal_counts_the_frame_ids_bytes():
     msg.header.frame_id = 'x' * 17
     with pytest.raises(WireFormatError) as exc:
         wire.decode_state(serialize_message(msg)[:-1])
-    assert str(exc.value) == 'heli_msgs/msg/AttitudeState: 92 bytes, expected at least 93 for a frame_id of 17 bytes'
+    assert str(exc.value) == 'heli_msgs/msg/AttitudeState: 115 bytes, expected at least 116 for a frame_id of 17 bytes'
 
 
 def test_a_reader_is_made_once_per_encapsulation_and_frame_id_length():
@@ -346,7 +352,7 @@ def test_a_reader_is_made_once_per_encapsulation_and_frame_id_length():
     first = _state_bytes(b'\x00\x01\x00\x00', '<', 'ab', 1, eta, eta, 5, 1)
     for frame in ('ab', 'cd', 'ab'):
         header, values = codec.fields(_state_bytes(b'\x00\x01\x00\x00', '<', frame, 1, eta, eta, 5, 1))
-        assert header.frame_id == frame and values == (7, 9, *eta, *eta, 5, 1)
+        assert header.frame_id == frame and values == (7, 9, *eta, *eta, 5, 1, 0, 0, 0)
     assert len(made) == 1
     codec.fields(_state_bytes(b'\x00\x01\x00\x00', '<', 'abcd', 7, eta, eta, 5, 1))
     codec.fields(_state_bytes(b'\x00\x00\x00\x00', '>', 'ab', 1, eta, eta, 5, 1))
@@ -457,8 +463,8 @@ def test_layout_codes_merge_runs_of_one_code_only():
     """codes() merges neighbouring fields of one struct code into one run, and only neighbours."""
     codes = {name.split('/')[-1]: layout.codes() for name, layout in msg_layout.LAYOUTS.items()}
     assert codes == {
-        'AttitudeState': [('d', 6), ('Q', 1), ('B', 1)],
-        'AttitudeReference': [('d', 9)],
+        'AttitudeState': [('d', 6), ('Q', 1), ('B', 2), ('Q', 2)],
+        'AttitudeReference': [('d', 9), ('B', 1), ('Q', 2)],
         'RiseControllerState': [('Q', 1), ('i', 1), ('I', 1), ('d', 30)],
         'ServoCommand': [('d', 3), ('i', 1), ('I', 1), ('Q', 1), ('i', 1), ('I', 1), ('B', 2), ('Q', 2)],
         'SuperTwistingState': [('Q', 1), ('i', 1), ('I', 1), ('d', 27)],
