@@ -25,7 +25,7 @@ from heli_runtime.signing import create_run_key
 from heli_sim.noise_node import SensorNoiseNode
 from heli_sim.plant_node import PlantSimulatorNode
 
-from heli_bringup.stack_parameters import stack_parameters
+from heli_bringup.stack_parameters import READERS, stack_parameters
 from heli_bringup.vehicles import check_namespace, remappings
 
 EXECUTORS = ('single', 'events')
@@ -63,10 +63,11 @@ off; a path uses that file).
             domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
         rclpy.init(context=self.context, domain_id=domain_id)
         params = stack_parameters(scenario, timing, duration, peer_clock)
-        for node in ('plant_simulator', 'rise_controller'):
-            params[node]['command_key_file'] = command_key_file
+        for node in params.values():     # every writer signs, every reader verifies, with one key
+            node['command_key_file'] = command_key_file
         if not command_key_file:     # the caller's explicit opt-out
-            params['plant_simulator']['command_auth'] = 'off'
+            for node in READERS:
+                params[node]['command_auth'] = 'off'
         for node in params.values():
             node['stream_reliability'] = stream_reliability
         kw = {'context': self.context}

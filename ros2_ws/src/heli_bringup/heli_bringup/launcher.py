@@ -28,7 +28,14 @@ from heli_offline.scenario import load_scenario
 from heli_runtime.param_schema import declared
 from heli_runtime.signing import create_key_file
 
-from heli_bringup.stack_parameters import STACK_NODES, as_ros_parameter_file, node_declarations, stack_parameters
+from heli_bringup.stack_parameters import (
+    KEY_HOLDERS,
+    READERS,
+    STACK_NODES,
+    as_ros_parameter_file,
+    node_declarations,
+    stack_parameters,
+)
 from heli_bringup.vehicles import check_namespace, plant_settings, ros_arguments
 
 # (package, executable, node name), in start order: the plant last, so that its first lockstep tick
@@ -50,17 +57,23 @@ def executable_path(package, executable):
     return path
 
 
+def with_command_auth(parameters, auth):
+    """`parameters` with every reader's command_auth `auth` ('on' or 'off')."""
+    return {node: {**values, 'command_auth': auth} if node in READERS else values
+            for node, values in parameters.items()}
+
+
 def with_command_key(parameters, directory, key_file=None):
-    """`parameters` with a command key for the controller (which signs) and the plant (which verifies):
-    `key_file`, or a fresh one made in `directory` (mode 0600; removed with it). Unchanged when the plant
-    opts out (command_auth off) or already names a key."""
+    """`parameters` with the stack's key for every node (each signs what it writes and verifies what it
+    reads): `key_file`, or a fresh one made in `directory` (mode 0600; removed with it). Unchanged when the
+    plant opts out (command_auth off) or already names a key."""
     plant = parameters['plant_simulator']
     if plant.get('command_auth', 'on') == 'off' or plant.get('command_key_file'):
         return parameters
     if key_file is None:
         key_file = str(Path(directory) / 'command.key')
         create_key_file(key_file)
-    return {node: {**values, 'command_key_file': key_file} if node in ('plant_simulator', 'rise_controller')
+    return {node: {**values, 'command_key_file': key_file} if node in KEY_HOLDERS
             else values for node, values in parameters.items()}
 
 
@@ -224,9 +237,10 @@ def main(argv=None):
             scenario = load_scenario(args.scenario)
             sim_duration = 0.0 if args.timing == 'realtime' else scenario.duration
             parameters = stack_parameters(scenario, args.timing, sim_duration)
-            # The command key: the controller signs, the plant verifies. Unless one is given, a key for this
-            # launch (the temporary directory is private to this user), removed with it when the stack stops.
-            parameters['plant_simulator']['command_auth'] = args.command_auth
+            # The stack's key: each node signs what it writes and verifies what it reads. Unless one is given,
+            # a key for this launch (the temporary directory is private to this user), removed with it when
+            # the stack stops.
+            parameters = with_command_auth(parameters, args.command_auth)
             parameters = with_command_key(parameters, tmp, args.command_key_file)
             parameters = with_realtime_settings(parameters, args)
             parameter_file = write_parameter_file(parameters, tmp)

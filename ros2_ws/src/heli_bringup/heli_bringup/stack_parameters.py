@@ -30,6 +30,11 @@ PEER_CLOCKS = ('stamps', 'sim_time', 'lean')
 LEAN_CLOCK_TICKS = 10
 
 
+# The nodes that verify a stream (servo_command, true_state, measured_state and reference); all four nodes of
+# the stack sign the stream they write, with the one key of the run.
+READERS = ('plant_simulator', 'sensor_noise', 'rise_controller')
+KEY_HOLDERS = ('sensor_noise', 'reference_generator', 'rise_controller', 'plant_simulator')
+
 def stack_parameters(scenario, timing='lockstep', duration=None, peer_clock='stamps'):
     """{node name: {parameter: value}} for `scenario`. Values are exact (the noise sigma and the
     disturbance coefficients are passed as numbers, not re-derived from seeds). `peer_clock`: see

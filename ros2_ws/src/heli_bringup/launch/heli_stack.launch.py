@@ -13,10 +13,11 @@ simulated seconds). `params_file:=` replaces that file, and then the file alone 
 (`timing` only picks the default file); a params_file that is not a file is refused before any node
 starts (launch_ros itself would only warn and start the nodes on their built-in defaults).
 
-Servo commands are authenticated by default: with `command_auth:=on` and no `command_key_file`, the launch
-makes a key for this launch only (a private directory, the file mode 0600), gives it to the controller
-(which signs) and the plant (which verifies), and removes it when the launch shuts down. `command_auth:=off`
-is the explicit opt-out: the plant obeys any writer and says so (WARN at start and on /diagnostics).
+Every stream of the loop (servo_command, true_state, measured_state, reference) is authenticated by default:
+with `command_auth:=on` and no `command_key_file`, the launch makes a key for this launch only (a private
+directory, the file mode 0600), gives it to all four nodes (each signs what it writes and verifies what it
+reads), and removes it when the launch shuts down. `command_auth:=off` is the explicit opt-out: the readers
+use any writer's samples and say so (WARN at start and on /diagnostics).
 
 `namespace:=NAME` puts every node under NAME: one vehicle of several on one DDS domain, each launched with
 its own namespace (docs/vehicles.md). Its nodes remap /clock to NAME/clock, so that a lockstep vehicle's
@@ -45,6 +46,7 @@ from heli_runtime.param_schema import declared
 from heli_runtime.signing import create_run_key
 from launch import LaunchDescription
 
+from heli_bringup.stack_parameters import KEY_HOLDERS, READERS   # hold the key; verify what they read
 from heli_bringup.vehicles import check_namespace, plant_settings, remappings
 
 # Launch arguments that set one parameter on every node, over the parameter file: (name, description).
@@ -58,8 +60,6 @@ STACK_WIDE = (
 # subscribed (it retransmits an unanswered tick anyway).
 EXECUTABLES = (('heli_sim', 'sensor_noise'), ('heli_control', 'reference_generator'),
                ('heli_control', 'rise_controller'), ('heli_sim', 'plant_simulator'))
-# The nodes that hold the command key: the controller signs, the plant verifies.
-KEY_HOLDERS = ('rise_controller', 'plant_simulator')
 LOG_LEVELS = ('debug', 'info', 'warn', 'error', 'fatal')
 
 
@@ -154,9 +154,9 @@ def _nodes(context):
             actions.append(remove)
         keyed = {'command_key_file': key_file}
     # Observed: in lockstep, tick 0 waits for each observer's subscription beside the noise node's.
-    per_node = {'plant_simulator': {**keyed, 'command_auth': auth,
-                                    **({'lockstep_start_subscribers': 1 + len(observers)} if observers else {})},
-                'rise_controller': keyed}
+    per_node = {node: {**keyed, **({'command_auth': auth} if node in READERS else {})} for node in KEY_HOLDERS}
+    if observers:
+        per_node['plant_simulator']['lockstep_start_subscribers'] = 1 + len(observers)
     actions += observers
     for package, executable in EXECUTABLES:
         given = {**overrides, **per_node.get(executable, {})}
@@ -178,8 +178,8 @@ def generate_launch_description():
                               description='ROS parameter file of the four nodes '
                                           '(default: config/stack_<timing>.yaml)'),
         DeclareLaunchArgument('command_auth', default_value='on', choices=['on', 'off'],
-                              description='on: servo commands signed and verified (a key per launch unless '
-                                          'command_key_file is given); off: unauthenticated (the plant warns)'),
+                              description='on: every stream signed and verified (a key per launch unless '
+                                          'command_key_file is given); off: unauthenticated (the readers warn)'),
         DeclareLaunchArgument('command_key_file', default_value='',
                               description='the command key (mode 0600, 32 bytes; ./heli keygen PATH); empty: '
                                           'one made for this launch and removed at shutdown'),

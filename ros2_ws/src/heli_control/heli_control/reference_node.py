@@ -9,7 +9,8 @@ reference and measurement by stamp. With `lockstep_lookahead_ticks` n > 1 a /clo
 publishes the ticks of its grid up to t + n periods not yet published, so that a plant publishing /clock
 every n ticks (`lockstep_clock_ticks`) finds each tick's reference in place; a reference is a function
 of time alone, so publishing it ahead changes no value. The reference of every n-th tick of the grid also
-goes out as reference_pose at `pose_rate` (heli_runtime.attitude_pose.TickDecimator decides which).
+goes out as reference_pose at `pose_rate` (heli_runtime.attitude_pose.TickDecimator decides which). Every
+reference is signed with the key of `command_key_file` as link `link_id` (heli_runtime.signing).
 """
 
 import math
@@ -27,6 +28,7 @@ from heli_runtime.node_main import run_node
 from heli_runtime.params import NodeParameters, declared
 from heli_runtime.pose_publisher import REFERENCE_POSE, PosePublisher
 from heli_runtime.schedule import TickSchedule
+from heli_runtime.stream_auth import REFERENCE_TYPE, describe_signer, writer_signer
 from heli_runtime.timeutil import NodeClock
 from heli_runtime.topics import CLOCK, CLOCK_QOS, REFERENCE, stream_qos
 from heli_runtime.topics import STREAM_QOS_OVERRIDES as QOS_OVERRIDES
@@ -47,6 +49,8 @@ class ReferenceGeneratorNode(Node):
         self._node_clock = NodeClock(self)
         # Published serialized (heli_runtime.wire: a fraction of the cost of rclpy's message objects).
         self.frame_id = ''
+        self.signer = writer_signer(p, REFERENCE_TYPE)
+        self._sign = self.signer.sign_values if self.signer is not None else None
         self.pub = self.create_publisher(AttitudeReference, REFERENCE, stream_qos(p['stream_reliability'])[0],
                                          qos_overriding_options=QOS_OVERRIDES)
         self.published = 0
@@ -75,7 +79,7 @@ class ReferenceGeneratorNode(Node):
         started = self.monitor.begin()
         eta_r, eta_r_dot, eta_r_ddot, _ = self.reference.evaluate(t)
         row = np.concatenate((eta_r, eta_r_dot, eta_r_ddot)).tolist()
-        self.pub.publish(reference_bytes(self.frame_id, int(stamp_ns), row))
+        self.pub.publish(reference_bytes(self.frame_id, int(stamp_ns), row, self._sign))
         if self.pose_ticks.due(tick):
             self.poses.publish(int(stamp_ns), row)    # row[:3]: eta_r
         self.published += 1
@@ -89,7 +93,7 @@ class ReferenceGeneratorNode(Node):
         rows = np.hstack((eta_r, eta_r_dot, eta_r_ddot)).tolist()
         publish, frame_id, period, due = self.pub.publish, self.frame_id, self.period_ns, self.pose_ticks.due
         for row, stamp_ns in zip(rows, stamps_ns):
-            publish(reference_bytes(frame_id, stamp_ns, row))
+            publish(reference_bytes(frame_id, stamp_ns, row, self._sign))
             if due(stamp_ns // period):
                 self.poses.publish(stamp_ns, row)
         self.published += len(stamps_ns)
@@ -106,6 +110,7 @@ class ReferenceGeneratorNode(Node):
             values['age of newest input (s)'] = 'no input: timer-driven'
             values['overruns (backlog skipped)'] = self.schedule.overruns
         values['refused inputs: /clock backwards'] = self.refused_clock
+        describe_signer(self.signer, values, 'reference')
         return OK, 'publishing' if self.published else 'waiting for the first tick', values
 
     def _on_clock(self, msg):

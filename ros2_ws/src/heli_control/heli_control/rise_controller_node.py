@@ -1,10 +1,10 @@
 """rise_controller: the attitude controller as a managed (lifecycle) ROS 2 node, flying the registered law
 its `law` parameter names (heli_control.laws.registry; `rise`, the paper's RISE/SDU law, by default).
 
-A thin shell around heli_control.controller_loop.ControllerLoop (every decision) and
-heli_control.controller_output.ControllerOutput (hands each sample to the loop with its arrival time;
-sends the servo command, signed with `command_key_file`'s key, and the law's internals on its topic). It
-declares its parameters (config/parameters/rise_controller.yaml), then only its law's gains.
+A thin shell around heli_control.controller_loop.ControllerLoop (every decision),
+heli_control.input_auth.InputAuth (only inputs signed with `command_key_file`'s key reach the loop) and
+heli_control.controller_output.ControllerOutput (hands each sample to the loop with its arrival time; sends
+the servo command, signed, and the law's internals). It declares its parameters, then its law's gains.
 
 Lifecycle: configure validates the gains; activate starts commanding (t0 is the first step after it);
 deactivate sends the neutral command once. With `autostart` (default) the node configures and
@@ -19,24 +19,25 @@ from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from std_srvs.srv import Trigger
 
 from heli_msgs.msg import AttitudeReference, AttitudeState, ServoCommand
-from heli_runtime.diagnostics import ERROR, OK, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
+from heli_runtime.diagnostics import ERROR, OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_runtime.node_main import run_node
 from heli_runtime.params import NodeParameters, declared, descriptor
-from heli_runtime.signing import CommandSigner, load_key_parameter
+from heli_runtime.stream_auth import verified_reader
 from heli_runtime.timeutil import NodeClock
 from heli_runtime.topics import MEASURED_STATE, REFERENCE, RESET_SERVICE, SERVO_COMMAND, stream_qos
 from heli_runtime.topics import STREAM_QOS_OVERRIDES as QOS_OVERRIDES
-from heli_runtime.wire import CommandSample, decode_reference, decode_state, reader
+from heli_runtime.wire import CommandSample, decode_reference, decode_state
 
 from heli_control import controller_loop
 from heli_control.controller_loop import ControllerLoop
 from heli_control.controller_output import ControllerOutput
 from heli_control.controller_state import ControllerStatePublisher, message_class
+from heli_control.input_auth import InputAuth
 from heli_control.laws.registry import declarations_for_node
 
 PARAMETERS = declared('heli_control', 'rise_controller')   # config/parameters/rise_controller.yaml
 LAW = PARAMETERS['law']
-LEVELS = {controller_loop.OK: OK, controller_loop.ERROR: ERROR}   # /diagnostics' levels
+LEVELS = {controller_loop.OK: OK, 'warn': WARN, controller_loop.ERROR: ERROR}   # /diagnostics' levels
 
 
 class RiseControllerNode(LifecycleNode):
@@ -49,12 +50,11 @@ class RiseControllerNode(LifecycleNode):
         self.lockstep = p['timing_mode'] == 'lockstep'
         self.frame_id = p['frame_id']
         self._configure_error = None        # why the last configure failed (a parameter)
+        warn = ThrottledWarnings(self.get_logger()).warn
         self.loop = loop = ControllerLoop(
             self.lockstep, p, CommandSample.blank(self.frame_id, ServoCommand.MODE_ACTIVE),
-            CommandSample.blank(self.frame_id, ServoCommand.MODE_NEUTRAL),
-            warn=ThrottledWarnings(self.get_logger()).warn, log=self._log)
-        key_file = p['command_key_file']
-        signer = CommandSigner(load_key_parameter(key_file), p['link_id']) if key_file else None
+            CommandSample.blank(self.frame_id, ServoCommand.MODE_NEUTRAL), warn=warn, log=self._log)
+        self.auth = InputAuth(p, warn, self._log)
         self.monitor = CycleMonitor(p['rate'])
         self._node_clock = NodeClock(self)  # the node's clock as integer ns, use_sim_time honoured
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
@@ -69,12 +69,12 @@ class RiseControllerNode(LifecycleNode):
         self.step_listeners = self.internals.listeners
         # The publisher's publish is looked up at each command: an observer may wrap it.
         self.output = ControllerOutput(loop, lambda data: self.command_pub.publish(data), self.internals,
-                                       self.monitor, self._node_clock.now_ns, signer)
+                                       self.monitor, self._node_clock.now_ns, self.auth.signer)
         # The subscriptions' callbacks take serialized samples (a benchmark calls them directly).
         self.on_measurement_data = self._subscribe(AttitudeState, MEASURED_STATE, decode_state, loop.on_measurement,
-                                                   'measurement', subscribe_qos)
+                                                   'measurement', subscribe_qos, self.auth.measurement)
         self.on_reference_data = self._subscribe(AttitudeReference, REFERENCE, decode_reference, loop.on_reference,
-                                                 'reference', subscribe_qos)
+                                                 'reference', subscribe_qos, self.auth.reference)
         if not self.lockstep:
             self.create_timer(1.0 / p['rate'], self._on_watchdog)
         self.create_service(Trigger, RESET_SERVICE, self._on_reset)
@@ -94,14 +94,15 @@ class RiseControllerNode(LifecycleNode):
         self.undeclare_parameter(LAW.name)   # NodeParameters declares it again, with its guard
         return declarations
 
-    def _subscribe(self, msg_type, topic, decode, handler, what, qos):
-        """A raw subscription whose decoded samples the output hands to the loop's `handler`; its callback."""
-        on_data = reader(decode, partial(self.output.answer, handler), partial(self.loop.malformed, what))
+    def _subscribe(self, msg_type, topic, decode, handler, what, qos, guard):
+        """A raw subscription whose samples, decoded and let through by `guard`, the output hands to the
+        loop's `handler`; its callback."""
+        on_data = verified_reader(decode, guard.admit, partial(self.output.answer, handler),
+                                  partial(self.loop.malformed, what))
         self.create_subscription(msg_type, topic, on_data, copy(qos), raw=True, qos_overriding_options=QOS_OVERRIDES)
         return on_data
 
     signing_ns = property(lambda self: self.output.signing_ns)   # time inside the command signer (ns, total)
-
     def _log(self, level, text):
         # One call site per severity: rclpy's logger refuses a second severity from the same line.
         if level == 'error':
@@ -146,7 +147,8 @@ class RiseControllerNode(LifecycleNode):
     def _diagnostics(self, elapsed):
         values = self.monitor.report(elapsed)
         values.update(self.output.diagnostic_values(self.get_clock().now().nanoseconds))
-        level, message = self.loop.status()
+        level, message = self.auth.status(*self.loop.status(), values, self.count_publishers(MEASURED_STATE),
+                                          self.count_publishers(REFERENCE))
         return LEVELS[level], message, values
 
 

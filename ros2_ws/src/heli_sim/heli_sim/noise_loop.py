@@ -11,17 +11,20 @@ bytes) or None:
   but never the plant's held initial state (tick 0), whose prompt answers a realtime plant's start gate
   waits for.
 One draw of six numbers per new tick, in the order of heli_sim.noise.SensorNoise, so a lockstep run equals
-the offline simulation.
+the offline simulation. With a `signer` (heli_runtime.signing.Signer of AttitudeState) every measurement
+that goes out is signed, a repeated one afresh (its reader refuses a signature timestamp it has accepted).
+Whether a true state is authentic is decided before it gets here (heli_runtime.stream_auth.StreamGuard).
 """
 
 import numpy as np
 
-from heli_runtime.wire import StateSample, encode_state
+from heli_runtime.wire import StateSample, decode_state, encode_state
 
 
 class NoiseLoop:
-    def __init__(self, noise, drop_fraction=0.0, drop_seed=0, warn=None):
+    def __init__(self, noise, drop_fraction=0.0, drop_seed=0, warn=None, signer=None):
         self.noise = noise
+        self.signer = signer
         self.drop_fraction = drop_fraction
         self._drop_rng = np.random.default_rng(drop_seed)
         self.warn = warn or (lambda kind, text: None)
@@ -35,6 +38,7 @@ class NoiseLoop:
         # One measurement sample, refilled for every new tick (the noise is added straight into its arrays).
         self._out = StateSample()
         self._out.eta, self._out.eta_dot = np.zeros(3), np.zeros(3)
+        self._out.link_id = self._out.signature_timestamp = self._out.signature = 0
 
     def malformed(self, reason):
         self.malformed_inputs += 1
@@ -45,7 +49,9 @@ class NoiseLoop:
         stamp = msg.header.stamp
         key = (msg.tick, stamp.sec, stamp.nanosec)
         if self._last is not None and self._last[0] == key:
-            return self._last[1]
+            if self.signer is None:
+                return self._last[1]
+            return encode_state(self.signer.sign(decode_state(self._last[1])))
         out = self._out
         if not self.noise.measure_into(msg.eta, msg.eta_dot, out.eta, out.eta_dot):
             self.refused_inputs += 1
@@ -55,6 +61,8 @@ class NoiseLoop:
         out.header = msg.header
         out.tick = msg.tick
         out.status = msg.status
+        if self.signer is not None:
+            self.signer.sign(out)
         data = encode_state(out)
         self._last = (key, data)
         if self.drop_fraction > 0.0 and msg.tick > 0 and self._drop_rng.random() < self.drop_fraction:

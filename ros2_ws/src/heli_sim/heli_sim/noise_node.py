@@ -5,6 +5,11 @@ stamp and tick of the true state. The noise level is given as an SNR against the
 channel, or as explicit standard deviations. One draw of 6 numbers per new tick, in the order of
 heli_sim.noise.SensorNoise: a retransmitted tick gets the same measurement again, not a new draw, which
 keeps lockstep runs identical to the offline simulation.
+
+With `command_auth` on (the default) only true states signed with the key of `command_key_file` are used
+(heli_runtime.stream_auth.StreamGuard: unsigned, forged, replayed samples are refused and counted, a second
+writer or link on true_state is an ERROR on /diagnostics), and every measurement is signed with it as link
+`link_id`; without a key the node refuses to start unless `command_auth` is off.
 """
 
 import sys
@@ -13,14 +18,16 @@ from rclpy.node import Node
 
 from heli_control.reference import reference_from_parameters
 from heli_msgs.msg import AttitudeState
-from heli_runtime.diagnostics import OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
+from heli_runtime.diagnostics import ERROR, OK, WARN, CycleMonitor, DiagnosticsPublisher, ThrottledWarnings
 from heli_runtime.node_main import run_node
 from heli_runtime.param_schema import declared_defaults
 from heli_runtime.params import NodeParameters, declared
+from heli_runtime.signing import STATE_TYPE
+from heli_runtime.stream_auth import StreamGuard, describe_signer, reader_key, verified_reader, writer_signer
 from heli_runtime.timeutil import NodeClock
 from heli_runtime.topics import MEASURED_STATE, TRUE_STATE, stream_qos
 from heli_runtime.topics import STREAM_QOS_OVERRIDES as QOS_OVERRIDES
-from heli_runtime.wire import decode_state, reader
+from heli_runtime.wire import decode_state
 
 from heli_sim.noise import noise_from_parameters
 from heli_sim.noise_loop import NoiseLoop
@@ -48,7 +55,14 @@ class SensorNoiseNode(Node):
         noise = noise_from_parameters(p['noise_mode'], p['seed'], p['snr_db'], (rms_eta, rms_rate),
                                       p['sigma_eta'], p['sigma_eta_dot'])
         self._warnings = ThrottledWarnings(self.get_logger())
-        self.loop = NoiseLoop(noise, p['drop_fraction'], p['drop_seed'], self._warnings.warn)
+        self.loop = NoiseLoop(noise, p['drop_fraction'], p['drop_seed'], self._warnings.warn,
+                              writer_signer(p, STATE_TYPE))
+        self.guard = StreamGuard(TRUE_STATE, STATE_TYPE, reader_key(p, 'true states', 'the plant signs'),
+                                 self._warnings.warn, 'true_state sample', 'true state', 'true states', 'plant',
+                                 p['command_max_skew'])
+        if self.guard.verifier is None:
+            self.get_logger().warn('command_auth off: true states are not authenticated, any writer on true_state '
+                                   'is used')
         # Event-driven: a cycle (one measurement) taking longer than the true state's period is a
         # deadline miss; that period is the plant's state rate.
         self.monitor = CycleMonitor(p['expected_rate'])
@@ -56,7 +70,8 @@ class SensorNoiseNode(Node):
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
         self.pub = self.create_publisher(AttitudeState, MEASURED_STATE, publish_qos,
                                          qos_overriding_options=QOS_OVERRIDES)
-        self.on_true_state_data = reader(decode_state, self._on_true_state, self.loop.malformed)
+        self.on_true_state_data = verified_reader(decode_state, self.guard.admit, self._on_true_state,
+                                                  self.loop.malformed)
         self.create_subscription(AttitudeState, TRUE_STATE, self.on_true_state_data, subscribe_qos, raw=True,
                                  qos_overriding_options=QOS_OVERRIDES)
         # Stamped with the node's clock: this node has no timing mode of its own (it forwards whatever
@@ -78,7 +93,15 @@ class SensorNoiseNode(Node):
         values = self.monitor.report(elapsed)
         loop_values, problem = self.loop.diagnostic_values(self.get_clock().now().nanoseconds)
         values.update(loop_values)
-        return (WARN, problem, values) if problem else (OK, 'forwarding', values)
+        security = self.guard.report(values, self.count_publishers(TRUE_STATE))
+        describe_signer(self.loop.signer, values, 'measurement')
+        if security:
+            return ERROR, f'{problem}; {security}' if problem else security, values
+        if problem:
+            return WARN, problem, values
+        if self.guard.verifier is None:
+            return WARN, 'forwarding; true-state authentication off (command_auth off)', values
+        return OK, 'forwarding', values
 
 
 def main(args=None):

@@ -6,8 +6,8 @@ heli_sim.compiled_plant, equal to Plant.step to the bit), holding the latest ser
 stale and (with `command_key_file`) unauthenticated commands, detects the crash and ends the run. The node
 declares the parameters (config/parameters/plant_simulator.yaml), takes the commands serialized
 (heli_runtime.wire), hands each to the loop with its arrival time, runs the timers, publishes what the loop
-returns (the state, serialized, /clock, the state's pose at `pose_rate`) and reports on /diagnostics once a
-second.
+returns (the state, serialized and signed as link `link_id`, /clock, the state's pose at `pose_rate`) and
+reports on /diagnostics once a second.
 
 timing_mode 'realtime': a wall-clock (or sim-clock, with use_sim_time) timer runs the physics steps. It
 holds (and publishes) the initial state until the controller answers it promptly, `realtime_start_answers`
@@ -35,6 +35,7 @@ from heli_runtime.diagnostics import ERROR, OK, WARN, CycleMonitor, DiagnosticsP
 from heli_runtime.node_main import run_node
 from heli_runtime.params import NodeParameters, declared
 from heli_runtime.pose_publisher import POSE, PosePublisher
+from heli_runtime.stream_auth import STATE_TYPE, describe_signer, signed_encoder, writer_signer
 from heli_runtime.timeutil import NodeClock, set_stamp
 from heli_runtime.topics import CLOCK, CLOCK_QOS, SERVO_COMMAND, TRUE_STATE, stream_qos
 from heli_runtime.topics import STREAM_QOS_OVERRIDES as QOS_OVERRIDES
@@ -64,6 +65,8 @@ class PlantSimulatorNode(Node):
         # refilled for every tick. (In-process listeners that keep a state must copy it.)
         self._node_clock = NodeClock(self)
         self._state = StateSample.blank(p['frame_id'])
+        self.signer = writer_signer(p, STATE_TYPE)   # true states signed with the commands' key
+        self._encode = signed_encoder(encode_state, self.signer)
         self._clock_msg = ClockMsg()
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
         self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, publish_qos,
@@ -101,8 +104,6 @@ class PlantSimulatorNode(Node):
         else:
             self.get_logger().info(text)
 
-    # ----- inputs and timers -----
-
     def start(self):
         """Lockstep: publish the initial state (tick 0); the retransmit timer would do it too, later."""
         self._publish(self.loop.start(self.state_pub.get_subscription_count()))
@@ -130,7 +131,7 @@ class PlantSimulatorNode(Node):
         if publication.clock:
             set_stamp(self._clock_msg.clock, stamp_ns)   # the state's stamp
             self.clock_pub.publish(self._clock_msg)
-        self.state_pub.publish(encode_state(msg))
+        self.state_pub.publish(self._encode(msg))
         if publication.pose:
             self.poses.publish(stamp_ns, publication.x)
         for listener in self.state_listeners:
@@ -140,13 +141,12 @@ class PlantSimulatorNode(Node):
             for listener in self.done_listeners:
                 listener()
 
-    # ----- diagnostics -----
-
     def _diagnostics(self, elapsed):
         # In lockstep the node's own clock does not follow the /clock it publishes: rate per wall second.
         values = self.monitor.report(None if self.lockstep else elapsed)
         now_ns = self.get_clock().now().nanoseconds
         values.update(self.loop.diagnostic_values(now_ns, self.count_publishers(SERVO_COMMAND)))
+        describe_signer(self.signer, values, 'true state')
         level, message = self.loop.status(now_ns)
         return LEVELS[level], message, values
 

@@ -137,6 +137,20 @@ parameters:
     default: ''
     description: "CPUs the process runs on, like '1' or '0,2-3'; '': every CPU"
     read_only: true
+  command_key_file:
+    type: string
+    default: ""
+    description: >-
+      file of the 32-byte key (mode 0600; ./heli keygen PATH), the stack's one key, with which every
+      reference is signed (heli_runtime.signing); empty: references go unsigned, and a controller that
+      holds a key refuses them
+    read_only: true
+  link_id:
+    type: integer
+    default: 4
+    description: link id of the signed reference samples (heli_runtime.signing.LINK_IDS; tells writers with the same key apart)
+    read_only: true
+    validation: {bounds: [0, 255]}
   lock_memory:
     type: bool
     default: false

@@ -94,14 +94,33 @@ parameters:
       servo command [delta_lon, delta_lat, delta_ped] of neutral_mode trim, and of hold_filtered before
       any active command (heli_sim.models.paper.model.HelicopterModel.trim_command gives the trim of a known model)
     validation: {fixed_size: 3, bounds: [-100.0, 100.0]}
+  command_auth:
+    type: string
+    default: "on"
+    description: >-
+      on: measured_state and reference samples are authenticated (signed by the sensor_noise node and the reference generator with the key of command_key_file),
+      and the node refuses to start without a command_key_file; off: every finite sample is used,
+      unauthenticated (an explicit opt-out, reported as WARN at start and on /diagnostics)
+    read_only: true
+    validation: {one_of: ["on", "off"]}
   command_key_file:
     type: string
     default: ""
     description: >-
-      file of the 32-byte key (mode 0600; ./heli keygen PATH) with which every servo command is signed
-      (HMAC-SHA256, heli_runtime.signing); empty: commands go unsigned, and a plant that holds a key
-      refuses them
+      file of the 32-byte key (mode 0600; ./heli keygen PATH), the stack's one key: every servo command is
+      signed with it, and only measurements and references signed with it, newer than the last accepted
+      one of their link, are used (heli_runtime.signing); needed with command_auth on (the launchers make
+      one per run)
     read_only: true
+  command_max_skew:
+    type: double
+    default: 60.0
+    unit: s
+    description: >-
+      largest difference between the signature timestamp of a link's first measured_state or reference sample and this node's
+      wall clock (a replay to a freshly started node is refused)
+    read_only: true
+    validation: {bounds: [0.001, 1.0e+6]}
   link_id:
     type: integer
     default: 1

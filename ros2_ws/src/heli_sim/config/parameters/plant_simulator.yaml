@@ -214,9 +214,10 @@ parameters:
     type: string
     default: ""
     description: >-
-      file of the 32-byte key (mode 0600; ./heli keygen PATH): only servo commands signed with it, with a
-      timestamp newer than the last accepted one, are applied (heli_runtime.signing); needed with
-      command_auth on (the launch file, ./heli launch and ./heli run make one per run when none is given)
+      file of the 32-byte key (mode 0600; ./heli keygen PATH), the stack's one key: only servo commands
+      signed with it, with a timestamp newer than the last accepted one, are applied, and every true state
+      is signed with it (heli_runtime.signing); needed with command_auth on (the launch file, ./heli launch
+      and ./heli run make one per run when none is given)
     read_only: true
   command_max_skew:
     type: double
@@ -227,6 +228,12 @@ parameters:
       clock (a replay to a freshly started plant is refused)
     read_only: true
     validation: {bounds: [0.001, 1.0e+6]}
+  link_id:
+    type: integer
+    default: 2
+    description: link id of the signed true_state samples (heli_runtime.signing.LINK_IDS; tells writers with the same key apart)
+    read_only: true
+    validation: {bounds: [0, 255]}
   stream_reliability:
     type: string
     default: reliable

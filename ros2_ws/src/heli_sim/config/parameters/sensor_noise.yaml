@@ -102,6 +102,38 @@ parameters:
     default: ''
     description: "CPUs the process runs on, like '1' or '0,2-3'; '': every CPU"
     read_only: true
+  command_auth:
+    type: string
+    default: "on"
+    description: >-
+      on: true_state samples are authenticated (signed by the plant with the key of command_key_file),
+      and the node refuses to start without a command_key_file; off: every finite sample is used,
+      unauthenticated (an explicit opt-out, reported as WARN at start and on /diagnostics)
+    read_only: true
+    validation: {one_of: ["on", "off"]}
+  command_key_file:
+    type: string
+    default: ""
+    description: >-
+      file of the 32-byte key (mode 0600; ./heli keygen PATH), the stack's one key: only true states signed
+      with it, newer than the last accepted one, are used, and every measurement is signed with it
+      (heli_runtime.signing); needed with command_auth on (the launchers make one per run)
+    read_only: true
+  command_max_skew:
+    type: double
+    default: 60.0
+    unit: s
+    description: >-
+      largest difference between the signature timestamp of a link's first true_state sample and this node's
+      wall clock (a replay to a freshly started node is refused)
+    read_only: true
+    validation: {bounds: [0.001, 1.0e+6]}
+  link_id:
+    type: integer
+    default: 3
+    description: link id of the signed measured_state samples (heli_runtime.signing.LINK_IDS; tells writers with the same key apart)
+    read_only: true
+    validation: {bounds: [0, 255]}
   lock_memory:
     type: bool
     default: false
