@@ -35,7 +35,8 @@ def measure_here(ticks, domain):
     from heli_msgs.msg import AttitudeReference, AttitudeState
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
-    node = RiseControllerNode(context=ctx, parameter_overrides=[Parameter('timing_mode', value='lockstep')])
+    node = RiseControllerNode(context=ctx, parameter_overrides=[Parameter('timing_mode', value='lockstep'),
+                                                         Parameter('command_auth', value='off')])
     samples = []
     for k in range(1, ticks + 1):
         stamp = Time(sec=k * 2_000_000 // 1_000_000_000, nanosec=k * 2_000_000 % 1_000_000_000)

@@ -97,11 +97,11 @@ def one_run(domain_id, rate, executor_name, start_answers, seconds):
     nodes = [
         PlantSimulatorNode(context=context, parameter_overrides=params(   # the start alone, unsigned
             timing_mode='realtime', state_rate=rate, realtime_start_answers=start_answers, command_auth='off')),
-        SensorNoiseNode(context=context, parameter_overrides=params(noise_mode='off')),
+        SensorNoiseNode(context=context, parameter_overrides=params(noise_mode='off', command_auth='off')),
         ReferenceGeneratorNode(context=context, parameter_overrides=params(
             timing_mode='realtime', shape='constant', rate=rate)),
         RiseControllerNode(context=context, parameter_overrides=params(
-            timing_mode='realtime', rate=rate, neutral_mode='trim', neutral_command=trim)),
+            timing_mode='realtime', rate=rate, neutral_mode='trim', neutral_command=trim, command_auth='off')),
     ]
     for node in (observer, *nodes):
         executor.add_node(node)

@@ -185,7 +185,7 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
     executor; publications included, their subscriptions in the same context never taken): the
     minimum over `rounds` rounds of `calls` calls, the least disturbed by other jobs; and the same with
     the publications stubbed out, alternated round by round. {label: (us, us without publications)}.
-    Commands are signed and verified with a run key, as in the stack (the plant's are signed before the
+    Every stream is signed and verified with a run key, as in the stack (the inputs are signed before the
     timing)."""
     from rclpy.context import Context
     from rclpy.parameter import Parameter
@@ -196,16 +196,26 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
     from heli_control.reference_node import ReferenceGeneratorNode
     from heli_control.rise_controller_node import RiseControllerNode
     from heli_msgs.msg import AttitudeReference, ServoCommand
-    from heli_runtime.signing import CommandSigner, create_run_key, load_key
+    from heli_runtime.signing import (
+        LINK_IDS,
+        REFERENCE_TYPE,
+        STATE_TYPE,
+        CommandSigner,
+        Signer,
+        create_run_key,
+        load_key,
+    )
     from heli_sim.noise_node import SensorNoiseNode
     from heli_sim.plant_node import PlantSimulatorNode
 
     scenario = load_scenario('paper')
     params = stack_parameters(scenario, 'lockstep', 0.0)
     key_dir, key_file = create_run_key()
-    for node in ('plant_simulator', 'rise_controller'):
-        params[node]['command_key_file'] = key_file
+    for node in params.values():
+        node['command_key_file'] = key_file
     signer = CommandSigner(load_key(key_file), link_id=7)
+    state_signer = Signer(STATE_TYPE, load_key(key_file), LINK_IDS['measured_state'])
+    reference_signer = Signer(REFERENCE_TYPE, load_key(key_file), LINK_IDS['reference'])
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
 
@@ -246,7 +256,8 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
                 ref.eta_r, ref.eta_r_dot, ref.eta_r_ddot, _ = scenario.reference.evaluate(k / scenario.control_rate)
                 refs.append(ref)
             # The nodes take the loop's streams serialized (heli_runtime.wire): the callbacks get bytes.
-            states, refs = [serialize_message(m) for m in states], [serialize_message(m) for m in refs]
+            states = [serialize_message(state_signer.sign(m)) for m in states]
+            refs = [serialize_message(reference_signer.sign(m)) for m in refs]
             timed('sensor_noise: true state -> measurement', noise.on_true_state_data, states)
             timed('reference_generator: /clock -> reference', reference._on_clock, clocks)
             timed('rise_controller: reference + measurement -> command, state',

@@ -192,8 +192,10 @@ def run_regression(bag_path, overrides=None, recover=False, domain_id=None, prog
     namespace = f'/heli_regression_{os.getpid()}'
     gains = _gains_of(law, ticks[0]['state'], overrides)
     try:
+        # The recorded samples were signed with the run's key, which ended with the run: the replay, a
+        # recomputation inside this process, opts out of their authentication.
         params = [Parameter('timing_mode', value='lockstep'), Parameter('rate', value=float(rate)),
-                  Parameter('law', value=law.name)]
+                  Parameter('law', value=law.name), Parameter('command_auth', value='off')]
         params += [Parameter(name, value=gains[name]) for name in names]
         try:
             controller = RiseControllerNode(context=context, namespace=namespace, parameter_overrides=params)

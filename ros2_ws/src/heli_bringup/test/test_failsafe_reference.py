@@ -79,7 +79,8 @@ def rig(ros_domain_id):
     rclpy.init(context=ctx, domain_id=ros_domain_id)
     ctl = RiseControllerNode(context=ctx, parameter_overrides=[
         Parameter('timing_mode', value='realtime'), Parameter('input_timeout', value=TIMEOUT_S),
-        Parameter('neutral_mode', value='trim'), Parameter('neutral_command', value=NEUTRAL)])
+        Parameter('neutral_mode', value='trim'), Parameter('neutral_command', value=NEUTRAL),
+        Parameter('command_auth', value='off')])   # the bench's samples are unsigned
     node = Node('reference_failsafe_bench', context=ctx)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     out = {'commands': [], 'states': [], 'diagnostics': []}

@@ -70,12 +70,13 @@ DIAGNOSTICS_PERIOD_TOLERANCE_S = 0.15
 
 
 def _params(**values):
-    return [Parameter(name, value=value) for name, value in values.items()]
+    """A bench node's overrides: its inputs come unsigned from the bench (authentication opted out)."""
+    return [Parameter(name, value=value) for name, value in {'command_auth': 'off', **values}.items()]
 
 
 def _plant_params(**values):
     """A plant's overrides: its commands come unsigned from the bench (authentication opted out)."""
-    return _params(command_auth='off', **values)
+    return _params(**values)
 
 
 class Bench:

@@ -16,6 +16,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from heli_msgs.msg import AttitudeState
 from heli_offline.scenario import load_scenario
@@ -53,7 +54,8 @@ def test_noise_node_in_its_default_snr_mode_measures_50_db(ros_domain_id):
     n = 5000
     ctx = Context()
     rclpy.init(context=ctx, domain_id=ros_domain_id)
-    node = SensorNoiseNode(context=ctx)       # every parameter at its default: snr mode, 50 dB
+    # every parameter at its default (snr mode, 50 dB) but the authentication of the driver's true states
+    node = SensorNoiseNode(context=ctx, parameter_overrides=[Parameter('command_auth', value='off')])
     driver = Node('snr_driver', context=ctx)
     pub = driver.create_publisher(AttitudeState, TRUE_STATE, STREAM_QOS)
     out = []

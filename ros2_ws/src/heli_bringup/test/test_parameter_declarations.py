@@ -73,8 +73,8 @@ def _make(node, context, tmp_path, **values):
         values.setdefault('output', str(tmp_path / 'bag'))
     if node == 'heli_foxglove':
         values.setdefault('port', 0)               # any free port: 8765 may be taken on this machine
-    if node == 'plant_simulator' and not values.get('command_key_file'):
-        values.setdefault('command_auth', 'off')   # its default (on) needs a key to start
+    if node in ('plant_simulator', 'sensor_noise', 'rise_controller') and not values.get('command_key_file'):
+        values.setdefault('command_auth', 'off')   # a reader's default (on) needs a key to start
     overrides = [Parameter(name, value=value) for name, value in values.items()]
     return NODE_CLASSES[node](context=context, parameter_overrides=overrides)
 
@@ -98,7 +98,7 @@ def test_node_declares_its_file_with_description_unit_and_rule(context, tmp_path
             assert described.additional_constraints == spec.rule()
             if spec.name in ('output', 'law', 'command_auth', 'port'):
                 continue        # the values the test sets: the recorder's bag goes to tmp_path; the law; the
-                                # plant's opt-out of authentication (with its default, on, it needs a key);
+                                # readers' opt-out of authentication (with its default, on, they need a key);
                                 # the live server's port
             value = instance.get_parameter(spec.name).value
             assert (list(value) if spec.is_array else value) == decl.defaults()[spec.name]

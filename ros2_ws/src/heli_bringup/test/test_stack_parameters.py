@@ -77,7 +77,7 @@ class ControllerRig:
     def __init__(self, domain_id):
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        params = stack_parameters(load_scenario('paper'), 'lockstep')['rise_controller']
+        params = {**stack_parameters(load_scenario('paper'), 'lockstep')['rise_controller'], 'command_auth': 'off'}
         self.controller = RiseControllerNode(parameter_overrides=_overrides(params), context=self.context)
         self.driver = Node('test_driver', context=self.context)
         self.meas_pub = self.driver.create_publisher(AttitudeState, MEASURED_STATE, STREAM_QOS)
@@ -369,6 +369,8 @@ def test_reset_service_restarts_t0(rig):
 # ----- descriptors -----
 
 NODE_CLASSES = (PlantSimulatorNode, SensorNoiseNode, ReferenceGeneratorNode, RiseControllerNode)
+# A reader's opt-out of stream authentication: the drivers of these tests publish unsigned samples.
+OPT_OUT = Parameter('command_auth', value='off')
 NUMERIC = {ParameterType.PARAMETER_INTEGER, ParameterType.PARAMETER_DOUBLE}
 NUMERIC_ARRAYS = {ParameterType.PARAMETER_INTEGER_ARRAY, ParameterType.PARAMETER_DOUBLE_ARRAY}
 
@@ -383,8 +385,8 @@ def context(ros_domain_id):
 
 @pytest.mark.parametrize('node_class', NODE_CLASSES, ids=lambda c: c.__name__)
 def test_every_parameter_is_described_with_its_range(context, node_class):
-    # The plant refuses to start with command authentication on and no key (its default): opted out here.
-    opt_out = [Parameter('command_auth', value='off')] if node_class is PlantSimulatorNode else []
+    # The readers refuse to start with authentication on and no key (their default): opted out here.
+    opt_out = [Parameter('command_auth', value='off')] if node_class is not ReferenceGeneratorNode else []
     node = node_class(context=context, parameter_overrides=opt_out)
     try:
         names = sorted(n for n in node._parameters if not rclpy_builtin(n))
@@ -405,7 +407,7 @@ def test_every_parameter_is_described_with_its_range(context, node_class):
 
 
 def test_controller_gains_are_declared_three_values_each_and_changeable(context):
-    node = RiseControllerNode(context=context)
+    node = RiseControllerNode(context=context, parameter_overrides=[OPT_OUT])
     try:
         for d in node.describe_parameters(['k', 'beta', 'alpha', 'd']):
             assert d.type == ParameterType.PARAMETER_DOUBLE_ARRAY
@@ -430,7 +432,8 @@ def test_every_node_honours_use_sim_time(ros_domain_id):
     params = stack_parameters(load_scenario('paper'), 'realtime', 0.0)
     classes = {'plant_simulator': PlantSimulatorNode, 'sensor_noise': SensorNoiseNode,
                'reference_generator': ReferenceGeneratorNode, 'rise_controller': RiseControllerNode}
-    params['plant_simulator']['command_auth'] = 'off'
+    for name in ('plant_simulator', 'sensor_noise', 'rise_controller'):
+        params[name]['command_auth'] = 'off'
     nodes = [cls(parameter_overrides=_overrides({**params[name], 'use_sim_time': True}), context=ctx)
              for name, cls in classes.items()]
     driver = Node('test_clock', context=ctx)
@@ -541,7 +544,7 @@ def test_plant_refuses_a_non_finite_command(context):
 
 
 def test_noise_node_drops_a_non_finite_true_state(context):
-    noise = SensorNoiseNode(context=context)
+    noise = SensorNoiseNode(context=context, parameter_overrides=[OPT_OUT])
     driver = Node('test_truth', context=context)
     pub = driver.create_publisher(AttitudeState, TRUE_STATE, STREAM_QOS)
     out = []
@@ -580,9 +583,9 @@ def test_rclpy_qos_override_parameters_set_each_stream_end(context):
     node, each over the profile `stream_reliability` chose (the other ends keep it)."""
     from rclpy.qos import ReliabilityPolicy
     controller = RiseControllerNode(context=context, parameter_overrides=[
-        Parameter('qos_overrides./servo_command.publisher.reliability', value='best_effort')])
+        Parameter('qos_overrides./servo_command.publisher.reliability', value='best_effort'), OPT_OUT])
     noise = SensorNoiseNode(context=context, parameter_overrides=[
-        Parameter('qos_overrides./true_state.subscription.depth', value=7)])
+        Parameter('qos_overrides./true_state.subscription.depth', value=7), OPT_OUT])
     try:
         command = controller.get_publishers_info_by_topic('/servo_command')
         assert [i.qos_profile.reliability for i in command] == [ReliabilityPolicy.BEST_EFFORT]
