@@ -726,18 +726,112 @@ def test_ros2_launch_default_arguments_refuse_a_rogue_writer(probe, processes, r
     assert not [line for line in log.splitlines() if 'failsafe' in line and 'start_timeout' in line], log[-3000:]
 
 
+class StreamRogue(SpunNode):
+    """A plain rclpy process's attack on the controller's inputs: while `attacking` is set, each true state
+    it sees goes out on measured_state one tick ahead (stamped 2 ms later, tick + 1) with +30 deg of yaw,
+    and each genuine reference on reference one tick ahead with +0.5 deg of yaw (within the controller's
+    jump check). Keeps the largest |true attitude| per axis while `watching`, and the controller's
+    /diagnostics statuses."""
+
+    def __init__(self, domain_id):
+        super().__init__(domain_id, 'stream_rogue')
+        self.measurements = self.node.create_publisher(AttitudeState, 'measured_state', QoSProfile(depth=10))
+        self.references = self.node.create_publisher(AttitudeReference, 'reference', QoSProfile(depth=10))
+        self.attacking = threading.Event()
+        self.sent = {'measured_state': 0, 'reference': 0}
+        self.largest = [0.0, 0.0, 0.0]
+        self.watching = False
+        self.controller_statuses = []
+        self.node.create_subscription(AttitudeState, 'true_state', self._on_state, QoSProfile(depth=100))
+        self.node.create_subscription(AttitudeReference, 'reference', self._on_reference, QoSProfile(depth=100))
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, QoSProfile(depth=100))
+        self.spin_in_thread()
+
+    @staticmethod
+    def _ahead(stamp):
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec + 2_000_000
+        stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+
+    def _on_state(self, msg):
+        if self.watching:
+            self.largest = [max(a, abs(v)) for a, v in zip(self.largest, msg.eta)]
+        if not self.attacking.is_set():
+            return
+        self._ahead(msg.header.stamp)
+        msg.tick += 1
+        msg.eta[2] += math.radians(30.0)
+        msg.link_id, msg.signature_timestamp, msg.signature = 3, 0, 0
+        self.measurements.publish(msg)
+        self.sent['measured_state'] += 1
+
+    def _on_reference(self, msg):
+        if not self.attacking.is_set() or msg.signature == 0:      # its own fakes come back too
+            return
+        self._ahead(msg.header.stamp)
+        msg.eta_r[2] += math.radians(0.5)
+        msg.signature = 0
+        self.references.publish(msg)
+        self.sent['reference'] += 1
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name == 'rise_controller':
+                self.controller_statuses.append((status.level, status.message,
+                                                 {kv.key: kv.value for kv in status.values}))
+
+
+def test_ros2_launch_refuses_fake_measurements_and_references(probe, processes, ros_domain_id, realtime_flight):
+    """`ros2 launch` with its default arguments authenticates the controller's inputs: a plain rclpy process
+    republishing every true state one tick ahead with +30 deg of yaw on measured_state, and every reference
+    one tick ahead with a plausible offset on reference, for 3 s, changes nothing (every true angle stays
+    within the reference's amplitude plus 2 deg, as with the rogue command writer); the controller counts
+    the refusals and reports them, and the second writer on each stream, as ERROR on /diagnostics."""
+    launch = processes.start('launch', ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py',
+                                        *realtime_flight.launch_arguments()])
+    rogue = StreamRogue(ros_domain_id)
+    try:
+        wait_stack_up(probe, processes)
+        time.sleep(2.0)                                    # start-up transient
+        rogue.watching = True
+        rogue.attacking.set()
+        time.sleep(3.0)
+        rogue.attacking.clear()
+        time.sleep(1.5)                                    # the controller's next report (1 Hz)
+        rogue.watching = False
+    finally:
+        rogue.close()
+    stop_launch(launch, processes)
+    sent = rogue.sent
+    assert sent['measured_state'] > 500 and sent['reference'] > 500, sent
+    bounds = [math.radians(a + 2.0) for a in (10.0, 15.0, 20.0)]
+    assert all(v <= b for v, b in zip(rogue.largest, bounds)), [math.degrees(v) for v in rogue.largest]
+    statuses = rogue.controller_statuses
+
+    def most(prefix):      # refusals of every reason (a fake with a timestamp and no signature is 'forged')
+        return max((sum(int(v) for k, v in values.items() if k.startswith(prefix)) for _, _, values in statuses),
+                   default=0)
+    refused = {'measured_state': most('refused measurements: '), 'reference': most('refused references: ')}
+    assert all(refused[topic] > 0.5 * sent[topic] for topic in sent), (refused, sent)
+    errors = [message for level, message, _ in statuses if level == DiagnosticStatus.ERROR]
+    for text in ('measured_state samples refused', 'reference samples refused', '2 writers on measured_state',
+                 '2 writers on reference'):
+        assert any(text in message for message in errors), (text, errors[-3:])
+    assert not any('failsafe' in message for message in errors), errors[-3:]
+    print(f'stream rogue beside ros2 launch: {sent} fakes, {refused} refused; largest true angles '
+          + ', '.join(f'{math.degrees(v):.2f}' for v in rogue.largest) + ' deg')
+
+
 # ----- ros2 run -----
 
 def test_ros2_run_each_node(probe, processes, tmp_path):
-    """The four executables, each started by `ros2 run` with the lockstep parameter file, form the stack; the
-    controller and the plant take a key made by `./heli keygen` (commands are authenticated by default)."""
+    """The four executables, each started by `ros2 run` with the lockstep parameter file, form the stack; each
+    takes the key made by `./heli keygen` (every stream is authenticated by default)."""
     params_file = str(_config('stack_lockstep.yaml'))
     key_file = tmp_path / 'command.key'
     heli = Path(__file__).resolve().parents[4] / 'heli'
     keygen = subprocess.run([str(heli), 'keygen', str(key_file)], capture_output=True, text=True, timeout=120)
     assert keygen.returncode == 0 and (key_file.stat().st_mode & 0o777) == 0o600, keygen.stderr
-    keyed = {'rise_controller': ['-p', f'command_key_file:={key_file}'],
-             'plant_simulator': ['-p', f'command_key_file:={key_file}']}
+    keyed = {exe: ['-p', f'command_key_file:={key_file}'] for _, exe in EXECUTABLES}
     runs = {exe: processes.start(exe, ['ros2', 'run', pkg, exe, '--ros-args', '--params-file', params_file,
                                        *keyed.get(exe, [])])
             for pkg, exe in EXECUTABLES}
