@@ -1,4 +1,4 @@
-"""CPU cost of the servo-command signatures against the loop's own CPU per control tick.
+"""CPU cost of the signatures of every stream against the loop's own CPU per control tick.
 
     ./heli bench signing [--duration 5] [--repeats 3]
 
@@ -23,6 +23,29 @@ import statistics
 import sys
 import time
 from pathlib import Path
+
+
+def stream_costs(n=20000, batches=5):
+    """{type: CPU s of sign + verify of one sample} for the three signed types, as wire samples."""
+    from heli_runtime.signing import REFERENCE_TYPE, STATE_TYPE, Signer, Verifier
+    from heli_runtime.wire import StateSample, decode_reference, reference_bytes
+    key = os.urandom(32)
+    state = StateSample.blank('world')
+    state.eta, state.eta_dot, state.tick = (0.1, 0.2, 0.3), (0.01, 0.02, 0.03), 12345
+    samples = {STATE_TYPE: state, REFERENCE_TYPE: decode_reference(reference_bytes('', 10**9, [0.1] * 9))}
+    costs = {}
+    for type_name, msg in samples.items():
+        signer, verifier = Signer(type_name, key), Verifier(type_name, key)
+        runs = []
+        for _ in range(batches):
+            started = time.process_time()
+            for _ in range(n):
+                signer.sign(msg)
+                if verifier.check(msg) is not None:
+                    raise RuntimeError(f'verification failed: {verifier.last_refusal}')
+            runs.append((time.process_time() - started) / n)
+        costs[type_name.rsplit('/', 1)[-1]] = statistics.median(runs)
+    return costs
 
 
 def sign_verify_cost(n=20000, batches=5):
@@ -59,8 +82,10 @@ def loop_cost(duration, signed, domain_id):
 
 
 # The nodes' totals of time inside the signer and the verifier, on their /diagnostics.
-SIGNING_TOTALS = {'rise_controller': 'command signing time (s, total)',
-                  'plant_simulator': 'command verification time (s, total)'}
+SIGNING_TOTALS = {'rise_controller': ('command signing time (s, total)', 'input verification time (s, total)'),
+                  'plant_simulator': ('command verification time (s, total)', 'true state signing time (s, total)'),
+                  'sensor_noise': ('true state verification time (s, total)', 'measurement signing time (s, total)'),
+                  'reference_generator': ('reference signing time (s, total)',)}
 LAUNCH = Path(__file__).resolve().parents[1] / 'ros2_ws/install/heli_bringup/lib/heli_bringup/heli_launch'
 
 
@@ -92,10 +117,10 @@ def separate_cost(duration, warmup, domain_id, rt_priority=0):
 
     def on_diagnostics(msg):
         for status in msg.status:
-            key = SIGNING_TOTALS.get(status.name)
+            keys = SIGNING_TOTALS.get(status.name, ())
             values = {kv.key: kv.value for kv in status.values}
-            if key in values and nodes and time.monotonic() >= started + warmup:
-                marks[status.name].append((time.monotonic(), float(values[key]), cpu_s()))
+            if keys and all(k in values for k in keys) and nodes and time.monotonic() >= started + warmup:
+                marks[status.name].append((time.monotonic(), sum(float(values[k]) for k in keys), cpu_s()))
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     started = time.monotonic()
     try:
@@ -149,13 +174,20 @@ def main(argv=None):
         in_loop.append(inside)
     u, s, i = statistics.median(unsigned), statistics.median(signed), statistics.median(in_loop)
     print(f'sign + verify of one ServoCommand: {per_command * 1e6:.1f} us CPU (median of 5 batches)')
+    streams = stream_costs()
+    for name, cost in streams.items():
+        print(f'sign + verify of one {name}: {cost * 1e6:.1f} us CPU (median of 5 batches)')
+    # A control tick signs and verifies one sample of each stream: the command, the true and the measured
+    # state, the reference.
+    per_tick = per_command + 2 * streams['AttitudeState'] + streams['AttitudeReference']
+    print(f'sign + verify of the four streams of one tick, alone: {per_tick * 1e6:.1f} us CPU')
     print(f'lockstep loop, unsigned: {u * 1e6:.0f} us CPU per control tick (median of {args.repeats}: '
           + ', '.join(f'{v * 1e6:.0f}' for v in unsigned) + ')')
     print(f'lockstep loop, signed:   {s * 1e6:.0f} us CPU per control tick (median of {args.repeats}: '
           + ', '.join(f'{v * 1e6:.0f}' for v in signed) + ')')
     print(f'sign + verify in the loop: {i * 1e6:.1f} us per control tick (median of {args.repeats}: '
           + ', '.join(f'{v * 1e6:.1f}' for v in in_loop) + ')')
-    print(f'sign + verify / unsigned loop CPU per tick: {100 * per_command / u:.2f} % alone, '
+    print(f'sign + verify / unsigned loop CPU per tick: {100 * per_tick / u:.2f} % alone, '
           f'{100 * i / u:.2f} % in the loop (goal < 5 %)')
     # Within each signed run: the signatures' time against the rest of that run's own CPU per tick, so the
     # load's drift between runs does not enter the ratio.

@@ -234,9 +234,12 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
                 'refused_commands': stack.plant.loop.refused_commands,
                 'refused_unauthenticated_commands': (dict(stack.plant.loop.verifier.refused)
                                                      if stack.plant.loop.verifier else None),
-                # Time inside the controller's signer and the plant's verifier (what they report on
+                # Time inside every signer and verifier of the four streams (what the nodes report on
                 # /diagnostics), s.
-                'command_auth_s': (stack.controller.signing_ns + stack.plant.loop.verifying_ns) * 1e-9,
+                'command_auth_s': sum([stack.controller.signing_ns, stack.plant.loop.verifying_ns,
+                                       stack.controller.auth.verifying_ns, stack.noise.guard.verifying_ns]
+                                      + [signer.signing_ns for signer in (stack.plant.signer, stack.noise.loop.signer,
+                                                                          stack.reference.signer) if signer]) * 1e-9,
                 'steady_ticks_per_s': steady.ticks_per_s(), 'steady_ticks_per_cpu_s': steady.ticks_per_cpu_s()}
         traj = collector.trajectory(meta)
     if timing == 'realtime' and len(traj.t):
