@@ -29,7 +29,8 @@ def _state_cdr(tick):
     cls = store.types[STATE_TYPE]
     header = store.types['std_msgs/msg/Header'](stamp=store.types['builtin_interfaces/msg/Time'](
         sec=tick // 500, nanosec=(tick % 500) * 2_000_000), frame_id='world')
-    msg = cls(header=header, eta=np.array([0.001 * tick, 0.0, 0.0]), eta_dot=np.zeros(3), tick=tick, status=0)
+    msg = cls(header=header, eta=np.array([0.001 * tick, 0.0, 0.0]), eta_dot=np.zeros(3), tick=tick, status=0,
+              link_id=0, signature_timestamp=0, signature=0)
     return bytes(store.serialize_cdr(msg, STATE_TYPE))
 
 

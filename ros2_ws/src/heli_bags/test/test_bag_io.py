@@ -21,7 +21,8 @@ def _state_cdr(tick, stamp_ns, eta=(0.1, 0.2, 0.3), status=0):
     time_cls = store.types['builtin_interfaces/msg/Time']
     msg = cls(header=header_cls(stamp=time_cls(sec=stamp_ns // 10 ** 9, nanosec=stamp_ns % 10 ** 9),
                                 frame_id='world'),
-              eta=np.array(eta, dtype=float), eta_dot=np.zeros(3), tick=tick, status=status)
+              eta=np.array(eta, dtype=float), eta_dot=np.zeros(3), tick=tick, status=status,
+              link_id=0, signature_timestamp=0, signature=0)
     return bytes(store.serialize_cdr(msg, STATE_TYPE))
 
 
