@@ -25,7 +25,7 @@ from heli_runtime.signing import create_run_key
 from heli_sim.noise_node import SensorNoiseNode
 from heli_sim.plant_node import PlantSimulatorNode
 
-from heli_bringup.stack_parameters import stack_parameters
+from heli_bringup.stack_parameters import READERS, stack_parameters
 from heli_bringup.vehicles import check_namespace, remappings
 
 EXECUTORS = ('single', 'events')
@@ -63,10 +63,11 @@ off; a path uses that file).
             domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
         rclpy.init(context=self.context, domain_id=domain_id)
         params = stack_parameters(scenario, timing, duration, peer_clock)
-        for node in ('plant_simulator', 'rise_controller'):
-            params[node]['command_key_file'] = command_key_file
+        for node in params.values():     # every writer signs, every reader verifies, with one key
+            node['command_key_file'] = command_key_file
         if not command_key_file:     # the caller's explicit opt-out
-            params['plant_simulator']['command_auth'] = 'off'
+            for node in READERS:
+                params[node]['command_auth'] = 'off'
         for node in params.values():
             node['stream_reliability'] = stream_reliability
         kw = {'context': self.context}
@@ -233,9 +234,12 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
                 'refused_commands': stack.plant.loop.refused_commands,
                 'refused_unauthenticated_commands': (dict(stack.plant.loop.verifier.refused)
                                                      if stack.plant.loop.verifier else None),
-                # Time inside the controller's signer and the plant's verifier (what they report on
+                # Time inside every signer and verifier of the four streams (what the nodes report on
                 # /diagnostics), s.
-                'command_auth_s': (stack.controller.signing_ns + stack.plant.loop.verifying_ns) * 1e-9,
+                'command_auth_s': sum([stack.controller.signing_ns, stack.plant.loop.verifying_ns,
+                                       stack.controller.auth.verifying_ns, stack.noise.guard.verifying_ns]
+                                      + [signer.signing_ns for signer in (stack.plant.signer, stack.noise.loop.signer,
+                                                                          stack.reference.signer) if signer]) * 1e-9,
                 'steady_ticks_per_s': steady.ticks_per_s(), 'steady_ticks_per_cpu_s': steady.ticks_per_cpu_s()}
         traj = collector.trajectory(meta)
     if timing == 'realtime' and len(traj.t):
