@@ -288,7 +288,7 @@ def _check_alive(children, out):
 
 
 def run(args):
-    from heli_bringup.launcher import ProcessGroup
+    from heli_bringup.launcher import ProcessGroup, with_command_key
     from heli_bringup.stack_parameters import as_ros_parameter_file, stack_parameters
     from heli_offline.scenario import load_scenario
     from heli_runtime.realtime import set_process_fifo
@@ -317,11 +317,11 @@ def run(args):
             node['rt_priority'] = args.rt_priority
         if lockstep:   # the bag must hold the run from tick 0: the plant waits for the noise node and the recorder
             parameters['plant_simulator']['lockstep_start_subscribers'] = 2
-        # Servo commands authenticated, as under every launcher: a key for this run, in its output folder.
+        # Every stream authenticated, as under every launcher: a key for this run, in its output folder,
+        # for every node (each signs what it writes and verifies what it reads).
         key_file = out / 'command.key'
         create_key_file(key_file, overwrite=True)
-        for node in ('plant_simulator', 'rise_controller'):
-            parameters[node]['command_key_file'] = str(key_file)
+        parameters = with_command_key(parameters, out, str(key_file))
         parameter_file = out / 'parameters.yaml'
         parameter_file.write_text(yaml.safe_dump(as_ros_parameter_file(parameters), sort_keys=False))
         if across:
