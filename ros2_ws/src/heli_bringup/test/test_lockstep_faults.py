@@ -23,6 +23,13 @@ its reference, so copies of a measurement that arrive before the step are not an
 stale counts below that come from such answers differ (the flood's 30 and the NaN reference's and the
 stale reference's 1 are 0 there).
 
+Every stream is signed by its writer and verified by its reader (docs/security.md), so a sample a rule
+changes or copies is refused as forged or replayed before any input check sees it. The tests of faulty
+values and floods (what a faulty but genuine writer sends) fly with the streams unauthenticated
+(UNSIGNED), so that those samples reach the input checks they are about; the other faults fly signed.
+Authentication's own refusals are tested in heli_runtime/test/test_stream_auth.py and beside `ros2 launch`
+(test_ros2_tools.py).
+
 What lockstep cannot show (the failsafe, rates and tracking under real scheduling) the real-time tests fly
 (test_fault_injection.py, test_failsafes.py, test_failsafe_reference.py).
 """
@@ -49,6 +56,7 @@ TOL = 1e-12                      # lockstep against offline, rad, rad/s and serv
 ZERO_REFUSED = {'non_finite': 0, 'out_of_order': 0, 'duplicate': 0, 'reference_jump': 0, 'crashed': 0,
                 'malformed': 0}
 RETRANSMITS_WHILE_STOPPED = 2    # a stopped stream flows again at the plant's 2nd retransmit
+UNSIGNED = ''                    # lockstep_faults.fly's command_key_file for a run without authentication
 
 _cache = {}
 
@@ -141,7 +149,7 @@ def test_flood_of_duplicate_and_out_of_order_inputs_is_refused_counted_and_chang
     def inject(rig):
         rig.add(rig.stack.controller, 'measured_state', meas_flood)
         rig.add(rig.stack.controller, 'reference', ref_flood)
-    flight = lf.fly(scenario(), ros_domain_id, inject)
+    flight = lf.fly(scenario(), ros_domain_id, inject, command_key_file=UNSIGNED)
     assert (meas_flood.duplicated, meas_flood.replayed, ref_flood.duplicated, ref_flood.replayed) == (30, 20, 30, 20)
     assert_counts(flight, refused_inputs=refused(out_of_order=40), stale_commands=30, retransmits=0,
                   law_steps=TICKS)
@@ -185,7 +193,7 @@ def test_nan_measurements_and_references_are_refused_as_non_finite_and_never_com
         rig.add(rig.stack.noise, 'true_state', nan_true)
         rig.add(rig.stack.noise, 'true_state', nan_true_after)
         rig.add(rig.stack.plant, 'servo_command', nan_cmd)
-    flight = lf.fly(scenario(), ros_domain_id, inject)
+    flight = lf.fly(scenario(), ros_domain_id, inject, command_key_file=UNSIGNED)
     assert (nan_meas.sent, nan_ref.sent, bad_meas.replaced, bad_ref.replaced, nan_true.sent) == (2, 2, [140], [160], 1)
     assert flight.retransmitted == {140: 1, 160: 1}
     assert_counts(flight, refused_inputs=refused(non_finite=6), noise_refused=1, noise_forwarded=TICKS,
@@ -210,7 +218,7 @@ def test_jumping_reference_and_crashed_measurement_are_refused_and_change_nothin
     def inject(rig):
         rig.add(rig.stack.controller, 'reference', jump)
         rig.add(rig.stack.controller, 'measured_state', crashed)
-    flight = lf.fly(scenario(), ros_domain_id, inject)
+    flight = lf.fly(scenario(), ros_domain_id, inject, command_key_file=UNSIGNED)
     assert_counts(flight, refused_inputs=refused(reference_jump=1, crashed=1), stale_commands=0, retransmits=0)
     assert_same_run(flight, unfaulted)
 

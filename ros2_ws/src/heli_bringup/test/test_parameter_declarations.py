@@ -22,9 +22,9 @@ from rclpy.parameter import Parameter
 import heli_bags as bag_io
 from heli_bags.recorder import RecorderNode
 from heli_control.laws.registry import DEFAULT_LAW, LAWS, controller_declarations
+from heli_control.laws.rise.law import RiseGains
 from heli_control.reference import SineReference, SmoothStepReference
 from heli_control.reference_node import ReferenceGeneratorNode
-from heli_control.laws.rise.law import RiseGains
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_offline.scenario import load_scenario, scenario_from_mapping
 from heli_runtime.config_schema import ConfigError

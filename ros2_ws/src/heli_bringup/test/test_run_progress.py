@@ -39,8 +39,14 @@ def test_format_progress_gives_time_speed_and_time_left():
 DRAWN = re.compile(r'sim (\d+\.\d) / (\d+\.\d) s +\d+%\|[^|]*\| (.*)')
 
 
+# The nodes' log records share the terminal with the bar and may land inside one of its drawings (whose
+# \r then comes after them): they are taken out, with their colour codes, before the drawings are read.
+LOG_RECORD = re.compile(r'\x1b\[[0-9;]*m|\[(?:DEBUG|INFO|WARN|ERROR|FATAL)\] \[[0-9.]+\] \[[^\]]+\]: [^\r\n\x1b]*')
+
+
 def _drawings(text):
-    return [m for m in (DRAWN.fullmatch(part.strip()) for part in re.split(r'[\r\n]', text)) if m]
+    parts = re.split(r'[\r\n]|(?=sim \d+\.\d / )', LOG_RECORD.sub('', text))
+    return [m for m in (DRAWN.fullmatch(part.strip()) for part in parts) if m]
 
 
 def test_progress_bar_redraws_at_every_report_and_stays_at_the_end():

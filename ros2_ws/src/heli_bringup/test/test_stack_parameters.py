@@ -21,8 +21,8 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
-from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.laws.rise.law import RiseController
+from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_msgs.msg import AttitudeReference, AttitudeState, RiseControllerState, ServoCommand
 from heli_offline.scenario import load_scenario

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from heli_control.neutral import NeutralCommand
 from heli_control.laws.rise.law import RiseController, RiseGains
+from heli_control.neutral import NeutralCommand
 
 TC = 0.002
 RNG = np.random.default_rng(3)

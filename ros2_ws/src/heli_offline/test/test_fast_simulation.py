@@ -154,8 +154,8 @@ def test_the_kernel_steps_the_compiled_laws_and_plant_of_the_nodes():
     """One compiled copy of each: the kernel calls each registered law's kernel (rise's through the
     controller's rise_axis) and the plant's advance_steps, and its cache folder is named after the sources
     of all of them."""
-    from heli_control.laws.rise import compiled as compiled_rise
     from heli_control.laws.registry import LAWS
+    from heli_control.laws.rise import compiled as compiled_rise
     from heli_control.laws.super_twisting import compiled as compiled_super_twisting
     from heli_runtime.jit import kernel_cache_dirs
     assert list(fs.RUN_CHUNK) == list(LAWS) and fs.advance_steps is compiled_plant.advance_steps

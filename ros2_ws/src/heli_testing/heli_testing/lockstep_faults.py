@@ -386,7 +386,8 @@ def counters(stack):
     }
 
 
-def fly(scenario, domain_id, inject=None, wall_timeout=60.0, executor='events', extra_nodes=()):
+def fly(scenario, domain_id, inject=None, wall_timeout=60.0, executor='events', extra_nodes=(),
+        command_key_file=None):
     """One lockstep run of `scenario` with faults. `inject(rig)` installs them before the plant starts;
     the run ends when the plant has simulated the duration (or crashed), or at `wall_timeout` (a fault
     that keeps the loop from completing: `counts['done']` false). `executor`:
@@ -394,9 +395,12 @@ def fly(scenario, domain_id, inject=None, wall_timeout=60.0, executor='events', 
     count: the events executor hands the controller the reference of a tick before its measurement (the
     plant publishes /clock first), the single-threaded one the measurement first, so a repeated
     measurement before the step finds no answer to send again there. `extra_nodes`: factories of more
-    nodes in the stack's context (a service client). Returns a Flight; its trajectory is cut to the ticks
-    the plant applied, as run_stack cuts it."""
-    with Stack(scenario, 'lockstep', executor, domain_id, scenario.duration, extra_nodes) as stack:
+    nodes in the stack's context (a service client). `command_key_file`: as the harness's Stack (None, a
+    key for the run; '' every stream unauthenticated, so that a sample the rules change reaches the
+    readers' input checks instead of being refused as forged). Returns a Flight; its trajectory is cut to
+    the ticks the plant applied, as run_stack cuts it."""
+    with Stack(scenario, 'lockstep', executor, domain_id, scenario.duration, extra_nodes,
+               command_key_file) as stack:
         rig = Rig(stack)
         collector = TrajectoryCollector(stack, scenario.control_ticks + 1)
 

@@ -67,6 +67,7 @@ from heli_runtime.topics import (
     TRUE_STATE,
 )
 from heli_runtime.wire import (
+    CONTROLLER_STATE_TYPE,
     CommandSample,
     StateSample,
     controller_state_bytes,
@@ -76,12 +77,13 @@ from heli_runtime.wire import (
     encode_command,
     encode_state,
     reference_bytes,
+    state_field_names,
 )
 
 GRAPHS = {'sim_time': True, 'stamps': False, 'lean': False}   # graph -> use_sim_time of the plant's peers
 TRANSPORTS = ('serialized', 'typed')
 _ZEROS9 = (0.0,) * 9
-_ZEROS30 = (0.0,) * 30
+_STATE_ZEROS = (0.0,) * (3 * len(state_field_names(CONTROLLER_STATE_TYPE)))   # the internals' float64[3] fields
 RETRANSMIT_PERIOD = 0.2                           # s, the plant's lockstep_retransmit_period default
 
 
@@ -233,7 +235,7 @@ class _Controller(Node):
             self.command.measurement_tick = meas.tick
             self.command_pub.publish(encode_command(self.command))
             if self.state_pub.get_subscription_count():
-                self.state_pub.publish(controller_state_bytes('', ns, meas.tick, 0, _ZEROS30))
+                self.state_pub.publish(controller_state_bytes('', ns, meas.tick, 0, _STATE_ZEROS))
             return
         self.command.header.stamp = stamp
         self.command.measurement_stamp = stamp

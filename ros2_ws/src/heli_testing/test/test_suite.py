@@ -7,7 +7,8 @@ from heli_testing import suite
 
 def test_the_first_pass_spreads_the_unmarked_tests_and_the_second_runs_the_wallclock_ones_alone():
     (first_title, first), (second_title, second) = suite.passes(2)
-    assert first == ['-m', 'not wallclock', '-n', '2', '--dist', 'worksteal'] and first_title == 'not wallclock, 2 workers'
+    assert first == ['-m', 'not wallclock', '-n', '2', '--dist', 'worksteal']
+    assert first_title == 'not wallclock, 2 workers'
     assert second == ['-m', 'wallclock'] and second_title == 'wallclock, one at a time'
 
 

@@ -6,8 +6,8 @@ from pathlib import Path
 from heli_runtime.topics import CONTROLLER_STATE
 from heli_runtime.wire import CONTROLLER_STATE_TYPE
 
-from heli_control.laws.rise import compiled, law
 from heli_control.laws.law import Law
+from heli_control.laws.rise import compiled, law
 
 LAW = Law(
     name='rise',
