@@ -584,10 +584,10 @@ def test_lifecycle_invalid_gains(bench):
                                                                                       **overrides))
     ctl = bench.add(RiseControllerNode(context=bench.context, parameter_overrides=_params(
         timing_mode='realtime', autostart=False)))
-    result = ctl.set_parameters(_params(d=[1.0, 0.0, -1.0]))[0]
+    result = ctl.set_parameters([Parameter('d', value=[1.0, 0.0, -1.0])])[0]
     assert not result.successful and result.reason == 'd[1]: expected one of -1.0, 1.0, got 0.0', result.reason
     assert ctl.trigger_configure() == TransitionCallbackReturn.SUCCESS
-    result = ctl.set_parameters(_params(alpha=[1.0, 0.4, 1.0]))[0]
+    result = ctl.set_parameters([Parameter('alpha', value=[1.0, 0.4, 1.0])])[0]
     assert not result.successful and result.reason == 'alpha[1]: must be >= 0.5, got 0.4', result.reason
     assert list(ctl.get_parameter('d').value) == [1.0, -1.0, -1.0]
     assert list(ctl.get_parameter('alpha').value) == [1.0, 1.0, 1.0]
