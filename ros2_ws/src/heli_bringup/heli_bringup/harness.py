@@ -45,7 +45,9 @@ off; a path uses that file).
     they answer, or 'sim_time', their clocks following /clock (heli_bringup.stack_parameters).
     `stream_reliability`: every node's QoS reliability of the data streams (heli_runtime.topics).
     `namespace`: the four nodes under it, with the vehicle's own /clock (heli_bringup.vehicles), so that
-    several stacks fly side by side on one domain; the extra nodes stay where their factories put them."""
+    several stacks fly side by side on one domain; the extra nodes stay where their factories put them.
+    An extra node with an `attach_stack` method is called with the stack once the four nodes exist, before
+    anything is published: its way to the nodes' in-process observers (the live server's streams)."""
 
     def __init__(self, scenario, timing='lockstep', executor='events', domain_id=None, duration=None,
                  extra_nodes=(), command_key_file=None, peer_clock='stamps', stream_reliability='reliable',
@@ -83,13 +85,16 @@ off; a path uses that file).
             self.reference = ReferenceGeneratorNode(
                 parameter_overrides=_overrides(params['reference_generator']), **kw)
             self.controller = RiseControllerNode(parameter_overrides=_overrides(params['rise_controller']), **kw)
+            self.nodes = [self.plant, self.noise, self.reference, self.controller]
+            for node in self.extra_nodes:
+                if hasattr(node, 'attach_stack'):
+                    node.attach_stack(self)
         except Exception:
             for node in self.extra_nodes:
                 node.destroy_node()
             rclpy.try_shutdown(context=self.context)
             self._remove_key()
             raise
-        self.nodes = [self.plant, self.noise, self.reference, self.controller]
         self.executor = make_executor(executor, self.context)
         for node in self.nodes + self.extra_nodes:
             self.executor.add_node(node)

@@ -4,8 +4,10 @@
 The message goes out while someone subscribes to it (a recorder, a tool): with nobody matched, its
 publication (the largest message of the loop) would cost time for nothing. The count is DDS's matched
 subscriptions, remote ones included, read at every step, so a subscriber gets every step from its match
-on. It goes out serialized (heli_runtime.wire); the message object is filled only for in-process
-listeners, and refilled in place at every step (a listener that keeps it past the call must copy it).
+on. It goes out serialized (heli_runtime.wire); `taps` (in-process observers of the serialized message,
+the one-process live server) get the same bytes, published or not. The message object is filled only for
+in-process `listeners`, and refilled in place at every step (a listener that keeps it past the call must
+copy it).
 
 Each field after header, tick and t0 is a float64[3] named after one of the law's internals (its
 controller's `internals()`) or one of its gains (`gains.describe()`): the message is filled by name, the
@@ -35,6 +37,7 @@ class ControllerStatePublisher:
         self.fields = state_field_names(law.state_type)
         self.gain_fields = tuple(name for name in self.fields if name not in law.internals)
         self.listeners = []                 # called with (command, state message, measurement, reference)
+        self.taps = []                      # called with the serialized message
         self._state = message_class(law.state_type)()
         self._state.header.frame_id = frame_id
         self._state_gains = None            # the gains object whose values _state holds
@@ -53,18 +56,21 @@ class ControllerStatePublisher:
     def publish(self, command, law, stepped_on):
         """After the step that gave `command`: the law's internals, on `stepped_on` (measurement, reference)."""
         subscribed = self.publisher.get_subscription_count() > 0
-        if not (subscribed or self.listeners):
+        if not (subscribed or self.taps or self.listeners):
             return
         stamp_ns = from_msg(command.header.stamp)
         internals = law.internals()
         gains = law.gains
         rows = self._rows(gains)
         t0_ns = int(round(law.t0 * NS_PER_S))
-        if subscribed:
+        if subscribed or self.taps:
             values = np.concatenate([internals[name] if name in internals else rows[name]
                                      for name in self.fields]).tolist()
-            self.publisher.publish(controller_state_bytes(self.frame_id, stamp_ns, law.tick - 1, t0_ns, values,
-                                                          self.type_name))
+            data = controller_state_bytes(self.frame_id, stamp_ns, law.tick - 1, t0_ns, values, self.type_name)
+            if subscribed:
+                self.publisher.publish(data)
+            for tap in self.taps:
+                tap(data)
         if self.listeners:
             state = self._state
             set_stamp(state.header.stamp, stamp_ns)

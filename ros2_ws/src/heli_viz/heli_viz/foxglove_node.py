@@ -2,20 +2,19 @@
 ws://127.0.0.1:8765 (parameters host and port; this machine only unless told otherwise).
 
 A thin node: raw subscriptions to the stack's streams, the poses, /diagnostics and /parameter_events, whose
-bytes go to heli_viz.streams (what each channel carries: heli_viz.channels); the server runs in the SDK's
-own threads. A port in use is refused at start-up with one line naming host and port. Parameters:
+bytes go to heli_viz.streams (what each channel carries: heli_viz.channels); in the one-process run the
+streams and poses come from the stack's publishers in process instead (heli_viz.in_process). The server
+runs in the SDK's own threads (heli_viz.server). A port in use is refused at start-up with one line naming host and port. Parameters:
 config/parameters/heli_foxglove.yaml.
 
     heli_foxglove [--ros-args -p port:=8766 -p rate:=100.0 -p wait_for_client:=30.0]
 """
 
 import sys
-import threading
 import time
 
 import foxglove
 from diagnostic_msgs.msg import DiagnosticArray
-from foxglove.websocket import ServerListener
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterEvent
 from rclpy.clock import Clock, ClockType
@@ -23,12 +22,13 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 import heli_msgs.msg
-from heli_bags.msgtypes import ensure_type
 from heli_control.laws.registry import LAWS
 from heli_runtime.node_main import run_node
 from heli_runtime.params import NodeParameters, declared
 
 from heli_viz import channels as ch
+from heli_viz import in_process
+from heli_viz.server import Sink, Subscribed, make_channels, start_server
 from heli_viz.streams import LiveStreams
 
 PARAMETERS = declared('heli_viz', 'heli_foxglove')
@@ -37,74 +37,24 @@ FLUSH_PERIOD_S = 0.05   # wall time between bursts to the server: what a viewer 
 SETTLE_S = 0.5     # after a client's first subscription, time for its others (wait_for_client)
 
 
-class ServerStartError(ValueError):
-    """The server could not start; the text is one line naming the address."""
-
-
-def start_server(host, port, context, listener=None):
-    """A foxglove-sdk WebSocket server on host:port for `context`, or ServerStartError in one line."""
-    try:
-        return foxglove.start_server(name='heli', host=host, port=port, context=context, server_listener=listener)
-    except RuntimeError as exc:
-        reason = 'the port is in use (choose another with the port parameter, or 0 for any free one)' \
-            if 'in use' in str(exc) else str(exc).removeprefix('FoxgloveError: ')
-        raise ServerStartError(f'cannot serve Foxglove on ws://{host}:{port}: {reason}') from None
-
-
-class _Subscribed(ServerListener):
-    def __init__(self):
-        self.first = threading.Event()
-
-    def on_subscribe(self, client, channel):
-        self.first.set()
-
-
-class _Sink:
-    """heli_viz.streams' sink: the SDK channel of each relative topic. Messages are handed to the server in
-    bursts (`flush`, from a timer): one wake-up of its sender per burst rather than per message, which on a
-    2-core machine costs more than the message itself."""
-
-    def __init__(self, channels):
-        self.channels = channels
-        self.pending = []
-
-    def wants(self, topic):
-        return self.channels[topic].has_sinks()
-
-    def log(self, topic, payload, log_time_ns):
-        self.pending.append((self.channels[topic], payload, log_time_ns))
-
-    def flush(self):
-        pending, self.pending = self.pending, []
-        for channel, payload, log_time_ns in pending:
-            channel.log(payload, log_time=log_time_ns)
-
-
-def _schema(spec):
-    if spec.schema_encoding == 'jsonschema':
-        data = ch._dumps(spec.schema)
-    else:
-        data = ensure_type(spec.schema_name).generate_msgdef(spec.schema_name, ros_version=2)[0].encode()
-    return foxglove.Schema(name=spec.schema_name, encoding=spec.schema_encoding, data=data)
-
-
 class FoxgloveServerNode(Node):
-    def __init__(self, **kwargs):
+    """`in_process`: the one-process run's server (heli_viz.live), whose streams and poses come from the
+    stack's publications in the same process (attach_stack; heli_viz.in_process) instead of subscriptions."""
+
+    def __init__(self, in_process=False, **kwargs):
         super().__init__('heli_foxglove', **kwargs)
         self.params = NodeParameters(self, PARAMETERS)
         p = self.params.values()
         law_states = {law.state_topic: law.state_type for law in LAWS.values()}
-        self.specs = ch.channel_specs(law_states)
         self.foxglove_context = foxglove.Context()
-        self._listener = _Subscribed()
+        self._listener = Subscribed()
         self.server = start_server(p['host'], p['port'], self.foxglove_context, self._listener)
         self.url = f"ws://{p['host']}:{self.server.port}"
-        self.channels = {spec.topic: foxglove.Channel(self.resolve_topic_name(spec.topic), schema=_schema(spec),
-                                                      message_encoding=spec.encoding, context=self.foxglove_context)
-                         for spec in self.specs}
-        self._sink = _Sink(self.channels)
-        self.streams = LiveStreams(self._sink, p['rate'], law_states)
+        self.channels = make_channels(ch.channel_specs(law_states), self.foxglove_context, self.resolve_topic_name)
+        self._sink = Sink(self.channels)
+        self.streams = s = LiveStreams(self._sink, p['rate'], law_states)
         self.create_timer(FLUSH_PERIOD_S, self._sink.flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # The stack's streams and poses: (topic, message class, handler of the serialized message, QoS).
         reliability = ReliabilityPolicy.RELIABLE if p['stream_reliability'] == 'reliable' \
             else ReliabilityPolicy.BEST_EFFORT
         stream_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH, reliability=reliability,
@@ -112,23 +62,28 @@ class FoxgloveServerNode(Node):
         # Best effort matches any writer; in one process nothing is lost anyway.
         other_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
                                reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
-        s = self.streams
-        subscribe = [(ch.TRUE_STATE, heli_msgs.msg.AttitudeState, s.on_state, stream_qos),
-                     (ch.REFERENCE, heli_msgs.msg.AttitudeReference, s.on_reference, stream_qos),
-                     (ch.SERVO_COMMAND, heli_msgs.msg.ServoCommand, s.on_command, stream_qos)]
-        subscribe += [(topic, getattr(heli_msgs.msg, type_name.rsplit('/', 1)[1]),
-                       lambda data, t=topic: s.on_law_state(t, data), stream_qos)
-                      for topic, type_name in law_states.items()]
-        subscribe += [(topic, PoseStamped, lambda data, t=topic: s.on_pose(t, data), other_qos)
-                      for topic in (ch.POSE, ch.REFERENCE_POSE)]
+        self.stack_streams = [(ch.TRUE_STATE, heli_msgs.msg.AttitudeState, s.on_state, stream_qos),
+                              (ch.REFERENCE, heli_msgs.msg.AttitudeReference, s.on_reference, stream_qos),
+                              (ch.SERVO_COMMAND, heli_msgs.msg.ServoCommand, s.on_command, stream_qos)]
+        self.stack_streams += [(topic, getattr(heli_msgs.msg, type_name.rsplit('/', 1)[1]),
+                                lambda data, t=topic: s.on_law_state(t, data), stream_qos)
+                               for topic, type_name in law_states.items()]
+        self.stack_streams += [(topic, PoseStamped, lambda data, t=topic: s.on_pose(t, data), other_qos)
+                               for topic in (ch.POSE, ch.REFERENCE_POSE)]
+        subscribe = [] if in_process else list(self.stack_streams)
         subscribe += [(topic, kind, lambda data, t=topic: s.on_passthrough(t, data), other_qos)
                       for topic, kind in ((ch.DIAGNOSTICS, DiagnosticArray), (ch.PARAMETER_EVENTS, ParameterEvent))]
         for topic, kind, callback, qos in subscribe:
             self.create_subscription(kind, topic, callback, qos, raw=True)
         self.get_logger().info(f'serving {len(self.channels)} channels to Foxglove on {self.url} '
-                               f"(streams at {p['rate']:g} Hz)")
+                               f"(streams at {p['rate']:g} Hz{', in process' if in_process else ''})")
         if p['wait_for_client'] > 0:
             self.wait_for_client(p['wait_for_client'])
+
+    def attach_stack(self, stack):
+        """The one-process harness's call once its four nodes exist: take their streams in process."""
+        handlers = {self.resolve_topic_name(topic): handler for topic, _, handler, _ in self.stack_streams}
+        return in_process.attach(stack, handlers)
 
     def wait_for_client(self, timeout):
         """Block until a client has subscribed (and SETTLE_S more) or `timeout` s; whether one did."""

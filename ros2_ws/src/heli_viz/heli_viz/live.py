@@ -1,4 +1,5 @@
-"""The live Foxglove server as an extra node of the one-process harness (heli_run --live)."""
+"""The live Foxglove server as an extra node of the one-process harness (heli_run --live): its streams are
+taken from the stack's publications in the same process (heli_viz.in_process), not subscribed to."""
 
 from rclpy.parameter import Parameter
 
@@ -20,7 +21,7 @@ class LiveServer:
 
     def _make(self, context):
         overrides = [Parameter(name, value=value) for name, value in self.parameters.items()]
-        self.node = FoxgloveServerNode(context=context, parameter_overrides=overrides)
+        self.node = FoxgloveServerNode(in_process=True, context=context, parameter_overrides=overrides)
         return self.node
 
     @property

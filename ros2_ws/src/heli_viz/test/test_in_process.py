@@ -1,0 +1,78 @@
+"""The one-process live server's in-process streams (heli_viz.in_process), on stand-ins of the stack's
+nodes and publishers, and the controller's internals handed to a tap while no subscription is matched."""
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from heli_control.controller_state import ControllerStatePublisher
+from heli_control.laws.registry import LAWS
+from heli_runtime.timeutil import set_stamp
+from heli_runtime.wire import decode_controller_state
+
+from heli_viz import in_process
+
+
+class Publisher:
+    def __init__(self, topic, subscribers=0):
+        self.topic_name = topic
+        self.subscribers = subscribers
+        self.sent = []
+
+    def publish(self, data):
+        self.sent.append(data)
+
+    def get_subscription_count(self):
+        return self.subscribers
+
+
+def _stack(internals):
+    plant = SimpleNamespace(publishers=[Publisher('/true_state'), Publisher('/pose'), Publisher('/clock')])
+    controller = SimpleNamespace(publishers=[Publisher('/servo_command'), internals.publisher], internals=internals)
+    return SimpleNamespace(nodes=[plant, controller], controller=controller)
+
+
+def test_each_publication_goes_out_and_then_to_its_topic_s_handler():
+    internals = SimpleNamespace(publisher=Publisher('/rise_state'), taps=[])
+    stack = _stack(internals)
+    seen = []
+    handlers = {topic: (lambda data, t=topic: seen.append((t, data)))
+                for topic in ('/true_state', '/pose', '/servo_command', '/rise_state', '/other_law_state')}
+    assert in_process.attach(stack, handlers) == ['/pose', '/rise_state', '/servo_command', '/true_state']
+    plant, controller = stack.nodes
+    plant.publishers[0].publish(b'state')
+    plant.publishers[2].publish(b'clock')
+    controller.publishers[0].publish(b'command')
+    assert seen == [('/true_state', b'state'), ('/servo_command', b'command')]
+    assert [p.sent for p in plant.publishers] == [[b'state'], [], [b'clock']]
+    # The internals: from the publisher's taps (it publishes only while subscribed), not its publish.
+    assert len(internals.taps) == 1 and internals.publisher.publish.__name__ == 'publish'
+
+
+class Law:
+    tick, t0 = 5, 0.25
+
+    def __init__(self):
+        self.gains = SimpleNamespace(describe=lambda: {name: [float(i)] * 3 for i, name in enumerate(
+            ('d', 'k', 'beta', 'alpha'))})
+
+    def internals(self):
+        return {name: np.full(3, 0.5 * i) for i, name in enumerate(LAWS['rise'].internals)}
+
+
+def test_the_internals_reach_a_tap_with_no_subscription_matched_and_are_not_published():
+    publisher = Publisher('/rise_state', subscribers=0)
+    internals = ControllerStatePublisher(publisher, 'body', LAWS['rise'])
+    command = SimpleNamespace(header=SimpleNamespace(stamp=SimpleNamespace(sec=0, nanosec=0)))
+    set_stamp(command.header.stamp, 1_500_000_000)
+    internals.publish(command, Law(), None)                # nobody: nothing built
+    tapped = []
+    internals.taps.append(tapped.append)
+    internals.publish(command, Law(), None)
+    assert publisher.sent == [] and len(tapped) == 1
+    msg = decode_controller_state(tapped[0])
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec, msg.tick) == (1, 500_000_000, 4)
+    assert list(msg.k) == [1.0] * 3 and list(msg.delta) == [2.5] * 3
+    publisher.subscribers = 1
+    internals.publish(command, Law(), None)
+    assert publisher.sent == [tapped[1]] and len(tapped) == 2
