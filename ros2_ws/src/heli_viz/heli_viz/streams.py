@@ -1,9 +1,9 @@
 """The live server's per-message work, without ROS and without the server: serialized stack messages in,
 channel payloads out to a sink (heli_viz.channels says what each channel carries).
 
-`LiveStreams(sink, rate, law_states)` takes each subscription's bytes (`on_state`, `on_reference`,
+`LiveStreams(sink, rate, law_states)` takes each stream's serialized messages (`on_state`, `on_reference`,
 `on_command`, `on_law_state`, `on_pose`, `on_passthrough`) and calls `sink.log(topic, payload bytes,
-log_time_ns)` for what is due; `sink.wants(topic)` says whether anyone listens on a channel (the work of
+log_time_ns)` for what is due (JSON written by heli_viz.json_text); `sink.wants(topic)` says whether anyone listens on a channel (the work of
 one that nobody does is skipped; the decimation's choice of samples is the same either way). A sample that
 does not decode is counted in `refused` (by topic) and dropped: a viewer never stops the stack.
 """
@@ -24,13 +24,10 @@ from heli_viz.channels import (
     TRACKING_ERROR,
     TRUE_STATE,
     Decimator,
-    _dumps,
     decode_pose,
-    message_payload,
     period_ns,
-    pose_payload,
-    tracking_error_payload,
 )
+from heli_viz.json_text import MessageText, PoseText, tracking_error_text
 
 # References kept (by stamp) to pair with a state of the same stamp for e1: 0.1 s at 500 Hz, far more than
 # the order of deliveries in one executor ever separates them.
@@ -44,17 +41,32 @@ class LiveStreams:
         period = period_ns(rate)
         self._due = {topic: Decimator(period).due for topic in (TRUE_STATE, REFERENCE, SERVO_COMMAND, POSE,
                                                                 REFERENCE_POSE, *self.law_states)}
+        self._texts = {TRUE_STATE: MessageText(STATE_TYPE), REFERENCE: MessageText(REFERENCE_TYPE),
+                       SERVO_COMMAND: MessageText(COMMAND_TYPE, COMMAND_OMITTED),
+                       **{topic: MessageText(type_name) for topic, type_name in self.law_states.items()}}
+        self._poses = {POSE: PoseText(), REFERENCE_POSE: PoseText()}
         self.clock_ns = None                 # the newest stamp of a stream sample seen
         self._references = OrderedDict()     # stamp ns -> serialized reference, the newest REFERENCES_KEPT
-        self._waiting = None                 # (stamp ns, header, eta) of a sent state without its reference
+        self._waiting = None                 # (stamp ns, header text, eta) of a sent state without its reference
         self.sent = Counter()
         self.refused = Counter()
 
     # ----- the sink ---------------------------------------------------------------------------------------
 
     def _log(self, topic, payload, log_time_ns):
-        self.sink.log(topic, payload if isinstance(payload, bytes) else _dumps(payload), log_time_ns)
+        self.sink.log(topic, payload, log_time_ns)
         self.sent[topic] += 1
+
+    def _send_message(self, topic, data):
+        """`data` (a stream message of `topic`) as its channel's JSON; its (header text, values), or None
+        (counted) when it does not decode."""
+        text = self._texts[topic]
+        read = self._decoded(topic, text.read, data)
+        if read is None:
+            return None
+        header_text = text.header_text(*read)
+        self._log(topic, text.text(header_text, read[1]), read[1][0] * 1_000_000_000 + read[1][1])
+        return header_text, read[1]
 
     def _stamp(self, topic, data, type_name):
         """The sample's stamp, the clock moved to it; None (counted) when `data` has none."""
@@ -83,26 +95,30 @@ class LiveStreams:
         send_state, send_error = self.sink.wants(TRUE_STATE), self.sink.wants(TRACKING_ERROR)
         if not (send_state or send_error):
             return
-        payload = self._decoded(TRUE_STATE, message_payload, STATE_TYPE, data)
-        if payload is None:
-            return
+        text = self._texts[TRUE_STATE]
         if send_state:
-            self._log(TRUE_STATE, payload, stamp)
-        if send_error:
-            reference = self._references.get(stamp)
-            if reference is None:
-                self._waiting = (stamp, payload['header'], payload['eta'])
-            else:
-                self._send_error(stamp, payload['header'], payload['eta'], reference)
+            sent = self._send_message(TRUE_STATE, data)
+        else:
+            read = self._decoded(TRUE_STATE, text.read, data)
+            sent = None if read is None else (text.header_text(*read), read[1])
+        if sent is None or not send_error:
+            return
+        eta = sent[1][text.index['eta']:text.index['eta'] + 3]
+        reference = self._references.get(stamp)
+        if reference is None:
+            self._waiting = (stamp, sent[0], eta)
+        else:
+            self._send_error(stamp, sent[0], eta, reference)
 
     def on_reference(self, data):
         stamp = self._stamp(REFERENCE, data, REFERENCE_TYPE)
         if stamp is None:
             return
-        self._references[stamp] = data
-        self._references.move_to_end(stamp)
-        while len(self._references) > REFERENCES_KEPT:
-            self._references.popitem(last=False)
+        if self.sink.wants(TRACKING_ERROR):           # kept only to pair with a state for e1
+            self._references[stamp] = data
+            self._references.move_to_end(stamp)
+            while len(self._references) > REFERENCES_KEPT:
+                self._references.popitem(last=False)
         if self._waiting is not None and stamp >= self._waiting[0]:
             # Its own reference, or (a later one: none of its stamp will come, as when the two run on
             # timers of their own in real time) the newest reference before it.
@@ -113,31 +129,24 @@ class LiveStreams:
             if paired is not None:
                 self._send_error(*waiting, paired)
         if self._due[REFERENCE](stamp) and self.sink.wants(REFERENCE):
-            payload = self._decoded(REFERENCE, message_payload, REFERENCE_TYPE, data)
-            if payload is not None:
-                self._log(REFERENCE, payload, stamp)
+            self._send_message(REFERENCE, data)
 
-    def _send_error(self, stamp, header, eta, reference):
-        payload = self._decoded(REFERENCE, message_payload, REFERENCE_TYPE, reference)
-        if payload is not None:
-            self._log(TRACKING_ERROR, tracking_error_payload(header, eta, payload['eta_r']), stamp)
+    def _send_error(self, stamp, header_text, eta, reference):
+        text = self._texts[REFERENCE]
+        read = self._decoded(REFERENCE, text.read, reference)
+        if read is not None:
+            eta_r = read[1][text.index['eta_r']:text.index['eta_r'] + 3]
+            self._log(TRACKING_ERROR, tracking_error_text(header_text, eta, eta_r), stamp)
 
     def on_command(self, data):
         stamp = self._stamp(SERVO_COMMAND, data, COMMAND_TYPE)
-        if stamp is None or not self._due[SERVO_COMMAND](stamp) or not self.sink.wants(SERVO_COMMAND):
-            return
-        payload = self._decoded(SERVO_COMMAND, message_payload, COMMAND_TYPE, data, COMMAND_OMITTED)
-        if payload is not None:
-            self._log(SERVO_COMMAND, payload, stamp)
+        if stamp is not None and self._due[SERVO_COMMAND](stamp) and self.sink.wants(SERVO_COMMAND):
+            self._send_message(SERVO_COMMAND, data)
 
     def on_law_state(self, topic, data):
-        type_name = self.law_states[topic]
-        stamp = self._stamp(topic, data, type_name)
-        if stamp is None or not self._due[topic](stamp) or not self.sink.wants(topic):
-            return
-        payload = self._decoded(topic, message_payload, type_name, data)
-        if payload is not None:
-            self._log(topic, payload, stamp)
+        stamp = self._stamp(topic, data, self.law_states[topic])
+        if stamp is not None and self._due[topic](stamp) and self.sink.wants(topic):
+            self._send_message(topic, data)
 
     def on_pose(self, topic, data):
         """A geometry_msgs/PoseStamped of `topic` (pose or reference_pose), sent as foxglove.PoseInFrame
@@ -147,7 +156,7 @@ class LiveStreams:
             return
         pose = self._decoded(topic, decode_pose, data)
         if pose is not None:
-            self._log(topic, pose_payload(*pose), pose[0])
+            self._log(topic, self._poses[topic].text(*pose), pose[0])
 
     def on_passthrough(self, topic, data):
         """A message sent as its CDR bytes (diagnostics, parameter events), at the newest stream stamp (its
