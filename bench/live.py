@@ -154,11 +154,14 @@ def report_realtime(results, args):
             print(f'  {variant:34s} no commands')
             continue
         p50, p99 = np.percentile(lat, 50), np.percentile(lat, 99)
-        runs = [np.percentile(r[4], 99) / 1e6 for r in results[variant] if len(r[4])]
+        runs = [np.percentile(r[4], 99) / 1e6 if len(r[4]) else float('nan') for r in results[variant]]
+        paired = statistics.median(v / np.percentile(r0[4], 99) * 1e6 if len(r0[4]) else float('nan')
+                                   for v, r0 in zip(runs, results[VARIANTS[0]]))
         print(f'  {variant:34s} p50 {p50:.3f}  p99 {p99:.3f}  max {lat.max():.2f}  (n={len(lat)})   '
-              f'p50 x{p50 / np.percentile(base, 50):.3f}  p99 x{p99 / np.percentile(base, 99):.3f}   '
+              f'p50 x{p50 / np.percentile(base, 50):.3f}  p99 x{p99 / np.percentile(base, 99):.3f} [x{paired:.3f}]   '
               f'p99 per run: ' + ' '.join(f'{v:.2f}' for v in runs))
-    print('  (x: against the run without the server; goal p99 within x1.10)')
+    print('  (x: against the run without the server, over all runs [the median of the rounds\' own p99 ratios]; '
+          'goal p99 within x1.10)')
 
 
 def main(argv=None):
