@@ -1,5 +1,6 @@
 """What the live Foxglove server serves: its channels and, for each stack message, the channel payload. No
-ROS import (the node, heli_viz.foxglove_node, only subscribes and hands the serialized bytes in here).
+ROS import (the node, heli_viz.foxglove_node, only takes the serialized bytes and hands them in here). The
+payload dicts below define what is sent; heli_viz.json_text writes the same JSON without building them.
 
 The channels carry the names of a bag's topics, so that one Foxglove layout works live and on a bag:
 
