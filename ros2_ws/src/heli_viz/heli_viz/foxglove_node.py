@@ -27,7 +27,7 @@ from heli_runtime.node_main import run_node
 from heli_runtime.params import NodeParameters, declared
 
 from heli_viz import channels as ch
-from heli_viz import in_process
+from heli_viz.in_process import AfterTheCommand, attach
 from heli_viz.server import Sink, Subscribed, make_channels, start_server
 from heli_viz.streams import LiveStreams
 
@@ -53,7 +53,12 @@ class FoxgloveServerNode(Node):
         self.channels = make_channels(ch.channel_specs(law_states), self.foxglove_context, self.resolve_topic_name)
         self._sink = Sink(self.channels)
         self.streams = s = LiveStreams(self._sink, p['rate'], law_states)
-        self.create_timer(FLUSH_PERIOD_S, self._sink.flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # In process, the server's work on the samples published before the controller's step waits for
+        # its command (heli_viz.in_process.AfterTheCommand); the flush and the passthrough topics first
+        # run what waits, so that every message is handled in the order it came.
+        self.after_command = AfterTheCommand() if in_process else None
+        then = self.after_command.first_drained if in_process else (lambda handler: handler)
+        self.create_timer(FLUSH_PERIOD_S, then(self._sink.flush), clock=Clock(clock_type=ClockType.STEADY_TIME))
         # The stack's streams and poses: (topic, message class, handler of the serialized message, QoS).
         reliability = ReliabilityPolicy.RELIABLE if p['stream_reliability'] == 'reliable' \
             else ReliabilityPolicy.BEST_EFFORT
@@ -71,7 +76,7 @@ class FoxgloveServerNode(Node):
         self.stack_streams += [(topic, PoseStamped, lambda data, t=topic: s.on_pose(t, data), other_qos)
                                for topic in (ch.POSE, ch.REFERENCE_POSE)]
         subscribe = [] if in_process else list(self.stack_streams)
-        subscribe += [(topic, kind, lambda data, t=topic: s.on_passthrough(t, data), other_qos)
+        subscribe += [(topic, kind, then(lambda data, t=topic: s.on_passthrough(t, data)), other_qos)
                       for topic, kind in ((ch.DIAGNOSTICS, DiagnosticArray), (ch.PARAMETER_EVENTS, ParameterEvent))]
         for topic, kind, callback, qos in subscribe:
             self.create_subscription(kind, topic, callback, qos, raw=True)
@@ -82,8 +87,11 @@ class FoxgloveServerNode(Node):
 
     def attach_stack(self, stack):
         """The one-process harness's call once its four nodes exist: take their streams in process."""
-        handlers = {self.resolve_topic_name(topic): handler for topic, _, handler, _ in self.stack_streams}
-        return in_process.attach(stack, handlers)
+        resolve = self.resolve_topic_name
+        handlers = self.after_command.arrange(
+            {resolve(topic): handler for topic, _, handler, _ in self.stack_streams},
+            resolve(ch.SERVO_COMMAND), {resolve(topic) for topic in self.streams.law_states})
+        return attach(stack, handlers)
 
     def wait_for_client(self, timeout):
         """Block until a client has subscribed (and SETTLE_S more) or `timeout` s; whether one did."""
@@ -97,6 +105,8 @@ class FoxgloveServerNode(Node):
     def destroy_node(self):
         server, self.server = getattr(self, 'server', None), None
         if server is not None:
+            if self.after_command is not None:
+                self.after_command.drain()
             self._sink.flush()
             server.stop()
         return super().destroy_node()

@@ -6,7 +6,8 @@ is the delivery of every 500 Hz sample to one more reader (in Fast DDS about 15-
 thread per sample, four streams per tick), for samples the server then mostly thins away.
 
 The controller's internals go out only while someone subscribes (heli_control.controller_state), so the
-server takes them from that publisher's `taps` rather than from its publish. No ROS import: the stack's
+server takes them from that publisher's `taps` rather than from its publish. What the stack publishes
+before the controller's step is handled once its command is out (AfterTheCommand). No ROS import: the stack's
 nodes and publishers are used through their attributes (heli_bringup.harness.Stack).
 """
 
@@ -39,3 +40,49 @@ def attach(stack, handlers):
                 tap(publisher, handler)
                 taken.append(publisher.topic_name)
     return sorted(taken)
+
+
+class AfterTheCommand:
+    """Holds the server's handling of what the stack publishes before the controller's step (the true
+    state, the reference, the poses) until the controller's command has gone out, then runs it in the
+    order it came: in real time the server's work on a sample then lies outside the state-to-command path
+    (the plant's timer call would otherwise decode and write the state and its pose before the noise node
+    is served), and in lockstep it is the same work on the same thread. Everything else runs at once,
+    after what is held (`drain`; the node's flush timer drains too, should no command come)."""
+
+    def __init__(self):
+        self.held = []
+
+    def arrange(self, handlers, command_topic, direct=()):
+        """`handlers` ({topic: handler}) with the command's draining first, those of `direct` as they are
+        (the controller's internals, published after the command), every other one held."""
+        arranged = {}
+        for topic, handler in handlers.items():
+            if topic == command_topic:
+                arranged[topic] = self.first_drained(handler)
+            elif topic in direct:
+                arranged[topic] = handler
+            else:
+                arranged[topic] = self._holding(handler)
+        return arranged
+
+    def _holding(self, handler):
+        held = self.held
+
+        def hold(data):
+            held.append((handler, data))
+        return hold
+
+    def first_drained(self, handler):
+        """`handler`, called once what is held has run."""
+        def drain_and_handle(*args):
+            if self.held:
+                self.drain()
+            handler(*args)
+        return drain_and_handle
+
+    def drain(self):
+        held = self.held.copy()
+        self.held.clear()                  # the same list: the holding handlers append to it
+        for handler, data in held:
+            handler(data)

@@ -76,3 +76,21 @@ def test_the_internals_reach_a_tap_with_no_subscription_matched_and_are_not_publ
     publisher.subscribers = 1
     internals.publish(command, Law(), None)
     assert publisher.sent == [tapped[1]] and len(tapped) == 2
+
+
+def test_what_comes_before_the_command_is_handled_after_it_in_the_order_it_came():
+    after = in_process.AfterTheCommand()
+    seen = []
+    handlers = after.arrange({topic: (lambda data, t=topic: seen.append((t, data)))
+                              for topic in ('/true_state', '/reference', '/pose', '/servo_command', '/rise_state')},
+                             '/servo_command', {'/rise_state'})
+    for topic in ('/reference', '/true_state', '/pose'):
+        handlers[topic](1)
+    assert seen == [] and len(after.held) == 3
+    handlers['/servo_command'](1)
+    handlers['/rise_state'](1)
+    assert seen == [('/reference', 1), ('/true_state', 1), ('/pose', 1), ('/servo_command', 1), ('/rise_state', 1)]
+    handlers['/true_state'](2)
+    flushed = after.first_drained(lambda: seen.append('flush'))
+    flushed()
+    assert seen[-2:] == [('/true_state', 2), 'flush'] and not after.held
