@@ -4,8 +4,8 @@ ws://127.0.0.1:8765 (parameters host and port; this machine only unless told oth
 A thin node: raw subscriptions to the stack's streams, the poses, /diagnostics and /parameter_events, whose
 bytes go to heli_viz.streams (what each channel carries: heli_viz.channels); in the one-process run the
 streams and poses come from the stack's publishers in process instead (heli_viz.in_process). The server
-runs in the SDK's own threads (heli_viz.server). A port in use is refused at start-up with one line naming host and port. Parameters:
-config/parameters/heli_foxglove.yaml.
+runs in the SDK's own threads (heli_viz.server). A port in use is refused at start-up with one line
+naming host and port. Parameters: config/parameters/heli_foxglove.yaml.
 
     heli_foxglove [--ros-args -p port:=8766 -p rate:=100.0 -p wait_for_client:=30.0]
 """
@@ -35,6 +35,7 @@ PARAMETERS = declared('heli_viz', 'heli_foxglove')
 DEPTH = 100        # per stream: the loop never waits for this node (keep-last), and it never falls that far behind
 FLUSH_PERIOD_S = 0.05   # wall time between bursts to the server: what a viewer sees late
 SETTLE_S = 0.5     # after a client's first subscription, time for its others (wait_for_client)
+STOP_GRACE_S = 0.2  # for the SDK's sender to send a last burst before the server stops (it drops what is queued)
 
 
 class FoxgloveServerNode(Node):
@@ -107,7 +108,8 @@ class FoxgloveServerNode(Node):
         if server is not None:
             if self.after_command is not None:
                 self.after_command.drain()
-            self._sink.flush()
+            if self._sink.flush():
+                time.sleep(STOP_GRACE_S)
             server.stop()
         return super().destroy_node()
 

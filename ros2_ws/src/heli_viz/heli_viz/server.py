@@ -71,6 +71,8 @@ class Sink:
         self.pending.append((self.channels[topic], payload, log_time_ns))
 
     def flush(self):
+        """Hand what is held to the SDK; how many messages."""
         pending, self.pending = self.pending, []
         for channel, payload, log_time_ns in pending:
             channel.log(payload, log_time=log_time_ns)
+        return len(pending)

@@ -3,9 +3,10 @@ channel payloads out to a sink (heli_viz.channels says what each channel carries
 
 `LiveStreams(sink, rate, law_states)` takes each stream's serialized messages (`on_state`, `on_reference`,
 `on_command`, `on_law_state`, `on_pose`, `on_passthrough`) and calls `sink.log(topic, payload bytes,
-log_time_ns)` for what is due (JSON written by heli_viz.json_text); `sink.wants(topic)` says whether anyone listens on a channel (the work of
-one that nobody does is skipped; the decimation's choice of samples is the same either way). A sample that
-does not decode is counted in `refused` (by topic) and dropped: a viewer never stops the stack.
+log_time_ns)` for what is due (JSON written by heli_viz.json_text); `sink.wants(topic)` says whether
+anyone listens on a channel (the work of one that nobody does is skipped; the decimation's choice of
+samples is the same either way). A sample that does not decode is counted in `refused` (by topic) and
+dropped: a viewer never stops the stack.
 """
 
 from collections import Counter, OrderedDict
