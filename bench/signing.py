@@ -2,7 +2,8 @@
 
     ./heli bench signing [--duration 5] [--repeats 3]
 
-1. sign + verify of one ServoCommand (heli_runtime.signing), CPU time per command, median of batches;
+1. sign + verify of one serialized ServoCommand (heli_runtime.signing: the writer's sign_encoded, the
+   reader's check_data), CPU time per command, median of batches;
 2. the one-process lockstep stack (heli_bringup.harness), CPU time of this process per control tick,
    with signing (the default: a key per run) and without (command_key_file ''), runs interleaved in
    this invocation so that both see the same machine load;
@@ -25,46 +26,60 @@ import time
 from pathlib import Path
 
 
-def stream_costs(n=20000, batches=5):
-    """{type: CPU s of sign + verify of one sample} for the three signed types, as wire samples."""
-    from heli_runtime.signing import REFERENCE_TYPE, STATE_TYPE, Signer, Verifier
-    from heli_runtime.wire import StateSample, decode_reference, reference_bytes
-    key = os.urandom(32)
-    state = StateSample.blank('world')
-    state.eta, state.eta_dot, state.tick = (0.1, 0.2, 0.3), (0.01, 0.02, 0.03), 12345
-    samples = {STATE_TYPE: state, REFERENCE_TYPE: decode_reference(reference_bytes('', 10**9, [0.1] * 9))}
-    costs = {}
-    for type_name, msg in samples.items():
-        signer, verifier = Signer(type_name, key), Verifier(type_name, key)
-        runs = []
-        for _ in range(batches):
-            started = time.process_time()
-            for _ in range(n):
-                signer.sign(msg)
-                if verifier.check(msg) is not None:
-                    raise RuntimeError(f'verification failed: {verifier.last_refusal}')
-            runs.append((time.process_time() - started) / n)
-        costs[type_name.rsplit('/', 1)[-1]] = statistics.median(runs)
-    return costs
-
-
-def sign_verify_cost(n=20000, batches=5):
-    from heli_msgs.msg import ServoCommand
-    from heli_runtime.signing import CommandSigner, CommandVerifier
-    key = os.urandom(32)
-    signer, verifier = CommandSigner(key), CommandVerifier(key)
-    msg = ServoCommand(delta_lon=-0.31, delta_lat=-0.08, delta_ped=-2.4, measurement_tick=12345,
-                       mode=ServoCommand.MODE_ACTIVE)
-    msg.header.frame_id = 'world'
+def _sign_verify(type_name, data, decode, key, n, batches):
+    """CPU s of signing the serialized sample `data` (as its writer does) plus verifying the signed bytes
+    with their decoded values (as its reader does, the decoding not counted): median of `batches`."""
+    from heli_runtime.signing import Signer, Verifier
+    signer = Signer(type_name, key)
+    decode(data).link_id    # a sample of the type
     costs = []
     for _ in range(batches):
         started = time.process_time()
-        for _ in range(n):
-            signer.sign(msg)
-            if verifier.check(msg) is not None:
-                raise RuntimeError(f'verification failed: {verifier.last_refusal}')
-        costs.append((time.process_time() - started) / n)
+        signed = [signer.sign_encoded(data) for _ in range(n)]
+        signing = time.process_time() - started
+        values = [decode.fields(d)[1] for d in signed]
+        verifier = Verifier(type_name, key)
+        check = verifier.check_data
+        started = time.process_time()
+        for d, v in zip(signed, values):
+            check(d, v)
+        verifying = time.process_time() - started
+        if verifier.accepted != n:
+            raise RuntimeError(f'verification failed: {verifier.last_refusal}')
+        costs.append((signing + verifying) / n)
     return statistics.median(costs)
+
+
+def stream_costs(n=20000, batches=5):
+    """{type: CPU s of sign + verify of one sample} for the state and the reference, serialized."""
+    from heli_runtime.signing import LINK_IDS, REFERENCE_TYPE, STATE_TYPE
+    from heli_runtime.wire import (
+        StateSample,
+        decode_reference,
+        decode_state,
+        encode_reference,
+        encode_state,
+        reference_bytes,
+    )
+    key = os.urandom(32)
+    state = StateSample.blank('world')
+    state.eta, state.eta_dot, state.tick = (0.1, 0.2, 0.3), (0.01, 0.02, 0.03), 12345
+    state.link_id = LINK_IDS['true_state']
+    reference = decode_reference(reference_bytes('', 10**9, [0.1] * 9))
+    reference.link_id = LINK_IDS['reference']
+    return {'AttitudeState': _sign_verify(STATE_TYPE, encode_state(state), decode_state, key, n, batches),
+            'AttitudeReference': _sign_verify(REFERENCE_TYPE, encode_reference(reference), decode_reference, key, n,
+                                              batches)}
+
+
+def sign_verify_cost(n=20000, batches=5):
+    """CPU s of sign + verify of one serialized ServoCommand."""
+    from heli_runtime.signing import COMMAND_TYPE
+    from heli_runtime.wire import CommandSample, decode_command, encode_command
+    msg = CommandSample.blank('world', mode=0)
+    msg.delta_lon, msg.delta_lat, msg.delta_ped, msg.measurement_tick = -0.31, -0.08, -2.4, 12345
+    msg.link_id = 1
+    return _sign_verify(COMMAND_TYPE, encode_command(msg), decode_command, os.urandom(32), n, batches)
 
 
 def loop_cost(duration, signed, domain_id):

@@ -189,7 +189,6 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
     timing)."""
     from rclpy.context import Context
     from rclpy.parameter import Parameter
-    from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock as ClockMsg
 
     from heli_bringup.stack_parameters import stack_parameters
@@ -256,8 +255,8 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
                 ref.eta_r, ref.eta_r_dot, ref.eta_r_ddot, _ = scenario.reference.evaluate(k / scenario.control_rate)
                 refs.append(ref)
             # The nodes take the loop's streams serialized (heli_runtime.wire): the callbacks get bytes.
-            states = [serialize_message(state_signer.sign(m)) for m in states]
-            refs = [serialize_message(reference_signer.sign(m)) for m in refs]
+            states = [state_signer.encode(m) for m in states]
+            refs = [reference_signer.encode(m) for m in refs]
             timed('sensor_noise: true state -> measurement', noise.on_true_state_data, states)
             timed('reference_generator: /clock -> reference', reference._on_clock, clocks)
             timed('rise_controller: reference + measurement -> command, state',
@@ -267,7 +266,7 @@ def bench_callbacks(domain_id, calls=3000, rounds=5):
             for i in range(calls):
                 command = ServoCommand(delta_lon=-0.31, delta_lat=-0.08, delta_ped=-2.4,
                                        measurement_tick=plant.loop.control_tick + i)
-                commands.append(serialize_message(signer.sign(command)))
+                commands.append(signer.encode(command))
 
             def step(command):
                 plant.on_command_data(command)

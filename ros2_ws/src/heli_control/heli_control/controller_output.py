@@ -1,11 +1,12 @@
 """What the rise_controller node sends for its loop, without ROS: the servo commands and rise_state.
 
 `ControllerOutput` hands each input to heli_control.controller_loop.ControllerLoop with the time of its
-arrival (`now_ns()`, the node's clock) and sends what the loop returns: each command signed when the node
-has a `signer` (heli_runtime.signing.CommandSigner; the time inside it counted for /diagnostics), serialized
-(heli_runtime.wire) and handed to `send` (the servo_command publisher's publish); after each step of the law,
-rise_state through `internals` (heli_control.controller_state.ControllerStatePublisher). `monitor` (the
-node's CycleMonitor: begin() -> started, end(started)) times every call that the loop answered.
+arrival (`now_ns()`, the node's clock) and sends what the loop returns: each command serialized
+(heli_runtime.wire), its bytes signed when the node has a `signer` (heli_runtime.signing.CommandSigner; the
+time inside it counted for /diagnostics), and handed to `send` (the servo_command publisher's publish);
+after each step of the law, rise_state through `internals` (heli_control.controller_state
+.ControllerStatePublisher). `monitor` (the node's CycleMonitor: begin() -> started, end(started)) times
+every call that the loop answered.
 """
 
 import time
@@ -59,11 +60,16 @@ class ControllerOutput:
     def publish(self, command):
         if command is None:
             return
-        if self.signer is not None:
-            started = time.perf_counter_ns()
-            self.signer.sign(command)
-            self.signing_ns += time.perf_counter_ns() - started
-        self.send(encode_command(command))
+        signer = self.signer
+        if signer is None:
+            self.send(encode_command(command))
+            return
+        command.link_id = signer.link_id
+        data = encode_command(command)
+        started = time.perf_counter_ns()
+        data = signer.sign_encoded(data)
+        self.signing_ns += time.perf_counter_ns() - started
+        self.send(data)
 
     def diagnostic_values(self, now_ns):
         """The loop's figures for /diagnostics at `now_ns` (the node's clock), with the signer's."""

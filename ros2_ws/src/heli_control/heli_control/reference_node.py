@@ -50,7 +50,6 @@ class ReferenceGeneratorNode(Node):
         # Published serialized (heli_runtime.wire: a fraction of the cost of rclpy's message objects).
         self.frame_id = ''
         self.signer = writer_signer(p, REFERENCE_TYPE)
-        self._sign = self.signer.sign_values if self.signer is not None else None
         self.pub = self.create_publisher(AttitudeReference, REFERENCE, stream_qos(p['stream_reliability'])[0],
                                          qos_overriding_options=QOS_OVERRIDES)
         self.published = 0
@@ -79,7 +78,7 @@ class ReferenceGeneratorNode(Node):
         started = self.monitor.begin()
         eta_r, eta_r_dot, eta_r_ddot, _ = self.reference.evaluate(t)
         row = np.concatenate((eta_r, eta_r_dot, eta_r_ddot)).tolist()
-        self.pub.publish(reference_bytes(self.frame_id, int(stamp_ns), row, self._sign))
+        self.pub.publish(reference_bytes(self.frame_id, int(stamp_ns), row, self.signer))
         if self.pose_ticks.due(tick):
             self.poses.publish(int(stamp_ns), row)    # row[:3]: eta_r
         self.published += 1
@@ -93,7 +92,7 @@ class ReferenceGeneratorNode(Node):
         rows = np.hstack((eta_r, eta_r_dot, eta_r_ddot)).tolist()
         publish, frame_id, period, due = self.pub.publish, self.frame_id, self.period_ns, self.pose_ticks.due
         for row, stamp_ns in zip(rows, stamps_ns):
-            publish(reference_bytes(frame_id, stamp_ns, row, self._sign))
+            publish(reference_bytes(frame_id, stamp_ns, row, self.signer))
             if due(stamp_ns // period):
                 self.poses.publish(stamp_ns, row)
         self.published += len(stamps_ns)

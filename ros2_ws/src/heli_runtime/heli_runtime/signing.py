@@ -14,8 +14,12 @@ with link_id, signature_timestamp and signature (heli_runtime.signed_layout):
   link; the verifier refuses a timestamp that is not newer than the last accepted one on that link, and
   the first sample of a link if its timestamp is further than `max_skew` from the verifier's own clock
   (so that a recording cannot be replayed to a freshly started reader either);
-- signature = the first 64 bits of HMAC-SHA256(key, layout), where layout is the canonical byte layout of
-  the type's signed fields (heli_runtime.signed_layout: every field but the signature, type-tagged).
+- signature = BLAKE2s-64(key, tag || the serialized sample but its last 8 bytes): keyed BLAKE2s with a
+  64-bit digest (RFC 7693: the key in the hash's parameter block, not a wrapper construction) over the
+  type's tag and the sample's CDR bytes up to its signature field, link_id and signature_timestamp
+  included (heli_runtime.signed_layout). The 8 digest bytes are the signature field's bytes on the wire.
+  The writer signs the bytes it publishes and the reader verifies the bytes it receives, before it builds
+  a sample of them: nothing is read out of the sample or packed again for the MAC.
 
 What this does not stop (docs/security.md): a process that can read the key file signs as any writer; a
 writer that floods a topic still costs the reader the time to refuse each sample; a dropped or delayed
@@ -26,6 +30,7 @@ import hashlib
 import hmac
 import os
 import stat
+import struct
 import time
 
 from heli_runtime.signed_layout import (  # noqa: F401
@@ -33,7 +38,7 @@ from heli_runtime.signed_layout import (  # noqa: F401
     REFERENCE_TYPE,
     SIGNING_VERSION,
     STATE_TYPE,
-    frame_bytes,
+    TIMESTAMP_START,
     signed_layout,
 )
 
@@ -48,7 +53,11 @@ EPOCH_2015_NS = 1_420_070_400 * 1_000_000_000   # 2015-01-01T00:00:00Z in Unix n
 LINK_IDS = {'servo_command': 1, 'true_state': 2, 'measured_state': 3, 'reference': 4}
 DEFAULT_LINK_ID = LINK_IDS['servo_command']
 _SIGNATURE_BYTES = SIGNATURE_BITS // 8
-_frame_bytes = frame_bytes
+_LE_XCDR1 = b'\x00\x01\x00\x00'                 # the encapsulation heli_runtime.wire writes
+_pack_timestamp = struct.Struct('<Q').pack
+_unpack_tail = struct.Struct('<QQ').unpack_from     # signature_timestamp, signature: the last 16 bytes
+MAC_NAME = 'BLAKE2s-64'
+_compare_digest = hmac.compare_digest           # constant time: no timing leak of the digest
 # What a refusal calls one sample of each type.
 NOUNS = {COMMAND_TYPE: 'command', STATE_TYPE: 'state', REFERENCE_TYPE: 'reference'}
 
@@ -60,8 +69,9 @@ class KeyFileError(ValueError):
 
 
 def layout_of(msg, type_name=COMMAND_TYPE):
-    """The canonical bytes of the signed fields of `msg`, a `type_name` (any object with its attributes)."""
-    return signed_layout(type_name).layout(msg)
+    """The signed bytes of `msg`, a `type_name` (any object with its attributes): the type's tag, then
+    its heli_runtime.wire serialization but the signature (heli_runtime.signed_layout)."""
+    return signed_layout(type_name).signed_bytes(msg)
 
 
 def command_layout(msg):
@@ -70,52 +80,16 @@ def command_layout(msg):
 
 
 def signature_of(key, msg, type_name=COMMAND_TYPE):
-    """The truncated HMAC-SHA256 of `msg`'s layout under `key`, as an unsigned 64-bit integer."""
-    digest = hmac.digest(key, layout_of(msg, type_name), 'sha256')
-    return int.from_bytes(digest[:_SIGNATURE_BYTES], 'big')
+    """The MAC of `msg`'s signed bytes under `key`, as the unsigned 64-bit integer its signature field
+    holds (the 8 MAC bytes are the field's bytes on the wire, a little-endian uint64)."""
+    digest = hashlib.blake2s(layout_of(msg, type_name), key=key, digest_size=_SIGNATURE_BYTES).digest()
+    return int.from_bytes(digest, 'little')
 
 
-class _Mac:
-    """`signature_of` under one key for one type, for a signer or verifier that computes it once per sample.
-
-    HMAC-SHA256 as RFC 2104 defines it, H((K ^ opad) || H((K ^ ipad) || m)), from two SHA-256 states made
-    once, the inner one already fed K ^ ipad and the layout's tag, the outer one K ^ opad: per sample a
-    copy of each, the rest of the layout and the inner digest. The same signature as `signature_of`, at
-    about half the cost of hmac's own copy (which adds a Python object per call). The frame id's bytes
-    are kept while it stays the same."""
-
-    _BLOCK = 64     # SHA-256's block size
-
-    def __init__(self, key, type_name=COMMAND_TYPE):
-        if len(key) > self._BLOCK:
-            key = hashlib.sha256(key).digest()
-        key = key.ljust(self._BLOCK, b'\0')
-        self.layout = layout = signed_layout(type_name)
-        self._inner = hashlib.sha256(bytes(b ^ 0x36 for b in key))
-        self._inner.update(layout.tag)
-        self._outer = hashlib.sha256(bytes(b ^ 0x5C for b in key))
-        self._pack = layout.pack
-        self.content = layout.content
-        self._frame = (None, None)      # (frame id, _frame_bytes of it)
-
-    def digest_values(self, content, link_id, timestamp, frame_id):
-        """The signature of the layout of `content` (SignedLayout's), `link_id`, `timestamp` and
-        `frame_id`, as its 8 big-endian bytes."""
-        if frame_id != self._frame[0]:
-            self._frame = (frame_id, _frame_bytes(frame_id))
-        inner = self._inner.copy()
-        inner.update(self._pack(*content, link_id, timestamp) + self._frame[1])
-        outer = self._outer.copy()
-        outer.update(inner.digest())
-        return outer.digest()[:_SIGNATURE_BYTES]
-
-    def digest(self, msg, link_id, timestamp):
-        """The signature of `msg` signed as `link_id` at `timestamp`, as its 8 big-endian bytes."""
-        return self.digest_values(self.content(msg), link_id, timestamp, msg.header.frame_id)
-
-    def signature(self, msg):
-        """`signature_of(key, msg, type)`."""
-        return int.from_bytes(self.digest(msg, msg.link_id, msg.signature_timestamp), 'big')
+def _keyed(key, type_name):
+    """The BLAKE2s-64 state keyed with `key` and fed `type_name`'s tag: a signer or verifier copies it
+    for each sample and feeds it the serialized bytes (one C call each, no Python object per sample)."""
+    return hashlib.blake2s(signed_layout(type_name).tag, key=key, digest_size=_SIGNATURE_BYTES)
 
 
 def wall_timestamp(now_ns=None):
@@ -200,15 +174,16 @@ def create_run_key(prefix='heli_key_'):
 
 
 class Signer:
-    """Signs samples of one type (`type_name`, a signed type of heli_runtime.signed_layout) in place: link
-    id, a strictly increasing 48-bit timestamp, the signature.
+    """Signs serialized samples of one type (`type_name`, a signed type of heli_runtime.signed_layout): the
+    link id, a strictly increasing 48-bit timestamp, the signature.
 
     The timestamp follows the wall clock (so a restarted writer continues above its predecessor's last
     timestamp) and is bumped by one unit whenever two samples fall within one 10 us unit."""
 
     def __init__(self, type_name, key, link_id=DEFAULT_LINK_ID, clock_ns=time.time_ns):
         self.key = _check_key(key, 'signing key')
-        self._mac = _Mac(self.key, type_name)
+        self._state = _keyed(self.key, type_name)
+        self.encoder = signed_layout(type_name).encode
         self.type_name = type_name
         if not (isinstance(link_id, int) and 0 <= link_id <= 255):
             raise ValueError(f'link_id: expected an integer in [0, 255], got {link_id!r}')
@@ -216,7 +191,13 @@ class Signer:
         self.clock_ns = clock_ns
         self.last_timestamp = -1
 
-    def _timestamp(self):
+    def sign_encoded(self, data):
+        """The serialized sample `data` (heli_runtime.wire's encoding: little-endian, zero padding) whose
+        link_id is this signer's, with a new signature_timestamp and its signature: its bytes but the last
+        16, the timestamp, the MAC of all that."""
+        if data[1] != 1 or data[0]:
+            raise ValueError(f'data: expected a sample serialized by heli_runtime.wire (encapsulation '
+                             f'{_LE_XCDR1.hex()}), got {bytes(data[:4]).hex()!r}')
         # wall_timestamp, clamped from below by the next unit after the last one (so never under 0).
         timestamp = (self.clock_ns() - EPOCH_2015_NS) // TIMESTAMP_UNIT_NS
         if timestamp <= self.last_timestamp:
@@ -224,37 +205,42 @@ class Signer:
         if timestamp > TIMESTAMP_MAX:
             raise OverflowError('signature timestamp beyond 48 bits')
         self.last_timestamp = timestamp
-        return timestamp
+        signed = data[:-TIMESTAMP_START] + _pack_timestamp(timestamp)
+        state = self._state.copy()
+        state.update(signed)
+        return signed + state.digest()
+
+    def encode(self, msg):
+        """The signed serialized bytes of `msg` (any object with the type's attributes, an rclpy message
+        too; its link_id is set to this signer's): what a writer publishes (rclpy publishers take bytes).
+        heli_runtime.wire serializes it: rmw's serialization of a typed message leaves its padding bytes
+        unset, so only these bytes carry a signature that a reader can verify."""
+        msg.link_id = self.link_id
+        return self.sign_encoded(self.encoder(msg))
 
     def sign(self, msg):
-        """`msg` with its link_id, signature_timestamp and signature set."""
-        timestamp = self._timestamp()
-        link_id = self.link_id
-        msg.link_id = link_id
-        msg.signature_timestamp = timestamp
-        msg.signature = int.from_bytes(self._mac.digest(msg, link_id, timestamp), 'big')
+        """`msg` with its link_id, signature_timestamp and signature set to those of `encode(msg)`: a
+        message object whose wire serialization verifies (tests, tools)."""
+        data = self.encode(msg)
+        msg.signature_timestamp, msg.signature = _unpack_tail(data, len(data) - TIMESTAMP_START)
         return msg
-
-    def sign_values(self, content, frame_id):
-        """(link_id, signature_timestamp, signature) of a sample whose signed values before its link id are
-        `content` (heli_runtime.signed_layout) in `frame_id`: for a writer that packs the values itself."""
-        timestamp = self._timestamp()
-        link_id = self.link_id
-        return link_id, timestamp, int.from_bytes(self._mac.digest_values(content, link_id, timestamp, frame_id), 'big')
 
 
 class Verifier:
-    """Accepts a sample of `type_name` only if it is signed, its signature verifies under the key, and
-    its timestamp is newer than the last accepted one of its link (the first one of a link: within
+    """Accepts a serialized sample of `type_name` only if it is signed, its signature verifies under the
+    key, and its timestamp is newer than the last accepted one of its link (the first one of a link: within
     `max_skew` seconds of this verifier's clock).
 
-    `check(msg)` (or `check_values` on a decoded wire tuple) returns None for an accepted sample, else the
-    reason, one of REFUSAL_REASONS, with a sentence (`last_refusal`); refusals are counted per reason in
-    `refused`. `links` maps each link id seen with a valid signature to its last accepted timestamp."""
+    `check_data(data, values)` (the bytes as received and their decoded heli_runtime.wire `fields`) or
+    `check(msg)` (a message object, as heli_runtime.wire serializes it) returns None for an accepted sample,
+    else the reason, one of REFUSAL_REASONS, with a sentence (`last_refusal`); refusals are counted per
+    reason in `refused`. `links` maps each link id seen with a valid signature to its last accepted
+    timestamp."""
 
     def __init__(self, type_name, key, max_skew=60.0, clock_ns=time.time_ns):
         self.key = _check_key(key, 'verification key')
-        self._mac = _Mac(self.key, type_name)
+        self._state = _keyed(self.key, type_name)
+        self.encoder = signed_layout(type_name).encode
         self.type_name = type_name
         self.noun = NOUNS.get(type_name, 'sample')
         if not max_skew > 0:
@@ -272,27 +258,31 @@ class Verifier:
         return reason
 
     def check(self, msg):
-        return self.check_values(self._mac.content(msg), msg.link_id, msg.signature_timestamp, msg.signature,
-                                 msg.header.frame_id)
+        """`check_data` of `msg` (any object with the type's attributes) serialized by heli_runtime.wire."""
+        return self.check_data(self.encoder(msg), (msg.link_id, msg.signature_timestamp, msg.signature))
 
-    def check_fields(self, values, frame_id):
-        """`check` of a decoded wire tuple (heli_runtime.wire `fields`: the signed values, then link_id,
-        signature_timestamp and signature) in `frame_id`."""
-        return self.check_values(values[:-3], values[-3], values[-2], values[-1], frame_id)
-
-    def check_values(self, content, link_id, timestamp, signature, frame_id):
-        noun = self.noun
-        if signature == 0 and timestamp == 0:
-            return self._refuse('unsigned', f'unsigned {noun} (link {link_id})')
-        digest = self._mac.digest_values(content, link_id, timestamp, frame_id)
-        if not hmac.compare_digest(digest, signature.to_bytes(8, 'big')):
-            return self._refuse('forged', f'signature does not verify (link {link_id}, timestamp '
-                                f'{timestamp}): wrong key or altered {noun}')
-        last = self.links.get(link_id)
+    def check_data(self, data, values):
+        """The verdict on the serialized sample `data`, whose decoded values are `values` (heli_runtime.wire
+        `fields`, or any sequence that ends with link_id, signature_timestamp and signature)."""
+        timestamp = values[-2]
+        if timestamp == 0 and values[-1] == 0:
+            return self._refuse('unsigned', f'unsigned {self.noun} (link {values[-3]})')
+        state = self._state.copy()
+        state.update(data[:-8])
+        if not _compare_digest(state.digest(), data[-8:]):
+            return self._refuse('forged', f'signature does not verify (link {values[-3]}, timestamp '
+                                f'{timestamp}): wrong key or altered {self.noun}')
+        link_id = values[-3]
+        links = self.links
+        last = links.get(link_id)
+        if last is not None and timestamp > last:          # the usual case: the next sample of a known link
+            links[link_id] = timestamp
+            self.accepted += 1
+            return None
         if last is None:
             now = wall_timestamp(self.clock_ns())
             if abs(timestamp - now) > self.max_skew_units:
-                return self._refuse('clock_skew', f'first {noun} of link {link_id} has timestamp '
+                return self._refuse('clock_skew', f'first {self.noun} of link {link_id} has timestamp '
                                     f'{timestamp}, {(timestamp - now) * 1e-5:+.3f} s '
                                     f'from this clock (limit {self.max_skew_units * 1e-5:g} s): a replay?')
         elif timestamp <= last:

@@ -10,12 +10,20 @@ names the security problem: samples refused since the previous report, a second 
 
 `guard_settings` reads the two parameters every node of the stack shares (command_auth, command_key_file)
 and `writer_signer` makes a writer's Signer; `verified_reader` is a raw subscription's callback that
-checks a sample's signature on its decoded values before the sample is built.
+checks a sample's signature on its received bytes before the sample is built.
 """
 
 import time
 
-from heli_runtime.signing import COMMAND_TYPE, REFERENCE_TYPE, STATE_TYPE, Signer, Verifier, load_key_parameter  # noqa: F401
+from heli_runtime.signing import (  # noqa: F401
+    COMMAND_TYPE,
+    MAC_NAME,
+    REFERENCE_TYPE,
+    STATE_TYPE,
+    Signer,
+    Verifier,
+    load_key_parameter,
+)
 from heli_runtime.wire import WireFormatError
 
 OFF_TEXT = 'off (command_auth off): any writer is obeyed'
@@ -57,19 +65,23 @@ class TimedSigner:
     def __init__(self, signer):
         self.signer = signer
         self.link_id = signer.link_id
+        self.encoder = signer.encoder
         self.signing_ns = 0
 
-    def sign(self, msg):
+    def sign_encoded(self, data):
         started = time.perf_counter_ns()
-        self.signer.sign(msg)
+        data = self.signer.sign_encoded(data)
         self.signing_ns += time.perf_counter_ns() - started
-        return msg
+        return data
 
-    def sign_values(self, content, frame_id):
+    def encode(self, msg):
+        """The signed serialized bytes of `msg` (Signer.encode); only the signing is timed."""
+        msg.link_id = self.link_id
+        data = self.encoder(msg)
         started = time.perf_counter_ns()
-        auth = self.signer.sign_values(content, frame_id)
+        data = self.signer.sign_encoded(data)
         self.signing_ns += time.perf_counter_ns() - started
-        return auth
+        return data
 
     def describe(self, values, noun):
         """Adds this signer's figures to `values` ('<noun> signing', '<noun> signing time (s, total)')."""
@@ -78,11 +90,9 @@ class TimedSigner:
 
 
 def signed_encoder(encode, signer):
-    """`encode(msg)` (a heli_runtime.wire encoder) of `msg` signed in place by `signer` first (None: unsigned)."""
-    if signer is None:
-        return encode
-    sign = signer.sign
-    return lambda msg: encode(sign(msg))
+    """`encode` (a heli_runtime.wire encoder) without a `signer`, else the signer's `encode`: the serialized
+    bytes of a sample, signed."""
+    return encode if signer is None else signer.encode
 
 
 def describe_signer(signer, values, noun):
@@ -112,25 +122,25 @@ class StreamGuard:
         self.warn = warn
         self.warn_prefix = warn_prefix
 
-    def authentic(self, msg):
-        """True if the sample `msg` may be acted on (always without a key); a refusal is counted and reported."""
-        verifier = self.verifier
-        if verifier is None:
+    def authentic(self, msg, data=None):
+        """True if the sample `msg`, received as the serialized `data` (None: as heli_runtime.wire serializes
+        `msg`), may be acted on (always without a key); a refusal is counted and reported."""
+        if self.verifier is None:
             self.links.add(msg.link_id)
             return True
-        started = time.perf_counter_ns()
-        reason = verifier.check(msg)
-        self.verifying_ns += time.perf_counter_ns() - started
-        return self._decided(reason, msg.link_id)
+        if data is None:
+            data = self.verifier.encoder(msg)
+        return self.admit(data, (msg.link_id, msg.signature_timestamp, msg.signature))
 
-    def admit(self, values, frame_id):
-        """`authentic` of a decoded wire tuple (heli_runtime.wire `fields`: the link id third from the end)."""
+    def admit(self, data, values):
+        """`authentic` of the serialized `data` whose decoded values are `values` (heli_runtime.wire `fields`:
+        the link id third from the end)."""
         verifier = self.verifier
         if verifier is None:
             self.links.add(values[-3])
             return True
         started = time.perf_counter_ns()
-        reason = verifier.check_fields(values, frame_id)
+        reason = verifier.check_data(data, values)
         self.verifying_ns += time.perf_counter_ns() - started
         return self._decided(reason, values[-3])
 
@@ -161,7 +171,7 @@ class StreamGuard:
         if verifier is None:
             values[f'{noun} authentication'] = OFF_TEXT
             return '; '.join(problems) or None
-        values[f'{noun} authentication'] = 'on (HMAC-SHA256)'
+        values[f'{noun} authentication'] = f'on ({MAC_NAME})'
         values[f'accepted signed {self.plural}'] = verifier.accepted
         values[f'{noun} verification time (s, total)'] = f'{self.verifying_ns * 1e-9:.6f}'
         for reason, n in verifier.refused.items():
@@ -175,8 +185,9 @@ class StreamGuard:
 
 def verified_reader(decode, admit, handler, refuse):
     """A raw subscription's callback: the sample of `decode` (a heli_runtime.wire decoder) handed to
-    `handler` if `admit(values, frame_id)` lets its decoded values through; `refuse(text)` when the data
-    is not a sample of the type (WireFormatError). A refused sample is never built."""
+    `handler` if `admit(data, values)` lets the received bytes with their decoded values through;
+    `refuse(text)` when the data is not a sample of the type (WireFormatError). A refused sample is never
+    built."""
     fields, build = decode.fields, decode.build
 
     def on_data(data):
@@ -185,6 +196,6 @@ def verified_reader(decode, admit, handler, refuse):
         except WireFormatError as exc:
             refuse(str(exc))
             return
-        if admit(values, header.frame_id):
+        if admit(data, values):
             handler(build(header, values))
     return on_data

@@ -313,18 +313,25 @@ encode_controller_state = _encoder(
     'The serialized bytes of a RiseControllerState (or ControllerStateSample) `msg`.')
 encode_command = _encoder('encode_command', _COMMAND, CommandSample._layout,
                           'The serialized bytes of a ServoCommand (or CommandSample) `msg`.')
+# The encoder of each stream type by name (heli_runtime.signed_layout signs what these write).
+ENCODERS = {_STATE.type_name: encode_state, _REFERENCE.type_name: encode_reference,
+            _COMMAND.type_name: encode_command}
 
 
-def reader(decode, handler, refuse):
-    """A raw subscription's callback: `handler(decode(data))`, or `refuse(text)` with the reason when
-    `decode` refuses the sample (WireFormatError)."""
+def reader(decode, handler, refuse, with_data=False):
+    """A raw subscription's callback: `handler(decode(data))` (`handler(decode(data), data)` `with_data`,
+    for a reader that verifies the bytes' signature), or `refuse(text)` with the reason when `decode`
+    refuses the sample (WireFormatError)."""
     def on_data(data):
         try:
             sample = decode(data)
         except WireFormatError as exc:
             refuse(str(exc))
             return
-        handler(sample)
+        if with_data:
+            handler(sample, data)
+        else:
+            handler(sample)
     return on_data
 
 
@@ -347,14 +354,14 @@ def serialized_stamp_ns(data, type_name='serialized message'):
     return sec * _NS_PER_S + nanosec
 
 
-def reference_bytes(frame_id, stamp_ns, values, sign=None):
+def reference_bytes(frame_id, stamp_ns, values, signer=None):
     """The serialized AttitudeReference stamped `stamp_ns` (integer ns) whose eta_r, eta_r_dot and
-    eta_r_ddot are the 9 floats of `values`, in that order; signed with `sign(content, frame_id)` ->
-    (link_id, signature_timestamp, signature) (heli_runtime.signing.Signer.sign_values), else unsigned."""
+    eta_r_ddot are the 9 floats of `values`, in that order; signed by `signer` (a heli_runtime.signing
+    Signer of AttitudeReference: its link id, then `signer.sign_encoded`), else unsigned."""
     sec, nanosec = divmod(stamp_ns, _NS_PER_S)
-    if sign is None:
+    if signer is None:
         return _REFERENCE.pack(frame_id, sec, nanosec, *values, 0, 0, 0)
-    return _REFERENCE.pack(frame_id, sec, nanosec, *values, *sign((sec, nanosec, *values), frame_id))
+    return signer.sign_encoded(_REFERENCE.pack(frame_id, sec, nanosec, *values, signer.link_id, 0, 0))
 
 
 def controller_state_bytes(frame_id, stamp_ns, tick, t0_ns, values, type_name=CONTROLLER_STATE_TYPE):

@@ -1,8 +1,9 @@
 """heli_runtime.signing: signed servo commands, the verifier's refusals, the key file rules."""
 
-import hmac
+import hashlib
 import os
 import stat
+import struct
 import subprocess
 import sys
 
@@ -10,7 +11,7 @@ import pytest
 
 from heli_msgs.msg import ServoCommand
 
-from heli_runtime import signing
+from heli_runtime import signing, wire
 from heli_runtime.signing import CommandSigner, CommandVerifier, KeyFileError
 
 T0_NS = 1_800_000_000 * 10 ** 9   # a fixed wall-clock time (2027) for deterministic timestamps
@@ -37,22 +38,28 @@ def command(delta=(0.1, -0.2, 2.4), tick=7, mode=ServoCommand.MODE_ACTIVE):
 
 
 KEY = bytes(range(32))
+# The signature of command() signed by link 3 at T0_NS under KEY (BLAKE2s-64 of the tag and its bytes).
+EXPECTED_SIGNATURE = '40fa01566996214f'
 
 
-def test_signature_is_truncated_hmac_sha256_of_the_layout():
+def test_signature_is_keyed_blake2s_of_the_serialized_bytes_before_it():
     clock = FakeClock()
     msg = CommandSigner(KEY, link_id=3, clock_ns=clock).sign(command())
     assert msg.link_id == 3
     assert msg.signature_timestamp == (T0_NS - signing.EPOCH_2015_NS) // 10_000
     assert msg.signature_timestamp < 2 ** 48
-    digest = hmac.new(KEY, signing.command_layout(msg), 'sha256').digest()
-    assert msg.signature == int.from_bytes(digest[:8], 'big')
-    assert msg.signature != 0
+    data = wire.encode_command(msg)
+    signed = b'heli/ServoCommand/v4\0' + data[:-8]
+    assert signing.command_layout(msg) == signed
+    digest = hashlib.blake2s(signed, key=KEY, digest_size=8).digest()
+    assert data[-8:] == digest and msg.signature == int.from_bytes(digest, 'little')
+    assert digest.hex() == EXPECTED_SIGNATURE
+    assert struct.unpack('<QQ', data[-16:]) == (msg.signature_timestamp, msg.signature)
 
 
 def test_signer_and_verifier_compute_signature_of_as_the_frame_id_changes():
-    """The signer's and the verifier's MAC (keyed once, copied per command, the frame id's bytes kept)
-    is signature_of for every command, the frame id changing between them."""
+    """The signer's and the verifier's MAC (keyed once, copied per command) is signature_of for every
+    command, the frame id changing between them."""
     signer, verifier = CommandSigner(KEY, clock_ns=FakeClock()), CommandVerifier(KEY, clock_ns=FakeClock())
     for i, frame in enumerate(['world', 'world', 'base_link', '', 'wörld', 'world']):
         msg = command(delta=(0.1 * i, -0.2, 2.4), tick=i)
@@ -62,10 +69,6 @@ def test_signer_and_verifier_compute_signature_of_as_the_frame_id_changes():
         assert verifier.check(msg) is None, frame
         msg.header.frame_id = frame + 'x'
         assert verifier.check(msg) == 'forged', frame
-    # The RFC 2104 construction for any key length (a key longer than SHA-256's block is hashed first).
-    for key in (b'', b'k' * 32, b'k' * 64, bytes(range(100))):
-        want = int.from_bytes(hmac.new(key, signing.command_layout(msg), 'sha256').digest()[:8], 'big')
-        assert signing._Mac(key).signature(msg) == want, len(key)
 
 
 def test_layout_covers_every_signed_field():
@@ -372,18 +375,29 @@ def test_max_skew_counts_whole_10_us_units_rounded_down():
         'clock_skew'
 
 
-def test_the_mac_keeps_the_frame_ids_bytes_while_it_stays_the_same(monkeypatch):
-    """Signer and verifier lay out the frame id once per change of it, not once per command."""
-    laid_out = []
-    frame_bytes = signing._frame_bytes
-    monkeypatch.setattr(signing, '_frame_bytes', lambda frame_id: laid_out.append(frame_id) or frame_bytes(frame_id))
+def test_the_received_bytes_are_verified_so_any_byte_changed_before_the_signature_is_forged():
+    """sign_encoded changes only the timestamp and the signature of the serialized command; the verifier
+    MACs the bytes it is given, padding included, and reads link and timestamp from the decoded values."""
     clock = FakeClock()
-    signer, verifier = CommandSigner(KEY, clock_ns=clock), CommandVerifier(KEY, clock_ns=clock)
-    for frame in ('world', 'world', 'world', 'base_link', 'base_link', 'world'):
-        msg = command()
-        msg.header.frame_id = frame
-        assert verifier.check(signer.sign(msg)) is None
-    assert laid_out == ['world', 'world', 'base_link', 'base_link', 'world', 'world']
+    signer = CommandSigner(KEY, link_id=5, clock_ns=clock)
+    msg = command()
+    msg.link_id = 5
+    data = wire.encode_command(msg)
+    signed = signer.sign_encoded(data)
+    assert len(signed) == len(data) and signed[:-16] == data[:-16]
+    values = wire.decode_command.fields(signed)[1]
+    assert values[-3:] == (5, (T0_NS - signing.EPOCH_2015_NS) // 10_000, int.from_bytes(signed[-8:], 'little'))
+    for i in range(len(signed) - 8):
+        altered = bytearray(signed)
+        altered[i] ^= 0x01
+        verifier = CommandVerifier(KEY, clock_ns=clock)
+        assert verifier.check_data(bytes(altered), values) == 'forged', i
+    verifier = CommandVerifier(KEY, clock_ns=clock)
+    assert verifier.check_data(signed, values) is None
+    assert verifier.check_data(signed, values) == 'replayed'
+    with pytest.raises(ValueError, match=r"^data: expected a sample serialized by heli_runtime.wire "
+                                         r"\(encapsulation 00010000\), got '00000000'$"):
+        signer.sign_encoded(b'\x00\x00' + data[2:])
 
 
 def test_create_run_key_makes_a_private_directory_with_a_loadable_key():

@@ -1,5 +1,7 @@
 """The generic signer and verifier for each signed type, the stream guard's report and the verified reader."""
 
+import hashlib
+
 import numpy as np
 import pytest
 
@@ -79,16 +81,18 @@ def test_each_type_signs_and_refuses_unsigned_forged_replayed_and_skewed_with_ex
 def test_the_layout_is_derived_from_the_msg_file_and_covers_every_field_but_the_signature(type_name):
     make, _ = SAMPLES[type_name]
     layout = signed_layout.signed_layout(type_name)
-    assert layout.tag == f"heli/{type_name.rsplit('/', 1)[-1]}/v3\0".encode()
+    assert layout.tag == f"heli/{type_name.rsplit('/', 1)[-1]}/v4\0".encode()
     msg = Signer(type_name, KEY, 5, FakeClock()).sign(make())
-    want = int.from_bytes(__import__('hmac').digest(KEY, layout.layout(msg), 'sha256')[:8], 'big')
+    data = layout.encode(msg)
+    want = int.from_bytes(hashlib.blake2s(layout.tag + data[:-8], key=KEY, digest_size=8).digest(), 'little')
     assert msg.signature == want == signing.signature_of(KEY, msg, type_name)
-    base = layout.layout(msg)
+    base = layout.signed_bytes(msg)
+    assert base == layout.tag + data[:-8]
     msg.signature ^= 1
-    assert layout.layout(msg) == base            # the signature is not signed
+    assert layout.signed_bytes(msg) == base            # the signature is not signed
     for name in ('link_id', 'signature_timestamp'):
         setattr(msg, name, getattr(msg, name) + 1)
-        assert layout.layout(msg) != base, name
+        assert layout.signed_bytes(msg) != base, name
         setattr(msg, name, getattr(msg, name) - 1)
 
 
@@ -111,7 +115,7 @@ def test_an_unsigned_message_type_is_refused_naming_its_fields():
 def test_reference_bytes_signed_verify_on_the_wire_values():
     clock = FakeClock()
     signer = Signer(REFERENCE_TYPE, KEY, 4, clock)
-    data = reference_bytes('', 5_000_000, [0.5] * 9, signer.sign_values)
+    data = reference_bytes('', 5_000_000, [0.5] * 9, signer)
     sample = decode_reference(data)
     assert sample.link_id == 4 and sample.signature != 0
     assert Verifier(REFERENCE_TYPE, KEY, clock_ns=clock).check(sample) is None

@@ -12,13 +12,14 @@ bytes) or None:
   waits for.
 One draw of six numbers per new tick, in the order of heli_sim.noise.SensorNoise, so a lockstep run equals
 the offline simulation. With a `signer` (heli_runtime.signing.Signer of AttitudeState) every measurement
-that goes out is signed, a repeated one afresh (its reader refuses a signature timestamp it has accepted).
+that goes out is signed, a repeated one afresh: its bytes with a new timestamp and signature (its reader
+refuses a signature timestamp it has accepted).
 Whether a true state is authentic is decided before it gets here (heli_runtime.stream_auth.StreamGuard).
 """
 
 import numpy as np
 
-from heli_runtime.wire import StateSample, decode_state, encode_state
+from heli_runtime.wire import StateSample, encode_state
 
 
 class NoiseLoop:
@@ -51,7 +52,7 @@ class NoiseLoop:
         if self._last is not None and self._last[0] == key:
             if self.signer is None:
                 return self._last[1]
-            return encode_state(self.signer.sign(decode_state(self._last[1])))
+            return self.signer.sign_encoded(self._last[1])
         out = self._out
         if not self.noise.measure_into(msg.eta, msg.eta_dot, out.eta, out.eta_dot):
             self.refused_inputs += 1
@@ -61,9 +62,7 @@ class NoiseLoop:
         out.header = msg.header
         out.tick = msg.tick
         out.status = msg.status
-        if self.signer is not None:
-            self.signer.sign(out)
-        data = encode_state(out)
+        data = encode_state(out) if self.signer is None else self.signer.encode(out)
         self._last = (key, data)
         if self.drop_fraction > 0.0 and msg.tick > 0 and self._drop_rng.random() < self.drop_fraction:
             self.dropped += 1

@@ -132,15 +132,15 @@ class PlantLoop:
         it waits for (the retransmit timer would publish it too, later); else None."""
         return self.driver.start(subscribers)
 
-    def on_command(self, msg, now_ns):
-        """A decoded servo command that arrived at `now_ns`: refused and counted (non-finite, stale in
-        lockstep, not authentic), or held. Returns the publication of the tick it completes (lockstep)."""
+    def on_command(self, msg, now_ns, data=None):
+        """A decoded servo command that arrived at `now_ns` as `data` (the bytes verified; None: `msg` as
+        heli_runtime.wire serializes it): refused and counted (non-finite, stale, not authentic), or held."""
         values = (msg.delta_lon, msg.delta_lat, msg.delta_ped)
         if not (math.isfinite(values[0]) and math.isfinite(values[1]) and math.isfinite(values[2])):
             self.refused_commands += 1
             self.warn('non_finite', f'refused a non-finite servo command {values} ({self.refused_commands} so far)')
             return None
-        return self.driver.on_command(msg, values, now_ns)
+        return self.driver.on_command(msg, values, now_ns, data)
 
     def on_retransmit_timer(self, subscribers):
         """Lockstep, a steady timer: the current tick again if the loop made no progress since the previous
@@ -288,12 +288,12 @@ class LockstepDriver:
         self.tick_at_last_check = loop.control_tick
         return publication
 
-    def on_command(self, msg, command, now_ns):
+    def on_command(self, msg, command, now_ns, data):
         loop = self.loop
         if loop.done or loop.crashed or msg.measurement_tick != loop.control_tick:
             loop.stale_commands += 1   # a retransmitted answer for a tick already advanced
             return None
-        if not loop.guard.authentic(msg):
+        if not loop.guard.authentic(msg, data):
             return None
         loop.hold(msg, command, now_ns)
         started = loop.monitor.begin()
@@ -338,8 +338,8 @@ class RealtimeDriver:
     def on_retransmit_timer(self, subscribers):
         return None
 
-    def on_command(self, msg, command, now_ns):
-        if not self.loop.guard.authentic(msg):
+    def on_command(self, msg, command, now_ns, data):
+        if not self.loop.guard.authentic(msg, data):
             return None
         self.loop.hold(msg, command, now_ns)
         self.command_tick = msg.measurement_tick

@@ -71,7 +71,7 @@ class PlantSimulatorNode(Node):
         publish_qos, subscribe_qos = stream_qos(p['stream_reliability'])
         self.state_pub = self.create_publisher(AttitudeState, TRUE_STATE, publish_qos,
                                                qos_overriding_options=QOS_OVERRIDES)
-        self.on_command_data = reader(decode_command, self._on_command, self.loop.malformed)
+        self.on_command_data = reader(decode_command, self._on_command, self.loop.malformed, with_data=True)
         self.create_subscription(ServoCommand, SERVO_COMMAND, self.on_command_data, subscribe_qos, raw=True,
                                  qos_overriding_options=QOS_OVERRIDES)
         self.poses = PosePublisher(self, POSE, p['frame_id'], p['body_marker']) if p['pose_rate'] > 0 else None
@@ -108,8 +108,8 @@ class PlantSimulatorNode(Node):
         """Lockstep: publish the initial state (tick 0); the retransmit timer would do it too, later."""
         self._publish(self.loop.start(self.state_pub.get_subscription_count()))
 
-    def _on_command(self, msg):
-        self._publish(self.loop.on_command(msg, self._node_clock.now_ns()))
+    def _on_command(self, msg, data):
+        self._publish(self.loop.on_command(msg, self._node_clock.now_ns(), data))
 
     def _on_retransmit_timer(self):
         self._publish(self.loop.on_retransmit_timer(self.state_pub.get_subscription_count()))

@@ -351,7 +351,7 @@ def test_with_a_verifier_an_unsigned_command_is_refused_with_its_reason_and_a_si
     values = loop.diagnostic_values(0, 1)
     assert {k: values[k] for k in ('command authentication', 'accepted signed commands', 'command links seen',
                                    'refused commands: unsigned', 'servo_command writers')} == {
-        'command authentication': 'on (HMAC-SHA256)', 'accepted signed commands': 1, 'command links seen': '3',
+        'command authentication': 'on (BLAKE2s-64)', 'accepted signed commands': 1, 'command links seen': '3',
         'refused commands: unsigned': 1, 'servo_command writers': 1}
     assert loop.status(0) == (ERROR, '1 servo commands refused since the last report (last: unsigned command '
                                      '(link 0))')
