@@ -16,9 +16,9 @@ float64[3] eta_dot
 uint64 tick
 uint8 status
 
-# Authentication (heli_runtime.signing, as ServoCommand's): signature is the HMAC-SHA256, truncated to its
-# first 64 bits (big-endian), of the canonical byte layout of the fields above and of link_id and
-# signature_timestamp, under the 32-byte key of the writer's command_key_file parameter. link_id names
+# Authentication (heli_runtime.signing, as ServoCommand's): signature is the keyed BLAKE2s-64 MAC, under
+# the 32-byte key of the writer's command_key_file parameter, of the type's tag and the serialized sample
+# (heli_runtime.wire's CDR bytes, zero padding) before this field, link_id and signature_timestamp included. link_id names
 # the writer (heli_runtime.signing.LINK_IDS); signature_timestamp: 48 bits, units of 10 us, strictly
 # increasing per link (replay protection). All three are 0 on an unsigned sample.
 uint8 link_id

@@ -21,9 +21,10 @@ uint64 measurement_tick
 builtin_interfaces/Time reference_stamp
 uint8 mode
 
-# Authentication (heli_runtime.signing, modelled on MAVLink 2 message signing). signature is the
-# HMAC-SHA256, truncated to its first 64 bits (big-endian), of the canonical byte layout of the fields
-# above and of link_id and signature_timestamp, under the 32-byte key of the command_key_file parameter.
+# Authentication (heli_runtime.signing, modelled on MAVLink 2 message signing). signature is the keyed
+# BLAKE2s-64 MAC, under the 32-byte key of the command_key_file parameter, of the type's tag and the
+# serialized command (heli_runtime.wire's CDR bytes, zero padding) before this field: every field above,
+# link_id and signature_timestamp included. Its 8 bytes are the field's bytes on the wire.
 # signature_timestamp: 48 bits, units of 10 us, strictly increasing per link (replay protection).
 # All three are 0 on an unsigned command.
 uint8 link_id
