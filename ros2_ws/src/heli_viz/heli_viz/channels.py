@@ -40,7 +40,8 @@ POSE_SCHEMA = 'foxglove.PoseInFrame'
 TRACKING_ERROR_SCHEMA = 'heli.TrackingError'
 DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 PARAMETER_EVENT_TYPE = 'rcl_interfaces/msg/ParameterEvent'
-COMMAND_OMITTED = ('signature', 'signature_timestamp')   # not plottable (64-bit), no use in a viewer
+# The signed streams' signature fields: not plottable (64-bit), of no use in a viewer; link_id is kept.
+SIGNATURE_OMITTED = ('signature', 'signature_timestamp')
 
 # Relative names, as heli_runtime.topics and heli_runtime.pose_publisher spell them (a test compares).
 TRUE_STATE, REFERENCE, SERVO_COMMAND = 'true_state', 'reference', 'servo_command'
@@ -105,10 +106,11 @@ def tracking_error_schema():
 
 def channel_specs(law_states):
     """Every channel, in order; `law_states`: {relative topic: message type} of the laws' internals."""
-    specs = [ChannelSpec(TRUE_STATE, 'json', STATE_TYPE, 'jsonschema', message_schema(STATE_TYPE)),
-             ChannelSpec(REFERENCE, 'json', REFERENCE_TYPE, 'jsonschema', message_schema(REFERENCE_TYPE)),
+    specs = [ChannelSpec(TRUE_STATE, 'json', STATE_TYPE, 'jsonschema', message_schema(STATE_TYPE, SIGNATURE_OMITTED)),
+             ChannelSpec(REFERENCE, 'json', REFERENCE_TYPE, 'jsonschema',
+                         message_schema(REFERENCE_TYPE, SIGNATURE_OMITTED)),
              ChannelSpec(SERVO_COMMAND, 'json', COMMAND_TYPE, 'jsonschema',
-                         message_schema(COMMAND_TYPE, COMMAND_OMITTED))]
+                         message_schema(COMMAND_TYPE, SIGNATURE_OMITTED))]
     specs += [ChannelSpec(topic, 'json', type_name, 'jsonschema', message_schema(type_name))
               for topic, type_name in law_states.items()]
     specs += [ChannelSpec(POSE, 'json', POSE_SCHEMA, 'jsonschema', pose_schema()),

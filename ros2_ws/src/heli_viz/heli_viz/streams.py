@@ -14,13 +14,13 @@ from collections import Counter, OrderedDict
 from heli_runtime.wire import WireFormatError, serialized_stamp_ns
 
 from heli_viz.channels import (
-    COMMAND_OMITTED,
     COMMAND_TYPE,
     POSE,
     REFERENCE,
     REFERENCE_POSE,
     REFERENCE_TYPE,
     SERVO_COMMAND,
+    SIGNATURE_OMITTED,
     STATE_TYPE,
     TRACKING_ERROR,
     TRUE_STATE,
@@ -42,8 +42,9 @@ class LiveStreams:
         period = period_ns(rate)
         self._due = {topic: Decimator(period).due for topic in (TRUE_STATE, REFERENCE, SERVO_COMMAND, POSE,
                                                                 REFERENCE_POSE, *self.law_states)}
-        self._texts = {TRUE_STATE: MessageText(STATE_TYPE), REFERENCE: MessageText(REFERENCE_TYPE),
-                       SERVO_COMMAND: MessageText(COMMAND_TYPE, COMMAND_OMITTED),
+        self._texts = {TRUE_STATE: MessageText(STATE_TYPE, SIGNATURE_OMITTED),
+                       REFERENCE: MessageText(REFERENCE_TYPE, SIGNATURE_OMITTED),
+                       SERVO_COMMAND: MessageText(COMMAND_TYPE, SIGNATURE_OMITTED),
                        **{topic: MessageText(type_name) for topic, type_name in self.law_states.items()}}
         self._poses = {POSE: PoseText(), REFERENCE_POSE: PoseText()}
         self.clock_ns = None                 # the newest stamp of a stream sample seen

@@ -55,19 +55,19 @@ def test_channel_names_are_the_stack_topic_names():
 
 def test_a_state_maps_to_its_fields_exactly_and_the_schema_lists_them():
     eta = (0.1234567890123, -0.2, math.pi / 3)
-    payload = ch.message_payload(ch.STATE_TYPE, _state(3 * MS + 1_000_000_000, eta, tick=42))
+    payload = ch.message_payload(ch.STATE_TYPE, _state(3 * MS + 1_000_000_000, eta, tick=42), ch.SIGNATURE_OMITTED)
     assert payload == {'header': {'stamp': {'sec': 1, 'nanosec': 3 * MS}, 'frame_id': 'world'},
-                       'eta': list(eta), 'eta_dot': [0.1, 0.2, 0.3], 'tick': 42, 'status': 0}
+                       'eta': list(eta), 'eta_dot': [0.1, 0.2, 0.3], 'tick': 42, 'status': 0, 'link_id': 0}
     assert json.loads(ch._dumps(payload)) == payload                 # JSON carries float64 exactly
-    assert set(ch.message_schema(ch.STATE_TYPE)['properties']) == set(payload)
+    assert set(ch.message_schema(ch.STATE_TYPE, ch.SIGNATURE_OMITTED)['properties']) == set(payload)
 
 
 def test_a_command_leaves_its_signature_out():
-    payload = ch.message_payload(ch.COMMAND_TYPE, _command(0, (0.5, -0.25, 2.0)), ch.COMMAND_OMITTED)
+    payload = ch.message_payload(ch.COMMAND_TYPE, _command(0, (0.5, -0.25, 2.0)), ch.SIGNATURE_OMITTED)
     assert (payload['delta_lon'], payload['delta_lat'], payload['delta_ped']) == (0.5, -0.25, 2.0)
     assert payload['measurement_stamp'] == {'sec': 1, 'nanosec': 2} and payload['measurement_tick'] == 7
-    assert not set(ch.COMMAND_OMITTED) & set(payload)
-    assert set(ch.message_schema(ch.COMMAND_TYPE, ch.COMMAND_OMITTED)['properties']) == set(payload)
+    assert not set(ch.SIGNATURE_OMITTED) & set(payload)
+    assert set(ch.message_schema(ch.COMMAND_TYPE, ch.SIGNATURE_OMITTED)['properties']) == set(payload)
 
 
 @pytest.mark.parametrize('type_name', sorted(set(LAW_STATES.values())))

@@ -54,7 +54,7 @@ class Law:
 
     def __init__(self):
         self.gains = SimpleNamespace(describe=lambda: {name: [float(i)] * 3 for i, name in enumerate(
-            ('d', 'k', 'beta', 'alpha'))})
+            ('d', 'k', 'beta', 'alpha', 'windup_limit'))})
 
     def internals(self):
         return {name: np.full(3, 0.5 * i) for i, name in enumerate(LAWS['rise'].internals)}

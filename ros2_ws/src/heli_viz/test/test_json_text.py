@@ -49,8 +49,8 @@ def test_a_reference_and_a_command_s_text_are_their_payloads_json():
     sample.measurement_stamp, sample.measurement_tick = wire.Stamp(1, 2), 7
     sample.signature, sample.signature_timestamp, sample.mode = 2**64 - 1, 2**63, 1
     data = wire.encode_command(sample)
-    text = MessageText(ch.COMMAND_TYPE, ch.COMMAND_OMITTED)
-    assert _text(text, data) == ch._dumps(ch.message_payload(ch.COMMAND_TYPE, data, ch.COMMAND_OMITTED))
+    text = MessageText(ch.COMMAND_TYPE, ch.SIGNATURE_OMITTED)
+    assert _text(text, data) == ch._dumps(ch.message_payload(ch.COMMAND_TYPE, data, ch.SIGNATURE_OMITTED))
     assert b'signature' not in _text(text, data)
 
 
