@@ -64,12 +64,10 @@ class RealtimeFlight:
         return fifo_thread(REALTIME_OBSERVER_PRIORITY) if self.fifo else contextlib.nullcontext(False)
 
 
-# Tests that ask for a real-time flight or a separate-process fault stack are judged against the wall
-# clock: they carry the `wallclock` mark without saying so (heli_testing.suite runs them alone).
-WALLCLOCK_FIXTURES = frozenset({'realtime_flight', 'make_stack'})
-
-
 def pytest_collection_modifyitems(items):
+    # A test that asks for a real-time flight or a separate-process fault stack is judged against the
+    # wall clock: it carries the `wallclock` mark without saying so (heli_testing.suite runs it alone).
+    from heli_testing.suite import WALLCLOCK_FIXTURES
     for item in items:
         if WALLCLOCK_FIXTURES.intersection(getattr(item, 'fixturenames', ())):
             item.add_marker(pytest.mark.wallclock)

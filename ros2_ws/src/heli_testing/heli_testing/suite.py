@@ -14,8 +14,14 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 NO_TESTS_COLLECTED = 5   # pytest's exit status when a selection is empty
+ROOT = Path(__file__).resolve().parents[4]
+TESTS = 'ros2_ws/src/*/test/test_*.py'
+# A test that asks for one of these fixtures is judged against the wall clock: it carries the `wallclock`
+# mark without saying so (conftest.py marks it at collection).
+WALLCLOCK_FIXTURES = frozenset({'realtime_flight', 'make_stack'})
 
 
 def worker_count(cpus=None):
@@ -23,12 +29,22 @@ def worker_count(cpus=None):
     return max(1, cpus if cpus is not None else (os.cpu_count() or 1))
 
 
-def passes(workers):
-    """The two pytest argument lists of the whole suite, in order, each with its title."""
+def wallclock_files(root=ROOT):
+    """The test files that may hold a `wallclock` test, relative to `root`: those whose text names the mark
+    or one of WALLCLOCK_FIXTURES (a test can only get the mark through one of them). The second pass
+    collects these files only, instead of every test of the suite."""
+    words = ('wallclock', *sorted(WALLCLOCK_FIXTURES))
+    return sorted(str(path.relative_to(root)) for path in Path(root).glob(TESTS)
+                  if any(word in path.read_text(encoding='utf-8') for word in words))
+
+
+def passes(workers, second_pass_files=()):
+    """The two pytest argument lists of the whole suite, in order, each with its title; the second pass
+    collects `second_pass_files` only (every test when empty)."""
     return [
         # worksteal: a worker that runs out takes queued tests from the other (their lengths vary 1000x).
         (f'not wallclock, {workers} workers', ['-m', 'not wallclock', '-n', str(workers), '--dist', 'worksteal']),
-        ('wallclock, one at a time', ['-m', 'wallclock']),
+        ('wallclock, one at a time', ['-m', 'wallclock', *second_pass_files]),
     ]
 
 
@@ -44,7 +60,7 @@ def main(argv=None):
     if argv:
         return subprocess.call(pytest + argv)
     statuses, lines = [], []
-    for title, arguments in passes(worker_count()):
+    for title, arguments in passes(worker_count(), wallclock_files()):
         print(f'\n===== ./heli test: {title} =====', flush=True)
         start = time.monotonic()
         status = subprocess.call(pytest + arguments)

@@ -12,6 +12,26 @@ def test_the_first_pass_spreads_the_unmarked_tests_and_the_second_runs_the_wallc
     assert second == ['-m', 'wallclock'] and second_title == 'wallclock, one at a time'
 
 
+def test_the_second_pass_collects_only_the_files_that_can_hold_a_wallclock_test(tmp_path):
+    tests = tmp_path / 'ros2_ws' / 'src' / 'pkg' / 'test'
+    tests.mkdir(parents=True)
+    (tests / 'test_marked.py').write_text('pytestmark = pytest.mark.wallclock\n')
+    (tests / 'test_flight.py').write_text('def test_x(realtime_flight):\n    pass\n')
+    (tests / 'test_kill.py').write_text('def test_y(make_stack):\n    pass\n')
+    (tests / 'test_plain.py').write_text('def test_z(tmp_path):\n    pass\n')
+    (tests / 'helper.py').write_text('# wallclock\n')
+    wanted = [f'ros2_ws/src/pkg/test/test_{name}.py' for name in ('flight', 'kill', 'marked')]
+    assert suite.wallclock_files(tmp_path) == wanted
+    assert suite.passes(2, ['a.py'])[1][1] == ['-m', 'wallclock', 'a.py']
+
+
+def test_the_suites_wallclock_files_hold_every_wallclock_test():
+    files = suite.wallclock_files()
+    assert 'ros2_ws/src/heli_bringup/test/test_fault_injection.py' in files
+    assert 'ros2_ws/src/heli_bringup/test/test_stack_realtime.py' in files
+    assert 'ros2_ws/src/heli_control/test/test_sdu.py' not in files
+
+
 @pytest.mark.parametrize('cpus, workers', [(None, None), (1, 1), (0, 1), (8, 8)])
 def test_one_worker_per_cpu_and_at_least_one(cpus, workers, monkeypatch):
     monkeypatch.setattr(suite.os, 'cpu_count', lambda: 3)
@@ -41,6 +61,6 @@ def test_no_argument_runs_both_passes_and_reports_each(monkeypatch, capsys):
     calls = []
     monkeypatch.setattr(suite.subprocess, 'call', lambda argv: calls.append(argv[3:]) or (0 if len(calls) == 1 else 1))
     assert suite.main([]) == 1
-    assert calls == [arguments for _, arguments in suite.passes(suite.worker_count())]
+    assert calls == [arguments for _, arguments in suite.passes(suite.worker_count(), suite.wallclock_files())]
     out = capsys.readouterr().out
     assert 'wallclock, one at a time: exit status 1' in out and 'exit status 0' in out
