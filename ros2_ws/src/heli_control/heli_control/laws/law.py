@@ -30,9 +30,26 @@ that runs a law goes through the `Law` record here:
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 
 class GainError(ValueError):
     """A gain breaks its declared rule; the message names the gain, the axis index and the value."""
+
+
+def checked_gain(rules, name, value):
+    """`value` as a read-only array of 3 floats obeying `rules[name]` (a law's gain_rules()); GainError
+    naming the gain, the axis and the value otherwise."""
+    try:
+        values = [float(v) for v in np.asarray(value, dtype=float).reshape(-1)]
+    except (TypeError, ValueError):
+        raise GainError(f'{name}: expected a list of 3 numbers, got {value!r}') from None
+    found = rules[name].violation(values)
+    if found is not None:
+        raise GainError(f'{found[0]}: {found[1]}')
+    arr = np.array(values)
+    arr.setflags(write=False)
+    return arr
 
 
 @dataclass(frozen=True)

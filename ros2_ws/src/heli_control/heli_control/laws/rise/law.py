@@ -26,7 +26,7 @@ import numpy as np
 
 from heli_runtime.param_schema import declared, load_declarations
 
-from heli_control.laws.law import GainError
+from heli_control.laws.law import GainError, checked_gain
 
 AXES = ('roll', 'pitch', 'yaw')
 GAIN_NAMES = ('k', 'beta', 'alpha', 'd', 'windup_limit')
@@ -55,16 +55,7 @@ def gain_rules():
 
 def _checked(name, value):
     """`value` as a read-only array of 3 floats obeying the gain's rule; GainError otherwise."""
-    try:
-        values = [float(v) for v in np.asarray(value, dtype=float).reshape(-1)]
-    except (TypeError, ValueError):
-        raise GainError(f'{name}: expected a list of 3 numbers, got {value!r}') from None
-    found = gain_rules()[name].violation(values)
-    if found is not None:
-        raise GainError(f'{found[0]}: {found[1]}')
-    arr = np.array(values)
-    arr.setflags(write=False)
-    return arr
+    return checked_gain(gain_rules(), name, value)
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ import numpy as np
 
 from heli_runtime.param_schema import declared, load_declarations
 
-from heli_control.laws.law import GainError
+from heli_control.laws.law import GainError, checked_gain
 
 GAIN_NAMES = ('k1', 'k2', 'k3', 'k4', 'windup_limit')
 PARAMETERS = Path(__file__).resolve().parent / 'parameters.yaml'
@@ -47,16 +47,8 @@ def gain_rules():
 
 
 def _checked(name, value):
-    try:
-        values = [float(v) for v in np.asarray(value, dtype=float).reshape(-1)]
-    except (TypeError, ValueError):
-        raise GainError(f'{name}: expected a list of 3 numbers, got {value!r}') from None
-    found = gain_rules()[name].violation(values)
-    if found is not None:
-        raise GainError(f'{found[0]}: {found[1]}')
-    arr = np.array(values)
-    arr.setflags(write=False)
-    return arr
+    """`value` as a read-only array of 3 floats obeying the gain's rule; GainError otherwise."""
+    return checked_gain(gain_rules(), name, value)
 
 
 @dataclass(frozen=True)
