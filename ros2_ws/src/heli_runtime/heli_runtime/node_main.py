@@ -12,7 +12,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from heli_runtime.realtime import GcPolicy, apply_settings
+from heli_runtime.realtime import GcPolicy, apply_settings, fifo_thread, leave_fifo
 
 REALTIME_PARAMETERS = ('rt_priority', 'cpu_affinity', 'lock_memory', 'gc_mode')
 # A stopping node still running this long after SIGINT or SIGTERM exits (watch_stop_signals); below
@@ -32,6 +32,8 @@ STOP_GRACE_S = 3.0
 STALL_DUMP_S = 4.0
 STOP_DUMP_S = 3.5
 STALL_DUMP_ENV = 'HELI_STALL_DUMP_S'
+# The clean-up dump's timer thread: the highest SCHED_FIFO priority, since it must run whatever else does.
+STOP_WATCHDOG_PRIORITY = 99
 
 
 def dump_header(after_s):
@@ -82,8 +84,12 @@ class StallDump:
             self._registered = False
 
     def stopping(self):
+        """Arms the clean-up's dump. Its timer thread starts on SCHED_FIFO STOP_WATCHDOG_PRIORITY where the OS
+        permits (a thread inherits its creator's policy): above every thread of a node, so that threads
+        spinning at the node's priority cannot keep it from ending the process."""
         self._disarm()
-        faulthandler.dump_traceback_later(self.stop_after_s, exit=True)
+        with fifo_thread(STOP_WATCHDOG_PRIORITY):
+            faulthandler.dump_traceback_later(self.stop_after_s, exit=True)
 
     def cancel(self):
         self._disarm()
@@ -186,6 +192,9 @@ def run_node(node_class, name, args=None):
         # its clean-up or the interpreter's teardown, where Python restores the default handlers.
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, signal.SIG_IGN)
+        # The clean-up has no deadline: on normal scheduling, threads of the node that would spin in it
+        # share the CPUs with the rest of the machine instead of holding them (realtime.leave_fifo).
+        leave_fifo()
         watchdog.stopping()
         stage[0] = 'executor shutdown'
         executor.shutdown()

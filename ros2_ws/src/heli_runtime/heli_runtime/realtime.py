@@ -71,6 +71,24 @@ def normal_scheduling():
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
 
 
+def leave_fifo():
+    """Every thread of this process that runs on SCHED_FIFO or SCHED_RR back on normal scheduling; the number
+    moved. For the clean-up after a stop signal, which has no deadline: same-priority FIFO threads that
+    busy-wait on each other (seen inside Fast DDS, docs/realtime.md) never give up a CPU to one another,
+    nor to the process's own stop watchdogs at their priority; the kernel keeps a few percent of each CPU
+    for normal scheduling only. On normal scheduling the kernel shares the CPUs among them all. A thread
+    that is gone or refuses is left as it is."""
+    moved = 0
+    for tid in process_threads():
+        try:
+            if os.sched_getscheduler(tid) in (os.SCHED_FIFO, os.SCHED_RR):
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+                moved += 1
+        except OSError:
+            pass
+    return moved
+
+
 def set_process_fifo(pid, priority):
     """Every thread of the running process `pid` on SCHED_FIFO `priority` (raises OSError where refused): for
     a process that has no real-time setting of its own, once it is up."""

@@ -108,3 +108,31 @@ def test_threads_of_a_fifo_thread_inherit_it_and_processes_started_with_normal_s
     assert child.stdout.split() == [str(os.SCHED_OTHER), '0']
     assert inherited.stdout.split() == [str(os.SCHED_FIFO), '30']
     assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+LEAVES_FIFO = '''
+import os, threading
+from heli_runtime.realtime import leave_fifo, process_threads, set_fifo_priority
+release = threading.Event()
+workers = [threading.Thread(target=release.wait) for _ in range(2)]
+for worker in workers:
+    worker.start()
+assert set_fifo_priority(40)
+before = {os.sched_getscheduler(t) for t in process_threads()}
+moved = leave_fifo()
+after = {os.sched_getscheduler(t) for t in process_threads()}
+release.set()
+print(len(process_threads()), moved, sorted(before), sorted(after), leave_fifo())
+'''
+
+
+def test_leave_fifo_puts_every_thread_of_the_process_back_on_normal_scheduling():
+    """The clean-up's first step (heli_runtime.node_main.run_node): the main thread and two others, all on
+    SCHED_FIFO 40, end on SCHED_OTHER; a second call finds none to move."""
+    if not fifo_permitted():
+        pytest.skip('SCHED_FIFO is not permitted here')
+    out = subprocess.run([sys.executable, '-c', LEAVES_FIFO], capture_output=True, text=True, check=True,
+                         timeout=30).stdout.strip().split(maxsplit=2)
+    threads, moved, rest = int(out[0]), int(out[1]), out[2]
+    assert threads == moved == 3
+    assert rest == f'[{os.SCHED_FIFO}] [{os.SCHED_OTHER}] 0', rest

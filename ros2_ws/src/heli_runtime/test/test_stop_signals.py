@@ -118,3 +118,33 @@ def test_a_clean_up_stuck_in_c_holding_the_gil_ends_with_its_stack_and_status_1(
     assert dump_header(0.5) == 'Timeout (0:00:00.500000)!' and dump_header(2.0) == 'Timeout (0:00:02)!'
     assert err.startswith(dump_header(0.5)), err
     assert 'in stuck_in_clean_up_holding_the_gil' in err, err
+
+
+STUCK_CLEAN_UP_AT_FIFO = '''
+import os, re
+from heli_runtime.node_main import StallDump
+os.sched_setaffinity(0, {0})
+os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(40))
+StallDump(stop_after_s=0.5).stopping()
+print('cleaning up', flush=True)
+
+def spinning_at_fifo_holding_the_gil():
+    re.match(r'(a+)+$', 'a' * 40 + 'b')
+
+spinning_at_fifo_holding_the_gil()
+'''
+
+
+def test_a_clean_up_spinning_on_sched_fifo_still_ends_with_its_stack():
+    """The clean-up dump's timer thread runs above the node's priority: a main thread spinning on SCHED_FIFO
+    40, alone on its CPU, would otherwise keep a timer thread of its own priority (which it inherits) off
+    that CPU for good: the kernel leaves a share of a CPU to normal scheduling only."""
+    from heli_runtime.node_main import dump_header
+    from heli_runtime.realtime import fifo_permitted
+    if not fifo_permitted():
+        pytest.skip('SCHED_FIFO is not permitted here')
+    status, took, err = _run_to_its_end(STUCK_CLEAN_UP_AT_FIFO, 'cleaning up', 20)
+    assert status == 1, err
+    assert took < 10.0, took
+    assert err.startswith(dump_header(0.5)), err
+    assert 'in spinning_at_fifo_holding_the_gil' in err, err
