@@ -24,7 +24,6 @@ import re
 import shutil
 import signal
 import subprocess
-import tempfile
 import threading
 import time
 from pathlib import Path
@@ -118,9 +117,9 @@ class Processes:
         self.log_dir = Path(log_dir)
         self.started = []
 
-    def start(self, name, argv):
+    def start(self, name, argv, env=None):
         log = open(self.log_dir / f'{name}.log', 'w')
-        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, env=env)
         self.started.append((name, proc, log))
         return proc
 
@@ -691,12 +690,16 @@ def test_ros2_launch_default_arguments_refuse_a_rogue_writer(probe, processes, r
     reference's amplitude, 10 / 15 / 20 deg, plus 2 deg), the plant counts the refusals and reports them
     (ERROR) on /diagnostics, and the launch's own key is gone once it stops. The start is clean: no
     failsafe for an input that had not come yet."""
-    keys_before = set(Path(tempfile.gettempdir()).glob('heli_launch_key_*'))
-    launch = processes.start('launch', ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py'])
+    # The launch's temporary files go to a folder of this test's: a launch of another test running at the
+    # same time (pytest-xdist) makes its key in the shared temporary folder.
+    private_tmp = processes.log_dir / 'tmp'
+    private_tmp.mkdir()
+    launch = processes.start('launch', ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py'],
+                             env={**os.environ, 'TMPDIR': str(private_tmp)})
     rogue = RogueWriter(ros_domain_id)
     try:
         wait_stack_up(probe, processes)
-        made = set(Path(tempfile.gettempdir()).glob('heli_launch_key_*')) - keys_before
+        made = set(private_tmp.glob('heli_launch_key_*'))
         assert len(made) == 1, made
         key_file = next(iter(made)) / 'command.key'
         assert (key_file.stat().st_mode & 0o777) == 0o600
