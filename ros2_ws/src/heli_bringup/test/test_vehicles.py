@@ -10,8 +10,8 @@ own /clock and command key.
 - two lockstep vehicles at once as separate processes, each recording, one under the genuine `ros2
   launch` with `record:=true` (heli_launch where the tools are absent), the other under `heli_launch
   --record`: each bag readable, from tick 0, on its own clock, equal to the offline run;
-- on request (HELI_TEST_REALTIME_PAIR=1), two real-time vehicles at once as separate processes, each
-  tracking within the pair's bound
+- two real-time vehicles at once as separate processes (at PAIR_CONTROL_RATE), each tracking within the
+  pair's bound
   (PAIR_E1_BOUND_DEG, from the spread of ten flights of the pair), no failsafe, no refused command, the
   diagnostics named per vehicle, and the `record:=true` bag holding its own vehicle only.
 """
@@ -74,11 +74,11 @@ TRACKING_AFTER_S = _realtime_test_constant('TRACKING_AFTER_S')
 # bound 0.032/0.11/0.23 deg was passed in one of the ten, roll 0.079); the bound is 3x the largest per axis,
 # rounded down. A loop that lost the vehicle is degrees off.
 PAIR_E1_BOUND_DEG = np.array((0.23, 0.18, 0.33))
-# The real-time pair is flown on request (HELI_TEST_REALTIME_PAIR=1): two stacks of four SCHED_FIFO nodes
-# at 500 Hz, every stream signed, hold nearly both cores of the project's machine. In the suite's
-# wallclock pass of a fresh clone (2026-12-25) they held 93 % of the two CPUs for 15 s and the fifo guard
-# killed them; an earlier pass the same night flew it green (docs/vehicles.md).
-REALTIME_PAIR = os.environ.get('HELI_TEST_REALTIME_PAIR', '').strip() not in ('', '0')
+# The real-time pair flies at PAIR_CONTROL_RATE (control and state; physics 1 kHz), half the default, as
+# the fault tests do: two stacks of four SCHED_FIFO nodes at 500 Hz, every stream signed, held 93 % of the
+# project's two CPUs for 15 s in a fresh clone's wallclock pass (2026-12-25), and the fifo guard killed
+# them (docs/vehicles.md).
+PAIR_CONTROL_RATE = 250.0
 BAD_NAMESPACES = {'a b': "the character ' ' is not allowed", '1abc': "the name '1abc' starts with a digit",
                   '/x//y': "it holds an empty name ('//')", 'veh1/': "it ends with '/'"}
 NODES = ('plant_simulator', 'sensor_noise', 'reference_generator', 'rise_controller')
@@ -400,7 +400,7 @@ def _fly_two(launches, domain_id, log_dir):
               f"plant's largest loop delay {1e3 * delay_s:.0f} ms; host steal {watch.steal_percent():.1f} %")
         # The observer's count: a shortfall is the observer's loss as often as the stack's (never evidence for
         # a failure); the tracking is judged on the states it received, at least half of them.
-        expected = int(WINDOW_S * 500)
+        expected = int(WINDOW_S * PAIR_CONTROL_RATE)
         if count < 0.5 * expected:
             # The reference generator's own count of what it published against what the observer received:
             # an observer that lost them measured nothing (retry_policy 'observer_loss').
@@ -412,7 +412,7 @@ def _fly_two(launches, domain_id, log_dir):
                 lost.append(loss[0])
                 continue
             failures.append(stream_short(f'{name}: {count} of {expected} true states in the window', start, end,
-                                         (expected - count) / 500))
+                                         (expected - count) / PAIR_CONTROL_RATE))
         for axis, value, bound in zip(('roll', 'pitch', 'yaw'), e1, PAIR_E1_BOUND_DEG):
             if not value <= bound:
                 what = f'{name} {axis}: max |e1| {value:.4f} deg > {bound} deg'
@@ -440,8 +440,15 @@ def _fly_two(launches, domain_id, log_dir):
     return failures, problems + ([tails] if problems else []), watch, lost
 
 
-@pytest.mark.skipif(not REALTIME_PAIR, reason='two real-time stacks hold nearly both cores: flown on request '
-                    '(HELI_TEST_REALTIME_PAIR=1; docs/vehicles.md)')
+def pair_parameter_file(directory):
+    """The pair's parameter file: the paper's scenario at PAIR_CONTROL_RATE, real time, no end (keyed
+    `/**/<node>`: it serves either namespace)."""
+    from heli_bringup.launcher import write_parameter_file
+    from heli_bringup.stack_parameters import stack_parameters
+    scenario = load_scenario('paper', {'control_rate': PAIR_CONTROL_RATE})
+    return write_parameter_file(stack_parameters(scenario, 'realtime', 0.0), directory)
+
+
 def test_two_realtime_vehicles_track_side_by_side_and_record(ros_domain_id, tmp_path, realtime_flight):
     """veh_a under `ros2 launch ... namespace:=veh_a record:=true` (heli_launch where the tools are absent),
     veh_b under `heli_launch --namespace /veh_b`, both real time with the settings README says to run with:
@@ -455,14 +462,16 @@ def test_two_realtime_vehicles_track_side_by_side_and_record(ros_domain_id, tmp_
     from heli_bags.stack import read_trajectory
     settings = ['--rt-priority', '40', '--gc-mode', 'freeze'] if realtime_flight.fifo else []
     heli_launch = str(executable_path('heli_bringup', 'heli_launch'))
+    params = str(pair_parameter_file(tmp_path))
     verdicts.flying()
     for attempt in range(1, ATTEMPTS + 1):
         bag = tmp_path / f'bag_a{attempt}'
         launches = {
             'veh_a': (['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py', 'namespace:=veh_a', 'record:=true',
-                       f'record_dir:={bag}', *realtime_flight.launch_arguments()] if TOOLS else
-                      [heli_launch, '--namespace', 'veh_a', '--record', str(bag), *settings]),
-            'veh_b': [heli_launch, '--namespace', '/veh_b', *settings]}
+                       f'record_dir:={bag}', f'params_file:={params}', *realtime_flight.launch_arguments()]
+                      if TOOLS else
+                      [heli_launch, '--namespace', 'veh_a', '--record', str(bag), '--params-file', params, *settings]),
+            'veh_b': [heli_launch, '--namespace', '/veh_b', '--params-file', params, *settings]}
         with realtime_flight.observer():
             failures, problems, watch, lost = _fly_two(launches, ros_domain_id, tmp_path / f'attempt{attempt}')
         if problems:

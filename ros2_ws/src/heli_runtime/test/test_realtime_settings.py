@@ -118,11 +118,13 @@ workers = [threading.Thread(target=release.wait) for _ in range(2)]
 for worker in workers:
     worker.start()
 assert set_fifo_priority(40)
-before = {os.sched_getscheduler(t) for t in process_threads()}
+threads = process_threads()
+before = {os.sched_getscheduler(t) for t in threads}
 moved = leave_fifo()
-after = {os.sched_getscheduler(t) for t in process_threads()}
+after = {os.sched_getscheduler(t) for t in threads}
+again = leave_fifo()
 release.set()
-print(len(process_threads()), moved, sorted(before), sorted(after), leave_fifo())
+print(len(threads), moved, sorted(before), sorted(after), again)
 '''
 
 
