@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Spread of the real-time tests' figures over repeated flights, beside the bounds the tests check them against.
 
-    ./heli bench realtime_spread [--runs 10] [--only fault stack netns lossy replay] [--lock PATH] [--pause S]
+    ./heli bench realtime_spread [--runs 10] [--only fault stack netns lossy replay pair] [--lock PATH] [--pause S]
                                  [--factor 3] [--json PATH] [--from-json PATH]
 
 Each run is one pytest session of the real-time tests that hold a bound of a non-deterministic figure
@@ -47,6 +47,7 @@ FAULT = 'ros2_ws/src/heli_bringup/test/test_fault_injection.py'
 STACK = 'ros2_ws/src/heli_bringup/test/test_stack_realtime.py'
 NETNS = 'ros2_ws/src/heli_bringup/test/test_netns_stack.py'
 REPLAY = 'ros2_ws/src/heli_bags/test/test_bag_lockstep.py'
+VEHICLES = 'ros2_ws/src/heli_bringup/test/test_vehicles.py'
 FLIGHTS = {   # name: the tests of one run
     'fault': [f'{FAULT}::test_noise_node_killed_failsafe_then_recovery',
               f'{FAULT}::test_controller_killed_plant_holds_its_command_and_crashes',
@@ -55,6 +56,7 @@ FLIGHTS = {   # name: the tests of one run
     'netns': [f'{NETNS}::test_streams_cross_the_namespaces_and_the_loop_tracks'],
     'lossy': [f'{NETNS}::test_lossy_link_best_effort_tracks_and_reliable_does_not'],
     'replay': [f'{REPLAY}::test_replay_rate_start_selection_and_clock'],
+    'pair': [f'{VEHICLES}::test_two_realtime_vehicles_track_side_by_side_and_record'],
 }
 MARK = '@@realtime_spread'      # the plugin's line before each decision of the retry policy
 RECORDS_ENV = 'HELI_REALTIME_SPREAD_RECORDS'
@@ -123,6 +125,10 @@ FIGURES = [
     Figure('rt_e1', 'separate-process stack at 500 Hz: max |e1| from 5 s on, deg', STACK, 'RT_E1_BOUND_DEG',
            [r'max \|e1\| from the true state, deg: roll (?P<roll>' + NUMBER + r'), pitch (?P<pitch>' + NUMBER
             + r'), yaw (?P<yaw>' + NUMBER + ')']),
+    Figure('pair_e1', 'two real-time vehicles side by side at 250 Hz: max |e1| of each over its window, deg',
+           VEHICLES, 'PAIR_E1_BOUND_DEG',
+           [r'^veh_[ab]: max \|e1\| roll/pitch/yaw \[(?P<roll>' + NUMBER + r'), (?P<pitch>' + NUMBER + r'), (?P<yaw>'
+            + NUMBER + r')\] deg']),
     Figure('netns_track', 'across network namespaces: RMS |e1| over the second half, deg', NETNS, 'TRACK_BOUND_DEG',
            [r'^t\d+a\d: .*RMS \|e1\| second half (?P<v>\{[^}]*\})']),
     Figure('netns_lossy_best_effort', 'across namespaces, 2 % of the datagrams dropped, best effort: RMS |e1| '

@@ -287,6 +287,11 @@ class RecorderNode(Node):
                 except bag_io.BagWriteFailed as exc:
                     self._writing_failed(exc)
 
+    def finish(self):
+        """The recorder's own clean-up (heli_runtime.node_main runs it before the node's destruction): the bag
+        closed."""
+        self.close()
+
     def destroy_node(self):
         self.close()
         return super().destroy_node()

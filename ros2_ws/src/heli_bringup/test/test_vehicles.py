@@ -73,7 +73,7 @@ TRACKING_AFTER_S = _realtime_test_constant('TRACKING_AFTER_S')
 # per vehicle over WINDOW_S: roll 0.0057-0.0789, pitch 0.0158-0.0623, yaw 0.0224-0.1102 deg (the single-stack
 # bound 0.032/0.11/0.23 deg was passed in one of the ten, roll 0.079); the bound is 3x the largest per axis,
 # rounded down. A loop that lost the vehicle is degrees off.
-PAIR_E1_BOUND_DEG = np.array((0.23, 0.18, 0.33))
+PAIR_E1_BOUND_DEG = (0.23, 0.18, 0.33)
 # The real-time pair flies at PAIR_CONTROL_RATE (control and state; physics 1 kHz), half the default, as
 # the fault tests do: two stacks of four SCHED_FIFO nodes at 500 Hz, every stream signed, held 93 % of the
 # project's two CPUs for 15 s in a fresh clone's wallclock pass (2026-12-25), and the fifo guard killed

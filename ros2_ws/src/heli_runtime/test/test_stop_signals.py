@@ -148,3 +148,47 @@ def test_a_clean_up_spinning_on_sched_fifo_still_ends_with_its_stack():
     assert took < 10.0, took
     assert err.startswith(dump_header(0.5)), err
     assert 'in spinning_at_fifo_holding_the_gil' in err, err
+
+
+STUCK_IN_RCLPY = '''
+import re
+from heli_runtime.node_main import StallDump
+watchdog = StallDump(stop_after_s=0.5)
+watchdog.stopping()
+watchdog.middleware()
+print('destroying the node', flush=True)
+
+def stuck_in_node_destruction_holding_the_gil():
+    re.match(r'(a+)+$', 'a' * 40 + 'b')
+
+stuck_in_node_destruction_holding_the_gil()
+'''
+
+
+def test_a_clean_up_stuck_in_rclpy_s_part_ends_with_its_stack_and_status_0():
+    """StallDump.middleware(): once the node's own clean-up is done, a clean-up stuck in C holding the GIL
+    (rclpy's destroy_node, seen so) still gets its stack written at the dump's time, and the process ends
+    just after with status 0, from heli_runtime.exit_timer's thread."""
+    from heli_runtime.node_main import EXIT_AFTER_DUMP_S, dump_header
+    status, took, err = _run_to_its_end(STUCK_IN_RCLPY, 'destroying the node', 30)
+    assert status == 0, err
+    assert 0.5 <= took + 0.05 and took < 0.5 + EXIT_AFTER_DUMP_S + 5.0, took
+    assert err.startswith(dump_header(0.5)), err
+    assert 'in stuck_in_node_destruction_holding_the_gil' in err, err
+
+
+def test_the_exit_timer_ends_the_process_with_its_status_unless_cancelled():
+    """heli_runtime.exit_timer.ExitTimer: status 7 from its own thread while the main thread holds the GIL in
+    C; a cancelled one never fires; bad settings are refused by name."""
+    from heli_runtime.exit_timer import ExitTimer
+    program = ('import re\nfrom heli_runtime.exit_timer import ExitTimer\nExitTimer(0.05, 9).arm().cancel()\n'
+               'ExitTimer(0.3, 7).arm()\nprint("armed", flush=True)\nre.match(r"(a+)+$", "a" * 40 + "b")\n')
+    status, took, err = _run_to_its_end(program, 'armed', 30)
+    assert (status, err) == (7, ''), (status, err)
+    assert took < 5.0, took
+    for kwargs, text in (({'after_s': 0.0}, 'after_s: expected a number of seconds > 0, got 0.0'),
+                         ({'after_s': 1.0, 'status': 256}, 'status: expected an integer in 0..255, got 256'),
+                         ({'after_s': 1.0, 'status': True}, 'status: expected an integer in 0..255, got True')):
+        with pytest.raises(ValueError) as refused:
+            ExitTimer(**kwargs)
+        assert str(refused.value) == text

@@ -103,7 +103,9 @@ class FoxgloveServerNode(Node):
         time.sleep(SETTLE_S)
         return True
 
-    def destroy_node(self):
+    def finish(self):
+        """The server's own clean-up (heli_runtime.node_main runs it before the node's destruction): what is
+        queued sent, the server stopped. Idempotent."""
         server, self.server = getattr(self, 'server', None), None
         if server is not None:
             if self.after_command is not None:
@@ -111,6 +113,9 @@ class FoxgloveServerNode(Node):
             if self._sink.flush():
                 time.sleep(STOP_GRACE_S)
             server.stop()
+
+    def destroy_node(self):
+        self.finish()
         return super().destroy_node()
 
 
