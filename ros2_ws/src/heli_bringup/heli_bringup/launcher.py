@@ -36,7 +36,7 @@ from heli_bringup.stack_parameters import (
     node_declarations,
     stack_parameters,
 )
-from heli_bringup.vehicles import check_namespace, plant_settings, ros_arguments
+from heli_bringup.vehicles import check_namespace, node_settings, plant_settings, ros_arguments
 
 # (package, executable, node name), in start order: the plant last, so that its first lockstep tick
 # finds its peers already subscribed.
@@ -179,27 +179,74 @@ def live_argv(namespace='', host='127.0.0.1', port=8765, stream_reliability='rel
 
 def add_realtime_options(parser):
     """The real-time settings of every node (docs/realtime.md); per node: a --params-file."""
-    parser.add_argument('--rt-priority', type=int, default=0,
+    # Each defaults to None, "not given": the nodes' declared default, or a --params-file's own value.
+    parser.add_argument('--rt-priority', type=int,
                         help='SCHED_FIFO priority of every node (1-99); 0 (default): normal scheduling')
-    parser.add_argument('--cpu-affinity', default='', help="CPUs of every node, like '1' or '0-1'")
-    parser.add_argument('--lock-memory', action='store_true', help='mlockall every node\'s memory')
-    parser.add_argument('--gc-mode', choices=('auto', 'freeze'), default='auto',
-                        help='freeze: gc.freeze() after start-up, collection only between callbacks')
+    parser.add_argument('--cpu-affinity', help="CPUs of every node, like '1' or '0-1'")
+    parser.add_argument('--lock-memory', action='store_true', default=None, help='mlockall every node\'s memory')
+    parser.add_argument('--gc-mode', choices=('auto', 'freeze'),
+                        help='freeze: gc.freeze() after start-up, collection only between callbacks (default auto)')
     parser.add_argument('--executor', choices=('events', 'single'),
                         help='the executor of every node (default: HELI_EXECUTOR, else events)')
     reliability = declared('heli_sim', 'plant_simulator')['stream_reliability']
-    parser.add_argument('--stream-reliability', choices=reliability.choices, default=reliability.default,
-                        help='QoS reliability of the data streams of every node (docs/timing_and_qos.md)')
+    parser.add_argument('--stream-reliability', choices=reliability.choices,
+                        help='QoS reliability of the data streams of every node (docs/timing_and_qos.md; default '
+                             f'{reliability.default})')
+
+
+def given_realtime_settings(args):
+    """{parameter: value} of the real-time options given on the command line (add_realtime_options)."""
+    settings = {'rt_priority': args.rt_priority, 'cpu_affinity': args.cpu_affinity,
+                'lock_memory': args.lock_memory, 'gc_mode': args.gc_mode,
+                'stream_reliability': args.stream_reliability}
+    return {name: value for name, value in settings.items() if value is not None}
 
 
 def with_realtime_settings(parameters, args):
     """`parameters` with the real-time options given to every stack node, checked against the
     declarations (a bad value is refused naming the parameter)."""
-    settings = {'rt_priority': args.rt_priority, 'cpu_affinity': args.cpu_affinity,
-                'lock_memory': args.lock_memory, 'gc_mode': args.gc_mode,
-                'stream_reliability': args.stream_reliability}
+    settings = given_realtime_settings(args)
     return {node: node_declarations(package, node, parameters[node].get('law', DEFAULT_LAW)).check_values(
             {**parameters[node], **settings}) for package, node in STACK_NODES if node in parameters}
+
+
+def _ros_value(value):
+    """A parameter value as a `-p name:=value` argument writes it (YAML)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, str):
+        return "''" if value == '' else value
+    return str(value)
+
+
+def file_overrides(parameter_file, args, directory):
+    """{node: ROS arguments} that heli_launch puts after a given parameter file (--params-file), whose own
+    values stand otherwise: --command-auth where given; the stack's key for every node unless the file's
+    plant names one or opts out (--command-key-file, else a fresh key in `directory`, removed with it); the
+    real-time options given. Values are checked against the declarations (a bad one is refused by name)."""
+    plant = plant_settings(parameter_file)
+    per_node = {node: {} for _, node in STACK_NODES}
+    if args.command_auth is not None:
+        for node in READERS:
+            per_node[node]['command_auth'] = args.command_auth
+    auth = args.command_auth or plant.get('command_auth', 'on')
+    if auth == 'on' and (args.command_key_file or not plant.get('command_key_file')):
+        key_file = args.command_key_file
+        if not key_file:
+            key_file = str(Path(directory) / 'command.key')
+            create_key_file(key_file)
+        for node in KEY_HOLDERS:
+            per_node[node]['command_key_file'] = key_file
+    settings = given_realtime_settings(args)
+    arguments = {}
+    for package, node in STACK_NODES:
+        values = {**per_node[node], **settings}
+        if not values:
+            continue
+        law = node_settings(parameter_file, node).get('law', DEFAULT_LAW)
+        checked = node_declarations(package, node, law).check_values(values)
+        arguments[node] = [a for name, value in checked.items() for a in ('-p', f'{name}:={_ros_value(value)}')]
+    return arguments
 
 
 @guarded
@@ -211,7 +258,7 @@ def main(argv=None):
     parser.add_argument('--duration', type=float, help='stop after this many seconds (wall clock); '
                         'default: run until Ctrl-C')
     parser.add_argument('--log-dir', help='write each node\'s output to <log-dir>/<node>.log')
-    parser.add_argument('--command-auth', choices=('on', 'off'), default='on',
+    parser.add_argument('--command-auth', choices=('on', 'off'),
                         help='on (default): servo commands signed and verified; off: unauthenticated, the plant '
                              'obeys any writer (it warns)')
     parser.add_argument('--command-key-file', help='the command key (mode 0600; ./heli keygen PATH); default: '
@@ -230,10 +277,12 @@ def main(argv=None):
     if args.record and os.path.exists(args.record):
         raise ValueError(f'--record {args.record}: exists (the bag folder must be new)')
     with tempfile.TemporaryDirectory(prefix='heli_launch_') as tmp:
+        node_arguments = {}
         if args.params_file:
             parameter_file = Path(args.params_file)
             if not parameter_file.exists():
                 raise ValueError(f'--params-file {parameter_file}: no such file')
+            node_arguments = file_overrides(parameter_file, args, tmp)
         else:
             scenario = load_scenario(args.scenario)
             sim_duration = 0.0 if args.timing == 'realtime' else scenario.duration
@@ -241,7 +290,7 @@ def main(argv=None):
             # The stack's key: each node signs what it writes and verifies what it reads. Unless one is given,
             # a key for this launch (the temporary directory is private to this user), removed with it when
             # the stack stops.
-            parameters = with_command_auth(parameters, args.command_auth)
+            parameters = with_command_auth(parameters, args.command_auth or 'on')
             parameters = with_command_key(parameters, tmp, args.command_key_file)
             parameters = with_realtime_settings(parameters, args)
             parameter_file = write_parameter_file(parameters, tmp)
@@ -251,14 +300,15 @@ def main(argv=None):
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda signum, _frame: stopping.append(signum))
         env = dict(os.environ, HELI_EXECUTOR=args.executor) if args.executor else None
-        group, node_arguments = ProcessGroup(), {}
+        group = ProcessGroup()
         plant = plant_settings(parameter_file)
-        reliability = plant.get('stream_reliability', args.stream_reliability)
+        reliability = args.stream_reliability or plant.get('stream_reliability', 'reliable')
         # The observers first (recorder, live server); in lockstep tick 0 waits until each subscribes to
         # true_state beside the noise node, so that the bag and the live view hold the run from its start.
         observers = 1 + bool(args.record) + bool(args.live)
         if observers > 1:
-            node_arguments['plant_simulator'] = ['-p', f'lockstep_start_subscribers:={observers}']
+            node_arguments['plant_simulator'] = [*node_arguments.get('plant_simulator', ()),
+                                                 '-p', f'lockstep_start_subscribers:={observers}']
         if args.record:
             group.start('heli_record', recorder_argv(args.record, namespace, plant.get('timing_mode', args.timing),
                                                      reliability, None if args.params_file else args.scenario),

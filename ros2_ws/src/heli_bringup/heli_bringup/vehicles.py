@@ -74,13 +74,19 @@ def diagnostic_name(namespace, node):
     return f'{namespace.strip("/")}/{node}' if namespace else node
 
 
-def plant_settings(parameter_file):
-    """The plant's parameters in a ROS parameter file (keyed `/**/plant_simulator`, `plant_simulator` or its
-    full name), {} if it has none: what the recorder must match (timing, stream reliability)."""
+def node_settings(parameter_file, node):
+    """Node `node`'s parameters in a ROS parameter file (keyed `/**/<node>`, `<node>` or its full name), {}
+    if it has none."""
     import yaml
     with open(parameter_file, encoding='utf-8') as f:
         doc = yaml.safe_load(f) or {}
     for key, section in doc.items() if isinstance(doc, dict) else ():
-        if str(key).rsplit('/', 1)[-1] == 'plant_simulator' and isinstance(section, dict):
+        if str(key).rsplit('/', 1)[-1] == node and isinstance(section, dict):
             return dict(section.get('ros__parameters') or {})
     return {}
+
+
+def plant_settings(parameter_file):
+    """The plant's parameters in a ROS parameter file (node_settings): what the recorder must match (timing,
+    stream reliability)."""
+    return node_settings(parameter_file, 'plant_simulator')

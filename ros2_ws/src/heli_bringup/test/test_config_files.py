@@ -201,6 +201,49 @@ def test_heli_launch_options_reach_every_node_parameter():
         with_realtime_settings(stack_parameters(load_scenario('paper'), 'realtime', 0.0), args)
 
 
+def test_heli_launch_adds_its_key_and_the_given_options_after_a_parameter_file(tmp_path):
+    """heli_launch --params-file FILE (launcher.file_overrides): the file's values stand; after it, every node
+    that signs or verifies gets the launch's fresh key (mode 0600) unless the file names one or opts out,
+    and every node the real-time options given, checked against the declarations; nothing else."""
+    import argparse
+    import stat
+
+    import yaml
+
+    from heli_offline.scenario import load_scenario
+
+    from heli_bringup.launcher import add_realtime_options, file_overrides, write_parameter_file
+    from heli_bringup.stack_parameters import KEY_HOLDERS, READERS, stack_parameters
+    parser = argparse.ArgumentParser()
+    add_realtime_options(parser)
+    parser.add_argument('--command-auth', choices=('on', 'off'))
+    parser.add_argument('--command-key-file')
+    (tmp_path / 'file').mkdir()
+    (tmp_path / 'launch').mkdir()
+    given = write_parameter_file(stack_parameters(load_scenario('paper'), 'realtime', 0.0), tmp_path / 'file')
+
+    plain = file_overrides(given, parser.parse_args([]), tmp_path / 'launch')
+    key = tmp_path / 'launch' / 'command.key'
+    assert plain == {node: ['-p', f'command_key_file:={key}'] for node in KEY_HOLDERS}
+    assert stat.S_IMODE(key.stat().st_mode) == 0o600 and len(key.read_bytes()) == 32
+
+    realtime = file_overrides(given, parser.parse_args(['--rt-priority', '40', '--gc-mode', 'freeze',
+                                                        '--command-key-file', '/k']), tmp_path)
+    assert set(realtime) == {'plant_simulator', 'sensor_noise', 'reference_generator', 'rise_controller'}
+    for node, arguments in realtime.items():
+        assert arguments == (['-p', 'command_key_file:=/k'] if node in KEY_HOLDERS else []) + [
+            '-p', 'rt_priority:=40', '-p', 'gc_mode:=freeze'], (node, arguments)
+
+    off = file_overrides(given, parser.parse_args(['--command-auth', 'off']), tmp_path)
+    assert off == {node: ['-p', 'command_auth:=off'] for node in READERS}
+    keyed = yaml.safe_load(given.read_text())
+    keyed['/**/plant_simulator']['ros__parameters']['command_key_file'] = '/file/key'
+    (tmp_path / 'keyed.yaml').write_text(yaml.safe_dump(keyed))
+    assert file_overrides(tmp_path / 'keyed.yaml', parser.parse_args([]), tmp_path) == {}
+    with pytest.raises(ValueError, match="rt_priority"):
+        file_overrides(given, parser.parse_args(['--rt-priority', '100']), tmp_path)
+
+
 @pytest.mark.parametrize('package,executable,name', EXECUTABLES, ids=[e[1] for e in EXECUTABLES])
 def test_a_bad_stall_delay_in_the_environment_exits_with_one_line(package, executable, name):
     """HELI_STALL_DUMP_S (heli_runtime.node_main.stall_dump_s) that is not a number of seconds > 0: every node
