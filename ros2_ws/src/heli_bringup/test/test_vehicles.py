@@ -68,12 +68,11 @@ def _realtime_test_constant(name):
 
 
 TRACKING_AFTER_S = _realtime_test_constant('TRACKING_AFTER_S')
-# Two real-time stacks share the two cores: each tracks less tightly than one stack alone. Ten flights of
-# the pair on 2026-12-24 (./heli test -k two_realtime, load average 2-4), max |e1|
-# per vehicle over WINDOW_S: roll 0.0057-0.0789, pitch 0.0158-0.0623, yaw 0.0224-0.1102 deg (the single-stack
-# bound 0.032/0.11/0.23 deg was passed in one of the ten, roll 0.079); the bound is 3x the largest per axis,
-# rounded down. A loop that lost the vehicle is degrees off.
-PAIR_E1_BOUND_DEG = (0.23, 0.18, 0.33)
+# Two real-time stacks share the two cores. Ten flights of the pair at PAIR_CONTROL_RATE on 2026-12-25
+# (`./heli bench realtime_spread --only pair --runs 10`, load average 3.9-6.9, host steal 0.0 %: all ten
+# passed), max |e1| per vehicle over WINDOW_S: roll 0.0125-0.0526, pitch 0.0252-0.0714, yaw 0.0488-0.0950 deg;
+# the bound is 3x the largest per axis, rounded down. A loop that lost the vehicle is degrees off.
+PAIR_E1_BOUND_DEG = (0.15, 0.21, 0.28)
 # The real-time pair flies at PAIR_CONTROL_RATE (control and state; physics 1 kHz), half the default, as
 # the fault tests do: two stacks of four SCHED_FIFO nodes at 500 Hz, every stream signed, held 93 % of the
 # project's two CPUs for 15 s in a fresh clone's wallclock pass (2026-12-25), and the fifo guard killed
