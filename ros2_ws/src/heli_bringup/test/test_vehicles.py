@@ -50,6 +50,8 @@ from heli_testing.host_starvation import (
 )
 from heli_testing.retry_policy import decide, decide_starved, observer_loss, published_between
 from heli_testing.trajectories import assert_equals_offline
+from heli_viz.layout import layout as vehicle_layout
+from heli_viz.layout import topics as layout_topics
 
 from heli_bringup.harness import Stack, TrajectoryCollector
 from heli_bringup.launcher import executable_path
@@ -226,6 +228,11 @@ def test_two_lockstep_vehicles_as_processes_record_each_equal_offline(ros_domain
         assert codes[name] == 0, (tmp_path / f'{name}.log').read_text()[-3000:]
         bag = open_bag(tmp_path / name)
         assert f'{ns}/clock' in bag.topics and '/clock' not in bag.topics, sorted(bag.topics)
+        # The vehicle's Foxglove layout (`python -m heli_viz.layout --namespace NS`) reads its bag: every
+        # topic it names but the live server's own e1 is recorded.
+        wanted = set(layout_topics(vehicle_layout(ns))) - {f'{ns}/tracking_error'}
+        assert wanted and wanted <= set(bag.topics), sorted(wanted - set(bag.topics))
+        assert all(t.startswith(f'{ns}/') or t in ('/diagnostics', '/parameter_events') for t in wanted), wanted
         recorded = read_trajectory(bag)
         ticks = np.round(recorded.t / 0.002).astype(int)
         assert ticks[0] == 0 and np.array_equal(ticks, np.arange(len(ticks))), f'{name}: ticks {ticks[:5]}...'
