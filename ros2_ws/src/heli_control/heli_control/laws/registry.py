@@ -1,14 +1,22 @@
 """The control laws by name: the one place a law is registered (one line per law). No ROS import."""
 
+import importlib
 from dataclasses import replace
 from functools import cache
 
 from heli_runtime.param_schema import declared
 
-from heli_control.laws import rise, super_twisting
 from heli_control.laws.law import GainError
 
-LAWS = {law.name: law for law in (rise.LAW, super_twisting.LAW)}
+
+def _registered(*folders):
+    """{name: Law} of the law folders (heli_control/laws/<folder>, each exporting LAW), in order."""
+    laws = [importlib.import_module(f'heli_control.laws.{folder}').LAW for folder in folders]
+    return {law.name: law for law in laws}
+
+
+# The registration: one folder name per law.
+LAWS = _registered('rise', 'super_twisting')
 DEFAULT_LAW = 'rise'
 
 
