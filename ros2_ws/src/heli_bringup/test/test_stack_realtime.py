@@ -388,9 +388,9 @@ def fly(params, domain_id, log_dir):
                                           excess_share((value,), (bound,))))
     # A node whose clean-up was still running STOP_DUMP_S after SIGINT wrote its stack and ended itself
     # (status 1, or 0 in rclpy's part; heli_runtime.node_main.StallDump): rclpy's destroy_node was seen
-    # blocked there for good, in C. Such an attempt is flown again with that dump as its evidence, as an unclean stop under `ros2
-    # launch` is, and fails the test when every attempt has one; any other exit code, or a slow stop without
-    # it, fails it at once.
+    # blocked there for good, in C. Such an attempt is flown again with that dump as its evidence, as an
+    # unclean stop under `ros2 launch` is, and fails the test when every attempt has one; any other exit code,
+    # or a slow stop without it, fails it at once.
     stuck = stuck_in_clean_up(codes, log_dir)
     if any(code != 0 and name not in stuck for name, code in codes.items()):
         problems.append(f'exit codes {codes}')
