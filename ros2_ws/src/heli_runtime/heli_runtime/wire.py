@@ -140,8 +140,8 @@ def _align(offset, size, largest):
 
 def _body_format(largest, frame_bytes, body):
     """The struct format (no byte order) of the fields after a header whose frame id takes `frame_bytes`
-    (its NUL included), with the padding before each; and the offset where they end. Offsets count from
-    the end of the encapsulation header; the header is sec, nanosec, the string's length and its bytes."""
+    (its NUL included), with the padding before each. Offsets count from the end of the encapsulation
+    header; the header is sec, nanosec, the string's length and its bytes."""
     offset = 12 + frame_bytes
     fmt = []
     for code, count in body:
@@ -151,7 +151,7 @@ def _body_format(largest, frame_bytes, body):
             fmt.append(f'{aligned - offset}x')
         fmt.append(f'{count}{code}')
         offset = aligned + size * count
-    return ''.join(fmt), _HEADER + offset
+    return ''.join(fmt)
 
 
 def _encapsulation(type_name, data):
@@ -207,7 +207,7 @@ class _Codec:
             raise WireFormatError(f'{self.type_name}: {len(data)} bytes, too short for a header') from None
         if length == 0 or length > len(data):
             raise WireFormatError(f'{self.type_name}: frame_id length {length} in {len(data)} bytes')
-        body, _ = _body_format(largest, length, self.body)
+        body = _body_format(largest, length, self.body)
         reader = (struct.Struct(f'{order}{_HEADER}xiI{4 + length}x{body}'), _HEADER + 11 + length)
         self._readers[bytes(data[0:2] + data[12:16])] = reader
         return reader
@@ -217,7 +217,7 @@ class _Codec:
         writer = self._writers.get(frame_id)
         if writer is None:
             frame = frame_id.encode('utf-8') + b'\0'
-            body, _ = _body_format(8, len(frame), self.body)
+            body = _body_format(8, len(frame), self.body)
             writer = self._writers[frame_id] = (struct.Struct(f'<4siI{len(frame) + 4}s{body}'),
                                                 struct.pack('<I', len(frame)) + frame)
         return writer[0].pack(_LE_XCDR1, sec, nanosec, writer[1], *values)

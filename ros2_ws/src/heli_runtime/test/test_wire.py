@@ -105,6 +105,9 @@ def test_reads_and_writes_what_rclpy_serializes(msg_type, make, decode, encode, 
         assert deserialize_message(written, msg_type) == msg, frame
         # A decoded sample encodes to the same bytes as the message it came from.
         assert encode(sample) == written
+        # The two steps a verifying reader takes (heli_runtime.stream_auth): the values, then the sample.
+        header, values = decode.fields(data)
+        _same_fields(decode.build(header, values), msg, arrays, scalars)
 
 
 def test_sample_arrays_are_writable_float64_and_new_for_each_sample():
