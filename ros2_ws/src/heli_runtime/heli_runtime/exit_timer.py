@@ -9,7 +9,6 @@ flushed at the exit: whoever arms it flushes what must be written first.
 """
 
 import ctypes
-import ctypes.util
 
 CLOCK_MONOTONIC = 1
 SIGEV_THREAD = 2
@@ -31,7 +30,9 @@ class _Itimerspec(ctypes.Structure):
 
 
 def _libc():
-    return ctypes.CDLL(ctypes.util.find_library('c') or None, use_errno=True)
+    # The process's own symbols, libc's among them: ctypes.util.find_library would run ldconfig in a
+    # subprocess, at the watchdog's real-time priority.
+    return ctypes.CDLL(None, use_errno=True)
 
 
 class ExitTimer:
