@@ -4,8 +4,10 @@ Real-time flights run the stack's nodes on SCHED_FIFO. A fault in them that spin
 processes, each with its main thread and its Fast DDS writer thread running in user space, for 29
 minutes, docs/realtime.md) takes every CPU from everything on normal scheduling or a lower priority: the
 process that started them, and so the test or the run that waits for them, never runs again. The
-kernel's real-time throttling (kernel.sched_rt_runtime_us, 95 % by default) leaves normal scheduling
-the rest of every second, which is enough for a thread that wakes once a second.
+kernel leaves normal scheduling a share of every second: its real-time throttling
+(kernel.sched_rt_runtime_us, 95 % of the period by default) or, where that is off as on this machine's
+kernel (the runtime equal to the period), its server for normal tasks. That is enough for a thread that
+wakes once a second; a SCHED_FIFO thread of the spinners' own priority gets nothing.
 
 `FifoGuard` is such a thread. It samples the CPU time of the watched process's descendants that run on
 SCHED_FIFO at or above a priority (`descendants`), and when together they have used at least `share` of
