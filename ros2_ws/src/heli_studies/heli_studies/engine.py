@@ -77,8 +77,9 @@ class DaskEngine:
                                                     dashboard_address='127.0.0.1:8787' if dashboard else None,
                                                     host='127.0.0.1', silence_logs=40)
                     self.client = Client(self.cluster)
-                    from heli_studies.worker_plugins import IgnoreSigint
+                    from heli_studies.worker_plugins import IgnoreSigint, QuietLocalSchedulerLoss
                     self.client.register_plugin(IgnoreSigint())
+                    self.client.register_plugin(QuietLocalSchedulerLoss())
                 self.dashboard_url = _dashboard_link(self.client) if dashboard else None
                 self.workers = max(1, len(self.client.scheduler_info(n_workers=-1).get('workers', {})))
         except BaseException:

@@ -53,6 +53,25 @@ def test_serial_equals_local_cluster(serial_table, local_cluster, tmp_path):
     assert_same_rows(again.table, serial_table)
 
 
+def _worker_filters_heartbeat_and_other_errors():
+    import logging
+    logger = logging.getLogger('distributed.worker')
+
+    def passes(text):
+        return bool(logger.filter(logging.LogRecord('distributed.worker', logging.ERROR, __file__, 1, text, None,
+                                                    None)))
+    return passes('Failed to communicate with scheduler during heartbeat.'), passes('Compute Failed')
+
+
+def test_local_cluster_workers_drop_only_the_error_of_a_scheduler_gone(local_cluster):
+    """worker_plugins.QuietLocalSchedulerLoss: a LocalCluster's scheduler lives in the study's process, so a
+    heartbeat that cannot reach it only means that the study is closing the cluster (after a Ctrl-C: the
+    error and its traceback printed under the study's one line). Every worker drops that record and no
+    other."""
+    verdicts = local_cluster.client.run(_worker_filters_heartbeat_and_other_errors)
+    assert len(verdicts) == 2 and set(verdicts.values()) == {(False, True)}, verdicts
+
+
 def test_worker_killed_mid_study_gives_the_same_table(local_cluster):
     """A worker SIGKILLed after the first results: Dask reruns its lost tasks, the nanny restarts it."""
     study = load_study({**STUDY, 'runs': 12, 'chunk': 1, 'set': {'duration': 5.0, 'metrics.window': 2.0}})
