@@ -128,15 +128,14 @@ class ProcessGroup:
 
 def stuck_in_clean_up(codes, log_dir):
     """The nodes of `codes` ({name: exit status}) that ended themselves because their clean-up after the
-    stop signal was stuck: the stack heli_runtime.node_main.StallDump wrote in their log
-    (`log_dir`/<name>.log) headed as its clean-up dump is, and status 1 (stuck in the node's own clean-up)
-    or 0 (stuck in rclpy's node destruction or context shutdown, after the node had stopped)."""
+    stop signal was stuck: status 1, and the stack heli_runtime.node_main.StallDump wrote in their log
+    (`log_dir`/<name>.log) headed as its clean-up dump is."""
     from heli_runtime.node_main import STOP_DUMP_S, dump_header
     header = dump_header(STOP_DUMP_S)
     stuck = []
     for name, code in codes.items():
         log = Path(log_dir) / f'{name}.log'
-        if code in (0, 1) and log.exists() and header in log.read_text(errors='replace'):
+        if code == 1 and log.exists() and header in log.read_text(errors='replace'):
             stuck.append(name)
     return sorted(stuck)
 

@@ -101,8 +101,8 @@ def test_background_heli_launch_stops_its_nodes(ros_domain_id, tmp_path, sig):
 
 
 def test_stuck_in_clean_up_names_the_nodes_that_ended_themselves(tmp_path):
-    """launcher.stuck_in_clean_up: status 1 (its own clean-up) or 0 (rclpy's) and the clean-up dump's header
-    in the node's log; another status, another dump (the spin loop's) or no log is not it."""
+    """launcher.stuck_in_clean_up: status 1 and the clean-up dump's header in the node's log; another
+    status, another dump (the spin loop's) or no log is not it."""
     from heli_bringup.launcher import stuck_in_clean_up
     dump = ('[INFO] started\nTimeout (0:00:03.500000)!\nThread 0x1 (most recent call first):\n  File '
             '"rclpy/node.py", line 1965 in destroy_node\n')
@@ -112,7 +112,7 @@ def test_stuck_in_clean_up_names_the_nodes_that_ended_themselves(tmp_path):
     (tmp_path / 'rise_controller.log').write_text('Timeout (0:00:03.500000)!\n')
     codes = {'plant_simulator': 1, 'heli_record': 0, 'sensor_noise': 1, 'rise_controller': -9,
              'reference_generator': 1}
-    assert stuck_in_clean_up(codes, tmp_path) == ['heli_record', 'plant_simulator']
+    assert stuck_in_clean_up(codes, tmp_path) == ['plant_simulator']
 
 
 @pytest.mark.wallclock     # a clean start: no failsafe while the inputs begin to flow

@@ -387,17 +387,17 @@ def fly(params, domain_id, log_dir):
                                           window_start, window_end, max(delay_s, period_s),
                                           excess_share((value,), (bound,))))
     # A node whose clean-up was still running STOP_DUMP_S after SIGINT wrote its stack and ended itself
-    # (status 1, or 0 in rclpy's part; heli_runtime.node_main.StallDump): rclpy's destroy_node was seen
-    # blocked there for good, in C. Such an attempt is flown again with that dump as its evidence, as an
-    # unclean stop under `ros2 launch` is, and fails the test when every attempt has one; any other exit code,
-    # or a slow stop without it, fails it at once.
+    # (status 1; heli_runtime.node_main.StallDump): rclpy's destroy_node was seen blocked there for good,
+    # in C. Such an attempt is flown again with that dump as its evidence, as an unclean stop under `ros2
+    # launch` is, and fails the test when every attempt has one; any other exit code, or a slow stop without
+    # it, fails it at once.
     stuck = stuck_in_clean_up(codes, log_dir)
     if any(code != 0 and name not in stuck for name, code in codes.items()):
         problems.append(f'exit codes {codes}')
     if stop_s >= STOP_WITHIN_S and not stuck:
         problems.append(f'the stack took {stop_s:.1f} s to stop after SIGINT')
     stuck_clean_up = (f'{", ".join(stuck)} stuck in its clean-up {STOP_DUMP_S:g} s after SIGINT, ended with '
-                      f'status {"/".join(str(codes[n]) for n in stuck)} (its stack in its log)') if stuck else None
+                      f'status 1 (its stack in its log)') if stuck else None
     # The evidence of the kind (retry_policy 'stuck_clean_up'): each node's own clean-up dump in its log.
     stuck_evidence = '; '.join(f'{name}.log holds the clean-up dump its watchdog writes {STOP_DUMP_S:g} s after the '
                                'stop signal' for name in stuck)

@@ -12,7 +12,6 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from heli_runtime.exit_timer import ExitTimer
 from heli_runtime.realtime import GcPolicy, apply_settings, fifo_thread, leave_fifo
 
 REALTIME_PARAMETERS = ('rt_priority', 'cpu_affinity', 'lock_memory', 'gc_mode')
@@ -23,12 +22,10 @@ STOP_GRACE_S = 3.0
 # stuck, perhaps in C holding the GIL, where no Python thread runs either) gets every thread's Python stack
 # written to stderr by faulthandler's C code (StallDump): the evidence a stuck node otherwise takes with it
 # when it is killed. Under the 5 s after which the launchers escalate. A clean-up after a stop signal still
-# running after STOP_DUMP_S gets its stack written by faulthandler's own C thread, and the process ended
-# just after by a thread that runs no Python (heli_runtime.exit_timer): rclpy's destroy_node was seen blocked
-# there for good, in C with the GIL held, so that no Python timer could end it and only the launchers'
-# SIGKILL did, 10 s later. The status is 1 while the node's own clean-up runs (an executor that does not
-# shut down, a bag that does not close) and 0 once rclpy's part has begun (StallDump.middleware): the node
-# has then stopped as asked. STOP_DUMP_S is longer than STOP_GRACE_S: where Python still runs,
+# running after STOP_DUMP_S gets its stack written and the process ended, status 1, by faulthandler's own
+# C thread, which needs neither the GIL nor any lock of the C library: rclpy's destroy_node was seen
+# blocked there for good, in C with the GIL held, so that no Python timer could end it and only the
+# launchers' SIGKILL did, 10 s later. STOP_DUMP_S is longer than STOP_GRACE_S: where Python still runs,
 # watch_stop_signals ends the process first (status 0, its stack written too).
 # HELI_STALL_DUMP_S in the environment sets the first (a smaller value finds shorter stalls: 0.2 s shows
 # where a loop of 250-500 Hz stops).
@@ -37,8 +34,6 @@ STOP_DUMP_S = 3.5
 STALL_DUMP_ENV = 'HELI_STALL_DUMP_S'
 # The clean-up dump's timer thread: the highest SCHED_FIFO priority, since it must run whatever else does.
 STOP_WATCHDOG_PRIORITY = 99
-# A clean-up still running at its dump ends this long after it: status 1 in the node's own part, 0 in rclpy's.
-EXIT_AFTER_DUMP_S = 0.1
 
 
 def dump_header(after_s):
@@ -66,16 +61,13 @@ class StallDump:
     when it comes, GIL or not, and the process goes on. A syscall a thread is in restarts after it. No
     thread is made per re-arm: faulthandler.dump_traceback_later starts a thread each time, a hiccup of
     0.1-1 ms in a 500 Hz loop. `stopping()` arms dump_traceback_later once for the clean-up, where it also
-    ends the process (status 1); `middleware()` turns that ending into status 0 for rclpy's part of the
-    clean-up; `cancel()` ends them all."""
+    ends the process (status 1); `cancel()` ends both."""
 
     def __init__(self, after_s=STALL_DUMP_S, rearm_s=None, stop_after_s=STOP_DUMP_S):
         self.after_s, self.stop_after_s = after_s, stop_after_s
         self.rearm_s = min(1.0, after_s / 4) if rearm_s is None else rearm_s
         self._next = None
         self._registered = False
-        self._stopping_at = None
-        self._exit_timer = None
 
     def alive(self, now):
         if self._next is None or now >= self._next:
@@ -91,45 +83,19 @@ class StallDump:
             faulthandler.unregister(signal.SIGALRM)
             self._registered = False
 
-    def stopping(self, now=None):
-        """Arms the clean-up's watchdog: the dump STOP_DUMP_S from now, the process ended with status 1
-        EXIT_AFTER_DUMP_S later (an ExitTimer; where the C library refuses one, faulthandler ends it at the
-        dump). Both timers' threads start on SCHED_FIFO STOP_WATCHDOG_PRIORITY where the OS permits (a thread
-        inherits its creator's policy, glibc's timer threads too): above every thread of a node, so that
-        threads spinning at the node's priority cannot keep them from ending the process."""
+    def stopping(self):
+        """Arms the clean-up's dump, which also ends the process (status 1). Its timer thread starts on
+        SCHED_FIFO STOP_WATCHDOG_PRIORITY where the OS permits (a thread inherits its creator's policy): above
+        every thread of a node, so that threads spinning at the node's priority cannot keep it from ending
+        the process. The thread is made now, not when it fires: a process stuck holding a lock that thread
+        creation takes (the C library's loader lock, in a library's clean-up) still ends."""
         self._disarm()
-        self._stopping_at = time.monotonic() if now is None else now
         with fifo_thread(STOP_WATCHDOG_PRIORITY):
-            try:
-                self._exit_timer = ExitTimer(self.stop_after_s + EXIT_AFTER_DUMP_S, 1).arm()
-            except OSError:
-                self._exit_timer = None
-            faulthandler.dump_traceback_later(self.stop_after_s, exit=self._exit_timer is None)
-
-    def middleware(self, now=None):
-        """From here on the clean-up is rclpy's and the middleware's (node destruction, context shutdown): the
-        dump still comes when `stopping()` set it, but the process then ends with status 0. The node has
-        stopped as asked and its own outputs are closed; what hangs there is a third party's (destroy_node
-        seen blocked for good inside the middleware, the GIL held)."""
-        if self._exit_timer is None:
-            return
-        now = time.monotonic() if now is None else now
-        since = now if self._stopping_at is None else self._stopping_at
-        left = max(0.001, self.stop_after_s + EXIT_AFTER_DUMP_S - (now - since))
-        try:
-            with fifo_thread(STOP_WATCHDOG_PRIORITY):
-                clean = ExitTimer(left, 0).arm()
-        except OSError:
-            return
-        self._exit_timer.cancel()
-        self._exit_timer = clean
+            faulthandler.dump_traceback_later(self.stop_after_s, exit=True)
 
     def cancel(self):
         self._disarm()
         faulthandler.cancel_dump_traceback_later()
-        if self._exit_timer is not None:
-            self._exit_timer.cancel()
-            self._exit_timer = None
 
 
 def middleware_defaults():
@@ -234,16 +200,12 @@ def run_node(node_class, name, args=None):
         watchdog.stopping()
         stage[0] = 'executor shutdown'
         executor.shutdown()
-        # The node's own outputs first (a recorder's bag), under the status-1 watchdog; then rclpy's and the
-        # middleware's clean-up, under one that ends the process with status 0 (StallDump.middleware).
+        # The node's own outputs first (a recorder's bag), then rclpy's and the middleware's clean-up.
         stage[0] = 'node clean-up'
         finish = getattr(node, 'finish', None)
         if finish is not None:
             finish()
         stage[0] = 'node destruction'
-        sys.stdout.flush()
-        sys.stderr.flush()
-        watchdog.middleware()
         node.destroy_node()
         stage[0] = 'rclpy shutdown'
         rclpy.try_shutdown()

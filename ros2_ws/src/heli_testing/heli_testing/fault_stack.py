@@ -56,8 +56,7 @@ class UnservedRestart(AssertionError):
 
 class StuckCleanUp(AssertionError):
     """A node whose clean-up after SIGINT was stuck (rclpy's destroy_node seen blocked there, in C) and that
-    ended itself with status 1, in its own part of the clean-up (launcher.stuck_in_clean_up; stuck in rclpy's
-    part it ends with status 0, which the tests accept). `evidence`: its own clean-up dump; the attempt is
+    ended itself, status 1 (launcher.stuck_in_clean_up). `evidence`: its own clean-up dump; the attempt is
     flown again with it (retry_policy kind 'stuck_clean_up'), and fails the test when every attempt has
     it."""
 

@@ -22,8 +22,7 @@ The evidence of each kind:
   its restart on, that it never received a stream its live peer publishes, or the plant reports that it
   went on applying the dead controller's last command after the restarted one had started stepping;
 - 'stuck_clean_up': the node's own clean-up dump (heli_runtime.node_main.StallDump, written STOP_DUMP_S after
-  the stop signal, the process then ended with status 1, or 0 in rclpy's part of it) in its log: its
-  clean-up hung, inside rclpy where it was seen.
+  the stop signal, the process then ended with status 1) in its log: its clean-up hung inside rclpy.
 A pause while a node's main thread slept in the kernel (host_starvation.blocked: neither running nor
 waiting for a CPU) is no kind of its own: no starvation explains it, so it fails at once, the block named.
 """
