@@ -62,13 +62,16 @@ def process_threads(pid=None):
         return [0]
 
 
-def normal_scheduling():
-    """A subprocess preexec_fn: the child leaves a real-time policy it inherited for normal scheduling before
-    it runs its program, so that its start-up (imports, DDS set-up) does not run at that priority
-    (docs/realtime.md). SCHED_RESET_ON_FORK would not do: Linux resets the threads a real-time thread
-    starts as well, and the DDS threads of a node must keep its priority."""
-    if os.sched_getscheduler(0) in (os.SCHED_FIFO, os.SCHED_RR):
-        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+def normal_scheduling(tid=0):
+    """Thread `tid` (0: the calling one) off a real-time policy, onto normal scheduling; whether it was moved.
+    As a subprocess preexec_fn: the child leaves a real-time policy it inherited before it runs its program,
+    so that its start-up (imports, DDS set-up) does not run at that priority (docs/realtime.md).
+    SCHED_RESET_ON_FORK would not do: Linux resets the threads a real-time thread starts as well, and the
+    DDS threads of a node must keep its priority."""
+    if os.sched_getscheduler(tid) in (os.SCHED_FIFO, os.SCHED_RR):
+        os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        return True
+    return False
 
 
 def leave_fifo():
@@ -81,9 +84,7 @@ def leave_fifo():
     moved = 0
     for tid in process_threads():
         try:
-            if os.sched_getscheduler(tid) in (os.SCHED_FIFO, os.SCHED_RR):
-                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
-                moved += 1
+            moved += normal_scheduling(tid)
         except OSError:
             pass
     return moved
