@@ -20,13 +20,14 @@ from rclpy.task import Future
 from heli_control.reference_node import ReferenceGeneratorNode
 from heli_control.rise_controller_node import RiseControllerNode
 from heli_offline.trajectory import Trajectory
+from heli_runtime.namespaces import check_namespace
 from heli_runtime.node_main import make_executor, middleware_defaults
 from heli_runtime.signing import create_run_key
 from heli_sim.noise_node import SensorNoiseNode
 from heli_sim.plant_node import PlantSimulatorNode
 
 from heli_bringup.stack_parameters import READERS, stack_parameters
-from heli_bringup.vehicles import check_namespace, remappings
+from heli_bringup.vehicles import remappings
 
 EXECUTORS = ('single', 'events')
 

@@ -42,12 +42,13 @@ from launch.event_handlers import OnShutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from heli_runtime.namespaces import check_namespace
 from heli_runtime.param_schema import declared
 from heli_runtime.signing import create_run_key
 from launch import LaunchDescription
 
 from heli_bringup.stack_parameters import KEY_HOLDERS, READERS  # hold the key; verify what they read
-from heli_bringup.vehicles import check_namespace, plant_settings, remappings
+from heli_bringup.vehicles import plant_settings, remappings
 
 # Launch arguments that set one parameter on every node, over the parameter file: (name, description).
 STACK_WIDE = (

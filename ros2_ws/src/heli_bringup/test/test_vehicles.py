@@ -1,7 +1,7 @@
 """Several vehicles on one DDS domain (docs/vehicles.md): each stack under a namespace of its own, with its
 own /clock and command key.
 
-- the namespace rule (heli_bringup.vehicles.check_namespace) is the one rclpy applies, and a namespace
+- the namespace rule (heli_runtime.namespaces.check_namespace) is the one rclpy applies, and a namespace
   outside it is refused in one line naming the value and the rule, by heli_launch and by `ros2 launch`,
   before anything starts;
 - two lockstep vehicles in one process (the one-process harness, each on its own executor thread), each
@@ -37,6 +37,7 @@ from heli_msgs.msg import AttitudeReference, AttitudeState, ServoCommand
 from heli_offline.scenario import load_scenario
 from heli_offline.simulation import run_offline
 from heli_runtime import timeutil, wire
+from heli_runtime.namespaces import NAMESPACE_RULE, check_namespace
 from heli_testing import verdicts
 from heli_testing.host_starvation import (
     SHORTEST_CRASH_STALL_S,
@@ -55,7 +56,6 @@ from heli_viz.layout import topics as layout_topics
 
 from heli_bringup.harness import Stack, TrajectoryCollector
 from heli_bringup.launcher import executable_path
-from heli_bringup.vehicles import NAMESPACE_RULE, check_namespace
 
 NS = 1_000_000_000
 

@@ -19,7 +19,7 @@ import json
 import sys
 from pathlib import Path
 
-from heli_runtime.namespaces import NAMESPACE_RULE, check_namespace  # noqa: F401
+from heli_runtime.namespaces import check_namespace
 
 LAYOUT_FILE = Path(__file__).resolve().parent.parent / 'config' / 'foxglove_layout.json'
 AXES = ('roll', 'pitch', 'yaw')
@@ -62,7 +62,7 @@ def layout(namespace=''):
 
     def t(path):
         """A path of a stack topic ('/true_state.eta[0]') under the namespace."""
-        return path if path.split('.', 1)[0] in GLOBAL_TOPICS else ns + path
+        return ns + path
     panels = {}
     for i, (axis, symbol) in enumerate(zip(AXES, SYMBOLS)):
         panels[f'Plot!{axis}'] = _plot(f'{axis}: attitude against reference (rad)', [

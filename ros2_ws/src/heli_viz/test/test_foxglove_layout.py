@@ -5,6 +5,8 @@ import json
 import subprocess
 import sys
 
+from heli_runtime.namespaces import NAMESPACE_RULE
+
 from heli_viz import layout
 
 
@@ -26,4 +28,4 @@ def test_a_bad_namespace_is_refused_in_one_line_and_writes_nothing(tmp_path):
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and not out.exists()
     assert done.stderr.splitlines() == [
-        "error: --namespace: namespace '1abc': the name '1abc' starts with a digit; " + layout.NAMESPACE_RULE]
+        "error: --namespace: namespace '1abc': the name '1abc' starts with a digit; " + NAMESPACE_RULE]
