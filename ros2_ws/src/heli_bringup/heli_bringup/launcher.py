@@ -23,8 +23,10 @@ from pathlib import Path
 import yaml
 
 from heli_control.laws.registry import DEFAULT_LAW
+from heli_offline.key_paths import format_value
 from heli_offline.run_outputs import CliParser, guarded
 from heli_offline.scenario import load_scenario
+from heli_runtime.namespaces import check_namespace
 from heli_runtime.param_schema import declared
 from heli_runtime.signing import create_key_file
 
@@ -36,7 +38,7 @@ from heli_bringup.stack_parameters import (
     node_declarations,
     stack_parameters,
 )
-from heli_bringup.vehicles import check_namespace, node_settings, plant_settings, ros_arguments
+from heli_bringup.vehicles import parameter_sections, plant_settings, ros_arguments
 
 # (package, executable, node name), in start order: the plant last, so that its first lockstep tick
 # finds its peers already subscribed.
@@ -70,11 +72,17 @@ def with_command_key(parameters, directory, key_file=None):
     plant = parameters['plant_simulator']
     if plant.get('command_auth', 'on') == 'off' or plant.get('command_key_file'):
         return parameters
+    key_file = launch_key_file(directory, key_file)
+    return {node: {**values, 'command_key_file': key_file} if node in KEY_HOLDERS
+            else values for node, values in parameters.items()}
+
+
+def launch_key_file(directory, key_file=None):
+    """`key_file`, or a fresh key made in `directory` (mode 0600; removed with it): the stack's key."""
     if key_file is None:
         key_file = str(Path(directory) / 'command.key')
         create_key_file(key_file)
-    return {node: {**values, 'command_key_file': key_file} if node in KEY_HOLDERS
-            else values for node, values in parameters.items()}
+    return key_file
 
 
 def write_parameter_file(parameters, directory):
@@ -210,12 +218,8 @@ def with_realtime_settings(parameters, args):
 
 
 def _ros_value(value):
-    """A parameter value as a `-p name:=value` argument writes it (YAML)."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, str):
-        return "''" if value == '' else value
-    return str(value)
+    """A parameter value as a `-p name:=value` argument writes it (YAML; the empty string quoted)."""
+    return "''" if value == '' else format_value(value)
 
 
 def file_overrides(parameter_file, args, directory):
@@ -223,17 +227,15 @@ def file_overrides(parameter_file, args, directory):
     values stand otherwise: --command-auth where given; the stack's key for every node unless the file's
     plant names one or opts out (--command-key-file, else a fresh key in `directory`, removed with it); the
     real-time options given. Values are checked against the declarations (a bad one is refused by name)."""
-    plant = plant_settings(parameter_file)
+    sections = parameter_sections(parameter_file)
+    plant = sections.get('plant_simulator', {})
     per_node = {node: {} for _, node in STACK_NODES}
     if args.command_auth is not None:
         for node in READERS:
             per_node[node]['command_auth'] = args.command_auth
     auth = args.command_auth or plant.get('command_auth', 'on')
     if auth == 'on' and (args.command_key_file or not plant.get('command_key_file')):
-        key_file = args.command_key_file
-        if not key_file:
-            key_file = str(Path(directory) / 'command.key')
-            create_key_file(key_file)
+        key_file = launch_key_file(directory, args.command_key_file or None)
         for node in KEY_HOLDERS:
             per_node[node]['command_key_file'] = key_file
     settings = given_realtime_settings(args)
@@ -242,7 +244,7 @@ def file_overrides(parameter_file, args, directory):
         values = {**per_node[node], **settings}
         if not values:
             continue
-        law = node_settings(parameter_file, node).get('law', DEFAULT_LAW)
+        law = sections.get(node, {}).get('law', DEFAULT_LAW)
         checked = node_declarations(package, node, law).check_values(values)
         arguments[node] = [a for name, value in checked.items() for a in ('-p', f'{name}:={_ros_value(value)}')]
     return arguments

@@ -13,8 +13,6 @@ The namespace is checked before anything starts (`check_namespace`, heli_runtime
 names the value and the rule. No ROS import.
 """
 
-from heli_runtime.namespaces import NAMESPACE_MAX_LENGTH, NAMESPACE_RULE, check_namespace  # noqa: F401
-
 
 def clock_topic(namespace):
     """The vehicle's /clock: `<namespace>/clock`, or /clock in the root namespace."""
@@ -41,19 +39,20 @@ def diagnostic_name(namespace, node):
     return f'{namespace.strip("/")}/{node}' if namespace else node
 
 
-def node_settings(parameter_file, node):
-    """Node `node`'s parameters in a ROS parameter file (keyed `/**/<node>`, `<node>` or its full name), {}
-    if it has none."""
+def parameter_sections(parameter_file):
+    """{node name: its parameters} of a ROS parameter file, each section keyed `/**/<node>`, `<node>` or its
+    full name (the first of a node's sections, where it has several)."""
     import yaml
     with open(parameter_file, encoding='utf-8') as f:
         doc = yaml.safe_load(f) or {}
+    sections = {}
     for key, section in doc.items() if isinstance(doc, dict) else ():
-        if str(key).rsplit('/', 1)[-1] == node and isinstance(section, dict):
-            return dict(section.get('ros__parameters') or {})
-    return {}
+        if isinstance(section, dict):
+            sections.setdefault(str(key).rsplit('/', 1)[-1], dict(section.get('ros__parameters') or {}))
+    return sections
 
 
 def plant_settings(parameter_file):
-    """The plant's parameters in a ROS parameter file (node_settings): what the recorder must match (timing,
+    """The plant's parameters in a ROS parameter file, {} if it has none: what the recorder must match (timing,
     stream reliability)."""
-    return node_settings(parameter_file, 'plant_simulator')
+    return parameter_sections(parameter_file).get('plant_simulator', {})
