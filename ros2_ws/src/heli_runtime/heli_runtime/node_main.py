@@ -23,10 +23,10 @@ STOP_GRACE_S = 3.0
 # written to stderr by faulthandler's C code (StallDump): the evidence a stuck node otherwise takes with it
 # when it is killed. Under the 5 s after which the launchers escalate. A clean-up after a stop signal still
 # running after STOP_DUMP_S gets its stack written and the process ended, status 1, by faulthandler's own
-# C thread, which needs neither the GIL nor any lock of the C library: rclpy's destroy_node was seen
-# blocked there for good, in C with the GIL held, so that no Python timer could end it and only the
-# launchers' SIGKILL did, 10 s later. STOP_DUMP_S is longer than STOP_GRACE_S: where Python still runs,
-# watch_stop_signals ends the process first (status 0, its stack written too).
+# C thread, which needs no GIL: rclpy's destroy_node was seen blocked there for good, in C with the GIL
+# held, so that no Python timer could end it and only the launchers' SIGKILL did, 10 s later. STOP_DUMP_S
+# is longer than STOP_GRACE_S: where Python still runs, watch_stop_signals ends the process first (status
+# 0, its stack written too).
 # HELI_STALL_DUMP_S in the environment sets the first (a smaller value finds shorter stalls: 0.2 s shows
 # where a loop of 250-500 Hz stops).
 STALL_DUMP_S = 4.0
@@ -87,8 +87,8 @@ class StallDump:
         """Arms the clean-up's dump, which also ends the process (status 1). Its timer thread starts on
         SCHED_FIFO STOP_WATCHDOG_PRIORITY where the OS permits (a thread inherits its creator's policy): above
         every thread of a node, so that threads spinning at the node's priority cannot keep it from ending
-        the process. The thread is made now, not when it fires: a process stuck holding a lock that thread
-        creation takes (the C library's loader lock, in a library's clean-up) still ends."""
+        the process. The thread is made now, not when it fires: ending the process then needs no new thread
+        (docs/realtime.md: a timer whose thread was made on firing once let a stuck node run on)."""
         self._disarm()
         with fifo_thread(STOP_WATCHDOG_PRIORITY):
             faulthandler.dump_traceback_later(self.stop_after_s, exit=True)

@@ -108,44 +108,38 @@ stuck_in_clean_up_holding_the_gil()
 '''
 
 
-def test_a_clean_up_stuck_in_c_holding_the_gil_ends_with_its_stack_and_status_1():
-    """StallDump.stopping(): a clean-up still running `stop_after_s` later gets its stack written and the
-    process ended (status 1) by faulthandler's own thread, although the stuck thread holds the GIL."""
+def _ends_with_its_clean_up_dump(program, timeout):
+    """`program` (STUCK_CLEAN_UP, or a variant of it) ended by StallDump.stopping()'s timer 0.5 s into its
+    stuck clean-up: status 1, the dump first in its stderr, the stuck function in the dump."""
     from heli_runtime.node_main import dump_header
-    status, took, err = _run_to_its_end(STUCK_CLEAN_UP, 'cleaning up', 30)
+    status, took, err = _run_to_its_end(program, 'cleaning up', timeout)
     assert status == 1, err
     assert took < 10.0, took
-    assert dump_header(0.5) == 'Timeout (0:00:00.500000)!' and dump_header(2.0) == 'Timeout (0:00:02)!'
     assert err.startswith(dump_header(0.5)), err
     assert 'in stuck_in_clean_up_holding_the_gil' in err, err
 
 
+def test_a_clean_up_stuck_in_c_holding_the_gil_ends_with_its_stack_and_status_1():
+    """StallDump.stopping(): a clean-up still running `stop_after_s` later gets its stack written and the
+    process ended (status 1) by faulthandler's own thread, although the stuck thread holds the GIL."""
+    from heli_runtime.node_main import dump_header
+    assert dump_header(0.5) == 'Timeout (0:00:00.500000)!' and dump_header(2.0) == 'Timeout (0:00:02)!'
+    _ends_with_its_clean_up_dump(STUCK_CLEAN_UP, 30)
+
+
+# The same clean-up, its process first put on SCHED_FIFO 40 alone on CPU 0.
 STUCK_CLEAN_UP_AT_FIFO = '''
-import os, re
-from heli_runtime.node_main import StallDump
+import os
 os.sched_setaffinity(0, {0})
 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(40))
-StallDump(stop_after_s=0.5).stopping()
-print('cleaning up', flush=True)
-
-def spinning_at_fifo_holding_the_gil():
-    re.match(r'(a+)+$', 'a' * 40 + 'b')
-
-spinning_at_fifo_holding_the_gil()
-'''
+''' + STUCK_CLEAN_UP
 
 
 def test_a_clean_up_spinning_on_sched_fifo_still_ends_with_its_stack():
     """The clean-up dump's timer thread runs above the node's priority: a main thread spinning on SCHED_FIFO
     40, alone on its CPU, would otherwise keep a timer thread of its own priority (which it inherits) off
     that CPU for good: the kernel leaves a share of a CPU to normal scheduling only."""
-    from heli_runtime.node_main import dump_header
     from heli_runtime.realtime import fifo_permitted
     if not fifo_permitted():
         pytest.skip('SCHED_FIFO is not permitted here')
-    status, took, err = _run_to_its_end(STUCK_CLEAN_UP_AT_FIFO, 'cleaning up', 20)
-    assert status == 1, err
-    assert took < 10.0, took
-    assert err.startswith(dump_header(0.5)), err
-    assert 'in spinning_at_fifo_holding_the_gil' in err, err
-
+    _ends_with_its_clean_up_dump(STUCK_CLEAN_UP_AT_FIFO, 20)
