@@ -54,7 +54,7 @@ FLIGHTS = {   # name: the tests of one run
               f'{FAULT}::test_controller_deactivated_killed_and_restarted_resumes'],
     'stack': [f'{STACK}::test_realtime_stack_rates_tracking_and_clean_stop'],
     'netns': [f'{NETNS}::test_streams_cross_the_namespaces_and_the_loop_tracks'],
-    'lossy': [f'{NETNS}::test_lossy_link_best_effort_tracks_and_reliable_does_not'],
+    'lossy': [f'{NETNS}::test_lossy_link_best_effort_and_heli_profile_track_and_fast_dds_timing_does_not'],
     'replay': [f'{REPLAY}::test_replay_rate_start_selection_and_clock'],
     'pair': [f'{VEHICLES}::test_two_realtime_vehicles_track_side_by_side_and_record'],
 }

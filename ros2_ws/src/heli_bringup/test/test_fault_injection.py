@@ -322,10 +322,24 @@ def rate_failure(what, start_ns, end_ns, count, rate, processes):
     return StallFailure(what, failure=stream_short(what, start_ns, end_ns, missing / rate, processes))
 
 
-def failsafe_failure(what, neutral_stamp_ns, timeout_s):
+def failsafe_failure(probe, what, neutral_stamp_ns, timeout_s):
     """An unexpected failsafe, its first neutral command stamped `neutral_stamp_ns`: the controller had no
-    fresh input for `timeout_s` before it."""
-    return StallFailure(what, neutral_stamp_ns - int((timeout_s + TICK_S) * NS), neutral_stamp_ns, timeout_s)
+    fresh input for `timeout_s` before it. The message adds what the controller reported next and what the
+    probe saw of the streams around it (a publisher that stopped, or a delivery)."""
+    start = neutral_stamp_ns - int((timeout_s + TICK_S) * NS)
+    reports = probe.diagnostics('rise_controller')
+    report = next((r for r in reports if r.stamp >= neutral_stamp_ns and r.level == DiagnosticStatus.ERROR), None)
+    said = ''
+    if report:
+        before = next((r for r in reversed(reports) if r.stamp < report.stamp), None)
+        # Refusals since the report before it (the counts are totals), and the ages of the inputs.
+        changed = {k: v for k, v in report.values.items() if k.startswith('refused inputs: ')
+                   and (before is None or before.values.get(k) != v)}
+        ages = {k: v for k, v in report.values.items() if k.startswith('age of newest ')}
+        said = f'; the controller: {report.message!r}, refusals since its previous report {changed}, {ages}'
+    seen = probe.stream_gaps(start - int(0.2 * NS), neutral_stamp_ns + int(0.2 * NS))
+    return StallFailure(f'{what}{said}; the probe from 0.2 s before the window to 0.2 s after: {seen}', start,
+                        neutral_stamp_ns, timeout_s)
 
 
 def restart_late(what, restart_ns, end_ns, process):
@@ -494,7 +508,7 @@ def finish_and_check_bag(stack, segments, restart_settle_s=0.0):
         timeout_s = input_timeout_s(stack.params)
         # The first segment the test did not cause, and the failsafe that ended the one before it.
         start = failsafe_start_before(probe, t0s[segments])
-        raise failsafe_failure(f'{len(by_t0)} t0 segments in the bag, expected {segments}: a failsafe '
+        raise failsafe_failure(probe, f'{len(by_t0)} t0 segments in the bag, expected {segments}: a failsafe '
                                f'{(start - t0s[0]) / NS:.2f} s after the first t0', start, timeout_s)
     assert len(by_t0) == segments, f'{len(by_t0)} t0 segments in the bag, expected {segments}'
 
@@ -558,7 +572,7 @@ def warm_up(stack):
     if probe.neutral_count != neutral_at_start:
         # The start-up failsafe ends before the loop runs; a neutral command after that is a new failsafe.
         late = [c for c in probe.commands if c.mode == ServoCommand.MODE_NEUTRAL and c.stamp >= running]
-        raise failsafe_failure(f'failsafe during the warm-up ({probe.neutral_count - neutral_at_start} neutral '
+        raise failsafe_failure(probe, f'failsafe during the warm-up ({probe.neutral_count - neutral_at_start} neutral '
                                f'commands)', late[0].stamp if late else end,
                                input_timeout_s(stack.params))
     if not np.all(pre <= PRE_FAULT_BOUND_DEG):

@@ -32,6 +32,8 @@ from pathlib import Path
 import psutil
 import pytest
 
+from heli_runtime.node_main import DDS_PROFILE_VARIABLES
+
 SCRIPT = Path(__file__).resolve().parents[4] / 'scripts' / 'netns_stack.py'
 # The realtime flight: 12 s after the start gate opens, the four nodes SCHED_FIFO 40 (the recorder 30).
 # Measured across the namespaces at load average 5-9.5 (docs/across_hosts.md; 10 runs of 12-20 s):
@@ -131,28 +133,49 @@ def test_streams_cross_the_namespaces_and_the_loop_tracks(ros_domain_id, tmp_pat
 # effort (--stream-reliability). The best-effort loop flies LOSSY_BEST_EFFORT_S after the start gate and its
 # RMS |e1| over the second half stays below LOSSY_TRACK_BOUND_DEG per axis (the start transient, the
 # reference moving while the plant waits for the gate, is not over in so short a flight: the bound is that
-# of this flight, not of the clean one); the reliable loop, LOSSY_RELIABLE_S, crashes or leaves that bound
-# (a reliable reader holds every later sample behind a lost one until its repair).
+# of this flight, not of the clean one). So does the reliable loop with heli's Fast DDS profile (a heartbeat
+# every 10 ms, heli_runtime/fastdds_profile.xml); with Fast DDS's own timing (a heartbeat every 3 s, the
+# profile FAST_DDS_TIMING) it crashes or leaves that bound within LOSSY_RELIABLE_S (a reliable reader holds
+# every later sample behind a lost one until its repair).
 # 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
 # docs/benchmarks/realtime_spread.md): best effort RMS |e1| roll 0.0097-0.027, pitch 0.017-0.049, yaw 0.055-0.094
 # deg (streams 467-494 Hz by stamp), never crashed; LOSSY_TRACK_BOUND_DEG is 3x the largest per axis, rounded down.
-# Reliable: crashed in 7 of the 10 flights of LOSSY_RELIABLE_S; in the other three the recorder got no true state
-# after the start in one, and the loop was 3.2-3.6 / 4.9-12.8 / 3.5-38 deg RMS off in two: 12x the bound and more
-# every time. The test takes two start-ups of the script: 28-52 s.
+# Reliable on Fast DDS's timing: crashed in 7 of the 10 flights of LOSSY_RELIABLE_S; in the other three the
+# recorder got no true state after the start in one, and the loop was 3.2-3.6 / 4.9-12.8 / 3.5-38 deg RMS off in
+# two: 12x the bound and more every time. Reliable with heli's profile, 2026-12-25: 0.012 / 0.023 / 0.067 deg,
+# latency p99 10 ms (3.2 s on Fast DDS's timing). The test takes three start-ups of the script.
 LOSSY_DROP_PERCENT = 2
 LOSSY_BEST_EFFORT_S = 8
 LOSSY_RELIABLE_S = 3
 LOSSY_TRACK_BOUND_DEG = (0.081, 0.14, 0.28)
 NO_COMMAND = 'no servo command reached the recorder'   # scripts/netns_stack.py's error
+# Fast DDS 2's own reliability timing (its defaults, written out), in place of heli's profile.
+FAST_DDS_TIMING = """<?xml version="1.0" encoding="UTF-8" ?>
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"><profiles>
+  <data_writer profile_name="fast_dds_timing_writer" is_default_profile="true"><times>
+    <heartbeatPeriod><sec>3</sec><nanosec>0</nanosec></heartbeatPeriod>
+    <nackResponseDelay><sec>0</sec><nanosec>5000000</nanosec></nackResponseDelay>
+  </times></data_writer>
+  <data_reader profile_name="fast_dds_timing_reader" is_default_profile="true"><times>
+    <heartbeatResponseDelay><sec>0</sec><nanosec>5000000</nanosec></heartbeatResponseDelay>
+  </times></data_reader>
+</profiles></dds>
+"""
 NFT_MISSING = None if shutil.which('nft') else 'nft (nftables) not installed: --drop-percent needs it'
 
 
-def _fly_lossy(ros_domain_id, out, tag, reliability, duration):
-    """One realtime run of the script over the lossy link: its figures (figures.json)."""
+def _fly_lossy(ros_domain_id, out, tag, reliability, duration, profile=None):
+    """One realtime run of the script over the lossy link: its figures (figures.json). `profile`: a Fast DDS
+    profile file for every process in place of heli's."""
+    env = dict(os.environ)
+    for name in DDS_PROFILE_VARIABLES:
+        env.pop(name, None)
+    if profile is not None:
+        env.update({name: str(profile) for name in DDS_PROFILE_VARIABLES})
     proc = subprocess.Popen([sys.executable, str(SCRIPT), '--duration', str(duration), '--out', str(out),
                              '--domain-id', str(ros_domain_id), '--tag', tag, '--rt-priority', str(RT_PRIORITY),
                              '--drop-percent', str(LOSSY_DROP_PERCENT), '--stream-reliability', reliability],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     output, _ = proc.communicate(timeout=240)
     assert _namespaces_of(tag) == []
     figures_file = out / 'figures.json'
@@ -178,18 +201,30 @@ def _tracks(figures):
 
 @pytest.mark.wallclock
 @pytest.mark.skipif(NFT_MISSING is not None, reason=NFT_MISSING or '')
-def test_lossy_link_best_effort_tracks_and_reliable_does_not(ros_domain_id, tmp_path):
-    """docs/across_hosts.md: with 2 % of the datagrams dropped the reliable loop crashed and the best-effort one
-    tracked. The best-effort flight is flown again (ATTEMPTS in all) only when the host starved a node (the
-    script's `starved`); a reliable loop that tracks fails the test whatever the host did (starving it
-    cannot make it track)."""
+def test_lossy_link_best_effort_and_heli_profile_track_and_fast_dds_timing_does_not(ros_domain_id, tmp_path):
+    """docs/across_hosts.md: with 2 % of the datagrams dropped the best-effort loop tracks, so does the
+    reliable one with heli's Fast DDS profile, and the reliable one on Fast DDS's own timing crashes. A flight
+    that must track is flown again (ATTEMPTS in all) only when the host starved a node (the script's
+    `starved`); a reliable loop on Fast DDS's timing that tracks fails the test whatever the host did
+    (starving it cannot make it track)."""
+    _flies_lossy_link(ros_domain_id, tmp_path, 'best_effort', 'l')
+    _flies_lossy_link(ros_domain_id, tmp_path, 'reliable', 'p')
+    timing = tmp_path / 'fast_dds_timing.xml'
+    timing.write_text(FAST_DDS_TIMING)
+    reliable = _fly_lossy(ros_domain_id, tmp_path / 'reliable_fast_dds', _tag('m'), 'reliable', LOSSY_RELIABLE_S,
+                          profile=timing)
+    assert not _tracks(reliable), f'the reliable loop on Fast DDS timing tracked over the lossy link: {reliable}'
+
+
+def _flies_lossy_link(ros_domain_id, tmp_path, reliability, letter):
+    """A flight over the lossy link on heli's profile with `reliability` tracks (ATTEMPTS, as above)."""
     for attempt in range(1, ATTEMPTS + 1):
-        figures = _fly_lossy(ros_domain_id, tmp_path / f'best_effort{attempt}', _tag(f'l{attempt}'), 'best_effort',
-                             LOSSY_BEST_EFFORT_S)
+        figures = _fly_lossy(ros_domain_id, tmp_path / f'{reliability}{attempt}', _tag(f'{letter}{attempt}'),
+                             reliability, LOSSY_BEST_EFFORT_S)
         if _tracks(figures):
-            break
+            return
         starved = [line for line in figures['starved'] if not line.startswith('rec ')]
-        what = (f'best effort over the lossy link: crashed {figures["plant_crashed"]}, RMS |e1| second half '
+        what = (f'{reliability} over the lossy link: crashed {figures["plant_crashed"]}, RMS |e1| second half '
                 f'{figures["rms_e1_deg_second_half"]} deg (bound {LOSSY_TRACK_BOUND_DEG})')
         if not starved:
             pytest.fail(f'{what} (the host did not starve the nodes): {figures}')
@@ -197,8 +232,6 @@ def test_lossy_link_best_effort_tracks_and_reliable_does_not(ros_domain_id, tmp_
         if attempt == ATTEMPTS:
             pytest.skip(f'not judged: the host starved all {ATTEMPTS} attempts ({", ".join(starved)}): {what}')
         time.sleep(5.0)
-    reliable = _fly_lossy(ros_domain_id, tmp_path / 'reliable', _tag('m'), 'reliable', LOSSY_RELIABLE_S)
-    assert not _tracks(reliable), f'the reliable loop tracked over the lossy link: {reliable}'
 
 
 LATE_RECORDER_TICKS = 50    # a tenth of the 1 s run

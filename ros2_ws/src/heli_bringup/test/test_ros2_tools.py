@@ -684,17 +684,20 @@ class RogueWriter(SpunNode):
 
 
 
-def test_ros2_launch_default_arguments_refuse_a_rogue_writer(probe, processes, ros_domain_id):
+def test_ros2_launch_default_arguments_refuse_a_rogue_writer(probe, processes, ros_domain_id, realtime_flight):
     """`ros2 launch` with its default arguments authenticates servo commands: a plain rclpy process writing
     unsigned commands beside it at 500 Hz for 3 s changes nothing (every true angle stays within the
     reference's amplitude, 10 / 15 / 20 deg, plus 2 deg), the plant counts the refusals and reports them
     (ERROR) on /diagnostics, and the launch's own key is gone once it stops. The start is clean: no
-    failsafe for an input that had not come yet."""
+    failsafe for an input that had not come yet. The nodes run with the scheduling README gives for a real-time
+    flight (conftest.py realtime_flight): on normal scheduling, beside the other tests, a starved loop's
+    delay alone can make the helicopter diverge."""
     # The launch's temporary files go to a folder of this test's: a launch of another test running at the
     # same time (pytest-xdist) makes its key in the shared temporary folder.
     private_tmp = processes.log_dir / 'tmp'
     private_tmp.mkdir()
-    launch = processes.start('launch', ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py'],
+    launch = processes.start('launch', ['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py',
+                                        *realtime_flight.launch_arguments()],
                              env={**os.environ, 'TMPDIR': str(private_tmp)})
     rogue = RogueWriter(ros_domain_id)
     try:
@@ -712,7 +715,9 @@ def test_ros2_launch_default_arguments_refuse_a_rogue_writer(probe, processes, r
         rogue.watching = False
         assert rogue.sent > 500, rogue.sent
         bounds = [math.radians(a + 2.0) for a in (10.0, 15.0, 20.0)]
-        assert all(v <= b for v, b in zip(rogue.largest, bounds)), [math.degrees(v) for v in rogue.largest]
+        assert all(v <= b for v, b in zip(rogue.largest, bounds)), (
+            'largest true angles ' + ', '.join(f'{math.degrees(v):.2f}' for v in rogue.largest) + ' deg; the plant '
+            f'reported {rogue.plant_statuses[-2:]}')
         refused = max((int(values.get('refused commands: unsigned', 0)) for _, _, values in rogue.plant_statuses),
                       default=0)
         assert refused > 0.5 * rogue.sent, (refused, rogue.sent)

@@ -98,17 +98,32 @@ class StallDump:
         faulthandler.cancel_dump_traceback_later()
 
 
+# The Fast DDS profile every heli process takes by default, and where Fast DDS looks for one of the user's.
+DDS_PROFILE = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'fastdds_profile.xml')
+# Fast DDS 2 (Jazzy's) reads the first variable and file, Fast DDS 3 the second; either is the user's choice.
+DDS_PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+DDS_WORKING_DIRECTORY_PROFILES = ('DEFAULT_FASTRTPS_PROFILES.xml', 'DEFAULT_FASTDDS_PROFILES.xml')
+
+
 def middleware_defaults():
     """The middleware settings every heli process takes unless its environment chooses otherwise; call
     before rclpy.init.
 
     - DDS discovery stays on this host (Jazzy's ROS_AUTOMATIC_DISCOVERY_RANGE; the older
       ROS_LOCALHOST_ONLY counts as a choice too): who may command the servos starts with who can see them.
+    - Fast DDS reads heli_runtime/fastdds_profile.xml (a heartbeat every 10 ms on every writer, so that a
+      reliable stream repairs a lost sample within a few ticks instead of holding back its writer's later
+      samples for up to 3 s) unless the environment names a profile file (FASTRTPS_DEFAULT_PROFILES_FILE, or
+      Fast DDS 3's FASTDDS_DEFAULT_PROFILES_FILE) or the working directory holds Fast DDS's default one.
     - Fast DDS's publication mode (RMW_FASTRTPS_PUBLICATION_MODE) is left to the environment: both modes have
       a failure seen here (docs/realtime.md, "Fast DDS publication mode").
     """
     if 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ and 'ROS_LOCALHOST_ONLY' not in os.environ:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    if not any(name in os.environ for name in DDS_PROFILE_VARIABLES) and not any(
+            os.path.exists(name) for name in DDS_WORKING_DIRECTORY_PROFILES):
+        for name in DDS_PROFILE_VARIABLES:
+            os.environ[name] = DDS_PROFILE
 
 
 def make_executor(kind=None, context=None):

@@ -2,12 +2,17 @@
 chooses otherwise."""
 
 import os
+import xml.etree.ElementTree as ElementTree
 
-from heli_runtime.node_main import middleware_defaults
+import pytest
+
+from heli_runtime.node_main import DDS_PROFILE, DDS_PROFILE_VARIABLES, middleware_defaults
 
 PUBLICATION_MODE_VARIABLE = 'RMW_FASTRTPS_PUBLICATION_MODE'
 
-VARIABLES = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOCALHOST_ONLY', PUBLICATION_MODE_VARIABLE)
+VARIABLES = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_LOCALHOST_ONLY', PUBLICATION_MODE_VARIABLE,
+             'FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+NS = '{http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles}'
 
 
 def _clear(monkeypatch):
@@ -15,8 +20,9 @@ def _clear(monkeypatch):
         monkeypatch.delenv(name, raising=False)
 
 
-def test_an_empty_environment_gets_localhost_discovery_and_fast_dds_own_publication_mode(monkeypatch):
+def test_an_empty_environment_gets_localhost_discovery_and_fast_dds_own_publication_mode(monkeypatch, tmp_path):
     _clear(monkeypatch)
+    monkeypatch.chdir(tmp_path)
     middleware_defaults()
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     assert PUBLICATION_MODE_VARIABLE not in os.environ
@@ -34,3 +40,40 @@ def test_the_users_choices_stand(monkeypatch):
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
     middleware_defaults()
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+
+
+def test_an_empty_environment_gets_the_heartbeat_profile(monkeypatch, tmp_path):
+    _clear(monkeypatch)
+    monkeypatch.chdir(tmp_path)
+    middleware_defaults()
+    assert [os.environ[name] for name in DDS_PROFILE_VARIABLES] == [DDS_PROFILE, DDS_PROFILE]
+    # The installed file is the one the module names, and says what its docstring says.
+    root = ElementTree.parse(DDS_PROFILE).getroot()
+    writer = root.find(f'{NS}profiles/{NS}data_writer')
+    reader = root.find(f'{NS}profiles/{NS}data_reader')
+    assert writer.get('is_default_profile') == reader.get('is_default_profile') == 'true'
+
+    def duration_ns(element, name):
+        node = element.find(f'{NS}times/{NS}{name}')
+        return int(node.find(f'{NS}sec').text) * 1_000_000_000 + int(node.find(f'{NS}nanosec').text)
+    assert duration_ns(writer, 'heartbeatPeriod') == 10_000_000
+    assert duration_ns(writer, 'nackResponseDelay') == duration_ns(reader, 'heartbeatResponseDelay') == 0
+
+
+@pytest.mark.parametrize('name', DDS_PROFILE_VARIABLES)
+def test_a_profile_file_of_the_users_stands(monkeypatch, tmp_path, name):
+    _clear(monkeypatch)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv(name, '/etc/theirs.xml')
+    middleware_defaults()
+    assert os.environ[name] == '/etc/theirs.xml'
+    assert [other for other in DDS_PROFILE_VARIABLES if other != name and other in os.environ] == []
+
+
+@pytest.mark.parametrize('default_file', ['DEFAULT_FASTRTPS_PROFILES.xml', 'DEFAULT_FASTDDS_PROFILES.xml'])
+def test_a_default_profile_in_the_working_directory_stands(monkeypatch, tmp_path, default_file):
+    _clear(monkeypatch)
+    (tmp_path / default_file).write_text('<dds/>')
+    monkeypatch.chdir(tmp_path)
+    middleware_defaults()
+    assert [name for name in DDS_PROFILE_VARIABLES if name in os.environ] == []

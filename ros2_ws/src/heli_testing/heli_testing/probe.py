@@ -158,6 +158,30 @@ class Probe:
     def crashed(self):
         return self.crash is not None
 
+    def stream_gaps(self, start_ns, end_ns):
+        """What the probe saw of the controller's inputs and the plant's output stamped in [start, end): per
+        stream, its first and last stamp (ms from `start_ns`), its largest gap between consecutive stamps
+        and between their arrivals here, and the messages it holds then. A gap in stamps is a publisher
+        that stopped; a gap in arrivals only, a delivery that stopped (the probe's, or the controller's too)."""
+        streams = (('true_state', [(s.stamp, s.recv) for s in self.true_states]),
+                   ('measured_state', [(s.stamp, s.recv) for s in self.measured]),
+                   ('reference', [(stamp, None) for stamp, _ in self.references]))
+        parts = []
+        for name, samples in streams:
+            window = sorted(p for p in samples if start_ns <= p[0] < end_ns)
+            if len(window) < 2:
+                parts.append(f'{name} {len(window)} messages')
+                continue
+            stamp_gap = max(b[0] - a[0] for a, b in zip(window, window[1:])) / NS
+            first_ms, last_ms = ((window[i][0] - start_ns) / NS * 1e3 for i in (0, -1))
+            text = (f'{name} {len(window)} messages stamped {first_ms:.0f} to {last_ms:.0f} ms in, largest gap '
+                    f'{stamp_gap * 1e3:.0f} ms in stamps')
+            if window[0][1] is not None:
+                received = sorted(p[1] for p in window)
+                text += f', {max(b - a for a, b in zip(received, received[1:])) / NS * 1e3:.0f} ms in arrivals'
+            parts.append(text)
+        return '; '.join(parts)
+
     def lag(self):
         """Largest delay, s, from a true state's stamp to its reception by the probe."""
         return max((s.recv - s.stamp) / NS for s in self.true_states) if self.true_states else 0.0
