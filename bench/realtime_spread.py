@@ -54,7 +54,7 @@ FLIGHTS = {   # name: the tests of one run
               f'{FAULT}::test_controller_deactivated_killed_and_restarted_resumes'],
     'stack': [f'{STACK}::test_realtime_stack_rates_tracking_and_clean_stop'],
     'netns': [f'{NETNS}::test_streams_cross_the_namespaces_and_the_loop_tracks'],
-    'lossy': [f'{NETNS}::test_lossy_link_best_effort_and_heli_profile_track_and_fast_dds_timing_does_not'],
+    'lossy': [f'{NETNS}::test_lossy_link_best_effort_and_reliable_on_heli_profile_track'],
     'replay': [f'{REPLAY}::test_replay_rate_start_selection_and_clock'],
     'pair': [f'{VEHICLES}::test_two_realtime_vehicles_track_side_by_side_and_record'],
 }
@@ -134,13 +134,9 @@ FIGURES = [
     Figure('netns_lossy_best_effort', 'across namespaces, 2 % of the datagrams dropped, best effort: RMS |e1| '
            'over the second half, deg', NETNS, 'LOSSY_TRACK_BOUND_DEG',
            [r'^t\d+l\d: best_effort.*RMS \|e1\| second half (?P<v>\{[^}]*\})']),
-    Figure('netns_lossy_reliable', 'across namespaces, 2 % of the datagrams dropped, reliable: RMS |e1| over the '
-           'second half (inf: no state after the start), deg; asserted beyond the bound', NETNS,
-           'LOSSY_TRACK_BOUND_DEG', [r'^t\d+m: reliable.*RMS \|e1\| second half (?P<v>\{[^}]*\})'], beyond=True),
-    Figure('netns_lossy_reliable_crashed', 'across namespaces, 2 % dropped, reliable: the plant crashed (1) or not '
-           '(0), or no command reached the recorder (1)', NETNS, None,
-           [r'^t\d+m: reliable, .* crashed (?P<v>True|False)', r'^t\d+m: reliable, .*(?P<v>no servo command)'],
-           axes=('crashed',), propose=False),
+    Figure('netns_lossy_reliable', 'across namespaces, 2 % of the datagrams dropped, reliable on heli\'s Fast DDS '
+           'profile: RMS |e1| over the second half, deg', NETNS, 'LOSSY_TRACK_BOUND_DEG',
+           [r'^t\d+p\d: reliable.*RMS \|e1\| second half (?P<v>\{[^}]*\})']),
     Figure('replay_span_error', 'bag replay at rate 2: |span of the publications - recorded span / 2|, ms', REPLAY,
            'REPLAY_SPAN_ERROR_BOUND_S', [r'(?P<e>[\d.]+) s expected, published over (?P<p>[\d.]+) s'], axes=('ms',),
            scale=1e3, compute=lambda m: (1e3 * abs(float(m['p']) - float(m['e'])),)),

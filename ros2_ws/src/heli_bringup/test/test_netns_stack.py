@@ -130,48 +130,30 @@ def test_streams_cross_the_namespaces_and_the_loop_tracks(ros_domain_id, tmp_pat
 
 # A lossy link (docs/across_hosts.md): 2 % of the UDP datagrams each namespace receives dropped (the script's
 # --drop-percent, nftables), the nodes on SCHED_FIFO as above, every node and the recorder reliable or best
-# effort (--stream-reliability). The best-effort loop flies LOSSY_BEST_EFFORT_S after the start gate and its
-# RMS |e1| over the second half stays below LOSSY_TRACK_BOUND_DEG per axis (the start transient, the
-# reference moving while the plant waits for the gate, is not over in so short a flight: the bound is that
-# of this flight, not of the clean one). So does the reliable loop with heli's Fast DDS profile (a heartbeat
-# every 10 ms, heli_runtime/fastdds_profile.xml); with Fast DDS's own timing (a heartbeat every 3 s, the
-# profile FAST_DDS_TIMING) it crashes or leaves that bound within LOSSY_RELIABLE_S (a reliable reader holds
-# every later sample behind a lost one until its repair).
+# effort (--stream-reliability). Each loop flies LOSSY_BEST_EFFORT_S after the start gate and its RMS |e1|
+# over the second half stays below LOSSY_TRACK_BOUND_DEG per axis (the start transient, the reference moving
+# while the plant waits for the gate, is not over in so short a flight: the bound is that of this flight,
+# not of the clean one). The reliable one tracks because of heli's Fast DDS profile (a heartbeat every
+# 10 ms, heli_runtime/fastdds_profile.xml): a reliable reader holds every later sample behind a lost one
+# until its repair, which Fast DDS's own timing (a heartbeat every 3 s) brings too late.
 # 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
 # docs/benchmarks/realtime_spread.md): best effort RMS |e1| roll 0.0097-0.027, pitch 0.017-0.049, yaw 0.055-0.094
 # deg (streams 467-494 Hz by stamp), never crashed; LOSSY_TRACK_BOUND_DEG is 3x the largest per axis, rounded down.
-# Reliable on Fast DDS's timing: crashed in 7 of the 10 flights of LOSSY_RELIABLE_S; in the other three the
+# Reliable on Fast DDS's timing: crashed in 7 of the 10 3 s flights; in the other three the
 # recorder got no true state after the start in one, and the loop was 3.2-3.6 / 4.9-12.8 / 3.5-38 deg RMS off in
-# two: 12x the bound and more every time. Reliable with heli's profile, 2026-12-25: 0.012 / 0.023 / 0.067 deg,
-# latency p99 10 ms (3.2 s on Fast DDS's timing). The test takes three start-ups of the script.
+# two: 12x the bound and more every time. Reliable on heli's profile and on Fast DDS's timing side by side:
+# `./heli bench lossy_timing` (docs/across_hosts.md).
 LOSSY_DROP_PERCENT = 2
 LOSSY_BEST_EFFORT_S = 8
-LOSSY_RELIABLE_S = 3
 LOSSY_TRACK_BOUND_DEG = (0.081, 0.14, 0.28)
 NO_COMMAND = 'no servo command reached the recorder'   # scripts/netns_stack.py's error
-# Fast DDS 2's own reliability timing (its defaults, written out), in place of heli's profile.
-FAST_DDS_TIMING = """<?xml version="1.0" encoding="UTF-8" ?>
-<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"><profiles>
-  <data_writer profile_name="fast_dds_timing_writer" is_default_profile="true"><times>
-    <heartbeatPeriod><sec>3</sec><nanosec>0</nanosec></heartbeatPeriod>
-    <nackResponseDelay><sec>0</sec><nanosec>5000000</nanosec></nackResponseDelay>
-  </times></data_writer>
-  <data_reader profile_name="fast_dds_timing_reader" is_default_profile="true"><times>
-    <heartbeatResponseDelay><sec>0</sec><nanosec>5000000</nanosec></heartbeatResponseDelay>
-  </times></data_reader>
-</profiles></dds>
-"""
 NFT_MISSING = None if shutil.which('nft') else 'nft (nftables) not installed: --drop-percent needs it'
 
 
-def _fly_lossy(ros_domain_id, out, tag, reliability, duration, profile=None):
-    """One realtime run of the script over the lossy link: its figures (figures.json). `profile`: a Fast DDS
-    profile file for every process in place of heli's."""
-    env = dict(os.environ)
-    for name in DDS_PROFILE_VARIABLES:
-        env.pop(name, None)
-    if profile is not None:
-        env.update({name: str(profile) for name in DDS_PROFILE_VARIABLES})
+def _fly_lossy(ros_domain_id, out, tag, reliability, duration):
+    """One realtime run of the script over the lossy link: its figures (figures.json). Every process takes
+    heli's Fast DDS profile itself (heli_runtime.node_main.middleware_defaults), not one of the caller's."""
+    env = {k: v for k, v in os.environ.items() if k not in DDS_PROFILE_VARIABLES}
     proc = subprocess.Popen([sys.executable, str(SCRIPT), '--duration', str(duration), '--out', str(out),
                              '--domain-id', str(ros_domain_id), '--tag', tag, '--rt-priority', str(RT_PRIORITY),
                              '--drop-percent', str(LOSSY_DROP_PERCENT), '--stream-reliability', reliability],
@@ -201,19 +183,13 @@ def _tracks(figures):
 
 @pytest.mark.wallclock
 @pytest.mark.skipif(NFT_MISSING is not None, reason=NFT_MISSING or '')
-def test_lossy_link_best_effort_and_heli_profile_track_and_fast_dds_timing_does_not(ros_domain_id, tmp_path):
-    """docs/across_hosts.md: with 2 % of the datagrams dropped the best-effort loop tracks, so does the
-    reliable one with heli's Fast DDS profile, and the reliable one on Fast DDS's own timing crashes. A flight
-    that must track is flown again (ATTEMPTS in all) only when the host starved a node (the script's
-    `starved`); a reliable loop on Fast DDS's timing that tracks fails the test whatever the host did
-    (starving it cannot make it track)."""
+def test_lossy_link_best_effort_and_reliable_on_heli_profile_track(ros_domain_id, tmp_path):
+    """docs/across_hosts.md: with 2 % of the datagrams dropped the best-effort loop tracks, and so does the
+    reliable one on heli's Fast DDS profile (on Fast DDS's own timing it crashes: the figures above, and
+    `./heli bench lossy_timing`). A flight is flown again (ATTEMPTS in all) only when the host starved a node
+    (the script's `starved`)."""
     _flies_lossy_link(ros_domain_id, tmp_path, 'best_effort', 'l')
     _flies_lossy_link(ros_domain_id, tmp_path, 'reliable', 'p')
-    timing = tmp_path / 'fast_dds_timing.xml'
-    timing.write_text(FAST_DDS_TIMING)
-    reliable = _fly_lossy(ros_domain_id, tmp_path / 'reliable_fast_dds', _tag('m'), 'reliable', LOSSY_RELIABLE_S,
-                          profile=timing)
-    assert not _tracks(reliable), f'the reliable loop on Fast DDS timing tracked over the lossy link: {reliable}'
 
 
 def _flies_lossy_link(ros_domain_id, tmp_path, reliability, letter):
