@@ -122,3 +122,23 @@ rows:
       delta_lon: 0.33058953636545013
       delta_lat: 0.14624660205682333
       delta_ped: 5.871192372103027
+- name: super_twisting
+  label: super-twisting (declared gains)
+  options: --set controller.law=super_twisting
+  overrides:
+    controller.law: super_twisting
+  metrics:
+    diverged: false
+    divergence_time_s: null
+    rms_e1_deg:
+      roll: 0.0047760680976630335
+      pitch: 0.004673003138379971
+      yaw: 0.00722900690153474
+    max_abs_e1_deg:
+      roll: 0.013235426422055805
+      pitch: 0.013580989604382893
+      yaw: 0.02337204617595796
+    peak_abs_delta:
+      delta_lon: 0.3730196276574467
+      delta_lat: 0.18198320542687926
+      delta_ped: 6.609356736666152

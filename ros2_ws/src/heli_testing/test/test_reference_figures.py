@@ -19,7 +19,8 @@ DOCS = REPO / 'docs' / 'figures.md'
 
 def test_every_configuration_of_the_table_has_a_row():
     rows = reference_figures.load_figures()
-    assert [r['name'] for r in rows] == ['rise_500hz', 'rise_1khz', 'rise_200hz', 'rise_100hz', 'd_identity', 'pid']
+    assert [r['name'] for r in rows] == ['rise_500hz', 'rise_1khz', 'rise_200hz', 'rise_100hz', 'd_identity', 'pid',
+                                         'super_twisting']
     for r in rows:
         m = r['metrics']
         assert set(m) == {'diverged', 'divergence_time_s', 'rms_e1_deg', 'max_abs_e1_deg', 'peak_abs_delta'}, r['name']
