@@ -146,6 +146,15 @@ if ! (cd "$WS" && colcon build) >"$build_log" 2>&1; then
   echo "---- per-package logs: $WS/log/latest_build/<package>/stdout_stderr.log" >&2
   fail "workspace build failed"
 fi
+build_s=$((SECONDS - t0))
+# The numba kernels compiled into their caches now (heli_offline/kernels.py), once per build: otherwise the
+# first run, each node's first start and the test suite's processes compile them, tens of seconds of CPU.
+kernels_log="$WS/build/heli-kernels.log"
+t0=$SECONDS
+if ! (source "$ROOT/scripts/env.sh" && python -m heli_offline.kernels) >"$kernels_log" 2>&1; then
+  tail -n 40 "$kernels_log" >&2
+  fail "compiling the numba kernels failed (python -m heli_offline.kernels; full log: $kernels_log)"
+fi
 printf '%s\n' "$src_sha" >"$BUILD_STAMP"
 pkgs="$(cd "$WS/install" && find . -mindepth 1 -maxdepth 1 -type d -printf '%f\n' | LC_ALL=C sort | tr '\n' ' ')"
-say "OK ($venv_note; workspace built in $((SECONDS - t0)) s: ${pkgs% }; total $((SECONDS - t_start)) s)"
+say "OK ($venv_note; workspace built in $build_s s: ${pkgs% }; kernels compiled in $((SECONDS - t0)) s; total $((SECONDS - t_start)) s)"

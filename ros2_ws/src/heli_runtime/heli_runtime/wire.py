@@ -168,7 +168,7 @@ def _encapsulation(type_name, data):
                               f"{', '.join(f'0x{k:04x}' for k in _ENCAPSULATIONS)})") from None
 
 
-class _Codec:
+class Codec:
     """Reads and writes one message type: a std_msgs/Header, then its layout's body, a list of (struct
     code, count) in declaration order. The structs are made once per byte order, alignment rule and frame
     id length (a stream's frame id seldom changes)."""
@@ -223,12 +223,12 @@ class _Codec:
         return writer[0].pack(_LE_XCDR1, sec, nanosec, writer[1], *values)
 
 
-_STATE = _Codec(LAYOUTS['heli_msgs/msg/AttitudeState'])
-_REFERENCE = _Codec(LAYOUTS['heli_msgs/msg/AttitudeReference'])
+_STATE = Codec(LAYOUTS['heli_msgs/msg/AttitudeState'])
+_REFERENCE = Codec(LAYOUTS['heli_msgs/msg/AttitudeReference'])
 CONTROLLER_STATE_TYPE = 'heli_msgs/msg/RiseControllerState'
-_CONTROLLER_STATE = _Codec(LAYOUTS[CONTROLLER_STATE_TYPE])
+_CONTROLLER_STATE = Codec(LAYOUTS[CONTROLLER_STATE_TYPE])
 _STATE_CODECS = {CONTROLLER_STATE_TYPE: _CONTROLLER_STATE}   # a law's internals message -> its codec
-_COMMAND = _Codec(LAYOUTS['heli_msgs/msg/ServoCommand'])
+_COMMAND = Codec(LAYOUTS['heli_msgs/msg/ServoCommand'])
 
 
 # ----- decoders and encoders, made from the layouts ----------------------------------------------------
@@ -372,7 +372,7 @@ def controller_state_bytes(frame_id, stamp_ns, tick, t0_ns, values, type_name=CO
     sec, nanosec = divmod(stamp_ns, _NS_PER_S)
     codec = _STATE_CODECS.get(type_name)
     if codec is None:
-        codec = _STATE_CODECS[type_name] = _Codec(LAYOUTS[type_name])
+        codec = _STATE_CODECS[type_name] = Codec(LAYOUTS[type_name])
     return codec.pack(frame_id, sec, nanosec, tick, *divmod(t0_ns, _NS_PER_S), *values)
 
 

@@ -353,7 +353,7 @@ def test_a_truncated_sample_refusal_counts_the_frame_ids_bytes():
 def test_a_reader_is_made_once_per_encapsulation_and_frame_id_length():
     """Samples of one stream (same encapsulation, same frame id length) share one reader; another
     frame id length or encapsulation makes another, kept as well."""
-    codec = wire._Codec(msg_layout.LAYOUTS['heli_msgs/msg/AttitudeState'])
+    codec = wire.Codec(msg_layout.LAYOUTS['heli_msgs/msg/AttitudeState'])
     made = []
     make = codec._reader
     codec._reader = lambda data: made.append(bytes(data[:2])) or make(data)
@@ -436,7 +436,7 @@ def _probe_codec(tmp_path):
         _layout = layout
         __slots__ = tuple(f.name for f in layout.fields)
 
-    codec = wire._Codec(layout)
+    codec = wire.Codec(layout)
     return (wire._decoder('decode_probe', codec, layout, ProbeSample, 'probe'),
             wire._encoder('encode_probe', codec, layout, 'probe'), ProbeSample)
 

@@ -29,8 +29,7 @@ from typing import NamedTuple
 
 from heli_runtime.attitude_pose import quaternion_to_euler
 from heli_runtime.msg_layout import LAYOUTS
-from heli_runtime.wire import WireFormatError
-from heli_runtime.wire import _Codec as Codec  # the reader heli_runtime.wire makes its decoders from
+from heli_runtime.wire import Codec, WireFormatError  # Codec: the reader wire's decoders are made from
 
 NS_PER_S = 1_000_000_000
 STATE_TYPE = 'heli_msgs/msg/AttitudeState'

@@ -10,7 +10,7 @@ gains of the controller's internals, the pose's position, and anything else that
 import json
 
 from heli_runtime.msg_layout import LAYOUTS
-from heli_runtime.wire import _Codec as Codec  # the reader heli_runtime.wire makes its decoders from
+from heli_runtime.wire import Codec  # the reader heli_runtime.wire makes its decoders from
 
 _NON_FINITE = {'nan': 'NaN', 'inf': 'Infinity', '-inf': '-Infinity'}   # json's words for them
 
