@@ -1,11 +1,13 @@
-"""The reliable loop over a lossy link on heli's Fast DDS profile against Fast DDS's own heartbeat timing.
+"""The loop over a lossy link: reliable on heli's Fast DDS profile, reliable on Fast DDS's own heartbeat
+timing, and best effort.
 
 Flies scripts/netns_stack.py (realtime, the nodes on SCHED_FIFO, `--drop-percent` of the datagrams each
-namespace receives dropped, every stream reliable) `--runs` times on each timing, in turn: heli's profile
-(heli_runtime/fastdds_profile.xml, a heartbeat every 10 ms, what every heli process takes by default) and
-Fast DDS 2's defaults written out as a profile file (a heartbeat every 3 s). Prints each flight's crash,
-RMS |e1| over the second half and command latency p99, then per timing the flights that tracked within
-test_netns_stack.py's LOSSY_TRACK_BOUND_DEG. Needs root and nftables, as the script does.
+namespace receives dropped) `--runs` times in each configuration, in turn: every stream reliable on heli's
+profile (heli_runtime/fastdds_profile.xml, a heartbeat every 10 ms, what every heli process takes by
+default), reliable on Fast DDS 2's defaults written out as a profile file (a heartbeat every 3 s), and
+best effort on heli's profile. Prints each flight's crash, RMS |e1| over the second half and command
+latency p99, then per configuration the flights that tracked within test_netns_stack.py's
+LOSSY_TRACK_BOUND_DEG. Needs root and nftables, as the script does.
 
     ./heli bench lossy_timing [--runs 5] [--duration 8] [--drop-percent 2] [--out DIR]
 """
@@ -36,7 +38,7 @@ FAST_DDS_TIMING = """<?xml version="1.0" encoding="UTF-8" ?>
 """
 
 
-def fly(out, tag, args, profile):
+def fly(out, tag, args, profile, reliability):
     """One flight; its figures.json (None if the loop never closed), the script's output beside it."""
     from heli_runtime.node_main import DDS_PROFILE_VARIABLES
     env = {k: v for k, v in os.environ.items() if k not in DDS_PROFILE_VARIABLES}
@@ -44,7 +46,7 @@ def fly(out, tag, args, profile):
         env.update({name: str(profile) for name in DDS_PROFILE_VARIABLES})
     done = subprocess.run([sys.executable, str(SCRIPT), '--duration', str(args.duration), '--out', str(out),
                            '--tag', tag, '--rt-priority', '40', '--drop-percent', str(args.drop_percent),
-                           '--stream-reliability', 'reliable'], env=env, capture_output=True, text=True,
+                           '--stream-reliability', reliability], env=env, capture_output=True, text=True,
                           timeout=300)
     (out / 'output.txt').write_text(done.stdout + done.stderr)
     figures = out / 'figures.json'
@@ -75,16 +77,18 @@ def main(argv=None):
     out.mkdir(parents=True, exist_ok=True)
     timing_file = out / 'fast_dds_timing.xml'
     timing_file.write_text(FAST_DDS_TIMING)
-    timings = {'heli profile': None, 'Fast DDS timing': timing_file}
-    results = {name: [] for name in timings}
+    # name: (letter of the flights' folders and tags, profile file (None: heli's), stream reliability)
+    configurations = {'reliable, heli profile': ('h', None, 'reliable'),
+                      'reliable, Fast DDS timing': ('f', timing_file, 'reliable'),
+                      'best effort, heli profile': ('b', None, 'best_effort')}
+    results = {name: [] for name in configurations}
     for run in range(1, args.runs + 1):
-        for i, (name, profile) in enumerate(timings.items()):
-            figures = fly(out / f'{"hf"[i]}{run}', f'lt{"hf"[i]}{run}', args, profile)
+        for name, (letter, profile, reliability) in configurations.items():
+            figures = fly(out / f'{letter}{run}', f'lt{letter}{run}', args, profile, reliability)
             results[name].append(figures)
             print(f'run {run}, {name}: {describe(figures)}', flush=True)
             time.sleep(2.0)
-    print(f'{args.drop_percent} % dropped, reliable, {args.duration:g} s flights; tracked within '
-          f'{TRACK_BOUND_DEG} deg:')
+    print(f'{args.drop_percent} % dropped, {args.duration:g} s flights; tracked within {TRACK_BOUND_DEG} deg:')
     for name, flights in results.items():
         p99 = [f['latency_ms']['p99'] for f in flights if f is not None]
         spread = f'{min(p99):.1f}-{max(p99):.1f} ms' if p99 else 'none'

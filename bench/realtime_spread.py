@@ -54,7 +54,7 @@ FLIGHTS = {   # name: the tests of one run
               f'{FAULT}::test_controller_deactivated_killed_and_restarted_resumes'],
     'stack': [f'{STACK}::test_realtime_stack_rates_tracking_and_clean_stop'],
     'netns': [f'{NETNS}::test_streams_cross_the_namespaces_and_the_loop_tracks'],
-    'lossy': [f'{NETNS}::test_lossy_link_best_effort_and_reliable_on_heli_profile_track'],
+    'lossy': [f'{NETNS}::test_lossy_link_reliable_on_heli_profile_tracks'],
     'replay': [f'{REPLAY}::test_replay_rate_start_selection_and_clock'],
     'pair': [f'{VEHICLES}::test_two_realtime_vehicles_track_side_by_side_and_record'],
 }
@@ -131,9 +131,6 @@ FIGURES = [
             + NUMBER + r')\] deg']),
     Figure('netns_track', 'across network namespaces: RMS |e1| over the second half, deg', NETNS, 'TRACK_BOUND_DEG',
            [r'^t\d+a\d: .*RMS \|e1\| second half (?P<v>\{[^}]*\})']),
-    Figure('netns_lossy_best_effort', 'across namespaces, 2 % of the datagrams dropped, best effort: RMS |e1| '
-           'over the second half, deg', NETNS, 'LOSSY_TRACK_BOUND_DEG',
-           [r'^t\d+l\d: best_effort.*RMS \|e1\| second half (?P<v>\{[^}]*\})']),
     Figure('netns_lossy_reliable', 'across namespaces, 2 % of the datagrams dropped, reliable on heli\'s Fast DDS '
            'profile: RMS |e1| over the second half, deg', NETNS, 'LOSSY_TRACK_BOUND_DEG',
            [r'^t\d+p\d: reliable.*RMS \|e1\| second half (?P<v>\{[^}]*\})']),

@@ -6,8 +6,8 @@ made (not root, no CAP_SYS_ADMIN).
   every stream at 500 Hz by its stamps and the loop tracks (RMS |e1| of the true state against the
   reference over the second half of the flight below TRACK_BOUND_DEG, per axis); the bounds and what
   they rest on are with the constants;
-- over a lossy link (2 % of the datagrams dropped) the best-effort loop tracks and the reliable one does
-  not (docs/across_hosts.md); skipped without nftables (`nft`), which the script's --drop-percent needs;
+- over a lossy link (2 % of the datagrams dropped) the reliable loop on heli's Fast DDS profile tracks
+  (docs/across_hosts.md); skipped without nftables (`nft`), which the script's --drop-percent needs;
 - lockstep across the namespaces (every sample over UDP through the bridge) equals the offline
   simulation to 1e-9 rad, whatever the load;
 - nothing stays behind: no namespace of the run exists after it, also when it is stopped by SIGTERM.
@@ -129,22 +129,25 @@ def test_streams_cross_the_namespaces_and_the_loop_tracks(ros_domain_id, tmp_pat
 
 
 # A lossy link (docs/across_hosts.md): 2 % of the UDP datagrams each namespace receives dropped (the script's
-# --drop-percent, nftables), the nodes on SCHED_FIFO as above, every node and the recorder reliable or best
-# effort (--stream-reliability). Each loop flies LOSSY_BEST_EFFORT_S after the start gate and its RMS |e1|
-# over the second half stays below LOSSY_TRACK_BOUND_DEG per axis (the start transient, the reference moving
-# while the plant waits for the gate, is not over in so short a flight: the bound is that of this flight,
-# not of the clean one). The reliable one tracks because of heli's Fast DDS profile (a heartbeat every
-# 10 ms, heli_runtime/fastdds_profile.xml): a reliable reader holds every later sample behind a lost one
-# until its repair, which Fast DDS's own timing (a heartbeat every 3 s) brings too late.
+# --drop-percent, nftables), the nodes on SCHED_FIFO as above, every node and the recorder reliable (the
+# default; --stream-reliability). The loop flies LOSSY_FLIGHT_S after the start gate and its RMS |e1| over
+# the second half stays below LOSSY_TRACK_BOUND_DEG per axis (the start transient, the reference moving while
+# the plant waits for the gate, is not over in so short a flight: the bound is that of this flight, not of
+# the clean one). It tracks because of heli's Fast DDS profile (a heartbeat every 10 ms,
+# heli_runtime/fastdds_profile.xml): a reliable reader holds every later sample behind a lost one until its
+# repair, which Fast DDS's own timing (a heartbeat every 3 s) brings too late.
+# 2026-12-25, `./heli bench lossy_timing --runs 3`: reliable on heli's profile RMS |e1| roll 0.018-0.042,
+# pitch 0.033-0.055, yaw 0.060-0.095 deg, latency p99 10.0-10.7 ms, 3 of 3 within the bound; on Fast DDS's
+# timing 0 of 3 (all crashed).
 # 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
 # docs/benchmarks/realtime_spread.md): best effort RMS |e1| roll 0.0097-0.027, pitch 0.017-0.049, yaw 0.055-0.094
 # deg (streams 467-494 Hz by stamp), never crashed; LOSSY_TRACK_BOUND_DEG is 3x the largest per axis, rounded down.
 # Reliable on Fast DDS's timing: crashed in 7 of the 10 3 s flights; in the other three the
 # recorder got no true state after the start in one, and the loop was 3.2-3.6 / 4.9-12.8 / 3.5-38 deg RMS off in
-# two: 12x the bound and more every time. Reliable on heli's profile and on Fast DDS's timing side by side:
-# `./heli bench lossy_timing` (docs/across_hosts.md).
+# two: 12x the bound and more every time. Best effort and reliable on both timings side by
+# side: `./heli bench lossy_timing` (docs/across_hosts.md).
 LOSSY_DROP_PERCENT = 2
-LOSSY_BEST_EFFORT_S = 8
+LOSSY_FLIGHT_S = 8
 LOSSY_TRACK_BOUND_DEG = (0.081, 0.14, 0.28)
 NO_COMMAND = 'no servo command reached the recorder'   # scripts/netns_stack.py's error
 NFT_MISSING = None if shutil.which('nft') else 'nft (nftables) not installed: --drop-percent needs it'
@@ -183,24 +186,18 @@ def _tracks(figures):
 
 @pytest.mark.wallclock
 @pytest.mark.skipif(NFT_MISSING is not None, reason=NFT_MISSING or '')
-def test_lossy_link_best_effort_and_reliable_on_heli_profile_track(ros_domain_id, tmp_path):
-    """docs/across_hosts.md: with 2 % of the datagrams dropped the best-effort loop tracks, and so does the
-    reliable one on heli's Fast DDS profile (on Fast DDS's own timing it crashes: the figures above, and
-    `./heli bench lossy_timing`). A flight is flown again (ATTEMPTS in all) only when the host starved a node
-    (the script's `starved`)."""
-    _flies_lossy_link(ros_domain_id, tmp_path, 'best_effort', 'l')
-    _flies_lossy_link(ros_domain_id, tmp_path, 'reliable', 'p')
-
-
-def _flies_lossy_link(ros_domain_id, tmp_path, reliability, letter):
-    """A flight over the lossy link on heli's profile with `reliability` tracks (ATTEMPTS, as above)."""
+def test_lossy_link_reliable_on_heli_profile_tracks(ros_domain_id, tmp_path):
+    """docs/across_hosts.md: with 2 % of the datagrams dropped the reliable loop, every process on heli's
+    Fast DDS profile (the default), tracks within the bound of the best-effort flights (on Fast DDS's own
+    timing it crashes, and best effort tracks too: the figures above and `./heli bench lossy_timing`). The
+    flight is flown again (ATTEMPTS in all) only when the host starved a node (the script's `starved`)."""
     for attempt in range(1, ATTEMPTS + 1):
-        figures = _fly_lossy(ros_domain_id, tmp_path / f'{reliability}{attempt}', _tag(f'{letter}{attempt}'),
-                             reliability, LOSSY_BEST_EFFORT_S)
+        figures = _fly_lossy(ros_domain_id, tmp_path / f'reliable{attempt}', _tag(f'p{attempt}'), 'reliable',
+                             LOSSY_FLIGHT_S)
         if _tracks(figures):
             return
         starved = [line for line in figures['starved'] if not line.startswith('rec ')]
-        what = (f'{reliability} over the lossy link: crashed {figures["plant_crashed"]}, RMS |e1| second half '
+        what = (f'reliable over the lossy link: crashed {figures["plant_crashed"]}, RMS |e1| second half '
                 f'{figures["rms_e1_deg_second_half"]} deg (bound {LOSSY_TRACK_BOUND_DEG})')
         if not starved:
             pytest.fail(f'{what} (the host did not starve the nodes): {figures}')
