@@ -64,11 +64,17 @@ def sh(*argv):
 
 
 class Namespaces:
-    """The switch namespace and one namespace per role; delete() removes whatever was made."""
+    """The switch namespace and one namespace per role (`roles`, each with the address `subnet`.i, i from 1
+    in their order); delete() removes whatever was made."""
 
-    def __init__(self, tag):
+    def __init__(self, tag, roles=ROLES, subnet=SUBNET):
         self.tag = tag
+        self.roles = tuple(roles)
+        self.subnet = subnet
         self.made = []
+
+    def address(self, role):
+        return f'{self.subnet}.{self.roles.index(role) + 1}'
 
     def name(self, role):
         return f'h{self.tag}{role}'
@@ -83,7 +89,7 @@ class Namespaces:
     def drop_udp(self, percent):
         """nftables in every node's namespace: drop each received UDP datagram with probability
         percent/100 (DDS data, heartbeats and discovery alike). The rules go with the namespaces."""
-        for role in ROLES:
+        for role in self.roles:
             self.run(role, 'nft', 'add', 'table', 'inet', 'helidrop')
             self.run(role, 'nft', 'add', 'chain', 'inet', 'helidrop', 'in',
                      '{ type filter hook input priority 0 ; policy accept ; }')
@@ -94,14 +100,14 @@ class Namespaces:
         self.add('sw')
         self.run('sw', 'ip', 'link', 'add', 'br0', 'type', 'bridge', 'mcast_snooping', '0')
         self.run('sw', 'ip', 'link', 'set', 'br0', 'up')
-        for i, role in enumerate(ROLES, start=1):
+        for i, role in enumerate(self.roles, start=1):
             self.add(role)
             inner, outer = f'h{self.tag}v{i}', f'h{self.tag}s{i}'
             # Both ends are created inside the node's namespace, then one is moved to the switch.
             self.run(role, 'ip', 'link', 'add', inner, 'type', 'veth', 'peer', 'name', outer)
             self.run(role, 'ip', 'link', 'set', outer, 'netns', self.name('sw'))
             self.run('sw', 'ip', 'link', 'set', outer, 'master', 'br0', 'up')
-            self.run(role, 'ip', 'addr', 'add', f'{SUBNET}.{i}/24', 'dev', inner)
+            self.run(role, 'ip', 'addr', 'add', f'{self.subnet}.{i}/24', 'dev', inner)
             self.run(role, 'ip', 'link', 'set', inner, 'up')
             self.run(role, 'ip', 'link', 'set', 'lo', 'up')
             self.run(role, 'ip', 'route', 'add', '224.0.0.0/4', 'dev', inner)

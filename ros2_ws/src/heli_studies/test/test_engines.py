@@ -1,6 +1,7 @@
 """The same table, row for row, whatever the engine: serial, a LocalCluster of 2 worker processes, a
-`dask scheduler` and `dask worker` started as separate processes, and a cluster that loses a worker
-(SIGKILL) in the middle of a study."""
+`dask scheduler` and `dask worker` started as separate processes, the same on three network namespaces
+standing in for hosts (docs/studies.md's recipe), and a cluster that loses a worker (SIGKILL) in the middle
+of a study."""
 
 import os
 import signal
@@ -137,3 +138,74 @@ def test_separate_scheduler_and_worker_processes(serial_table, tmp_path):
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+def _netns_script():
+    """scripts/netns_stack.py as a module (its Namespaces: a bridge and a namespace per host)."""
+    import importlib.util
+    path = SRC.parents[1] / 'scripts' / 'netns_stack.py'
+    spec = importlib.util.spec_from_file_location('netns_stack', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+NETNS = _netns_script()
+NETNS_MISSING = (NETNS.namespaces_unavailable() if os.geteuid() == 0
+                 else 'network namespaces need root (ip netns add)')
+
+
+@pytest.mark.skipif(NETNS_MISSING is not None, reason=NETNS_MISSING or '')
+def test_workers_on_other_hosts_as_docs_studies_md_says(serial_table, tmp_path):
+    """docs/studies.md, "Workers on other machines", flown as written with three network namespaces on a
+    bridge standing in for three hosts: `dask scheduler` on one, `dask worker tcp://HOST:8786 --nworkers 2
+    --nthreads 1` on another, `./heli study FILE --scheduler tcp://HOST:8786` on a third, each in a shell that
+    sourced scripts/env.sh. Its runs.csv is byte for byte the serial study's."""
+    import yaml
+    repo = SRC.parents[1]
+    hosts = NETNS.Namespaces(f'd{os.getpid() % 100000}', roles=('sched', 'work', 'client'), subnet='10.214.0')
+    address = f'tcp://{hosts.address("sched")}:8786'
+    study_file = tmp_path / 'study.yaml'
+    study_file.write_text(yaml.safe_dump(STUDY, sort_keys=False))   # the draws' order is the file's
+    out = tmp_path / 'out'
+
+    def on(host, command):
+        return ['ip', 'netns', 'exec', hosts.name(host), 'bash', '-c',
+                f'cd {repo} && source scripts/env.sh && exec {command}']
+
+    procs = []
+    try:
+        hosts.build()
+        sched_file = tmp_path / 'scheduler.json'   # written once the scheduler listens
+        procs.append(subprocess.Popen(on('sched', f'dask scheduler --host {hosts.address("sched")} --port 8786 '
+                                                  f'--no-dashboard --scheduler-file {sched_file}'),
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert sched_file.exists(), 'the scheduler did not start within 60 s'
+        procs.append(subprocess.Popen(on('work', f'dask worker {address} --nworkers 2 --nthreads 1 '
+                                                 '--no-dashboard'),
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        study = subprocess.run(on('client', f'./heli study {study_file} --scheduler {address} --out {out} '
+                                            '--no-report --no-progress'),
+                               capture_output=True, text=True, timeout=180)
+        assert study.returncode == 0, study.stdout + study.stderr
+        serial_csv = tmp_path / 'serial.csv'
+        serial_table.to_csv(serial_csv, index=False)
+        assert (out / 'runs.csv').read_text() == serial_csv.read_text()
+        import json
+        summary = json.loads((out / 'summary.json').read_text())
+        assert summary['engine'].startswith(f'dask distributed, scheduler {address}'), summary['engine']
+    finally:
+        for p in reversed(procs):
+            p.send_signal(signal.SIGINT)
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        hosts.delete()
+    assert not [line for line in subprocess.run(['ip', 'netns', 'list'], capture_output=True,
+                                                text=True).stdout.splitlines() if line.startswith(hosts.name(''))]
