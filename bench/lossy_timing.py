@@ -21,9 +21,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from module_constants import module_constant
+
 ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = ROOT / 'scripts' / 'netns_stack.py'
-TRACK_BOUND_DEG = (0.081, 0.14, 0.28)     # test_netns_stack.py's LOSSY_TRACK_BOUND_DEG
+TRACK_BOUND_DEG = tuple(module_constant(ROOT / 'ros2_ws/src/heli_bringup/test/test_netns_stack.py',
+                                        'LOSSY_TRACK_BOUND_DEG'))
 # Fast DDS 2's own reliability timing (its defaults, written out), in place of heli's profile.
 FAST_DDS_TIMING = """<?xml version="1.0" encoding="UTF-8" ?>
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"><profiles>

@@ -41,6 +41,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from module_constants import module_constant
+
 ROOT = Path(__file__).resolve().parent.parent
 TESTS = ROOT / 'ros2_ws' / 'src'
 FAULT = 'ros2_ws/src/heli_bringup/test/test_fault_injection.py'
@@ -87,15 +89,11 @@ class Figure:
 
     def current_bound(self):
         """The constant's value in the test file (per axis), or None."""
-        if self.bound is None:
+        value = None if self.bound is None else module_constant(ROOT / self.path, self.bound)
+        if value is None:
             return None
-        tree = ast.parse((ROOT / self.path).read_text(encoding='utf-8'))
-        for node in tree.body:
-            if isinstance(node, ast.Assign) and any(getattr(t, 'id', None) == self.bound for t in node.targets):
-                value = ast.literal_eval(node.value)
-                values = tuple(value) if isinstance(value, (tuple, list)) else (value,) * len(self.axes)
-                return tuple(v * self.scale for v in values)
-        return None
+        values = tuple(value) if isinstance(value, (tuple, list)) else (value,) * len(self.axes)
+        return tuple(v * self.scale for v in values)
 
 
 def _values(match, axes):
