@@ -6,10 +6,10 @@ build, so that the first `./heli run`, the nodes' first start and the test suite
 compiling them (in the suite, several processes at once). It flies, for every registered law, on the
 paper's scenario and on `realistic_servos` (ideal and modelled servos):
 
-- a few ticks of the compiled offline core (`fast_simulation.run_fast` and `run_metrics`);
-- the plant node's compiled plant (`compiled_plant.make_plant`: RK4, the step loop, the servos);
-- the controller node's compiled law, one tick;
-- the sensor noise's compiled measurement (made with the scenario's noise).
+- a few ticks of the compiled offline core (`fast_simulation.run_fast`; `run_metrics` runs the same kernel);
+- the nodes' compiled pieces, each of which compiles its kernels when it is made: the sensor noise's
+  measurement (made with the scenario), the plant (`compiled_plant.make_plant`: RK4, the step loop, the
+  servos) and the law's compiled controller.
 """
 
 import argparse
@@ -17,8 +17,6 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-
-import numpy as np
 
 from heli_control.laws.registry import LAWS
 from heli_sim.compiled_plant import make_plant
@@ -37,12 +35,9 @@ def compile_for(name):
     for law in LAWS:
         scenario = load_scenario(name, {'controller.law': law, 'duration': WARM_UP_S})
         fast_simulation.run_fast(scenario)
-        fast_simulation.run_metrics(scenario)
-        plant, _ = make_plant(scenario.model, scenario.disturbance, scenario.physics_rate,
-                              scenario.initial_state, scenario.actuators)
-        plant.advance(np.zeros(3), 1, 1.0)
-        controller = scenario.law.compiled(scenario.gains, scenario.control_period)
-        controller.step(0.0, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+        make_plant(scenario.model, scenario.disturbance, scenario.physics_rate, scenario.initial_state,
+                   scenario.actuators)
+        scenario.law.compiled(scenario.gains, scenario.control_period)
         flown.append(f'{law} on {name}')
     return flown
 
