@@ -3,6 +3,7 @@
 standing in for hosts (docs/studies.md's recipe), and a cluster that loses a worker (SIGKILL) in the middle
 of a study."""
 
+import json
 import os
 import signal
 import subprocess
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+import yaml
 
 from heli_studies.batch import execute
 from heli_studies.engine import DaskEngine, SerialEngine
@@ -102,6 +104,18 @@ def test_worker_killed_mid_study_gives_the_same_table(local_cluster):
     assert len(now) == 2 and killed[0][0] not in now.values()
 
 
+def _interrupt(procs):
+    """SIGINT to the Dask processes `procs`, the last started first; one still running 20 s later is killed."""
+    for p in reversed(procs):
+        p.send_signal(signal.SIGINT)
+    for p in reversed(procs):
+        try:
+            p.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
 def test_separate_scheduler_and_worker_processes(serial_table, tmp_path):
     env = dict(os.environ)
     packages = ('heli_runtime', 'heli_sim', 'heli_control', 'heli_offline', 'heli_studies')
@@ -115,7 +129,6 @@ def test_separate_scheduler_and_worker_processes(serial_table, tmp_path):
         deadline = time.monotonic() + 60
         while not sched_file.exists() and time.monotonic() < deadline:
             time.sleep(0.2)
-        import json
         address = json.loads(sched_file.read_text())['address']
         assert address.startswith('tcp://127.0.0.1:')
         procs.append(subprocess.Popen([sys.executable, '-m', 'distributed.cli.dask_worker', address,
@@ -130,14 +143,7 @@ def test_separate_scheduler_and_worker_processes(serial_table, tmp_path):
         assert_same_rows(result.table, serial_table)
         assert result.summary['engine'].startswith(f'dask distributed, scheduler {address}')
     finally:
-        for p in reversed(procs):
-            p.send_signal(signal.SIGINT)
-        for p in reversed(procs):
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        _interrupt(procs)
 
 
 def _netns_script():
@@ -161,7 +167,6 @@ def test_workers_on_other_hosts_as_docs_studies_md_says(serial_table, tmp_path):
     bridge standing in for three hosts: `dask scheduler` on one, `dask worker tcp://HOST:8786 --nworkers 2
     --nthreads 1` on another, `./heli study FILE --scheduler tcp://HOST:8786` on a third, each in a shell that
     sourced scripts/env.sh. Its runs.csv is byte for byte the serial study's."""
-    import yaml
     repo = SRC.parents[1]
     hosts = NETNS.Namespaces(f'd{os.getpid() % 100000}', roles=('sched', 'work', 'client'), subnet='10.214.0')
     address = f'tcp://{hosts.address("sched")}:8786'
@@ -194,18 +199,10 @@ def test_workers_on_other_hosts_as_docs_studies_md_says(serial_table, tmp_path):
         serial_csv = tmp_path / 'serial.csv'
         serial_table.to_csv(serial_csv, index=False)
         assert (out / 'runs.csv').read_text() == serial_csv.read_text()
-        import json
         summary = json.loads((out / 'summary.json').read_text())
         assert summary['engine'].startswith(f'dask distributed, scheduler {address}'), summary['engine']
     finally:
-        for p in reversed(procs):
-            p.send_signal(signal.SIGINT)
-        for p in reversed(procs):
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        _interrupt(procs)
         hosts.delete()
     assert not [line for line in subprocess.run(['ip', 'netns', 'list'], capture_output=True,
                                                 text=True).stdout.splitlines() if line.startswith(hosts.name(''))]
