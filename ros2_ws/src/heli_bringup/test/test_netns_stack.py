@@ -138,7 +138,8 @@ def test_streams_cross_the_namespaces_and_the_loop_tracks(ros_domain_id, tmp_pat
 # repair, which Fast DDS's own timing (a heartbeat every 3 s) brings too late.
 # 2026-12-25, `./heli bench lossy_timing --runs 3`: reliable on heli's profile RMS |e1| roll 0.018-0.042,
 # pitch 0.033-0.055, yaw 0.060-0.095 deg, latency p99 10.0-10.7 ms, 3 of 3 within the bound; on Fast DDS's
-# timing 0 of 3 (all crashed).
+# timing 0 of 3 (all crashed). With the profile's response delays at Fast DDS's 5 ms (as shipped), `--runs 2`:
+# 2 of 2 within the bound, p99 17.4-17.9 ms.
 # 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host steal 0.0-0.1 %;
 # docs/benchmarks/realtime_spread.md): best effort RMS |e1| roll 0.0097-0.027, pitch 0.017-0.049, yaw 0.055-0.094
 # deg (streams 467-494 Hz by stamp), never crashed; LOSSY_TRACK_BOUND_DEG is 3x the largest per axis, rounded down.

@@ -49,15 +49,14 @@ def test_an_empty_environment_gets_the_heartbeat_profile(monkeypatch, tmp_path):
     assert [os.environ[name] for name in DDS_PROFILE_VARIABLES] == [DDS_PROFILE, DDS_PROFILE]
     # The installed file is the one the module names, and says what its docstring says.
     root = ElementTree.parse(DDS_PROFILE).getroot()
-    writer = root.find(f'{NS}profiles/{NS}data_writer')
-    reader = root.find(f'{NS}profiles/{NS}data_reader')
-    assert writer.get('is_default_profile') == reader.get('is_default_profile') == 'true'
-
-    def duration_ns(element, name):
-        node = element.find(f'{NS}times/{NS}{name}')
-        return int(node.find(f'{NS}sec').text) * 1_000_000_000 + int(node.find(f'{NS}nanosec').text)
-    assert duration_ns(writer, 'heartbeatPeriod') == 10_000_000
-    assert duration_ns(writer, 'nackResponseDelay') == duration_ns(reader, 'heartbeatResponseDelay') == 0
+    profiles = root.find(f'{NS}profiles')
+    writer = profiles.find(f'{NS}data_writer')
+    assert writer.get('is_default_profile') == 'true'
+    period = writer.find(f'{NS}times/{NS}heartbeatPeriod')
+    assert int(period.find(f'{NS}sec').text) * 1_000_000_000 + int(period.find(f'{NS}nanosec').text) == 10_000_000
+    # The response delays are Fast DDS's own: nothing else is set, on writers or readers.
+    assert [child.tag for child in writer.find(f'{NS}times')] == [f'{NS}heartbeatPeriod']
+    assert [child.tag for child in profiles] == [f'{NS}data_writer']
 
 
 @pytest.mark.parametrize('name', DDS_PROFILE_VARIABLES)
