@@ -118,8 +118,9 @@ FIGURES = [
            'RECOVERY_BOUND_DEG', [r's after recovery ' + TRIPLE + '; within']),
     Figure('resume', 'max |eta| 5-6 s after the restarted controller resumed, deg', FAULT, 'RESUME_BOUND_DEG',
            [r's after the resume ' + TRIPLE + ' deg']),
-    Figure('crash_after_kill', 'controller killed: crash after the kill, s', FAULT, 'CRASH_WITHIN_S',
-           [r'controller kill: crash (?P<v>' + NUMBER + r') s after the kill'], axes=('s',)),
+    Figure('crash_after_kill', 'controller killed: crash after the kill (the test checks it against the model), s',
+           FAULT, None, [r'controller kill: crash (?P<v>' + NUMBER + r') s after the kill'], axes=('s',),
+           propose=False),
     Figure('rt_e1', 'separate-process stack at 500 Hz: max |e1| from 5 s on, deg', STACK, 'RT_E1_BOUND_DEG',
            [r'max \|e1\| from the true state, deg: roll (?P<roll>' + NUMBER + r'), pitch (?P<pitch>' + NUMBER
             + r'), yaw (?P<yaw>' + NUMBER + ')']),

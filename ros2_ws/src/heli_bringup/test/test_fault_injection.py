@@ -47,12 +47,13 @@ tests):
   neutral command in force, so the excursion after it is the drift of the failsafe being worked off.
 - Controller killed: the plant holds the last command, one sample of a signal that chatters (the sgn term
   and the noise: std about 0.02 / 0.01 / 0.07 servo units; c12 W turns 0.02 on delta_lon into about 1 N m
-  of yaw torque), and the helicopter crashes 0.85-2.5 s after the kill (13 runs), usually before the
-  restarted controller is back (2 of 13 runs resumed). So the two outcomes are two tests, each with the
-  condition that decides it: restarted only after the crash (crash declared once, true_state stops, the
-  restarted controller settles in the failsafe), or deactivated first (the plant then holds the hover
-  trim it sent, which keeps the helicopter up longer than a restart takes) and restarted at once (the
-  loop resumes from a new t0 and comes back).
+  of yaw torque), and the helicopter crashes 0.85-2.5 s after the kill in most runs (13), usually before the
+  restarted controller is back (2 of 13 runs resumed); a sample near the trim holds it up for longer (offline,
+  2 % of kills beyond 5 s, CRASH_HORIZON_S). So the two outcomes are two tests, each with the condition that
+  decides it: restarted only after the crash (crash declared once where the model integrated with the held
+  command puts it, true_state stops, the restarted controller settles in the failsafe), or deactivated
+  first (the plant then holds the hover trim it sent, which keeps the helicopter up longer than a restart
+  takes) and restarted at once (the loop resumes from a new t0 and comes back).
 - Scheduling stalls: now and then two or three of the processes stop for about 0.33 s at once while the
   others run on (the VM's vCPUs are shared: /proc/stat shows steal time). A failed assertion whose event
   a stall of the host can cause (a failsafe the test did not cause, a stream below its rate, tracking
@@ -92,7 +93,10 @@ from heli_runtime import timeutil
 from heli_runtime.node_main import STOP_DUMP_S
 from heli_runtime.param_schema import declared_defaults
 from heli_runtime.topics import CONTROLLER_STATE, MEASURED_STATE, PUBLISH_QOS, SERVO_COMMAND, TRUE_STATE
+from heli_sim.compiled_plant import make_plant
+from heli_sim.models.registry import load_model
 from heli_testing.fault_stack import (
+    HeldAboveHorizon,
     StackFactory,
     StallFailure,
     StuckCleanUp,
@@ -664,10 +668,42 @@ def _noise_node_killed(make_stack):
     finish_and_check_bag(stack, segments=2)
 
 
-# Controller killed, its last command held: the crash came 0.85-2.5 s after the kill (13 runs; 0.89-1.61 s
-# in 5 more): 2x the largest. 2026-12-24, `./heli bench realtime_spread --runs 10` (10 runs, load average 2.1-5.8, host
-# steal 0.0-0.1 %; docs/benchmarks/realtime_spread.md): 1.15-2.16 s; 5.0 is 2.3x the largest.
-CRASH_WITHIN_S = 5.0
+# Controller killed, its last command held: when the helicopter crashes depends on how far from the trim
+# that one sample of a chattering command lies, and a sample near the trim holds it up for long: offline
+# (heli_sim.plant, the RISE law at 500 Hz, this scenario, the command frozen at a kill 3-8 s in), 600 kills
+# crashed 0.89-12.2 s after the kill, median 1.6 s, 2 % after more than 5 s; in real time 0.85-2.5 s (13 runs)
+# and once more than 5 s (CI, 2026-12-25). So the test does not bound that time: it integrates the model from a
+# state the plant published after the kill, with the command the plant holds (the plant's RK4 equals
+# heli_sim.plant.Plant.step to the bit), and the plant must crash at the tick and in the state the model gives.
+# CRASH_HORIZON_S: the longest such prediction the test waits for (past it: HeldAboveHorizon, the flight not
+# judged; the tail above 12 s is about 0.2 %, each further 10 s divides it by about 30).
+CRASH_HORIZON_S = 30.0
+# Wall time allowed past the predicted crash for it to reach the probe (the plant's lag behind the clock, the
+# transport, a host stall).
+CRASH_REPORT_SLACK_S = 2.0
+# The probe's start of the prediction: a true state this long after the kill, when the plant has long held
+# the dead controller's newest command (the last ones arrive within a few ms of the kill).
+HOLD_SETTLED_S = 0.1
+
+
+def predict_hold(start, delta, params):
+    """(ticks, state): the model integrated from the true state `start` (a probe State) with `delta` held,
+    as the plant node integrates it (its model, disturbance, physics rate, substeps per state tick and
+    attitude limit from the stack's parameters `params`): the count of state ticks after `start` to the one
+    whose integration leaves the attitude limit, and the state the plant stops in. (None, state at the
+    horizon) if the helicopter stays up for CRASH_HORIZON_S."""
+    plant_params = params['plant_simulator']
+    scenario = fault_scenario()
+    assert scenario.actuators is None and not scenario.transport_delay_ticks, \
+        'the prediction integrates the command itself: no servo model, no delay line'
+    assert not np.any(plant_params['disturbance_coefficients']), 'the prediction has no disturbance'
+    substeps = int(round(plant_params['physics_rate'] / plant_params['state_rate']))
+    plant, _ = make_plant(load_model(plant_params['model']), scenario.disturbance, plant_params['physics_rate'],
+                          tuple(start.eta) + tuple(start.eta_dot))
+    for k in range(1, int(CRASH_HORIZON_S * plant_params['state_rate']) + 1):
+        if not plant.advance(delta, substeps, plant_params['attitude_limit']):
+            return k, tuple(plant.x)
+    return None, tuple(plant.x)
 
 
 def _assert_plant_held(probe, t_kill, last, until_ns, crash=None):
@@ -703,17 +739,48 @@ def _controller_killed_then_crash(make_stack):
     probe = stack.probe
     pre = warm_up(stack)
     t_kill = stack.kill('rise_controller')
-    probe.spin_for(0.05)
-    last = probe.commands[-1]
+    assert probe.spin_until(lambda: probe.true_states[-1].stamp >= t_kill + int(HOLD_SETTLED_S * NS), 5.0), \
+        'no true state after the kill'
     n_commands = len(probe.commands)
-    assert probe.spin_until(probe.crashed, CRASH_WITHIN_S), \
-        f'no crash within {CRASH_WITHIN_S:g} s of holding the dead controller\'s last command'
+    held_command = max(probe.commands, key=lambda c: c.stamp)    # the dead controller's newest
+    start = next(s for s in probe.true_states if s.stamp >= t_kill + int(HOLD_SETTLED_S * NS))
+    assert start.status == AttitudeState.STATUS_OK, 'crashed before the hold was settled'
+    ticks, predicted = predict_hold(start, held_command.delta, stack.params)
+    period_s = 1.0 / stack.params['plant_simulator']['state_rate']
+    if ticks is None:
+        there = _fmt(np.degrees(np.abs(predicted[:3])))
+        what = (f'the command held after the kill, {held_command.delta}, keeps the model up for more than '
+                f'{CRASH_HORIZON_S:g} s from tick {start.tick} (|eta| there {there} deg)')
+        raise HeldAboveHorizon(what, f'prediction from the plant\'s true state at tick {start.tick}: {what}')
+    wait_s = ticks * period_s - (now_ns() - start.stamp) / NS + CRASH_REPORT_SLACK_S
+    if not probe.spin_until(probe.crashed, max(wait_s, CRASH_REPORT_SLACK_S)):
+        newest = probe.true_states[-1]
+        late = (now_ns() - start.stamp) / NS - ticks * period_s
+        what = (f'no crash {late:.2f} s after the model\'s, {ticks * period_s:.2f} s after tick {start.tick} (the '
+                f'plant at tick {newest.tick}, |eta| {_fmt(np.degrees(np.abs(newest.eta)))} deg)')
+        # The plant's stamps keep up with the clock: a plant at the predicted tick that has not reported the
+        # crash is wrong; one behind it was held off (a StallFailure of that time).
+        assert newest.tick < start.tick + ticks, what
+        raise StallFailure(what, start.stamp, now_ns(), late, ('plant_simulator',))
     crash = probe.crash
+    # Where and when the model says: the state the plant stopped in, to the bit (the same RK4 from the same
+    # state); the stamp, that of the tick whose integration left the limit (the crash sample keeps the tick
+    # index of the last state within it), later only by the state ticks the plant skipped behind the clock (a
+    # backlog beyond realtime_max_backlog: published by no one, so missing from the probe's stream).
+    assert crash.eta == predicted[:3], (f'crash state eta {crash.eta}, the model\'s {predicted[:3]} ({ticks} ticks '
+                                        f'after tick {start.tick})')
+    period_ns = int(round(period_s * NS))
+    elapsed, rest = divmod(crash.stamp - start.stamp, period_ns)
+    seen = {s.stamp for s in probe.true_states if start.stamp < s.stamp < crash.stamp}
+    skipped = elapsed - 1 - len(seen)
+    assert rest == 0 and ticks <= elapsed <= ticks + skipped, \
+        (f'crash stamped {(crash.stamp - start.stamp) / period_ns:g} state periods after tick {start.tick}, the '
+         f'model\'s {ticks} (+ {skipped} ticks not published)')
     probe.spin_for(1.2)                       # the plant's report after the crash
     assert all(c.stamp <= t_kill for c in probe.commands[n_commands:]), 'a command while the controller was dead'
     n_commands = len(probe.commands)
-    last = max(probe.commands, key=lambda c: c.stamp)     # the dead controller's last (late arrivals counted)
-    held = _assert_plant_held(probe, t_kill, last, now_ns(), crash)
+    assert max(probe.commands, key=lambda c: c.stamp) == held_command, 'a command after the one the plant held'
+    held = _assert_plant_held(probe, t_kill, held_command, now_ns(), crash)
     # Said once, then silence on true_state.
     assert sum(s.status == AttitudeState.STATUS_CRASHED for s in probe.true_states) == 1
     assert probe.true_states[-1].status == AttitudeState.STATUS_CRASHED, 'true states after the crash'
@@ -737,7 +804,8 @@ def _controller_killed_then_crash(make_stack):
     report = next(r for r in probe.diagnostics('rise_controller', since=back.stamp)
                   if r.level == DiagnosticStatus.ERROR)
     assert 'failsafe' in report.message and report.values['lifecycle'] == 'active'
-    print(f'controller kill: crash {(crash.stamp - t_kill) / NS:.2f} s after the kill; restart -> first command '
+    print(f'controller kill: crash {(crash.stamp - t_kill) / NS:.2f} s after the kill, {elapsed} state periods after '
+          f'tick {start.tick} (the model: {ticks}); restart -> first command '
           f'{(back.recv - t_restart) / NS:.2f} s; {len(held)} plant reports of the hold; |eta| max before '
           f'{_fmt(pre)} deg')
     finish_and_check_bag(stack, segments=1)   # the restarted controller never steps: no new t0
@@ -747,7 +815,8 @@ def test_controller_killed_plant_holds_its_command_and_crashes(make_stack):
     """Controller SIGKILLed, restarted only after the crash: no command from anyone while it is dead; the
     plant integrates and publishes on with the last command held and reports it and its age (WARN); one
     sample of a chattering command does not hold this helicopter (module docstring): the plant declares a
-    crash within CRASH_WITHIN_S, once, and stops; the restarted controller settles in the failsafe."""
+    crash, once, at the tick and in the state the model integrated with that command gives, and stops; the
+    restarted controller settles in the failsafe."""
     make_stack.attempts(lambda: _controller_killed_then_crash(make_stack))
 
 

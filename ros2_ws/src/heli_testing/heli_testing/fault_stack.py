@@ -1,11 +1,12 @@
 """The fault-injection tests' stack: the bag recorder (heli_record), the probe (heli_testing.probe) and the
 four node processes (heli_bringup.launcher), with `kill` and `restart` of one node; and the tests' retry
 policy (`StackFactory.attempts`, heli_testing.retry_policy): the failures an attempt may end with
-(`StallFailure`, `UnservedRestart`, `StuckCleanUp`) and the evidence each needs to be flown again.
+(`StallFailure`, `UnservedRestart`, `StuckCleanUp`, `HeldAboveHorizon`) and the evidence each needs to be
+flown again.
 
-Moved here from heli_bringup/test/test_fault_injection.py, which keeps the tests and their checks;
-imported only by tests. The recorder and the probe are the test's observers: the StarvationWatch samples
-them apart, and their waiting is never evidence for a failure of the stack.
+Imported only by tests (heli_bringup/test/test_fault_injection.py holds the tests and their checks). The
+recorder and the probe are the test's observers: the StarvationWatch samples them apart, and their waiting
+is never evidence for a failure of the stack.
 """
 
 import os
@@ -61,6 +62,19 @@ class StuckCleanUp(AssertionError):
     it."""
 
     kind = 'stuck_clean_up'
+
+    def __init__(self, what, evidence):
+        super().__init__(what)
+        self.evidence = evidence
+
+
+class HeldAboveHorizon(AssertionError):
+    """The command a killed controller left the plant holding is so near the trim that the model, integrated
+    from the plant's own published state with that command, keeps the helicopter up beyond the test's
+    horizon: a flight that waits for the crash cannot judge it within the suite's time. `evidence`: that
+    prediction (retry_policy kind 'held_above_horizon'); the last attempt with it is not judged."""
+
+    kind = 'held_above_horizon'
 
     def __init__(self, what, evidence):
         super().__init__(what)
@@ -258,7 +272,7 @@ class StackFactory:
             try:
                 with self.realtime_flight.observer():
                     return body()
-            except (UnservedRestart, StuckCleanUp) as exc:
+            except (UnservedRestart, StuckCleanUp, HeldAboveHorizon) as exc:
                 cause = exc
                 for stack in self.stacks[first:]:
                     stack.close()

@@ -32,7 +32,7 @@ def now_ns():
 # recv: receive time, system clock ns (the clock the realtime nodes stamp with); stamp: header stamp.
 Command = collections.namedtuple('Command', 'recv stamp mode delta measurement_tick')
 RiseState = collections.namedtuple('RiseState', 'recv stamp tick t0 e1 integral pi')
-State = collections.namedtuple('State', 'recv stamp tick status eta finite')
+State = collections.namedtuple('State', 'recv stamp tick status eta finite eta_dot')
 Report = collections.namedtuple('Report', 'recv stamp name level message values')
 
 
@@ -111,7 +111,7 @@ class Probe:
     def _on_state(self, store):
         def on_message(data):
             stamp, eta, eta_dot, tick, status = parse_state(data)
-            state = State(now_ns(), stamp, tick, status, eta, all(map(math.isfinite, eta + eta_dot)))
+            state = State(now_ns(), stamp, tick, status, eta, all(map(math.isfinite, eta + eta_dot)), eta_dot)
             store.append(state)
             if status == AttitudeState.STATUS_CRASHED and self.crash is None and store is self.true_states:
                 self.crash = state

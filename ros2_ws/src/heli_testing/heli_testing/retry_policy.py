@@ -22,7 +22,10 @@ The evidence of each kind:
   its restart on, that it never received a stream its live peer publishes, or the plant reports that it
   went on applying the dead controller's last command after the restarted one had started stepping;
 - 'stuck_clean_up': the node's own clean-up dump (heli_runtime.node_main.StallDump, written STOP_DUMP_S after
-  the stop signal, the process then ended with status 1) in its log: its clean-up hung inside rclpy.
+  the stop signal, the process then ended with status 1) in its log: its clean-up hung inside rclpy;
+- 'held_above_horizon': the model, integrated from a state the plant published after a controller's kill with
+  the command the plant holds, keeps the helicopter within the attitude limit past the test's horizon (a
+  command that happens to sit near the trim): the flight cannot show the crash it waits for.
 A pause while a node's main thread slept in the kernel (host_starvation.blocked: neither running nor
 waiting for a CPU) is no kind of its own: no starvation explains it, so it fails at once, the block named.
 """
@@ -42,6 +45,8 @@ KINDS = {
                          "publishes, or the plant's report that it applied the dead controller's command",
                          FAIL),
     'stuck_clean_up': ("the node's own clean-up dump in its log (its clean-up hung inside rclpy)", FAIL),
+    'held_above_horizon': ("the model's prediction, from the plant's own published state and the command it holds, "
+                           "that the helicopter stays up beyond the test's horizon", NOT_JUDGED),
 }
 
 # outcome, kind, text (what the test prints or fails with), evidence (what allowed a retry; '' without)

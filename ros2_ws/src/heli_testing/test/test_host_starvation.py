@@ -444,6 +444,7 @@ def test_a_retry_kind_without_evidence_is_refused():
     assert decide('stuck_clean_up', 'x', 3, 3).outcome == FAIL
     assert decide('observer_loss', 'x', 3, 3).outcome == NOT_JUDGED
     assert decide('starved', 'x', 3, 3).outcome == NOT_JUDGED
+    assert decide('held_above_horizon', 'x', 3, 3).outcome == NOT_JUDGED
     with pytest.raises(ValueError, match="retry kind: expected one of starved, .*, got 'blocked'"):
         decide('blocked', 'asleep in futex_do_wait', 1, 3)
 
