@@ -24,6 +24,7 @@ setup(
     entry_points={
         'console_scripts': [
             'heli_foxglove = heli_viz.foxglove_node:main',
+            'heli_foxglove_bridge = heli_viz.subprotocol_bridge:main',
         ],
     },
 )

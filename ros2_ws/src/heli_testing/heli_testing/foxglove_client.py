@@ -13,6 +13,8 @@ import threading
 # newer name of the same protocol; the older one is offered first, as older clients do.
 SUBPROTOCOLS = ['foxglove.websocket.v1', 'foxglove.sdk.v1']
 MESSAGE_DATA = 1
+# Close code of a bridge whose upstream live server could not be reached (heli_viz.subprotocol_bridge).
+UPSTREAM_NOT_READY = 1011
 
 
 def free_port():
@@ -25,9 +27,9 @@ class Client(threading.Thread):
     """Connects (retrying while the server starts), subscribes to every advertised channel and keeps
     every message until the server closes the connection, or `limit` s."""
 
-    def __init__(self, url, limit=90.0):
+    def __init__(self, url, limit=90.0, subprotocols=SUBPROTOCOLS):
         super().__init__(daemon=True)
-        self.url, self.limit = url, limit
+        self.url, self.limit, self.subprotocols = url, limit, list(subprotocols)
         self.subprotocol, self.server_info, self.channels, self.messages = None, None, {}, {}
         self.error = None
 
@@ -41,12 +43,19 @@ class Client(threading.Thread):
         import websockets
         for _ in range(300):
             try:
-                ws = await websockets.connect(self.url, subprotocols=SUBPROTOCOLS, max_size=None)
-                break
+                ws = await websockets.connect(self.url, subprotocols=self.subprotocols, max_size=None)
             except OSError:
                 await asyncio.sleep(0.1)
-        else:
-            raise ConnectionError(f'{self.url}: no server')
+                continue
+            if await self._serve(ws) or ws.close_code != UPSTREAM_NOT_READY:
+                return
+            # A bridge (heli_viz.subprotocol_bridge) whose live server is not listening yet: try again.
+            await asyncio.sleep(0.1)
+        raise ConnectionError(f'{self.url}: no server')
+
+    async def _serve(self, ws):
+        """Keep every message until `ws` closes; True if the server introduced itself (serverInfo)."""
+        import websockets
         self.subprotocol = ws.subprotocol
         async with ws:
             try:
@@ -59,6 +68,7 @@ class Client(threading.Thread):
                         self.messages.setdefault(topic, []).append((log_time, bytes(frame[13:])))
             except websockets.ConnectionClosed:
                 pass
+        return self.server_info is not None
 
     async def _control(self, ws, message):
         if message['op'] == 'serverInfo':

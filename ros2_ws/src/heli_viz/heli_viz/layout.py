@@ -38,8 +38,9 @@ def _series(value, label, colour=None, dashed=False):
 
 
 def _plot(title, series):
+    # The legend beside the plot: floating, it covers the curves of panels this short.
     return {'paths': series, 'showXAxisLabels': True, 'showYAxisLabels': True, 'showLegend': True,
-            'legendDisplay': 'floating', 'isSynced': True, 'xAxisVal': 'timestamp', 'foxglovePanelTitle': title}
+            'legendDisplay': 'left', 'isSynced': True, 'xAxisVal': 'timestamp', 'foxglovePanelTitle': title}
 
 
 def _split(direction, first, second, percentage):

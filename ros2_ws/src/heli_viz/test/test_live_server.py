@@ -5,7 +5,9 @@ on a free port, and a client (the `websockets` package) that subscribes to every
 advertises and decodes the binary messageData frames (opcode 1, subscription id, log time, payload):
 - the attitude, the pose, e1 and the servo inputs equal the bag's at the same stamps, exactly;
 - the shipped layout reads only topics the server serves and, but for the live-only e1, the bag holds;
-- a port in use is one line naming host and port, from the node's executable and from `heli_run --live`.
+- a port in use is one line naming host and port, from the node's executable and from `heli_run --live`;
+- all of it again for a client that offers only the older subprotocol name (Foxglove Studio 1.x), through
+  heli_viz.subprotocol_bridge; the server alone refuses that client.
 """
 
 import json
@@ -27,17 +29,26 @@ from heli_testing.foxglove_client import SUBPROTOCOLS, Client, free_port
 from heli_viz import channels as ch
 from heli_viz import layout
 from heli_viz.live import LiveServer
+from heli_viz.subprotocol_bridge import LEGACY_SUBPROTOCOL, BridgeThread
 
 DURATION = 3.0
 EXECUTABLE = Path(__file__).resolve().parents[3] / 'install' / 'heli_viz' / 'lib' / 'heli_viz' / 'heli_foxglove'
 
 
-@pytest.fixture(scope='module')
-def live_run(tmp_path_factory):
+@pytest.fixture(scope='module', params=['sdk client', 'Foxglove 1.x client via the bridge'])
+def live_run(request, tmp_path_factory):
+    """One run with one client: one that offers the server's subprotocol names, or one that offers only the
+    older name (Foxglove Studio 1.x) and reaches the server through heli_viz.subprotocol_bridge."""
     domain, handle = claim_domain()
+    bridge = None
     try:
         port = free_port()
-        client = Client(f'ws://127.0.0.1:{port}')
+        if request.param == 'sdk client':
+            client = Client(f'ws://127.0.0.1:{port}')
+        else:
+            bridge = BridgeThread(f'ws://127.0.0.1:{port}', port=0, log=lambda text: None)
+            bridge.start()
+            client = Client(f'ws://127.0.0.1:{bridge.started()}', subprotocols=[LEGACY_SUBPROTOCOL])
         client.start()
         scenario = load_scenario('paper')
         recording = BagRecording(tmp_path_factory.mktemp('live') / 'bag', scenario, 'lockstep')
@@ -48,6 +59,10 @@ def live_run(tmp_path_factory):
         client.join(30.0)
     finally:
         handle.close()
+        if bridge is not None:
+            bridge.stop()
+    if bridge is not None:
+        assert client.subprotocol == LEGACY_SUBPROTOCOL and bridge.bridge.clients >= 1
     assert client.error is None, repr(client.error)
     with open_bag(recording.path) as bag:
         topics = {t.name if hasattr(t, 'name') else t for t in bag.topics}
@@ -107,6 +122,29 @@ def test_the_layout_reads_what_the_server_serves_and_the_bag_holds(live_run):
     # A flight of a few simulated seconds may end before the nodes' first diagnostics (docs/bags.md).
     assert set(wanted) - set(layout.LIVE_ONLY) - {'/diagnostics'} <= bag_topics, bag_topics
     assert not [t for t in set(wanted) - {'/diagnostics'} if not client.messages.get(t)]
+
+
+def test_the_server_alone_refuses_a_foxglove_1_x_client():
+    """The reason for the bridge: the live server (foxglove-sdk) answers HTTP 400 to a client that offers
+    only the older subprotocol name."""
+    import asyncio
+
+    import foxglove
+    import websockets
+
+    from heli_viz.server import start_server
+    port = free_port()
+    server = start_server('127.0.0.1', port, foxglove.Context())
+
+    async def offer_the_older_name():
+        with pytest.raises(websockets.InvalidStatus) as refusal:
+            await websockets.connect(f'ws://127.0.0.1:{port}', subprotocols=[LEGACY_SUBPROTOCOL])
+        return refusal.value.response.status_code
+
+    try:
+        assert asyncio.run(offer_the_older_name()) == 400
+    finally:
+        server.stop()
 
 
 def _listening(port):
