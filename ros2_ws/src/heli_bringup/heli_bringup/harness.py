@@ -8,6 +8,8 @@ gives, so that metrics, figures and comparisons are computed by one code path.
 
 import os
 import shutil
+import signal
+import threading
 import time
 
 import numpy as np
@@ -56,6 +58,7 @@ off; a path uses that file).
         namespace = check_namespace(namespace)
         self.scenario = scenario
         self.timing = timing
+        self.interrupted = False         # SIGINT ended spin_until_done
         self._key_dir = None
         if command_key_file is None:
             self._key_dir, command_key_file = create_run_key()
@@ -132,20 +135,38 @@ off; a path uses that file).
         publishers = [(pub, wanted[pub.topic_name]) for node in self.nodes for pub in node.publishers
                       if pub.topic_name in wanted and pub.topic_name != '/parameter_events']
         deadline = time.monotonic() + timeout
-        while any(pub.get_subscription_count() < n for pub, n in publishers):
+        while any(pub.get_subscription_count() < n for pub, n in publishers) and not self.interrupted:
             if time.monotonic() > deadline:
                 return False
             self.executor.spin_once(timeout_sec=0.01)
         return True
 
     def spin_until_done(self, wall_timeout):
+        """Spin until the plant's run ends (True), `wall_timeout` passes or SIGINT (Ctrl-C) comes (False; then
+        `interrupted` is set). SIGINT ends the spin, not the process: what was flown is kept, so the caller
+        writes its outputs and closes its bag as after a run that ended early."""
         done = Future()
-        self.plant.done_listeners.append(lambda: done.set_result(True))
-        if self.timing == 'lockstep':
-            self.wait_for_graph(min(10.0, wall_timeout))
-        self.plant.start()
-        self.executor.spin_until_future_complete(done, timeout_sec=wall_timeout)
-        return done.done()
+        self.plant.done_listeners.append(lambda: done.done() or done.set_result(True))
+        self.interrupted = False
+
+        def on_sigint(signum, frame):
+            self.interrupted = True
+            if not done.done():
+                done.set_result(False)
+        if threading.current_thread() is threading.main_thread():
+            previous = signal.signal(signal.SIGINT, on_sigint)
+        else:
+            previous = None      # signals reach the main thread only: its caller handles them
+        try:
+            if self.timing == 'lockstep':
+                self.wait_for_graph(min(10.0, wall_timeout))
+            if not self.interrupted:
+                self.plant.start()
+                self.executor.spin_until_future_complete(done, timeout_sec=wall_timeout)
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
+        return done.done() and done.result()
 
 
 class SteadyRate:
@@ -246,7 +267,8 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
                                        stack.controller.auth.verifying_ns, stack.noise.guard.verifying_ns]
                                       + [signer.signing_ns for signer in (stack.plant.signer, stack.noise.loop.signer,
                                                                           stack.reference.signer) if signer]) * 1e-9,
-                'steady_ticks_per_s': steady.ticks_per_s(), 'steady_ticks_per_cpu_s': steady.ticks_per_cpu_s()}
+                'steady_ticks_per_s': steady.ticks_per_s(), 'steady_ticks_per_cpu_s': steady.ticks_per_cpu_s(),
+                'interrupted': stack.interrupted}
         traj = collector.trajectory(meta)
     if timing == 'realtime' and len(traj.t):
         traj.meta['clock_start_s'] = float(traj.t[0])

@@ -9,6 +9,7 @@ On a terminal, a progress bar on stderr (tqdm) shows the simulated time against 
 and the time left (--quiet: none; none in a pipe).
 --live serves the run to Foxglove while it flies (heli_viz's heli_foxglove in the same process, at
 ws://127.0.0.1:8765 by default; --live-wait holds the start until a client has subscribed).
+Ctrl-C stops the flight, not the command: the part flown is written and the bag closed (exit status 130).
 """
 
 import argparse
@@ -33,6 +34,7 @@ from heli_bringup.harness import EXECUTORS, run_stack
 EXIT_NO_CONTROL_TICK = 1
 EXIT_BAD_INPUT = 2
 EXIT_BAG_FAILED = 3
+EXIT_INTERRUPTED = 130           # 128 + SIGINT, as a shell reports a command Ctrl-C stopped
 EXIT_STATUS = f'''exit status:
   0  the run's outputs are written (a flight that diverged, or one cut at its wall-time bound, included:
      metrics.json and the warning say so) and so is its bag, if any
@@ -40,6 +42,8 @@ EXIT_STATUS = f'''exit status:
   {EXIT_BAD_INPUT}  a bad scenario, option or bag folder (one error line): nothing run
   {EXIT_BAG_FAILED}  the run's outputs are written but its bag failed (a write error, a full disk): one error
      line on stderr names the bag and the reason; the bag keeps the chunks completed before the failure
+  {EXIT_INTERRUPTED}  Ctrl-C (SIGINT) stopped the flight: what was flown is written (outputs, a closed bag), and
+     one line on stderr says where it stopped
 '''
 
 
@@ -76,11 +80,18 @@ def main(argv=None):
                             wait_for_client=args.live_wait)
     line = ProgressLine(scenario.duration, quiet=args.quiet)
     try:
+        # Ctrl-C in the flight ends it (run_stack keeps what was flown); before it (the set-up, the live
+        # server's wait for a client) there is nothing to keep.
         traj = run_stack(scenario, timing=args.timing, executor=args.executor, domain_id=args.domain_id,
                          # The server first: a port in use stops the run before the recorder opens its bag.
                          extra_nodes=[*(server.extra_nodes() if server else ()),
                                       *(recording.extra_nodes() if recording else ())],
                          progress=line.update if line.enabled else None)
+    except KeyboardInterrupt:
+        if recording:
+            recording.close()
+        print('interrupted: Ctrl-C before the flight started; no outputs written', file=sys.stderr)
+        return EXIT_INTERRUPTED
     finally:
         line.finish()
     if recording:
@@ -89,7 +100,11 @@ def main(argv=None):
         print(recording.summary(), file=sys.stderr if recording.failure is not None else sys.stdout)
     if server:
         print(server.summary())
-    if not traj.meta['completed']:
+    interrupted = traj.meta['interrupted']
+    if interrupted:
+        print(f"interrupted: Ctrl-C stopped the flight at {traj.t[-1] if len(traj.t) else 0.0:.2f} s "
+              f'of {scenario.duration:g} s; the outputs below are of the part flown', file=sys.stderr)
+    elif not traj.meta['completed']:
         print(f'warning: the run did not complete within its wall-time bound '
               f"({traj.meta['plant_ticks']} plant ticks)", file=sys.stderr)
     if len(traj.t) == 0:
@@ -100,7 +115,9 @@ def main(argv=None):
     print(f"ROS 2 {args.timing} run ({args.executor} executor): {traj.meta['wall_time_s']:.2f} s wall, "
           f"{traj.meta['real_time_factor']:.2f}x real time")
     report(doc, out_dir, figures=not args.no_figures)
-    return EXIT_BAG_FAILED if recording and recording.failure is not None else 0
+    if recording and recording.failure is not None:
+        return EXIT_BAG_FAILED
+    return EXIT_INTERRUPTED if interrupted else 0
 
 
 if __name__ == '__main__':

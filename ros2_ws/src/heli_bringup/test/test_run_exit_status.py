@@ -1,12 +1,18 @@
 """`./heli run`'s exit status: 0 when the run and its bag are complete, 3 when the run completed but its bag
-did not (a write error, a full disk). heli_run runs in this process, its bag writer made to fail as a full
-disk does: the MCAP storage's write raises ENOSPC once two chunks are complete, below the bag writer's
-own handling of the failure (the bag cut back to those chunks and closed)."""
+did not (a write error, a full disk), 130 when Ctrl-C stopped the flight. heli_run runs in this process,
+its bag writer made to fail as a full disk does: the MCAP storage's write raises ENOSPC once two chunks
+are complete, below the bag writer's own handling of the failure (the bag cut back to those chunks and
+closed). For Ctrl-C heli_run is its own process, sent SIGINT a second into its real-time flight: the part
+flown is written and the bag closed, with one line and no traceback."""
 
 import errno
 import json
 import os
 import re
+import signal
+import subprocess
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -90,3 +96,60 @@ def test_help_lists_the_exit_statuses(capsys):
     for status in range(4):
         assert re.search(rf'^  {status}  \S', epilog, re.M), epilog
     assert re.search(r'^  3  .*bag failed', epilog, re.M), epilog
+
+
+INTERRUPTED_LINE = re.compile(r'interrupted: Ctrl-C stopped the flight at (?P<at>[0-9.]+) s of 30 s; the outputs '
+                              r'below are of the part flown')
+
+
+def _interrupted(argv, when, after_s):
+    """heli_run with `argv`, SIGINT `after_s` s after the first output line containing `when`; (status, text).
+    SIGINT's default action restored in the child: a background job of a non-interactive shell inherits it
+    ignored."""
+    from ament_index_python.packages import get_package_prefix
+    exe = Path(get_package_prefix('heli_bringup')) / 'lib' / 'heli_bringup' / 'heli_run'
+    proc = subprocess.Popen([str(exe), *argv], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    lines = []
+    try:
+        for line in proc.stdout:
+            lines.append(line)
+            if when in line:
+                break
+        assert proc.poll() is None, ''.join(lines)
+        time.sleep(after_s)
+        proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, ''.join(lines) + rest
+
+
+def test_ctrl_c_writes_the_part_flown_closes_the_bag_and_exits_130(ros_domain_id, tmp_path):
+    out, bag = tmp_path / 'out', tmp_path / 'bag'
+    status, text = _interrupted(['--timing', 'realtime', '--duration', '30', '--no-figures', '--quiet', '--out',
+                                 str(out), '--bag-dir', str(bag), '--domain-id', str(ros_domain_id)],
+                                'integration starts', 1.0)
+    assert status == run.EXIT_INTERRUPTED == 130, text[-3000:]
+    assert 'Traceback' not in text and 'KeyboardInterrupt' not in text, text[-3000:]
+    said = [INTERRUPTED_LINE.fullmatch(line) for line in text.splitlines() if line.startswith('interrupted:')]
+    assert len(said) == 1 and said[0], text[-3000:]
+    at = float(said[0]['at'])
+    assert 0.5 < at < 29.0, at
+    t = np.load(out / 'trajectory.npz')['t']
+    assert abs(t[-1] - at) < 0.01, (t[-1], at)
+    assert json.loads((out / 'metrics.json').read_text())['metrics']
+    with open_bag(bag) as reader:             # closed: opens without recovery
+        states = sum(1 for _ in reader.messages(['/true_state']))
+    assert abs(states - at * 500) < 0.1 * at * 500 + 10, (states, at)
+
+
+def test_ctrl_c_while_the_live_server_waits_for_a_client_writes_nothing(ros_domain_id, tmp_path):
+    out = tmp_path / 'out'
+    status, text = _interrupted(['--live', '--live-port', '0', '--live-wait', '60', '--no-figures', '--quiet',
+                                 '--out', str(out), '--domain-id', str(ros_domain_id)], 'waiting up to 60 s', 0.5)
+    assert status == 130 and 'Traceback' not in text, text[-3000:]
+    assert text.splitlines()[-1] == 'interrupted: Ctrl-C before the flight started; no outputs written', text[-3000:]
+    assert not out.exists()
