@@ -3,6 +3,8 @@
     python -m heli_viz.layout                                  # rewrite config/foxglove_layout.json
     python -m heli_viz.layout --check                          # exit status 1 if the file differs
     python -m heli_viz.layout --namespace veh1 -o veh1.json    # the layout of a vehicle under a namespace
+    python -m heli_viz.layout --verify FILE --bag BAG          # does a layout read only topics the bag holds?
+    python -m heli_viz.layout --verify FILE --url ws://127.0.0.1:8765   # ... that the live server serves?
 
 The format is the one Foxglove exports and imports as a layout file (panels by id in `configById`, their
 arrangement in `layout`). Every topic it names is one of a bag's (`./heli run` records them) and a channel
@@ -107,17 +109,98 @@ def layout_text(namespace=''):
     return json.dumps(layout(namespace), indent=2) + '\n'
 
 
+def readers(data):
+    """{topic: sorted ids of the panels that read it} of a layout (a dict in the file's format)."""
+    found = {}
+    for panel, config in data['configById'].items():
+        named = [series['value'].split('.', 1)[0] for series in config.get('paths', [])]
+        named += list(config.get('topics', {}))
+        named += [config[key].split('.', 1)[0] for key in ('topicToRender', 'topicPath') if key in config]
+        for topic in named:
+            found.setdefault(topic, set()).add(panel)
+    return {topic: sorted(panels) for topic, panels in found.items()}
+
+
 def topics(data):
     """The topics a layout (a dict in the file's format) reads, sorted."""
-    found = set()
-    for config in data['configById'].values():
-        for series in config.get('paths', []):
-            found.add(series['value'].split('.', 1)[0])
-        found.update(config.get('topics', {}))
-        for key in ('topicToRender', 'topicPath'):
-            if key in config:
-                found.add(config[key].split('.', 1)[0])
-    return sorted(found)
+    return sorted(readers(data))
+
+
+class LayoutError(ValueError):
+    """A layout that cannot be used as it is: the message names the file and what is wrong, in one line."""
+
+
+def read_layout(path):
+    """The layout file at `path` as a dict; LayoutError if it is not one."""
+    try:
+        data = json.loads(Path(path).read_text(encoding='utf-8'))
+    except OSError as exc:
+        raise LayoutError(f'{path}: {exc.strerror or exc}') from None
+    except ValueError as exc:
+        raise LayoutError(f'{path}: not JSON ({exc})') from None
+    if not (isinstance(data, dict) and isinstance(data.get('configById'), dict)):
+        raise LayoutError(f'{path}: not a Foxglove layout (no configById object)')
+    return data
+
+
+def missing_topics(data, available, live):
+    """The layout's topics that `available` lacks, as (topic, panels), sorted; on a bag (`live` False) the
+    live-only topics are not counted missing."""
+    wanted = readers(data)
+    return [(topic, wanted[topic]) for topic in sorted(wanted)
+            if topic not in available and (live or topic.rsplit('/', 1)[-1] not in {t[1:] for t in LIVE_ONLY})]
+
+
+def bag_topics(path):
+    from heli_bags.errors import BagError
+    from heli_bags.reader import open_bag
+    try:
+        with open_bag(path) as bag:
+            return set(bag.topics)
+    except BagError as exc:
+        raise LayoutError(str(exc)) from None
+
+
+def served_topics(url, timeout=5.0):
+    """The topics a live Foxglove server at `url` advertises within `timeout` s of connecting."""
+    import asyncio
+
+    import websockets
+
+    async def advertised():
+        found = set()
+        async with websockets.connect(url, subprotocols=['foxglove.sdk.v1', 'foxglove.websocket.v1'],
+                                      max_size=None) as ws:
+            deadline = asyncio.get_running_loop().time() + timeout
+            while True:
+                left = deadline - asyncio.get_running_loop().time()
+                if left <= 0:
+                    return found
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), left)
+                except asyncio.TimeoutError:
+                    return found
+                if isinstance(frame, str):
+                    message = json.loads(frame)
+                    if message.get('op') == 'advertise':
+                        found.update(channel['topic'] for channel in message['channels'])
+                        return found
+    try:
+        return asyncio.run(advertised())
+    except (OSError, websockets.InvalidHandshake, websockets.ConnectionClosed) as exc:
+        raise LayoutError(f'{url}: no live Foxglove server ({" ".join(str(exc).split())})') from None
+
+
+def verify(path, bag=None, url=None):
+    """One line on what layout `path` reads and the bag or live server lacks; LayoutError if it lacks any."""
+    data = read_layout(path)
+    source = str(bag) if bag is not None else url
+    available = bag_topics(bag) if bag is not None else served_topics(url)
+    missing = missing_topics(data, available, live=bag is None)
+    if missing:
+        named = ', '.join(f'{topic} (read by {", ".join(panels)})' for topic, panels in missing)
+        raise LayoutError(f'{path}: {source} has no topic {named}')
+    return f'{path}: {source} has every topic the layout reads ({len(readers(data))})'
 
 
 def main(argv=None):
@@ -126,7 +209,19 @@ def main(argv=None):
     parser.add_argument('--check', action='store_true', help='only compare; exit 1 if the file differs')
     parser.add_argument('--namespace', help="the vehicle's namespace (e.g. veh1): write its layout to --output")
     parser.add_argument('-o', '--output', help="with --namespace: the file to write ('-' or none: standard output)")
+    parser.add_argument('--verify', metavar='FILE', help='a layout file to check against --bag or --url')
+    parser.add_argument('--bag', help='with --verify: the bag (folder or .mcap file)')
+    parser.add_argument('--url', help='with --verify: the live server (ws://host:port)')
     opts = parser.parse_args(argv)
+    if opts.verify is not None or opts.bag is not None or opts.url is not None:
+        if opts.verify is None or (opts.bag is None) == (opts.url is None) or opts.check or opts.namespace:
+            parser.error('--verify FILE goes with one of --bag and --url, and with nothing else')
+        try:
+            print(verify(opts.verify, bag=opts.bag, url=opts.url))
+        except LayoutError as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            return 2
+        return 0
     if opts.namespace is not None or opts.output is not None:
         if opts.check or opts.namespace is None:
             parser.error('--output goes with --namespace, and --check with neither')
