@@ -59,7 +59,12 @@ class FoxgloveServerNode(Node):
         # run what waits, so that every message is handled in the order it came.
         self.after_command = AfterTheCommand() if in_process else None
         then = self.after_command.first_drained if in_process else (lambda handler: handler)
-        self.create_timer(FLUSH_PERIOD_S, then(self._sink.flush), clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # Out of process, a timer flushes every FLUSH_PERIOD_S. In process the flush follows the controller's
+        # command once FLUSH_PERIOD_S has passed (off the state-to-command path); the timer then flushes only
+        # when no command came for two periods (a stopped loop, the run's end).
+        self._flushed_at = time.monotonic()
+        flush = then(self._flush_if_stale) if in_process else self._sink.flush
+        self.create_timer(FLUSH_PERIOD_S, flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
         # The stack's streams and poses: (topic, message class, handler of the serialized message, QoS).
         reliability = ReliabilityPolicy.RELIABLE if p['stream_reliability'] == 'reliable' \
             else ReliabilityPolicy.BEST_EFFORT
@@ -91,8 +96,18 @@ class FoxgloveServerNode(Node):
         resolve = self.resolve_topic_name
         handlers = self.after_command.arrange(
             {resolve(topic): handler for topic, _, handler, _ in self.stack_streams},
-            resolve(ch.SERVO_COMMAND), {resolve(topic) for topic in self.streams.law_states})
+            resolve(ch.SERVO_COMMAND), {resolve(topic) for topic in self.streams.law_states},
+            after_command=self._flush_if_due)
         return attach(stack, handlers)
+
+    def _flush_if_due(self, period=FLUSH_PERIOD_S):
+        now = time.monotonic()
+        if now - self._flushed_at >= period:
+            self._flushed_at = now
+            self._sink.flush()
+
+    def _flush_if_stale(self):
+        self._flush_if_due(2.0 * FLUSH_PERIOD_S)
 
     def wait_for_client(self, timeout):
         """Block until a client has subscribed (and SETTLE_S more) or `timeout` s; whether one did."""

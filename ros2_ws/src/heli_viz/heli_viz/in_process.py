@@ -7,7 +7,8 @@ thread per sample, four streams per tick), for samples the server then mostly th
 
 The controller's internals go out only while someone subscribes (heli_control.controller_state), so the
 server takes them from that publisher's `taps` rather than from its publish. What the stack publishes
-before the controller's step is handled once its command is out (AfterTheCommand). No ROS import: the stack's
+before the controller's step is handled once its command is out (AfterTheCommand), and the server's
+flush follows a command too, so that neither lies between a state and its command. No ROS import: the stack's
 nodes and publishers are used through their attributes (heli_bringup.harness.Stack).
 """
 
@@ -53,13 +54,14 @@ class AfterTheCommand:
     def __init__(self):
         self.held = []
 
-    def arrange(self, handlers, command_topic, direct=()):
+    def arrange(self, handlers, command_topic, direct=(), after_command=None):
         """`handlers` ({topic: handler}) with the command's draining first, those of `direct` as they are
-        (the controller's internals, published after the command), every other one held."""
+        (the controller's internals, published after the command), every other one held. `after_command()`,
+        if given, runs after the command's handler: work put there waits for no state (the server's flush)."""
         arranged = {}
         for topic, handler in handlers.items():
             if topic == command_topic:
-                arranged[topic] = self.first_drained(handler)
+                arranged[topic] = self.first_drained(handler, after_command)
             elif topic in direct:
                 arranged[topic] = handler
             else:
@@ -73,12 +75,14 @@ class AfterTheCommand:
             held.append((handler, data))
         return hold
 
-    def first_drained(self, handler):
-        """`handler`, called once what is held has run."""
+    def first_drained(self, handler, then=None):
+        """`handler`, called once what is held has run (and followed by `then()`, if given)."""
         def drain_and_handle(*args):
             if self.held:
                 self.drain()
             handler(*args)
+            if then is not None:
+                then()
         return drain_and_handle
 
     def drain(self):

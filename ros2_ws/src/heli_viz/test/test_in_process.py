@@ -94,3 +94,8 @@ def test_what_comes_before_the_command_is_handled_after_it_in_the_order_it_came(
     flushed = after.first_drained(lambda: seen.append('flush'))
     flushed()
     assert seen[-2:] == [('/true_state', 2), 'flush'] and not after.held
+    # Work after the command (the server's flush) runs once its handler has.
+    handlers = after.arrange({'/servo_command': lambda data: seen.append(('/servo_command', data))},
+                             '/servo_command', after_command=lambda: seen.append('after'))
+    handlers['/servo_command'](3)
+    assert seen[-2:] == [('/servo_command', 3), 'after']
