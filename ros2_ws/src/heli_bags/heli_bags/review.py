@@ -1,10 +1,11 @@
 """heli_review: one self-contained HTML page reviewing a flight recorded in a bag.
 
 The page holds, in order: a summary (scenario, law, duration, timing, RMS and max |e1| per axis computed
-as `heli_report` computes them, divergence, seeds, git revision, the command that replays the flight),
-the paper's figures 1-3 as interactive plotly charts, the period and delay statistics of each stream,
-the diagnostics and failsafe timeline, the parameter changes in flight and the refused commands. The
-plotly library is embedded in the page, so it opens without a network.
+as `heli_report` computes them, divergence, seeds, git revision, whether the bag was closed or read with
+--recover and what that kept, the command that replays the flight), the paper's figures 1-3 as interactive
+plotly charts, the period and delay statistics of each stream, the diagnostics and failsafe timeline, the
+parameter changes in flight and the refused commands. The plotly library is embedded in the page, so it
+opens without a network.
 
     heli_review out/ros2-lockstep-paper-rise-500Hz/bag --out flight.html
 """
@@ -206,6 +207,15 @@ def replay_command(bag_path, timing):
             'the recorded gains (./heli replay republishes the recorded topics)')
 
 
+def recovery_summary(bag):
+    """None for a bag closed cleanly; for one read with --recover (no MCAP footer), what was kept: the
+    messages of its complete chunks, and the bytes up to the end of the last complete record."""
+    if not bag.recovered:
+        return None
+    return {'messages': bag.message_count, 'chunks': bag.recovered_chunks, 'bytes': bag.recovered_bytes,
+            'size': bag.mcap_path.stat().st_size}
+
+
 def review_context(bag_path, recover=False):
     """Everything the template shows, read from the bag (BagError if it cannot be used)."""
     with open_bag(bag_path, recover=recover) as bag:
@@ -221,6 +231,7 @@ def review_context(bag_path, recover=False):
         seeds = bag.custom_json('seeds') or {}
         revision = bag.custom_data.get('git_revision', 'not recorded')
         note = bag.note
+        recovery = recovery_summary(bag)
     metrics = compute_metrics(traj, scenario.metrics_window)
     axes = [{'name': a, 'rms': _fmt5(metrics['axes'][a]['rms_e1_deg']),
              'max': _fmt5(metrics['axes'][a]['max_abs_e1_deg'])} for a in AXES]
@@ -232,8 +243,9 @@ def review_context(bag_path, recover=False):
         'duration': metrics['simulated_s'], 'span': span_s, 'timing': timing,
         'metrics': metrics, 'axes': axes, 'seeds': seeds, 'revision': revision,
         'replay': command, 'replay_note': command_note, 'note': note,
-        'figures': divs, 'stride': stride, 'streams': streams, 'timeline': timeline, 'refused': refused,
-        'final': final, 'changes': changes, 'declared': declared,
+        'figures': divs, 'stride': stride, 'ticks': len(traj.t), 'drawn': len(traj.t[::stride]),
+        'streams': streams, 'timeline': timeline, 'refused': refused, 'final': final, 'changes': changes,
+        'declared': declared, 'recovery': recovery,
     }
 
 

@@ -4,8 +4,6 @@ metrics and figures read, built the way the one-process harness builds it, so th
 the run's own.
 """
 
-import bisect
-
 from heli_control.laws.registry import LAWS
 from heli_offline.trajectory import Trajectory
 from heli_runtime.topics import MEASURED_STATE, REFERENCE, SERVO_COMMAND, TRUE_STATE
@@ -107,7 +105,9 @@ def control_ticks(msgs, timing):
     Returns (ticks, info): ticks is a list of (command, true_state, measured, reference) tuples.
     lockstep: only the commands the plant applied (the next tick's state exists, or the plant crashed
     integrating it), as the harness keeps them; the reference is the one stamped with the measurement's
-    time. realtime: every command; the reference is the newest one stamped at or before the command.
+    time. realtime: every command; the reference is the one its reference_stamp names, the newest the
+    controller had accepted (a newer one may be in the bag, stamped before the command but received after
+    it). A tick whose measurement or reference the bag lacks is incomplete.
     """
     true_by_tick, crash_ns, crash_tick = {}, None, None
     for m in msgs[TRUE_STATE]:
@@ -116,7 +116,6 @@ def control_ticks(msgs, timing):
         if m.status != 0 and crash_ns is None:
             crash_ns, crash_tick = stamp_ns(m.header.stamp), m.tick
     meas, refs = inputs_by_stamp(msgs)
-    ref_stamps = sorted(refs)
     seen, commands = set(), []
     for c in msgs[SERVO_COMMAND]:
         key = (stamp_ns(c.header.stamp), c.measurement_tick, stamp_ns(c.measurement_stamp))
@@ -133,11 +132,7 @@ def control_ticks(msgs, timing):
             continue
         state = true_by_tick.get(tick)
         measured = meas.get((tick, m_ns))
-        if timing == 'lockstep':
-            ref = refs.get(m_ns)
-        else:
-            i = bisect.bisect_right(ref_stamps, stamp_ns(c.header.stamp)) - 1
-            ref = refs[ref_stamps[i]] if i >= 0 else None
+        ref = refs.get(m_ns if timing == 'lockstep' else stamp_ns(c.reference_stamp))
         if state is None or measured is None or ref is None:
             missing += 1
             continue
@@ -175,6 +170,10 @@ def read_trajectory(bag, namespace=None):
         eta_dot_measured=np.array([m.eta_dot for _, _, m, _ in ticks], dtype=float),
         divergence_time=info['divergence_time'], meta=meta)
     if timing == 'realtime':
-        traj.meta['clock_start_s'] = float(traj.t[0])
-        traj.t = traj.t - traj.t[0]     # as the harness does for realtime runs
+        start = traj.t[0]
+        traj.meta['clock_start_s'] = float(start)
+        traj.t = traj.t - start     # as the harness does for realtime runs
+        if traj.divergence_time is not None:
+            # The crashed state's stamp is a clock time as well: the same time since the start.
+            traj.divergence_time = traj.divergence_time - start
     return traj
