@@ -20,6 +20,7 @@ import yaml
 
 from heli_bags.reader import open_bag
 from heli_bags.writer import _ChunkedMcapWriter
+from heli_runtime.wire import serialized_stamp_ns
 
 from heli_bringup import run
 
@@ -140,10 +141,14 @@ def test_ctrl_c_writes_the_part_flown_closes_the_bag_and_exits_130(ros_domain_id
     assert 0.5 < at < 29.0, at
     t = np.load(out / 'trajectory.npz')['t']
     assert abs(t[-1] - at) < 0.01, (t[-1], at)
-    assert json.loads((out / 'metrics.json').read_text())['metrics']
+    written = json.loads((out / 'metrics.json').read_text())
+    assert written['metrics'] and written['run']['interrupted'] is True
     with open_bag(bag) as reader:             # closed: opens without recovery
-        states = sum(1 for _ in reader.messages(['/true_state']))
-    assert abs(states - at * 500) < 0.1 * at * 500 + 10, (states, at)
+        stamps = [serialized_stamp_ns(data) for _, _, data in reader.messages(['/true_state'])]
+    # The bag holds the flight to its last state: its newest true state is the trajectory's last (the clock
+    # time its t = 0 stands for, plus t[-1]), give or take the state published as the flight stopped.
+    last = written['run']['clock_start_s'] + t[-1]
+    assert abs(stamps[-1] / 1e9 - last) < 0.01, (stamps[-1] / 1e9, last)
 
 
 def test_ctrl_c_while_the_live_server_waits_for_a_client_writes_nothing(ros_domain_id, tmp_path):
