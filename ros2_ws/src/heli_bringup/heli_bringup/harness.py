@@ -6,6 +6,7 @@ rclpy context and DDS domain, and returns the run as a Trajectory: the same form
 gives, so that metrics, figures and comparisons are computed by one code path.
 """
 
+import gc
 import os
 import shutil
 import signal
@@ -250,9 +251,16 @@ def run_stack(scenario, timing='lockstep', executor='events', domain_id=None, wa
                                clock=Clock(clock_type=ClockType.STEADY_TIME))
         steady = SteadyRate(min(200, int(sim_duration * scenario.control_rate) // 2))
         stack.plant.state_listeners.append(lambda msg: steady(msg.tick))
+        # Everything made so far (the nodes, rclpy, numba, the bag writer) moves to the collector's permanent
+        # generation for the flight: its full collections then scan only what the flight allocates (two of
+        # them in a 20 s lockstep flight took about 90 ms each, 7 % of the run, scanning the whole heap).
+        gc.freeze()
         started = time.perf_counter()
-        completed = stack.spin_until_done(wall_timeout)
-        wall = time.perf_counter() - started
+        try:
+            completed = stack.spin_until_done(wall_timeout)
+        finally:
+            wall = time.perf_counter() - started
+            gc.unfreeze()
         if progress is not None:
             progress(stack.plant.loop.control_tick / scenario.control_rate)
         meta = {'source': f'ros2-{timing}', 'executor': executor, 'wall_time_s': wall, 'completed': completed,
