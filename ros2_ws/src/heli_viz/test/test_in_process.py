@@ -99,3 +99,28 @@ def test_what_comes_before_the_command_is_handled_after_it_in_the_order_it_came(
                              '/servo_command', after_command=lambda: seen.append('after'))
     handlers['/servo_command'](3)
     assert seen[-2:] == [('/servo_command', 3), 'after']
+
+
+def test_in_process_the_flush_follows_a_command_once_its_period_has_passed(monkeypatch):
+    """The server node's flush policy in process: after a command, a flush when FLUSH_PERIOD_S has passed
+    since the last one; from its timer, only when two periods passed (no command came)."""
+    from heli_viz import foxglove_node
+    node_class = foxglove_node.FoxgloveServerNode
+    clock = [0.0]
+    monkeypatch.setattr(foxglove_node.time, 'monotonic', lambda: clock[0])
+    flushes = []
+    node = SimpleNamespace(_flushed_at=0.0, _sink=SimpleNamespace(flush=lambda: flushes.append(clock[0])))
+    node._flush_if_due = lambda period=foxglove_node.FLUSH_PERIOD_S: node_class._flush_if_due(node, period)
+    assert foxglove_node.FLUSH_PERIOD_S == 0.05
+    for step in range(1, 9):                    # a command every 0.02 s: a flush every third one
+        clock[0] = step * 0.02
+        node_class._flush_if_due(node)
+        if step == 4:
+            node_class._flush_if_stale(node)    # the timer finds a flush 0.02 s old: nothing
+    assert flushes == [3 * 0.02, 6 * 0.02]
+    clock[0] = 6 * 0.02 + 0.075                 # no command since: the timer waits for two periods
+    node_class._flush_if_stale(node)
+    assert len(flushes) == 2
+    clock[0] = 6 * 0.02 + 0.1
+    node_class._flush_if_stale(node)
+    assert flushes[-1] == clock[0]
