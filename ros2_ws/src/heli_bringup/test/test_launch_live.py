@@ -12,6 +12,7 @@ import time
 
 import pytest
 
+from heli_runtime.wire import decode_state
 from heli_testing.foxglove_client import Client, free_port
 
 from heli_bringup.launcher import executable_path
@@ -23,7 +24,7 @@ LIMIT_S = 90.0
 
 
 def _stamp_ns(message):
-    return message['header']['stamp']['sec'] * 1_000_000_000 + message['header']['stamp']['nanosec']
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
 
 
 def test_heli_launch_live_serves_the_lockstep_stack(ros_domain_id, tmp_path):
@@ -48,11 +49,11 @@ def test_heli_launch_live_serves_the_lockstep_stack(ros_domain_id, tmp_path):
     assert f'live on ws://127.0.0.1:{port}' in output, output
     assert proc.returncode == 0, output
     # Served as the stack flew: simulated time (lockstep), rising stamps, thinned to the default 25 Hz.
-    states = [m for _, m in client.json('/true_state')]
+    states = [decode_state(payload) for _, payload in client.messages['/true_state']]
     stamps = [_stamp_ns(m) for m in states]
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
     assert all(b - a == 40_000_000 for a, b in zip(stamps[1:], stamps[2:])), stamps[:10]
-    ticks = [m['tick'] for m in states]
+    ticks = [m.tick for m in states]
     assert ticks == sorted(ticks) and ticks[-1] > ticks[1]
     assert {c['topic'] for c in client.channels.values()} >= set(STREAMS) | {'/diagnostics', '/parameter_events'}
 

@@ -3,10 +3,11 @@ channel payloads out to a sink (heli_viz.channels says what each channel carries
 
 `LiveStreams(sink, rate, law_states)` takes each stream's serialized messages (`on_state`, `on_reference`,
 `on_command`, `on_law_state`, `on_pose`, `on_passthrough`) and calls `sink.log(topic, payload bytes,
-log_time_ns)` for what is due (JSON written by heli_viz.json_text); `sink.wants(topic)` says whether
-anyone listens on a channel (the work of one that nobody does is skipped; the decimation's choice of
-samples is the same either way). A sample that does not decode is counted in `refused` (by topic) and
-dropped: a viewer never stops the stack.
+log_time_ns)` for what is due: the stack's own bytes, and e1 as JSON (heli_viz.json_text); `sink.wants(topic)`
+says whether anyone listens on a channel (the work of one that nobody does is skipped; the decimation's
+choice of samples is the same either way). A sample without a readable stamp, or a state or reference
+that does not decode when e1 needs it, is counted in `refused` (by topic) and dropped: a viewer never stops
+the stack.
 """
 
 from collections import Counter, OrderedDict
@@ -16,19 +17,18 @@ from heli_runtime.wire import WireFormatError, serialized_stamp_ns
 from heli_viz.channels import (
     COMMAND_TYPE,
     POSE,
+    POSE_TYPE,
     REFERENCE,
     REFERENCE_POSE,
     REFERENCE_TYPE,
     SERVO_COMMAND,
-    SIGNATURE_OMITTED,
     STATE_TYPE,
     TRACKING_ERROR,
     TRUE_STATE,
     Decimator,
-    decode_pose,
     period_ns,
 )
-from heli_viz.json_text import MessageText, PoseText, tracking_error_text
+from heli_viz.json_text import MessageText, tracking_error_text
 
 # References kept (by stamp) to pair with a state of the same stamp for e1: 0.1 s at 500 Hz, far more than
 # the order of deliveries in one executor ever separates them.
@@ -40,15 +40,14 @@ class LiveStreams:
         self.sink = sink
         self.law_states = dict(law_states)
         period = period_ns(rate)
-        self._due = {topic: Decimator(period).due for topic in (TRUE_STATE, REFERENCE, SERVO_COMMAND, POSE,
-                                                                REFERENCE_POSE, *self.law_states)}
-        self._texts = {TRUE_STATE: MessageText(STATE_TYPE, SIGNATURE_OMITTED),
-                       REFERENCE: MessageText(REFERENCE_TYPE, SIGNATURE_OMITTED),
-                       SERVO_COMMAND: MessageText(COMMAND_TYPE, SIGNATURE_OMITTED),
-                       **{topic: MessageText(type_name) for topic, type_name in self.law_states.items()}}
-        self._poses = {POSE: PoseText(), REFERENCE_POSE: PoseText()}
+        self._decimators = {topic: Decimator(period) for topic in (TRUE_STATE, REFERENCE, SERVO_COMMAND, POSE,
+                                                                   REFERENCE_POSE, *self.law_states)}
+        self._due = {topic: decimator.due for topic, decimator in self._decimators.items()}
+        self._texts = {TRUE_STATE: MessageText(STATE_TYPE), REFERENCE: MessageText(REFERENCE_TYPE)}  # for e1
         self.clock_ns = None                 # the newest stamp of a stream sample seen
-        self._references = OrderedDict()     # stamp ns -> serialized reference, the newest REFERENCES_KEPT
+        # stamp ns -> serialized reference, of the stamps a state could be sent at (the newest REFERENCES_KEPT)
+        self._references = OrderedDict()
+        self._last_reference = (None, None)  # (stamp ns, serialized) of the newest reference
         self._waiting = None                 # (stamp ns, header text, eta) of a sent state without its reference
         self.sent = Counter()
         self.refused = Counter()
@@ -59,16 +58,9 @@ class LiveStreams:
         self.sink.log(topic, payload, log_time_ns)
         self.sent[topic] += 1
 
-    def _send_message(self, topic, data):
-        """`data` (a stream message of `topic`) as its channel's JSON; its (header text, values), or None
-        (counted) when it does not decode."""
-        text = self._texts[topic]
-        read = self._decoded(topic, text.read, data)
-        if read is None:
-            return None
-        header_text = text.header_text(*read)
-        self._log(topic, text.text(header_text, read[1]), read[1][0] * 1_000_000_000 + read[1][1])
-        return header_text, read[1]
+    def _pass(self, topic, data, stamp):
+        """`data` (a stream message of `topic` stamped `stamp`) as it is."""
+        self._log(topic, bytes(data), stamp)
 
     def _stamp(self, topic, data, type_name):
         """The sample's stamp, the clock moved to it; None (counted) when `data` has none."""
@@ -94,44 +86,45 @@ class LiveStreams:
         stamp = self._stamp(TRUE_STATE, data, STATE_TYPE)
         if stamp is None or not self._due[TRUE_STATE](stamp):
             return
-        send_state, send_error = self.sink.wants(TRUE_STATE), self.sink.wants(TRACKING_ERROR)
-        if not (send_state or send_error):
+        if self.sink.wants(TRUE_STATE):
+            self._pass(TRUE_STATE, data, stamp)
+        if not self.sink.wants(TRACKING_ERROR):
             return
         text = self._texts[TRUE_STATE]
-        if send_state:
-            sent = self._send_message(TRUE_STATE, data)
-        else:
-            read = self._decoded(TRUE_STATE, text.read, data)
-            sent = None if read is None else (text.header_text(*read), read[1])
-        if sent is None or not send_error:
+        read = self._decoded(TRUE_STATE, text.read, data)
+        if read is None:
             return
-        eta = sent[1][text.index['eta']:text.index['eta'] + 3]
+        header_text, values = text.header_text(*read), read[1]
+        eta = values[text.index['eta']:text.index['eta'] + 3]
         reference = self._references.get(stamp)
         if reference is None:
-            self._waiting = (stamp, sent[0], eta)
+            self._waiting = (stamp, header_text, eta)
         else:
-            self._send_error(stamp, sent[0], eta, reference)
+            self._send_error(stamp, header_text, eta, reference)
 
     def on_reference(self, data):
         stamp = self._stamp(REFERENCE, data, REFERENCE_TYPE)
         if stamp is None:
             return
-        if self.sink.wants(TRACKING_ERROR):           # kept only to pair with a state for e1
+        # Kept only to pair with a state for e1, and only where a state of its stamp would be sent: a state
+        # that came before it waits for it instead.
+        if self.sink.wants(TRACKING_ERROR) and self._decimators[TRUE_STATE].would_take(stamp):
             self._references[stamp] = data
             self._references.move_to_end(stamp)
             while len(self._references) > REFERENCES_KEPT:
                 self._references.popitem(last=False)
         if self._waiting is not None and stamp >= self._waiting[0]:
             # Its own reference, or (a later one: none of its stamp will come, as when the two run on
-            # timers of their own in real time) the newest reference before it.
+            # timers of their own in real time) the newest reference before it, the one before this.
             waiting, self._waiting = self._waiting, None
-            paired = data if stamp == waiting[0] else max(
-                ((t, d) for t, d in self._references.items() if t <= waiting[0]),
-                default=(None, None), key=lambda item: item[0])[1]
+            before_stamp, before = self._last_reference
+            paired = data if stamp == waiting[0] else (
+                before if before_stamp is not None and before_stamp <= waiting[0] else None)
             if paired is not None:
                 self._send_error(*waiting, paired)
+        self._last_reference = (stamp, data)
         if self._due[REFERENCE](stamp) and self.sink.wants(REFERENCE):
-            self._send_message(REFERENCE, data)
+            self._pass(REFERENCE, data, stamp)
 
     def _send_error(self, stamp, header_text, eta, reference):
         text = self._texts[REFERENCE]
@@ -143,22 +136,19 @@ class LiveStreams:
     def on_command(self, data):
         stamp = self._stamp(SERVO_COMMAND, data, COMMAND_TYPE)
         if stamp is not None and self._due[SERVO_COMMAND](stamp) and self.sink.wants(SERVO_COMMAND):
-            self._send_message(SERVO_COMMAND, data)
+            self._pass(SERVO_COMMAND, data, stamp)
 
     def on_law_state(self, topic, data):
         stamp = self._stamp(topic, data, self.law_states[topic])
         if stamp is not None and self._due[topic](stamp) and self.sink.wants(topic):
-            self._send_message(topic, data)
+            self._pass(topic, data, stamp)
 
     def on_pose(self, topic, data):
-        """A geometry_msgs/PoseStamped of `topic` (pose or reference_pose), sent as foxglove.PoseInFrame
-        (thinned to the rate as well, when it is below the publishers' pose_rate)."""
-        stamp = self._stamp(topic, data, 'geometry_msgs/msg/PoseStamped')
-        if stamp is None or not self._due[topic](stamp) or not self.sink.wants(topic):
-            return
-        pose = self._decoded(topic, decode_pose, data)
-        if pose is not None:
-            self._log(topic, self._poses[topic].text(*pose), pose[0])
+        """A geometry_msgs/PoseStamped of `topic` (pose or reference_pose), as it is (thinned to the rate as
+        well, when it is below the publishers' pose_rate)."""
+        stamp = self._stamp(topic, data, POSE_TYPE)
+        if stamp is not None and self._due[topic](stamp) and self.sink.wants(topic):
+            self._pass(topic, data, stamp)
 
     def on_passthrough(self, topic, data):
         """A message sent as its CDR bytes (diagnostics, parameter events), at the newest stream stamp (its

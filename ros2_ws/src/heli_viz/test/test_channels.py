@@ -1,15 +1,11 @@
 """The live server's mapping from stack messages to Foxglove channel payloads, without ROS or a server:
-heli_viz.channels (schemas, payloads, decimation) and heli_viz.streams (what is sent, when, at which log
-time)."""
+heli_viz.channels (channels, the e1 payload, decimation) and heli_viz.streams (what is sent, when, at which
+log time): the stack's streams go out as the bytes they came in, e1 as JSON."""
 
 import json
-import math
-
-import pytest
 
 from heli_runtime import wire
-from heli_runtime.attitude_pose import PoseEncoder, euler_to_quaternion
-from heli_runtime.wire import WireFormatError
+from heli_runtime.attitude_pose import PoseEncoder
 
 from heli_viz import channels as ch
 from heli_viz.streams import LiveStreams
@@ -39,7 +35,7 @@ def _command(stamp_ns, delta):
     return wire.encode_command(sample)
 
 
-def test_channel_names_are_the_stack_topic_names():
+def test_channel_names_are_the_stack_topic_names_and_carry_the_bag_s_messages():
     from heli_bags.msgtypes import DIAGNOSTICS, LAW_STATE_TOPIC_TYPES, PARAMETER_EVENTS
     from heli_runtime.pose_publisher import POSE, REFERENCE_POSE
     from heli_runtime.topics import REFERENCE, SERVO_COMMAND, TRUE_STATE
@@ -51,46 +47,13 @@ def test_channel_names_are_the_stack_topic_names():
     for spec in specs:
         assert spec.encoding in ('json', 'cdr')
         assert (spec.schema_encoding == 'jsonschema') == (spec.encoding == 'json') == (spec.schema is not None)
-
-
-def test_a_state_maps_to_its_fields_exactly_and_the_schema_lists_them():
-    eta = (0.1234567890123, -0.2, math.pi / 3)
-    payload = ch.message_payload(ch.STATE_TYPE, _state(3 * MS + 1_000_000_000, eta, tick=42), ch.SIGNATURE_OMITTED)
-    assert payload == {'header': {'stamp': {'sec': 1, 'nanosec': 3 * MS}, 'frame_id': 'world'},
-                       'eta': list(eta), 'eta_dot': [0.1, 0.2, 0.3], 'tick': 42, 'status': 0, 'link_id': 0}
-    assert json.loads(ch._dumps(payload)) == payload                 # JSON carries float64 exactly
-    assert set(ch.message_schema(ch.STATE_TYPE, ch.SIGNATURE_OMITTED)['properties']) == set(payload)
-
-
-def test_a_command_leaves_its_signature_out():
-    payload = ch.message_payload(ch.COMMAND_TYPE, _command(0, (0.5, -0.25, 2.0)), ch.SIGNATURE_OMITTED)
-    assert (payload['delta_lon'], payload['delta_lat'], payload['delta_ped']) == (0.5, -0.25, 2.0)
-    assert payload['measurement_stamp'] == {'sec': 1, 'nanosec': 2} and payload['measurement_tick'] == 7
-    assert not set(ch.SIGNATURE_OMITTED) & set(payload)
-    assert set(ch.message_schema(ch.COMMAND_TYPE, ch.SIGNATURE_OMITTED)['properties']) == set(payload)
-
-
-@pytest.mark.parametrize('type_name', sorted(set(LAW_STATES.values())))
-def test_each_law_state_maps_every_field(type_name):
-    names = wire.state_field_names(type_name)
-    values = [float(i) for i in range(3 * len(names))]
-    data = wire.controller_state_bytes('', 2 * MS, 9, 5 * MS, values, type_name)
-    payload = ch.message_payload(type_name, data)
-    assert payload['tick'] == 9 and payload['t0'] == {'sec': 0, 'nanosec': 5 * MS}
-    assert [payload[n] for n in names] == [values[3 * i:3 * i + 3] for i in range(len(names))]
-    assert set(ch.message_schema(type_name)['properties']) == set(payload)
-
-
-def test_a_pose_becomes_a_pose_in_frame():
-    eta = (0.3, -0.4, 2.5)
-    stamp = 12 * 1_000_000_000 + 340 * MS
-    pose = ch.decode_pose(PoseEncoder('world').encode(stamp, eta))
-    assert pose[:3] == (stamp, 'world', (0.0, 0.0, 0.0)) and pose[3] == euler_to_quaternion(eta)
-    payload = ch.pose_payload(*pose)
-    assert payload['timestamp'] == {'sec': 12, 'nsec': 340 * MS} and payload['frame_id'] == 'world'
-    assert ch.pose_attitude(payload) == pytest.approx(eta, abs=1e-12)
-    with pytest.raises(WireFormatError, match='PoseStamped'):
-        ch.decode_pose(b'\x00\x01\x00\x00\x01')
+    # As a bag holds them: every stack stream and pose as CDR under its ROS type; e1 alone is JSON.
+    cdr = {s.topic: s.schema_name for s in specs if s.encoding == 'cdr'}
+    assert cdr == {TRUE_STATE: ch.STATE_TYPE, REFERENCE: ch.REFERENCE_TYPE, SERVO_COMMAND: ch.COMMAND_TYPE,
+                   **LAW_STATE_TOPIC_TYPES, POSE: 'geometry_msgs/msg/PoseStamped',
+                   REFERENCE_POSE: 'geometry_msgs/msg/PoseStamped', DIAGNOSTICS: ch.DIAGNOSTICS_TYPE,
+                   PARAMETER_EVENTS: ch.PARAMETER_EVENT_TYPE}
+    assert [s.topic for s in specs if s.encoding == 'json'] == [ch.TRACKING_ERROR]
 
 
 def test_the_decimator_keeps_the_first_sample_of_each_period():
@@ -117,6 +80,9 @@ class Sink:
     def topic(self, name):
         return [(json.loads(p) if p[:1] == b'{' else p, t) for topic, p, t in self.logged if topic == name]
 
+    def states(self):
+        return [(wire.decode_state(p), t) for p, t in self.topic('true_state')]
+
 
 def _eta(k):
     return (0.001 * k, -0.002 * k, 0.5 + 0.003 * k)
@@ -136,9 +102,12 @@ def test_streams_are_thinned_to_the_rate_and_e1_pairs_by_stamp():
         streams.on_command(_command(2 * MS * k, (k, 0.0, 0.0)))
     states = sink.topic('true_state')
     assert [t for _, t in states] == [0, 20 * MS, 40 * MS, 60 * MS, 80 * MS]
-    assert [p['tick'] for p, _ in states] == [0, 10, 20, 30, 40] and states[1][0]['eta'] == list(_eta(10))
-    assert [p['delta_lon'] for p, _ in sink.topic('servo_command')] == [0.0, 10.0, 20.0, 30.0, 40.0]
-    assert len(sink.topic('reference')) == 5
+    # The bytes as they came: those of ticks 0, 10, 20, ...
+    assert [p for p, _ in states] == [_state(2 * MS * k, _eta(k), tick=k) for k in (0, 10, 20, 30, 40)]
+    assert [m.tick for m, _ in sink.states()] == [0, 10, 20, 30, 40]
+    commands = [_command(2 * MS * k, (k, 0.0, 0.0)) for k in range(0, 50, 10)]
+    assert [p for p, _ in sink.topic('servo_command')] == commands
+    assert [p for p, _ in sink.topic('reference')] == [_reference(2 * MS * k, _eta_r(k)) for k in range(0, 50, 10)]
     errors = sink.topic('tracking_error')
     assert [t for _, t in errors] == [t for _, t in states]
     for (payload, t), k in zip(errors, (0, 10, 20, 30, 40)):
@@ -168,7 +137,7 @@ def test_poses_go_out_as_they_come():
         streams.on_pose('pose', PoseEncoder('world').encode(20 * MS * k, _eta(k)))
     poses = sink.topic('pose')
     assert [t for _, t in poses] == [0, 20 * MS, 40 * MS]
-    assert ch.pose_attitude(poses[2][0]) == pytest.approx(_eta(2), abs=1e-12)
+    assert poses[2][0] == PoseEncoder('world').encode(40 * MS, _eta(2))
 
 
 def test_e1_without_a_reference_of_the_same_stamp_takes_the_newest_before_it():
@@ -188,3 +157,14 @@ def test_a_rate_below_the_pose_rate_thins_the_poses_too():
     for k in range(6):                                            # 50 Hz poses, rate 20 Hz: every 50 ms
         streams.on_pose('reference_pose', PoseEncoder('world').encode(20 * MS * k, _eta_r(k)))
     assert [t for _, t in sink.topic('reference_pose')] == [0, 60 * MS, 100 * MS]
+
+
+def test_each_law_state_goes_out_as_it_came():
+    sink = Sink()
+    streams = LiveStreams(sink, 50.0, LAW_STATES)
+    for topic, type_name in LAW_STATES.items():
+        values = [float(i) for i in range(3 * len(wire.state_field_names(type_name)))]
+        sent = [wire.controller_state_bytes('', 2 * MS * k, k, 0, values, type_name) for k in range(11)]
+        for data in sent:
+            streams.on_law_state(topic, data)
+        assert [p for p, _ in sink.topic(topic)] == [sent[0], sent[10]], topic

@@ -3,7 +3,8 @@
 One short run (3 simulated s of the paper's scenario, recorded as `./heli run` records it) with the server
 on a free port, and a client (the `websockets` package) that subscribes to every channel the server
 advertises and decodes the binary messageData frames (opcode 1, subscription id, log time, payload):
-- the attitude, the pose, e1 and the servo inputs equal the bag's at the same stamps, exactly;
+- the streams and the poses are the bag's own bytes at the same stamps, and e1 is the bag's reference less
+  its true state;
 - the shipped layout reads only topics the server serves and, but for the live-only e1, the bag holds;
 - a port in use is one line naming host and port, from the node's executable and from `heli_run --live`;
 - all of it again for a client that offers only the older subprotocol name (Foxglove Studio 1.x), through
@@ -22,7 +23,7 @@ from heli_bags import LAW_STATE_TOPIC_TYPES, open_bag
 from heli_bags.recorder import BagRecording
 from heli_bringup.harness import run_stack
 from heli_offline.scenario import load_scenario
-from heli_runtime.wire import decode_command, decode_reference, decode_state, serialized_stamp_ns
+from heli_runtime.wire import decode_controller_state, decode_reference, decode_state, serialized_stamp_ns
 from heli_testing.domains import claim_domain
 from heli_testing.foxglove_client import SUBPROTOCOLS, Client, free_port
 
@@ -67,7 +68,8 @@ def live_run(request, tmp_path_factory):
     with open_bag(recording.path) as bag:
         topics = {t.name if hasattr(t, 'name') else t for t in bag.topics}
         recorded = {}
-        for topic, _, data in bag.messages(['/true_state', '/reference', '/pose', '/servo_command']):
+        for topic, _, data in bag.messages(['/true_state', '/reference', '/pose', '/reference_pose',
+                                            '/servo_command']):
             recorded.setdefault(topic, {})[serialized_stamp_ns(data)] = data
     return client, traj, topics, recorded
 
@@ -81,18 +83,14 @@ def test_a_client_gets_every_channel_and_the_bag_s_values(live_run):
     assert traj.meta['completed'] and client.subprotocol in SUBPROTOCOLS and client.server_info['name'] == 'heli'
     advertised = {c['topic'] for c in client.channels.values()}
     assert advertised == {'/' + s.topic.lstrip('/') for s in ch.channel_specs(LAW_STATE_TOPIC_TYPES)}
-    states = client.json('/true_state')
-    assert abs(len(states) - DURATION * 25) <= 2, len(states)         # thinned from 500 to 25 Hz
-    for log_time, payload in states:
-        stamp = _stamp(payload['header'])
-        assert log_time == stamp and payload['eta'] == list(decode_state(bag['/true_state'][stamp]).eta)
-    poses = client.json('/pose')
-    assert abs(len(poses) - DURATION * 25) <= 2                        # from 50 Hz
-    for log_time, payload in poses:
-        stamp = log_time
-        recorded = ch.decode_pose(bag['/pose'][stamp])
-        assert (stamp, payload['frame_id'], tuple(payload['pose']['orientation'].values())) == (
-            recorded[0], recorded[1], recorded[3])
+    # The stack's streams and poses: the bag's own bytes at the same stamps, thinned from 500 (poses 50) to
+    # 25 Hz; the log time is the stamp.
+    for topic in ('/true_state', '/reference', '/servo_command', '/pose', '/reference_pose'):
+        received = client.messages.get(topic, [])
+        assert abs(len(received) - DURATION * 25) <= 2, (topic, len(received))
+        for log_time, payload in received:
+            assert serialized_stamp_ns(payload) == log_time and payload == bag[topic][log_time], topic
+    states = client.messages['/true_state']
     errors = client.json('/tracking_error')
     # Each state's, but perhaps the last one's: the run can end before that state's reference is delivered.
     assert [t for t, _ in errors] == [t for t, _ in states][:len(errors)] and len(errors) >= len(states) - 1
@@ -100,15 +98,8 @@ def test_a_client_gets_every_channel_and_the_bag_s_values(live_run):
         stamp = _stamp(payload['header'])
         eta, eta_r = decode_state(bag['/true_state'][stamp]).eta, decode_reference(bag['/reference'][stamp]).eta_r
         assert payload['e1'] == [float(r - a) for r, a in zip(eta_r, eta)]
-    commands = client.json('/servo_command')
-    assert abs(len(commands) - DURATION * 25) <= 2
-    for _, payload in commands:
-        recorded = decode_command(bag['/servo_command'][_stamp(payload['header'])])
-        assert (payload['delta_lon'], payload['delta_lat'], payload['delta_ped']) == (
-            recorded.delta_lon, recorded.delta_lat, recorded.delta_ped)
-    for topic in ('/reference', '/reference_pose', '/rise_state', '/parameter_events'):
-        assert client.messages.get(topic), topic
-    assert client.json('/rise_state')[-1][1]['k'] == [2.8, 1.3, 4.75]
+    assert client.messages.get('/parameter_events')
+    assert list(decode_controller_state(client.messages['/rise_state'][-1][1]).k) == [2.8, 1.3, 4.75]
 
 
 def test_the_layout_reads_what_the_server_serves_and_the_bag_holds(live_run):
