@@ -178,6 +178,13 @@ def test_two_lockstep_vehicles_in_one_domain_each_equal_offline(ros_domain_id):
             stack.close()
 
 
+# Ten processes and two recorders at full lockstep speed. Beside the first pass's other worker, one flight
+# (a fresh clone's CI run, 2026-12-25 10:06) had veh_c's recorder, under the genuine `ros2 launch`, take two
+# messages of each topic and then none, while its loop flew on (the test counted its 300 commands) and the
+# recorder stopped cleanly at SIGINT; the other vehicle's bag was complete. Not traced further (a reader
+# that fell behind on Fast DDS's shared-memory transport is one guess): the flight runs in the pass that
+# runs alone, and a failure names what each recorder said it recorded.
+@pytest.mark.wallclock
 def test_two_lockstep_vehicles_as_processes_record_each_equal_offline(ros_domain_id, tmp_path):
     """Two lockstep vehicles at once, each recording, until both have sent LOCKSTEP_TICKS commands: veh_c under the
     genuine `ros2 launch ... timing:=lockstep namespace:=veh_c record:=true` (heli_launch where the tools
@@ -236,7 +243,9 @@ def test_two_lockstep_vehicles_as_processes_record_each_equal_offline(ros_domain
         recorded = read_trajectory(bag)
         ticks = np.round(recorded.t / 0.002).astype(int)
         assert ticks[0] == 0 and np.array_equal(ticks, np.arange(len(ticks))), f'{name}: ticks {ticks[:5]}...'
-        assert len(ticks) >= LOCKSTEP_TICKS - 10, f'{name}: {len(ticks)} ticks recorded'
+        recorded_line = [line for line in (tmp_path / f'{name}.log').read_text().splitlines() if ' messages (' in line]
+        assert len(ticks) >= LOCKSTEP_TICKS - 10, \
+            f'{name}: {len(ticks)} ticks recorded, {commands[name][0]} commands seen; the recorder: {recorded_line}'
         for field in ('eta', 'eta_dot', 'eta_r', 'delta'):
             diff = np.max(np.abs(getattr(recorded, field) - getattr(offline, field)[ticks]))
             assert diff <= 1e-9, f'{name} {field}: max |recorded - offline| {diff:.3e}'
