@@ -208,9 +208,14 @@ def test_lossy_link_reliable_on_heli_profile_tracks(ros_domain_id, tmp_path):
         time.sleep(5.0)
 
 
-LATE_RECORDER_TICKS = 50    # a tenth of the 1 s run
+# The recorder's subscriptions but true_state may be matched a little after the plant starts: on the
+# writers' side discovery can lag the recorder's. How many ticks that costs is the lag times the lockstep
+# speed, so the bound is half the 1 s run, not a figure of one machine: one CI run beside the first pass's
+# other worker recorded from tick 145 (2026-12-25); others from the first few ticks.
+LATE_RECORDER_TICKS = 250
 
 
+@pytest.mark.wallclock
 def test_lockstep_across_namespaces_equals_offline(ros_domain_id, tmp_path):
     tag = _tag('c')
     done = subprocess.run([sys.executable, str(SCRIPT), '--timing', 'lockstep', '--sim-duration', '1',
