@@ -24,6 +24,7 @@ from heli_offline.run_outputs import git_revision
 from heli_offline.scenario import load_scenario
 from heli_offline.trajectory import Trajectory
 from heli_testing.bag_copies import copy_without
+from heli_testing.recorded_flights import recorded_lockstep_stack
 
 from heli_bags import regression
 from heli_bags import report as bag_report
@@ -60,16 +61,9 @@ def counted_run(ros_domain_id, tmp_path_factory):
     to 1.5 K at tick 600 (a parameter set in flight, as a user would)."""
     if 'counted' not in _CACHE:
         from rclpy.parameter import Parameter
-
-        from heli_bringup.harness import Stack
-
-        from heli_bags.recorder import BagRecording
-        scenario = load_scenario('paper', {'duration': DURATION})
         path = tmp_path_factory.mktemp('counted') / 'bag'
-        recording = BagRecording(path, scenario, 'lockstep')
         published = {}
-        with Stack(scenario, 'lockstep', 'events', ros_domain_id, DURATION,
-                   extra_nodes=recording.extra_nodes()) as stack:
+        with recorded_lockstep_stack(path, ros_domain_id, DURATION) as (stack, recording):
             for node in stack.nodes:
                 for pub in node.publishers:
                     def counting(msg, _publish=pub.publish, _topic=pub.topic_name):

@@ -29,7 +29,7 @@ import pytest
 import yaml
 
 from heli_offline.metrics import AXES, SERVOS
-from heli_offline.scenario import load_scenario
+from heli_testing.recorded_flights import recorded_lockstep_stack
 
 from heli_bags import report as bag_report
 from heli_bags import review
@@ -45,15 +45,8 @@ def gain_change_bag(ros_domain_id, tmp_path_factory):
     """A 2 s lockstep flight recorded in the harness; K becomes 1.5 K at tick 500. Returns (bag, K)."""
     if 'lockstep' not in _CACHE:
         from rclpy.parameter import Parameter
-
-        from heli_bringup.harness import Stack
-
-        from heli_bags.recorder import BagRecording
-        scenario = load_scenario('paper', {'duration': DURATION})
         path = tmp_path_factory.mktemp('review_lockstep') / 'bag'
-        recording = BagRecording(path, scenario, 'lockstep')
-        with Stack(scenario, 'lockstep', 'events', ros_domain_id, DURATION,
-                   extra_nodes=recording.extra_nodes()) as stack:
+        with recorded_lockstep_stack(path, ros_domain_id, DURATION) as (stack, recording):
             k = stack.controller.loop.law.gains.k.tolist()
 
             def change_gains(command, state, meas, ref):
@@ -406,15 +399,9 @@ def killed_bag(ros_domain_id, tmp_path_factory):
     given it (it flushes each chunk as it closes it and writes nothing to the file between chunks), so the
     file is the one a kill at that tick leaves."""
     if 'killed' not in _CACHE:
-        from heli_bringup.harness import Stack
-
-        from heli_bags.recorder import BagRecording
-        scenario = load_scenario('paper', {'duration': DURATION})
         path = tmp_path_factory.mktemp('review_killed') / 'bag'
-        recording = BagRecording(path, scenario, 'lockstep')
         killed = {}
-        with Stack(scenario, 'lockstep', 'events', ros_domain_id, DURATION,
-                   extra_nodes=recording.extra_nodes()) as stack:
+        with recorded_lockstep_stack(path, ros_domain_id, DURATION) as (stack, recording):
             def kill(command, meas, ref):
                 if meas.tick == KILL_TICK and not killed:
                     node = recording.node
