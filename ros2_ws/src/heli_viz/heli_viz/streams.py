@@ -42,7 +42,6 @@ class LiveStreams:
         period = period_ns(rate)
         self._decimators = {topic: Decimator(period) for topic in (TRUE_STATE, REFERENCE, SERVO_COMMAND, POSE,
                                                                    REFERENCE_POSE, *self.law_states)}
-        self._due = {topic: decimator.due for topic, decimator in self._decimators.items()}
         self._texts = {TRUE_STATE: MessageText(STATE_TYPE), REFERENCE: MessageText(REFERENCE_TYPE)}  # for e1
         self.clock_ns = None                 # the newest stamp of a stream sample seen
         # stamp ns -> serialized reference, of the stamps a state could be sent at (the newest REFERENCES_KEPT)
@@ -84,7 +83,7 @@ class LiveStreams:
 
     def on_state(self, data):
         stamp = self._stamp(TRUE_STATE, data, STATE_TYPE)
-        if stamp is None or not self._due[TRUE_STATE](stamp):
+        if stamp is None or not self._decimators[TRUE_STATE].due(stamp):
             return
         if self.sink.wants(TRUE_STATE):
             self._pass(TRUE_STATE, data, stamp)
@@ -123,7 +122,7 @@ class LiveStreams:
             if paired is not None:
                 self._send_error(*waiting, paired)
         self._last_reference = (stamp, data)
-        if self._due[REFERENCE](stamp) and self.sink.wants(REFERENCE):
+        if self._decimators[REFERENCE].due(stamp) and self.sink.wants(REFERENCE):
             self._pass(REFERENCE, data, stamp)
 
     def _send_error(self, stamp, header_text, eta, reference):
@@ -135,19 +134,19 @@ class LiveStreams:
 
     def on_command(self, data):
         stamp = self._stamp(SERVO_COMMAND, data, COMMAND_TYPE)
-        if stamp is not None and self._due[SERVO_COMMAND](stamp) and self.sink.wants(SERVO_COMMAND):
+        if stamp is not None and self._decimators[SERVO_COMMAND].due(stamp) and self.sink.wants(SERVO_COMMAND):
             self._pass(SERVO_COMMAND, data, stamp)
 
     def on_law_state(self, topic, data):
         stamp = self._stamp(topic, data, self.law_states[topic])
-        if stamp is not None and self._due[topic](stamp) and self.sink.wants(topic):
+        if stamp is not None and self._decimators[topic].due(stamp) and self.sink.wants(topic):
             self._pass(topic, data, stamp)
 
     def on_pose(self, topic, data):
         """A geometry_msgs/PoseStamped of `topic` (pose or reference_pose), as it is (thinned to the rate as
         well, when it is below the publishers' pose_rate)."""
         stamp = self._stamp(topic, data, POSE_TYPE)
-        if stamp is not None and self._due[topic](stamp) and self.sink.wants(topic):
+        if stamp is not None and self._decimators[topic].due(stamp) and self.sink.wants(topic):
             self._pass(topic, data, stamp)
 
     def on_passthrough(self, topic, data):

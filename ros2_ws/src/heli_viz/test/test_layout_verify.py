@@ -6,13 +6,13 @@ that is no layout, and a URL where no server answers, are one line each."""
 
 import asyncio
 import json
-import socket
 import threading
 
 import pytest
 import websockets
 
 from heli_bags.writer import BagWriter
+from heli_testing.foxglove_client import free_port
 
 from heli_viz import layout
 
@@ -112,9 +112,7 @@ def test_live_the_live_only_topic_is_required(server, capsys):
 
 
 def test_no_server_and_bad_arguments(capsys):
-    with socket.socket() as sock:
-        sock.bind(('127.0.0.1', 0))
-        port = sock.getsockname()[1]
+    port = free_port()
     status, _, err = _run(['--verify', str(SHIPPED), '--url', f'ws://127.0.0.1:{port}'], capsys)
     assert status == 2 and len(err) == 1 and err[0].startswith(f'error: ws://127.0.0.1:{port}: no live Foxglove '
                                                                'server ('), err

@@ -9,6 +9,8 @@ import socket
 import pytest
 import websockets
 
+from heli_testing.foxglove_client import free_port
+
 from heli_viz.subprotocol_bridge import (
     LEGACY_SUBPROTOCOL,
     UPSTREAM_SUBPROTOCOL,
@@ -17,12 +19,6 @@ from heli_viz.subprotocol_bridge import (
     SubprotocolBridge,
     main,
 )
-
-
-def _free_port():
-    with socket.socket() as sock:
-        sock.bind(('127.0.0.1', 0))
-        return sock.getsockname()[1]
 
 
 async def _upstream(received):
@@ -65,7 +61,7 @@ def test_an_upstream_that_does_not_answer_closes_the_client_with_one_line():
     lines = []
 
     async def flight():
-        bridge = SubprotocolBridge(f'ws://127.0.0.1:{_free_port()}', port=0, log=lines.append)
+        bridge = SubprotocolBridge(f'ws://127.0.0.1:{free_port()}', port=0, log=lines.append)
         await bridge.start()
         async with websockets.connect(f'ws://127.0.0.1:{bridge.port}', subprotocols=[LEGACY_SUBPROTOCOL]) as ws:
             with pytest.raises(websockets.ConnectionClosed):
