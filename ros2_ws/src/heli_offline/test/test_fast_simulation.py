@@ -15,11 +15,11 @@ run with the noise sigma scaled by 1 + 2^-50, a rounding-sized change at every t
 """
 
 import dataclasses
+import json
 import math
 import os
 import subprocess
 import sys
-import tracemalloc
 
 import numpy as np
 import pytest
@@ -306,21 +306,33 @@ def test_run_metrics_equals_compute_metrics_of_run_fast(overrides, chunk):
                                                                           scenario.metrics_window)
 
 
+# Traced in a process of its own: tracemalloc counts the allocations of every thread of the process, and a
+# pytest worker may hold what other tests left running (one CI run's worker traced a 3.53 MB peak where a
+# process of its own traces 3.46 MB).
+_TRACED_PEAKS = """
+import json, tracemalloc
+from heli_offline.scenario import load_scenario
+import heli_offline.fast_simulation as fs
+scenario = load_scenario('paper', {'control_rate': 1000.0})
+fs.run_metrics(scenario)   # compiled and loaded before tracing
+tracemalloc.start()
+fs.run_metrics(scenario)
+metrics_peak = tracemalloc.get_traced_memory()[1]
+tracemalloc.reset_peak()
+traj = fs.run_fast(scenario)
+fast_peak = tracemalloc.get_traced_memory()[1]
+tracemalloc.stop()
+print(json.dumps([len(traj.t), metrics_peak, fast_peak]))
+"""
+
+
 def test_run_metrics_keeps_no_trajectory():
     """Traced allocations while the 100 s run at 1 kHz control goes: run_fast holds its arrays (five of
     100 000 x 3 floats, 12 MB), run_metrics the chunks of the 20 s window (about 20 000 x 6 floats)."""
-    scenario = load_scenario('paper', {'control_rate': 1000.0})
-    fs.run_metrics(scenario)   # compiled and loaded before tracing
-    tracemalloc.start()
-    try:
-        fs.run_metrics(scenario)
-        metrics_peak = tracemalloc.get_traced_memory()[1]
-        tracemalloc.reset_peak()
-        traj = fs.run_fast(scenario)
-        fast_peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    assert len(traj.t) == 100_000
+    done = subprocess.run([sys.executable, '-c', _TRACED_PEAKS], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    ticks, metrics_peak, fast_peak = json.loads(done.stdout.strip().splitlines()[-1])
+    assert ticks == 100_000
     assert fast_peak > 12e6
     assert metrics_peak < 3.5e6, metrics_peak
 
