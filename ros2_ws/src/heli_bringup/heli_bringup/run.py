@@ -66,6 +66,9 @@ def main(argv=None):
     live.add_argument('--live-host', help='address to bind (default 127.0.0.1: this machine only)')
     live.add_argument('--live-port', type=int, help='TCP port (default 8765; 0: any free port)')
     live.add_argument('--live-rate', type=float, help='rate the 500 Hz streams are thinned to, Hz (default 25)')
+    live.add_argument('--live-max-wall-rate', type=float, metavar='HZ',
+                      help="at most this many of --live-rate's periods per wall second (default 30; 0: no limit): "
+                           'a lockstep run faster than real time sends fewer of its samples')
     live.add_argument('--live-wait', type=float, metavar='SECONDS',
                       help='wait up to this long for a Foxglove client to subscribe before the flight starts')
     args = parser.parse_args(argv)
@@ -77,7 +80,7 @@ def main(argv=None):
     if args.live:
         from heli_viz.live import LiveServer
         server = LiveServer(host=args.live_host, port=args.live_port, rate=args.live_rate,
-                            wait_for_client=args.live_wait)
+                            wait_for_client=args.live_wait, max_wall_rate=args.live_max_wall_rate)
     line = ProgressLine(scenario.duration, quiet=args.quiet)
     try:
         # Ctrl-C in the flight ends it (run_stack keeps what was flown); before it (the set-up, the live

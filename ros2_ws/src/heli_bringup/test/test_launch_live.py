@@ -48,11 +48,13 @@ def test_heli_launch_live_serves_the_lockstep_stack(ros_domain_id, tmp_path):
     assert all(n >= ENOUGH for n in got.values()), f'messages per stream {got}\n{output}'
     assert f'live on ws://127.0.0.1:{port}' in output, output
     assert proc.returncode == 0, output
-    # Served as the stack flew: simulated time (lockstep), rising stamps, thinned to the default 25 Hz.
+    # Served as the stack flew: simulated time (lockstep), rising stamps, thinned to the default 25 Hz, and
+    # of those periods at most 30 a wall second (the lockstep stack runs faster than real time): stamps on
+    # the 40 ms grid, some periods left out.
     states = [decode_state(payload) for _, payload in client.messages['/true_state']]
     stamps = [_stamp_ns(m) for m in states]
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
-    assert all(b - a == 40_000_000 for a, b in zip(stamps[1:], stamps[2:])), stamps[:10]
+    assert all((b - a) % 40_000_000 == 0 for a, b in zip(stamps[1:], stamps[2:])), stamps[:10]
     ticks = [m.tick for m in states]
     assert ticks == sorted(ticks) and ticks[-1] > ticks[1]
     assert {c['topic'] for c in client.channels.values()} >= set(STREAMS) | {'/diagnostics', '/parameter_events'}

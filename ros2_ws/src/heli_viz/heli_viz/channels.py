@@ -18,9 +18,19 @@ the poses come thinned already (their publishers' pose_rate) and are thinned fur
 channel no client subscribes to costs a stamp read, nothing else. The log time of a stream's message is its
 stamp; that of a diagnostics or parameter message the newest stream stamp seen (in lockstep the simulated
 clock, as the bag's log times).
+
+A lockstep run faster than real time would send `rate` Hz of its simulated time, 250 messages per channel
+and wall second at 10x: more than a viewer draws, and the server's cost would grow with the run's speed.
+So the periods of the grid also pass a `WallGate`: at most `max_wall_rate` of them per wall second (bursts
+of WALL_BURST), one decision per period for every stream, so that the state, its reference, its command
+and its e1 go out together or not at all. In real time at a `rate` below `max_wall_rate` the gate never
+refuses a period. Which periods pass then depends on the machine's speed; each sample sent is still the
+stack's own, at its own stamp.
 """
 
 import json
+import time
+from collections import OrderedDict
 from typing import NamedTuple
 
 NS_PER_S = 1_000_000_000
@@ -89,27 +99,78 @@ def tracking_error_payload(header, eta, eta_r):
     return {'header': header, 'e1': [float(r) - float(a) for r, a in zip(eta_r, eta)]}
 
 
+# Periods a WallGate lets through at once after a pause (its token bucket's depth): the jitter of a real-time
+# stream never costs a period.
+WALL_BURST = 3
+# Decisions a WallGate remembers (by period index): the streams of one period reach it within a tick or two.
+WALL_DECISIONS_KEPT = 64
+
+
+class WallGate:
+    """Lets at most `max_rate` periods of the decimation grid through per second of `clock` (a token bucket
+    of WALL_BURST; 0: every period). The first stream to reach a period decides it for every stream."""
+
+    __slots__ = ('rate', '_clock', '_tokens', '_at', '_decided')
+
+    def __init__(self, max_rate, clock=time.monotonic):
+        self.rate = float(max_rate)
+        self._clock = clock
+        self._tokens = float(WALL_BURST)
+        self._at = None
+        self._decided = OrderedDict()          # period index -> passed, the newest WALL_DECISIONS_KEPT
+
+    def passes(self, index):
+        if self.rate <= 0:
+            return True
+        decided = self._decided.get(index)
+        if decided is not None:
+            return decided
+        now = self._clock()
+        if self._at is not None:
+            self._tokens = min(float(WALL_BURST), self._tokens + (now - self._at) * self.rate)
+        self._at = now
+        decided = self._tokens >= 1.0
+        if decided:
+            self._tokens -= 1.0
+        self._decided[index] = decided
+        if len(self._decided) > WALL_DECISIONS_KEPT:
+            self._decided.popitem(last=False)
+        return decided
+
+    def refused(self, index):
+        """Whether period `index` was decided against (an undecided one is not)."""
+        return self._decided.get(index) is False
+
+
 class Decimator:
     """Whether a sample stamped `stamp_ns` opens a new period of `period_ns` (0: every sample): the first
-    sample of each period [k p, (k + 1) p) by its stamp, a later or repeated one of the same period not."""
+    sample of each period [k p, (k + 1) p) by its stamp, a later or repeated one of the same period not;
+    with a `gate` (WallGate), only in a period the gate lets through."""
 
-    __slots__ = ('period', '_next')
+    __slots__ = ('period', '_next', 'gate')
 
-    def __init__(self, period_ns):
+    def __init__(self, period_ns, gate=None):
         self.period = int(period_ns)
         self._next = None
+        self.gate = gate
 
     def due(self, stamp_ns):
         if self.period <= 0:
             return True
         if self._next is not None and stamp_ns < self._next:
             return False
-        self._next = (stamp_ns // self.period + 1) * self.period
-        return True
+        index = stamp_ns // self.period
+        self._next = (index + 1) * self.period
+        return self.gate is None or self.gate.passes(index)
 
     def would_take(self, stamp_ns):
-        """Whether `due(stamp_ns)` would be True now, without taking the sample."""
-        return self.period <= 0 or self._next is None or stamp_ns >= self._next
+        """Whether `due(stamp_ns)` could be True now, without taking the sample (a period the gate has not
+        decided yet could be)."""
+        if self.period <= 0:
+            return True
+        if self._next is not None and stamp_ns < self._next:
+            return False
+        return self.gate is None or not self.gate.refused(stamp_ns // self.period)
 
 
 def period_ns(rate):

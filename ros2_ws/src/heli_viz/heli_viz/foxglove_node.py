@@ -53,7 +53,7 @@ class FoxgloveServerNode(Node):
         self.url = f"ws://{p['host']}:{self.server.port}"
         self.channels = make_channels(ch.channel_specs(law_states), self.foxglove_context, self.resolve_topic_name)
         self._sink = Sink(self.channels)
-        self.streams = s = LiveStreams(self._sink, p['rate'], law_states)
+        self.streams = s = LiveStreams(self._sink, p['rate'], law_states, p['max_wall_rate'])
         # In process, the server's work on the samples published before the controller's step waits for
         # its command (heli_viz.in_process.AfterTheCommand); the flush and the passthrough topics first
         # run what waits, so that every message is handled in the order it came.
@@ -87,7 +87,8 @@ class FoxgloveServerNode(Node):
         for topic, kind, callback, qos in subscribe:
             self.create_subscription(kind, topic, callback, qos, raw=True)
         self.get_logger().info(f'serving {len(self.channels)} channels to Foxglove on {self.url} '
-                               f"(streams at {p['rate']:g} Hz{', in process' if in_process else ''})")
+                               f"(streams at {p['rate']:g} Hz, at most {p['max_wall_rate']:g} a wall second"
+                               f"{', in process' if in_process else ''})")
         if p['wait_for_client'] > 0:
             self.wait_for_client(p['wait_for_client'])
 

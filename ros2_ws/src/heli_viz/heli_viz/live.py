@@ -9,9 +9,10 @@ from heli_viz.foxglove_node import PARAMETERS, FoxgloveServerNode
 class LiveServer:
     """heli_foxglove in the run's context, with the given parameters (None: the declared default)."""
 
-    def __init__(self, host=None, port=None, rate=None, wait_for_client=None, stream_reliability=None):
+    def __init__(self, host=None, port=None, rate=None, wait_for_client=None, stream_reliability=None,
+                 max_wall_rate=None):
         given = {'host': host, 'port': port, 'rate': rate, 'wait_for_client': wait_for_client,
-                 'stream_reliability': stream_reliability}
+                 'stream_reliability': stream_reliability, 'max_wall_rate': max_wall_rate}
         self.parameters = {name: PARAMETERS[name].default if value is None else value
                            for name, value in given.items()}
         self.node = None

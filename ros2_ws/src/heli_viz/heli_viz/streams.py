@@ -1,8 +1,8 @@
 """The live server's per-message work, without ROS and without the server: serialized stack messages in,
 channel payloads out to a sink (heli_viz.channels says what each channel carries).
 
-`LiveStreams(sink, rate, law_states)` takes each stream's serialized messages (`on_state`, `on_reference`,
-`on_command`, `on_law_state`, `on_pose`, `on_passthrough`) and calls `sink.log(topic, payload bytes,
+`LiveStreams(sink, rate, law_states, max_wall_rate)` takes each stream's serialized messages (`on_state`,
+`on_reference`, `on_command`, `on_law_state`, `on_pose`, `on_passthrough`) and calls `sink.log(topic, payload bytes,
 log_time_ns)` for what is due: the stack's own bytes, and e1 as JSON (heli_viz.json_text); `sink.wants(topic)`
 says whether anyone listens on a channel (the work of one that nobody does is skipped; the decimation's
 choice of samples is the same either way). A sample without a readable stamp, or a state or reference
@@ -26,6 +26,7 @@ from heli_viz.channels import (
     TRACKING_ERROR,
     TRUE_STATE,
     Decimator,
+    WallGate,
     period_ns,
 )
 from heli_viz.json_text import MessageText, tracking_error_text
@@ -36,11 +37,13 @@ REFERENCES_KEPT = 50
 
 
 class LiveStreams:
-    def __init__(self, sink, rate, law_states):
+    def __init__(self, sink, rate, law_states, max_wall_rate=0.0, clock=None):
         self.sink = sink
         self.law_states = dict(law_states)
         period = period_ns(rate)
-        self._decimators = {topic: Decimator(period) for topic in (TRUE_STATE, REFERENCE, SERVO_COMMAND, POSE,
+        # One gate for every stream: a period goes out on all of them or on none (heli_viz.channels).
+        gate = WallGate(max_wall_rate, *([clock] if clock is not None else []))
+        self._decimators = {topic: Decimator(period, gate) for topic in (TRUE_STATE, REFERENCE, SERVO_COMMAND, POSE,
                                                                    REFERENCE_POSE, *self.law_states)}
         self._texts = {TRUE_STATE: MessageText(STATE_TYPE), REFERENCE: MessageText(REFERENCE_TYPE)}  # for e1
         self.clock_ns = None                 # the newest stamp of a stream sample seen

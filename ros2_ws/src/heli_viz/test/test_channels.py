@@ -168,3 +168,72 @@ def test_each_law_state_goes_out_as_it_came():
         for data in sent:
             streams.on_law_state(topic, data)
         assert [p for p, _ in sink.topic(topic)] == [sent[0], sent[10]], topic
+
+
+class Clock:
+    """A wall clock the test moves."""
+
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self):
+        return self.now
+
+
+def _fly(streams, clock, ticks, wall_per_tick, jitter=()):
+    """`ticks` 500 Hz ticks of state, reference, pose (every 10th tick) and command, the wall clock moved by
+    `wall_per_tick` s a tick (plus jitter[k] at tick k, when given)."""
+    for k in range(ticks):
+        clock.now += wall_per_tick + (jitter[k] if k < len(jitter) else 0.0)
+        stamp = 2 * MS * k
+        streams.on_state(_state(stamp, _eta(k), tick=k))
+        streams.on_reference(_reference(stamp, _eta_r(k)))
+        if k % 10 == 0:
+            streams.on_pose('pose', PoseEncoder('world').encode(stamp, _eta(k)))
+        streams.on_command(_command(stamp, (k, 0.0, 0.0)))
+
+
+def test_the_wall_gate_limits_periods_per_wall_second_on_every_stream_alike():
+    # A lockstep run at 10x real time: 25 Hz of simulated time is 250 periods a wall second; the gate lets
+    # 30 through (and its first burst of 3).
+    clock, sink = Clock(), Sink()
+    streams = LiveStreams(sink, 25.0, LAW_STATES, max_wall_rate=30.0, clock=clock)
+    _fly(streams, clock, 5000, 0.0002)                  # 10 simulated s in 1 wall s
+    stamps = [t for _, t in sink.topic('true_state')]
+    assert 30 <= len(stamps) <= 30 + ch.WALL_BURST, len(stamps)
+    assert all(t % (40 * MS) == 0 for t in stamps)      # the grid's first samples, no others
+    # The same periods on every stream, e1 with its state.
+    for topic in ('reference', 'servo_command', 'pose', 'tracking_error'):
+        assert [t for _, t in sink.topic(topic)] == stamps, topic
+    # Evenly spread, not bunched: between two sent periods 1/30 s of wall time, i.e. 8 or 9 periods of the
+    # 10x run (but for the first burst).
+    gaps = {(b - a) // (40 * MS) for a, b in zip(stamps[ch.WALL_BURST:], stamps[ch.WALL_BURST + 1:])}
+    assert gaps <= {8, 9}, gaps
+
+
+def test_the_wall_gate_refuses_no_period_of_a_real_time_run():
+    # Real time, 25 Hz under a 30 Hz limit: every period goes out, with the host's jitter too (a tick 30 ms
+    # late, then the next ones on time).
+    clock, sink = Clock(), Sink()
+    streams = LiveStreams(sink, 25.0, LAW_STATES, max_wall_rate=30.0, clock=clock)
+    jitter = [0.0] * 500
+    for k in range(19, 500, 60):
+        jitter[k] = 0.030
+    _fly(streams, clock, 500, 0.002, jitter)
+    assert [t for _, t in sink.topic('true_state')] == [40 * MS * i for i in range(25)]
+    # No limit (0): every period of the 10x run.
+    clock, sink = Clock(), Sink()
+    streams = LiveStreams(sink, 25.0, LAW_STATES, max_wall_rate=0.0, clock=clock)
+    _fly(streams, clock, 5000, 0.0002)
+    assert len(sink.topic('true_state')) == 250
+
+
+def test_a_period_the_gate_refused_keeps_no_reference_for_e1():
+    gate = ch.WallGate(1.0, Clock())
+    for index in range(ch.WALL_BURST):
+        assert gate.passes(index)
+    assert not gate.passes(ch.WALL_BURST) and gate.refused(ch.WALL_BURST)
+    assert not gate.refused(ch.WALL_BURST + 1)           # not decided yet: not refused
+    decimator = ch.Decimator(ch.period_ns(25.0), gate)
+    assert not decimator.would_take(ch.WALL_BURST * 40 * MS) and decimator.would_take((ch.WALL_BURST + 1) * 40 * MS)
+    assert gate.passes(0)                                # decided once, for every stream

@@ -53,7 +53,8 @@ def live_run(request, tmp_path_factory):
         client.start()
         scenario = load_scenario('paper')
         recording = BagRecording(tmp_path_factory.mktemp('live') / 'bag', scenario, 'lockstep')
-        server = LiveServer(port=port, wait_for_client=30.0)
+        # No wall-time limit: every 25 Hz period of the run, whatever the machine's speed.
+        server = LiveServer(port=port, wait_for_client=30.0, max_wall_rate=0.0)
         traj = run_stack(scenario, duration=DURATION, domain_id=domain,
                          extra_nodes=[*server.extra_nodes(), *recording.extra_nodes()])
         recording.close()

@@ -27,6 +27,17 @@ parameters:
       (pose_rate of their publishers, 50 Hz) too, when rate is lower: 25 Hz sends every other one
     read_only: true
     validation: {bounds: [0.0, 100000.0]}
+  max_wall_rate:
+    type: double
+    default: 30.0
+    unit: Hz
+    description: >-
+      at most this many of rate's periods per second of wall time, in bursts of up to 3, the same periods
+      on every stream: a lockstep run faster than real time otherwise sends rate Hz of its simulated time
+      (250 messages per channel and wall second at 10x); in real time below this rate it refuses none;
+      0: no limit
+    read_only: true
+    validation: {bounds: [0.0, 100000.0]}
   stream_reliability:
     type: string
     default: reliable
