@@ -11,8 +11,7 @@ heli's Fast DDS profile (heli_runtime/fastdds_profile.xml), or the profile file 
     ./heli bench shm_restart [--runs 3] [--kills 12] [--life 4] [--hog 0] [--heli-profile] [--domain-id N]
 
 Figures (docs/timing_and_qos.md, "A restarted process and Fast DDS's shared memory"): with Fast DDS's own
-settings one publish() of about 334 ms in 4 of 7 runs of 12 kills, the others under 6 ms; on heli's
-profile none over 20 ms in 6 runs.
+settings publish() calls of about 334 ms in 5 of 10 runs of 10-12 kills, none over 20 ms in the others.
 """
 
 import argparse

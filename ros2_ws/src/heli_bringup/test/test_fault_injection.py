@@ -140,10 +140,9 @@ RESTART_SETTLE_S = 1.0
 # 2026-12-25 measured_state stopped for 344 ms (input_timeout here: 50 ms) about 1.2 s after the recovery,
 # every process asleep in a futex, none waiting for a CPU. The cause that fits: Fast DDS's shared-memory
 # transport checks that a port's listener is alive each time a process opens the port, and the opening
-# call waits up to a third of the check's timeout (eProsima/Fast-DDS#6535). heli's Fast DDS profile sets
-# that timeout to 30 ms (a wait of about 10 ms), but on a loaded machine the check can still wait its
-# full time: `./heli bench shm_restart` and docs/timing_and_qos.md ("A restarted process and Fast DDS's
-# shared memory"). Such a recovery is printed, not counted; tracking after it is judged as before.
+# call waits up to a third of the check's 1000 ms timeout (eProsima/Fast-DDS#6535; `./heli bench
+# shm_restart` and docs/timing_and_qos.md, "A restarted process and Fast DDS's shared memory"). Such a
+# recovery is printed, not counted; tracking after it is judged as before.
 NOISE_RESTART_SETTLE_S = 2.0
 # Failsafe latency: first NEUTRAL command after the newest measurement, at most input_timeout + one
 # watchdog period (KILL_WATCHDOG_S);

@@ -113,8 +113,7 @@ def middleware_defaults():
       ROS_LOCALHOST_ONLY counts as a choice too): who may command the servos starts with who can see them.
     - Fast DDS reads heli_runtime/fastdds_profile.xml (a heartbeat every 10 ms on every writer, so that a
       reliable stream repairs a lost sample within a few ticks instead of holding back its writer's later
-      samples for up to 3 s; a 30 ms health check on shared-memory ports, so that a peer's restart holds up
-      a publish() for about 10 ms instead of up to 333 ms) unless the environment names a profile file (FASTRTPS_DEFAULT_PROFILES_FILE, or
+      samples for up to 3 s) unless the environment names a profile file (FASTRTPS_DEFAULT_PROFILES_FILE, or
       Fast DDS 3's FASTDDS_DEFAULT_PROFILES_FILE) or the working directory holds Fast DDS's default one.
     - Fast DDS's publication mode (RMW_FASTRTPS_PUBLICATION_MODE) is left to the environment: both modes have
       a failure seen here (docs/realtime.md, "Fast DDS publication mode").

@@ -56,17 +56,7 @@ def test_an_empty_environment_gets_the_heartbeat_profile(monkeypatch, tmp_path):
     assert int(period.find(f'{NS}sec').text) * 1_000_000_000 + int(period.find(f'{NS}nanosec').text) == 10_000_000
     # The response delays are Fast DDS's own: nothing else is set, on writers or readers.
     assert [child.tag for child in writer.find(f'{NS}times')] == [f'{NS}heartbeatPeriod']
-    assert [child.tag for child in profiles] == [f'{NS}transport_descriptors', f'{NS}participant', f'{NS}data_writer']
-    # Every participant: shared memory with a 30 ms health-check timeout, and UDPv4 (the profile's comment).
-    descriptors = {d.find(f'{NS}transport_id').text: d for d in profiles.find(f'{NS}transport_descriptors')}
-    assert {name: d.find(f'{NS}type').text for name, d in descriptors.items()} == {'heli_shm': 'SHM',
-                                                                                   'heli_udpv4': 'UDPv4'}
-    assert descriptors['heli_shm'].find(f'{NS}healthy_check_timeout_ms').text == '30'
-    assert [child.tag for child in descriptors['heli_udpv4']] == [f'{NS}transport_id', f'{NS}type']
-    participant = profiles.find(f'{NS}participant')
-    assert participant.get('is_default_profile') == 'true'
-    assert [t.text for t in participant.findall(f'{NS}rtps/{NS}userTransports/{NS}transport_id')] == list(descriptors)
-    assert participant.find(f'{NS}rtps/{NS}useBuiltinTransports').text == 'false'
+    assert [child.tag for child in profiles] == [f'{NS}data_writer']
 
 
 @pytest.mark.parametrize('name', DDS_PROFILE_VARIABLES)
