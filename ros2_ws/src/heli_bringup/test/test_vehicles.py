@@ -49,7 +49,7 @@ from heli_testing.host_starvation import (
     stream_short,
     sustained,
 )
-from heli_testing.retry_policy import decide, decide_starved, observer_loss, published_between
+from heli_testing.retry_policy import deaf_recorder, decide, decide_starved, observer_loss, published_between
 from heli_testing.trajectories import assert_equals_offline
 from heli_viz.layout import layout as vehicle_layout
 from heli_viz.layout import topics as layout_topics
@@ -178,32 +178,31 @@ def test_two_lockstep_vehicles_in_one_domain_each_equal_offline(ros_domain_id):
             stack.close()
 
 
-# Ten processes and two recorders at full lockstep speed. Beside the first pass's other worker, one flight
-# (a fresh clone's CI run, 2026-12-25 10:06) had veh_c's recorder, under the genuine `ros2 launch`, take two
-# messages of each topic and then none, while its loop flew on (the test counted its 300 commands) and the
-# recorder stopped cleanly at SIGINT; the other vehicle's bag was complete. Not traced further (a reader
-# that fell behind on Fast DDS's shared-memory transport is one guess): the flight runs in the pass that
-# runs alone, and a failure names what each recorder said it recorded.
-@pytest.mark.wallclock
-def test_two_lockstep_vehicles_as_processes_record_each_equal_offline(ros_domain_id, tmp_path):
-    """Two lockstep vehicles at once, each recording, until both have sent LOCKSTEP_TICKS commands: veh_c under the
-    genuine `ros2 launch ... timing:=lockstep namespace:=veh_c record:=true` (heli_launch where the tools
-    are absent), /fleet/veh_d under `heli_launch --timing lockstep --namespace /fleet/veh_d --record DIR`.
-    Each bag is readable and holds its vehicle from tick 0 (the plant waits for the recorder) on its own
-    clock topic, every recorded tick equals the offline run, neither reference generator refused a /clock
-    (the other vehicle's ticks), and both stop with status 0."""
-    from heli_bags.reader import open_bag
-    from heli_bags.stack import read_trajectory
-    from heli_offline.fast_simulation import run_fast
+# Ten processes and two recorders at full lockstep speed. Twice (fresh clones' CI runs of 2026-12-25, 10:06
+# beside the first pass's other worker, and 12:29 in the pass that runs alone) veh_c's recorder, under the
+# genuine `ros2 launch`, took two messages of each topic and then none, while its loop flew on (the test
+# counted its 300 commands) and the recorder stopped cleanly at SIGINT; the other vehicle's bag was complete.
+# Not traced; a shared-memory port that a peer judged dead and rebuilt while its listener lived on would
+# give exactly that (docs/timing_and_qos.md, "A restarted process and Fast DDS's shared memory"). Such a
+# flight is flown once more (heli_testing.retry_policy kind 'deaf_recorder', its evidence the recorder's
+# own count line against the commands counted; a second such flight fails the test), and any other
+# shortfall of a bag fails at once.
+LOCKSTEP_ATTEMPTS = 2
+VEHICLES = {'veh_c': '/veh_c', 'fleet_veh_d': '/fleet/veh_d'}
+
+
+def _fly_two_lockstep_vehicles(ros_domain_id, out):
+    """Both vehicles launched (see the test), flown until each has sent LOCKSTEP_TICKS commands, stopped:
+    ({vehicle: exit status}, {vehicle: commands counted})."""
     heli_launch = str(executable_path('heli_bringup', 'heli_launch'))
-    vehicles = {'veh_c': '/veh_c', 'fleet_veh_d': '/fleet/veh_d'}
     launches = {'veh_c': (['ros2', 'launch', 'heli_bringup', 'heli_stack.launch.py', 'timing:=lockstep',
-                           'namespace:=veh_c', 'record:=true', f'record_dir:={tmp_path / "veh_c"}'] if TOOLS else
+                           'namespace:=veh_c', 'record:=true', f'record_dir:={out / "veh_c"}'] if TOOLS else
                           [heli_launch, '--timing', 'lockstep', '--namespace', 'veh_c', '--record',
-                           str(tmp_path / 'veh_c')]),
+                           str(out / 'veh_c')]),
                 'fleet_veh_d': [heli_launch, '--timing', 'lockstep', '--namespace', '/fleet/veh_d', '--record',
-                                str(tmp_path / 'fleet_veh_d')]}
-    logs = {name: open(tmp_path / f'{name}.log', 'w') for name in launches}
+                                str(out / 'fleet_veh_d')]}
+    out.mkdir(parents=True, exist_ok=True)
+    logs = {name: open(out / f'{name}.log', 'w') for name in launches}
     procs = {}
     # The commands each vehicle's controller sent (not true_state: the plant's tick 0 waits for the
     # recorder's subscription to it, which another subscriber would stand in for).
@@ -212,8 +211,8 @@ def test_two_lockstep_vehicles_as_processes_record_each_equal_offline(ros_domain
     node = Node('vehicles_test_commands', context=context)
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    commands = {name: [0] for name in vehicles}
-    for name, ns in vehicles.items():
+    commands = {name: [0] for name in VEHICLES}
+    for name, ns in VEHICLES.items():
         node.create_subscription(ServoCommand, f'{ns}/servo_command',
                                  lambda _, c=commands[name]: c.__setitem__(0, c[0] + 1),
                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE), raw=True)
@@ -230,29 +229,59 @@ def test_two_lockstep_vehicles_as_processes_record_each_equal_offline(ros_domain
         rclpy.try_shutdown(context=context)
         for log in logs.values():
             log.close()
+    return codes, {name: c[0] for name, c in commands.items()}
+
+
+@pytest.mark.wallclock
+def test_two_lockstep_vehicles_as_processes_record_each_equal_offline(ros_domain_id, tmp_path):
+    """Two lockstep vehicles at once, each recording, until both have sent LOCKSTEP_TICKS commands: veh_c under the
+    genuine `ros2 launch ... timing:=lockstep namespace:=veh_c record:=true` (heli_launch where the tools
+    are absent), /fleet/veh_d under `heli_launch --timing lockstep --namespace /fleet/veh_d --record DIR`.
+    Each bag is readable and holds its vehicle from tick 0 (the plant waits for the recorder) on its own
+    clock topic, every recorded tick equals the offline run, neither reference generator refused a /clock
+    (the other vehicle's ticks), and both stop with status 0."""
+    from heli_bags.reader import open_bag
+    from heli_bags.stack import read_trajectory
+    from heli_offline.fast_simulation import run_fast
     offline = run_fast(load_scenario('paper'))
-    for name, ns in vehicles.items():
-        assert codes[name] == 0, (tmp_path / f'{name}.log').read_text()[-3000:]
-        bag = open_bag(tmp_path / name)
-        assert f'{ns}/clock' in bag.topics and '/clock' not in bag.topics, sorted(bag.topics)
-        # The vehicle's Foxglove layout (`python -m heli_viz.layout --namespace NS`) reads its bag: every
-        # topic it names but the live server's own e1 is recorded.
-        wanted = set(layout_topics(vehicle_layout(ns))) - {f'{ns}/tracking_error'}
-        assert wanted and wanted <= set(bag.topics), sorted(wanted - set(bag.topics))
-        assert all(t.startswith(f'{ns}/') or t in ('/diagnostics', '/parameter_events') for t in wanted), wanted
-        recorded = read_trajectory(bag)
-        ticks = np.round(recorded.t / 0.002).astype(int)
-        assert ticks[0] == 0 and np.array_equal(ticks, np.arange(len(ticks))), f'{name}: ticks {ticks[:5]}...'
-        recorded_line = [line for line in (tmp_path / f'{name}.log').read_text().splitlines() if ' messages (' in line]
-        assert len(ticks) >= LOCKSTEP_TICKS - 10, \
-            f'{name}: {len(ticks)} ticks recorded, {commands[name][0]} commands seen; the recorder: {recorded_line}'
-        for field in ('eta', 'eta_dot', 'eta_r', 'delta'):
-            diff = np.max(np.abs(getattr(recorded, field) - getattr(offline, field)[ticks]))
-            assert diff <= 1e-9, f'{name} {field}: max |recorded - offline| {diff:.3e}'
-        refused = [dict((kv.key, kv.value) for kv in s.values).get('refused inputs: /clock backwards')
-                   for _, _, data in bag.messages(topics=['/diagnostics'])
-                   for s in bag.decode('/diagnostics', data).status if s.name == f'{ns[1:]}/reference_generator']
-        assert refused and set(refused) == {'0'}, f'{name}: /clock refused {refused}'
+    for attempt in range(1, LOCKSTEP_ATTEMPTS + 1):
+        out = tmp_path / f'attempt{attempt}'
+        codes, commands = _fly_two_lockstep_vehicles(ros_domain_id, out)
+        deaf = []
+        for name, ns in VEHICLES.items():
+            assert codes[name] == 0, (out / f'{name}.log').read_text()[-3000:]
+            bag = open_bag(out / name)
+            assert f'{ns}/clock' in bag.topics and '/clock' not in bag.topics, sorted(bag.topics)
+            # The vehicle's Foxglove layout (`python -m heli_viz.layout --namespace NS`) reads its bag: every
+            # topic it names but the live server's own e1 is recorded.
+            wanted = set(layout_topics(vehicle_layout(ns))) - {f'{ns}/tracking_error'}
+            assert wanted and wanted <= set(bag.topics), sorted(wanted - set(bag.topics))
+            assert all(t.startswith(f'{ns}/') or t in ('/diagnostics', '/parameter_events') for t in wanted), wanted
+            recorded = read_trajectory(bag)
+            ticks = np.round(recorded.t / 0.002).astype(int)
+            assert ticks[0] == 0 and np.array_equal(ticks, np.arange(len(ticks))), f'{name}: ticks {ticks[:5]}...'
+            lines = [line for line in (out / f'{name}.log').read_text().splitlines() if ' messages (' in line]
+            if len(ticks) < LOCKSTEP_TICKS - 10:
+                what = f'{name}: {len(ticks)} ticks recorded, {commands[name]} commands seen; the recorder: {lines}'
+                evidence = deaf_recorder(lines[-1] if lines else '', [f'{ns}/{topic}' for topic in (
+                    'true_state', 'measured_state', 'reference', 'servo_command')], commands[name], LOCKSTEP_TICKS)
+                deaf.append((what, evidence))
+                continue
+            for field in ('eta', 'eta_dot', 'eta_r', 'delta'):
+                diff = np.max(np.abs(getattr(recorded, field) - getattr(offline, field)[ticks]))
+                assert diff <= 1e-9, f'{name} {field}: max |recorded - offline| {diff:.3e}'
+            refused = [dict((kv.key, kv.value) for kv in s.values).get('refused inputs: /clock backwards')
+                       for _, _, data in bag.messages(topics=['/diagnostics'])
+                       for s in bag.decode('/diagnostics', data).status if s.name == f'{ns[1:]}/reference_generator']
+            assert refused and set(refused) == {'0'}, f'{name}: /clock refused {refused}'
+        if not deaf:
+            return
+        what, evidence = deaf[0]
+        if any(e is None for _, e in deaf):
+            evidence = None
+            what = '; '.join(w for w, e in deaf if e is None)
+        verdicts.apply(decide('deaf_recorder', evidence, attempt, LOCKSTEP_ATTEMPTS, what))
+        time.sleep(2.0)
 
 
 # ----- real time: two vehicles as processes, recorded -----

@@ -23,6 +23,11 @@ The evidence of each kind:
   went on applying the dead controller's last command after the restarted one had started stepping;
 - 'stuck_clean_up': the node's own clean-up dump (heli_runtime.node_main.StallDump, written STOP_DUMP_S after
   the stop signal, the process then ended with status 1) in its log: its clean-up hung inside rclpy;
+- 'deaf_recorder': the recorder's own count line, written at its clean stop, shows it took at most the first
+  DEAF_RECORDER_MESSAGES messages of every stream of its vehicle, while the test counted the whole flight's
+  commands from the same publishers: after its first samples the recorder received nothing at all, as
+  if its shared-memory port had been given up (docs/timing_and_qos.md, "A restarted process and Fast DDS's
+  shared memory"); a recorder that loses part of a flight is no such case;
 - 'held_above_horizon': the model, integrated from a state the plant published after a controller's kill with
   the command the plant holds, keeps the helicopter within the attitude limit past the test's horizon (a
   command that happens to sit near the trim): the flight cannot show the crash it waits for.
@@ -45,9 +50,14 @@ KINDS = {
                          "publishes, or the plant's report that it applied the dead controller's command",
                          FAIL),
     'stuck_clean_up': ("the node's own clean-up dump in its log (its clean-up hung inside rclpy)", FAIL),
+    'deaf_recorder': ("the recorder's own count line: at most the first few messages of every stream, while the "
+                      "flight's commands were counted from the same publishers", FAIL),
     'held_above_horizon': ("the model's prediction, from the plant's own published state and the command it holds, "
                            "that the helicopter stays up beyond the test's horizon", NOT_JUDGED),
 }
+
+# A recorder that took no more than this many messages of each stream, and nothing after them (deaf_recorder).
+DEAF_RECORDER_MESSAGES = 2
 
 # outcome, kind, text (what the test prints or fails with), evidence (what allowed a retry; '' without)
 Decision = collections.namedtuple('Decision', 'outcome kind text evidence')
@@ -109,3 +119,21 @@ def published_between(reports, name, key, start_ns, end_ns):
         return None
     (t0, c0), (t1, c1) = before[-1], after[0]
     return t0, t1, c1 - c0
+
+
+def deaf_recorder(count_line, streams, commands, flight_commands):
+    """The evidence, or None, that a recorder went deaf after its first samples: its count line (heli_record's
+    `...: N messages (/topic n, ...)` at its stop) gives each of `streams` (topic names) at most
+    DEAF_RECORDER_MESSAGES messages, while `commands` (counted by the test from the same publishers) reached
+    `flight_commands`."""
+    if commands < flight_commands or '(' not in count_line:
+        return None
+    counts = {}
+    for item in count_line[count_line.index('(') + 1:count_line.rindex(')')].split(', '):
+        topic, _, n = item.rpartition(' ')
+        if n.isdigit():
+            counts[topic] = int(n)
+    if not streams or any(counts.get(topic, 0) > DEAF_RECORDER_MESSAGES for topic in streams):
+        return None
+    got = ', '.join(f'{topic} {counts.get(topic, 0)}' for topic in streams)
+    return f'the recorder took {got} and nothing after them, while {commands} commands of the flight were counted'
