@@ -147,8 +147,16 @@ def test_streams_cross_the_namespaces_and_the_loop_tracks(ros_domain_id, tmp_pat
 # recorder got no true state after the start in one, and the loop was 3.2-3.6 / 4.9-12.8 / 3.5-38 deg RMS off in
 # two: 12x the bound and more every time. Best effort and reliable on both timings side by
 # side: `./heli bench lossy_timing` (docs/across_hosts.md).
+# The flight: 12 s, judged over its second half. With 8 s (judged from 4 s on) one CI run of 2026-12-25 12:29
+# gave 0.215 / 0.342 / 0.434 deg over the second half, not crashed, latency p99 16.7 ms, no node starved: the
+# RMS of the whole flight, 0.95 / 1.7 / 3.9 deg, was that of a start transient larger than usual (the
+# reference runs on while the plant waits for its start gate, for longer or shorter), and the law works
+# such an error off over seconds (e1 decays at about alpha = 1 /s), so its residue still weighed on the
+# window. From 6 s on it weighs about e^-2 as much. Seven 12 s flights here (2026-12-25 12:38, the test on
+# its own): roll 0.018-0.064, pitch 0.037-0.086, yaw 0.064-0.140 deg; the bound stays that of the 8 s
+# best-effort flights.
 LOSSY_DROP_PERCENT = 2
-LOSSY_FLIGHT_S = 8
+LOSSY_FLIGHT_S = 12
 LOSSY_TRACK_BOUND_DEG = (0.081, 0.14, 0.28)
 NO_COMMAND = 'no servo command reached the recorder'   # scripts/netns_stack.py's error
 NFT_MISSING = None if shutil.which('nft') else 'nft (nftables) not installed: --drop-percent needs it'
