@@ -107,14 +107,15 @@ WALL_DECISIONS_KEPT = 64
 
 
 class WallGate:
-    """Lets at most `max_rate` periods of the decimation grid through per second of `clock` (a token bucket
-    of WALL_BURST; 0: every period). The first stream to reach a period decides it for every stream."""
+    """Lets at most `max_rate` periods of the decimation grid through per second of `clock` (time.monotonic
+    when None; a token bucket of WALL_BURST; 0: every period). The first stream to reach a period decides it
+    for every stream."""
 
     __slots__ = ('rate', '_clock', '_tokens', '_at', '_decided')
 
-    def __init__(self, max_rate, clock=time.monotonic):
+    def __init__(self, max_rate, clock=None):
         self.rate = float(max_rate)
-        self._clock = clock
+        self._clock = clock or time.monotonic
         self._tokens = float(WALL_BURST)
         self._at = None
         self._decided = OrderedDict()          # period index -> passed, the newest WALL_DECISIONS_KEPT

@@ -42,7 +42,7 @@ class LiveStreams:
         self.law_states = dict(law_states)
         period = period_ns(rate)
         # One gate for every stream: a period goes out on all of them or on none (heli_viz.channels).
-        gate = WallGate(max_wall_rate, *([clock] if clock is not None else []))
+        gate = WallGate(max_wall_rate, clock)
         self._decimators = {topic: Decimator(period, gate) for topic in (TRUE_STATE, REFERENCE, SERVO_COMMAND, POSE,
                                                                    REFERENCE_POSE, *self.law_states)}
         self._texts = {TRUE_STATE: MessageText(STATE_TYPE), REFERENCE: MessageText(REFERENCE_TYPE)}  # for e1
@@ -135,22 +135,22 @@ class LiveStreams:
             eta_r = read[1][text.index['eta_r']:text.index['eta_r'] + 3]
             self._log(TRACKING_ERROR, tracking_error_text(header_text, eta, eta_r), stamp)
 
-    def on_command(self, data):
-        stamp = self._stamp(SERVO_COMMAND, data, COMMAND_TYPE)
-        if stamp is not None and self._decimators[SERVO_COMMAND].due(stamp) and self.sink.wants(SERVO_COMMAND):
-            self._pass(SERVO_COMMAND, data, stamp)
-
-    def on_law_state(self, topic, data):
-        stamp = self._stamp(topic, data, self.law_states[topic])
+    def _pass_if_due(self, topic, data, type_name):
+        """`data` as it is, when its stamp opens a period due on `topic` and someone listens there."""
+        stamp = self._stamp(topic, data, type_name)
         if stamp is not None and self._decimators[topic].due(stamp) and self.sink.wants(topic):
             self._pass(topic, data, stamp)
+
+    def on_command(self, data):
+        self._pass_if_due(SERVO_COMMAND, data, COMMAND_TYPE)
+
+    def on_law_state(self, topic, data):
+        self._pass_if_due(topic, data, self.law_states[topic])
 
     def on_pose(self, topic, data):
         """A geometry_msgs/PoseStamped of `topic` (pose or reference_pose), as it is (thinned to the rate as
         well, when it is below the publishers' pose_rate)."""
-        stamp = self._stamp(topic, data, POSE_TYPE)
-        if stamp is not None and self._decimators[topic].due(stamp) and self.sink.wants(topic):
-            self._pass(topic, data, stamp)
+        self._pass_if_due(topic, data, POSE_TYPE)
 
     def on_passthrough(self, topic, data):
         """A message sent as its CDR bytes (diagnostics, parameter events), at the newest stream stamp (its
