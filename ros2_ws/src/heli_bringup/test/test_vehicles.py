@@ -184,8 +184,8 @@ def test_two_lockstep_vehicles_in_one_domain_each_equal_offline(ros_domain_id):
 # counted its 300 commands) and the recorder stopped cleanly at SIGINT; the other vehicle's bag was complete.
 # Not traced; a shared-memory port that a peer judged dead and rebuilt while its listener lived on would
 # give exactly that (docs/timing_and_qos.md, "A restarted process and Fast DDS's shared memory"). Such a
-# flight is flown once more (heli_testing.retry_policy kind 'deaf_recorder', its evidence the recorder's
-# own count line against the commands counted; a second such flight fails the test), and any other
+# flight is flown once more (heli_testing.retry_policy kind 'deaf_recorder', its evidence the per-topic
+# counts of the recorder's own bag against the commands counted; a second such flight fails the test), and any other
 # shortfall of a bag fails at once.
 LOCKSTEP_ATTEMPTS = 2
 VEHICLES = {'veh_c': '/veh_c', 'fleet_veh_d': '/fleet/veh_d'}
@@ -263,8 +263,10 @@ def test_two_lockstep_vehicles_as_processes_record_each_equal_offline(ros_domain
             lines = [line for line in (out / f'{name}.log').read_text().splitlines() if ' messages (' in line]
             if len(ticks) < LOCKSTEP_TICKS - 10:
                 what = f'{name}: {len(ticks)} ticks recorded, {commands[name]} commands seen; the recorder: {lines}'
-                evidence = deaf_recorder(lines[-1] if lines else '', [f'{ns}/{topic}' for topic in (
-                    'true_state', 'measured_state', 'reference', 'servo_command')], commands[name], LOCKSTEP_TICKS)
+                evidence = deaf_recorder({topic: info.count for topic, info in bag.topics.items()},
+                                         [f'{ns}/{topic}' for topic in ('true_state', 'measured_state', 'reference',
+                                                                        'servo_command')],
+                                         commands[name], LOCKSTEP_TICKS)
                 deaf.append((what, evidence))
                 continue
             for field in ('eta', 'eta_dot', 'eta_r', 'delta'):

@@ -23,7 +23,7 @@ The evidence of each kind:
   went on applying the dead controller's last command after the restarted one had started stepping;
 - 'stuck_clean_up': the node's own clean-up dump (heli_runtime.node_main.StallDump, written STOP_DUMP_S after
   the stop signal, the process then ended with status 1) in its log: its clean-up hung inside rclpy;
-- 'deaf_recorder': the recorder's own count line, written at its clean stop, shows it took at most the first
+- 'deaf_recorder': the recorder's own bag, closed at its clean stop, counts at most the first
   DEAF_RECORDER_MESSAGES messages of every stream of its vehicle, while the test counted the whole flight's
   commands from the same publishers: after its first samples the recorder received nothing at all, as
   if its shared-memory port had been given up (docs/timing_and_qos.md, "A restarted process and Fast DDS's
@@ -50,7 +50,7 @@ KINDS = {
                          "publishes, or the plant's report that it applied the dead controller's command",
                          FAIL),
     'stuck_clean_up': ("the node's own clean-up dump in its log (its clean-up hung inside rclpy)", FAIL),
-    'deaf_recorder': ("the recorder's own count line: at most the first few messages of every stream, while the "
+    'deaf_recorder': ("the recorder's own bag: at most the first few messages of every stream, while the "
                       "flight's commands were counted from the same publishers", FAIL),
     'held_above_horizon': ("the model's prediction, from the plant's own published state and the command it holds, "
                            "that the helicopter stays up beyond the test's horizon", NOT_JUDGED),
@@ -121,19 +121,11 @@ def published_between(reports, name, key, start_ns, end_ns):
     return t0, t1, c1 - c0
 
 
-def deaf_recorder(count_line, streams, commands, flight_commands):
-    """The evidence, or None, that a recorder went deaf after its first samples: its count line (heli_record's
-    `...: N messages (/topic n, ...)` at its stop) gives each of `streams` (topic names) at most
-    DEAF_RECORDER_MESSAGES messages, while `commands` (counted by the test from the same publishers) reached
-    `flight_commands`."""
-    if commands < flight_commands or '(' not in count_line:
-        return None
-    counts = {}
-    for item in count_line[count_line.index('(') + 1:count_line.rindex(')')].split(', '):
-        topic, _, n = item.rpartition(' ')
-        if n.isdigit():
-            counts[topic] = int(n)
-    if not streams or any(counts.get(topic, 0) > DEAF_RECORDER_MESSAGES for topic in streams):
+def deaf_recorder(counts, streams, commands, flight_commands):
+    """The evidence, or None, that a recorder went deaf after its first samples: `counts` ({topic: messages},
+    as its bag's metadata holds them) gives each of `streams` (topic names) at most DEAF_RECORDER_MESSAGES
+    messages, while `commands` (counted by the test from the same publishers) reached `flight_commands`."""
+    if commands < flight_commands or not streams or any(counts.get(t, 0) > DEAF_RECORDER_MESSAGES for t in streams):
         return None
     got = ', '.join(f'{topic} {counts.get(topic, 0)}' for topic in streams)
     return f'the recorder took {got} and nothing after them, while {commands} commands of the flight were counted'

@@ -563,18 +563,16 @@ def test_a_session_with_more_than_one_test_not_judged_fails(tmp_path, not_judged
 def test_a_deaf_recorder_is_one_that_took_only_the_first_messages_of_every_stream():
     from heli_testing.retry_policy import DEAF_RECORDER_MESSAGES, deaf_recorder
     streams = ['/veh_c/true_state', '/veh_c/servo_command']
-    line = ('[heli_record-1] heli_record: /tmp/b/veh_c: 19 messages (/diagnostics 4, /veh_c/clock 2, '
-            '/veh_c/servo_command 2, /veh_c/true_state 1)')
-    assert deaf_recorder(line, streams, 300, 300) == ('the recorder took /veh_c/true_state 1, /veh_c/servo_command 2 '
-                                                      'and nothing after them, while 300 commands of the flight '
-                                                      'were counted')
+    counts = {'/diagnostics': 4, '/veh_c/clock': 2, '/veh_c/servo_command': 2, '/veh_c/true_state': 1}
+    assert deaf_recorder(counts, streams, 300, 300) == ('the recorder took /veh_c/true_state 1, /veh_c/servo_command 2 '
+                                                        'and nothing after them, while 300 commands of the flight '
+                                                        'were counted')
     # One stream with more than the first messages: it heard the flight, so it lost part of it (no evidence).
-    more = line.replace('/veh_c/true_state 1', f'/veh_c/true_state {DEAF_RECORDER_MESSAGES + 1}')
+    more = {**counts, '/veh_c/true_state': DEAF_RECORDER_MESSAGES + 1}
     assert deaf_recorder(more, streams, 300, 300) is None
-    # The flight itself short of commands, no count line, or no streams named: no evidence either.
-    assert deaf_recorder(line, streams, 299, 300) is None
-    assert deaf_recorder('', streams, 300, 300) is None
-    assert deaf_recorder(line, [], 300, 300) is None
-    # A stream the line does not name counts as none taken.
-    assert deaf_recorder(line, streams + ['/veh_c/reference'], 300, 300).startswith(
+    # The flight itself short of commands, or no streams named: no evidence either.
+    assert deaf_recorder(counts, streams, 299, 300) is None
+    assert deaf_recorder(counts, [], 300, 300) is None
+    # A stream the bag does not hold counts as none taken.
+    assert deaf_recorder(counts, streams + ['/veh_c/reference'], 300, 300).startswith(
         'the recorder took /veh_c/true_state 1, /veh_c/servo_command 2, /veh_c/reference 0')
