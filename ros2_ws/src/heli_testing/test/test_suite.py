@@ -1,5 +1,12 @@
 """heli_testing.suite: the two passes of `./heli test` and the exit status they give."""
 
+import io
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
 import pytest
 
 from heli_testing import suite
@@ -8,7 +15,7 @@ from heli_testing import suite
 def test_the_first_pass_spreads_the_unmarked_tests_and_the_second_runs_the_wallclock_ones_alone():
     (first_title, first), (second_title, second) = suite.passes(2)
     assert first == ['-m', 'not wallclock', '-n', '2', '--dist', 'worksteal']
-    assert first_title == 'not wallclock, 2 workers'
+    assert first_title == 'not wallclock, 2 workers, nice 19'
     assert second == ['-m', 'wallclock'] and second_title == 'wallclock, one at a time'
 
 
@@ -57,10 +64,84 @@ def test_arguments_run_pytest_once_with_exactly_those(monkeypatch):
     assert [argv[1:] for argv in calls] == [['-m', 'pytest', '-k', 'sdu']]
 
 
-def test_no_argument_runs_both_passes_and_reports_each(monkeypatch, capsys):
-    calls = []
-    monkeypatch.setattr(suite.subprocess, 'call', lambda argv: calls.append(argv[3:]) or (0 if len(calls) == 1 else 1))
-    assert suite.main([]) == 1
-    assert calls == [arguments for _, arguments in suite.passes(suite.worker_count(), suite.wallclock_files())]
-    out = capsys.readouterr().out
-    assert 'wallclock, one at a time: exit status 1' in out and 'exit status 0' in out
+class FakePass:
+    """A pass that has run: writes `output` into the stdout it was given and exits with `status`."""
+    started = []
+
+    def __init__(self, argv, stdout=None, **options):
+        self.argv, self.options, self.pid = argv, options, None
+        FakePass.started.append(self)
+        self.status = 1 if argv[-1] == 'fails' else 0
+        if stdout is not None:
+            stdout.write(f'output of {argv[-1]}\n'.encode())
+
+    def wait(self, timeout=None):
+        return self.status
+
+    def poll(self):
+        return self.status
+
+
+def test_no_argument_runs_both_passes_at_once_and_reports_each(monkeypatch, tmp_path):
+    FakePass.started = []
+    monkeypatch.setattr(suite.subprocess, 'Popen', FakePass)
+    monkeypatch.setattr(suite, 'FIRST_PASS_LOG', tmp_path / 'first.log')
+    out = io.StringIO()
+    monkeypatch.setattr(suite.sys, 'stdout', out)
+    assert suite.main([]) == 0
+    wanted = [[sys.executable, '-m', 'pytest', *arguments]
+              for _, arguments in suite.passes(suite.worker_count(), suite.wallclock_files())]
+    assert [p.argv for p in FakePass.started] == wanted
+    background, foreground = FakePass.started
+    assert background.options['preexec_fn'] is suite.lowest_priority and background.options['start_new_session']
+    assert foreground.options == {}
+    assert 'output of' in (tmp_path / 'first.log').read_text()
+
+
+def test_both_statuses_and_times_are_reported_and_the_background_log_printed_whole(tmp_path):
+    FakePass.started = []
+    out = io.StringIO()
+    statuses = suite.run_both(('first', ['pytest', 'passes']), ('second', ['pytest', 'fails']),
+                              log_path=tmp_path / 'log' / 'first.log', popen=FakePass, out=out)
+    assert statuses == (0, 1)
+    text = out.getvalue()
+    assert text.index('===== ./heli test: second, while first runs in the background') < text.index(
+        '===== ./heli test: first =====\noutput of passes\n')
+    assert re.search(r'first: exit status 0, \d+ s; second: exit status 1, \d+ s; both \d+ s =====\n$', text), text
+    assert suite.combined_status(statuses) == 1
+
+
+def test_the_background_pass_runs_at_the_lowest_priority():
+    child = subprocess.run([sys.executable, '-c', 'import os; print(os.nice(0))'], preexec_fn=suite.lowest_priority,
+                           capture_output=True, text=True, check=True)
+    assert child.stdout.strip() == str(suite.BACKGROUND_NICE)
+
+
+def test_an_interrupted_suite_stops_the_background_pass_and_what_it_started(tmp_path, monkeypatch):
+    """Ctrl-C during the foreground pass: the background pass's whole session is stopped, a grandchild
+    that ignores SIGINT included."""
+    pid_file = tmp_path / 'grandchild.pid'
+    # The grandchild writes its pid once it ignores SIGINT: only the SIGKILL to the whole session ends it.
+    grandchild_code = (f'import os, signal, time; signal.signal(signal.SIGINT, signal.SIG_IGN); '
+                       f'open({str(pid_file)!r}, "w").write(str(os.getpid())); time.sleep(60)')
+    script = (f'import subprocess, sys, time; subprocess.Popen([sys.executable, "-c", {grandchild_code!r}]); '
+              f'time.sleep(60)')
+
+    def interrupted_foreground(argv, **options):
+        if argv[-1] == 'foreground':
+            deadline = time.monotonic() + 20
+            while not pid_file.exists() or not pid_file.read_text():
+                assert time.monotonic() < deadline, 'the background pass never started its grandchild'
+                time.sleep(0.05)
+            raise KeyboardInterrupt
+        return subprocess.Popen(argv, **options)
+
+    monkeypatch.setattr(suite.stop_session, '__defaults__', (0.5,))   # grace_s
+    with pytest.raises(KeyboardInterrupt):
+        suite.run_both(('first', [sys.executable, '-c', script]), ('second', ['foreground']),
+                       log_path=tmp_path / 'first.log', popen=interrupted_foreground, out=io.StringIO())
+    grandchild = int(pid_file.read_text())
+    deadline = time.monotonic() + 5
+    while Path(f'/proc/{grandchild}').exists() and Path(f'/proc/{grandchild}/stat').read_text().split()[2] != 'Z':
+        assert time.monotonic() < deadline, f'grandchild {grandchild} of the background pass still runs'
+        time.sleep(0.05)
