@@ -2,7 +2,7 @@
 """Spread of the real-time tests' figures over repeated flights, beside the bounds the tests check them against.
 
     ./heli bench realtime_spread [--runs 10] [--only fault stack netns lossy replay pair] [--lock PATH] [--pause S]
-                                 [--factor 3] [--json PATH] [--from-json PATH]
+                                 [--factor 3] [--background none|first-pass|alternate] [--json PATH] [--from-json PATH]
 
 Each run is one pytest session of the real-time tests that hold a bound of a non-deterministic figure
 (FLIGHTS below: the fault-injection flights, the separate-process stack, the flights across network
@@ -25,11 +25,17 @@ largest judged value, rounded down to two significant digits, never below 1.5x t
 PATH` every run holds that flock, released for `--pause` s between runs (so that heavy runs of others
 interleave with the runs rather than overlap them). The load average and the host's CPU steal over each
 run are printed with it.
+
+`./heli test` flies these tests while its first pass (every test not marked wallclock) runs beside them at
+nice 19. `--background first-pass` reproduces that for every run, over and over for the run's length;
+`--background alternate` flies every second run beside it and the others alone, and summarizes the two kinds
+apart: what the suite's background costs the figures, measured in one invocation.
 """
 
 import argparse
 import ast
 import collections
+import contextlib
 import fcntl
 import json
 import math
@@ -38,6 +44,7 @@ import re
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -232,8 +239,44 @@ def steal_mark():
     return values[7], sum(values)
 
 
-def run_once(tests, index, lock, out):
-    """One pytest session of `tests`: its records (one per test), with the run's load and steal."""
+class BackgroundPass:
+    """The suite's first pass (heli_testing.suite: the not-wallclock tests, nice 19, in a session of its own)
+    run over and over while it is entered, as `./heli test` runs it beside the wallclock tests."""
+
+    def __init__(self, out, index):
+        from heli_testing import suite
+        self.suite, self.log_path = suite, out / f'run{index}-background.log'
+        _, arguments = suite.passes(suite.worker_count())[0]
+        self.argv = [sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', *arguments]
+        self.stop, self.rounds = threading.Event(), 0
+
+    def _loop(self):
+        with open(self.log_path, 'wb') as log:
+            while not self.stop.is_set():
+                self.process = subprocess.Popen(self.argv, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+                                                stdin=subprocess.DEVNULL, preexec_fn=self.suite.lowest_priority,
+                                                start_new_session=True)
+                self.rounds += 1
+                self.process.wait()
+
+    def __enter__(self):
+        self.process = None
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop.set()
+        while self.process is None and self.thread.is_alive():
+            time.sleep(0.01)
+        if self.process is not None:
+            self.suite.stop_session(self.process)
+        self.thread.join()
+
+
+def run_once(tests, index, lock, out, background=False):
+    """One pytest session of `tests`: its records (one per test), with the run's load and steal. With
+    `background`, the suite's first pass runs beside it (BackgroundPass)."""
     records_file = out / f'run{index}.jsonl'
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / 'bench'), os.environ.get('PYTHONPATH', '')]))
     env[RECORDS_ENV] = str(records_file)
@@ -244,9 +287,10 @@ def run_once(tests, index, lock, out):
         fcntl.flock(lock_fh, fcntl.LOCK_EX)
     waited = time.monotonic() - waited
     try:
-        load_before, steal0, started = os.getloadavg()[0], steal_mark(), time.monotonic()
-        done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True)
-        took, steal1, load_after = time.monotonic() - started, steal_mark(), os.getloadavg()[0]
+        with BackgroundPass(out, index) if background else contextlib.nullcontext():
+            load_before, steal0, started = os.getloadavg()[0], steal_mark(), time.monotonic()
+            done = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True)
+            took, steal1, load_after = time.monotonic() - started, steal_mark(), os.getloadavg()[0]
     finally:
         if lock_fh:
             fcntl.flock(lock_fh, fcntl.LOCK_UN)
@@ -254,7 +298,7 @@ def run_once(tests, index, lock, out):
     (out / f'run{index}.log').write_text(done.stdout + done.stderr)
     records = [json.loads(line) for line in records_file.read_text().splitlines()] if records_file.exists() else []
     steal = 100.0 * (steal1[0] - steal0[0]) / max(steal1[1] - steal0[1], 1)
-    return {'run': index, 'exit': done.returncode, 'seconds': took, 'lock_wait_s': waited,
+    return {'run': index, 'background': background, 'exit': done.returncode, 'seconds': took, 'lock_wait_s': waited,
             'load': [load_before, load_after], 'steal_percent': steal, 'records': records}
 
 
@@ -342,6 +386,17 @@ def summarize(runs, factor):
     return '\n'.join(lines)
 
 
+def summarize_by_background(runs, factor):
+    """One summary of the runs flown alone and one of those flown beside the suite's first pass, each where
+    there are any."""
+    kinds = [(title, [run for run in runs if bool(run.get('background')) == beside])
+             for title, beside in (('alone', False), ("beside the suite's first pass (nice 19)", True))]
+    kinds = [(title, chosen) for title, chosen in kinds if chosen]
+    if len(kinds) == 1:
+        return summarize(kinds[0][1], factor)
+    return '\n\n'.join(f'===== runs {title} =====\n' + summarize(chosen, factor) for title, chosen in kinds)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--runs', type=int, default=10)
@@ -351,10 +406,14 @@ def main():
                         help='s between runs, the lock released (so that others waiting for it get it)')
     parser.add_argument('--factor', type=float, default=3.0, help='proposed bound = factor x largest (1.5-3)')
     parser.add_argument('--json', help='write every run (records, load, steal) to this file')
+    parser.add_argument('--background', choices=('none', 'first-pass', 'alternate'), default='none',
+                        help="first-pass: the suite's first pass runs beside every run, at nice 19, as ./heli test "
+                             'runs it; alternate: beside every second run (the first alone), each kind summarized '
+                             'apart')
     parser.add_argument('--from-json', help='summarize the runs of a file --json wrote; fly nothing')
     args = parser.parse_args()
     if args.from_json:
-        print(summarize(json.loads(Path(args.from_json).read_text()), args.factor))
+        print(summarize_by_background(json.loads(Path(args.from_json).read_text()), args.factor))
         return
     names = args.only or sorted(FLIGHTS)
     tests = [t for name in names for t in FLIGHTS[name]]
@@ -363,10 +422,12 @@ def main():
           f'load average {os.getloadavg()[0]:.1f}; logs in {out}', flush=True)
     runs = []
     for index in range(1, args.runs + 1):
-        run = run_once(tests, index, args.lock, out)
+        background = args.background == 'first-pass' or (args.background == 'alternate' and index % 2 == 0)
+        run = run_once(tests, index, args.lock, out, background)
         runs.append(run)
         outcomes = collections.Counter(r['outcome'] for r in run['records'])
-        print(f'run {index}: {run["seconds"]:.0f} s (after {run["lock_wait_s"]:.0f} s for the lock), '
+        print(f'run {index}{" beside the first pass" if background else ""}: {run["seconds"]:.0f} s '
+              f'(after {run["lock_wait_s"]:.0f} s for the lock), '
               f'exit {run["exit"]}, '
               f'load average {run["load"][0]:.1f} -> {run["load"][1]:.1f}, steal {run["steal_percent"]:.1f} %; '
               + ', '.join(f'{n} {o}' for o, n in sorted(outcomes.items())), flush=True)
@@ -375,7 +436,7 @@ def main():
         if index < args.runs:
             time.sleep(args.pause)
     print()
-    print(summarize(runs, args.factor))
+    print(summarize_by_background(runs, args.factor))
 
 
 if __name__ == '__main__':
