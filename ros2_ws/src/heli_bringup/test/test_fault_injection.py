@@ -739,7 +739,7 @@ def _assert_plant_held(probe, t_kill, last, until_ns, crash=None):
             assert r.level == DiagnosticStatus.ERROR and r.message.startswith('crashed'), (r.level, r.message)
         else:
             assert r.level == DiagnosticStatus.WARN and r.message == 'holding a stale servo command', \
-                (r.level, r.message)
+                (r.level, r.message, r.values, f'writers on servo_command now: {probe.writers(SERVO_COMMAND)}')
     return held
 
 

@@ -158,6 +158,13 @@ class Probe:
     def crashed(self):
         return self.crash is not None
 
+    def writers(self, topic):
+        """The publishers the probe's graph holds on `topic` (relative to the stack's namespace): one
+        'node (gid)' text each, for a failure message that names who wrote."""
+        name = self.node.resolve_topic_name(topic)
+        return [f'{info.node_namespace.rstrip("/")}/{info.node_name} ({bytes(info.endpoint_gid).hex()[:32]})'
+                for info in self.node.get_publishers_info_by_topic(name)]
+
     def stream_gaps(self, start_ns, end_ns):
         """What the probe saw of the controller's inputs and the plant's output stamped in [start, end): per
         stream, its first and last stamp (ms from `start_ns`), its largest gap between consecutive stamps
