@@ -96,6 +96,7 @@ def test_gc_freeze_keeps_collection_out_until_chosen():
 def test_threads_of_a_fifo_thread_inherit_it_and_processes_started_with_normal_scheduling_do_not():
     script = 'import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)'
     seen = []
+    policy = os.sched_getscheduler(0)   # SCHED_OTHER, or SCHED_IDLE in ./heli test's background pass
     with fifo_thread(30) as on:
         assert on
         thread = threading.Thread(target=lambda: seen.append((os.sched_getscheduler(0), os.sched_getparam(0))))
@@ -107,7 +108,7 @@ def test_threads_of_a_fifo_thread_inherit_it_and_processes_started_with_normal_s
     assert seen == [(os.SCHED_FIFO, os.sched_param(30))]
     assert child.stdout.split() == [str(os.SCHED_OTHER), '0']
     assert inherited.stdout.split() == [str(os.SCHED_FIFO), '30']
-    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+    assert os.sched_getscheduler(0) == policy
 
 
 LEAVES_FIFO = '''
