@@ -101,7 +101,8 @@ def run_all(first, second, last, log_path=None, popen=None, out=None, env=None):
     """Run three pytest argument lists (each with its title): the first in the background at the lowest
     priority, its output into `log_path` (FIRST_PASS_LOG) and then printed whole to `out` (stdout), while
     the second runs in the foreground; the last once both have ended, these two with the environment `env`
-    (None: this process's). `popen` starts each (subprocess.Popen). Returns their exit statuses; a line at the end gives each one's wall time."""
+    (None: this process's). `popen` starts each (subprocess.Popen). Returns their exit statuses; a line at
+    the end gives each one's wall time."""
     log_path, popen, out = log_path or FIRST_PASS_LOG, popen or subprocess.Popen, out or sys.stdout
     (first_title, first_argv), (second_title, second_argv) = first, second
     log_path.parent.mkdir(parents=True, exist_ok=True)
