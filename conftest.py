@@ -67,10 +67,9 @@ class RealtimeFlight:
 def pytest_collection_modifyitems(items):
     # A test that asks for a real-time flight or a separate-process fault stack is judged against the
     # wall clock: it carries the `wallclock` mark without saying so (heli_testing.suite runs it alone).
-    # A test marked `alone` is a wallclock test that the suite flies after the others (heli_testing.suite).
     from heli_testing.suite import WALLCLOCK_FIXTURES
     for item in items:
-        if WALLCLOCK_FIXTURES.intersection(getattr(item, 'fixturenames', ())) or item.get_closest_marker('alone'):
+        if WALLCLOCK_FIXTURES.intersection(getattr(item, 'fixturenames', ())):
             item.add_marker(pytest.mark.wallclock)
 
 
@@ -113,7 +112,6 @@ def pytest_sessionfinish(session, exitstatus):
     from heli_testing import verdicts
     if verdicts.REGISTRY.session_failure() and session.exitstatus == pytest.ExitCode.OK:
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
-    verdicts.REGISTRY.carry()
 
 
 def pytest_terminal_summary(terminalreporter):

@@ -26,10 +26,10 @@ PATH` every run holds that flock, released for `--pause` s between runs (so that
 interleave with the runs rather than overlap them). The load average and the host's CPU steal over each
 run are printed with it.
 
-`./heli test` flies these tests while its first pass (every test not marked wallclock) runs beside them at
-nice 19. `--background first-pass` reproduces that for every run, over and over for the run's length;
-`--background alternate` flies every second run beside it and the others alone, and summarizes the two kinds
-apart: what the suite's background costs the figures, measured in one invocation.
+`--background first-pass` flies every run while the suite's first pass (every test not marked wallclock)
+runs beside it on SCHED_IDLE, over and over for the run's length: the cost of running the suite's two
+passes at once. `--background alternate` flies every second run beside it and the others alone, and
+summarizes the two kinds apart, in one invocation (docs/testing.md, "Running the two passes at once").
 """
 
 import argparse
@@ -41,6 +41,7 @@ import json
 import math
 import os
 import re
+import signal
 import subprocess
 import sys
 import tempfile
@@ -239,28 +240,35 @@ def steal_mark():
     return values[7], sum(values)
 
 
+def _idle_scheduling():
+    """preexec_fn of the background pass: SCHED_IDLE for it and everything it starts (a task of any other
+    class that wakes takes its CPU at once), at nice 19 for a child that goes back to normal scheduling."""
+    os.nice(19)
+    os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+
+
 class BackgroundPass:
-    """The suite's first pass (heli_testing.suite: the not-wallclock tests, nice 19, in a session of its own)
-    run over and over while it is entered, as `./heli test` runs it beside the wallclock tests."""
+    """The suite's first pass (heli_testing.suite: the not-wallclock tests on pytest-xdist) run over and over
+    on SCHED_IDLE, in a session of its own, while it is entered: would the real-time tests bear the suite's
+    two passes run at once?"""
 
     def __init__(self, out, index):
         from heli_testing import suite
-        self.suite, self.log_path = suite, out / f'run{index}-background.log'
+        self.log_path = out / f'run{index}-background.log'
         _, arguments = suite.passes(suite.worker_count())[0]
         self.argv = [sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', *arguments]
-        self.stop, self.rounds = threading.Event(), 0
+        self.stop, self.rounds, self.process = threading.Event(), 0, None
 
     def _loop(self):
         with open(self.log_path, 'wb') as log:
             while not self.stop.is_set():
                 self.process = subprocess.Popen(self.argv, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
-                                                stdin=subprocess.DEVNULL, preexec_fn=self.suite.lowest_priority,
+                                                stdin=subprocess.DEVNULL, preexec_fn=_idle_scheduling,
                                                 start_new_session=True)
                 self.rounds += 1
                 self.process.wait()
 
     def __enter__(self):
-        self.process = None
         self.thread = threading.Thread(target=self._loop, daemon=True)
         self.thread.start()
         return self
@@ -269,8 +277,12 @@ class BackgroundPass:
         self.stop.set()
         while self.process is None and self.thread.is_alive():
             time.sleep(0.01)
-        if self.process is not None:
-            self.suite.stop_session(self.process)
+        # SIGINT to the whole session (pytest stops its tests and their processes), SIGKILL to what is left.
+        for sig, wait_s in ((signal.SIGINT, 10.0), (signal.SIGKILL, None)):
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.process.pid, sig)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.process.wait(wait_s)
         self.thread.join()
 
 
@@ -390,7 +402,7 @@ def summarize_by_background(runs, factor):
     """One summary of the runs flown alone and one of those flown beside the suite's first pass, each where
     there are any."""
     kinds = [(title, [run for run in runs if bool(run.get('background')) == beside])
-             for title, beside in (('alone', False), ("beside the suite's first pass (nice 19)", True))]
+             for title, beside in (('alone', False), ("beside the suite's first pass (SCHED_IDLE)", True))]
     kinds = [(title, chosen) for title, chosen in kinds if chosen]
     if len(kinds) == 1:
         return summarize(kinds[0][1], factor)
@@ -407,9 +419,8 @@ def main():
     parser.add_argument('--factor', type=float, default=3.0, help='proposed bound = factor x largest (1.5-3)')
     parser.add_argument('--json', help='write every run (records, load, steal) to this file')
     parser.add_argument('--background', choices=('none', 'first-pass', 'alternate'), default='none',
-                        help="first-pass: the suite's first pass runs beside every run, at nice 19, as ./heli test "
-                             'runs it; alternate: beside every second run (the first alone), each kind summarized '
-                             'apart')
+                        help="first-pass: the suite's first pass runs beside every run, on SCHED_IDLE; alternate: "
+                             'beside every second run (the first alone), each kind summarized apart')
     parser.add_argument('--from-json', help='summarize the runs of a file --json wrote; fly nothing')
     args = parser.parse_args()
     if args.from_json:

@@ -278,9 +278,6 @@ def test_regression_replays_the_law_the_bag_flew(ros_domain_id, tmp_path, capfd)
 
 # ----- replay --------------------------------------------------------------------------------------
 
-# The player's timing is judged against the wall clock (its lateness at rate 2): a first-pass run at nice 19
-# held off by the wallclock tests' start-ups fails it though the player is right.
-@pytest.mark.wallclock
 def test_replay_rate_start_selection_and_clock(run_dir, ros_domain_id):
     import rclpy
     from rclpy.context import Context

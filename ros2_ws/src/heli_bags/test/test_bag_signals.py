@@ -16,10 +16,6 @@ import yaml
 import heli_bags as bag_io
 from heli_bags import report as bag_report
 
-# A real-time stack that must fill the bag at its rate over wall seconds: judged against the wall clock (a
-# first-pass run at nice 19, held off by the wallclock tests' start-ups, records a fraction of it).
-pytestmark = pytest.mark.wallclock
-
 CHUNK = bag_io.DEFAULT_CHUNK_SIZE
 MAX_AGE = bag_io.DEFAULT_MAX_CHUNK_AGE
 

@@ -495,10 +495,6 @@ def pair_parameter_file(directory):
     return write_parameter_file(stack_parameters(scenario, 'realtime', 0.0), directory)
 
 
-# Eight nodes on SCHED_FIFO at 250 Hz on two cores: beside the suite's background tests (SCHED_IDLE) its
-# tracking came out worse (yaw max 0.29 deg in 1 of 4 flights against 0.11 alone; docs/testing.md), so the
-# suite flies it after them.
-@pytest.mark.alone
 def test_two_realtime_vehicles_track_side_by_side_and_record(ros_domain_id, tmp_path, realtime_flight):
     """veh_a under `ros2 launch ... namespace:=veh_a record:=true` (heli_launch where the tools are absent),
     veh_b under `heli_launch --namespace /veh_b`, both real time with the settings README says to run with:

@@ -5,9 +5,7 @@ hand the Decision to `apply`, which records it here, then prints it (a retry), f
 not judged. The records are held in this process (a pytest session runs its tests in one process);
 conftest.py prints `summary_lines()` in the terminal summary and fails the session with `session_failure()`
 when more than MAX_NOT_JUDGED real-time tests ended not judged: a run in which the real-time flights judged
-nothing must not pass as one in which they passed. `./heli test` flies its real-time tests in two sessions
-(heli_testing.suite); the file that NOT_JUDGED_FILE_ENV names carries each session's tests not judged to the
-next, which counts them with its own.
+nothing must not pass as one in which they passed.
 """
 
 import collections
@@ -17,17 +15,6 @@ from heli_testing.retry_policy import FAIL, NOT_JUDGED, RETRY
 
 # More real-time tests than this ending not judged fail the session.
 MAX_NOT_JUDGED = 1
-# A file of test ids, one a line: the tests earlier sessions of the same suite ended not judged.
-NOT_JUDGED_FILE_ENV = 'HELI_NOT_JUDGED_FILE'
-
-
-def earlier_not_judged():
-    """The tests that earlier sessions of this suite ended not judged (NOT_JUDGED_FILE_ENV)."""
-    path = os.environ.get(NOT_JUDGED_FILE_ENV)
-    if not path or not os.path.exists(path):
-        return set()
-    with open(path, encoding='utf-8') as fh:
-        return {line.strip() for line in fh if line.strip()}
 
 Record = collections.namedtuple('Record', 'test kind outcome text')
 
@@ -69,17 +56,9 @@ class Registry:
         """The tests that ended not judged (one record each)."""
         return [r for r in self.records if r.outcome == NOT_JUDGED]
 
-    def carry(self):
-        """Append this session's tests not judged to the file NOT_JUDGED_FILE_ENV names, for the next."""
-        path = os.environ.get(NOT_JUDGED_FILE_ENV)
-        if path:
-            with open(path, 'a', encoding='utf-8') as fh:
-                fh.writelines(f'{test}\n' for test in sorted({r.test for r in self.not_judged()}))
-
     def session_failure(self):
-        """The line that says why the session fails, or None: this session's tests not judged and those of
-        the suite's earlier sessions (earlier_not_judged) counted together."""
-        tests = sorted({r.test for r in self.not_judged()} | earlier_not_judged())
+        """The line that says why the session fails, or None."""
+        tests = sorted({r.test for r in self.not_judged()})
         if len(tests) <= MAX_NOT_JUDGED:
             return None
         return (f'real-time verdicts: FAILED: {len(tests)} real-time tests ended not judged (at most '

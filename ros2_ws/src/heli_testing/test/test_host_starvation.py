@@ -576,21 +576,3 @@ def test_a_deaf_recorder_is_one_that_took_only_the_first_messages_of_every_strea
     # A stream the bag does not hold counts as none taken.
     assert deaf_recorder(counts, streams + ['/veh_c/reference'], 300, 300).startswith(
         'the recorder took /veh_c/true_state 1, /veh_c/servo_command 2, /veh_c/reference 0')
-
-
-def test_a_test_not_judged_in_an_earlier_session_of_the_suite_counts_in_the_next(tmp_path, monkeypatch):
-    monkeypatch.setenv(verdicts.NOT_JUDGED_FILE_ENV, str(tmp_path / 'not_judged.txt'))
-    foreground = verdicts.Registry()
-    foreground.flying('t.py::test_a')
-    foreground.record(decide('starved', 'rise_controller waited 300 ms', 3, 3, 'failsafe'), test='t.py::test_a')
-    assert foreground.session_failure() is None
-    foreground.carry()
-    assert (tmp_path / 'not_judged.txt').read_text() == 't.py::test_a\n'
-    last = verdicts.Registry()
-    assert last.session_failure() is None                      # the one of the foreground alone may pass
-    last.flying('t.py::test_b')
-    last.record(decide('observer_loss', 'lost 130', 3, 3, 'rates'), test='t.py::test_b')
-    assert last.session_failure() == ('real-time verdicts: FAILED: 2 real-time tests ended not judged (at most '
-                                      '1 may): test_a, test_b')
-    last.carry()
-    assert verdicts.earlier_not_judged() == {'t.py::test_a', 't.py::test_b'}
