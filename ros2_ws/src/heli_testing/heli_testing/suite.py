@@ -6,11 +6,15 @@ With no argument the suite runs as CI runs it:
 2. the `wallclock` tests (real-time flights, failsafe timeouts, signals, the fifo guard: judged against
    the wall clock), one at a time on a machine left to them.
 
-The exit status is the first failing pass's (0 when both pass). With arguments pytest runs once, in one
+Before each pass, `fastdds shm clean` (Fast DDS's own tool) removes the shared-memory files of processes
+that died without closing them (every SIGKILL a test sends leaves some), so that they do not pile up in
+/dev/shm from run to run (`clean_shared_memory`). The exit status is the first failing pass's (0 when both
+pass). With arguments pytest runs once, in one
 process unless they say `-n`, with exactly those arguments (`./heli test -k lockstep`, `./heli test path/to/test_x.py`).
 """
 
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -54,6 +58,19 @@ def combined_status(statuses):
     return next((status for status in statuses if status not in (0, NO_TESTS_COLLECTED)), 0)
 
 
+def clean_shared_memory(run=subprocess.run):
+    """`fastdds shm clean`: the Fast DDS shared-memory files of dead processes removed (a file whose lock
+    no live process holds); its figures in one line, or why it did not run."""
+    tool = shutil.which('fastdds')
+    if tool is None:
+        return 'Fast DDS shared memory: not cleaned (no fastdds tool on PATH)'
+    done = run([tool, 'shm', 'clean'], capture_output=True, text=True, timeout=60)
+    figures = [line.strip() for line in done.stdout.splitlines() if line.strip() and line.strip() != 'shm.clean:']
+    if done.returncode != 0:
+        return f'Fast DDS shared memory: fastdds shm clean exited {done.returncode}: {done.stderr.strip()}'
+    return 'Fast DDS shared memory of dead processes (fastdds shm clean): ' + ', '.join(figures)
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     pytest = [sys.executable, '-m', 'pytest']
@@ -62,6 +79,7 @@ def main(argv=None):
     statuses, lines = [], []
     for title, arguments in passes(worker_count(), wallclock_files()):
         print(f'\n===== ./heli test: {title} =====', flush=True)
+        print(clean_shared_memory(), flush=True)
         start = time.monotonic()
         status = subprocess.call(pytest + arguments)
         statuses.append(status)

@@ -1,5 +1,7 @@
 """heli_testing.suite: the two passes of `./heli test` and the exit status they give."""
 
+import subprocess
+
 import pytest
 
 from heli_testing import suite
@@ -60,7 +62,28 @@ def test_arguments_run_pytest_once_with_exactly_those(monkeypatch):
 def test_no_argument_runs_both_passes_and_reports_each(monkeypatch, capsys):
     calls = []
     monkeypatch.setattr(suite.subprocess, 'call', lambda argv: calls.append(argv[3:]) or (0 if len(calls) == 1 else 1))
+    monkeypatch.setattr(suite, 'clean_shared_memory', lambda: 'shared memory cleaned')
     assert suite.main([]) == 1
     assert calls == [arguments for _, arguments in suite.passes(suite.worker_count(), suite.wallclock_files())]
     out = capsys.readouterr().out
     assert 'wallclock, one at a time: exit status 1' in out and 'exit status 0' in out
+    assert out.count('shared memory cleaned') == 2                # before each pass
+
+
+def test_the_shared_memory_line_gives_the_tools_figures_or_why_it_did_not_run(monkeypatch):
+    ran = []
+
+    def fake_run(argv, **options):
+        ran.append(argv[1:])
+        return subprocess.CompletedProcess(argv, 0, stdout='shm.clean:\n0 ports in use\n2 segments in use\n'
+                                                         '1 zombie ports cleaned\n5 zombie segments cleaned\n',
+                                           stderr='')
+    monkeypatch.setattr(suite.shutil, 'which', lambda name: '/venv/bin/fastdds')
+    assert suite.clean_shared_memory(run=fake_run) == (
+        'Fast DDS shared memory of dead processes (fastdds shm clean): 0 ports in use, 2 segments in use, '
+        '1 zombie ports cleaned, 5 zombie segments cleaned')
+    assert ran == [['shm', 'clean']]
+    assert suite.clean_shared_memory(run=lambda argv, **o: subprocess.CompletedProcess(argv, 1, '', 'boom')) == (
+        'Fast DDS shared memory: fastdds shm clean exited 1: boom')
+    monkeypatch.setattr(suite.shutil, 'which', lambda name: None)
+    assert suite.clean_shared_memory() == 'Fast DDS shared memory: not cleaned (no fastdds tool on PATH)'
