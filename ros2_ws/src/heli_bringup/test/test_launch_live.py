@@ -46,6 +46,9 @@ def test_heli_launch_live_serves_the_lockstep_stack(ros_domain_id, tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert all(n >= ENOUGH for n in got.values()), f'messages per stream {got}\n{output}'
+    # The client connects as soon as the port answers: every channel is in the first advertisement, since
+    # the server makes them all before it listens.
+    assert set(STREAMS) <= set(client.advertisements[0]), client.advertisements
     assert f'live on ws://127.0.0.1:{port}' in output, output
     assert proc.returncode == 0, output
     # Served as the stack flew: simulated time (lockstep), rising stamps, thinned to the default 25 Hz, and

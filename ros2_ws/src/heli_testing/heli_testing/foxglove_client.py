@@ -31,6 +31,7 @@ class Client(threading.Thread):
         super().__init__(daemon=True)
         self.url, self.limit, self.subprotocols = url, limit, list(subprotocols)
         self.subprotocol, self.server_info, self.channels, self.messages = None, None, {}, {}
+        self.advertisements = []     # the topics of each advertise message, in the order they came
         self.error = None
 
     def run(self):
@@ -74,6 +75,7 @@ class Client(threading.Thread):
         if message['op'] == 'serverInfo':
             self.server_info = message
         elif message['op'] == 'advertise':
+            self.advertisements.append([channel['topic'] for channel in message['channels']])
             for channel in message['channels']:
                 self.channels[channel['id']] = channel     # subscription id = channel id
             await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': [

@@ -49,9 +49,12 @@ class FoxgloveServerNode(Node):
         law_states = {law.state_topic: law.state_type for law in LAWS.values()}
         self.foxglove_context = foxglove.Context()
         self._listener = Subscribed()
+        # Every channel exists before the server does: a client that connects at once (as a viewer started
+        # with the stack does) is advertised all of them in its first message, none racing its handshake
+        # (seen once: a client that never got /true_state while every other stream came).
+        self.channels = make_channels(ch.channel_specs(law_states), self.foxglove_context, self.resolve_topic_name)
         self.server = start_server(p['host'], p['port'], self.foxglove_context, self._listener)
         self.url = f"ws://{p['host']}:{self.server.port}"
-        self.channels = make_channels(ch.channel_specs(law_states), self.foxglove_context, self.resolve_topic_name)
         self._sink = Sink(self.channels)
         self.streams = s = LiveStreams(self._sink, p['rate'], law_states, p['max_wall_rate'])
         # In process, the server's work on the samples published before the controller's step waits for
