@@ -257,7 +257,7 @@ class BackgroundPass:
         self.log_path = out / f'run{index}-background.log'
         _, arguments = suite.passes(suite.worker_count())[0]
         self.argv = [sys.executable, '-m', 'pytest', '-q', '-p', 'no:cacheprovider', *arguments]
-        self.stop, self.rounds, self.process = threading.Event(), 0, None
+        self.stop, self.process = threading.Event(), None
 
     def _loop(self):
         with open(self.log_path, 'wb') as log:
@@ -265,7 +265,6 @@ class BackgroundPass:
                 self.process = subprocess.Popen(self.argv, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
                                                 stdin=subprocess.DEVNULL, preexec_fn=_idle_scheduling,
                                                 start_new_session=True)
-                self.rounds += 1
                 self.process.wait()
 
     def __enter__(self):

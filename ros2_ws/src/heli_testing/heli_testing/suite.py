@@ -9,8 +9,8 @@ With no argument the suite runs as CI runs it:
 Before each pass, `fastdds shm clean` (Fast DDS's own tool) removes the shared-memory files of processes
 that died without closing them (every SIGKILL a test sends leaves some), so that they do not pile up in
 /dev/shm from run to run (`clean_shared_memory`). The exit status is the first failing pass's (0 when both
-pass). With arguments pytest runs once, in one
-process unless they say `-n`, with exactly those arguments (`./heli test -k lockstep`, `./heli test path/to/test_x.py`).
+pass). With arguments pytest runs once, in one process unless they say `-n`, with exactly those arguments
+(`./heli test -k lockstep`, `./heli test path/to/test_x.py`).
 """
 
 import os
@@ -65,9 +65,9 @@ def clean_shared_memory(run=subprocess.run):
     if tool is None:
         return 'Fast DDS shared memory: not cleaned (no fastdds tool on PATH)'
     done = run([tool, 'shm', 'clean'], capture_output=True, text=True, timeout=60)
-    figures = [line.strip() for line in done.stdout.splitlines() if line.strip() and line.strip() != 'shm.clean:']
     if done.returncode != 0:
         return f'Fast DDS shared memory: fastdds shm clean exited {done.returncode}: {done.stderr.strip()}'
+    figures = [line.strip() for line in done.stdout.splitlines() if line.strip() and line.strip() != 'shm.clean:']
     return 'Fast DDS shared memory of dead processes (fastdds shm clean): ' + ', '.join(figures)
 
 

@@ -559,7 +559,6 @@ def test_a_session_with_more_than_one_test_not_judged_fails(tmp_path, not_judged
                 'test_not_judged[1]') in out, out
 
 
-
 def test_a_deaf_recorder_is_one_that_took_only_the_first_messages_of_every_stream():
     from heli_testing.retry_policy import DEAF_RECORDER_MESSAGES, deaf_recorder
     streams = ['/veh_c/true_state', '/veh_c/servo_command']
